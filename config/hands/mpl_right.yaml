@@ -1,0 +1,22 @@
+# Hand mapping of our MPL-like right hand (src/hand_retarget_ros/models/mpl_right.xml).
+name: mpl_right
+mjcf: mpl_right.xml
+keypoints: [kp_wrist,
+            kp_thumb_cmc, kp_thumb_mcp, kp_thumb_ip, kp_thumb_tip,
+            kp_index_mcp, kp_index_pip, kp_index_dip, kp_index_tip,
+            kp_middle_mcp, kp_middle_pip, kp_middle_dip, kp_middle_tip,
+            kp_ring_mcp, kp_ring_pip, kp_ring_dip, kp_ring_tip,
+            kp_pinky_mcp, kp_pinky_pip, kp_pinky_dip, kp_pinky_tip]
+palm_point: palm_center
+tip_points: [kp_thumb_tip, kp_index_tip, kp_middle_tip, kp_ring_tip, kp_pinky_tip]
+# action order: 6 global DoF, then the 23 MPL joints (DESIGN.md §4)
+actuators: [base_x, base_y, base_z, base_rz, base_ry, base_rx,
+            wrist_PRO, wrist_UDEV, wrist_FLEX,
+            thumb_ABD, thumb_MCP, thumb_PIP, thumb_DIP,
+            index_ABD, index_MCP, index_PIP, index_DIP,
+            middle_ABD, middle_MCP, middle_PIP, middle_DIP,
+            ring_ABD, ring_MCP, ring_PIP, ring_DIP,
+            pinky_ABD, pinky_MCP, pinky_PIP, pinky_DIP]
+neutral: {thumb_ABD: 0.4, index_MCP: 0.15, middle_MCP: 0.15, ring_MCP: 0.15, pinky_MCP: 0.15}
+# the wrist joints duplicate the global rotation: IK keeps them near neutral
+ik_regularize: {wrist_PRO: 0.05, wrist_UDEV: 0.05, wrist_FLEX: 0.05}

@@ -1,0 +1,253 @@
+"""Config-driven hand: a hand-mapping YAML names the MJCF, keypoint sites, actuator order, E_task
+points and neutral pose, so another MJCF hand needs a YAML only (dex-retargeting style)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import yaml
+
+from . import skeleton as sk
+from .scene import SceneConfig, add_scene
+
+PACKAGE_DIR = Path(__file__).resolve().parent
+CONFIG_DIRS = (PACKAGE_DIR.parents[1] / "config", PACKAGE_DIR / "config")
+BASE_JOINTS = ("base_x", "base_y", "base_z", "base_rz", "base_ry", "base_rx")  # slides, then hinges z-y-x
+
+
+def find_config(rel: str) -> Path:
+    """Resolve a file under config/ (source checkout or installed share/)."""
+    p = Path(rel)
+    if p.is_file():
+        return p
+    for d in CONFIG_DIRS:
+        if (d / rel).is_file():
+            return d / rel
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        share = Path(get_package_share_directory("hand_retarget_ros")) / "config" / rel
+        if share.is_file():
+            return share
+    except Exception:  # ament index absent or package not installed through colcon
+        pass
+    raise FileNotFoundError(f"config file {rel!r} not found in {[str(d) for d in CONFIG_DIRS]}")
+
+
+@dataclass
+class HandMapping:
+    """Contents of a hand-mapping YAML (config/hands/*.yaml)."""
+
+    name: str
+    mjcf: Path
+    keypoints: list  # 21 entries (MANO order): site name, {body, pos}, or None
+    palm_point: str | dict | None
+    tip_points: list  # 5 entries thumb..pinky: site name, {body, pos}, or None
+    actuators: list[str] | None = None  # action order; default: model order
+    add_base: bool = False  # add 3 slides + 3 hinges (z-y-x) above the root body
+    base_pos: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    base_quat: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.0, 0.0])
+    root_body: str | None = None  # body to put under the added base (default: first child of world)
+    add_actuators: dict | None = None  # {kp: ..., kv: ...}: position actuators for unactuated joints
+    neutral: dict[str, float] = field(default_factory=dict)
+    ik_regularize: dict[str, float] = field(default_factory=dict)  # joint -> pull towards neutral
+    joint_weights: list[float] | None = None
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> "HandMapping":
+        path = find_config(str(path)) if not Path(path).is_file() else Path(path)
+        with open(path) as f:
+            d = yaml.safe_load(f)
+        mjcf = Path(d.pop("mjcf"))
+        if not mjcf.is_absolute():
+            cand = [path.parent / mjcf, PACKAGE_DIR / "models" / mjcf.name]
+            mjcf = next((c for c in cand if c.is_file()), cand[0])
+        if len(d.get("keypoints", [])) != sk.N_JOINTS:
+            raise ValueError(f"{path}: 'keypoints' must list {sk.N_JOINTS} entries in MANO order")
+        if len(d.get("tip_points", [])) != 5:
+            raise ValueError(f"{path}: 'tip_points' must list 5 entries (thumb..pinky)")
+        return cls(mjcf=mjcf.resolve(), **d)
+
+
+def _add_point_site(spec: mujoco.MjSpec, entry, name: str) -> str | None:
+    if entry is None:
+        return None
+    if isinstance(entry, str):
+        return entry
+    body = spec.body(entry["body"])
+    if body is None:
+        raise ValueError(f"hand mapping names body {entry['body']!r} which the MJCF lacks")
+    body.add_site(name=name, pos=entry.get("pos", [0, 0, 0]), size=[0.004, 0, 0], group=4)
+    return name
+
+
+class HandModel:
+    """A compiled hand (+ optional scene) with the index maps the retargeting core needs."""
+
+    def __init__(self, mapping: HandMapping | str | Path, scene: SceneConfig | None = None):
+        self.mapping = mapping if isinstance(mapping, HandMapping) else HandMapping.from_yaml(mapping)
+        self.scene = scene
+        spec = self._build_spec()
+        self.spec = spec
+        self.model = spec.compile()
+        self._index()
+
+    # --- construction -------------------------------------------------------------------------
+    def _build_spec(self) -> mujoco.MjSpec:
+        mp = self.mapping
+        spec = mujoco.MjSpec.from_file(str(mp.mjcf))
+        if mp.add_base:
+            self._add_base(spec)
+        self.kp_site_names = [_add_point_site(spec, e, f"hr_kp_{i}") for i, e in enumerate(mp.keypoints)]
+        self.palm_site_name = _add_point_site(spec, mp.palm_point, "hr_palm")
+        self.tip_site_names = [_add_point_site(spec, e, f"hr_tip_{i}") for i, e in enumerate(mp.tip_points)]
+        if mp.add_actuators is not None:
+            kp = float(mp.add_actuators.get("kp", 5.0))
+            kv = float(mp.add_actuators.get("kv", 0.1 * kp))
+            actuated = {a.target for a in spec.actuators}
+            for j in spec.joints:
+                if j.type in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE) and j.name not in actuated:
+                    big = j.name in BASE_JOINTS
+                    a = spec.add_actuator(name=j.name, target=j.name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+                    a.set_to_position(kp=kp * (200 if big else 1), kv=kv * (200 if big else 1))
+                    if j.range[1] > j.range[0]:
+                        a.ctrlrange = j.range
+                        a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        if self.scene is not None:
+            add_scene(spec, self.scene)
+        return spec
+
+    def _add_base(self, spec: mujoco.MjSpec) -> None:
+        mp = self.mapping
+        root = spec.body(mp.root_body) if mp.root_body else spec.worldbody.first_body()
+        base = spec.worldbody.add_body(name="hr_base", pos=mp.base_pos)
+        chain = base
+        for jn, (jt, axis, rng) in zip(BASE_JOINTS, [
+            ("slide", [1, 0, 0], [-0.3, 0.3]), ("slide", [0, 1, 0], [-0.3, 0.3]), ("slide", [0, 0, 1], [-0.3, 0.3]),
+            ("hinge", [0, 0, 1], [-np.pi, np.pi]), ("hinge", [0, 1, 0], [-1.5, 1.5]), ("hinge", [1, 0, 0], [-np.pi, np.pi]),
+        ]):
+            if jn != "base_x":
+                chain = chain.add_body(name=f"hr_{jn}")
+            chain.mass, chain.inertia = 0.05, [1e-5, 1e-5, 1e-5]
+            chain.explicitinertial = True
+            chain.add_joint(name=jn, type=getattr(mujoco.mjtJoint, f"mjJNT_{jt.upper()}"), axis=axis, range=rng,
+                            damping=5.0 if jt == "slide" else 1.0)
+        frame = chain.add_frame(quat=mp.base_quat)
+        frame.attach_body(root, "", "")  # moves the subtree under the new base
+
+
+    def _index(self) -> None:
+        m = self.model
+        mp = self.mapping
+        names = mp.actuators or [m.actuator(i).name for i in range(m.nu)]
+        self.actuator_names: list[str] = list(names)
+        ids = []
+        for n in names:
+            i = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n)
+            if i < 0:
+                raise ValueError(f"hand mapping {mp.name}: actuator {n!r} not in the model")
+            if m.actuator_trntype[i] != mujoco.mjtTrn.mjTRN_JOINT:
+                raise ValueError(f"actuator {n!r} must drive a joint directly (position target = joint angle)")
+            ids.append(i)
+        self.act_ids = np.array(ids)
+        self.n_act = len(ids)
+        jnt = m.actuator_trnid[self.act_ids, 0]
+        self.act_joint_ids = jnt
+        self.act_qposadr = m.jnt_qposadr[jnt]
+        self.act_dofadr = m.jnt_dofadr[jnt]
+        lo = m.actuator_ctrlrange[self.act_ids, 0].copy()
+        hi = m.actuator_ctrlrange[self.act_ids, 1].copy()
+        lim = m.actuator_ctrllimited[self.act_ids].astype(bool)
+        jlo, jhi = m.jnt_range[jnt, 0], m.jnt_range[jnt, 1]
+        jl = m.jnt_limited[jnt].astype(bool)
+        lo = np.where(lim, lo, np.where(jl, jlo, -np.pi))
+        hi = np.where(lim, hi, np.where(jl, jhi, np.pi))
+        self.lower, self.upper = lo, hi
+        self.is_base = np.array([m.joint(j).name in BASE_JOINTS for j in jnt])
+        self.base_idx = {m.joint(j).name: k for k, j in enumerate(jnt) if m.joint(j).name in BASE_JOINTS}
+
+        def sid(name):
+            if name is None:
+                return -1
+            i = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, name)
+            if i < 0:
+                raise ValueError(f"hand mapping {mp.name}: site {name!r} not in the model")
+            return i
+
+        self.kp_site_ids = np.array([sid(n) for n in self.kp_site_names])
+        self.kp_mask = self.kp_site_ids >= 0
+        if not self.kp_mask[0]:
+            raise ValueError(f"hand mapping {mp.name}: the wrist keypoint (index 0) is required")
+        self.kp_site_ids_filled = np.where(self.kp_mask, self.kp_site_ids, self.kp_site_ids[0])
+        self.task_site_ids = np.array([sid(self.palm_site_name)] + [sid(n) for n in self.tip_site_names])
+        self.task_mask = (self.task_site_ids >= 0).astype(float)
+        self.task_site_ids_filled = np.where(self.task_site_ids >= 0, self.task_site_ids, self.kp_site_ids[0])
+        self.bone_mask = self.kp_mask[sk.BONE_CHILD] & self.kp_mask[sk.PARENT[sk.BONE_CHILD]]
+        self.angle_mask = self.kp_mask[sk.ANGLE_TRIPLETS].all(axis=1).astype(float)
+        jw = np.asarray(mp.joint_weights, float) if mp.joint_weights else None
+        from .energies import default_joint_weights
+
+        self.joint_weights = (jw if jw is not None else default_joint_weights()) * self.kp_mask
+        self.neutral_actions = self._neutral()
+        # the model's bone lengths are constant for rigid links: read them once at the neutral pose
+        d = mujoco.MjData(m)
+        self.set_actions_qpos(d.qpos, self.neutral_actions)
+        mujoco.mj_kinematics(m, d)
+        self.bone_lengths = sk.bone_lengths(self.keypoints(d))
+        self.bone_lengths[~self.bone_mask] = 0.0
+        # scene indices
+        self.object_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "object")
+        if self.object_body >= 0:
+            self.object_qposadr = m.jnt_qposadr[m.body_jntadr[self.object_body]]
+            g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "object_geom")
+            self.object_geom = g
+            self.object_shape = self.scene.object.shape
+            self.object_size = np.array(self.scene.object.size)
+
+    def _neutral(self) -> np.ndarray:
+        a = np.clip(np.zeros(self.n_act), self.lower, self.upper)
+        for n, v in self.mapping.neutral.items():
+            if n not in self.actuator_names:
+                raise ValueError(f"neutral pose names unknown actuator {n!r}")
+            a[self.actuator_names.index(n)] = v
+        return a
+
+    # --- accessors ----------------------------------------------------------------------------
+    def set_actions_qpos(self, qpos: np.ndarray, actions: np.ndarray) -> None:
+        """Write actions (joint targets) into qpos (..., nq) in place: the kinematic reading of an action."""
+        qpos[..., self.act_qposadr] = actions
+
+    def clip(self, actions: np.ndarray) -> np.ndarray:
+        return np.clip(actions, self.lower, self.upper)
+
+    def keypoints(self, data: mujoco.MjData) -> np.ndarray:
+        """The model's 21 keypoints (observation y), world frame; missing ones repeat the wrist."""
+        return data.site_xpos[self.kp_site_ids_filled].copy()
+
+    def task_points(self, data: mujoco.MjData) -> np.ndarray:
+        """Palm centre + 5 fingertips (6, 3)."""
+        return data.site_xpos[self.task_site_ids_filled].copy()
+
+    def object_pose(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        a = self.object_qposadr
+        return data.qpos[a:a + 3].copy(), data.qpos[a + 3:a + 7].copy()
+
+    def describe(self) -> dict:
+        m = self.model
+        return {
+            "name": self.mapping.name,
+            "mjcf": str(self.mapping.mjcf),
+            "actuators": [
+                {"name": n, "lower": float(lo), "upper": float(hi)}
+                for n, lo, hi in zip(self.actuator_names, self.lower, self.upper)
+            ],
+            "keypoints": {sk.JOINT_NAMES[i]: n for i, n in enumerate(self.kp_site_names)},
+            "task_points": [self.palm_site_name] + list(self.tip_site_names),
+            "objects": [
+                {"name": m.body(m.geom_bodyid[g]).name, "geom": m.geom(g).name,
+                 "type": mujoco.mjtGeom(m.geom_type[g]).name[7:].lower(), "size": m.geom_size[g].tolist()}
+                for g in range(m.ngeom) if m.geom_bodyid[g] == self.object_body or m.geom(g).name == "table"
+            ],
+        }

@@ -1,0 +1,168 @@
+"""IK baseline: 21-joint skeleton -> actions (joint targets) of a hand model.
+
+Global pose from the wrist and palm (Kabsch on wrist + MCPs), then damped least squares on all
+keypoints (weighted as in E_p, eq. 5), warm-started from the previous frame, clamped to the joint
+limits.  Jacobians are assembled analytically from MuJoCo's joint axes and anchors (one numpy call
+for all sites) instead of one ``mj_jacSite`` call per keypoint.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from scipy.linalg import lapack
+
+from . import skeleton as sk
+from .hand_model import BASE_JOINTS, HandModel
+
+
+@dataclass
+class IKConfig:
+    iterations: int = 3  # DLS iterations per frame when warm-started
+    cold_iterations: int = 30  # first frame / after a jump
+    damping: float = 1e-4
+    tolerance: float = 2e-4  # stop when the largest step is below this (rad or m)
+    jump_threshold: float = 0.05  # m of wrist motion that triggers a cold start
+
+
+@dataclass
+class IKResult:
+    actions: np.ndarray
+    scale: float
+    x_prime: np.ndarray  # rescaled input (eq. 7)
+    keypoints: np.ndarray  # model keypoints at the solution
+    error: float  # weighted RMS keypoint error (m)
+    iterations: int
+
+
+class IKSolver:
+    """Stateful (warm-started) IK for one hand model; reuses one MjData."""
+
+    def __init__(self, hand: HandModel, config: IKConfig | None = None):
+        self.hand = hand
+        self.cfg = config or IKConfig()
+        m = hand.model
+        self.data = mujoco.MjData(m)
+        self.data.qpos[:] = m.qpos0
+        # which actuated joints move each keypoint site: ancestors of the site's body
+        jb = m.jnt_bodyid[hand.act_joint_ids]
+        self.depends = np.zeros((sk.N_JOINTS, hand.n_act), bool)
+        for i, s in enumerate(hand.kp_site_ids_filled):
+            b = m.site_bodyid[s]
+            chain = set()
+            while b > 0:
+                chain.add(b)
+                b = m.body_parentid[b]
+            self.depends[i] = [x in chain for x in jb]
+        jtype = m.jnt_type[hand.act_joint_ids]
+        if not np.isin(jtype, [mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE]).all():
+            raise ValueError("IK supports hinge and slide joints only")
+        self.slide_cols = np.flatnonzero(jtype == mujoco.mjtJoint.mjJNT_SLIDE)
+        self._J = np.empty((3, sk.N_JOINTS, hand.n_act))
+        self.w = np.sqrt(hand.joint_weights)  # per-keypoint residual weights
+        reg = np.zeros(hand.n_act)
+        for n, v in hand.mapping.ik_regularize.items():
+            reg[hand.actuator_names.index(n)] = v
+        self.reg = reg
+        self.has_base = all(n in hand.base_idx for n in BASE_JOINTS)
+        if self.has_base:
+            self.base_cols = np.array([hand.base_idx[n] for n in BASE_JOINTS])
+            self.base_anchor_body = m.jnt_bodyid[hand.act_joint_ids[self.base_cols[3]]]
+        self.prev: np.ndarray | None = None
+        self.prev_wrist: np.ndarray | None = None
+
+    def reset(self) -> None:
+        self.prev = None
+        self.prev_wrist = None
+
+    def _fk(self, q: np.ndarray) -> np.ndarray:
+        self.hand.set_actions_qpos(self.data.qpos, q)
+        mujoco.mj_kinematics(self.hand.model, self.data)
+        return self.data.site_xpos[self.hand.kp_site_ids_filled]
+
+    def _jacobian(self, p: np.ndarray) -> np.ndarray:
+        """(3·21, n_act) positional Jacobian of the keypoints, rows ordered (xyz, keypoint)."""
+        d = self.data
+        jid = self.hand.act_joint_ids
+        ax = d.xaxis[jid].T[:, None, :]  # (3, 1, n)
+        lever = p.T[:, :, None] - d.xanchor[jid].T[:, None, :]  # (3, 21, n)
+        J = self._J
+        J[0] = ax[1] * lever[2] - ax[2] * lever[1]
+        J[1] = ax[2] * lever[0] - ax[0] * lever[2]
+        J[2] = ax[0] * lever[1] - ax[1] * lever[0]
+        if self.slide_cols.size:
+            J[:, :, self.slide_cols] = ax[:, :, self.slide_cols]
+        J *= self.depends
+        return J.reshape(3 * sk.N_JOINTS, -1)
+
+    def _init_base(self, q: np.ndarray, xp: np.ndarray) -> np.ndarray:
+        """Rigidly align the model's palm (wrist + MCPs) to the target: Kabsch, then z-y-x Euler."""
+        hand = self.hand
+        mask = hand.kp_mask[sk.PALM_JOINTS]
+        idx = sk.PALM_JOINTS[mask]
+        p = self._fk(q)[idx]
+        b = self.base_cols
+        anchor = self.data.xanchor[hand.act_joint_ids[b[3]]].copy()
+        r_now = euler_zyx_to_matrix(q[b[3:]])
+        local = (p - anchor) @ r_now  # palm points relative to the hinge anchor, base unrotated
+        tgt = xp[idx]
+        lc, tc = local.mean(0), tgt.mean(0)
+        h = (local - lc).T @ (tgt - tc)
+        u, _, vt = np.linalg.svd(h)
+        dfix = np.diag([1.0, 1.0, np.sign(np.linalg.det(vt.T @ u.T))])
+        r = vt.T @ dfix @ u.T
+        q = q.copy()
+        q[b[3:]] = matrix_to_euler_zyx(r)
+        q[b[:3]] += (tc - r @ lc) - anchor
+        return hand.clip(q)
+
+    def solve(self, x: np.ndarray, warm: np.ndarray | None = None) -> IKResult:
+        """Retarget one skeleton ``x`` (21, 3), world frame, metres."""
+        hand, cfg = self.hand, self.cfg
+        s = sk.scale_factor(x, hand.bone_lengths, hand.bone_mask)
+        xp = sk.rescale(x, s)
+        q = warm if warm is not None else self.prev
+        cold = q is None or self.prev_wrist is None or np.linalg.norm(xp[0] - self.prev_wrist) > cfg.jump_threshold
+        if q is None:
+            q = hand.neutral_actions.copy()
+        q = np.array(q, dtype=float)
+        if self.has_base:
+            q = self._init_base(q, xp)
+        n_it = cfg.cold_iterations if cold else cfg.iterations
+        q_ref = hand.neutral_actions
+        w2 = np.tile(self.w**2, 3)  # rows ordered (xyz, keypoint)
+        diag = np.diag_indices(hand.n_act)
+        it = 0
+        for it in range(1, n_it + 1):
+            p = self._fk(q)
+            e = (xp - p).T.reshape(-1)
+            J = self._jacobian(p)
+            Jt = J.T * w2
+            H = Jt @ J
+            g = Jt @ e - self.reg * (q - q_ref)
+            H[diag] += cfg.damping + self.reg
+            dq = lapack.dposv(H, g)[1]  # H is SPD (damped normal equations)
+            q = hand.clip(q + dq)
+            if np.abs(dq).max() < cfg.tolerance:
+                break
+        p = self._fk(q).copy()
+        err = float(np.sqrt(((xp - p) ** 2).sum(-1) @ hand.joint_weights / hand.joint_weights.sum()))
+        self.prev, self.prev_wrist = q.copy(), xp[0].copy()
+        return IKResult(q, s, xp, p, err, it)
+
+
+def euler_zyx_to_matrix(a: np.ndarray) -> np.ndarray:
+    """R = Rz(a0)·Ry(a1)·Rx(a2): the base hinges z, y, x in chain order (scipy's 'ZYX', 20x faster here)."""
+    cz, cy, cx = np.cos(a)
+    sz, sy, sx = np.sin(a)
+    return np.array([
+        [cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx],
+        [sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx],
+        [-sy, cy * sx, cy * cx],
+    ])
+
+
+def matrix_to_euler_zyx(r: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`euler_zyx_to_matrix` (y in [-π/2, π/2])."""
+    return np.array([np.arctan2(r[1, 0], r[0, 0]), np.arcsin(np.clip(-r[2, 0], -1, 1)), np.arctan2(r[2, 1], r[2, 2])])

@@ -1,0 +1,89 @@
+"""Task scene: table and object, configurable from YAML, added to a hand's MjSpec."""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import yaml
+
+from .object_distance import SHAPES
+
+
+@dataclass
+class ObjectConfig:
+    shape: str = "sphere"  # sphere (the authors' dataset), cylinder, box
+    size: list[float] = field(default_factory=lambda: [0.035])  # MuJoCo geom size
+    mass: float = 0.1
+    friction: list[float] = field(default_factory=lambda: [1.0, 0.02, 0.001])
+    pos: list[float] | None = None  # default: resting on the table at the origin
+    quat: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.0, 0.0])
+
+    def __post_init__(self):
+        if self.shape not in SHAPES[:3]:
+            raise ValueError(f"object shape must be one of sphere, cylinder, box; got {self.shape!r}")
+        need = {"sphere": 1, "cylinder": 2, "box": 3}[self.shape]
+        if len(self.size) < need or min(self.size[:need]) <= 0:
+            raise ValueError(f"{self.shape} needs {need} positive size values, got {self.size}")
+        if self.mass <= 0:
+            raise ValueError(f"object mass must be positive, got {self.mass}")
+        self.size = [float(v) for v in self.size[:need]]
+
+    @property
+    def rest_height(self) -> float:
+        """Height of the centre above the table top when resting upright."""
+        return self.size[0] if self.shape == "sphere" else self.size[-1]
+
+
+@dataclass
+class SceneConfig:
+    object: ObjectConfig = field(default_factory=ObjectConfig)
+    table_height: float = 0.0  # z of the table top
+    table_half_size: list[float] = field(default_factory=lambda: [0.45, 0.45, 0.02])
+    table_friction: list[float] = field(default_factory=lambda: [0.8, 0.02, 0.001])
+    timestep: float = 0.002
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "SceneConfig":
+        d = dict(d or {})
+        obj = ObjectConfig(**d.pop("object", {}))
+        unknown = set(d) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise ValueError(f"unknown scene keys: {sorted(unknown)}")
+        return cls(object=obj, **d)
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> "SceneConfig":
+        with open(path) as f:
+            return cls.from_dict((yaml.safe_load(f) or {}).get("scene", {}))
+
+    def object_pos(self) -> np.ndarray:
+        if self.object.pos is not None:
+            return np.asarray(self.object.pos, float)
+        return np.array([0.0, 0.0, self.table_height + self.object.rest_height])
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def add_scene(spec: mujoco.MjSpec, cfg: SceneConfig) -> None:
+    """Add the table (static) and the free object to ``spec``."""
+    spec.option.timestep = cfg.timestep
+    wb = spec.worldbody
+    hs = cfg.table_half_size
+    wb.add_geom(
+        name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=hs, pos=[0, 0, cfg.table_height - hs[2]],
+        friction=cfg.table_friction, contype=1, conaffinity=1, rgba=[0.45, 0.35, 0.25, 1],
+    )
+    o = cfg.object
+    body = wb.add_body(name="object", pos=cfg.object_pos(), quat=o.quat)
+    body.add_freejoint(name="object_free")
+    gtype = {"sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
+             "box": mujoco.mjtGeom.mjGEOM_BOX}[o.shape]
+    size = list(o.size) + [0.0] * (3 - len(o.size))
+    body.add_geom(
+        name="object_geom", type=gtype, size=size, mass=o.mass, friction=o.friction,
+        contype=1, conaffinity=3, condim=4, rgba=[0.2, 0.5, 0.9, 1],
+    )
+    wb.add_camera(name="overview", pos=[0.0, 0.55, 0.5], xyaxes=[-1, 0, 0, 0, -0.6, 0.8])
