@@ -48,7 +48,7 @@
             <joint name="base_rx" class="base_hinge" axis="1 0 0" range="-3.1416 3.1416"/>
             <inertial pos="0 0 0" mass="0.05" diaginertia="1e-5 1e-5 1e-5"/>
             <!-- fixed rest orientation: palm down, fingers towards world +y, thumb towards world -x -->
-            <body name="wrist_frame" quat="0.5 0.5 -0.5 0.5" gravcomp="1">
+            <body name="wrist_frame" quat="0.5 -0.5 0.5 0.5" gravcomp="1">
               <geom name="forearm" type="capsule" fromto="0 0 -0.09 0 0 -0.025" size="0.024" contype="0" conaffinity="0"/>
               <site name="kp_wrist" pos="0 0 0"/>
               <body name="palm" gravcomp="1">

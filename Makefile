@@ -1,0 +1,54 @@
+# hand_retarget_ros — developer entry points. `make demo`, `make test`, `make bench`.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+PIP := $(VENV)/bin/pip
+STAMP := $(VENV)/.stamp
+SHARE := $(VENV)/share/hand_retarget_ros
+
+# ROS environment for the demo and the tests: ament_index resolves packages from the venv
+# (the ros-jazzy-* wheels and our own data_files install there); DDS discovery stays on loopback.
+RUN_ENV := AMENT_PREFIX_PATH=$(CURDIR)/$(VENV) ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+
+.PHONY: all venv demo test bench clean distclean
+
+all: test
+
+venv: $(STAMP)
+
+$(VENV)/bin/python:
+	$(PYTHON) -m venv $(VENV)
+
+# torch goes first (a CPU build is pinned) so nothing later pulls in another build.
+# An editable install (PEP 660) skips setup.py's data_files, so the ament index marker and the
+# share/ files are linked into the venv by hand, as `colcon build --symlink-install` would do:
+# get_package_share_directory('hand_retarget_ros') then sees the live config/ of this checkout.
+# The stamp makes this a no-op until a requirement, setup.py, setup.cfg or package.xml changes.
+$(STAMP): requirements.txt requirements-test.txt setup.py setup.cfg package.xml | $(VENV)/bin/python
+	$(PIP) install torch==2.13.0
+	$(PIP) install -r requirements.txt -r requirements-test.txt
+	$(PIP) install -e . --no-deps
+	mkdir -p $(VENV)/share/ament_index/resource_index/packages $(SHARE)
+	touch $(VENV)/share/ament_index/resource_index/packages/hand_retarget_ros
+	ln -sfn $(CURDIR)/package.xml $(SHARE)/package.xml
+	rm -rf $(SHARE)/config $(SHARE)/launch
+	ln -sfn $(CURDIR)/config $(SHARE)/config
+	if [ -d launch ]; then ln -sfn $(CURDIR)/launch $(SHARE)/launch; fi
+	touch $@
+
+demo: venv
+	$(RUN_ENV) scripts/demo.sh
+
+test: venv
+	$(RUN_ENV) MUJOCO_GL=egl $(VENV)/bin/python -m pytest -q test
+
+bench: venv
+	$(RUN_ENV) MUJOCO_GL=egl bench/run_all.sh
+
+clean:
+	rm -rf build install log .pytest_cache bench/out src/*.egg-info *.egg-info
+	rm -f bags/demo_in.mcap bags/demo_out.mcap
+	find . -path ./$(VENV) -prune -o -name __pycache__ -type d -prune -exec rm -rf {} +
+
+distclean: clean
+	rm -rf $(VENV)

@@ -1,0 +1,1 @@
+"""GAIL policy: gymnasium grasp environment, BC + GAIL training and the policy node."""

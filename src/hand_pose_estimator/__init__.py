@@ -1,0 +1,1 @@
+"""Depth camera driver, synthetic operator/renderer, hand pose estimator network and node."""

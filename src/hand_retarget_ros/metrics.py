@@ -1,0 +1,50 @@
+"""Grasp metrics of the paper's §6.2 (DESIGN.md §5): lifting frames, sequence of interest, lifting
+ratio, trajectory success."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class MetricsConfig:
+    touch: float = 0.01  # m: a point "touches" / is "close to" the object within this distance
+    lifted: float = 0.01  # m: the object is "above the table" when raised this much from rest
+    palm_max: float = 0.2  # m: palm-object distance bound of a lifting frame
+    success_height: float = 0.17  # m: a lift this high makes the trajectory successful
+    interest_points: int = 2  # the sequence of interest starts when this many of the 6 points touch
+
+
+def episode_metrics(object_z: np.ndarray, rest_z: float, contact: np.ndarray, cfg: MetricsConfig | None = None
+                    ) -> dict:
+    """Metrics of one trajectory: object_z (T,) object centre height; contact (T, 6) distances of
+    palm + 5 tips to the object surface (palm first)."""
+    cfg = cfg or MetricsConfig()
+    object_z = np.asarray(object_z, float)
+    contact = np.asarray(contact, float)
+    t_len = len(object_z)
+    if t_len == 0:
+        return {"frames": 0, "interest_frames": 0, "lifting_frames": 0, "lifting_ratio": 0.0, "success": False,
+                "max_lift": 0.0, "interest_start": None}
+    height = object_z - rest_z
+    touching = contact < cfg.touch
+    above = height > cfg.lifted
+    lifting = above & (contact[:, 0] < cfg.palm_max) & touching.any(axis=1)
+    start_idx = np.flatnonzero(touching.sum(axis=1) >= cfg.interest_points)
+    if start_idx.size:
+        s = int(start_idx[0])
+        interest = t_len - s
+        lift_frames = int(lifting[s:].sum())
+    else:
+        s, interest, lift_frames = None, 0, 0
+    success = bool(lifting[-1] or height.max() > cfg.success_height)
+    return {
+        "frames": int(t_len),
+        "interest_start": s,
+        "interest_frames": int(interest),
+        "lifting_frames": lift_frames,
+        "lifting_ratio": float(lift_frames / interest) if interest else 0.0,
+        "success": success,
+        "max_lift": float(height.max()),
+    }
