@@ -20,3 +20,6 @@ actuators: [base_x, base_y, base_z, base_rz, base_ry, base_rx,
 neutral: {thumb_ABD: 0.4, index_MCP: 0.15, middle_MCP: 0.15, ring_MCP: 0.15, pinky_MCP: 0.15}
 # the wrist joints duplicate the global rotation: IK keeps them near neutral
 ik_regularize: {wrist_PRO: 0.05, wrist_UDEV: 0.05, wrist_FLEX: 0.05}
+# PSO search box half-widths that replace the ±20 %-of-range default: the global DoFs' ranges are
+# workspace limits (±0.3 m, ±π), so 20 % of them would let the swarm move the hand by 12 cm / 72°.
+pso_box: {base_x: 0.02, base_y: 0.02, base_z: 0.02, base_rz: 0.1, base_ry: 0.1, base_rx: 0.1}

@@ -17,8 +17,8 @@ TIPS = np.array([4, 8, 12, 16, 20])
 class HPENoise:
     jitter: float = 0.003  # m, std of white noise per joint
     depth_factor: float = 1.5  # depth (optical z) noise relative to x, y
-    bias: float = 0.008  # m, stationary std of each joint's drifting bias
-    hand_bias: float = 0.012  # m, stationary std of the common drifting offset
+    bias: float = 0.010  # m, stationary std of each joint's drifting bias
+    hand_bias: float = 0.005  # m, stationary std of the common drifting offset
     tau: float = 0.8  # s, correlation time of the drift
     outlier_prob: float = 0.02  # per fingertip per frame
     outlier_size: tuple[float, float] = (0.02, 0.05)  # m

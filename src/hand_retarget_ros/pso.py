@@ -25,6 +25,8 @@ class PSOConfig:
     phi_p: float = 0.3
     phi_g: float = 0.7
     box_fraction: float = 0.2  # half-width of the search box, fraction of each actuator's range
+    # (the hand YAML's pso_box overrides it per actuator: global DoFs have workspace, not joint, ranges)
+    seed_previous: bool = True  # also seed the swarm with the previous frame's best (temporal coherence)
     tol: float = 1e-4  # minimum improvement of the global best ...
     patience: int = 5  # ... over this many consecutive iterations, else stop (1 = stop at the first stall)
     gating: bool = True  # full swarm only when > gate_tips fingertips are within d_max
@@ -114,8 +116,11 @@ class HybridPSO:
         self.w = weights or EnergyWeights()
         self.cfg = config or PSOConfig()
         self.rng = np.random.default_rng(self.cfg.seed)
-        self.span = hand.upper - hand.lower
+        self.half = self.cfg.box_fraction * (hand.upper - hand.lower)
+        for name, v in hand.mapping.pso_box.items():
+            self.half[hand.actuator_names.index(name)] = v
         self.evaluations = 0
+        self.previous: np.ndarray | None = None
 
     def objective(self, x_prime: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
         theta_x = sk.joint_angles(x_prime)
@@ -132,15 +137,18 @@ class HybridPSO:
         """Optimise around ``center`` (the IK actions) from sim ``state``; x_prime is the rescaled skeleton."""
         h, cfg = self.hand, self.cfg
         self.evaluator.set_state(state)
-        f = self.objective(x_prime)
         self.evaluations = 0
+        f = self.objective(x_prime)
         center = h.clip(center)
         f_center = f(center[None])
         _, sd = self.evaluator.evaluate(center[None])
         near_tips = int((sd[0, 1:][h.task_mask[1:] > 0] < self.w.d_max).sum())
         gated = cfg.gating and near_tips <= cfg.gate_tips
         swarm, iters = (cfg.gated_swarm, cfg.gated_iterations) if gated else (cfg.swarm, cfg.iterations)
-        half = cfg.box_fraction * self.span
-        lo, hi = np.maximum(center - half, h.lower), np.minimum(center + half, h.upper)
-        res = pso_minimize(f, lo, hi, cfg, self.rng, init=center[None], swarm=swarm, iterations=iters)
+        lo, hi = np.maximum(center - self.half, h.lower), np.minimum(center + self.half, h.upper)
+        init = center[None]
+        if cfg.seed_previous and self.previous is not None:
+            init = np.stack([center, np.clip(self.previous, lo, hi)])
+        res = pso_minimize(f, lo, hi, cfg, self.rng, init=init, swarm=swarm, iterations=iters)
+        self.previous = res.best.copy()
         return HybridResult(res.best, res.best_fitness, float(f_center[0]), res.iterations, self.evaluations, gated)

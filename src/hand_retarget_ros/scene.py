@@ -75,6 +75,7 @@ def add_scene(spec: mujoco.MjSpec, cfg: SceneConfig) -> None:
     wb.add_geom(
         name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=hs, pos=[0, 0, cfg.table_height - hs[2]],
         friction=cfg.table_friction, contype=1, conaffinity=1, rgba=[0.45, 0.35, 0.25, 1],
+        solref=[0.004, 1], solimp=[0.95, 0.99, 0.001, 0.5, 2],
     )
     o = cfg.object
     body = wb.add_body(name="object", pos=cfg.object_pos(), quat=o.quat)
@@ -85,5 +86,6 @@ def add_scene(spec: mujoco.MjSpec, cfg: SceneConfig) -> None:
     body.add_geom(
         name="object_geom", type=gtype, size=size, mass=o.mass, friction=o.friction,
         contype=1, conaffinity=3, condim=4, rgba=[0.2, 0.5, 0.9, 1],
+        solref=[0.004, 1], solimp=[0.95, 0.99, 0.001, 0.5, 2],
     )
     wb.add_camera(name="overview", pos=[0.0, 0.55, 0.5], xyaxes=[-1, 0, 0, 0, -0.6, 0.8])

@@ -1,0 +1,172 @@
+"""`hand-retarget`: command-line entry point (synth, replay, info)."""
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+
+import yaml
+
+from .bag_io import BagError
+
+DEFAULT_HAND = "hands/mpl_right.yaml"
+DEFAULT_SCENE = "scene.yaml"
+
+
+def _load_scene(path: str):
+    from .hand_model import find_config
+    from .scene import SceneConfig
+    from .skeleton import CameraExtrinsics
+
+    p = find_config(path)
+    with open(p) as f:
+        d = yaml.safe_load(f) or {}
+    cam = d.get("camera", {})
+    camera = CameraExtrinsics.from_dict(cam) if cam else CameraExtrinsics()
+    return SceneConfig.from_dict(d.get("scene", {})), camera, cam.get("frame_id", "camera_depth_optical_frame")
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--hand", default=DEFAULT_HAND,
+                   help=f"hand-mapping YAML (path, or relative to config/; default {DEFAULT_HAND})")
+    p.add_argument("--scene", default=DEFAULT_SCENE,
+                   help=f"scene YAML with the object, table and camera->world transform (default config/{DEFAULT_SCENE})")
+    p.add_argument("-v", "--verbose", action="store_true", help="log every skipped frame and debug details")
+
+
+def cmd_synth(a: argparse.Namespace) -> int:
+    from hand_pose_estimator.noise import HPENoise
+    from hand_pose_estimator.synth_bag import scene_for_object, synthesize, write_synth_bag
+    from hand_pose_estimator.synthetic_operator import OperatorConfig
+
+    scene, camera, frame_id = _load_scene(a.scene)
+    scene = scene_for_object(scene, a.object)
+    op = OperatorConfig(seed=a.seed, rate_hz=a.rate)
+    res = synthesize(a.hand, scene, op, HPENoise.preset(a.noise), camera)
+    write_synth_bag(a.out_bag, res, camera, frame_id, overwrite=a.overwrite)
+    n = len(res.demo.stamps_ns)
+    print(f"wrote {a.out_bag}: {n} skeleton frames at {a.rate:g} Hz ({n / a.rate:.1f} s), object {a.object}, "
+          f"noise {a.noise}, {int(res.dropped.sum())} dropped frames")
+    return 0
+
+
+def cmd_replay(a: argparse.Namespace) -> int:
+    from .pso import PSOConfig
+    from .replay import ReplayOptions, replay_bag
+    from .retarget import RetargetConfig
+
+    scene, camera, _ = _load_scene(a.scene)
+    if a.object is not None:
+        from hand_pose_estimator.synth_bag import scene_for_object
+
+        scene = scene_for_object(scene, a.object)
+    rc = RetargetConfig(method=a.method, eval_mode=a.eval, horizon=a.horizon, threads=a.threads,
+                        pso=PSOConfig(swarm=a.swarm, iterations=a.iters, seed=a.seed, gating=not a.no_gating))
+    rc.weights.w_task = a.w_task
+    rc.weights.w_pose = 1.0 - a.w_task if a.w_pose is None else a.w_pose
+    opts = ReplayOptions(hand=a.hand, scene=scene, camera=camera, retarget=rc, skeleton_topic=a.topic,
+                         object_topic=a.object_topic, progress=not a.no_progress)
+    res = replay_bag(a.in_bag, a.out_bag, opts, overwrite=a.overwrite)
+    m = res.metrics
+    print(f"{m['frames']} frames, {m['skipped_frames']} skipped, {m['empty_frames']} without hand | "
+          f"{m['method']}/{m['eval']} | lifting ratio {m['lifting_ratio']:.3f} "
+          f"({m['lifting_frames']}/{m['interest_frames']} frames of interest) | success {m['success']} | "
+          f"max lift {m['max_lift'] * 100:.1f} cm | {m['fps']:.1f} frames/s")
+    if a.out_bag:
+        print(f"wrote {a.out_bag}")
+    if a.json:
+        print(json.dumps(m))
+    return 0
+
+
+def cmd_info(a: argparse.Namespace) -> int:
+    from .hand_model import HandModel
+
+    scene, camera, frame_id = _load_scene(a.scene)
+    info = HandModel(a.hand, scene).describe()
+    if a.json:
+        print(json.dumps(info, indent=1))
+        return 0
+    print(f"hand {info['name']}  ({info['mjcf']})")
+    print(f"{len(info['actuators'])} actuators (action order):")
+    for i, act in enumerate(info["actuators"]):
+        print(f"  {i:2d} {act['name']:<12s} [{act['lower']:+.3f}, {act['upper']:+.3f}]")
+    print("keypoint sites (MANO order):")
+    for k, v in info["keypoints"].items():
+        print(f"  {k:<11s} {v}")
+    print(f"E_task points (palm, thumb..pinky): {', '.join(str(t) for t in info['task_points'])}")
+    print("scene objects:")
+    for o in info["objects"]:
+        print(f"  {o['name']}/{o['geom']}: {o['type']} size {o['size']}")
+    print(f"camera {frame_id}: position {camera.position.tolist()}, quat wxyz {camera.quat_wxyz.round(4).tolist()}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="hand-retarget", description="Task-oriented hand motion retargeting "
+                                "(IK + Hybrid PSO) onto a simulated MuJoCo hand.")
+    sub = p.add_subparsers(dest="cmd", required=True)
+
+    s = sub.add_parser("synth", help="write a synthetic operator's grasp-and-lift demonstration as a rosbag2 (mcap)")
+    s.add_argument("out_bag", help="output bag: a .mcap file or a rosbag2 directory")
+    s.add_argument("--seed", type=int, default=0, help="randomises object placement, approach, timing, hand shape")
+    s.add_argument("--object", choices=["sphere", "cylinder", "box"], default="sphere", help="object to grasp")
+    s.add_argument("--noise", choices=["none", "hpe"], default="hpe",
+                   help="'hpe': depth-HPE-like jitter, drifting bias, fingertip outliers, dropped frames")
+    s.add_argument("--rate", type=float, default=60.0, help="skeleton rate in Hz (default 60, the paper's)")
+    s.add_argument("--overwrite", action="store_true", help="replace OUT_BAG if it exists")
+    _common(s)
+    s.set_defaults(func=cmd_synth)
+
+    r = sub.add_parser("replay", help="retarget a bag's skeleton stream through the simulator; write a bag + metrics")
+    r.add_argument("in_bag", help="input bag with a geometry_msgs/PoseArray skeleton topic (21 joints, MANO order)")
+    r.add_argument("out_bag", nargs="?", default=None, help="output bag (omit to only print metrics)")
+    r.add_argument("--method", choices=["ik", "pso", "hybrid"], default="hybrid",
+                   help="ik: IK baseline; pso: PSO around the previous solution, no IK; hybrid: Algorithm 1")
+    r.add_argument("--eval", choices=["physics", "kinematic"], default="kinematic",
+                   help="particle evaluation: physics = simulate --horizon s per particle (paper-faithful); "
+                        "kinematic = forward kinematics only (fast, ignores dynamics and contact forces)")
+    r.add_argument("--swarm", type=int, default=25, help="PSO swarm size")
+    r.add_argument("--iters", type=int, default=50, help="PSO iterations (upper bound; stops on a 1e-4 stall)")
+    r.add_argument("--w-task", type=float, default=0.8, help="ω_task (eq. 3); ω_pose defaults to 1 - ω_task")
+    r.add_argument("--w-pose", type=float, default=None, help="ω_pose (eq. 3); default 1 - ω_task")
+    r.add_argument("--horizon", type=float, default=0.1, help="seconds simulated per particle in physics mode")
+    r.add_argument("--threads", type=int, default=1, help="native rollout threads in physics mode")
+    r.add_argument("--no-gating", action="store_true",
+                   help="always run the full swarm (default: 2 particles x 3 iterations unless > 2 tips near)")
+    r.add_argument("--seed", type=int, default=0, help="PSO random seed (results are deterministic per seed)")
+    r.add_argument("--topic", default="/hand_pose/skeleton", help="skeleton topic in IN_BAG")
+    r.add_argument("--object-topic", default="/object/pose", help="object pose topic (optional in IN_BAG)")
+    r.add_argument("--object", choices=["sphere", "cylinder", "box"], default=None,
+                   help="object shape (default: the scene YAML's)")
+    r.add_argument("--json", action="store_true", help="print the metrics as one JSON object on the last line")
+    r.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    r.add_argument("--overwrite", action="store_true", help="replace OUT_BAG if it exists")
+    _common(r)
+    r.set_defaults(func=cmd_replay)
+
+    i = sub.add_parser("info", help="print the hand model's actuators, keypoint sites, E_task points, scene objects")
+    i.add_argument("--json", action="store_true", help="print as JSON")
+    _common(i)
+    i.set_defaults(func=cmd_info)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if getattr(a, "verbose", False) else logging.INFO,
+                        format="[%(levelname)s] %(name)s: %(message)s", stream=sys.stderr)
+    try:
+        return a.func(a)
+    except BagError as e:
+        print(f"hand-retarget {a.cmd}: error: {e}", file=sys.stderr)
+        return 2
+    except (ValueError, FileNotFoundError, FileExistsError, OSError) as e:
+        print(f"hand-retarget {a.cmd}: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

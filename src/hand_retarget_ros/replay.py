@@ -1,0 +1,127 @@
+"""Offline replay: a bag's skeleton stream -> IK / PSO / Hybrid PSO -> simulated hand -> output bag
++ grasp metrics.  The simulator steps at the bag's rate (stamp differences)."""
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from . import skeleton as sk
+from .bag_io import BagWriter, SkeletonBag, read_skeleton_bag
+from .hand_model import HandModel
+from .metrics import MetricsConfig, episode_metrics
+from .retarget import RetargetConfig, Retargeter
+from .scene import SceneConfig
+from .sim import Simulator
+
+log = logging.getLogger("hand_retarget_ros.replay")
+
+WORLD_FRAMES = ("world", "map", "odom")
+
+
+@dataclass
+class ReplayOptions:
+    hand: str = "hands/mpl_right.yaml"
+    scene: SceneConfig = field(default_factory=SceneConfig)
+    camera: sk.CameraExtrinsics = field(default_factory=sk.CameraExtrinsics)
+    retarget: RetargetConfig = field(default_factory=RetargetConfig)
+    metrics: MetricsConfig = field(default_factory=MetricsConfig)
+    skeleton_topic: str = "/hand_pose/skeleton"
+    object_topic: str = "/object/pose"
+    progress: bool = True
+
+
+@dataclass
+class ReplayResult:
+    metrics: dict
+    object_z: np.ndarray
+    contact: np.ndarray
+    actions: np.ndarray
+
+
+def replay_frames(bag: SkeletonBag, opts: ReplayOptions, writer: BagWriter | None = None) -> ReplayResult:
+    hand = HandModel(opts.hand, opts.scene)
+    sim = Simulator(hand, opts.retarget.weights)
+    obj_pos, obj_quat = bag.object_pose if bag.object_pose is not None else (None, None)
+    sim.reset(obj_pos, obj_quat)
+    rt = Retargeter(hand, opts.retarget)
+    n = len(bag.frames)
+    stamps = np.array([f.stamp_ns for f in bag.frames], dtype=np.int64)
+    period = 1.0 / bag.rate_hz
+    actions = hand.neutral_actions.copy()
+    started = False
+    obj_z, contact, acts = np.empty(n), np.empty((n, 6)), np.empty((n, hand.n_act))
+    skipped = empty = 0
+    iters = evals = gated = 0
+    t0 = time.perf_counter()
+    for k, fr in enumerate(tqdm(bag.frames, desc="replay", unit="frame", disable=not opts.progress)):
+        dt = (stamps[k + 1] - stamps[k]) * 1e-9 if k + 1 < n else period
+        dt = float(np.clip(dt, 0.0, 10 * period))
+        x = None
+        if fr.error is not None:
+            skipped += 1
+            log.warning("frame %d (stamp %d): %s; holding the last actions", k, fr.stamp_ns, fr.error)
+        elif fr.joints is None:
+            empty += 1
+        else:
+            x = fr.joints if fr.frame_id in WORLD_FRAMES else opts.camera.to_world(fr.joints)
+            err = sk.validate(x)
+            if err is not None:
+                skipped += 1
+                log.warning("frame %d (stamp %d): %s; holding the last actions", k, fr.stamp_ns, err)
+                x = None
+        if x is not None:
+            if not started:  # place the hand at the first pose instead of flinging it there
+                first = rt.ik.solve(x).actions
+                sim.reset(obj_pos, obj_quat, actions=first)
+                started = True
+            res = rt.step(x, sim.get_state())
+            actions = res.actions
+            iters += res.iterations
+            evals += res.evaluations
+            gated += res.gated
+        sim.apply(actions)
+        if not sim.step(dt):
+            log.error("frame %d: simulation became unstable; scene reset", k)
+        acts[k] = actions
+        obj_pos_now, obj_quat_now = sim.object_pose()
+        obj_z[k] = obj_pos_now[2]
+        contact[k] = sim.contact_distances()
+        if writer is not None:
+            q, qd = sim.joint_state()
+            writer.write_joint_state("/hand_model/actions", fr.stamp_ns, hand.actuator_names, actions)
+            writer.write_joint_state("/hand_model/joint_states", fr.stamp_ns, hand.actuator_names, q, qd)
+            writer.write_pose_array("/hand_model/keypoints", fr.stamp_ns, sim.keypoints(), "world")
+            writer.write_pose_stamped("/object/pose", fr.stamp_ns, obj_pos_now, obj_quat_now, "world")
+            writer.write_float_array("/hand_model/contact_distances", fr.stamp_ns, contact[k], label="palm,thumb,index,middle,ring,pinky")
+    wall = time.perf_counter() - t0
+    m = episode_metrics(obj_z, sim.object_rest_z, contact, opts.metrics)
+    m.update({
+        "fps": n / wall if wall > 0 else float("inf"),
+        "skipped_frames": skipped,
+        "empty_frames": empty,
+        "method": opts.retarget.method,
+        "eval": opts.retarget.eval_mode,
+        "mean_pso_iterations": iters / max(1, n - skipped - empty),
+        "evaluations": evals,
+        "gated_frames": int(gated),
+        "sim_resets": sim.resets,
+    })
+    return ReplayResult(m, obj_z, contact, acts)
+
+
+def replay_bag(in_bag: str | Path, out_bag: str | Path | None, opts: ReplayOptions, overwrite: bool = False
+               ) -> ReplayResult:
+    bag = read_skeleton_bag(in_bag, opts.skeleton_topic, opts.object_topic)
+    if not bag.frames:
+        from .bag_io import BagError
+
+        raise BagError(f"{in_bag}: topic {opts.skeleton_topic} has no messages")
+    if out_bag is None:
+        return replay_frames(bag, opts)
+    with BagWriter(out_bag, overwrite=overwrite) as w:
+        return replay_frames(bag, opts, w)
