@@ -15,9 +15,9 @@ TIPS = np.array([4, 8, 12, 16, 20])
 
 @dataclass
 class HPENoise:
-    jitter: float = 0.003  # m, std of white noise per joint
+    jitter: float = 0.002  # m, std of white noise per joint
     depth_factor: float = 1.5  # depth (optical z) noise relative to x, y
-    bias: float = 0.010  # m, stationary std of each joint's drifting bias
+    bias: float = 0.006  # m, stationary std of each joint's drifting bias
     hand_bias: float = 0.005  # m, stationary std of the common drifting offset
     tau: float = 0.8  # s, correlation time of the drift
     outlier_prob: float = 0.02  # per fingertip per frame

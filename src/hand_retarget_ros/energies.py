@@ -33,6 +33,9 @@ class EnergyWeights:
     w_cost: float = 2.0
     d_max: float = 0.04
     grip_offset: float = 0.004  # optimum at 4 mm penetration, so that the fingers press (grip force)
+    # Not in the paper: ω_smooth·mean(((a - a_prev) / range)²) keeps consecutive frames' solutions
+    # together; 0 disables it (paper-faithful).
+    w_smooth: float = 0.0
 
     def __post_init__(self):
         self.joint = np.asarray(self.joint, dtype=float)

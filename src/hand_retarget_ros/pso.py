@@ -126,10 +126,16 @@ class HybridPSO:
         theta_x = sk.joint_angles(x_prime)
         h = self.hand
 
+        prev = self.previous
+        inv_range = 1.0 / (h.upper - h.lower)
+
         def f(actions: np.ndarray) -> np.ndarray:
             y, sd = self.evaluator.evaluate(actions)
             self.evaluations += len(actions)
-            return fitness(x_prime, theta_x, y, sd, self.w, h.joint_weights, h.angle_mask, h.task_mask)
+            e = fitness(x_prime, theta_x, y, sd, self.w, h.joint_weights, h.angle_mask, h.task_mask)
+            if self.w.w_smooth > 0 and prev is not None:
+                e = e + self.w.w_smooth * np.mean(((actions - prev) * inv_range) ** 2, axis=-1)
+            return e
 
         return f
 
