@@ -24,6 +24,9 @@ class IKConfig:
     damping: float = 1e-4
     tolerance: float = 2e-4  # stop when the largest step is below this (rad or m)
     jump_threshold: float = 0.05  # m of wrist motion that triggers a cold start
+    restarts: int = 4  # on a cold start with error above restart_error: random restarts of the fingers
+    restart_error: float = 0.002  # m
+    seed: int = 0
 
 
 @dataclass
@@ -71,6 +74,8 @@ class IKSolver:
             self.base_anchor_body = m.jnt_bodyid[hand.act_joint_ids[self.base_cols[3]]]
         self.prev: np.ndarray | None = None
         self.prev_wrist: np.ndarray | None = None
+        self.rng = np.random.default_rng(self.cfg.seed)
+        self.keep = hand.is_base | (reg > 0)  # restarts re-seed the fingers only
 
     def reset(self) -> None:
         self.prev = None
@@ -127,9 +132,25 @@ class IKSolver:
         if q is None:
             q = hand.neutral_actions.copy()
         q = np.array(q, dtype=float)
+        q, p, err, it = self._descend(q, xp, cfg.cold_iterations if cold else cfg.iterations)
+        if cold:  # a cold start may land in the wrong one of two thumb/finger solutions: restart
+            for i in range(cfg.restarts):
+                if err <= cfg.restart_error:
+                    break
+                frac = (0.02, 0.5, 0.98)[i] if i < 3 else self.rng.random(hand.n_act)  # low, mid, high, random
+                q0 = hand.lower + frac * (hand.upper - hand.lower)
+                q0[self.keep] = q[self.keep]
+                cand = self._descend(q0, xp, cfg.cold_iterations)
+                if cand[2] < err:
+                    q, p, err, it = cand
+        self.prev, self.prev_wrist = q.copy(), xp[0].copy()
+        return IKResult(q, s, xp, p, err, it)
+
+    def _descend(self, q: np.ndarray, xp: np.ndarray, n_it: int) -> tuple[np.ndarray, np.ndarray, float, int]:
+        """Kabsch base alignment, then ``n_it`` damped Gauss-Newton steps."""
+        hand, cfg = self.hand, self.cfg
         if self.has_base:
             q = self._init_base(q, xp)
-        n_it = cfg.cold_iterations if cold else cfg.iterations
         q_ref = hand.neutral_actions
         w2 = np.tile(self.w**2, 3)  # rows ordered (xyz, keypoint)
         diag = np.diag_indices(hand.n_act)
@@ -148,8 +169,7 @@ class IKSolver:
                 break
         p = self._fk(q).copy()
         err = float(np.sqrt(((xp - p) ** 2).sum(-1) @ hand.joint_weights / hand.joint_weights.sum()))
-        self.prev, self.prev_wrist = q.copy(), xp[0].copy()
-        return IKResult(q, s, xp, p, err, it)
+        return q, p, err, it
 
 
 def euler_zyx_to_matrix(a: np.ndarray) -> np.ndarray:

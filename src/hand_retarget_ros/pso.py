@@ -132,6 +132,7 @@ class HybridPSO:
         def f(actions: np.ndarray) -> np.ndarray:
             y, sd = self.evaluator.evaluate(actions)
             self.evaluations += len(actions)
+            self.last_signed = sd
             e = fitness(x_prime, theta_x, y, sd, self.w, h.joint_weights, h.angle_mask, h.task_mask)
             if self.w.w_smooth > 0 and prev is not None:
                 e = e + self.w.w_smooth * np.mean(((actions - prev) * inv_range) ** 2, axis=-1)
@@ -147,7 +148,7 @@ class HybridPSO:
         f = self.objective(x_prime)
         center = h.clip(center)
         f_center = f(center[None])
-        _, sd = self.evaluator.evaluate(center[None])
+        sd = self.last_signed
         near_tips = int((sd[0, 1:][h.task_mask[1:] > 0] < self.w.d_max).sum())
         gated = cfg.gating and near_tips <= cfg.gate_tips
         swarm, iters = (cfg.gated_swarm, cfg.gated_iterations) if gated else (cfg.swarm, cfg.iterations)

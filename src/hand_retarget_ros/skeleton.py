@@ -86,8 +86,11 @@ def joint_angles(joints: np.ndarray) -> np.ndarray:
     joints = np.asarray(joints)
     a = joints[..., ANGLE_TRIPLETS[:, 1], :] - joints[..., ANGLE_TRIPLETS[:, 0], :]
     b = joints[..., ANGLE_TRIPLETS[:, 2], :] - joints[..., ANGLE_TRIPLETS[:, 1], :]
-    cos = np.einsum("...k,...k->...", a, b) / (np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1) + 1e-12)
-    return np.arccos(np.clip(cos, -1.0, 1.0))
+    c = np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+                  a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                  a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], -1)
+    # atan2(|a×b|, a·b): exact near 0 and π, where arccos of a normalised dot product is not
+    return np.arctan2(np.sqrt(np.einsum("...k,...k->...", c, c)), np.einsum("...k,...k->...", a, b))
 
 
 def hand_extent(joints: np.ndarray) -> np.ndarray:
@@ -100,7 +103,7 @@ def validate(joints: np.ndarray, max_abs: float = 10.0) -> str | None:
     """Reason why a skeleton can't be retargeted, or None when it is usable."""
     j = np.asarray(joints)
     if j.shape != (N_JOINTS, 3):
-        return f"expected {N_JOINTS} joints, got {j.shape[0] if j.ndim else 0}"
+        return f"expected {N_JOINTS} joints of shape ({N_JOINTS}, 3), got shape {j.shape}"
     if not np.isfinite(j).all():
         return "skeleton contains NaN or inf"
     if np.abs(j).max() > max_abs:
@@ -141,6 +144,8 @@ def look_at_quat(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
     z = target - eye
     z /= np.linalg.norm(z)
     x = np.cross(z, up)
+    if np.linalg.norm(x) < 1e-9:  # looking along `up`: any horizontal x will do
+        x = np.cross(z, [0.0, 1.0, 0.0] if abs(z[1]) < 0.9 else [1.0, 0.0, 0.0])
     x /= np.linalg.norm(x)
     y = np.cross(z, x)
     q = Rotation.from_matrix(np.stack([x, y, z], axis=1)).as_quat()

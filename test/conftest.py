@@ -1,0 +1,60 @@
+"""Shared fixtures of the retargeting-core tests: one compiled hand + scene per session, forward
+kinematics on our own MjData, and a settled simulator state."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from hand_retarget_ros.hand_model import HandModel
+from hand_retarget_ros.scene import SceneConfig
+from hand_retarget_ros.sim import Simulator
+
+
+@pytest.fixture(scope='session')
+def hand() -> HandModel:
+    """Our MPL-like right hand with the default scene (table + 3.5 cm sphere at the origin)."""
+    return HandModel('hands/mpl_right.yaml', SceneConfig())
+
+
+@pytest.fixture(scope='session')
+def fk(hand):
+    """fk(actions) -> (keypoints (21, 3), task points (6, 3)) by a direct mj_kinematics."""
+    data = mujoco.MjData(hand.model)
+
+    def _fk(actions: np.ndarray, qpos: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        data.qpos[:] = hand.model.qpos0 if qpos is None else qpos
+        data.qpos[hand.act_qposadr] = actions
+        mujoco.mj_kinematics(hand.model, data)
+        return data.site_xpos[hand.kp_site_ids_filled].copy(), data.site_xpos[hand.task_site_ids_filled].copy()
+
+    return _fk
+
+
+@pytest.fixture(scope='session')
+def settled(hand):
+    """(full physics state, ctrl) after 0.2 s at the neutral pose: hand and sphere at rest."""
+    sim = Simulator(hand)
+    assert sim.step(0.2)
+    return sim.get_state(), sim.data.ctrl.copy()
+
+
+@pytest.fixture
+def random_actions(hand):
+    """random_actions(rng): a feasible pose of our hand: every finger joint uniform in [10 %, 70 %] of
+    its range, wrist joints 0, base within ±5 cm and ±0.4 rad of the model's home."""
+    finger = ~hand.is_base
+    for n in ('wrist_PRO', 'wrist_UDEV', 'wrist_FLEX'):
+        finger[hand.actuator_names.index(n)] = False
+    base = np.array([hand.base_idx[n] for n in ('base_x', 'base_y', 'base_z', 'base_rz', 'base_ry', 'base_rx')])
+
+    def _draw(rng: np.random.Generator) -> np.ndarray:
+        q = np.zeros(hand.n_act)
+        span = hand.upper - hand.lower
+        q[finger] = hand.lower[finger] + rng.uniform(0.1, 0.7, finger.sum()) * span[finger]
+        q[base[:3]] = rng.uniform(-0.05, 0.05, 3)
+        q[base[3:]] = rng.uniform(-0.4, 0.4, 3)
+        return q
+
+    return _draw

@@ -1,0 +1,140 @@
+"""Tests of hand_retarget_ros.evaluation: kinematic and physics (mujoco.rollout) particle evaluation."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from hand_retarget_ros.evaluation import KinematicEvaluator, PhysicsEvaluator, make_evaluator
+from hand_retarget_ros.object_distance import signed_distance
+from hand_retarget_ros.sim import FULL_STATE, quat_to_mat
+
+N = 3
+
+
+def object_pose(hand, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    a = 1 + hand.object_qposadr  # FULLPHYSICS layout: time, qpos, ...
+    return state[a:a + 3], state[a + 3:a + 7]
+
+
+@pytest.fixture
+def particles(hand, random_actions):
+    rng = np.random.default_rng(0)
+    return np.stack([random_actions(rng) for _ in range(N)])
+
+
+def test_kinematic_matches_direct_fk(hand, fk, settled, particles):
+    state = settled[0]
+    ev = KinematicEvaluator(hand)
+    ev.set_state(state)
+    kp, sd = ev.evaluate(particles)
+    assert kp.shape == (N, 21, 3) and sd.shape == (N, 6)
+    qpos = state[1:1 + hand.model.nq]
+    pos, quat = object_pose(hand, state)
+    for i in range(N):
+        x, tp = fk(particles[i], qpos)
+        np.testing.assert_allclose(kp[i], x, atol=1e-12)
+        np.testing.assert_allclose(sd[i], signed_distance(tp, 'sphere', np.array([0.035]), pos, quat_to_mat(quat)),
+                                   atol=1e-12)
+        # the default object is a 3.5 cm sphere: |p - c| - r
+        np.testing.assert_allclose(sd[i], np.linalg.norm(tp - pos, axis=1) - 0.035, atol=1e-12)
+    assert not np.allclose(kp[0], kp[1])  # particles really are evaluated separately
+
+
+def test_kinematic_object_moves_with_state(hand, settled, particles):
+    state = settled[0].copy()
+    ev = KinematicEvaluator(hand)
+    ev.set_state(state)
+    _, sd0 = ev.evaluate(particles)
+    a = 1 + hand.object_qposadr
+    state[a + 2] += 0.05  # object 5 cm higher
+    ev.set_state(state)
+    kp1, sd1 = ev.evaluate(particles)
+    assert not np.allclose(sd0, sd1)
+    # unchanged order and count when called twice
+    kp2, sd2 = ev.evaluate(particles)
+    np.testing.assert_array_equal(kp1, kp2)
+    np.testing.assert_array_equal(sd1, sd2)
+
+
+def test_physics_short_horizon(hand, settled, particles):
+    state, ctrl = settled
+    ev = PhysicsEvaluator(hand, horizon=0.01)
+    assert ev.nstep == 5  # 0.01 s at 2 ms
+    ev.set_state(state)
+    kp, sd = ev.evaluate(particles)
+    assert kp.shape == (N, 21, 3) and sd.shape == (N, 6)
+    assert np.isfinite(kp).all() and np.isfinite(sd).all()
+    # deterministic across two calls from the same state
+    kp2, sd2 = ev.evaluate(particles)
+    np.testing.assert_array_equal(kp, kp2)
+    np.testing.assert_array_equal(sd, sd2)
+
+
+def test_physics_hold_current_pose_matches_kinematics(hand, settled):
+    state, ctrl = settled
+    hold = np.repeat(ctrl[hand.act_ids][None], N, axis=0)
+    qpos = state[1:1 + hand.model.nq]
+    np.testing.assert_allclose(qpos[hand.act_qposadr], hold[0], atol=1e-6)  # settled: qpos = targets
+    pe = PhysicsEvaluator(hand, horizon=0.01)
+    pe.set_state(state)
+    kp_p, sd_p = pe.evaluate(hold)
+    ke = KinematicEvaluator(hand)
+    ke.set_state(state)
+    kp_k, sd_k = ke.evaluate(hold)
+    assert np.linalg.norm(kp_p - kp_k, axis=-1).max() < 0.003
+    np.testing.assert_allclose(sd_p, sd_k, atol=0.003)
+
+
+def test_physics_simulates_actuator_lag(hand, settled, fk):
+    """A new target is not reached in 0.01 s: physics keypoints lie between start and kinematic target."""
+    state, ctrl = settled
+    hold = ctrl[hand.act_ids].copy()
+    moved = hold.copy()
+    moved[hand.actuator_names.index('index_MCP')] = 1.2  # from 0.15
+    pe = PhysicsEvaluator(hand, horizon=0.01)
+    pe.set_state(state)
+    kp, _ = pe.evaluate(np.stack([hold, moved]))
+    qpos = state[1:1 + hand.model.nq]
+    target, _ = fk(moved, qpos)
+    start, _ = fk(hold, qpos)
+    tip = 8
+    d_total = np.linalg.norm(target[tip] - start[tip])
+    d_done = np.linalg.norm(kp[1, tip] - start[tip])
+    assert d_total > 0.05
+    assert 1e-4 < d_done < d_total - 0.01
+    # the other fingers are unaffected
+    np.testing.assert_allclose(kp[1, 12], kp[0, 12], atol=1e-3)
+
+
+def test_physics_object_pose_from_final_state(hand, settled, fk):
+    state, ctrl = settled
+    # drop the object from 5 cm above its rest height: after 0.05 s it has fallen ~1.2 cm (g t²/2)
+    s = state.copy()
+    a = 1 + hand.object_qposadr
+    s[a + 2] += 0.05
+    pe = PhysicsEvaluator(hand, horizon=0.05)
+    pe.set_state(s)
+    hold = ctrl[hand.act_ids][None]
+    _, sd = pe.evaluate(hold)
+    final = pe.raw_rollout(hold)[0]
+    assert final.shape == (mujoco.mj_stateSize(hand.model, FULL_STATE),)
+    pos, quat = final[a:a + 3], final[a + 3:a + 7]
+    assert s[a + 2] - pos[2] == pytest.approx(0.5 * 9.81 * 0.05**2, abs=2e-3)
+    # distances are to the object where it is at the end of the rollout, from the final hand pose
+    _, tp = fk(final[1 + hand.act_qposadr], final[1:1 + hand.model.nq])
+    np.testing.assert_allclose(sd[0], np.linalg.norm(tp - pos, axis=1) - 0.035, atol=1e-12)
+    ke = KinematicEvaluator(hand)
+    ke.set_state(s)
+    _, sd_before = ke.evaluate(hold)
+    assert (sd[0] > sd_before[0] + 0.005).all()  # the hand is above the sphere: every point got farther
+    assert final[0] == pytest.approx(s[0] + 0.05)  # time advanced by the horizon
+
+
+def test_make_evaluator(hand):
+    assert isinstance(make_evaluator('kinematic', hand), KinematicEvaluator)
+    pe = make_evaluator('physics', hand, horizon=0.02)
+    assert isinstance(pe, PhysicsEvaluator) and pe.nstep == 10
+    with pytest.raises(ValueError):
+        make_evaluator('magic', hand)

@@ -1,0 +1,146 @@
+"""Tests of hand_retarget_ros.ik: FK -> IK round trips on our hand, warm starts, eq. 7 scaling."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hand_retarget_ros import skeleton as sk
+from hand_retarget_ros.ik import IKConfig, IKSolver, euler_zyx_to_matrix, matrix_to_euler_zyx
+
+TOL = 0.003  # m, max over the 21 keypoints
+
+
+def max_err(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.linalg.norm(a - b, axis=-1).max())
+
+
+def in_limits(hand, q: np.ndarray) -> bool:
+    return bool((q >= hand.lower - 1e-12).all() and (q <= hand.upper + 1e-12).all())
+
+
+@pytest.mark.parametrize('seed', range(8))
+def test_round_trip_random_poses(hand, fk, random_actions, seed):
+    q = random_actions(np.random.default_rng(seed))
+    x, _ = fk(q)
+    ik = IKSolver(hand)
+    r = ik.solve(x)
+    assert r.scale == pytest.approx(1.0, abs=1e-9)  # the model's own keypoints
+    assert max_err(r.keypoints, x) < TOL
+    assert in_limits(hand, r.actions)
+    assert r.actions.shape == (29,)
+    # the reported keypoints are the FK of the reported actions, and error is their weighted RMS
+    np.testing.assert_allclose(fk(r.actions)[0], r.keypoints, atol=1e-12)
+    w = hand.joint_weights
+    assert r.error == pytest.approx(np.sqrt(((r.x_prime - r.keypoints) ** 2).sum(-1) @ w / w.sum()), rel=1e-9)
+    assert r.error < TOL
+
+
+def test_round_trip_recovers_finger_joints(hand, fk, random_actions):
+    """Fingers: the keypoints pin the finger joints down (the thumb's two CMC axes too)."""
+    q = random_actions(np.random.default_rng(42))
+    r = IKSolver(hand).solve(fk(q)[0])
+    finger = np.array([n.split('_')[0] in ('index', 'middle', 'ring', 'pinky') and not n.endswith('ABD')
+                       for n in hand.actuator_names])
+    np.testing.assert_allclose(r.actions[finger], q[finger], atol=0.02)
+
+
+def test_warm_start_smooth_sequence(hand, fk, random_actions):
+    rng = np.random.default_rng(7)
+    qa, qb = random_actions(rng), random_actions(rng)
+    ik = IKSolver(hand)
+    cfg = ik.cfg
+    wrist_steps = []
+    prev_wrist = None
+    for k in range(20):
+        q = qa + (qb - qa) * k / 19
+        x, _ = fk(q)
+        r = ik.solve(x)
+        assert max_err(r.keypoints, x) < TOL, f'frame {k}'
+        assert in_limits(hand, r.actions)
+        if k > 0:
+            assert r.iterations <= cfg.iterations, f'frame {k} was not warm-started'
+            wrist_steps.append(np.linalg.norm(x[0] - prev_wrist))
+        prev_wrist = x[0]
+    assert max(wrist_steps) < cfg.jump_threshold  # the sequence really was smooth
+
+
+def test_jump_triggers_cold_start(hand, fk, random_actions):
+    rng = np.random.default_rng(8)
+    qa = random_actions(rng)
+    ik = IKSolver(hand, IKConfig(iterations=1))
+    ik.solve(fk(qa)[0])
+    qb = random_actions(rng)  # another pose (fingers too: the palm alignment alone doesn't solve it) ...
+    qb[hand.base_idx['base_z']] = qa[hand.base_idx['base_z']] + 0.1  # ... 10 cm higher: > jump_threshold
+    xb, _ = fk(qb)
+    assert np.linalg.norm(xb[0] - fk(qa)[0][0]) > ik.cfg.jump_threshold
+    r = ik.solve(xb)
+    assert r.iterations > 1  # one warm iteration would have been the limit
+    assert max_err(r.keypoints, xb) < TOL
+
+
+def test_reset_forgets_previous_frame(hand, fk, random_actions):
+    q = random_actions(np.random.default_rng(9))
+    x, _ = fk(q)
+    ik = IKSolver(hand)
+    a = ik.solve(x)
+    ik.reset()
+    assert ik.prev is None
+    b = ik.solve(x)
+    np.testing.assert_array_equal(a.actions, b.actions)  # both cold from neutral: identical
+    assert a.iterations == b.iterations
+
+
+def test_scaled_skeleton(hand, fk, random_actions):
+    q = random_actions(np.random.default_rng(10))
+    x, _ = fk(q)
+    big = sk.rescale(x, 1.1)  # ×1.1 about the wrist
+    r = IKSolver(hand).solve(big)
+    assert r.scale == pytest.approx(1 / 1.1, abs=1e-9)
+    np.testing.assert_allclose(r.x_prime, x, atol=1e-12)  # rescaling about the wrist undoes it
+    assert max_err(r.keypoints, x) < TOL
+    assert in_limits(hand, r.actions)
+
+
+def test_scaled_and_moved_skeleton(hand, fk, random_actions):
+    """Scaled ×1.1 about a point 30 cm away: s is still 1/1.1, x' is the hand moved by the wrist offset."""
+    q = random_actions(np.random.default_rng(11))
+    x, _ = fk(q)
+    c = x[0] + np.array([0.0, 0.0, 0.3])
+    big = c + 1.1 * (x - c)  # wrist moves by 0.1 · (x0 - c) = 3 cm down
+    r = IKSolver(hand).solve(big)
+    assert r.scale == pytest.approx(1 / 1.1, abs=1e-9)
+    np.testing.assert_allclose(r.x_prime[0], big[0])
+    target = x + (big[0] - x[0])
+    np.testing.assert_allclose(r.x_prime, target, atol=1e-12)
+    assert max_err(r.keypoints, target) < TOL
+
+
+def test_euler_zyx_round_trip():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        a = rng.uniform([-np.pi, -1.4, -np.pi], [np.pi, 1.4, np.pi])
+        r = euler_zyx_to_matrix(a)
+        np.testing.assert_allclose(r.T @ r, np.eye(3), atol=1e-12)
+        np.testing.assert_allclose(matrix_to_euler_zyx(r), a, atol=1e-9)
+    # Rz(90°): x -> y
+    np.testing.assert_allclose(euler_zyx_to_matrix(np.array([np.pi / 2, 0, 0])) @ [1, 0, 0], [0, 1, 0], atol=1e-12)
+
+
+def test_round_trip_straight_adducted_flexed_thumb(hand, fk):
+    """Thumb straight (PIP = DIP = 0), adducted (ABD 0) and flexed at the MCP (0.5 rad), everything
+    else neutral.  From the neutral start (thumb_ABD 0.4) DLS crosses the fold of the (ABD, MCP) ->
+    thumb-direction map onto the mirror branch, which runs into thumb_MCP's lower limit 0 and stalls at
+    ABD 0.9 with ~10 mm keypoint error.  Cold starts restart the fingers from other seeds and find it;
+    warm-started tracking stays on the branch it is on (a known limit of local IK), until a reset."""
+    q = hand.neutral_actions.copy()
+    q[hand.actuator_names.index('thumb_ABD')] = 0.0
+    q[hand.actuator_names.index('thumb_MCP')] = 0.5
+    x, _ = fk(q)
+    assert max_err(IKSolver(hand).solve(x).keypoints, x) < TOL, 'cold start'
+    ik = IKSolver(hand)
+    for k in range(21):  # smooth approach from neutral
+        r = ik.solve(fk(hand.neutral_actions + (q - hand.neutral_actions) * k / 20)[0])
+    assert max_err(r.keypoints, x) > TOL, 'warm tracking is expected to stay on the mirror branch'
+    ik.reset()
+    assert max_err(ik.solve(x).keypoints, x) < TOL, 'a cold re-solve recovers'
