@@ -163,8 +163,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if getattr(a, "verbose", False) else logging.INFO,
-                        format="[%(levelname)s] %(name)s: %(message)s", stream=sys.stderr)
+    logging.basicConfig(level=logging.WARNING, format="[%(levelname)s] %(name)s: %(message)s", stream=sys.stderr)
+    logging.getLogger("hand_retarget_ros").setLevel(logging.DEBUG if getattr(a, "verbose", False) else logging.INFO)
     try:
         return a.func(a)
     except BagError as e:
