@@ -10,7 +10,7 @@ SHARE := $(VENV)/share/hand_retarget_ros
 # (the ros-jazzy-* wheels and our own data_files install there); DDS discovery stays on loopback.
 RUN_ENV := AMENT_PREFIX_PATH=$(CURDIR)/$(VENV) ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 
-.PHONY: all venv demo test bench clean distclean
+.PHONY: all venv demo test bench bench-deps clean distclean
 
 all: test
 
@@ -42,7 +42,12 @@ demo: venv
 test: venv
 	$(RUN_ENV) MUJOCO_GL=egl $(VENV)/bin/python -m pytest -q test
 
-bench: venv
+# benchmark-only extras (dex-retargeting for bench/bench_ik.py); the torch pin in the file keeps the CPU build
+bench-deps: venv
+	$(PIP) install -r requirements-bench.txt
+	$(PIP) check
+
+bench: venv bench-deps
 	$(RUN_ENV) MUJOCO_GL=egl bench/run_all.sh
 
 clean:

@@ -2,6 +2,9 @@
 points and neutral pose, so another MJCF hand needs a YAML only (dex-retargeting style)."""
 from __future__ import annotations
 
+import contextlib
+import importlib.util
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -36,12 +39,28 @@ def find_config(rel: str) -> Path:
     raise FileNotFoundError(f"config file {rel!r} not found in {[str(d) for d in CONFIG_DIRS]}")
 
 
+def resolve_pkg_path(uri: str) -> Path:
+    """``pkg://PACKAGE/rel/path`` -> the file inside the installed Python package PACKAGE
+    (e.g. ``pkg://gymnasium_robotics/envs/assets/hand/reach.xml``), found via importlib."""
+    rest = uri[len("pkg://"):]
+    pkg, _, rel = rest.partition("/")
+    spec = importlib.util.find_spec(pkg)
+    if spec is None:
+        raise FileNotFoundError(f"{uri}: Python package {pkg!r} is not installed")
+    roots = list(spec.submodule_search_locations or []) or [str(Path(spec.origin).parent)]
+    for root in roots:
+        cand = Path(root) / rel
+        if cand.is_file():
+            return cand
+    raise FileNotFoundError(f"{uri}: no file {rel!r} in package {pkg!r} ({roots})")
+
+
 @dataclass
 class HandMapping:
     """Contents of a hand-mapping YAML (config/hands/*.yaml)."""
 
     name: str
-    mjcf: Path
+    mjcf: Path  # MJCF or URDF; relative to the YAML, or pkg://python_package/path/in/package.xml
     keypoints: list  # 21 entries (MANO order): site name, {body, pos}, or None
     palm_point: str | dict | None
     tip_points: list  # 5 entries thumb..pinky: site name, {body, pos}, or None
@@ -50,9 +69,17 @@ class HandMapping:
     base_pos: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     base_quat: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.0, 0.0])
     root_body: str | None = None  # body to put under the added base (default: first child of world)
-    add_actuators: dict | None = None  # {kp: ..., kv: ...}: position actuators for unactuated joints
+    reset_root_pose: bool = False  # with add_base: zero the root body's own pose (base_pos/quat place it)
+    strip_world: bool = False  # drop the file's other world content (floor, lights, target markers)
+    gravcomp: bool = False  # gravity-compensate the hand's bodies (a floating hand held by its base)
+    compiler: dict | None = None  # MjSpec compiler overrides, e.g. {balanceinertia: true, fusestatic: false}
+    # {kp, kv[, base_kp: [slide, hinge], base_kv: [slide, hinge]]}: position actuators for unactuated
+    # joints (the added base's default to 200 x kp, kv)
+    add_actuators: dict | None = None
+    replace_actuators: bool = False  # with add_actuators: delete the file's actuators, one per joint instead
     neutral: dict[str, float] = field(default_factory=dict)
     ik_regularize: dict[str, float] = field(default_factory=dict)  # joint -> pull towards neutral
+    pso_box: dict[str, float] = field(default_factory=dict)  # actuator -> absolute PSO box half-width
     joint_weights: list[float] | None = None
 
     @classmethod
@@ -60,7 +87,8 @@ class HandMapping:
         path = find_config(str(path)) if not Path(path).is_file() else Path(path)
         with open(path) as f:
             d = yaml.safe_load(f)
-        mjcf = Path(d.pop("mjcf"))
+        raw = str(d.pop("mjcf"))
+        mjcf = resolve_pkg_path(raw) if raw.startswith("pkg://") else Path(raw).expanduser()
         if not mjcf.is_absolute():
             cand = [path.parent / mjcf, PACKAGE_DIR / "models" / mjcf.name]
             mjcf = next((c for c in cand if c.is_file()), cand[0])
@@ -69,6 +97,29 @@ class HandMapping:
         if len(d.get("tip_points", [])) != 5:
             raise ValueError(f"{path}: 'tip_points' must list 5 entries (thumb..pinky)")
         return cls(mjcf=mjcf.resolve(), **d)
+
+
+@contextlib.contextmanager
+def _quiet_empty_prefix():
+    """Swallow MuJoCo's "Attaching a spec with an empty prefix ..." warning (printed to stdout by the
+    default handler) that add_base's re-attach triggers on attach and compile; others pass through."""
+    prev = mujoco.get_mju_user_warning()
+
+    def handler(msg: str) -> None:
+        if "empty prefix" in msg:
+            return
+        if prev is not None:
+            prev(msg)
+        else:
+            warnings.warn(f"MuJoCo: {msg}", RuntimeWarning, stacklevel=2)
+
+    mujoco.set_mju_user_warning(handler)
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="Attaching a spec with an empty prefix")
+            yield
+    finally:
+        mujoco.set_mju_user_warning(prev)
 
 
 def _add_point_site(spec: mujoco.MjSpec, entry, name: str) -> str | None:
@@ -91,37 +142,94 @@ class HandModel:
         self.scene = scene
         spec = self._build_spec()
         self.spec = spec
-        self.model = spec.compile()
+        with _quiet_empty_prefix():
+            self.model = spec.compile()
         self._index()
 
     # --- construction -------------------------------------------------------------------------
     def _build_spec(self) -> mujoco.MjSpec:
         mp = self.mapping
-        spec = mujoco.MjSpec.from_file(str(mp.mjcf))
+        if not Path(mp.mjcf).is_file():
+            raise FileNotFoundError(f"hand mapping {mp.name}: model file {mp.mjcf} not found")
+        spec = mujoco.MjSpec.from_file(str(mp.mjcf))  # .xml (MJCF) or .urdf
+        for k, v in (mp.compiler or {}).items():
+            if not hasattr(spec.compiler, k):
+                raise ValueError(f"hand mapping {mp.name}: unknown compiler option {k!r}")
+            setattr(spec.compiler, k, v)
+        root_name = mp.root_body or spec.worldbody.first_body().name
+        if mp.strip_world:
+            self._strip_world(spec, root_name)
         if mp.add_base:
-            self._add_base(spec)
+            self._add_base(spec, root_name)
+        if mp.replace_actuators:
+            if mp.add_actuators is None:
+                raise ValueError(f"hand mapping {mp.name}: replace_actuators needs add_actuators")
+            for a in list(spec.actuators):
+                spec.delete(a)
         self.kp_site_names = [_add_point_site(spec, e, f"hr_kp_{i}") for i, e in enumerate(mp.keypoints)]
         self.palm_site_name = _add_point_site(spec, mp.palm_point, "hr_palm")
         self.tip_site_names = [_add_point_site(spec, e, f"hr_tip_{i}") for i, e in enumerate(mp.tip_points)]
         if mp.add_actuators is not None:
             kp = float(mp.add_actuators.get("kp", 5.0))
             kv = float(mp.add_actuators.get("kv", 0.1 * kp))
+            base_kp = [float(v) for v in mp.add_actuators.get("base_kp", [200 * kp] * 2)]
+            base_kv = [float(v) for v in mp.add_actuators.get("base_kv", [200 * kv] * 2)]
             actuated = {a.target for a in spec.actuators}
             for j in spec.joints:
                 if j.type in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE) and j.name not in actuated:
-                    big = j.name in BASE_JOINTS
+                    if j.name in BASE_JOINTS:
+                        k = int(j.type == mujoco.mjtJoint.mjJNT_HINGE)
+                        jkp, jkv = base_kp[k], base_kv[k]
+                    else:
+                        jkp, jkv = kp, kv
                     a = spec.add_actuator(name=j.name, target=j.name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-                    a.set_to_position(kp=kp * (200 if big else 1), kv=kv * (200 if big else 1))
+                    a.set_to_position(kp=jkp, kv=jkv)
                     if j.range[1] > j.range[0]:
                         a.ctrlrange = j.range
                         a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        if mp.gravcomp:
+            root = spec.body("hr_base") if mp.add_base else spec.body(root_name)
+            for b in [root] + list(root.find_all(mujoco.mjtObj.mjOBJ_BODY)):
+                b.gravcomp = 1.0
         if self.scene is not None:
             add_scene(spec, self.scene)
         return spec
 
-    def _add_base(self, spec: mujoco.MjSpec) -> None:
+    @staticmethod
+    def _strip_world(spec: mujoco.MjSpec, root_name: str) -> None:
+        """Remove everything under <worldbody> but the hand's root subtree (cameras and lights stay)."""
+        wb = spec.worldbody
+        for b in list(wb.bodies):
+            if b.name != root_name:
+                spec.delete(b)
+        for e in list(wb.geoms) + list(wb.sites):
+            spec.delete(e)
+
+    def _add_base(self, spec: mujoco.MjSpec, root_name: str) -> None:
+        """Put the root body under 3 slides + 3 hinges (z-y-x, world-aligned at base_pos).
+
+        MjSpec cannot re-parent a body inside one spec (attach_body refuses a body of the same spec),
+        so the root subtree is deleted and re-attached from a deep copy of the spec; the copy's assets
+        are dropped first so that the subtree binds to the (identical) ones still in ``spec``.
+        Actuators, tendons, sensors, contact pairs, excludes and equalities that reference the subtree
+        travel with it."""
         mp = self.mapping
-        root = spec.body(mp.root_body) if mp.root_body else spec.worldbody.first_body()
+        if spec.body(root_name) is None:
+            raise ValueError(f"hand mapping {mp.name}: root body {root_name!r} not in the model")
+        if spec.body(root_name).parent.name != "world":
+            raise ValueError(f"hand mapping {mp.name}: root body {root_name!r} must be a child of the world")
+        src = spec.copy()
+        for assets in (src.meshes, src.materials, src.textures, src.hfields, src.skins):
+            for a in list(assets):
+                src.delete(a)
+        spec.delete(spec.body(root_name))  # cascades to actuators, tendons, sensors ... of the subtree
+        for k in list(spec.keys):  # keyframes no longer match nq
+            spec.delete(k)
+        root = src.body(root_name)
+        if mp.reset_root_pose:
+            root.pos = [0.0, 0.0, 0.0]
+            root.alt.type = mujoco.mjtOrientation.mjORIENTATION_QUAT
+            root.quat = [1.0, 0.0, 0.0, 0.0]
         base = spec.worldbody.add_body(name="hr_base", pos=mp.base_pos)
         chain = base
         for jn, (jt, axis, rng) in zip(BASE_JOINTS, [
@@ -133,10 +241,10 @@ class HandModel:
             chain.mass, chain.inertia = 0.05, [1e-5, 1e-5, 1e-5]
             chain.explicitinertial = True
             chain.add_joint(name=jn, type=getattr(mujoco.mjtJoint, f"mjJNT_{jt.upper()}"), axis=axis, range=rng,
-                            damping=5.0 if jt == "slide" else 1.0)
+                            damping=5.0 if jt == "slide" else 1.0, limited=mujoco.mjtLimited.mjLIMITED_TRUE)
         frame = chain.add_frame(quat=mp.base_quat)
-        frame.attach_body(root, "", "")  # moves the subtree under the new base
-
+        with _quiet_empty_prefix():  # names are kept on purpose
+            frame.attach_body(root, "", "")
 
     def _index(self) -> None:
         m = self.model

@@ -1,0 +1,232 @@
+"""A second, third-party hand through a mapping YAML only: the Shadow Hand that gymnasium-robotics
+ships (config/hands/shadow_right.yaml), plus a URDF four-fingered hand built on the fly (URDF +
+compiler options + missing pinky keypoints).  Self-contained: nothing here reads /work/shared."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+mujoco = pytest.importorskip("mujoco")
+pytest.importorskip("gymnasium_robotics")
+
+from hand_retarget_ros import skeleton as sk  # noqa: E402
+from hand_retarget_ros.hand_model import BASE_JOINTS, HandMapping, HandModel, resolve_pkg_path  # noqa: E402
+from hand_retarget_ros.ik import IKSolver  # noqa: E402
+
+SHADOW = "hands/shadow_right.yaml"
+COUPLED = "FMRL"  # fingers whose J0 follows J1 through a tendon in the Shadow MJCF
+J0_PER_J1 = 0.00805 / 0.00705  # tendon coefficients of T_*FJ1c
+
+
+@pytest.fixture(scope="module")
+def shadow() -> HandModel:
+    return HandModel(SHADOW)
+
+
+@pytest.fixture(scope="module")
+def mpl() -> HandModel:
+    return HandModel("hands/mpl_right.yaml")
+
+
+def _fk(hand: HandModel, data, actions: np.ndarray) -> np.ndarray:
+    hand.set_actions_qpos(data.qpos, actions)
+    mujoco.mj_kinematics(hand.model, data)
+    return hand.keypoints(data)
+
+
+def _tip_err(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(a[sk.TIPS] - b[sk.TIPS], axis=-1)
+
+
+def _shadow_pose(hand: HandModel, rng: np.random.Generator) -> np.ndarray:
+    """A random configuration the real hand can take: 10-90 % of each range, J0 = 1.14·J1."""
+    lo, hi = hand.lower, hand.upper
+    a = rng.uniform(lo + 0.1 * (hi - lo), hi - 0.1 * (hi - lo))
+    a[:3] = rng.uniform(-0.05, 0.05, 3)
+    a[3:6] = rng.uniform(-0.5, 0.5, 3)
+    names = hand.actuator_names
+    for f in COUPLED:
+        j1, j0 = names.index(f"robot0:{f}FJ1"), names.index(f"robot0:{f}FJ0")
+        a[j0] = min(a[j1] * J0_PER_J1, hand.upper[j0])
+    return a
+
+
+# --- the mapping ----------------------------------------------------------------------------------
+def test_pkg_uri_resolves_into_the_installed_wheel():
+    p = resolve_pkg_path("pkg://gymnasium_robotics/envs/assets/hand/reach.xml")
+    assert p.is_file() and p.name == "reach.xml"
+    assert HandMapping.from_yaml(SHADOW).mjcf == p.resolve()
+    with pytest.raises(FileNotFoundError):
+        resolve_pkg_path("pkg://gymnasium_robotics/no/such/file.xml")
+    with pytest.raises(FileNotFoundError):
+        resolve_pkg_path("pkg://no_such_python_package_xyz/a.xml")
+
+
+def test_shadow_model_structure(shadow):
+    m = shadow.model
+    assert shadow.n_act == 30 and m.nq == 30  # 6 base DoF + 24 hinges, nothing else
+    assert shadow.kp_mask.all() and shadow.task_mask.all()
+    assert (m.actuator_trntype[shadow.act_ids] == mujoco.mjtTrn.mjTRN_JOINT).all()
+    assert shadow.actuator_names[:6] == list(BASE_JOINTS) and set(BASE_JOINTS) <= set(shadow.base_idx)
+    # the re-parented subtree kept what references it: coupling tendons, sensors, contact pairs
+    assert m.ntendon == 44 and m.npair == 19 and m.nsensor == 29
+    # strip_world removed reach.xml's floor and marker sites
+    assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor0") < 0
+    assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "target0") < 0
+    mount = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "robot0:hand mount")
+    assert m.body(m.body_parentid[mount]).name == "hr_base_rx"
+    # all 20 bones have a length, the hand is Shadow-sized (middle finger MCP->tip ~ 9.6 cm)
+    assert (shadow.bone_lengths > 0.02).all()
+    assert 0.09 < shadow.bone_lengths[9:12].sum() < 0.10
+
+
+def test_shadow_base_moves_the_hand_rigidly(shadow):
+    d = mujoco.MjData(shadow.model)
+    a = shadow.neutral_actions.copy()
+    k0 = _fk(shadow, d, a)
+    a[shadow.base_idx["base_x"]] += 0.1
+    np.testing.assert_allclose(_fk(shadow, d, a) - k0, np.tile([0.1, 0, 0], (21, 1)), atol=1e-9)
+    a[shadow.base_idx["base_rz"]] += 0.5
+    k2 = _fk(shadow, d, a)
+    np.testing.assert_allclose(sk.bone_lengths(k2), sk.bone_lengths(k0), atol=1e-9)
+    # at neutral: palm down, fingers along +y, wrist where our MPL hand has it
+    np.testing.assert_allclose(k0[0], [0.0, -0.1, 0.2], atol=1e-6)
+    assert k0[12, 1] - k0[0, 1] > 0.08
+
+
+def test_shadow_in_the_scene_holds_its_pose():
+    """gravcomp + the added base's actuators: the 5.3 kg hand+forearm neither sags nor blows up."""
+    from hand_retarget_ros.scene import SceneConfig
+    from hand_retarget_ros.sim import Simulator
+
+    sim = Simulator(HandModel(SHADOW, scene=SceneConfig()))
+    k0 = sim.keypoints().copy()
+    assert sim.step(0.5)
+    assert np.linalg.norm(sim.keypoints() - k0, axis=1).max() < 2e-3  # measured 0.9 mm
+
+
+# --- IK on the Shadow hand ------------------------------------------------------------------------
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_shadow_ik_recovers_its_own_fk(shadow, seed):
+    """Targets from the Shadow's FK at a random feasible pose: cold solve from neutral, then warm frames.
+    Measured (60 seeds): mean tip error median 0.07 mm, max 0.27 mm (the residual comes from the
+    scale factor: LFJ4 changes the wrist->little-MCP distance)."""
+    rng = np.random.default_rng(seed)
+    d = mujoco.MjData(shadow.model)
+    a = _shadow_pose(shadow, rng)
+    ik = IKSolver(shadow)
+    x = _fk(shadow, d, a)
+    r = ik.solve(x)  # cold: Kabsch on the palm + up to 30 DLS iterations
+    assert r.iterations <= ik.cfg.cold_iterations
+    assert _tip_err(r.keypoints, x).mean() < 1e-3
+    # a few warm frames of a smooth motion
+    for k in range(5):
+        a = shadow.clip(a + 0.02 * np.sin(np.arange(shadow.n_act) + k) * ~shadow.is_base)
+        x = _fk(shadow, d, a)
+        r = ik.solve(x)
+        assert r.iterations <= ik.cfg.iterations
+        assert _tip_err(r.keypoints, x).mean() < 1e-3
+
+
+def _mpl_pose(mpl: HandModel, **targets) -> np.ndarray:
+    a = mpl.neutral_actions.copy()
+    for k, v in targets.items():
+        a[mpl.actuator_names.index(k)] = v
+    return a
+
+
+def _flex(v: float, fingers=("index", "middle", "ring", "pinky")) -> dict:
+    return {f"{f}_{j}": v for f in fingers for j in ("MCP", "PIP", "DIP")}
+
+
+def test_mpl_skeleton_onto_shadow(mpl, shadow):
+    """Cross-embodiment: skeletons from our MPL hand's FK, retargeted onto the Shadow hand.
+    The tip error after rescaling (eq. 7) is a domain gap: the MPL pinky is 20 % shorter relative to
+    the hand, and the thumbs differ.  Measured mean tip error per pose: 7.2, 2.9, 7.1, 11.0, 1.3 mm
+    (worst single tips 26-28 mm: pinky open/pinch, thumb power)."""
+    poses = {
+        "open": _mpl_pose(mpl, thumb_ABD=0.8),
+        "half_grasp": _mpl_pose(mpl, **_flex(0.5), thumb_ABD=1.0, thumb_MCP=0.3, thumb_PIP=0.3, thumb_DIP=0.2),
+        "power": _mpl_pose(mpl, **_flex(0.9), thumb_ABD=1.2, thumb_MCP=0.5, thumb_PIP=0.4, thumb_DIP=0.3),
+        "pinch": _mpl_pose(mpl, index_MCP=0.7, index_PIP=0.6, index_DIP=0.4,
+                           thumb_ABD=1.1, thumb_MCP=0.5, thumb_PIP=0.3, thumb_DIP=0.2),
+        "point_rotated": _mpl_pose(mpl, **_flex(1.2, ("middle", "ring", "pinky")), base_x=0.05,
+                                   base_rz=0.6, base_ry=-0.4, base_rx=0.3, wrist_FLEX=0.3),
+    }
+    d = mujoco.MjData(mpl.model)
+    ik = IKSolver(shadow)
+    means = []
+    for name, a in poses.items():
+        x = _fk(mpl, d, a)
+        ik.reset()
+        r = ik.solve(x)
+        for _ in range(3):
+            r = ik.solve(x)
+        assert 1.0 < r.scale < 1.1, name  # the Shadow is ~5 % larger than our MPL hand
+        err = _tip_err(r.keypoints, r.x_prime)
+        assert err.mean() < 0.015, (name, err)
+        means.append(err.mean())
+    assert np.mean(means) < 0.01
+
+
+# --- URDF + compiler options + a four-fingered hand ------------------------------------------------
+def _four_finger_urdf() -> str:
+    def link(name, mass=0.02):
+        return (f'<link name="{name}"><inertial><mass value="{mass}"/><inertia ixx="1e-6" iyy="1e-6" izz="1e-6"'
+                f' ixy="0" ixz="0" iyz="0"/></inertial><collision><geometry><sphere radius="0.008"/></geometry>'
+                f'</collision></link>')
+
+    def joint(name, parent, child, xyz, axis="0 1 0", rpy="0 0 0", kind="revolute"):
+        lim = '<limit lower="-0.3" upper="1.6" effort="1" velocity="1"/>' if kind == "revolute" else ""
+        return (f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+                f'<origin xyz="{xyz}" rpy="{rpy}"/><axis xyz="{axis}"/>{lim}</joint>')
+
+    parts = [link("base_link", 0.2)]
+    fingers = {"thumb": ("0.02 0.04 0.03", "0 -0.8 0"), "index": ("0 0.03 0.09", "0 0 0"),
+               "middle": ("0 0.0 0.095", "0 0 0"), "ring": ("0 -0.03 0.09", "0 0 0")}
+    for f, (xyz, rpy) in fingers.items():
+        parts += [link(f"{f}_abd"), joint(f"{f}_j0", "base_link", f"{f}_abd", xyz, "1 0 0", rpy)]
+        parent = f"{f}_abd"
+        for i, dz in enumerate((0.0, 0.045, 0.028)):
+            parts += [link(f"{f}_l{i}"), joint(f"{f}_j{i + 1}", parent, f"{f}_l{i}", f"0 0 {dz}")]
+            parent = f"{f}_l{i}"
+        parts += [link(f"{f}_tip", 0.005), joint(f"{f}_tip_joint", parent, f"{f}_tip", "0 0 0.024", kind="fixed")]
+    return '<robot name="toy4">' + "".join(parts) + "</robot>"
+
+
+def test_urdf_four_fingered_hand(tmp_path):
+    (tmp_path / "toy4.urdf").write_text(_four_finger_urdf())
+    kps = ["{body: base_link}"]
+    for f in ("thumb", "index", "middle", "ring"):
+        kps += [f"{{body: {f}_l{i}}}" for i in range(3)] + [f"{{body: {f}_tip}}"]
+    kps += ["null"] * 4  # no pinky
+    (tmp_path / "toy4.yaml").write_text(
+        "name: toy4\nmjcf: toy4.urdf\n"  # relative to the YAML
+        "compiler: {balanceinertia: true, fusestatic: false}\n"
+        f"keypoints: [{', '.join(kps)}]\n"
+        "palm_point: {body: base_link, pos: [0.01, 0, 0.05]}\n"
+        "tip_points: [{body: thumb_tip}, {body: index_tip}, {body: middle_tip}, {body: ring_tip}, null]\n"
+        "add_actuators: {kp: 2.0}\n"
+        "neutral: {index_j2: 0.2, middle_j2: 0.2, ring_j2: 0.2}\n"
+    )
+    hand = HandModel(tmp_path / "toy4.yaml")
+    assert hand.n_act == 16 and not hand.is_base.any()
+    assert hand.kp_mask.sum() == 17 and not hand.kp_mask[17:].any()
+    assert not hand.bone_mask[16:].any() and hand.task_mask.tolist() == [1, 1, 1, 1, 1, 0]
+    # fusestatic false kept the fixed tip links as bodies
+    assert mujoco.mj_name2id(hand.model, mujoco.mjtObj.mjOBJ_BODY, "ring_tip") >= 0
+    with pytest.raises(ValueError, match="compiler option"):
+        HandModel(HandMapping(**{**HandMapping.from_yaml(tmp_path / "toy4.yaml").__dict__,
+                                 "compiler": {"no_such_option": 1}}))
+    # IK on its own FK: the masked pinky neither contributes nor breaks anything
+    d = mujoco.MjData(hand.model)
+    rng = np.random.default_rng(0)
+    a = hand.clip(rng.uniform(0.0, 1.0, hand.n_act))
+    x = _fk(hand, d, a)
+    x[17:] = x[0]  # a missing finger may carry anything
+    ik = IKSolver(hand)
+    r = ik.solve(x)
+    for _ in range(3):
+        r = ik.solve(x)
+    err = np.linalg.norm(r.keypoints - x, axis=1)[hand.kp_mask]
+    assert err.max() < 1e-3, err
