@@ -22,4 +22,5 @@ neutral: {thumb_ABD: 0.4, index_MCP: 0.15, middle_MCP: 0.15, ring_MCP: 0.15, pin
 ik_regularize: {wrist_PRO: 0.05, wrist_UDEV: 0.05, wrist_FLEX: 0.05}
 # PSO search box half-widths that replace the ±20 %-of-range default: the global DoFs' ranges are
 # workspace limits (±0.3 m, ±π), so 20 % of them would let the swarm move the hand by 12 cm / 72°.
-pso_box: {base_x: 0.02, base_y: 0.02, base_z: 0.02, base_rz: 0.1, base_ry: 0.1, base_rx: 0.1}
+# 4 cm / 0.1 rad covers the hand-position error of the `hpe` noise model (bench/bench_experiment.py).
+pso_box: {base_x: 0.04, base_y: 0.04, base_z: 0.04, base_rz: 0.1, base_ry: 0.1, base_rx: 0.1}

@@ -63,11 +63,10 @@ def cmd_replay(a: argparse.Namespace) -> int:
 
         scene = scene_for_object(scene, a.object)
     rc = RetargetConfig(method=a.method, eval_mode=a.eval, horizon=a.horizon, threads=a.threads,
-                        pso=PSOConfig(swarm=a.swarm, iterations=a.iters, seed=a.seed, gating=not a.no_gating))
+                        pso=PSOConfig(swarm=a.swarm, iterations=a.iters, seed=a.seed, gating=not a.no_gating),
+                        grip_offset=a.grip_offset)
     rc.weights.w_task = a.w_task
     rc.weights.w_smooth = a.w_smooth
-    if a.grip_offset is not None:
-        rc.weights.grip_offset = a.grip_offset
     rc.weights.w_pose = 1.0 - a.w_task if a.w_pose is None else a.w_pose
     opts = ReplayOptions(hand=a.hand, scene=scene, camera=camera, retarget=rc, skeleton_topic=a.topic,
                          object_topic=a.object_topic, progress=not a.no_progress)
@@ -138,7 +137,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--w-smooth", type=float, default=0.0,
                    help="weight of a temporal smoothness term (not in the paper; 0 = paper-faithful)")
     r.add_argument("--grip-offset", type=float, default=None,
-                   help="E_task optimum penetration in m (default 0.004, the authors')")
+                   help="E_task optimum penetration in m (default: 0.004 with --eval physics, the authors'; "
+                        "0.012 with --eval kinematic, see RetargetConfig)")
     r.add_argument("--horizon", type=float, default=0.1, help="seconds simulated per particle in physics mode")
     r.add_argument("--threads", type=int, default=1, help="native rollout threads in physics mode")
     r.add_argument("--no-gating", action="store_true",

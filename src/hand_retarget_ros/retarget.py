@@ -25,12 +25,20 @@ class RetargetConfig:
     pso: PSOConfig = field(default_factory=PSOConfig)
     weights: EnergyWeights = field(default_factory=EnergyWeights)
     ik: IKConfig = field(default_factory=IKConfig)
+    # E_task's penetration optimum.  None: the authors' 4 mm in physics mode, where contact stops the
+    # fingers at the surface and the offset becomes grip force; 12 mm in kinematic mode, where a target
+    # 4 mm inside the surface under position control squeezes too weakly to lift (measured in
+    # bench/bench_experiment.py).
+    grip_offset: float | None = None
 
     def __post_init__(self):
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
         if self.horizon <= 0:
             raise ValueError(f"horizon must be positive, got {self.horizon}")
+        if self.grip_offset is None:
+            self.grip_offset = 0.004 if self.eval_mode == "physics" else 0.012
+        self.weights.grip_offset = self.grip_offset
 
 
 @dataclass

@@ -1,0 +1,182 @@
+"""The paper's experiment (§6.2, Fig. 5) on seeded synthetic operators with the `hpe` noise model.
+
+Left: lifting ratio of IK vs Hybrid PSO at swarm x iterations in {5x5, 25x25, 25x50, 100x100}.
+Right: trajectory success vs ω_task in {0, 0.2, 0.5, 0.8, 1} (ω_pose = 1 - ω_task) at 25x50.
+As in the paper, the trajectories are ones where IK mostly fails: by default the first N seeds whose
+IK replay is not successful (``--all-seeds`` takes the first N seeds whatever IK does).
+Prints markdown tables and writes PNG plots + JSON under --out.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+from tqdm import tqdm  # noqa: E402
+
+from hand_pose_estimator.noise import HPENoise  # noqa: E402
+from hand_pose_estimator.synth_bag import synthesize, write_synth_bag  # noqa: E402
+from hand_pose_estimator.synthetic_operator import OperatorConfig  # noqa: E402
+from hand_retarget_ros.energies import EnergyWeights  # noqa: E402
+from hand_retarget_ros.pso import PSOConfig  # noqa: E402
+from hand_retarget_ros.replay import ReplayOptions, replay_bag  # noqa: E402
+from hand_retarget_ros.retarget import RetargetConfig  # noqa: E402
+from hand_retarget_ros.scene import SceneConfig  # noqa: E402
+from hand_retarget_ros.skeleton import CameraExtrinsics  # noqa: E402
+
+HAND = "hands/mpl_right.yaml"
+
+
+def make_bag(seed: int, out: Path) -> Path:
+    path = out / "bags" / f"hpe_seed{seed}.mcap"
+    if not path.exists():
+        cam = CameraExtrinsics()
+        res = synthesize(HAND, SceneConfig(), OperatorConfig(seed=seed), HPENoise(), cam)
+        write_synth_bag(path, res, cam, "camera_depth_optical_frame")
+    return path
+
+
+def run_one(job: tuple) -> tuple:
+    key, bag, method, swarm, iters, w_task, eval_mode, horizon, extra = job
+    pso_seed = key[-1] if isinstance(key, tuple) else 0  # keys end with the PSO seed
+    w = EnergyWeights(w_task=w_task, w_pose=1.0 - w_task)
+    rc = RetargetConfig(method=method, eval_mode=eval_mode, horizon=horizon, weights=w,
+                        grip_offset=extra.get("grip_offset"),
+                        pso=PSOConfig(swarm=swarm, iterations=iters, seed=pso_seed))
+    t0 = time.perf_counter()
+    m = replay_bag(bag, None, ReplayOptions(hand=HAND, retarget=rc, progress=False)).metrics
+    m["wall_s"] = time.perf_counter() - t0
+    return key, m
+
+
+def summarize(ms: list[dict]) -> dict:
+    return {
+        "lifting_ratio": float(np.mean([m["lifting_ratio"] for m in ms])),
+        "lifting_ratio_std": float(np.std([m["lifting_ratio"] for m in ms])),
+        "success": float(np.mean([m["success"] for m in ms])),
+        "fps": float(np.mean([m["fps"] for m in ms])),
+        "n": len(ms),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--trajectories", type=int, default=10, help="number of trajectories (default 10, the paper's)")
+    ap.add_argument("--all-seeds", action="store_true",
+                    help="use seeds 0..N-1 instead of the first N seeds on which IK fails (the paper's selection)")
+    ap.add_argument("--max-seed", type=int, default=60, help="how many seeds to scan for IK failures")
+    ap.add_argument("--configs", default="5x5,25x25,25x50,100x100", help="swarm x iterations list for Fig. 5 left")
+    ap.add_argument("--w-tasks", default="0,0.2,0.5,0.8,1", help="ω_task values for Fig. 5 right (at 25x50)")
+    ap.add_argument("--eval", choices=["kinematic", "physics"], default="kinematic",
+                    help="particle evaluation mode (physics is ~20-50x slower)")
+    ap.add_argument("--horizon", type=float, default=1 / 60, help="physics horizon in s (the authors' 0.1 is slowest)")
+    ap.add_argument("--grip-offset", type=float, default=0.004,
+                    help="also run 25x50 with this E_task penetration optimum in m (default: the authors' 4 mm; "
+                         "the run's own default is RetargetConfig's per-mode value)")
+    ap.add_argument("--pso-seeds", type=int, default=3,
+                    help="PSO seeds per trajectory (results vary a lot between seeds; means are over all runs)")
+    ap.add_argument("--jobs", type=int, default=2, help="worker processes")
+    ap.add_argument("--out", default="bench/out/experiment", help="output folder for bags, JSON and plots")
+    a = ap.parse_args()
+    out = Path(a.out)
+    (out / "bags").mkdir(parents=True, exist_ok=True)
+    configs = [tuple(int(v) for v in c.split("x")) for c in a.configs.split(",")]
+    w_tasks = [float(v) for v in a.w_tasks.split(",")]
+
+    with ProcessPoolExecutor(a.jobs) as pool:
+        # 1. trajectories and their IK baseline
+        seeds, ik = [], {}
+        scan = range(a.trajectories) if a.all_seeds else range(a.max_seed)
+        bar = tqdm(total=a.trajectories, desc="selecting trajectories", unit="traj")
+        for chunk in np.array_split(np.array(list(scan)), max(1, len(scan) // (2 * a.jobs))):
+            bags = list(pool.map(make_bag, [int(s) for s in chunk], [out] * len(chunk)))
+            jobs = [(int(s), b, "ik", 1, 0, 0.8, "kinematic", a.horizon, {}) for s, b in zip(chunk, bags)]
+            for s, m in pool.map(run_one, jobs):
+                if len(seeds) < a.trajectories and (a.all_seeds or not m["success"]):
+                    seeds.append(s)
+                    ik[s] = m
+                    bar.update()
+            if len(seeds) >= a.trajectories:
+                break
+        bar.close()
+        bags = {s: out / "bags" / f"hpe_seed{s}.mcap" for s in seeds}
+        # 2. hybrid runs, each trajectory with --pso-seeds PSO seeds
+        jobs = []
+        runs = [(s, r) for s in seeds for r in range(a.pso_seeds)]
+        for sw, it in configs:
+            jobs += [(("size", sw, it, s, r), bags[s], "hybrid", sw, it, 0.8, a.eval, a.horizon, {}) for s, r in runs]
+        for wt in w_tasks:
+            if wt != 0.8:
+                jobs += [(("wtask", wt, s, r), bags[s], "hybrid", 25, 50, wt, a.eval, a.horizon, {}) for s, r in runs]
+        if a.grip_offset is not None:
+            jobs += [(("grip", s, r), bags[s], "hybrid", 25, 50, 0.8, a.eval, a.horizon,
+                      {"grip_offset": a.grip_offset}) for s, r in runs]
+        res = {}
+        for key, m in tqdm(pool.map(run_one, jobs), total=len(jobs), desc="hybrid PSO runs", unit="run"):
+            res[key] = m
+
+    rows = [("IK", summarize([ik[s] for s in seeds]))]
+    for sw, it in configs:
+        rows.append((f"Hybrid {sw}x{it}", summarize([res[("size", sw, it, s, r)] for s, r in runs])))
+    if a.grip_offset is not None:
+        rows.append((f"Hybrid 25x50, grip {a.grip_offset * 1000:g} mm",
+                     summarize([res[("grip", s, r)] for s, r in runs])))
+    ik_ratio = rows[0][1]["lifting_ratio"]
+    sel = "first seeds where IK fails" if not a.all_seeds else "seeds 0..N-1"
+    print(f"\nFig. 5 left: {len(seeds)} trajectories ({sel}: {seeds}) x {a.pso_seeds} PSO seeds, eval={a.eval}, "
+          f"hpe noise")
+    print("| method | lifting ratio (mean ± std) | vs IK | success | frames/s |")
+    print("|---|---|---|---|---|")
+    for name, r in rows:
+        ratio = r["lifting_ratio"] / ik_ratio if ik_ratio > 0 else float("inf")
+        print(f"| {name} | {r['lifting_ratio']:.3f} ± {r['lifting_ratio_std']:.3f} | {ratio:.2f}x | "
+              f"{r['success']:.0%} | {r['fps']:.0f} |")
+    wrows = []
+    for wt in w_tasks:
+        ms = [res[("size", 25, 50, s, r)] if wt == 0.8 else res[("wtask", wt, s, r)] for s, r in runs] \
+            if (25, 50) in configs or wt != 0.8 else None
+        if ms:
+            wrows.append((wt, summarize(ms)))
+    print(f"\nFig. 5 right: success vs ω_task (25x50, ω_pose = 1 - ω_task); IK success {rows[0][1]['success']:.0%}")
+    print("| ω_task | success | lifting ratio |")
+    print("|---|---|---|")
+    for wt, r in wrows:
+        print(f"| {wt:g} | {r['success']:.0%} | {r['lifting_ratio']:.3f} |")
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    names = [n for n, _ in rows]
+    ax[0].bar(names, [r["lifting_ratio"] * 100 for _, r in rows],
+              yerr=[r["lifting_ratio_std"] * 100 for _, r in rows], color=["gray"] + ["tab:blue"] * (len(rows) - 1))
+    ax[0].set_ylabel("lifting frames in sequence of interest (%)")
+    ax[0].set_title(f"Lifting ratio, {len(seeds)} hpe trajectories ({a.eval})")
+    ax[0].tick_params(axis="x", rotation=30)
+    ax[1].bar([f"{w:g}" for w, _ in wrows], [r["success"] * 100 for _, r in wrows], color="tab:green")
+    ax[1].axhline(rows[0][1]["success"] * 100, color="gray", ls="--", label="IK")
+    ax[1].set_xlabel("ω_task (ω_pose = 1 - ω_task)")
+    ax[1].set_ylabel("successful trajectories (%)")
+    ax[1].set_title("Success vs ω_task (25x50)")
+    ax[1].legend()
+    fig.tight_layout()
+    fig.savefig(out / "fig5.png", dpi=120)
+    (out / "results.json").write_text(json.dumps({
+        "seeds": seeds, "eval": a.eval, "ik": {str(s): ik[s] for s in seeds},
+        "rows": {n: r for n, r in rows}, "w_task": {str(w): r for w, r in wrows},
+        "runs": {"/".join(map(str, k)): m for k, m in res.items()}}, indent=1))
+    print(f"\nwrote {out / 'fig5.png'} and {out / 'results.json'}")
+
+
+if __name__ == "__main__":
+    main()
