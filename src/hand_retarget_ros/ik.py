@@ -132,7 +132,7 @@ class IKSolver:
         if q is None:
             q = hand.neutral_actions.copy()
         q = np.array(q, dtype=float)
-        q, p, err, it = self._descend(q, xp, cfg.cold_iterations if cold else cfg.iterations)
+        q, p, err, it = self._descend(q, xp, cfg.cold_iterations if cold else cfg.iterations, align=cold)
         if cold:  # a cold start may land in the wrong one of two thumb/finger solutions: restart
             for i in range(cfg.restarts):
                 if err <= cfg.restart_error:
@@ -140,16 +140,18 @@ class IKSolver:
                 frac = (0.02, 0.5, 0.98)[i] if i < 3 else self.rng.random(hand.n_act)  # low, mid, high, random
                 q0 = hand.lower + frac * (hand.upper - hand.lower)
                 q0[self.keep] = q[self.keep]
-                cand = self._descend(q0, xp, cfg.cold_iterations)
+                cand = self._descend(q0, xp, cfg.cold_iterations, align=True)
                 if cand[2] < err:
                     q, p, err, it = cand
         self.prev, self.prev_wrist = q.copy(), xp[0].copy()
         return IKResult(q, s, xp, p, err, it)
 
-    def _descend(self, q: np.ndarray, xp: np.ndarray, n_it: int) -> tuple[np.ndarray, np.ndarray, float, int]:
-        """Kabsch base alignment, then ``n_it`` damped Gauss-Newton steps."""
+    def _descend(self, q: np.ndarray, xp: np.ndarray, n_it: int, align: bool = True
+                 ) -> tuple[np.ndarray, np.ndarray, float, int]:
+        """Kabsch base alignment (cold starts; warm frames refine the base by DLS), then ``n_it``
+        damped Gauss-Newton steps."""
         hand, cfg = self.hand, self.cfg
-        if self.has_base:
+        if align and self.has_base:
             q = self._init_base(q, xp)
         q_ref = hand.neutral_actions
         w2 = np.tile(self.w**2, 3)  # rows ordered (xyz, keypoint)
