@@ -72,12 +72,15 @@ class IKSolver:
         if self.has_base:
             self.base_cols = np.array([hand.base_idx[n] for n in BASE_JOINTS])
             self.base_anchor_body = m.jnt_bodyid[hand.act_joint_ids[self.base_cols[3]]]
+        self.palm_idx = sk.PALM_JOINTS[hand.kp_mask[sk.PALM_JOINTS]]
+        self._palm: tuple[np.ndarray, np.ndarray] | None = None
         self.prev: np.ndarray | None = None
         self.prev_wrist: np.ndarray | None = None
         self.rng = np.random.default_rng(self.cfg.seed)
         self.keep = hand.is_base | (reg > 0)  # restarts re-seed the fingers only
 
     def reset(self) -> None:
+        self._palm = None
         self.prev = None
         self.prev_wrist = None
 
@@ -101,17 +104,26 @@ class IKSolver:
         J *= self.depends
         return J.reshape(3 * sk.N_JOINTS, -1)
 
-    def _init_base(self, q: np.ndarray, xp: np.ndarray) -> np.ndarray:
-        """Rigidly align the model's palm (wrist + MCPs) to the target: Kabsch, then z-y-x Euler."""
-        hand = self.hand
-        mask = hand.kp_mask[sk.PALM_JOINTS]
-        idx = sk.PALM_JOINTS[mask]
-        p = self._fk(q)[idx]
+    def _palm_local(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Palm points (wrist + MCPs) relative to the base hinge anchor, base unrotated, from the FK
+        in ``self.data`` (computed at ``q``); and the anchor's offset from the base slides."""
         b = self.base_cols
-        anchor = self.data.xanchor[hand.act_joint_ids[b[3]]].copy()
-        r_now = euler_zyx_to_matrix(q[b[3:]])
-        local = (p - anchor) @ r_now  # palm points relative to the hinge anchor, base unrotated
-        tgt = xp[idx]
+        anchor = self.data.xanchor[self.hand.act_joint_ids[b[3]]]
+        p = self.data.site_xpos[self.hand.kp_site_ids_filled[self.palm_idx]]
+        return (p - anchor) @ euler_zyx_to_matrix(q[b[3:]]), anchor - q[b[:3]]
+
+    def _init_base(self, q: np.ndarray, xp: np.ndarray) -> np.ndarray:
+        """Rigidly align the model's palm (wrist + MCPs) to the target: Kabsch, then z-y-x Euler.
+        The palm's local shape comes from the previous frame's FK when warm (it only changes with the
+        wrist joints, and this is an initialiser that DLS refines)."""
+        hand = self.hand
+        if self._palm is None:
+            self._fk(q)
+            self._palm = self._palm_local(q)
+        local, off = self._palm
+        b = self.base_cols
+        anchor = q[b[:3]] + off
+        tgt = xp[self.palm_idx]
         lc, tc = local.mean(0), tgt.mean(0)
         h = (local - lc).T @ (tgt - tc)
         u, _, vt = np.linalg.svd(h)
@@ -132,7 +144,7 @@ class IKSolver:
         if q is None:
             q = hand.neutral_actions.copy()
         q = np.array(q, dtype=float)
-        q, p, err, it = self._descend(q, xp, cfg.cold_iterations if cold else cfg.iterations, align=cold)
+        q, p, err, it = self._descend(q, xp, cfg.cold_iterations if cold else cfg.iterations)
         if cold:  # a cold start may land in the wrong one of two thumb/finger solutions: restart
             for i in range(cfg.restarts):
                 if err <= cfg.restart_error:
@@ -140,18 +152,16 @@ class IKSolver:
                 frac = (0.02, 0.5, 0.98)[i] if i < 3 else self.rng.random(hand.n_act)  # low, mid, high, random
                 q0 = hand.lower + frac * (hand.upper - hand.lower)
                 q0[self.keep] = q[self.keep]
-                cand = self._descend(q0, xp, cfg.cold_iterations, align=True)
+                cand = self._descend(q0, xp, cfg.cold_iterations)
                 if cand[2] < err:
                     q, p, err, it = cand
         self.prev, self.prev_wrist = q.copy(), xp[0].copy()
         return IKResult(q, s, xp, p, err, it)
 
-    def _descend(self, q: np.ndarray, xp: np.ndarray, n_it: int, align: bool = True
-                 ) -> tuple[np.ndarray, np.ndarray, float, int]:
-        """Kabsch base alignment (cold starts; warm frames refine the base by DLS), then ``n_it``
-        damped Gauss-Newton steps."""
+    def _descend(self, q: np.ndarray, xp: np.ndarray, n_it: int) -> tuple[np.ndarray, np.ndarray, float, int]:
+        """Kabsch base alignment, then ``n_it`` damped Gauss-Newton steps."""
         hand, cfg = self.hand, self.cfg
-        if align and self.has_base:
+        if self.has_base:
             q = self._init_base(q, xp)
         q_ref = hand.neutral_actions
         w2 = np.tile(self.w**2, 3)  # rows ordered (xyz, keypoint)
@@ -170,6 +180,8 @@ class IKSolver:
             if np.abs(dq).max() < cfg.tolerance:
                 break
         p = self._fk(q).copy()
+        if self.has_base:
+            self._palm = self._palm_local(q)
         err = float(np.sqrt(((xp - p) ** 2).sum(-1) @ hand.joint_weights / hand.joint_weights.sum()))
         return q, p, err, it
 
