@@ -33,6 +33,7 @@ class ReplayOptions:
     skeleton_topic: str = "/hand_pose/skeleton"
     object_topic: str = "/object/pose"
     progress: bool = True
+    video: str | None = None  # mp4 path: offscreen render of the episode (MUJOCO_GL=egl)
 
 
 @dataclass
@@ -57,6 +58,12 @@ def replay_frames(bag: SkeletonBag, opts: ReplayOptions, writer: BagWriter | Non
     obj_z, contact, acts = np.empty(n), np.empty((n, 6)), np.empty((n, hand.n_act))
     skipped = empty = 0
     iters = evals = gated = 0
+    video = None
+    if opts.video:
+        from .video import EpisodeVideo
+
+        every = max(1, int(round(bag.rate_hz / 30)))
+        video = EpisodeVideo(opts.video, hand.model, fps=bag.rate_hz / every, every=every)
     t0 = time.perf_counter()
     for k, fr in enumerate(tqdm(bag.frames, desc="replay", unit="frame", disable=not opts.progress)):
         dt = (stamps[k + 1] - stamps[k]) * 1e-9 if k + 1 < n else period
@@ -91,6 +98,8 @@ def replay_frames(bag: SkeletonBag, opts: ReplayOptions, writer: BagWriter | Non
         obj_pos_now, obj_quat_now = sim.object_pose()
         obj_z[k] = obj_pos_now[2]
         contact[k] = sim.contact_distances()
+        if video is not None:
+            video.add(sim.data, f"{opts.retarget.method}  t={k / bag.rate_hz:4.2f}s  lift={100 * (obj_z[k] - sim.object_rest_z):+.1f}cm")
         if writer is not None:
             q, qd = sim.joint_state()
             writer.write_joint_state("/hand_model/actions", fr.stamp_ns, hand.actuator_names, actions)
@@ -99,6 +108,9 @@ def replay_frames(bag: SkeletonBag, opts: ReplayOptions, writer: BagWriter | Non
             writer.write_pose_stamped("/object/pose", fr.stamp_ns, obj_pos_now, obj_quat_now, "world")
             writer.write_float_array("/hand_model/contact_distances", fr.stamp_ns, contact[k], label="palm,thumb,index,middle,ring,pinky")
     wall = time.perf_counter() - t0
+    if video is not None:
+        video.close()
+        log.info("wrote %s (%d frames)", opts.video, video.frames)
     m = episode_metrics(obj_z, sim.object_rest_z, contact, opts.metrics)
     m.update({
         "fps": n / wall if wall > 0 else float("inf"),
