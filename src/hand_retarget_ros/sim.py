@@ -61,7 +61,10 @@ class Simulator:
         n = max(1, int(round(duration / self.dt)))
         for _ in range(n):
             mujoco.mj_step(self.model, self.data)
-        if not np.isfinite(self.data.qpos).all() or self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+        w = self.data.warning
+        bad = any(w[k].number > 0 for k in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
+                                               mujoco.mjtWarning.mjWARN_BADQVEL))  # MuJoCo auto-resets on these
+        if bad or not np.isfinite(self.data.qpos).all():
             ctrl = self.data.ctrl.copy()
             self.reset()
             self.data.ctrl[:] = ctrl

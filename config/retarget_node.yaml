@@ -1,0 +1,22 @@
+# retarget_node parameters (docs/live_graph.md). Load with: --ros-args --params-file config/retarget_node.yaml
+retarget_node:
+  ros__parameters:
+    hand_yaml: hands/mpl_right.yaml
+    scene_yaml: scene.yaml            # also the camera->world transform (camera_* below override it)
+    method: hybrid                    # ik | pso | hybrid
+    eval_mode: kinematic              # kinematic (FK only, real time) | physics (rollouts, ~9 Hz at 25x50)
+    pso_rate_hz: 60.0
+    swarm: 25
+    iterations: 50
+    w_task: 0.8
+    w_pose: 0.2
+    horizon: 0.1                      # s per particle, physics mode
+    threads: 1                        # rollout threads, physics mode
+    gating: true                      # full swarm only when > 2 fingertips are near the object
+    grip_offset: -1.0                 # m; < 0 = RetargetConfig's default: 0.004 physics, 0.012 kinematic
+    w_smooth: 0.0
+    seed: 0
+    empty_behavior: task_only         # on an empty skeleton: task_only | hold
+    skeleton_timeout_s: 0.5           # no skeleton for this long: stop publishing (the sim's watchdog takes over)
+    diagnostics_rate_hz: 1.0
+    # camera_frame_id / camera_position / camera_quat_wxyz: default from scene_yaml

@@ -1,0 +1,11 @@
+# skeleton_player parameters (docs/live_graph.md). Load with: --ros-args --params-file config/skeleton_player.yaml
+skeleton_player:
+  ros__parameters:
+    bag: ""                           # required: rosbag2 directory or .mcap / .db3 file
+    topic: /hand_pose/skeleton
+    object_topic: /object/pose        # its first message goes out on /object/initial_pose
+    rate_scale: 1.0
+    loop: false
+    restamp: true                     # header.stamp = now at publish
+    start_delay_s: 1.0
+    wait_for_subscribers: 0           # then also wait until the topic has this many subscribers

@@ -1,0 +1,83 @@
+"""rclpy nodes of the live graph (docs/live_graph.md) and the few helpers they share.
+
+Each node is a thin shell: messages -> numpy (``hand_retarget_ros.ros_conv``) -> core -> messages.
+"""
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+WORLD_FRAMES = ("world", "map", "odom")
+
+#: /object/initial_pose, /sim/episode: the last value reaches late subscribers.
+LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: /sim/state: only the newest state matters.
+LATEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+
+
+class ConfigError(Exception):
+    """A parameter value a node cannot run with; ``main`` logs it and exits with code 1."""
+
+
+def declare(node: Node, name: str, default: Any, description: str, read_only: bool = False) -> Any:
+    """Declare one parameter with a description and return its value (override or default)."""
+    d = ParameterDescriptor(description=description, read_only=read_only)
+    return node.declare_parameter(name, default, d).value
+
+
+class LogLimiter:
+    """Log each distinct problem at once, then at most once per ``period`` s with a count of repeats,
+    so that a bad 60 Hz stream names every reason without flooding the log."""
+
+    def __init__(self, logger: Any, period: float = 1.0):
+        self.logger = logger
+        self.period = period
+        self._last: dict[str, float] = {}
+        self._suppressed: dict[str, int] = {}
+
+    def __call__(self, key: str, msg: str, level: str = "error") -> None:
+        now = time.monotonic()
+        if now - self._last.get(key, -1e9) < self.period:
+            self._suppressed[key] = self._suppressed.get(key, 0) + 1
+            return
+        n = self._suppressed.pop(key, 0)
+        self._last[key] = now
+        getattr(self.logger, level)(msg + (f" ({n} more like it in the last {self.period:g} s)" if n else ""))
+
+
+def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = None,
+             spin: Callable[[Node], int | None] | None = None,
+             fatal: dict[type[BaseException], int] | None = None) -> int:
+    """init, build the node, spin it until shutdown; returns the process exit code.
+
+    A ``ConfigError``, a parameter of the wrong type, a missing or invalid config file while building
+    is logged as one line and gives exit code 1 (no traceback); ``fatal`` maps further exception types
+    to exit codes. ``spin`` replaces ``rclpy.spin`` and may return the exit code.
+    """
+    codes: dict[type[BaseException], int] = {**(fatal or {}), ConfigError: 1, ParameterException: 1,
+                                             FileNotFoundError: 1, ValueError: 1}
+    rclpy.init(args=args)
+    node = None
+    try:
+        try:
+            node = factory()
+        except tuple(codes) as e:
+            code = next(c for t, c in codes.items() if isinstance(e, t))
+            rclpy.logging.get_logger(name).error(f"cannot start: {e}")
+            return code
+        rc = (spin or rclpy.spin)(node)
+        return int(rc or 0)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()

@@ -1,0 +1,322 @@
+"""retarget_node: /hand_pose/skeleton -> IK at once -> Hybrid PSO on a timer -> /hand_model/actions.
+
+Each valid skeleton is moved camera -> world and solved by IK in the subscription callback (with
+``method: ik`` the IK actions are published right there). A separate timer at ``pso_rate_hz``
+refines the latest skeleton's IK solution with Hybrid PSO against the latest ``/sim/state``, mirrored
+into this node's own MuJoCo model, and publishes the result with the source skeleton's stamp.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+import mujoco
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseArray
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from .. import ros_conv as rc
+from .. import skeleton as sk
+from ..cli import DEFAULT_HAND, DEFAULT_SCENE, _load_scene
+from ..energies import EnergyWeights
+from ..evaluation import MODES
+from ..hand_model import HandModel
+from ..pso import PSOConfig
+from ..retarget import METHODS, RetargetConfig, Retargeter
+from ..sim import FULL_STATE
+from . import LATEST_QOS, WORLD_FRAMES, ConfigError, LogLimiter, declare, run_node
+
+EMPTY_BEHAVIORS = ("task_only", "hold")
+# parameters whose change rebuilds the optimiser (everything else is read on use)
+REBUILD = {"method", "eval_mode", "swarm", "iterations", "w_task", "w_pose", "horizon", "threads", "gating",
+           "grip_offset", "w_smooth", "seed"}
+PARAMETERS = ("method", "eval_mode", "pso_rate_hz", "swarm", "iterations", "w_task", "w_pose", "horizon", "threads",
+              "gating", "grip_offset", "w_smooth", "seed", "empty_behavior", "skeleton_timeout_s",
+              "diagnostics_rate_hz", "camera_frame_id", "camera_position", "camera_quat_wxyz")
+
+
+@dataclass
+class Target:
+    """The latest usable skeleton: what the PSO timer refines."""
+
+    stamp_ns: int
+    x_prime: np.ndarray  # rescaled skeleton (eq. 7), world frame
+    center: np.ndarray  # IK actions (method pso: the previous solution)
+
+
+def check_parameters(p: dict) -> str | None:
+    """Why this parameter set cannot run, or None."""
+    if p["method"] not in METHODS:
+        return f"method must be one of {'|'.join(METHODS)}, got {p['method']!r}"
+    if p["eval_mode"] not in MODES:
+        return f"eval_mode must be one of {'|'.join(MODES)}, got {p['eval_mode']!r}"
+    if p["empty_behavior"] not in EMPTY_BEHAVIORS:
+        return f"empty_behavior must be one of {'|'.join(EMPTY_BEHAVIORS)}, got {p['empty_behavior']!r}"
+    for k in ("pso_rate_hz", "horizon", "skeleton_timeout_s", "diagnostics_rate_hz"):
+        if not (np.isfinite(p[k]) and p[k] > 0):
+            return f"{k} must be > 0, got {p[k]}"
+    for k in ("w_task", "w_pose", "w_smooth"):
+        if not (np.isfinite(p[k]) and p[k] >= 0):
+            return f"{k} must be >= 0, got {p[k]}"
+    if not np.isfinite(p["grip_offset"]):
+        return f"grip_offset must be finite, got {p['grip_offset']}"
+    if p["w_task"] + p["w_pose"] <= 0:
+        return "w_task + w_pose must be > 0"
+    if p["swarm"] < 1:
+        return f"swarm must be >= 1, got {p['swarm']}"
+    if p["iterations"] < 0:
+        return f"iterations must be >= 0, got {p['iterations']}"
+    if p["threads"] < 1:
+        return f"threads must be >= 1, got {p['threads']}"
+    cp, cq = np.asarray(p["camera_position"], float), np.asarray(p["camera_quat_wxyz"], float)
+    if cp.shape != (3,) or not np.isfinite(cp).all():
+        return f"camera_position must be 3 finite values, got {list(cp)}"
+    if cq.shape != (4,) or not np.isfinite(cq).all() or np.linalg.norm(cq) < 1e-9:
+        return f"camera_quat_wxyz must be 4 finite values, not all 0, got {list(cq)}"
+    return None
+
+
+def retarget_config(p: dict) -> RetargetConfig:
+    pso = PSOConfig(swarm=p["swarm"], iterations=p["iterations"], gating=p["gating"], seed=p["seed"])
+    w = EnergyWeights(w_pose=p["w_pose"], w_task=p["w_task"], w_smooth=p["w_smooth"])
+    grip = p["grip_offset"] if p["grip_offset"] >= 0 else None  # None: RetargetConfig's default for eval_mode
+    return RetargetConfig(method=p["method"], eval_mode=p["eval_mode"], horizon=p["horizon"], threads=p["threads"],
+                          pso=pso, weights=w, grip_offset=grip)
+
+
+class RetargetNode(Node):
+    def __init__(self, **node_kwargs: Any) -> None:
+        """``node_kwargs`` go to ``rclpy.node.Node`` (context, parameter_overrides, ...)."""
+        super().__init__("retarget_node", **node_kwargs)
+        hand_yaml = declare(self, "hand_yaml", DEFAULT_HAND, "hand-mapping YAML (path or relative to config/)", True)
+        scene_yaml = declare(self, "scene_yaml", DEFAULT_SCENE,
+                             "scene YAML: object, table, timestep, camera->world transform", True)
+        scene, camera, cam_frame = _load_scene(scene_yaml)
+        declare(self, "method", "hybrid", "ik | pso (around the previous solution) | hybrid (IK + PSO, Algorithm 1)")
+        declare(self, "eval_mode", "kinematic", "particle evaluation: kinematic (FK only) | physics (rollouts)")
+        declare(self, "pso_rate_hz", 60.0, "rate of the PSO timer (publishes /hand_model/actions)")
+        declare(self, "swarm", 25, "PSO swarm size")
+        declare(self, "iterations", 50, "PSO iterations (upper bound; stops on a 1e-4 stall)")
+        declare(self, "w_task", 0.8, "ω_task (eq. 3)")
+        declare(self, "w_pose", 0.2, "ω_pose (eq. 3)")
+        declare(self, "horizon", 0.1, "s simulated per particle in physics mode")
+        declare(self, "threads", 1, "native rollout threads in physics mode")
+        declare(self, "gating", True, "full swarm only when > 2 fingertips are near the object")
+        declare(self, "grip_offset", -1.0, "E_task optimum penetration (m); < 0: the core's default for "
+                "eval_mode (RetargetConfig: 0.004 physics, 0.012 kinematic)")
+        declare(self, "w_smooth", 0.0, "temporal smoothness weight (not in the paper; 0 = off)")
+        declare(self, "seed", 0, "PSO random seed")
+        declare(self, "empty_behavior", "task_only",
+                "on 'no hand' (empty skeleton): task_only = E_task-only PSO around the last actions, "
+                "base held; hold = publish nothing")
+        declare(self, "skeleton_timeout_s", 0.5, "stop publishing when no skeleton arrived for this long (s)")
+        declare(self, "diagnostics_rate_hz", 1.0, "/diagnostics rate")
+        declare(self, "camera_frame_id", cam_frame, "skeleton frame the camera->world transform applies to", True)
+        declare(self, "camera_position", camera.position.tolist(), "camera optical frame origin in the world (m); "
+                "default from scene_yaml")
+        declare(self, "camera_quat_wxyz", camera.quat_wxyz.tolist(), "camera optical frame orientation in the "
+                "world (w, x, y, z); default from scene_yaml")
+        p = self._params()
+        err = check_parameters(p)
+        if err is not None:
+            raise ConfigError(err)
+
+        self.hand = HandModel(hand_yaml, scene)
+        self.nstate = int(mujoco.mj_stateSize(self.hand.model, FULL_STATE))
+        self.errors = LogLimiter(self.get_logger())
+        self.rt: Retargeter | None = None
+        self._apply(p, set(p))
+
+        self.target: Target | None = None
+        self.hand_visible = False
+        self.last_msg_t: float | None = None  # monotonic receipt time of the last skeleton (incl. empty)
+        self.last_stamp = 0
+        self.last_actions: np.ndarray | None = None
+        self.state: np.ndarray | None = None
+        self.stats = {"ik_ms": float("nan"), "pso_ms": float("nan"),
+                      "pso_iterations": 0, "best_fitness": float("nan"), "evaluations": 0, "gated": False}
+        self.pub_times: deque[float] = deque()
+        self.latencies: deque[tuple[float, float]] = deque()  # (monotonic, ms)
+        self.last_published_stamp: int | None = None
+        self.skel_times: deque[float] = deque()
+
+        self.pub = self.create_publisher(JointState, "/hand_model/actions", 10)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        # depth 1: when the PSO keeps the node busy, IK the newest skeleton, not a queue of stale ones
+        self.create_subscription(PoseArray, "/hand_pose/skeleton", self._on_skeleton, LATEST_QOS)
+        self.create_subscription(Float64MultiArray, "/sim/state", self._on_state, LATEST_QOS)
+        self.pso_timer = self.create_timer(1.0 / p["pso_rate_hz"], self._pso_tick)
+        self.create_timer(1.0 / p["diagnostics_rate_hz"], self._publish_diagnostics)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._post_set_parameters)
+        self.get_logger().info(f"{self.hand.mapping.name}: method {p['method']}, eval {p['eval_mode']}, "
+                               f"swarm {p['swarm']}x{p['iterations']}, PSO at {p['pso_rate_hz']:g} Hz")
+
+    # --- parameters -------------------------------------------------------------------------------
+    def _params(self, updates: list[Parameter] | None = None) -> dict:
+        p = {k: self.get_parameter(k).value for k in PARAMETERS}
+        for u in updates or []:
+            p[u.name] = u.value
+        return p
+
+    def _apply(self, p: dict, changed: set[str]) -> None:
+        self.p = p
+        self.camera = sk.CameraExtrinsics(np.asarray(p["camera_position"], float),
+                                          np.asarray(p["camera_quat_wxyz"], float) / np.linalg.norm(
+                                              p["camera_quat_wxyz"]))
+        if changed & REBUILD:
+            old = self.rt
+            self.rt = Retargeter(self.hand, retarget_config(p))
+            if old is not None:
+                self.rt.ik = old.ik  # keep the warm start
+                if self.rt.pso is not None and old.pso is not None:
+                    self.rt.pso.previous = old.pso.previous
+                close = getattr(old.pso.evaluator, "close", None) if old.pso is not None else None
+                if close is not None:
+                    close()  # physics mode: the rollout thread pool
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        err = check_parameters(self._params(params))
+        return SetParametersResult(successful=err is None, reason=err or "")
+
+    def _post_set_parameters(self, params: list[Parameter]) -> None:
+        changed = {p.name for p in params}
+        self._apply(self._params(), changed)
+        if "pso_rate_hz" in changed:
+            self.destroy_timer(self.pso_timer)
+            self.pso_timer = self.create_timer(1.0 / self.p["pso_rate_hz"], self._pso_tick)
+        self.get_logger().info("parameters changed: " + ", ".join(f"{p.name}={p.value}" for p in params))
+
+    # --- inputs -----------------------------------------------------------------------------------
+    def _on_state(self, msg: Float64MultiArray) -> None:
+        s = rc.float_array_to_numpy(msg)
+        if s.size != self.nstate + self.hand.n_act:
+            self.errors("state_size", f"ignoring /sim/state of {s.size} values: expected {self.nstate} state + "
+                        f"{self.hand.n_act} ctrl (does the sim run the same hand and scene?)")
+            return
+        if not np.isfinite(s).all():
+            self.errors("state_nan", "ignoring /sim/state with non-finite values")
+            return
+        self.state = s[:self.nstate]
+
+    def _on_skeleton(self, msg: PoseArray) -> None:
+        now = time.monotonic()
+        stamp = rc.stamp_to_ns(msg.header.stamp)
+        pts = rc.pose_array_to_points(msg)
+        if len(pts) == 0:
+            self.hand_visible = False
+            self.last_stamp = stamp
+            self.last_msg_t = now
+            return
+        err = sk.validate(pts)
+        if err is not None:  # a malformed message does not keep the stream alive
+            self.errors(err, f"skipping /hand_pose/skeleton (stamp {stamp}): {err}")
+            return
+        self.last_msg_t = now
+        self.skel_times.append(now)
+        frame = msg.header.frame_id
+        if frame not in WORLD_FRAMES and frame != self.p["camera_frame_id"]:
+            self.errors(f"frame {frame}", f"/hand_pose/skeleton in frame {frame!r}: neither a world frame nor "
+                        f"camera_frame_id {self.p['camera_frame_id']!r}; applying the camera->world transform",
+                        "warning")
+        x = pts if frame in WORLD_FRAMES else self.camera.to_world(pts)
+        t0 = time.perf_counter()
+        try:
+            if self.p["method"] == "pso" and self.last_actions is not None:
+                xp = sk.rescale(x, sk.scale_factor(x, self.hand.bone_lengths, self.hand.bone_mask))
+                center = self.last_actions
+            else:
+                ik = self.rt.ik.solve(x)
+                xp, center = ik.x_prime, ik.actions
+        except ValueError as e:  # degenerate skeleton the validation let through
+            self.errors(str(e), f"skipping /hand_pose/skeleton (stamp {stamp}): {e}")
+            return
+        self.stats["ik_ms"] = (time.perf_counter() - t0) * 1e3
+        self.target = Target(stamp, xp, center)
+        self.hand_visible = True
+        self.last_stamp = stamp
+        if self.p["method"] == "ik":
+            self._publish_actions(center, stamp)
+
+    # --- PSO loop ---------------------------------------------------------------------------------
+    def _pso_tick(self) -> None:
+        if self.p["method"] == "ik" or self.last_msg_t is None:
+            return
+        if time.monotonic() - self.last_msg_t > self.p["skeleton_timeout_s"]:
+            return  # skeleton stream stopped: let the sim's watchdog take over
+        if self.hand_visible and self.target is not None:
+            t = self.target
+            if self.state is None:
+                self._publish_actions(t.center, t.stamp_ns)
+                return
+            self._refine(t.x_prime, t.center, t.stamp_ns)
+        elif (self.p["empty_behavior"] == "task_only" and self.state is not None
+              and self.last_actions is not None and self.target is not None):
+            self._refine(self.target.x_prime, self.last_actions, self.last_stamp, task_only=True)
+
+    def _refine(self, x_prime: np.ndarray, center: np.ndarray, stamp: int, task_only: bool = False) -> None:
+        pso = self.rt.pso
+        w_pose, half = pso.w.w_pose, pso.half
+        if task_only:  # no hand: E_task only, base (global DoFs) held where it is
+            pso.w.w_pose, pso.half = 0.0, np.where(self.hand.is_base, 0.0, half)
+        t0 = time.perf_counter()
+        try:
+            r = pso.refine(x_prime, center, self.state)
+        finally:
+            pso.w.w_pose, pso.half = w_pose, half
+        self.stats.update(pso_ms=(time.perf_counter() - t0) * 1e3, pso_iterations=r.iterations,
+                          best_fitness=r.fitness, evaluations=r.evaluations, gated=r.gated)
+        self._publish_actions(r.actions, stamp)
+
+    def _publish_actions(self, actions: np.ndarray, stamp: int) -> None:
+        self.last_actions = actions.copy()
+        now = time.monotonic()
+        self.pub_times.append(now)
+        self.pub.publish(rc.joint_state(self.hand.actuator_names, actions, stamp))
+        if stamp != self.last_published_stamp:  # latency of a skeleton's first result, not of repeats
+            self.latencies.append((now, (self.get_clock().now().nanoseconds - stamp) * 1e-6))
+            self.last_published_stamp = stamp
+
+    # --- diagnostics ------------------------------------------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        now = time.monotonic()
+        for q in (self.pub_times, self.skel_times):
+            while q and now - q[0] > 1.0:
+                q.popleft()
+        while self.latencies and now - self.latencies[0][0] > 1.0:
+            self.latencies.popleft()
+        latency = float(np.mean([ms for _, ms in self.latencies])) if self.latencies else float("nan")
+        if self.last_msg_t is None:
+            state = "waiting for skeletons"
+        elif now - self.last_msg_t > self.p["skeleton_timeout_s"]:
+            state = "skeleton stream stopped"
+        else:
+            state = "tracking" if self.hand_visible else "no hand"
+        st = DiagnosticStatus(name="retarget_node", hardware_id=self.hand.mapping.name)
+        st.level = DiagnosticStatus.OK if state == "tracking" else DiagnosticStatus.WARN
+        st.message = f"{state}; state from sim: {'yes' if self.state is not None else 'no'}"
+        s = self.stats
+        st.values = [KeyValue(key=k, value=v) for k, v in (
+            ("loop_rate_hz", f"{len(self.pub_times):.1f}"), ("skeleton_rate_hz", f"{len(self.skel_times):.1f}"),
+            ("pso_iterations", str(s["pso_iterations"])), ("best_fitness", f"{s['best_fitness']:.6g}"),
+            ("ik_ms", f"{s['ik_ms']:.3f}"), ("pso_ms", f"{s['pso_ms']:.3f}"), ("latency_ms", f"{latency:.3f}"),
+            ("evaluations", str(s["evaluations"])), ("gated", str(s["gated"])), ("method", self.p["method"]))]
+        arr = DiagnosticArray(header=rc.header(self.get_clock().now().nanoseconds))
+        arr.status = [st]
+        self.pub_diag.publish(arr)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(RetargetNode, "retarget_node", args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,353 @@
+"""sim_node: steps the MuJoCo scene in real time and applies the latest /hand_model/actions.
+
+A wall-clock timer at ``publish_rate_hz`` advances the physics by the elapsed time (whole
+``physics_dt`` steps) and publishes the joint states, keypoints, object pose, contact distances and
+the full state. The last command is held; when actions stop for ``watchdog_timeout_s`` the fingers
+relax to the neutral pose with the base held where it is. An unstable step resets the scene.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from typing import Any
+
+# Offscreen rendering backend, set before mujoco is imported (DESIGN.md §6). `import mujoco` raises on a
+# MUJOCO_GL it does not know or whose library is missing (osmesa without libOSMesa): then the node runs
+# with rendering disabled instead of dying.
+_GL = os.environ.setdefault("MUJOCO_GL", "egl")
+_GL_ERROR = None
+try:
+    import mujoco
+except Exception as _e:  # noqa: BLE001
+    _GL_ERROR = f"MUJOCO_GL={_GL!r}: {type(_e).__name__}: {_e}"
+    for _m in [m for m in sys.modules if m.split(".")[0] in ("mujoco", "OpenGL")]:
+        del sys.modules[_m]
+    os.environ["MUJOCO_GL"] = "disable"
+    import mujoco
+
+import numpy as np  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
+from geometry_msgs.msg import PoseArray, PoseStamped  # noqa: E402
+from rcl_interfaces.msg import SetParametersResult  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from sensor_msgs.msg import Image, JointState  # noqa: E402
+from std_msgs.msg import Float64MultiArray, Int32  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+from .. import ros_conv as rc  # noqa: E402
+from ..cli import DEFAULT_HAND, DEFAULT_SCENE, _load_scene  # noqa: E402
+from ..hand_model import HandModel  # noqa: E402
+from ..sim import Simulator  # noqa: E402
+from . import LATCHED_QOS, LATEST_QOS, WORLD_FRAMES, ConfigError, LogLimiter, declare, run_node  # noqa: E402
+
+CONTACT_LABEL = "palm,thumb,index,middle,ring,pinky"
+MAX_CATCH_UP_S = 0.1  # physics skipped rather than run faster than real time after a stall
+BAD_STATE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                      mujoco.mjtWarning.mjWARN_BADQACC)
+
+
+class SimNode(Node):
+    def __init__(self, **node_kwargs: Any) -> None:
+        """``node_kwargs`` go to ``rclpy.node.Node`` (context, parameter_overrides, ...)."""
+        super().__init__("sim_node", **node_kwargs)
+        hand_yaml = declare(self, "hand_yaml", DEFAULT_HAND, "hand-mapping YAML (path or relative to config/)", True)
+        scene_yaml = declare(self, "scene_yaml", DEFAULT_SCENE, "scene YAML: object, table, timestep", True)
+        physics_dt = declare(self, "physics_dt", 0.0, "MuJoCo timestep in s; 0 = the scene YAML's", True)
+        rate = declare(self, "publish_rate_hz", 60.0, "physics catch-up + publishing rate (wall clock)", True)
+        self.watchdog_s = declare(self, "watchdog_timeout_s", 0.5,
+                                  "relax the fingers when no action arrived for this long (s)")
+        self.snap = declare(self, "snap_first_command", True,
+                            "after a reset, place the hand at the first command instead of driving it there")
+        self.frame_id = declare(self, "frame_id", "world", "frame of keypoints and object pose", True)
+        render_hz = declare(self, "render_rate_hz", 0.0, "offscreen camera image rate; 0 = off", True)
+        width = declare(self, "render_width", 320, "offscreen image width (px)", True)
+        height = declare(self, "render_height", 240, "offscreen image height (px)", True)
+        self.render_camera = declare(self, "render_camera", "overview", "MuJoCo camera to render", True)
+        diag_hz = declare(self, "diagnostics_rate_hz", 1.0, "/diagnostics rate", True)
+        for name, v in (("publish_rate_hz", rate), ("diagnostics_rate_hz", diag_hz)):
+            if not v > 0:
+                raise ConfigError(f"{name} must be > 0, got {v}")
+        for name, v in (("physics_dt", physics_dt), ("render_rate_hz", render_hz),
+                        ("watchdog_timeout_s", self.watchdog_s)):
+            if not v >= 0:
+                raise ConfigError(f"{name} must be >= 0, got {v}")
+        if render_hz > 0 and (width < 1 or height < 1):
+            raise ConfigError(f"render size must be positive, got {width}x{height}")
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        scene, _, _ = _load_scene(scene_yaml)
+        if physics_dt > 0:
+            scene.timestep = physics_dt
+        self.hand = HandModel(hand_yaml, scene)
+        self.sim = Simulator(self.hand)
+        # MuJoCo's warnings (e.g. "Nan, Inf or huge value in QPOS") into the node's log, not MUJOCO_LOG.TXT
+        self._prev_mj_warning = mujoco.get_mju_user_warning()
+        mujoco.set_mju_user_warning(lambda msg: self.get_logger().warning(f"MuJoCo: {msg.strip()}"))
+        self.init_pos, self.init_quat = scene.object_pos(), np.asarray(scene.object.quat, float)
+        self.index = {n: i for i, n in enumerate(self.hand.actuator_names)}
+        self.errors = LogLimiter(self.get_logger())
+        self.episode = 0
+        self.instabilities = 0
+        self._reset_state()
+
+        self.pub_joints = self.create_publisher(JointState, "/hand_model/joint_states", 10)
+        self.pub_kp = self.create_publisher(PoseArray, "/hand_model/keypoints", 10)
+        self.pub_obj = self.create_publisher(PoseStamped, "/object/pose", 10)
+        self.pub_contact = self.create_publisher(Float64MultiArray, "/hand_model/contact_distances", 10)
+        self.pub_state = self.create_publisher(Float64MultiArray, "/sim/state", LATEST_QOS)
+        self.pub_episode = self.create_publisher(Int32, "/sim/episode", LATCHED_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_subscription(JointState, "/hand_model/actions", self._on_actions, 10)
+        self.create_subscription(PoseStamped, "/object/initial_pose", self._on_initial_pose, LATCHED_QOS)
+        self.create_service(Trigger, "/sim/reset", self._on_reset)
+        self.pub_episode.publish(Int32(data=self.episode))
+
+        self.wall_last = time.monotonic()
+        self.debt = 0.0
+        self.rtf_window: deque[tuple[float, float]] = deque()  # (wall, sim time advanced)
+        self.sim_time = 0.0
+        self.create_timer(1.0 / rate, self._tick)
+        self.create_timer(1.0 / diag_hz, self._publish_diagnostics)
+        self.renderer = None
+        if render_hz > 0:
+            self._start_renderer(width, height, render_hz)
+        self.get_logger().info(
+            f"{self.hand.mapping.name}: {self.hand.n_act} actuators, dt {self.sim.dt * 1e3:g} ms, "
+            f"publishing at {rate:g} Hz, watchdog {self.watchdog_s:g} s")
+
+    # --- commands ---------------------------------------------------------------------------------
+    def _reset_state(self) -> None:
+        self.cmd = self.hand.neutral_actions.copy()
+        self.sim.reset(self.init_pos, self.init_quat)
+        self.last_action_t: float | None = None  # watchdog disarmed until the next command
+        self.relaxed = False
+        self.await_first = True
+
+    def _reset(self, why: str) -> None:
+        self._reset_state()
+        self.episode += 1
+        self.pub_episode.publish(Int32(data=self.episode))
+        self.get_logger().info(f"scene reset ({why}); episode {self.episode}")
+
+    def _check_actions(self, names: list[str], pos: np.ndarray) -> str | None:
+        if not names:
+            return "no joint names"
+        if len(pos) != len(names):
+            return f"{len(names)} names but {len(pos)} positions"
+        unknown = [n for n in names if n not in self.index]
+        if unknown:
+            return f"unknown actuator names {unknown[:5]}{' ...' if len(unknown) > 5 else ''}"
+        if len(set(names)) != len(names):
+            return "duplicate actuator names"
+        if not np.isfinite(pos).all():
+            return "non-finite positions"
+        return None
+
+    def _on_actions(self, msg: JointState) -> None:
+        names, pos = rc.joint_state_positions(msg)
+        err = self._check_actions(names, pos)
+        if err is not None:
+            self.errors(err, f"ignoring /hand_model/actions: {err}")
+            return
+        idx = [self.index[n] for n in names]
+        self.cmd[idx] = pos
+        if self.await_first and self.snap and len(idx) == self.hand.n_act:
+            self.sim.reset(*self.sim.object_pose(), actions=self.hand.clip(self.cmd))
+        self.await_first = False
+        self.sim.apply(self.cmd)
+        if self.relaxed:
+            self.get_logger().info("actions resumed")
+            self.relaxed = False
+        self.last_action_t = time.monotonic()
+
+    def _relax(self) -> None:
+        q, _ = self.sim.joint_state()
+        h = self.hand
+        self.cmd = np.where(h.is_base, q, h.neutral_actions)
+        self.sim.apply(self.cmd)
+        self.relaxed = True
+        self.get_logger().warning(f"no /hand_model/actions for {self.watchdog_s:g} s: fingers relaxed to the "
+                                  "neutral pose, base held")
+
+    def _on_initial_pose(self, msg: PoseStamped) -> None:
+        pos, quat = rc.pose_stamped_to_numpy(msg)
+        if not (np.isfinite(pos).all() and np.isfinite(quat).all() and np.linalg.norm(quat) > 1e-9):
+            self.errors("initial_pose", "ignoring /object/initial_pose: non-finite position or zero quaternion")
+            return
+        if msg.header.frame_id and msg.header.frame_id not in WORLD_FRAMES:
+            self.get_logger().warning(f"/object/initial_pose in frame {msg.header.frame_id!r}: used as world")
+        self.init_pos, self.init_quat = pos, quat / np.linalg.norm(quat)
+        self._reset("new /object/initial_pose")
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        self._reset("/sim/reset")
+        response.success, response.message = True, f"episode {self.episode}"
+        return response
+
+    def _on_set_parameters(self, params: list) -> SetParametersResult:
+        for p in params:
+            if p.name == "watchdog_timeout_s" and not p.value >= 0:
+                return SetParametersResult(successful=False, reason="watchdog_timeout_s must be >= 0")
+        for p in params:
+            if p.name == "watchdog_timeout_s":
+                self.watchdog_s = float(p.value)
+            elif p.name == "snap_first_command":
+                self.snap = bool(p.value)
+        return SetParametersResult(successful=True)
+
+    # --- stepping and publishing ------------------------------------------------------------------
+    def _tick(self) -> None:
+        now = time.monotonic()
+        self.debt = min(self.debt + now - self.wall_last, MAX_CATCH_UP_S)
+        self.wall_last = now
+        dt = self.sim.dt
+        n = int(self.debt / dt + 1e-9)
+        if n > 0:
+            self.debt -= n * dt
+            warned = self._bad_state_warnings()
+            try:
+                ok = self.sim.step(n * dt)
+            except Exception as e:  # noqa: BLE001 - the node must survive anything the physics raises
+                ok = False
+                self.get_logger().error(f"physics step raised {type(e).__name__}: {e}")
+            # MuJoCo resets the data itself on a NaN / huge qpos or qvel (Simulator.step then sees a
+            # finite state): its warning counters tell
+            if not ok or self._bad_state_warnings() > warned:
+                self.get_logger().error("simulation became unstable (NaN, huge position / velocity or bad "
+                                        "acceleration); resetting")
+                self.instabilities += 1
+                self._reset("instability")
+            self.sim_time += n * dt
+        self.rtf_window.append((now, n * dt))
+        while self.rtf_window and now - self.rtf_window[0][0] > 1.0:
+            self.rtf_window.popleft()
+        if (self.watchdog_s > 0 and self.last_action_t is not None and not self.relaxed
+                and now - self.last_action_t > self.watchdog_s):
+            self._relax()
+        self._publish()
+
+    def _bad_state_warnings(self) -> int:
+        w = self.sim.data.warning
+        return sum(int(w[k].number) for k in BAD_STATE_WARNINGS)
+
+    def _publish(self) -> None:
+        stamp = self.get_clock().now().nanoseconds
+        sim, h = self.sim, self.hand
+        q, qd = sim.joint_state()
+        self.pub_joints.publish(rc.joint_state(h.actuator_names, q, stamp, qd))
+        self.pub_kp.publish(rc.points_to_pose_array(sim.keypoints(), stamp, self.frame_id))
+        self.pub_obj.publish(rc.pose_stamped(*sim.object_pose(), stamp, self.frame_id))
+        self.pub_contact.publish(rc.float_array(sim.contact_distances(), CONTACT_LABEL))
+        self.pub_state.publish(rc.float_array(np.concatenate([sim.get_state(), sim.data.ctrl[h.act_ids]]),
+                                              f"state({sim.nstate}),ctrl({h.n_act})"))
+
+    def _rtf(self) -> float:
+        w = self.rtf_window
+        if len(w) < 2:
+            return float("nan")
+        span = w[-1][0] - w[0][0]
+        return sum(s for _, s in list(w)[1:]) / span if span > 0 else float("nan")
+
+    def _publish_diagnostics(self) -> None:
+        rtf = self._rtf()
+        watchdog = "relaxed" if self.relaxed else ("idle" if self.last_action_t is None else "ok")
+        st = DiagnosticStatus(name="sim_node", hardware_id="mujoco")
+        st.level = DiagnosticStatus.WARN if self.relaxed or rtf < 0.9 else DiagnosticStatus.OK
+        st.message = f"rtf {rtf:.2f}, watchdog {watchdog}"
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in (
+            ("rtf", f"{rtf:.3f}"), ("resets", self.instabilities), ("episode", self.episode),
+            ("sim_time", f"{self.sim_time:.3f}"), ("watchdog", watchdog),
+            ("rendering", self.renderer is not None))]
+        arr = DiagnosticArray(header=rc.header(self.get_clock().now().nanoseconds))
+        arr.status = [st]
+        self.pub_diag.publish(arr)
+
+    # --- optional offscreen camera ----------------------------------------------------------------
+    def _start_renderer(self, width: int, height: int, rate: float) -> None:
+        if _GL_ERROR is not None:
+            self.get_logger().error(f"offscreen rendering disabled: {_GL_ERROR}")
+            return
+        pub = self.create_publisher(Image, "/camera/sim/image_raw", 2)
+
+        def publish(rgb: np.ndarray) -> None:
+            pub.publish(rc.image(rgb, "rgb8", self.get_clock().now().nanoseconds, self.render_camera))
+
+        self.renderer = RenderWorker(self.hand.model, width, height, self.render_camera, publish, self.get_logger())
+        self.render_timer = self.create_timer(1.0 / rate, self._render_tick)
+
+    def _render_tick(self) -> None:
+        if not self.renderer.is_alive():  # failed: it logged why
+            self.destroy_timer(self.render_timer)
+            self.renderer = None
+            return
+        self.renderer.offer(self.sim.data)
+
+    def destroy_node(self) -> None:
+        if self.renderer is not None:
+            self.renderer.stop()
+        mujoco.set_mju_user_warning(self._prev_mj_warning)
+        super().destroy_node()
+
+
+class RenderWorker(threading.Thread):
+    """Renders snapshots of the sim in its own thread (the GL context lives there), so that a slow
+    (software) renderer does not hold up the physics; a frame is skipped while the last one renders."""
+
+    def __init__(self, model: mujoco.MjModel, width: int, height: int, camera: str,
+                 publish: Callable[[np.ndarray], None], logger: object):
+        super().__init__(daemon=True, name="sim_render")
+        self.model, self.size, self.camera = model, (height, width), camera
+        self.publish, self.logger = publish, logger
+        self.snap = mujoco.MjData(model)
+        self.lock = threading.Lock()
+        self.fresh = threading.Event()
+        self.stopping = False
+        vis = model.vis.global_
+        vis.offwidth, vis.offheight = max(vis.offwidth, width), max(vis.offheight, height)
+        self.start()
+
+    def offer(self, data: mujoco.MjData) -> None:
+        if self.lock.acquire(blocking=False):
+            try:
+                mujoco.mj_copyData(self.snap, self.model, data)
+            finally:
+                self.lock.release()
+            self.fresh.set()
+
+    def stop(self) -> None:
+        self.stopping = True
+        self.fresh.set()
+        self.join(timeout=2.0)
+
+    def run(self) -> None:
+        try:
+            renderer = mujoco.Renderer(self.model, *self.size)
+        except Exception as e:  # noqa: BLE001 - no usable GL here: run without images
+            self.logger.error(f"offscreen rendering disabled (MUJOCO_GL={os.environ.get('MUJOCO_GL')}): {e}")
+            return
+        try:
+            while not self.stopping:
+                if not self.fresh.wait(0.5):
+                    continue
+                self.fresh.clear()
+                with self.lock:
+                    renderer.update_scene(self.snap, camera=self.camera)
+                    rgb = renderer.render()
+                self.publish(rgb)
+        except Exception as e:  # noqa: BLE001
+            if not self.stopping:
+                self.logger.error(f"offscreen rendering failed, disabled: {e}")
+        finally:
+            renderer.close()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(SimNode, "sim_node", args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
