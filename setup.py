@@ -52,6 +52,10 @@ setup(
     entry_points={
         'console_scripts': [
             'hand-retarget = hand_retarget_ros.cli:main',
+            'recorder_node = hand_retarget_ros.nodes.recorder_node:main',
+            'sim_node = hand_retarget_ros.nodes.sim_node:main',
+            'retarget_node = hand_retarget_ros.nodes.retarget_node:main',
+            'skeleton_player = hand_retarget_ros.nodes.skeleton_player:main',
         ],
     },
 )

@@ -1,4 +1,4 @@
-"""`hand-retarget`: command-line entry point (synth, replay, info)."""
+"""`hand-retarget`: command-line entry point (synth, replay, info, bag recover, play, teleop)."""
 from __future__ import annotations
 
 import argparse
@@ -69,7 +69,7 @@ def cmd_replay(a: argparse.Namespace) -> int:
     rc.weights.w_smooth = a.w_smooth
     rc.weights.w_pose = 1.0 - a.w_task if a.w_pose is None else a.w_pose
     opts = ReplayOptions(hand=a.hand, scene=scene, camera=camera, retarget=rc, skeleton_topic=a.topic,
-                         object_topic=a.object_topic, progress=not a.no_progress)
+                         object_topic=a.object_topic, progress=not a.no_progress, video=a.video)
     res = replay_bag(a.in_bag, a.out_bag, opts, overwrite=a.overwrite)
     m = res.metrics
     print(f"{m['frames']} frames, {m['skipped_frames']} skipped, {m['empty_frames']} without hand | "
@@ -104,6 +104,44 @@ def cmd_info(a: argparse.Namespace) -> int:
         print(f"  {o['name']}/{o['geom']}: {o['type']} size {o['size']}")
     print(f"camera {frame_id}: position {camera.position.tolist()}, quat wxyz {camera.quat_wxyz.round(4).tolist()}")
     return 0
+
+
+def cmd_bag_recover(a: argparse.Namespace) -> int:
+    from .recording import RecordingError, recover_bag
+
+    try:
+        rep = recover_bag(a.path, a.out, force=a.force)
+    except RecordingError as e:
+        print(f"hand-retarget bag recover: error: {e}", file=sys.stderr)
+        return 2
+    if not rep.recovered:
+        print(f"{rep.source}: complete already (metadata.yaml and indexed MCAP); nothing to do "
+              f"(--force or -o OUT to rewrite)")
+        return 0
+    span = (rep.end_ns - rep.start_ns) * 1e-9 if rep.start_ns is not None and rep.end_ns is not None else 0.0
+    print(f"recovered {rep.messages} messages ({span:.2f} s) into {rep.output}")
+    for problem in rep.problems:
+        print(f"  source: {problem}")
+    for topic, n in sorted(rep.counts.items()):
+        print(f"  {topic}: {n}")
+    if rep.metadata:
+        m = rep.metadata
+        added = " (appended to /episode/metadata)" if rep.appended_metadata else ""
+        print(f"  episode {m.get('episode')}: {m.get('phase')}{added}, success {m.get('success')}")
+    return 0
+
+
+def cmd_play(a: argparse.Namespace) -> int:
+    from .nodes.skeleton_player import main as play_main
+
+    return play_main(overrides={"bag": a.bag, "topic": a.topic, "rate_scale": a.rate_scale, "loop": a.loop,
+                                "restamp": a.restamp, "start_delay_s": a.start_delay})
+
+
+def cmd_teleop(a: argparse.Namespace) -> int:
+    from .teleop import run_teleop
+
+    return run_teleop(a)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -149,6 +187,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--object", choices=["sphere", "cylinder", "box"], default=None,
                    help="object shape (default: the scene YAML's)")
     r.add_argument("--json", action="store_true", help="print the metrics as one JSON object on the last line")
+    r.add_argument("--video", default=None, metavar="MP4",
+                   help="also render the simulated episode offscreen (MUJOCO_GL=egl) to this mp4 at 30 fps")
     r.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     r.add_argument("--overwrite", action="store_true", help="replace OUT_BAG if it exists")
     _common(r)
@@ -158,6 +198,35 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--json", action="store_true", help="print as JSON")
     _common(i)
     i.set_defaults(func=cmd_info)
+
+    b = sub.add_parser("bag", help="bag maintenance (recover an unfinished recording)")
+    bsub = b.add_subparsers(dest="bag_cmd", required=True)
+    br = bsub.add_parser("recover", help="rebuild a complete rosbag2 (MCAP + metadata.yaml) from an unfinished or "
+                         "damaged recording, e.g. of a killed recorder_node")
+    br.add_argument("path", help="bag directory (metadata.yaml may be missing) or bare .mcap file")
+    br.add_argument("-o", "--out", default=None,
+                    help="write the recovered bag here (directory, or a .mcap file) and leave PATH alone; "
+                         "default: in place")
+    br.add_argument("--force", action="store_true", help="rewrite even if the bag is complete")
+    br.set_defaults(func=cmd_bag_recover)
+
+    pl = sub.add_parser("play", help="publish a bag's skeleton stream at its recorded timing (the skeleton_player "
+                        "node; needs the rclpy environment)")
+    pl.add_argument("bag", help="bag with a geometry_msgs/PoseArray skeleton topic")
+    pl.add_argument("--rate-scale", type=float, default=1.0, help="playback speed factor (2 = twice as fast)")
+    pl.add_argument("--loop", action="store_true", help="start over at the end instead of exiting")
+    pl.add_argument("--restamp", action=argparse.BooleanOptionalAction, default=True,
+                    help="header.stamp = now at publish (default; --no-restamp keeps the bag's stamps)")
+    pl.add_argument("--topic", default="/hand_pose/skeleton", help="skeleton topic in the bag and published")
+    pl.add_argument("--start-delay", type=float, default=1.0, help="seconds to wait before the first frame")
+    pl.set_defaults(func=cmd_play)
+
+    from .teleop import add_teleop_arguments
+
+    t = sub.add_parser("teleop", help="run the live graph (player or synthetic operator, retarget, sim, "
+                       "optional recorder) as separate processes with a live status line")
+    add_teleop_arguments(t)
+    t.set_defaults(func=cmd_teleop)
     return p
 
 

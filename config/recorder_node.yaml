@@ -1,0 +1,27 @@
+# recorder_node (docs/live_graph.md): rosbag2 (MCAP) episode bags of the live graph.
+# Load with: --ros-args --params-file config/recorder_node.yaml
+recorder_node:
+  ros__parameters:
+    topics:
+      - /hand_pose/skeleton
+      - /hand_model/actions
+      - /hand_model/joint_states
+      - /hand_model/keypoints
+      - /object/pose
+      - /hand_model/contact_distances
+    record_depth: false          # adds /camera/depth/image_raw and /camera/depth/camera_info
+    output_dir: bags             # one bag directory per episode: <bag_prefix>_<YYYYmmdd-HHMMSS>_ep<NNN>
+    bag_prefix: teleop
+    autostart: true              # false: wait for /recorder/start
+    split_on_episode: true       # new bag when /sim/episode changes (the sim increments it on every reset)
+    episode_topic: /sim/episode
+    flush_interval_s: 0.25       # crash safety: at most this much (plus the DDS queue) is lost on SIGKILL
+    queue_depth: 1000           # deep: a recorder starved of CPU for a while catches up instead of dropping
+    discovery_period_s: 0.25
+    episode_info: ""             # JSON object merged into /episode/metadata, e.g. '{"operator": "synthetic"}'
+    parameter_nodes: [retarget_node, sim_node]
+    object_rest_z: .nan          # NaN: the first recorded /object/pose height of the episode
+    split_grace_s: 1.0           # an episode change: the old bag takes still-queued older messages this long at most
+    metadata_topic: /episode/metadata
+    discard_idle_episodes: true  # drop an auto-split / shutdown bag with no message on activity_topics
+    activity_topics: [/hand_pose/skeleton, /hand_model/actions]

@@ -1,0 +1,58 @@
+"""The live teleoperation graph for a real ROS 2 Jazzy install (colcon):
+
+    ros2 launch hand_retarget_ros teleop.launch.py bag:=/path/to/skeleton.mcap record:=true
+
+sim_node + retarget_node always; skeleton_player when ``bag`` is given (leave it empty when a live
+hand pose estimator publishes /hand_pose/skeleton); recorder_node with ``record:=true``. Every node
+loads its params file from the package share (``config/<node>.yaml``), as ``hand-retarget teleop``
+does in a pip-only environment, and the Fast DDS profile of the package is used unless
+``fastdds_profile:=''`` (DESIGN.md §6: larger shared-memory segment for depth frames).
+"""
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
+from launch.conditions import IfCondition
+from launch.substitutions import LaunchConfiguration, PythonExpression
+from launch_ros.actions import Node
+
+PACKAGE = 'hand_retarget_ros'
+
+
+def generate_launch_description():
+    config = os.path.join(get_package_share_directory(PACKAGE), 'config')
+    bag = LaunchConfiguration('bag')
+    record = LaunchConfiguration('record')
+    method = LaunchConfiguration('method')
+    eval_mode = LaunchConfiguration('eval_mode')
+    output_dir = LaunchConfiguration('output_dir')
+    return LaunchDescription([
+        DeclareLaunchArgument('bag', default_value='',
+                              description='skeleton bag for skeleton_player (empty: no player, e.g. a live HPE)'),
+        DeclareLaunchArgument('record', default_value='false', description='run recorder_node'),
+        DeclareLaunchArgument('method', default_value='hybrid', description='ik | pso | hybrid'),
+        DeclareLaunchArgument('eval_mode', default_value='kinematic', description='kinematic | physics'),
+        DeclareLaunchArgument('output_dir', default_value='bags', description='recorder_node bag directory'),
+        DeclareLaunchArgument('fastdds_profile', default_value=os.path.join(config, 'fastdds_profile.xml'),
+                              description='FASTRTPS_DEFAULT_PROFILES_FILE for the nodes'),
+        SetEnvironmentVariable('FASTRTPS_DEFAULT_PROFILES_FILE', LaunchConfiguration('fastdds_profile')),
+        Node(
+            package=PACKAGE, executable='sim_node', name='sim_node', output='screen',
+            parameters=[os.path.join(config, 'sim_node.yaml')],
+        ),
+        Node(
+            package=PACKAGE, executable='retarget_node', name='retarget_node', output='screen',
+            parameters=[os.path.join(config, 'retarget_node.yaml'), {'method': method, 'eval_mode': eval_mode}],
+        ),
+        Node(
+            package=PACKAGE, executable='recorder_node', name='recorder_node', output='screen',
+            parameters=[os.path.join(config, 'recorder_node.yaml'), {'output_dir': output_dir}],
+            condition=IfCondition(record),
+        ),
+        Node(
+            package=PACKAGE, executable='skeleton_player', name='skeleton_player', output='screen',
+            parameters=[os.path.join(config, 'skeleton_player.yaml'), {'bag': bag}],
+            condition=IfCondition(PythonExpression(["'", bag, "' != ''"])),
+        ),
+    ])

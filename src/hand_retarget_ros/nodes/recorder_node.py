@@ -1,0 +1,547 @@
+"""recorder_node: records the live graph's topics into rosbag2 (MCAP) episode bags.
+
+A thin shell around :mod:`hand_retarget_ros.recording` (docs/live_graph.md):
+
+* subscribes with ``raw=True`` to every topic of the ``topics`` parameter once it has a publisher
+  (the type and the QoS come from the graph: reliable unless a publisher is best effort,
+  transient local when every publisher is), so serialised CDR goes straight into the writer;
+* one bag directory per episode under ``output_dir``: ``/recorder/start`` and ``/recorder/stop``
+  (std_srvs/Trigger), ``autostart``, and a new bag whenever ``/sim/episode`` (std_msgs/Int32,
+  transient local) changes;
+* ``/episode/metadata`` (std_msgs/String, JSON) written at the start and the stop of each
+  episode: object, method, evaluation mode, the parameters of ``parameter_nodes`` (fetched
+  through their parameter services), ``episode_info``, and at the stop the grasp metrics and
+  ``success`` computed from the recorded ``/object/pose`` and ``/hand_model/contact_distances``;
+  the same goes into ``metadata.yaml`` ``custom_data``;
+* crash-safe: what was received is handed to the OS at least every ``flush_interval_s``; after a
+  SIGKILL ``hand-retarget bag recover BAG`` rebuilds a complete bag.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import importlib
+import json
+import math
+import shutil
+import sys
+import time
+from dataclasses import dataclass, field
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import ParameterType
+from rcl_interfaces.srv import GetParameters, ListParameters
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Int32
+from std_srvs.srv import Trigger
+
+from hand_retarget_ros.recording import (
+    EPISODE_METADATA_TOPIC,
+    EpisodeStats,
+    EpisodeWriter,
+    RecordingError,
+    custom_data_from_metadata,
+    episode_metadata_json,
+    qos_profile_dict,
+)
+
+from . import LATCHED_QOS, ConfigError, declare, run_node
+
+NODE_NAME = 'recorder_node'
+DEFAULT_TOPICS = [
+    '/hand_pose/skeleton',
+    '/hand_model/actions',
+    '/hand_model/joint_states',
+    '/hand_model/keypoints',
+    '/object/pose',
+    '/hand_model/contact_distances',
+]
+DEPTH_TOPICS = ['/camera/depth/image_raw', '/camera/depth/camera_info']
+
+
+def _msg_class(msgtype: str) -> Any:
+    pkg, kind, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
+
+
+def _param_value(v: Any) -> Any:
+    """Python value of an rcl_interfaces/ParameterValue."""
+    t = v.type
+    if t == ParameterType.PARAMETER_BOOL:
+        return bool(v.bool_value)
+    if t == ParameterType.PARAMETER_INTEGER:
+        return int(v.integer_value)
+    if t == ParameterType.PARAMETER_DOUBLE:
+        return float(v.double_value)
+    if t == ParameterType.PARAMETER_STRING:
+        return str(v.string_value)
+    if t == ParameterType.PARAMETER_BYTE_ARRAY:
+        return [int(b) if not isinstance(b, bytes) else b[0] for b in v.byte_array_value]
+    if t == ParameterType.PARAMETER_BOOL_ARRAY:
+        return [bool(b) for b in v.bool_array_value]
+    if t == ParameterType.PARAMETER_INTEGER_ARRAY:
+        return [int(b) for b in v.integer_array_value]
+    if t == ParameterType.PARAMETER_DOUBLE_ARRAY:
+        return [float(b) for b in v.double_array_value]
+    if t == ParameterType.PARAMETER_STRING_ARRAY:
+        return [str(b) for b in v.string_array_value]
+    return None
+
+
+def _scene_object(scene_yaml: str) -> str | None:
+    """Object shape named by a scene YAML (as the sim node resolves it), or None."""
+    try:
+        import yaml
+
+        from hand_retarget_ros.hand_model import find_config
+
+        with open(find_config(scene_yaml)) as f:
+            return str(((yaml.safe_load(f) or {}).get('scene', {}).get('object', {}) or {}).get('shape', 'sphere'))
+    except Exception:  # noqa: BLE001 - metadata only
+        return None
+
+
+def _qos_dict(qos: QoSProfile) -> dict[str, Any]:
+    return qos_profile_dict(
+        reliability=qos.reliability.name, durability=qos.durability.name, history=qos.history.name,
+        depth=int(qos.depth), deadline_ns=qos.deadline.nanoseconds, lifespan_ns=qos.lifespan.nanoseconds,
+        liveliness=qos.liveliness.name, liveliness_lease_ns=qos.liveliness_lease_duration.nanoseconds)
+
+
+@dataclass
+class _Episode:
+    writer: EpisodeWriter
+    stats: EpisodeStats
+    episode: int | None
+    started_ns: int
+    split_ns: int = 0  # set when split off: DDS receipt time of the /sim/episode change
+    deadline: float = 0.0
+    reason: str = ''
+    caught_up: set[str] = field(default_factory=set)  # topics that delivered a message received after split_ns
+
+
+class RecorderNode(Node):
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        topics = list(declare(self, 'topics', DEFAULT_TOPICS, 'topics to record (absolute names)'))
+        record_depth = declare(self, 'record_depth', False,
+                               'also record /camera/depth/image_raw and /camera/depth/camera_info')
+        self.output_dir = Path(declare(self, 'output_dir', 'bags', 'directory that receives one bag per episode'))
+        self.prefix = declare(self, 'bag_prefix', 'teleop', 'bag names: <prefix>_<YYYYmmdd-HHMMSS>_ep<episode>')
+        autostart = declare(self, 'autostart', True, 'start recording an episode at once')
+        self.split = declare(self, 'split_on_episode', True, 'start a new bag when /sim/episode changes')
+        episode_topic = declare(self, 'episode_topic', '/sim/episode', 'std_msgs/Int32 episode counter (latched)')
+        self.flush_interval = declare(self, 'flush_interval_s', 0.25,
+                                      'hand recorded data to the OS at least this often (s; bounds the loss '
+                                      'on a crash)')
+        self.depth = declare(self, 'queue_depth', 1000, 'subscription queue depth of every recorded topic (a '
+                             'starved recorder catches up instead of dropping)')
+        discovery = declare(self, 'discovery_period_s', 0.25, 'how often to look for recorded topics in the graph')
+        info = declare(self, 'episode_info', '', 'JSON object copied into every episode\'s metadata '
+                                                 '(e.g. {"object": "sphere", "method": "hybrid"})')
+        self.param_nodes = [n for n in declare(self, 'parameter_nodes', ['retarget_node', 'sim_node'],
+                                               'nodes whose parameters go into the episode metadata') if n]
+        rest_z = declare(self, 'object_rest_z', float('nan'),
+                         'object rest height for the success metric (NaN: first recorded /object/pose z)')
+        self.discard_idle = declare(self, 'discard_idle_episodes', True,
+                                    'delete a bag ended by an episode change or shutdown that holds no message '
+                                    'of activity_topics (e.g. the idle moment before the operator starts)')
+        self.activity_topics = list(declare(self, 'activity_topics', ['/hand_pose/skeleton', '/hand_model/actions'],
+                                            'topics that make an episode worth keeping'))
+        self.split_grace = declare(self, 'split_grace_s', 1.0,
+                                   'after an episode change, keep the old bag open this long at most for '
+                                   'messages received before the change that are still queued')
+        self.metadata_topic = declare(self, 'metadata_topic', EPISODE_METADATA_TOPIC,
+                                      'std_msgs/String JSON episode metadata topic (in the bag)')
+        if record_depth:
+            topics += [t for t in DEPTH_TOPICS if t not in topics]
+        self.topics = list(dict.fromkeys(t for t in topics if t))
+        if not self.topics:
+            raise ConfigError('topics is empty: nothing to record')
+        if not 0.0 < self.flush_interval <= 1.0:
+            raise ConfigError(f'flush_interval_s must be in (0, 1] s, got {self.flush_interval}')
+        try:
+            self.info = json.loads(info) if info.strip() else {}
+        except ValueError as e:
+            raise ConfigError(f'episode_info is not JSON: {e}') from None
+        if not isinstance(self.info, dict):
+            raise ConfigError('episode_info must be a JSON object')
+        self.rest_z = None if math.isnan(rest_z) else float(rest_z)
+
+        self._subs: dict[str, Any] = {}
+        self._types: dict[str, str] = {}
+        self._qos: dict[str, list[dict[str, Any]]] = {}
+        self._skipped: set[str] = set()
+        self._classes: dict[str, Any] = {}
+        self._sub_qos: dict[str, tuple[bool, bool]] = {}
+        self.current: _Episode | None = None  # the open episode
+        self.closing: list[_Episode] = []  # split off, waiting for their last queued messages
+        self.episode: int | None = None  # latest /sim/episode value
+        self.bags: list[Path] = []  # closed bags, oldest first
+        self.node_params: dict[str, dict[str, Any]] = {}
+        self._param_clients: dict[str, tuple[Any, Any]] = {}
+        self._param_pending: dict[str, tuple[str, Any, list[str], float]] = {}  # node -> (stage, future, names, t)
+        self._last_fetch = 0.0
+
+        self._episode_topic = episode_topic
+        self.create_subscription(Int32, episode_topic, self._on_episode, LATCHED_QOS)  # (msg, info) callback
+        self.create_service(Trigger, 'recorder/start', self._srv_start)
+        self.create_service(Trigger, 'recorder/stop', self._srv_stop)
+        self.create_timer(max(0.05, float(discovery)), self._discover)
+        self.create_timer(0.1, self._flush_tick)
+        self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._window = {'messages': 0, 'max_lag_ms': 0.0}
+        self.create_timer(1.0, self._publish_diagnostics)
+        self.create_timer(0.25, self._poll_params)
+        self._discover()
+        self.get_logger().info(f'recording {", ".join(self.topics)} into {self.output_dir}/ '
+                               f'(autostart {autostart}, split on {episode_topic} {self.split})')
+        if autostart:
+            self.start()
+
+    # -- graph discovery ---------------------------------------------------------------------
+
+    def _discover(self) -> None:
+        graph = dict(self.get_topic_names_and_types())
+        for topic in self.topics:
+            if topic in self._skipped or topic not in graph:
+                continue
+            pubs = self.get_publishers_info_by_topic(topic)
+            if topic in self._subs:
+                if topic not in self._qos and pubs:
+                    self._adapt(topic, pubs)
+                continue
+            types = graph[topic]
+            msgtype = types[0]
+            if len(types) > 1:
+                self.get_logger().warning(f'{topic} has several types {types}; recording {msgtype}')
+            try:
+                self._classes[topic] = _msg_class(msgtype)
+            except (ImportError, AttributeError, ValueError) as e:
+                self.get_logger().error(f'cannot record {topic}: message type {msgtype} unavailable ({e})')
+                self._skipped.add(topic)
+                continue
+            self._types[topic] = msgtype
+            if pubs:
+                self._adapt(topic, pubs)
+            else:  # known from a subscriber only: the graph's default QoS until a publisher shows up
+                self._subscribe(topic, best_effort=False, latched=False)
+
+    def _adapt(self, topic: str, pubs: list[Any]) -> None:
+        """(Re)subscribe with the QoS the publishers offer (what ros2 bag record does)."""
+        profiles = [p.qos_profile for p in pubs]
+        best_effort = any(p.reliability == ReliabilityPolicy.BEST_EFFORT for p in profiles)
+        latched = all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
+        self._qos[topic] = [_qos_dict(p) for p in profiles]
+        if topic in self._subs:
+            if self._sub_qos[topic] == (best_effort, latched):
+                return
+            self.destroy_subscription(self._subs.pop(topic))
+        self._subscribe(topic, best_effort, latched)
+
+    def _subscribe(self, topic: str, best_effort: bool, latched: bool) -> None:
+        qos = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=int(self.depth),
+            reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+        self._subs[topic] = self.create_subscription(self._classes[topic], topic, partial(self._on_message, topic),
+                                                     qos, raw=True)
+        self._sub_qos[topic] = (best_effort, latched)
+        self.get_logger().info(f'subscribed {topic} [{self._types[topic]}]'
+                               f'{" best effort" if best_effort else ""}{" transient local" if latched else ""}')
+
+    @property
+    def subscribed(self) -> dict[str, str]:
+        return dict(self._types)
+
+    # -- recording ---------------------------------------------------------------------------
+
+    @property
+    def writer(self) -> EpisodeWriter | None:
+        """The open episode's writer (None when not recording)."""
+        return self.current.writer if self.current is not None else None
+
+    @property
+    def bag_episode(self) -> int | None:
+        return self.current.episode if self.current is not None else None
+
+    def _on_message(self, topic: str, data: bytes, info: Any) -> None:
+        # two arguments after the topic: rclpy then passes the message info (receive / source stamps)
+        now = time.time_ns()
+        log_ns = pub_ns = now
+        if isinstance(info, dict):
+            log_ns = int(info.get('received_timestamp') or now)
+            pub_ns = int(info.get('source_timestamp') or log_ns)
+        win = self._window
+        win['messages'] += 1
+        win['max_lag_ms'] = max(win['max_lag_ms'], (now - log_ns) * 1e-6)  # DDS receipt -> this callback
+        ep = self.current
+        for old in self.closing:  # received before the episode changed: the old episode's message
+            if log_ns < old.split_ns:
+                ep = old
+                break
+            old.caught_up.add(topic)
+        if ep is None:
+            return
+        msgtype = self._types[topic]
+        w = ep.writer
+        try:
+            if not w.has_topic(topic):
+                if topic not in self._qos:  # a message came before the discovery tick saw its publisher
+                    self._qos[topic] = [_qos_dict(p.qos_profile) for p in self.get_publishers_info_by_topic(topic)]
+                w.add_topic(topic, msgtype, self._qos[topic])
+            w.write(topic, data, log_ns, pub_ns)
+        except RecordingError as e:
+            self.get_logger().error(f'cannot record {topic}: {e}; topic dropped')
+            self._skipped.add(topic)
+            sub = self._subs.pop(topic, None)
+            if sub is not None:
+                self.destroy_subscription(sub)
+            return
+        ep.stats.feed(topic, msgtype, data)
+        if self.closing:
+            self._close_caught_up()
+
+    def _flush_tick(self) -> None:
+        if self.current is not None:
+            self.current.writer.maybe_flush()
+        for old in self.closing:
+            old.writer.maybe_flush()
+        if self.closing:
+            self._close_caught_up()
+
+    def _close_caught_up(self) -> None:
+        """Close a split-off episode once every subscription delivered a message received after the split
+        (the queues hold nothing older), or after split_grace_s."""
+        now = time.monotonic()
+        for old in list(self.closing):
+            if set(self._subs) <= old.caught_up or now >= old.deadline:
+                self.closing.remove(old)
+                self._finish(old, old.reason, discard_idle=True)
+
+    def _bag_path(self, episode: int | None, stamp: str | None = None) -> Path:
+        stamp = stamp or _dt.datetime.now().strftime('%Y%m%d-%H%M%S')
+        ep = f'ep{episode:03d}' if episode is not None else 'ep-'
+        base = self.output_dir / f'{self.prefix}_{stamp}_{ep}'
+        path, i = base, 1
+        while path.exists():
+            path = base.with_name(f'{base.name}_{i}')
+            i += 1
+        return path
+
+    def _describe(self) -> dict[str, Any]:
+        """object / method / eval / parameters / info for the metadata (what is known now)."""
+        sim = self.node_params.get('sim_node', {})
+        ret = self.node_params.get('retarget_node', {})
+
+        def pick(key: str, *cands: tuple[dict[str, Any], str]) -> Any:
+            if key in self.info:
+                return self.info[key]
+            for params, name in cands:
+                if name in params:
+                    return params[name]
+            return None
+
+        obj = pick('object', (sim, 'object'), (sim, 'object_shape'), (ret, 'object'))
+        if obj is None and sim.get('scene_yaml'):
+            obj = _scene_object(str(sim['scene_yaml']))
+        return {
+            'object': obj,
+            'method': pick('method', (ret, 'method')),
+            'eval': pick('eval', (ret, 'eval'), (ret, 'eval_mode')),
+            'parameters': dict(self.node_params),
+            'info': dict(self.info),
+        }
+
+    def _write_metadata(self, ep: _Episode, phase: str, stamp_ns: int, **extra: Any) -> dict[str, Any]:
+        meta = {'phase': phase, 'episode': ep.episode, 'bag': ep.writer.path.name, 'started_ns': ep.started_ns,
+                **self._describe(), **extra}
+        ep.writer.write_string(self.metadata_topic, episode_metadata_json(**meta), stamp_ns)
+        ep.writer.flush()
+        return meta
+
+    def start(self, stamp_ns: int | None = None) -> Path:
+        """Open a new episode bag (error if one is open)."""
+        if self.current is not None:
+            raise RecordingError(f'already recording {self.current.writer.path}')
+        self.output_dir.mkdir(parents=True, exist_ok=True)
+        path = self._bag_path(self.episode)
+        writer = EpisodeWriter(path, flush_interval_s=self.flush_interval, library='hand_retarget_ros recorder_node')
+        stamp = stamp_ns or time.time_ns()
+        self.current = _Episode(writer, EpisodeStats(rest_z=self.rest_z), self.episode, stamp)
+        self._write_metadata(self.current, 'start', stamp)
+        self._fetch_params()
+        self._info(f'recording episode {self.episode if self.episode is not None else "?"} into {path}')
+        return path
+
+    def stop(self, reason: str = 'stop service', discard_idle: bool = False) -> tuple[Path, dict[str, Any]]:
+        """Close the open bag with its stop metadata; (bag, metadata). With ``discard_idle`` (automatic
+        splits and shutdown) a bag without activity is deleted (``discard_idle_episodes``)."""
+        for old in list(self.closing):
+            self.closing.remove(old)
+            self._finish(old, old.reason, discard_idle=True)
+        ep, self.current = self.current, None
+        if ep is None:
+            raise RecordingError('not recording')
+        return self._finish(ep, reason, discard_idle)
+
+    def _finish(self, ep: _Episode, reason: str, discard_idle: bool,
+                stamp_ns: int | None = None) -> tuple[Path, dict[str, Any]]:
+        w = ep.writer
+        m = ep.stats.metrics()
+        stamp = max(stamp_ns or time.time_ns(), w.end_ns or 0)
+        meta = self._write_metadata(ep, 'stop', stamp, stopped_ns=stamp, stop_reason=reason, success=m['success'],
+                                    metrics=m, counts=w.counts)
+        for key, value in custom_data_from_metadata(meta).items():
+            w.set_custom_data(key, value)
+        path = w.close()
+        counts = w.counts
+        if discard_idle and self.discard_idle and not any(counts.get(t, 0) for t in self.activity_topics):
+            shutil.rmtree(path, ignore_errors=True)
+            self._info(f'discarded {path}: no message on {", ".join(self.activity_topics)} ({reason})')
+            return path, {**meta, 'discarded': True}
+        self.bags.append(path)
+        self._info(
+            f'closed {path}: {w.message_count} messages, success {m["success"]}, lifting ratio '
+            f'{m["lifting_ratio"]:.3f} ({m["lifting_frames"]}/{m["interest_frames"]}), '
+            f'max lift {100 * m["max_lift"]:.1f} cm ({reason})')
+        return path, meta
+
+    def _on_episode(self, msg: Int32, info: Any) -> None:
+        value = int(msg.data)
+        split_ns = int(info.get('received_timestamp') or 0) if isinstance(info, dict) else 0
+        split_ns = split_ns or time.time_ns()
+        self.episode = value
+        ep = self.current
+        if ep is None:
+            return
+        if ep.episode is None:
+            ep.episode = value  # first value since the start: this bag's episode
+            try:
+                ep.writer.rename(self._bag_path(value, ep.writer.path.name.split('_')[-2]))
+            except (RecordingError, OSError, IndexError) as e:
+                self.get_logger().warning(f'cannot rename {ep.writer.path}: {e}')
+            self._info(f'episode {value} (from {self._episode_topic}): recording into {ep.writer.path}')
+            return
+        if self.split and value != ep.episode:
+            # messages received before the change still go to the old bag: it closes once every queue has
+            # moved past the change (or after split_grace_s)
+            ep.split_ns, ep.deadline = split_ns, time.monotonic() + self.split_grace
+            ep.reason = f'episode {ep.episode} -> {value}'
+            self.closing.append(ep)
+            self.current = None
+            self.start(stamp_ns=split_ns)
+
+    def _srv_start(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        try:
+            resp.message = str(self.start())
+            resp.success = True
+        except (RecordingError, OSError) as e:
+            resp.success, resp.message = False, str(e)
+        return resp
+
+    def _srv_stop(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        try:
+            path, meta = self.stop()
+            resp.success = True
+            resp.message = json.dumps({'bag': str(path), 'success': meta['success'], 'metrics': meta['metrics']})
+        except (RecordingError, OSError) as e:
+            resp.success, resp.message = False, str(e)
+        return resp
+
+    # -- parameters of the other nodes -------------------------------------------------------
+
+    def _fetch_params(self) -> None:
+        """Ask every ``parameter_nodes`` node that is up for its parameters (list, then get); the answers
+        are polled from the 0.25 s timer (no done-callbacks: no executor tasks to outlive a shutdown)."""
+        for name in self.param_nodes:
+            if name in self._param_pending:
+                continue
+            clients = self._param_clients.get(name)
+            if clients is None:
+                base = name if name.startswith('/') else f'/{name}'
+                clients = (self.create_client(ListParameters, f'{base}/list_parameters'),
+                           self.create_client(GetParameters, f'{base}/get_parameters'))
+                self._param_clients[name] = clients
+            if not clients[0].service_is_ready():
+                continue
+            self._param_pending[name] = ('list', clients[0].call_async(ListParameters.Request()), [],
+                                         time.monotonic())
+
+    def _poll_params(self) -> None:
+        now = time.monotonic()
+        for name, (stage, fut, names, t0) in list(self._param_pending.items()):
+            if not fut.done():
+                if now - t0 > 5.0:  # the node went away mid-call
+                    self._param_pending.pop(name)
+                continue
+            self._param_pending.pop(name)
+            try:
+                res = fut.result()
+            except Exception:  # noqa: BLE001 - the node went away
+                continue
+            if stage == 'list':
+                names = [n for n in res.result.names if n != 'use_sim_time']
+                req = GetParameters.Request(names=names)
+                self._param_pending[name] = ('get', self._param_clients[name][1].call_async(req), names, now)
+            else:
+                self.node_params[name] = {n: _param_value(v) for n, v in zip(names, res.values)}
+        if not self._param_pending and not all(n in self.node_params for n in self.param_nodes):
+            if now - self._last_fetch >= 1.0:  # retry until every node answered once
+                self._last_fetch = now
+                self._fetch_params()
+
+    def _publish_diagnostics(self) -> None:
+        w, win = self.writer, self._window
+        st = DiagnosticStatus(name=NODE_NAME, hardware_id='rosbag2_mcap')
+        st.level = DiagnosticStatus.OK if w is not None else DiagnosticStatus.WARN
+        st.message = f'recording {w.path.name}' if w is not None else 'not recording'
+        values = {
+            'recording': str(w is not None).lower(),
+            'bag': str(w.path) if w is not None else '',
+            'episode': str(self.bag_episode if w is not None else self.episode),
+            'messages': str(w.message_count if w is not None else 0),
+            'rate_hz': f"{win['messages']:.0f}",
+            'max_lag_ms': f"{win['max_lag_ms']:.1f}",
+            'topics': str(len(self._subs)),
+            'bags_closed': str(len(self.bags)),
+        }
+        st.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [st]
+        self._pub_diag.publish(arr)
+        self._window = {'messages': 0, 'max_lag_ms': 0.0}
+
+    def _info(self, text: str) -> None:
+        """Log; after the context is shut down (Ctrl-C), to stderr (rosout is gone by then)."""
+        if self.context.ok():
+            self.get_logger().info(text)
+        else:
+            print(f'[INFO] [{NODE_NAME}]: {text}', file=sys.stderr, flush=True)
+
+    # -- shutdown ----------------------------------------------------------------------------
+
+    def destroy_node(self) -> None:
+        if self.current is not None or self.closing:
+            try:
+                if self.current is not None:
+                    self.stop(reason='shutdown', discard_idle=True)
+                else:
+                    for old in list(self.closing):
+                        self.closing.remove(old)
+                        self._finish(old, old.reason, discard_idle=True)
+            except Exception as e:  # noqa: BLE001 - leave the flushed data recoverable
+                print(f'[ERROR] [{NODE_NAME}]: cannot close the bag: {e}', file=sys.stderr, flush=True)
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(RecorderNode, NODE_NAME, args, fatal={RecordingError: 1})
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,136 @@
+"""The launcher path end to end: `hand-retarget teleop` in a real process starts the graph (synthetic
+operator -> skeleton_player -> retarget_node -> sim_node, recorder_node), an independent subscriber of this
+test watches /hand_model/actions, and the recorded bag is read back with rosbags and with mcap + mcap_ros2.
+(The nodes' own behaviour is test_nodes.py's; here: the launcher, the recorder in the live graph, Ctrl-C.)"""
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+pytest.importorskip('rclpy')
+
+from ros_helpers import CONFIG, GraphProbe, ros_env, wait_until  # noqa: E402
+from test_recorder import bag_mcap, read_with_mcap_ros2, read_with_rosbags  # noqa: E402
+
+from hand_retarget_ros.hand_model import HandModel  # noqa: E402
+from hand_retarget_ros.scene import SceneConfig  # noqa: E402
+from hand_retarget_ros.teleop import CLEAN_EXIT  # noqa: E402
+
+RECORDED = ['/hand_pose/skeleton', '/hand_model/actions', '/hand_model/joint_states', '/hand_model/keypoints',
+            '/object/pose', '/hand_model/contact_distances']
+PSO_RATE = yaml.safe_load((CONFIG / 'retarget_node.yaml').read_text())['retarget_node']['ros__parameters'][
+    'pso_rate_hz']
+
+
+def teleop(tmp_path: Path, env: dict[str, str], *args: str) -> subprocess.Popen:
+    cmd = [sys.executable, '-m', 'hand_retarget_ros.cli', 'teleop', '--output-dir', str(tmp_path / 'bags'),
+           '--log-dir', str(tmp_path / 'logs'), '--status', 'lines', '--json', *args]
+    return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+
+
+def finish(proc: subprocess.Popen, timeout: float) -> tuple[int, str, dict]:
+    try:
+        out, _ = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=30)
+        raise AssertionError(f'teleop still running after {timeout} s:\n{out}') from None
+    summary = json.loads(out.strip().splitlines()[-1])
+    return proc.returncode, out, summary
+
+
+def actions_window(probe_times: list[float]) -> tuple[float, float]:
+    """The steady part of the stream: the first and last second of actions left out."""
+    return probe_times[0] + 1.0, probe_times[-1] - 1.0
+
+
+def test_teleop_records_the_live_graph(tmp_path: Path) -> None:
+    from sensor_msgs.msg import JointState
+
+    env = ros_env()
+    names = HandModel('hands/mpl_right.yaml', SceneConfig()).actuator_names
+    with GraphProbe(env) as probe:
+        actions = probe.collect('/hand_model/actions', JointState, 50)
+        proc = teleop(tmp_path, env, '--duration', '6', '--record')
+        rc, out, summary = finish(proc, 150)
+    assert rc == 0, out
+    assert summary['error'] is None and summary['stop_reason'] == '--duration 6 s', out
+    assert set(summary['exit_codes']) == {'sim_node', 'recorder_node', 'retarget_node', 'skeleton_player'}
+    assert all(code in CLEAN_EXIT for code in summary['exit_codes'].values()), summary['exit_codes']
+    assert 'recorded episode 1' in out and 'bag ' in out
+
+    # the independent subscriber: 29 names in the model's order, at about the PSO rate
+    assert len(actions) > 100, out
+    assert all(list(m.name) == names and len(m.position) == 29 for m in actions.msgs)
+    t0, t1 = actions_window(actions.times)
+    rate = actions.rate(t0, t1)
+    print(f'\nactions at an independent subscriber: {rate:.1f} Hz (pso_rate_hz {PSO_RATE:g}); live summary '
+          f'{summary["live"]}')
+    assert 0.5 * PSO_RATE <= rate <= 1.15 * PSO_RATE
+    assert summary['live']['action_names'] == 29 and summary['live']['latency_p50_ms'] < 300  # sanity, loaded CI
+
+    # one episode bag (the idle moment before the player's initial pose is discarded), complete
+    (bag,) = [Path(b) for b in summary['bags']]
+    assert bag.name.endswith('_ep001') and (bag / 'metadata.yaml').exists()
+    rb, mc = read_with_rosbags(bag), read_with_mcap_ros2(bag_mcap(bag))
+    for got in (rb, mc):
+        assert set(got) == set(RECORDED) | {'/episode/metadata'}, sorted(got)
+        assert len(got['/hand_model/actions']) == len(rb['/hand_model/actions'])
+        assert [json.loads(m.data)['phase'] for _, m in got['/episode/metadata']] == ['start', 'stop']
+    counts = {t: len(v) for t, v in rb.items()}
+    # the recorder saw what the test's subscriber saw (both from the start of the stream)
+    assert abs(counts['/hand_model/actions'] - len(actions)) <= max(5, 0.05 * len(actions)), (counts, len(actions))
+    assert counts['/hand_pose/skeleton'] >= 0.8 * 60 * 5, counts  # 60 Hz operator, ~6 s
+    # the sim publishes both every tick (the recorder's shutdown may fall between the two)
+    assert abs(counts['/object/pose'] - counts['/hand_model/contact_distances']) <= 2, counts
+    assert counts['/hand_model/contact_distances'] >= 100, counts
+    assert all(list(m.name) == names for _, m in mc['/hand_model/actions'][:5])
+    assert all(len(m.poses) in (0, 21) for _, m in rb['/hand_pose/skeleton'])
+    stop = json.loads(rb['/episode/metadata'][-1][1].data)
+    assert stop['episode'] == 1 and stop['method'] == 'hybrid' and stop['eval'] == 'kinematic'
+    assert stop['object'] == 'sphere' and stop['parameters']['retarget_node']['swarm'] == 25
+    # a frame = a contact message with an object pose before it
+    assert stop['stop_reason'] == 'shutdown'
+    assert 0 <= counts['/hand_model/contact_distances'] - stop['metrics']['frames'] <= 2, (stop['metrics'], counts)
+    assert summary['recorded'][0]['live']['lifting_ratio'] == stop['metrics']['lifting_ratio']
+    custom = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']['custom_data']
+    assert custom['method'] == 'hybrid' and custom['success'] in ('true', 'false')
+    rec_log = (tmp_path / 'logs' / 'recorder_node.log').read_text()
+    assert 'Traceback' not in rec_log and 'discarded' in rec_log, rec_log  # the idle episode 0 bag
+
+
+def test_teleop_forwards_ctrl_c_and_leaves_nothing_behind(tmp_path: Path) -> None:
+    from sensor_msgs.msg import JointState
+
+    env = ros_env()
+    with GraphProbe(env) as probe:
+        actions = probe.collect('/hand_model/actions', JointState, 50)
+        proc = teleop(tmp_path, env, '--method', 'ik', '--param', 'skeleton_player:loop:=true')
+        try:
+            actions.wait_for(30, timeout=120)
+        except AssertionError:
+            proc.send_signal(signal.SIGKILL)
+            raise AssertionError(proc.communicate()[0]) from None
+        t_int = time.monotonic()
+        proc.send_signal(signal.SIGINT)  # what a terminal's Ctrl-C sends to the launcher
+        rc, out, summary = finish(proc, 60)
+        took = time.monotonic() - t_int
+        assert rc == 0, out
+        assert summary['stop_reason'] == 'Ctrl-C' and summary['bags'] == []
+        assert all(code in CLEAN_EXIT for code in summary['exit_codes'].values()), summary['exit_codes']
+        print(f'\nCtrl-C to exit: {took:.1f} s')
+        assert took < 30
+        # the nodes are gone from the graph (clean DDS shutdown) and the stream has stopped
+        wait_until(lambda: not {'sim_node', 'retarget_node', 'skeleton_player'} & set(probe.node.get_node_names()),
+                   10, 'the nodes to leave the graph')
+        n = len(actions)
+        time.sleep(1.0)
+        assert len(actions) == n
