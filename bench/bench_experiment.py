@@ -61,6 +61,8 @@ def summarize(ms: list[dict]) -> dict:
     return {
         "lifting_ratio": float(np.mean([m["lifting_ratio"] for m in ms])),
         "lifting_ratio_std": float(np.std([m["lifting_ratio"] for m in ms])),
+        "lifting_ratio_sem": float(np.std([m["lifting_ratio"] for m in ms]) / np.sqrt(len(ms))),
+        "mean_pso_iterations": float(np.mean([m["mean_pso_iterations"] for m in ms])),
         "success": float(np.mean([m["success"] for m in ms])),
         "fps": float(np.mean([m["fps"] for m in ms])),
         "n": len(ms),
@@ -83,6 +85,9 @@ def main() -> None:
                          "the run's own default is RetargetConfig's per-mode value)")
     ap.add_argument("--pso-seeds", type=int, default=3,
                     help="PSO seeds per trajectory (results vary a lot between seeds; means are over all runs)")
+    ap.add_argument("--physics-row", type=float, default=1 / 60, metavar="HORIZON",
+                    help="with --eval kinematic, also run Hybrid 25x50 in physics mode with this horizon (s) on the "
+                         "same trajectories, one PSO seed (0 = skip; physics is ~20x slower)")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes")
     ap.add_argument("--out", default="bench/out/experiment", help="output folder for bags, JSON and plots")
     a = ap.parse_args()
@@ -119,6 +124,8 @@ def main() -> None:
         if a.grip_offset is not None:
             jobs += [(("grip", s, r), bags[s], "hybrid", 25, 50, 0.8, a.eval, a.horizon,
                       {"grip_offset": a.grip_offset}) for s, r in runs]
+        if a.physics_row > 0 and a.eval == "kinematic":
+            jobs += [(("phys", s, 0), bags[s], "hybrid", 25, 50, 0.8, "physics", a.physics_row, {}) for s in seeds]
         res = {}
         for key, m in tqdm(pool.map(run_one, jobs), total=len(jobs), desc="hybrid PSO runs", unit="run"):
             res[key] = m
@@ -129,16 +136,19 @@ def main() -> None:
     if a.grip_offset is not None:
         rows.append((f"Hybrid 25x50, grip {a.grip_offset * 1000:g} mm",
                      summarize([res[("grip", s, r)] for s, r in runs])))
+    if a.physics_row > 0 and a.eval == "kinematic":
+        rows.append((f"Hybrid 25x50, physics {a.physics_row * 1000:.1f} ms horizon",
+                     summarize([res[("phys", s, 0)] for s in seeds])))
     ik_ratio = rows[0][1]["lifting_ratio"]
     sel = "first seeds where IK fails" if not a.all_seeds else "seeds 0..N-1"
     print(f"\nFig. 5 left: {len(seeds)} trajectories ({sel}: {seeds}) x {a.pso_seeds} PSO seeds, eval={a.eval}, "
           f"hpe noise")
-    print("| method | lifting ratio (mean ± std) | vs IK | success | frames/s |")
-    print("|---|---|---|---|---|")
+    print("| method | runs | lifting ratio (mean ± s.e.m.; std) | vs IK | success | PSO iterations/frame | frames/s |")
+    print("|---|---|---|---|---|---|---|")
     for name, r in rows:
         ratio = r["lifting_ratio"] / ik_ratio if ik_ratio > 0 else float("inf")
-        print(f"| {name} | {r['lifting_ratio']:.3f} ± {r['lifting_ratio_std']:.3f} | {ratio:.2f}x | "
-              f"{r['success']:.0%} | {r['fps']:.0f} |")
+        print(f"| {name} | {r['n']} | {r['lifting_ratio']:.3f} ± {r['lifting_ratio_sem']:.3f}; {r['lifting_ratio_std']:.3f} "
+              f"| {ratio:.2f}x | {r['success']:.0%} | {r['mean_pso_iterations']:.1f} | {r['fps']:.0f} |")
     wrows = []
     for wt in w_tasks:
         ms = [res[("size", 25, 50, s, r)] if wt == 0.8 else res[("wtask", wt, s, r)] for s, r in runs] \
@@ -159,8 +169,9 @@ def main() -> None:
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
     names = [n for n, _ in rows]
     ax[0].bar(names, [r["lifting_ratio"] * 100 for _, r in rows],
-              yerr=[r["lifting_ratio_std"] * 100 for _, r in rows], color=["gray"] + ["tab:blue"] * (len(rows) - 1))
-    ax[0].set_ylabel("lifting frames in sequence of interest (%)")
+              yerr=[r["lifting_ratio_sem"] * 100 for _, r in rows], capsize=3,
+              color=["gray"] + ["tab:blue"] * (len(rows) - 1))
+    ax[0].set_ylabel("lifting frames in sequence of interest (%, ± s.e.m.)")
     ax[0].set_title(f"Lifting ratio, {len(seeds)} hpe trajectories ({a.eval})")
     ax[0].tick_params(axis="x", rotation=30)
     ax[1].bar([f"{w:g}" for w, _ in wrows], [r["success"] * 100 for _, r in wrows], color="tab:green")
