@@ -77,6 +77,8 @@ def add_scene(spec: mujoco.MjSpec, cfg: SceneConfig) -> None:
         friction=cfg.table_friction, contype=1, conaffinity=1, rgba=[0.45, 0.35, 0.25, 1],
         solref=[0.004, 1], solimp=[0.95, 0.99, 0.001, 0.5, 2],
     )
+    wb.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[2, 2, 0.1], pos=[0, 0, cfg.table_height - 0.75],
+                contype=1, conaffinity=1, rgba=[0.3, 0.3, 0.3, 1])
     o = cfg.object
     body = wb.add_body(name="object", pos=cfg.object_pos(), quat=o.quat)
     body.add_freejoint(name="object_free")
@@ -85,7 +87,7 @@ def add_scene(spec: mujoco.MjSpec, cfg: SceneConfig) -> None:
     size = list(o.size) + [0.0] * (3 - len(o.size))
     body.add_geom(
         name="object_geom", type=gtype, size=size, mass=o.mass, friction=o.friction,
-        contype=1, conaffinity=3, condim=4, rgba=[0.2, 0.5, 0.9, 1],
+        contype=1, conaffinity=3, condim=6, rgba=[0.2, 0.5, 0.9, 1],  # 6: rolling friction stops a rolling ball
         solref=[0.004, 1], solimp=[0.95, 0.99, 0.001, 0.5, 2],
     )
     wb.add_camera(name="overview", pos=[0.0, 0.55, 0.5], xyaxes=[-1, 0, 0, 0, -0.6, 0.8])
