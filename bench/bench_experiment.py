@@ -80,9 +80,9 @@ def main() -> None:
     ap.add_argument("--eval", choices=["kinematic", "physics"], default="kinematic",
                     help="particle evaluation mode (physics is ~20-50x slower)")
     ap.add_argument("--horizon", type=float, default=1 / 60, help="physics horizon in s (the authors' 0.1 is slowest)")
-    ap.add_argument("--grip-offset", type=float, default=0.004,
-                    help="also run 25x50 with this E_task penetration optimum in m (default: the authors' 4 mm; "
-                         "the run's own default is RetargetConfig's per-mode value)")
+    ap.add_argument("--grip-offset", type=float, default=0.012,
+                    help="also run 25x50 with this E_task penetration optimum in m, next to the default (the "
+                         "authors' 4 mm); default 0.012: a deeper kinematic target that squeezes harder")
     ap.add_argument("--pso-seeds", type=int, default=3,
                     help="PSO seeds per trajectory (results vary a lot between seeds; means are over all runs)")
     ap.add_argument("--physics-row", type=float, default=1 / 60, metavar="HORIZON",

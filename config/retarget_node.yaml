@@ -13,7 +13,7 @@ retarget_node:
     horizon: 0.1                      # s per particle, physics mode
     threads: 1                        # rollout threads, physics mode
     gating: true                      # full swarm only when > 2 fingertips are near the object
-    grip_offset: -1.0                 # m; < 0 = RetargetConfig's default: 0.004 physics, 0.012 kinematic
+    grip_offset: -1.0                 # m; < 0 = RetargetConfig's default (the authors' 0.004)
     w_smooth: 0.0
     seed: 0
     empty_behavior: task_only         # on an empty skeleton: task_only | hold

@@ -1,4 +1,5 @@
-"""`hand-retarget`: command-line entry point (synth, replay, info, bag recover, play, teleop)."""
+"""`hand-retarget`: command-line entry point (synth, replay, info, bag recover, play, teleop,
+train-hpe)."""
 from __future__ import annotations
 
 import argparse
@@ -144,6 +145,14 @@ def cmd_teleop(a: argparse.Namespace) -> int:
     return run_teleop(a)
 
 
+def cmd_train_hpe(a: argparse.Namespace) -> int:
+    from hand_pose_estimator.train import run
+
+    words = getattr(a, "command_line", [])
+    a.argv = words[words.index("train-hpe") + 1:] if "train-hpe" in words else None
+    return run(a)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="hand-retarget", description="Task-oriented hand motion retargeting "
                                 "(IK + Hybrid PSO) onto a simulated MuJoCo hand.")
@@ -175,8 +184,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--w-smooth", type=float, default=0.0,
                    help="weight of a temporal smoothness term (not in the paper; 0 = paper-faithful)")
     r.add_argument("--grip-offset", type=float, default=None,
-                   help="E_task optimum penetration in m (default: 0.004 with --eval physics, the authors'; "
-                        "0.012 with --eval kinematic, see RetargetConfig)")
+                   help="E_task optimum penetration in m (default 0.004, the authors')")
     r.add_argument("--horizon", type=float, default=0.1, help="seconds simulated per particle in physics mode")
     r.add_argument("--threads", type=int, default=1, help="native rollout threads in physics mode")
     r.add_argument("--no-gating", action="store_true",
@@ -227,11 +235,19 @@ def build_parser() -> argparse.ArgumentParser:
                        "optional recorder) as separate processes with a live status line")
     add_teleop_arguments(t)
     t.set_defaults(func=cmd_teleop)
+
+    from hand_pose_estimator.train import add_arguments as add_train_hpe_arguments
+
+    th = sub.add_parser("train-hpe", help="train the depth hand pose network on synthetic renders or a real "
+                        "dataset folder; writes a checkpoint + JSON report (hand_pose_estimator.train)")
+    add_train_hpe_arguments(th)
+    th.set_defaults(func=cmd_train_hpe)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
+    a.command_line = list(sys.argv[1:] if argv is None else argv)  # train-hpe records it
     logging.basicConfig(level=logging.WARNING, format="[%(levelname)s] %(name)s: %(message)s", stream=sys.stderr)
     logging.getLogger("hand_retarget_ros").setLevel(logging.DEBUG if getattr(a, "verbose", False) else logging.INFO)
     try:

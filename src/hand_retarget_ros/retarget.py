@@ -25,10 +25,8 @@ class RetargetConfig:
     pso: PSOConfig = field(default_factory=PSOConfig)
     weights: EnergyWeights = field(default_factory=EnergyWeights)
     ik: IKConfig = field(default_factory=IKConfig)
-    # E_task's penetration optimum.  None: the authors' 4 mm in physics mode, where contact stops the
-    # fingers at the surface and the offset becomes grip force; 12 mm in kinematic mode, where a target
-    # 4 mm inside the surface under position control squeezes too weakly to lift (measured in
-    # bench/bench_experiment.py).
+    # E_task's penetration optimum; None = the authors' 4 mm in both modes.  (A deeper 12 mm kinematic
+    # target, meant to squeeze harder under position control, measured no better: bench_experiment.py.)
     grip_offset: float | None = None
 
     def __post_init__(self):
@@ -37,7 +35,7 @@ class RetargetConfig:
         if self.horizon <= 0:
             raise ValueError(f"horizon must be positive, got {self.horizon}")
         if self.grip_offset is None:
-            self.grip_offset = 0.004 if self.eval_mode == "physics" else 0.012
+            self.grip_offset = 0.004
         self.weights.grip_offset = self.grip_offset
 
 

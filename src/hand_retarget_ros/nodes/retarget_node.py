@@ -111,7 +111,7 @@ class RetargetNode(Node):
         declare(self, "threads", 1, "native rollout threads in physics mode")
         declare(self, "gating", True, "full swarm only when > 2 fingertips are near the object")
         declare(self, "grip_offset", -1.0, "E_task optimum penetration (m); < 0: the core's default for "
-                "eval_mode (RetargetConfig: 0.004 physics, 0.012 kinematic)")
+                "eval_mode (RetargetConfig: the authors' 0.004)")
         declare(self, "w_smooth", 0.0, "temporal smoothness weight (not in the paper; 0 = off)")
         declare(self, "seed", 0, "PSO random seed")
         declare(self, "empty_behavior", "task_only",
