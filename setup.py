@@ -45,7 +45,7 @@ setup(
     python_requires='>=3.10',
     package_dir={'': 'src'},
     packages=find_packages('src'),
-    package_data={PACKAGE: ['models/*.xml']},
+    package_data={PACKAGE: ['models/*.xml'], 'hand_pose_estimator': ['models/*.pt', 'models/*.json']},
     data_files=data_files,
     install_requires=['setuptools'],
     zip_safe=False,
@@ -56,6 +56,8 @@ setup(
             'sim_node = hand_retarget_ros.nodes.sim_node:main',
             'retarget_node = hand_retarget_ros.nodes.retarget_node:main',
             'skeleton_player = hand_retarget_ros.nodes.skeleton_player:main',
+            'camera_node = hand_pose_estimator.nodes.camera_node:main',
+            'hpe_node = hand_pose_estimator.nodes.hpe_node:main',
         ],
     },
 )

@@ -67,7 +67,8 @@ def test_launch_file_matches_setup_py_and_config() -> None:
     nodes = launch_nodes()
     executables = {n['executable'] for n in nodes}
     scripts = console_scripts()
-    node_scripts = {k for k in scripts if k != 'hand-retarget'}
+    # the live graph's nodes; the camera/HPE nodes (hand_pose_estimator) are not in the launch file yet
+    node_scripts = {k for k, v in scripts.items() if v.startswith('hand_retarget_ros.nodes.')}
     assert executables == node_scripts == CONTRACT_EXECUTABLES, (executables, node_scripts)
     for n in nodes:
         assert n['package'] == PACKAGE and n['name'] == n['executable'], n

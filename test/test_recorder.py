@@ -352,7 +352,7 @@ def test_sigkill_loses_at_most_one_second_and_recovers(tmp_path: Path, graph) ->
         stamps: list[int] = []
         kill_ns = None
         while time.monotonic() - t_start < 3.4:
-            stamps.append(publish_pose(pose, seq, 0.035 + max(0, seq - 100) * 0.001))  # lifted after ~1 s
+            stamps.append(publish_pose(pose, seq, 0.035 + max(0, seq - 50) * 0.002))  # lifted after ~0.5 s
             publish_contact(contact, 0.003)
             seq += 1
             if kill_ns is None and time.monotonic() - t_start >= 3.0:

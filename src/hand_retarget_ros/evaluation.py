@@ -29,45 +29,78 @@ class Evaluator(Protocol):
 
 
 class KinematicEvaluator:
-    """Forward kinematics per particle on one reused MjData."""
+    """Forward kinematics per particle on one reused MjData.
+
+    Single-threaded on purpose, whatever ``nthread`` a caller asks for: mj_kinematics releases the GIL,
+    but on a hand model a call is ~2 us and the Python around each call (qpos in, site_xpos out) holds
+    the GIL for about as long, so two Python threads splitting the batch contend for the GIL and run no
+    faster than one (measured: bench/bench_pso.py, the kinematic threads=2 row and its GIL line).  The
+    loop is therefore kept as lean as Python allows: cached views of d.qpos / d.site_xpos (each
+    attribute access builds a new array), np.copyto in and out, one full site_xpos copy per particle
+    into a reused (N, nsite, 3) buffer, and the keypoint / task-site selection done once, vectorised.
+    """
 
     def __init__(self, hand: HandModel):
         self.hand = hand
         self.model = hand.model
         self.data = mujoco.MjData(self.model)
         self.nq = self.model.nq
+        self._qpos = self.data.qpos  # views into the MjData's buffers, valid for its lifetime
+        self._site_xpos = self.data.site_xpos
+        self._q0 = self.data.qpos.copy()  # qpos of the frame's state
+        self._qbuf = np.empty((0, self.nq))  # particles' qpos, reused (grown on demand)
+        self._sbuf = np.empty((0, self.model.nsite, 3))  # particles' site_xpos, reused
 
     def set_state(self, state: np.ndarray) -> None:
         mujoco.mj_setState(self.model, self.data, np.asarray(state, float), FULL_STATE)
         h = self.hand
         a = h.object_qposadr
-        self.obj_pos = self.data.qpos[a:a + 3].copy()
-        self.obj_rot = quat_to_mat(self.data.qpos[a + 3:a + 7])
+        self._q0 = self.data.qpos.copy()
+        self.obj_pos = self._q0[a:a + 3].copy()
+        self.obj_rot = quat_to_mat(self._q0[a + 3:a + 7])
 
     def _points(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Keypoints (N, 21, 3) and task points (N, 6, 3) for N full qpos vectors."""
+        """Keypoints (N, 21, 3) and task points (N, 6, 3) for N full qpos vectors (fresh arrays)."""
         h, m, d = self.hand, self.model, self.data
         n = qpos.shape[0]
-        kp = np.empty((n, h.kp_site_ids_filled.size, 3))
-        tp = np.empty((n, 6, 3))
-        for i in range(n):  # mj_kinematics is 2 µs: the loop is the batched form at swarm sizes
-            d.qpos[:] = qpos[i]
-            mujoco.mj_kinematics(m, d)
-            kp[i] = d.site_xpos[h.kp_site_ids_filled]
-            tp[i] = d.site_xpos[h.task_site_ids_filled]
-        return kp, tp
+        if self._sbuf.shape[0] < n:
+            self._sbuf = np.empty((n, m.nsite, 3))
+        sites = self._sbuf[:n]
+        q, xs, kin, copyto = self._qpos, self._site_xpos, mujoco.mj_kinematics, np.copyto
+        for row, out in zip(qpos, sites):  # mj_kinematics is 2 us: the loop is the batched form at swarm sizes
+            copyto(q, row)
+            kin(m, d)
+            copyto(out, xs)
+        # np.take, not sites[:, ids]: a C-contiguous copy (the fancy-indexed result is a transposed layout,
+        # and numpy's reductions downstream would then round differently from the per-particle original)
+        return np.take(sites, h.kp_site_ids_filled, axis=1), np.take(sites, h.task_site_ids_filled, axis=1)
+
+    def _particle_qpos(self, actions: np.ndarray) -> np.ndarray:
+        """(N, nq): the frame's qpos with each particle's actions written in (a reused buffer)."""
+        n = actions.shape[0]
+        if self._qbuf.shape[0] < n:
+            self._qbuf = np.empty((n, self.nq))
+        qpos = self._qbuf[:n]
+        qpos[:] = self._q0
+        self.hand.set_actions_qpos(qpos, actions)
+        return qpos
 
     def evaluate(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         h = self.hand
-        qpos = np.repeat(self.data.qpos[None], actions.shape[0], axis=0)
-        h.set_actions_qpos(qpos, actions)
-        kp, tp = self._points(qpos)
+        kp, tp = self._points(self._particle_qpos(actions))
         sd = signed_distance(tp, h.object_shape, h.object_size, self.obj_pos, self.obj_rot)
         return kp, sd
 
 
 class PhysicsEvaluator(KinematicEvaluator):
-    """Each particle's targets held for ``horizon`` s from the frame's state, batched with mujoco.rollout."""
+    """Each particle's targets held for ``horizon`` s from the frame's state, batched with mujoco.rollout.
+
+    The rollout inputs (initial states, controls) and outputs (states, sensordata) live in buffers reused
+    across calls and sized to the largest batch seen; ``Rollout.rollout(..., skip_checks=True)`` then
+    skips the wrapper's shape inference, tiling and allocation (the 0.7 MB state output of a 25 x 50-step
+    batch is no longer allocated and page-faulted in every call).  One persistent pool: nthread=0 (rollouts
+    on the calling thread) for one thread, else ``nthread`` workers with one MjData each.
+    """
 
     def __init__(self, hand: HandModel, horizon: float = 0.1, nthread: int = 1):
         super().__init__(hand)
@@ -76,24 +109,48 @@ class PhysicsEvaluator(KinematicEvaluator):
         self.pool = rollout.Rollout(nthread=self.nthread if self.nthread > 1 else 0)
         self.datas = [mujoco.MjData(self.model) for _ in range(self.nthread)]
         self.nstate = mujoco.mj_stateSize(self.model, FULL_STATE)
+        self._cap = 0
+        self.state = np.zeros(self.nstate)
+        self._ctrl_spec = mujoco.mjtState.mjSTATE_CTRL.value
 
     def set_state(self, state: np.ndarray) -> None:
         self.state = np.asarray(state, float).copy()
         mujoco.mj_setState(self.model, self.data, self.state, FULL_STATE)
+        self._q0 = self.data.qpos.copy()
+        if self._cap:
+            self._init[:] = self.state
+
+    def _reserve(self, n: int) -> None:
+        if n <= self._cap:
+            return
+        m, k = self.model, self.nstep
+        self._cap = n
+        self._models = [m] * n  # skip_checks: one model per rollout, no singleton expansion
+        self._init = np.empty((n, self.nstate))
+        self._init[:] = self.state
+        self._control = np.empty((n, k, m.nu))
+        self._states = np.empty((n, k, self.nstate))
+        self._sensordata = np.empty((n, k, m.nsensordata))
+
+    def _rollout(self, actions: np.ndarray) -> np.ndarray:
+        """Final full states (N, nstate) of the N particles' rollouts: a view into a reused buffer."""
+        n = actions.shape[0]
+        self._reserve(n)
+        control = self._control[:n]
+        control[:] = self.data.ctrl  # controls the particles do not set: the frame's
+        control[:, :, self.hand.act_ids] = np.asarray(actions, float)[:, None, :]  # held for every step
+        states = self._states[:n]
+        self.pool.rollout(self._models[:n], self.datas, self._init[:n], control, control_spec=self._ctrl_spec,
+                          skip_checks=True, nstep=self.nstep, state=states, sensordata=self._sensordata[:n])
+        return states[:, -1, :]
 
     def raw_rollout(self, actions: np.ndarray) -> np.ndarray:
         """Final full states (N, nstate) of the N particles' rollouts."""
-        n = actions.shape[0]
-        ctrl = np.repeat(self.data.ctrl[None], n, axis=0)
-        ctrl[:, self.hand.act_ids] = actions
-        init = np.repeat(self.state[None], n, axis=0)
-        control = np.repeat(ctrl[:, None, :], self.nstep, axis=1)
-        states, _ = self.pool.rollout(self.model, self.datas, init, control, nstep=self.nstep)
-        return states[:, -1, :]
+        return self._rollout(actions).copy()
 
     def evaluate(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         h = self.hand
-        final = self.raw_rollout(actions)
+        final = self._rollout(actions)
         qpos = final[:, 1:1 + self.nq]  # FULLPHYSICS layout: time, qpos, qvel, ...
         kp, tp = self._points(qpos)
         a = h.object_qposadr
@@ -105,6 +162,8 @@ class PhysicsEvaluator(KinematicEvaluator):
 
 
 def make_evaluator(mode: str, hand: HandModel, horizon: float = 0.1, nthread: int = 1) -> Evaluator:
+    """``nthread`` applies to physics (rollout threads); kinematic mode is single-threaded, see
+    KinematicEvaluator for why threads do not help it."""
     if mode == "kinematic":
         return KinematicEvaluator(hand)
     if mode == "physics":

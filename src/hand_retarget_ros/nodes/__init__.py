@@ -50,7 +50,14 @@ class LogLimiter:
             return
         n = self._suppressed.pop(key, 0)
         self._last[key] = now
-        getattr(self.logger, level)(msg + (f" ({n} more like it in the last {self.period:g} s)" if n else ""))
+        text = msg + (f" ({n} more like it in the last {self.period:g} s)" if n else "")
+        # one call site per severity: rclpy refuses a second severity from the same line
+        if level == "warning":
+            self.logger.warning(text)
+        elif level == "info":
+            self.logger.info(text)
+        else:
+            self.logger.error(text)
 
 
 def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = None,

@@ -1,0 +1,530 @@
+"""camera_node: the depth camera driver of the front end (docs/hpe.md).
+
+Publishes ``sensor_msgs/Image`` (``16UC1``, millimetres, 0 = invalid; REP 118) on
+``/camera/depth/image_raw`` and the matching ``sensor_msgs/CameraInfo`` on ``/camera/depth/camera_info``
+(sensor-data QoS, frame ``camera_depth_optical_frame``; both with the same stamp), at ``rate_hz``.
+
+``source``:
+
+* ``synthetic``: a synthetic operator (``SyntheticOperator(HandModel(hand_yaml, scene))``, seed ``seed``,
+  its random human hand shape and a random skin thickness) rendered by
+  :class:`~hand_pose_estimator.depth_render.DepthRenderer` with the :class:`DepthNoise` sensor model, in
+  real time (the frame shown is the one due at the wall-clock time: frames are skipped, not slowed, when
+  rendering lags). The object rests on the table until the grasp and then moves with the hand.
+  Also publishes the ground truth on ``/hand_pose/skeleton_gt`` (PoseArray, optical frame, the image's
+  stamp) and, before each pass, the object's start pose on ``/object/initial_pose`` (transient local; the
+  sim resets the scene there). ``loop``: start again, with seed ``seed + pass * loop_seed_step``.
+* ``file``: ``input_path`` = a folder of 16-bit PNG depth frames (millimetres, sorted by name) with the
+  intrinsics from ``intrinsics_yaml`` (default ``<folder>/intrinsics.yaml`` if present, else
+  ``config/camera_intrinsics.yaml``), or a rosbag2 (directory or .mcap/.db3) whose ``bag_topic``
+  carries ``16UC1``/``mono16``/``32FC1`` images (intrinsics from ``bag_camera_info_topic`` when the bag has
+  it). Played at ``rate_hz``, every frame once per pass.
+* ``realsense``: an Intel RealSense (pyrealsense2, optional: ``pip install -r requirements-realsense.txt``;
+  it needs Debian's ``libusb-1.0-0``). Defaults as realsense-ros publishes the depth stream: 848x480 z16
+  at 30 Hz, frame ``camera_depth_optical_frame``, intrinsics from the device (its depth stream is
+  undistorted). realsense-ros' own topic is ``/camera/camera/depth/image_rect_raw``: remap if a graph
+  expects that name. No pyrealsense2 or no device: one error line, exit code 2.
+
+Bad frames (unreadable PNG, not 16-bit, wrong size, all zeros, an undecodable bag image) are logged
+(rate-limited, with the reason) and skipped; the node keeps running. A source that cannot start exits
+with code 2 and a ``cannot start: <reason>`` line, bad parameters with code 1. Without ``loop`` the node
+exits 0 at the end of a finite source.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import hand_retarget_ros  # noqa: F401  (MUJOCO_GL=egl before mujoco)
+import cv2
+import numpy as np
+from geometry_msgs.msg import PoseArray, PoseStamped
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, Image
+
+from hand_retarget_ros import ros_conv as rc
+from hand_retarget_ros.cli import DEFAULT_HAND, DEFAULT_SCENE, _load_scene
+from hand_retarget_ros.hand_model import find_config
+
+from ..depth_render import Intrinsics
+from . import LATCHED_QOS, SENSOR_QOS, ConfigError, LogLimiter, declare, run_node
+
+SOURCES = ("synthetic", "file", "realsense")
+DEFAULT_INTRINSICS = "camera_intrinsics.yaml"
+REALSENSE_SIZE = (848, 480)
+
+
+class SourceError(Exception):
+    """The source cannot deliver frames (no device, no driver, nothing to play): exit code 2."""
+
+
+@dataclass
+class Frame:
+    """One frame from a source: a depth image (uint16 mm), or the reason it is unusable."""
+
+    depth_mm: np.ndarray | None
+    error: str | None = None  # why the frame is unusable (the log key: one line per distinct reason)
+    joints_cam: np.ndarray | None = None  # ground truth (synthetic)
+    name: str = ""
+
+
+def check_frame(depth: np.ndarray | None, width: int, height: int) -> str | None:
+    """Why a depth frame can't be published (None when it can)."""
+    if depth is None:
+        return "no image"
+    if depth.dtype != np.uint16:
+        return f"not a 16-bit depth image (dtype {depth.dtype})"
+    if depth.ndim != 2:
+        return f"not a single-channel image (shape {depth.shape})"
+    if depth.shape != (height, width):
+        return f"wrong size {depth.shape[1]}x{depth.shape[0]} (expected {width}x{height})"
+    if not depth.any():
+        return "all pixels invalid (0)"
+    return None
+
+
+# --------------------------------------------------------------------------------------------------
+# sources (no rclpy)
+# --------------------------------------------------------------------------------------------------
+class Source:
+    """A frame source. ``length`` is None for a live device; ``realtime`` sources are indexed by the wall
+    clock (frames due while the node was busy are skipped)."""
+
+    intrinsics: Intrinsics
+    length: int | None = None
+    realtime: bool = False
+
+    def begin_pass(self, n: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """Called before pass ``n`` (0, 1, ...); may return the object's start pose (pos, quat wxyz)."""
+        return None
+
+    def frame(self, k: int) -> Frame | None:
+        """Frame ``k`` of the pass (a live source ignores ``k``; None = no new frame yet)."""
+        raise NotImplementedError
+
+    def describe(self) -> str:
+        return type(self).__name__
+
+    def close(self) -> None:
+        pass
+
+
+class SyntheticSource(Source):
+    """The synthetic operator's demonstration rendered with sensor noise (see the module docstring)."""
+
+    realtime = True
+
+    def __init__(self, intrinsics: Intrinsics, hand_yaml: str, scene_yaml: str, seed: int, rate_hz: float,
+                 noise_scale: float, seed_step: int, max_range_m: float):
+        from hand_retarget_ros.hand_model import HandModel
+
+        from ..depth_render import DepthNoise, DepthRenderer, carried_object_poses, random_thickness
+        from ..synthetic_operator import SyntheticOperator
+
+        self.intrinsics = intrinsics
+        self.scene, self.camera, _ = _load_scene(scene_yaml)
+        self.hand = HandModel(hand_yaml, self.scene)
+        self.operator = SyntheticOperator(self.hand)
+        self.seed, self.seed_step, self.rate_hz = int(seed), int(seed_step), float(rate_hz)
+        self._carried = carried_object_poses
+        self._thickness = random_thickness
+        noise = DepthNoise().scaled(noise_scale) if noise_scale > 0 else None
+        self._demo_for(self.seed)
+        try:
+            self.renderer = DepthRenderer(self.demo.shape, intrinsics, self.camera, self.scene, noise,
+                                          hand_yaml=hand_yaml, thickness=self.thickness, max_range_m=max_range_m,
+                                          seed=self.seed)
+        except (ValueError, FileNotFoundError):
+            raise
+        except Exception as e:  # noqa: BLE001 - no usable GL (EGL missing, bad MUJOCO_GL): exit 2, no traceback
+            raise SourceError(f"offscreen depth rendering unavailable (MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}): "
+                              f"{type(e).__name__}: {e}") from None
+        self.pass_seed = self.seed
+
+    def _demo_for(self, seed: int) -> None:
+        from ..synthetic_operator import OperatorConfig
+
+        self.demo = self.operator.generate(OperatorConfig(seed=seed, rate_hz=self.rate_hz))
+        self.poses = self._carried(self.demo, self.hand.actuator_names)
+        self.thickness = self._thickness(np.random.default_rng([seed, 1]))
+        self.length = len(self.demo.intent)
+
+    def begin_pass(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        seed = self.seed + n * self.seed_step
+        if seed != self.pass_seed:
+            self._demo_for(seed)
+            self.renderer.set_shape(self.demo.shape, self.thickness)
+            self.pass_seed = seed
+        return self.demo.object_pos, self.demo.object_quat
+
+    def frame(self, k: int) -> Frame:
+        depth, joints = self.renderer.render(self.demo.intent[k], self.poses[k])
+        return Frame(depth, None, joints, f"seed {self.pass_seed} frame {k}")
+
+    def describe(self) -> str:
+        s = self.demo.shape
+        return (f"synthetic operator seed {self.pass_seed}: {self.length} frames ({self.length / self.rate_hz:.1f} s), "
+                f"hand scale {s.scale:.3f}, thickness {self.thickness:.2f}, object {self.scene.object.shape}, "
+                f"noise {'on' if self.renderer.noise is not None else 'off'}")
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+class FolderSource(Source):
+    """16-bit PNG depth frames (mm) of a folder, sorted by file name, read as they are published."""
+
+    def __init__(self, folder: Path, intrinsics: Intrinsics):
+        self.files = sorted(p for p in folder.iterdir() if p.suffix.lower() == ".png" and p.is_file())
+        if not self.files:
+            raise SourceError(f"{folder}: no .png depth frames")
+        self.folder, self.intrinsics, self.length = folder, intrinsics, len(self.files)
+
+    def frame(self, k: int) -> Frame:
+        p = self.files[k]
+        img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+        if img is None:
+            return Frame(None, "unreadable PNG", name=p.name)
+        return Frame(img, None, name=p.name)
+
+    def describe(self) -> str:
+        return f"{self.folder}: {self.length} PNG frames"
+
+
+def image_msg_to_mm(msg: Any) -> np.ndarray:
+    """uint16 millimetres of a (rosbags or rclpy) sensor_msgs/Image: 16UC1 / mono16 as is, 32FC1 metres
+    converted (NaN / inf / <= 0 -> 0). Raises ValueError for other encodings or an inconsistent size."""
+    enc = str(msg.encoding).lower()
+    dtype = {"16uc1": np.uint16, "mono16": np.uint16, "32fc1": np.float32}.get(enc)
+    if dtype is None:
+        raise ValueError(f"unsupported encoding {msg.encoding!r} (expected 16UC1, mono16 or 32FC1)")
+    h, w, step = int(msg.height), int(msg.width), int(msg.step)
+    item = np.dtype(dtype).itemsize
+    try:  # bytes, array.array (rclpy), np.ndarray (rosbags): all expose a buffer
+        buf = np.frombuffer(msg.data, np.uint8)
+    except (TypeError, ValueError):
+        buf = np.asarray(msg.data, np.uint8).reshape(-1)
+    if h < 1 or w < 1 or step < w * item or buf.size < h * step:
+        raise ValueError(f"inconsistent image: {w}x{h}, step {step}, {buf.size} bytes")
+    order = ">" if msg.is_bigendian else "<"
+    a = buf[:h * step].reshape(h, step)[:, :w * item].copy().view(np.dtype(dtype).newbyteorder(order))
+    if dtype is np.float32:
+        a = a.astype(np.float32)
+        ok = np.isfinite(a) & (a > 0)
+        return np.where(ok, np.clip(np.rint(a * 1000.0), 0, 65535), 0).astype(np.uint16)
+    return a.astype(np.uint16)
+
+
+class BagSource(Source):
+    """Depth images of a rosbag2 topic (all read at start)."""
+
+    def __init__(self, path: Path, topic: str, info_topic: str, intrinsics: Intrinsics):
+        from hand_retarget_ros.bag_io import BagError, read_topic_arrays
+
+        try:
+            self.msgs = read_topic_arrays(path, topic)
+        except BagError as e:
+            raise SourceError(str(e)) from None
+        if not self.msgs:
+            raise SourceError(f"{path}: topic {topic} has no messages")
+        self.intrinsics = intrinsics
+        self.from_bag_info = False
+        if info_topic:
+            try:
+                infos = read_topic_arrays(path, info_topic)
+            except BagError:
+                infos = []
+            if infos:
+                ci = infos[0][1]
+                self.intrinsics = Intrinsics.from_k(ci.width, ci.height, ci.k)
+                self.from_bag_info = True
+        self.path, self.topic, self.length = path, topic, len(self.msgs)
+
+    def frame(self, k: int) -> Frame:
+        stamp, msg = self.msgs[k]
+        name = f"message {k} (t={stamp})"
+        try:
+            return Frame(image_msg_to_mm(msg), None, name=name)
+        except ValueError as e:
+            return Frame(None, str(e), name=name)
+
+    def describe(self) -> str:
+        return (f"{self.path} {self.topic}: {self.length} images, intrinsics from "
+                f"{'the bag' if self.from_bag_info else 'YAML'}")
+
+
+class RealSenseSource(Source):
+    """An Intel RealSense depth stream via pyrealsense2 (imported here: an optional dependency)."""
+
+    def __init__(self, width: int, height: int, fps: int, serial: str):
+        try:
+            import pyrealsense2 as rs
+        except ImportError as e:
+            raise SourceError(f"pyrealsense2 is not installed ({e}); install the optional extra with "
+                              "`pip install -r requirements-realsense.txt` (needs Debian's libusb-1.0-0)") from None
+        try:
+            ctx = rs.context()
+            devices = list(ctx.query_devices())
+        except Exception as e:  # noqa: BLE001 - librealsense raises RuntimeError subclasses of its own
+            raise SourceError(f"RealSense: cannot enumerate devices: {e}") from None
+        if not devices:
+            raise SourceError("no RealSense device found (is it plugged in, over USB 3, with udev rules?)")
+        self.rs = rs
+        try:
+            self.pipe = rs.pipeline(ctx)
+            cfg = rs.config()
+            if serial:
+                cfg.enable_device(serial)
+            cfg.enable_stream(rs.stream.depth, width, height, rs.format.z16, fps)
+            profile = self.pipe.start(cfg)
+            self.scale_mm = profile.get_device().first_depth_sensor().get_depth_scale() * 1000.0
+            i = profile.get_stream(rs.stream.depth).as_video_stream_profile().get_intrinsics()
+        except Exception as e:  # noqa: BLE001
+            raise SourceError(f"RealSense: cannot start a {width}x{height} z16 depth stream at {fps} Hz"
+                              f"{' on ' + serial if serial else ''}: {e}") from None
+        self.intrinsics = Intrinsics(i.width, i.height, i.fx, i.fy, i.ppx, i.ppy)
+        self.name = devices[0].get_info(rs.camera_info.name) if hasattr(devices[0], "get_info") else "RealSense"
+
+    def frame(self, k: int) -> Frame | None:
+        frames = self.pipe.poll_for_frames()
+        if not frames:
+            return None
+        depth = frames.get_depth_frame()
+        if not depth:
+            return None
+        a = np.asanyarray(depth.get_data())
+        if abs(self.scale_mm - 1.0) > 1e-6:
+            a = np.clip(np.rint(a * self.scale_mm), 0, 65535).astype(np.uint16)
+        return Frame(np.ascontiguousarray(a, np.uint16), None, name=f"frame {depth.get_frame_number()}")
+
+    def describe(self) -> str:
+        k = self.intrinsics
+        return f"{self.name}: {k.width}x{k.height} depth, {self.scale_mm:g} mm per unit"
+
+    def close(self) -> None:
+        try:
+            self.pipe.stop()
+        except Exception:  # noqa: BLE001
+            pass
+
+
+# --------------------------------------------------------------------------------------------------
+# the node
+# --------------------------------------------------------------------------------------------------
+def camera_info_msg(k: Intrinsics, frame_id: str) -> CameraInfo:
+    d = k.to_camera_info_dict()
+    msg = CameraInfo(height=k.height, width=k.width, distortion_model=d["distortion_model"])
+    msg.header.frame_id = frame_id
+    msg.d = d["d"]
+    msg.k, msg.r, msg.p = d["k"], d["r"], d["p"]
+    return msg
+
+
+class CameraNode(Node):
+    """The driver: one source, a publisher pair (image + camera_info), optional ground truth (see the
+    module docstring); ``run`` publishes in the calling thread (the GL context of the synthetic source
+    lives there) and returns the exit code."""
+
+    def __init__(self, **node_kwargs: Any) -> None:
+        """``node_kwargs`` go to ``rclpy.node.Node`` (context, parameter_overrides, ...)."""
+        super().__init__("camera_node", **node_kwargs)
+        source = declare(self, "source", "synthetic", "synthetic | file | realsense", True)
+        self.rate_hz = declare(self, "rate_hz", 30.0, "frame rate (wall clock); realsense: the stream's fps", True)
+        intr_yaml = declare(self, "intrinsics_yaml", "",
+                            "intrinsics YAML (ROS camera_calibration layout or flat fx, fy, cx, cy, width, height); "
+                            "'' = <folder>/intrinsics.yaml for a PNG folder if present, else "
+                            f"config/{DEFAULT_INTRINSICS} (realsense: the device's)", True)
+        width = declare(self, "width", 0, "image width; 0 = the intrinsics' (realsense: 848)", True)
+        height = declare(self, "height", 0, "image height; 0 = the intrinsics' (realsense: 480)", True)
+        self.frame_id = declare(self, "frame_id", "camera_depth_optical_frame", "frame of image and camera_info", True)
+        self.loop = declare(self, "loop", False, "start again at the end of a finite source instead of exiting", True)
+        self.start_delay = declare(self, "start_delay_s", 1.0,
+                                   "wait after the initial object pose before the first frame (s)", True)
+        self.min_subscribers = declare(self, "wait_for_subscribers", 0,
+                                       "after start_delay_s, also wait until the image topic has this many "
+                                       "subscribers", True)
+        hand_yaml = declare(self, "hand_yaml", DEFAULT_HAND, "synthetic: hand mapping (actions, keypoints)", True)
+        scene_yaml = declare(self, "scene_yaml", DEFAULT_SCENE, "synthetic: scene (object, table, camera pose)", True)
+        seed = declare(self, "seed", 0, "synthetic: operator seed (object placement, motion, hand shape)", True)
+        seed_step = declare(self, "loop_seed_step", 1, "synthetic: seed increment per loop pass (0 = replay)", True)
+        noise_scale = declare(self, "noise_scale", 1.0, "synthetic: depth sensor noise strength; 0 = clean", True)
+        max_range = declare(self, "max_range_m", 1.5, "synthetic: depth beyond this is invalid (m)", True)
+        self.publish_gt = declare(self, "publish_ground_truth", True,
+                                  "synthetic: publish /hand_pose/skeleton_gt and /object/initial_pose", True)
+        path = declare(self, "input_path", "", "file: folder of 16-bit PNGs, or a rosbag2 directory / .mcap / .db3",
+                       True)
+        bag_topic = declare(self, "bag_topic", "/camera/depth/image_raw", "file (bag): image topic", True)
+        bag_info = declare(self, "bag_camera_info_topic", "/camera/depth/camera_info",
+                           "file (bag): CameraInfo topic for the intrinsics ('' = YAML)", True)
+        serial = declare(self, "serial", "", "realsense: device serial number ('' = the first one)", True)
+
+        if source not in SOURCES:
+            raise ConfigError(f"source must be one of {' | '.join(SOURCES)}, got {source!r}")
+        if not (np.isfinite(self.rate_hz) and self.rate_hz > 0):
+            raise ConfigError(f"rate_hz must be > 0, got {self.rate_hz}")
+        if width < 0 or height < 0 or (width == 0) != (height == 0):
+            raise ConfigError(f"width and height must both be > 0 (or both 0), got {width}x{height}")
+        if not self.start_delay >= 0:
+            raise ConfigError(f"start_delay_s must be >= 0, got {self.start_delay}")
+        if not noise_scale >= 0:
+            raise ConfigError(f"noise_scale must be >= 0, got {noise_scale}")
+        if not max_range > 0:
+            raise ConfigError(f"max_range_m must be > 0, got {max_range}")
+        self.log = LogLimiter(self.get_logger())
+        self.source_name = source
+        self.source = self._open(source, intr_yaml, width, height, hand_yaml, scene_yaml, seed, seed_step,
+                                 noise_scale, max_range, path, bag_topic, bag_info, serial)
+        self.intrinsics = self.source.intrinsics
+        self.pub_img = self.create_publisher(Image, "/camera/depth/image_raw", SENSOR_QOS)
+        self.pub_info = self.create_publisher(CameraInfo, "/camera/depth/camera_info", SENSOR_QOS)
+        self.info = camera_info_msg(self.intrinsics, self.frame_id)
+        synthetic = isinstance(self.source, SyntheticSource)
+        self.pub_gt = self.create_publisher(PoseArray, "/hand_pose/skeleton_gt", 10) if synthetic and self.publish_gt \
+            else None
+        self.pub_init = self.create_publisher(PoseStamped, "/object/initial_pose", LATCHED_QOS) \
+            if synthetic and self.publish_gt else None
+        k = self.intrinsics
+        self.get_logger().info(f"{source}: {self.source.describe()}; {k.width}x{k.height} fx {k.fx:g} fy {k.fy:g} "
+                               f"cx {k.cx:g} cy {k.cy:g}, {self.rate_hz:g} Hz, frame {self.frame_id}")
+        self.published = self.skipped = self.late = 0
+        self._busy_s: list[float] = []
+
+    def _open(self, source: str, intr_yaml: str, width: int, height: int, hand_yaml: str, scene_yaml: str,
+              seed: int, seed_step: int, noise_scale: float, max_range: float, path: str, bag_topic: str,
+              bag_info: str, serial: str) -> Source:
+        def intrinsics(default: Path | None = None) -> Intrinsics:
+            p = Path(intr_yaml) if intr_yaml else default
+            p = p if p is not None and p.is_file() else find_config(intr_yaml or DEFAULT_INTRINSICS)
+            k = Intrinsics.from_yaml(p)
+            return k.scaled(width, height) if width and (width, height) != (k.width, k.height) else k
+
+        if source == "realsense":
+            w, h = (width, height) if width else REALSENSE_SIZE
+            return RealSenseSource(w, h, int(round(self.rate_hz)), serial)
+        if source == "synthetic":
+            return SyntheticSource(intrinsics(), hand_yaml, scene_yaml, seed, self.rate_hz, noise_scale, seed_step,
+                                   max_range)
+        if not path:
+            raise ConfigError("source 'file' needs parameter 'input_path' (a PNG folder or a bag)")
+        p = Path(path).expanduser()
+        if not p.exists():
+            raise SourceError(f"{p}: no such file or folder")
+        if p.is_dir() and not (p / "metadata.yaml").is_file() and not any(p.glob("*.mcap")) \
+                and not any(p.glob("*.db3")):
+            return FolderSource(p, intrinsics(p / "intrinsics.yaml"))
+        return BagSource(p, bag_topic, bag_info, intrinsics())
+
+    # --- publishing -------------------------------------------------------------------------------
+    def _publish(self, fr: Frame) -> bool:
+        k = self.intrinsics
+        err = fr.error or check_frame(fr.depth_mm, k.width, k.height)
+        if err is not None:
+            self.skipped += 1
+            self.log(err, f"skipping bad frame {fr.name}: {err}", "warning")
+            return False
+        stamp = self.get_clock().now().nanoseconds
+        self.info.header.stamp = rc.ns_to_stamp(stamp)
+        self.pub_img.publish(rc.image(fr.depth_mm, "16UC1", stamp, self.frame_id))
+        self.pub_info.publish(self.info)
+        if self.pub_gt is not None and fr.joints_cam is not None:
+            self.pub_gt.publish(rc.points_to_pose_array(fr.joints_cam, stamp, self.frame_id))
+        self.published += 1
+        return True
+
+    def _begin_pass(self, n: int) -> None:
+        pose = self.source.begin_pass(n)
+        if n:
+            self.get_logger().info(f"pass {n + 1}: {self.source.describe()}")
+        if pose is not None and self.pub_init is not None:
+            self.pub_init.publish(rc.pose_stamped(pose[0], pose[1], self.get_clock().now().nanoseconds, "world"))
+
+    def run(self) -> int:
+        """Publish until the source ends (or forever with ``loop`` / a live device); exit code."""
+        ex = SingleThreadedExecutor(context=self.context)
+        ex.add_node(self)
+        period = 1.0 / self.rate_hz
+
+        def wait_until(t: float) -> None:
+            while (rem := t - time.monotonic()) > 0:
+                ex.spin_once(timeout_sec=rem)
+
+        try:
+            n = 0
+            self._begin_pass(0)
+            wait_until(time.monotonic() + self.start_delay)
+            t_wait = time.monotonic()
+            while self.pub_img.get_subscription_count() < self.min_subscribers:
+                if time.monotonic() - t_wait > 5.0:
+                    self.get_logger().info(f"waiting for {self.min_subscribers} subscribers of the depth image "
+                                           f"({self.pub_img.get_subscription_count()} now)")
+                    t_wait = time.monotonic()
+                ex.spin_once(timeout_sec=0.02)
+            while True:
+                self._play_pass(n, period, wait_until, ex)
+                length = self.source.length
+                late = f", {self.late} skipped to keep real time" if self.late else ""
+                self.get_logger().info(f"pass {n + 1}: published {self.published} frames, skipped "
+                                       f"{self.skipped} bad ones" + (f" of {length}" if length else "") + late)
+                if length is None or not self.loop:
+                    break
+                n += 1
+                self.published = self.skipped = self.late = 0
+                self._begin_pass(n)
+            wait_until(time.monotonic() + 0.2)
+        finally:
+            ex.remove_node(self)
+        return 0
+
+    def _play_pass(self, n: int, period: float, wait_until: Callable[[float], None], ex: Any) -> None:
+        src = self.source
+        t0 = time.monotonic()
+        k = -1
+        t_report = t0
+        while True:
+            if src.length is None:  # live: poll at twice the frame rate
+                ex.spin_once(timeout_sec=period / 2)
+                fr = src.frame(0)
+                if fr is not None:
+                    self._publish(fr)
+                continue
+            if src.realtime:
+                due = max(k + 1, int((time.monotonic() - t0) / period))
+                self.late += due - k - 1
+                k = due
+            else:
+                k += 1
+            if k >= src.length:
+                return
+            wait_until(t0 + k * period)
+            t = time.monotonic()
+            try:
+                fr = src.frame(k)
+            except Exception as e:  # noqa: BLE001 - a frame the source fails on is skipped, the node runs on
+                fr = Frame(None, f"source error {type(e).__name__}: {e}", name=f"frame {k}")
+            self._publish(fr)
+            self._busy_s.append(time.monotonic() - t)
+            if t - t_report > 5.0 and self._busy_s:
+                ms = 1e3 * float(np.mean(self._busy_s))
+                behind = "" if ms < 1e3 * period else f" (slower than {self.rate_hz:g} Hz: frames are skipped)"
+                self.get_logger().info(f"{self.published} frames, {ms:.1f} ms per frame{behind}")
+                self._busy_s.clear()
+                t_report = t
+
+    def destroy_node(self) -> None:
+        if getattr(self, "source", None) is not None:
+            self.source.close()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(CameraNode, "camera_node", args, spin=lambda node: node.run(), fatal={SourceError: 2})
+
+
+if __name__ == "__main__":
+    sys.exit(main())
