@@ -9,9 +9,10 @@ object and the gate would open anyway).
 
 Fixed-work rows: Hybrid PSO (pso.HybridPSO.refine) with --swarm x --iters, gating OFF and patience
 larger than --iters, so that every iteration runs: per frame 1 (IK centre) + swarm (initial swarm)
-+ swarm*iters particle evaluations, counted by the PSO, plus the one gating probe refine() always
-makes; "evals/frame" is the exact total.  For each evaluation mode (kinematic; physics with
---horizon; physics with a one-frame horizon 1/60 s) and each thread count:
++ swarm*iters particle evaluations (1276 at 25x50); "evals/frame" is the exact number of particle
+evaluations the evaluator received, recorded (any extra probe refine() makes is included).
+For each evaluation mode (kinematic; physics with --horizon; physics with a one-frame horizon 1/60 s)
+and each thread count:
   PSO       wall time of refine() per frame (IK excluded): PSO update + fitness + evaluator;
   eval      wall time of the evaluator alone (Evaluator.set_state + evaluate) on the very batches the
             PSO issued, recorded in a dry run and replayed;
@@ -32,8 +33,15 @@ loop over the whole trajectory: Retargeter.step (IK + Hybrid PSO) drives the sim
 CLI does; frames/s is averaged over all frames (IK included), and also given for the PSO alone.
 
 Also printed: whether mj_kinematics releases the GIL (two Python threads on a 4000-body model, where
-one call takes ~0.2 ms) -- it does, but on the 23-body hand a call is ~2 us and the Python between
-calls holds the GIL, so threads cannot speed up the kinematic path (see evaluation.py).
+one call takes ~0.3 ms) -- it does, but on the 23-body hand a call is ~2 us and the Python between
+calls holds the GIL, so threads cannot speed up the kinematic path (see evaluation.py); and the
+production kinematic evaluator next to the same loop split over 2 persistent threads (an experiment
+defined here, SplitKinematicEvaluator), on the same batches, with a check that both give identical
+outputs.
+
+On a shared machine absolute times move with other jobs (and with VM steal time, which the load
+average does not show); the ratios, measured interleaved, are the robust numbers.  The defaults took
+23 min on a contended 2-core machine (estimated ~6 min quiet); --physics-frames 1 --repeats 1 is quicker.
 
 Usage: .venv/bin/python bench/bench_pso.py [--frames 30] [--physics-frames 5] [--repeats 3] [--out FILE]
 Results also go to --out (JSON).
