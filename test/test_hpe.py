@@ -12,12 +12,13 @@ import torch
 
 from hand_pose_estimator import preprocess as pp
 from hand_pose_estimator.datasets import CropSet, FolderSource, build_crops, read_labels
+from hand_pose_estimator.intrinsics import Intrinsics
 from hand_pose_estimator.estimator import (DEFAULT_CHECKPOINT, HandPoseEstimator, load_checkpoint,
                                            save_checkpoint)
 from hand_pose_estimator.network import HandPoseNet
 from hand_retarget_ros.skeleton import mano_to_bighand
 
-K = pp.SimpleIntrinsics()  # 320x240, f = 285 px: the synthetic camera
+K = Intrinsics()  # 320x240, f = 285 px: the synthetic camera
 TINY = {"size": 32, "channels": [4, 8, 8, 8], "reduce": 4, "fc": 16, "prior_dim": 5}
 
 

@@ -201,7 +201,7 @@ class FolderSource:
 
     def __init__(self, root: str | Path, joint_order: str = "mano", flip_y: bool = False,
                  labels: str = "labels.txt", intrinsics: str = "intrinsics.yaml"):
-        from .depth_render import Intrinsics
+        from .intrinsics import Intrinsics
 
         self.root = Path(root)
         if not self.root.is_dir():

@@ -21,6 +21,7 @@ import numpy as np
 import torch
 
 from . import preprocess as pp
+from .intrinsics import Intrinsics
 from .network import HandPoseNet
 
 FORMAT = "hand_pose_estimator/HandPoseNet-v1"
@@ -137,7 +138,7 @@ class HandPoseEstimator:
         x = torch.from_numpy(np.ascontiguousarray(image, np.float32))[None, None].to(self.device)
         return self.net(x)[0].double().cpu().numpy()
 
-    def predict_full(self, depth_mm: np.ndarray, intrinsics: pp.IntrinsicsLike) -> Prediction | None:
+    def predict_full(self, depth_mm: np.ndarray, intrinsics: Intrinsics) -> Prediction | None:
         """The estimate with its crop and timings, or None when no hand is found."""
         t0 = time.perf_counter()
         d = np.asarray(depth_mm)
@@ -162,7 +163,7 @@ class HandPoseEstimator:
             net_ms += (time.perf_counter() - t3) * 1e3
         return Prediction(joints, c, first, pre_ms, net_ms)
 
-    def predict(self, depth_mm: np.ndarray, intrinsics: pp.IntrinsicsLike) -> np.ndarray | None:
+    def predict(self, depth_mm: np.ndarray, intrinsics: Intrinsics) -> np.ndarray | None:
         """(21, 3) joints in metres (camera optical frame, MANO order), or None when no hand is found."""
         p = self.predict_full(depth_mm, intrinsics)
         return None if p is None else p.joints

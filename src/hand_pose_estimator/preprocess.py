@@ -36,18 +36,12 @@ skipped; use ``select="nearest"`` there when the body is in view.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Protocol
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
-
-class IntrinsicsLike(Protocol):
-    fx: float
-    fy: float
-    cx: float
-    cy: float
+from .intrinsics import Intrinsics
 
 
 @dataclass
@@ -122,7 +116,7 @@ _CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
 _RAY_CACHE: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
 
 
-def _rays(h: int, w: int, intr: IntrinsicsLike) -> tuple[np.ndarray, np.ndarray]:
+def _rays(h: int, w: int, intr: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
     """Per-pixel (u - cx) / fx and (v - cy) / fy, cached per image size and intrinsics."""
     key = (h, w, float(intr.fx), float(intr.fy), float(intr.cx), float(intr.cy))
     r = _RAY_CACHE.get(key)
@@ -188,7 +182,7 @@ class Plane:
     thresh: float
 
 
-def find_plane(depth_mm: np.ndarray, intr: IntrinsicsLike, cfg: DetectorConfig) -> Plane | None:
+def find_plane(depth_mm: np.ndarray, intr: Intrinsics, cfg: DetectorConfig) -> Plane | None:
     """The dominant plane of a depth image (RANSAC on a ``grid_stride`` grid), or None when it covers
     less than ``plane_min_fraction`` of the valid samples."""
     d = depth_mm
@@ -209,7 +203,7 @@ def find_plane(depth_mm: np.ndarray, intr: IntrinsicsLike, cfg: DetectorConfig) 
     return Plane(np.asarray(fit[0], np.float32), float(fit[1]), float(thresh))
 
 
-def foreground(depth_mm: np.ndarray, intr: IntrinsicsLike, cfg: DetectorConfig, plane: Plane | None = None,
+def foreground(depth_mm: np.ndarray, intr: Intrinsics, cfg: DetectorConfig, plane: Plane | None = None,
                window: tuple[int, int, int, int] | None = None) -> np.ndarray:
     """Bool mask of valid pixels in front of ``plane`` (if any), speckle removed (3x3 cross opening: it
     keeps 3-px-wide fingers);
@@ -239,7 +233,7 @@ def _edges(d: np.ndarray, fg: np.ndarray, edge_mm: float) -> np.ndarray:
     return e
 
 
-def _cube_com(d: np.ndarray, fg: np.ndarray, intr: IntrinsicsLike, c: np.ndarray, cube_mm: float,
+def _cube_com(d: np.ndarray, fg: np.ndarray, intr: Intrinsics, c: np.ndarray, cube_mm: float,
               min_px: int = 20) -> tuple[np.ndarray, float] | None:
     """(centre of mass (mm), metric area (cm^2)) of the foreground points inside the cube around ``c``."""
     h, w = d.shape
@@ -264,7 +258,7 @@ def _cube_com(d: np.ndarray, fg: np.ndarray, intr: IntrinsicsLike, c: np.ndarray
     return np.array([x[ins].mean(), y[ins].mean(), zz[ins].mean()]), area
 
 
-def find_hand(depth_mm: np.ndarray, intr: IntrinsicsLike, cube_mm: float = 250.0,
+def find_hand(depth_mm: np.ndarray, intr: Intrinsics, cube_mm: float = 250.0,
               cfg: DetectorConfig | None = None, fg: np.ndarray | None = None) -> np.ndarray | None:
     """The hand's 3D centre (mm, camera frame) in a float32 depth image, or None when no sizeable blob
     is in view. ``fg``: the foreground mask (default ``foreground`` with the image's dominant plane)."""
@@ -319,7 +313,7 @@ def find_hand(depth_mm: np.ndarray, intr: IntrinsicsLike, cube_mm: float = 250.0
     return best
 
 
-def _window(intr: IntrinsicsLike, center_mm: np.ndarray, cube_mm: float, h: int, w: int
+def _window(intr: Intrinsics, center_mm: np.ndarray, cube_mm: float, h: int, w: int
             ) -> tuple[float, float, float, float, tuple[int, int, int, int]]:
     """Projected centre (u, v), half window (hu, hv) in pixels and the clipped pixel window."""
     z = float(center_mm[2])
@@ -331,7 +325,7 @@ def _window(intr: IntrinsicsLike, center_mm: np.ndarray, cube_mm: float, h: int,
     return u, v, hu, hv, win
 
 
-def crop_at(depth_mm: np.ndarray, intr: IntrinsicsLike, center_mm: np.ndarray, cube_mm: float = 250.0,
+def crop_at(depth_mm: np.ndarray, intr: Intrinsics, center_mm: np.ndarray, cube_mm: float = 250.0,
             size: int = 96, plane: Plane | None = None, cfg: DetectorConfig | None = None) -> Crop:
     """The normalised crop of the cube centred at ``center_mm`` (camera frame, mm); pixels on or behind
     ``plane`` and speckle are blanked (background = +1)."""
@@ -372,7 +366,7 @@ class _Scaled:
     cy: float
 
 
-def detect(depth_mm: np.ndarray, intrinsics: IntrinsicsLike, cube_mm: float = 250.0,
+def detect(depth_mm: np.ndarray, intrinsics: Intrinsics, cube_mm: float = 250.0,
            config: DetectorConfig | None = None) -> tuple[np.ndarray | None, Plane | None]:
     """(hand centre in mm or None, table plane or None). Runs on every ``config.downsample``-th pixel
     (the centre of mass and the plane hardly change; the cost drops by its square)."""
@@ -389,7 +383,7 @@ def detect(depth_mm: np.ndarray, intrinsics: IntrinsicsLike, cube_mm: float = 25
     return find_hand(d, intr, cube_mm, cfg, fg), plane
 
 
-def crop(depth_mm: np.ndarray, intrinsics: IntrinsicsLike, cube_mm: float = 250.0, size: int = 96,
+def crop(depth_mm: np.ndarray, intrinsics: Intrinsics, cube_mm: float = 250.0, size: int = 96,
          config: DetectorConfig | None = None, center_m: np.ndarray | None = None) -> Crop | None:
     """Find the hand in a depth frame (uint16 mm or float mm, 0 = invalid) and crop the cube around it.
 
@@ -407,16 +401,3 @@ def crop(depth_mm: np.ndarray, intrinsics: IntrinsicsLike, cube_mm: float = 250.
     if c is None:
         return None
     return crop_at(d, intrinsics, c, cube_mm, size, plane, cfg)
-
-
-@dataclass
-class SimpleIntrinsics:
-    """Minimal pinhole intrinsics (the fields preprocessing reads); ``depth_render.Intrinsics`` fits too."""
-
-    width: int = 320
-    height: int = 240
-    fx: float = 285.0
-    fy: float = 285.0
-    cx: float = 160.0
-    cy: float = 120.0
-    extra: dict = field(default_factory=dict)

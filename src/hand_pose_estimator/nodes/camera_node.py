@@ -52,7 +52,7 @@ from hand_retarget_ros import ros_conv as rc
 from hand_retarget_ros.cli import DEFAULT_HAND, DEFAULT_SCENE, _load_scene
 from hand_retarget_ros.hand_model import find_config
 
-from ..depth_render import Intrinsics
+from ..intrinsics import Intrinsics
 from . import LATCHED_QOS, SENSOR_QOS, ConfigError, LogLimiter, declare, run_node
 
 SOURCES = ("synthetic", "file", "realsense")

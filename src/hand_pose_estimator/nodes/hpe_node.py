@@ -37,7 +37,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from hand_retarget_ros import ros_conv as rc
 from hand_retarget_ros.skeleton import BONE_CHILD, PARENT
 
-from ..depth_render import Intrinsics
+from ..intrinsics import Intrinsics
 from ..estimator import DEFAULT_CHECKPOINT, HandPoseEstimator
 from . import SENSOR_QOS, ConfigError, LogLimiter, declare, run_node
 
