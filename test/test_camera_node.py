@@ -12,7 +12,7 @@ from geometry_msgs.msg import PoseArray, PoseStamped
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
 
-from hand_pose_estimator.depth_render import Intrinsics
+from hand_pose_estimator.intrinsics import Intrinsics
 from hand_pose_estimator.nodes.camera_node import BagSource, check_frame, image_msg_to_mm
 from hand_retarget_ros import ros_conv as rc
 from hand_retarget_ros.bag_io import TYPESTORE, BagWriter

@@ -15,7 +15,7 @@ ground-truth joints (metres, camera optical frame, MANO order) and the intrinsic
 
       ROOT/labels.txt        one line per frame: ``filename x1 y1 z1 ... x21 y21 z21``
                              (joints in millimetres in the depth camera frame; '#' starts a comment)
-      ROOT/intrinsics.yaml   the depth camera (``depth_render.Intrinsics.from_yaml``: ROS
+      ROOT/intrinsics.yaml   the depth camera (``intrinsics.Intrinsics.from_yaml``: ROS
                              camera_calibration layout, or flat width/height/fx/fy/cx/cy)
       ROOT/<filename>        16-bit PNG depth in millimetres, 0 = invalid (paths relative to ROOT)
 
@@ -43,6 +43,7 @@ import numpy as np
 from hand_retarget_ros.skeleton import N_JOINTS, bighand_to_mano
 
 from . import preprocess as pp
+from .intrinsics import Intrinsics
 
 JOINT_ORDERS = ("mano", "bighand")
 
@@ -51,7 +52,7 @@ JOINT_ORDERS = ("mano", "bighand")
 class Frame:
     depth_mm: np.ndarray  # (H, W) uint16, 0 = invalid
     joints: np.ndarray  # (21, 3) metres, camera optical frame, MANO order
-    intrinsics: object  # depth_render.Intrinsics (or anything with fx, fy, cx, cy, width, height)
+    intrinsics: Intrinsics
 
 
 # --------------------------------------------------------------------------------------------------
@@ -103,7 +104,7 @@ class SyntheticSource:
         from hand_retarget_ros.hand_model import HandModel
         from hand_retarget_ros.skeleton import CameraExtrinsics
 
-        from .depth_render import DepthNoise, DepthRenderer, Intrinsics, carried_object_poses, random_thickness
+        from .depth_render import DepthNoise, DepthRenderer, carried_object_poses, random_thickness
         from .synthetic_operator import HumanHandShape, OperatorConfig, SyntheticOperator
 
         c = self.cfg
@@ -201,7 +202,6 @@ class FolderSource:
 
     def __init__(self, root: str | Path, joint_order: str = "mano", flip_y: bool = False,
                  labels: str = "labels.txt", intrinsics: str = "intrinsics.yaml"):
-        from .intrinsics import Intrinsics
 
         self.root = Path(root)
         if not self.root.is_dir():
