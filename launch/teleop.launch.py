@@ -1,12 +1,17 @@
 """The live teleoperation graph for a real ROS 2 Jazzy install (colcon):
 
-    ros2 launch hand_retarget_ros teleop.launch.py bag:=/path/to/skeleton.mcap record:=true
+    ros2 launch hand_retarget_ros teleop.launch.py record:=true                      # camera -> HPE -> ...
+    ros2 launch hand_retarget_ros teleop.launch.py camera_source:=realsense
+    ros2 launch hand_retarget_ros teleop.launch.py bag:=/path/to/skeleton.mcap       # skeleton player
 
-sim_node + retarget_node always; skeleton_player when ``bag`` is given (leave it empty when a live
-hand pose estimator publishes /hand_pose/skeleton); recorder_node with ``record:=true``. Every node
-loads its params file from the package share (``config/<node>.yaml``), as ``hand-retarget teleop``
-does in a pip-only environment, and the Fast DDS profile of the package is used unless
-``fastdds_profile:=''`` (DESIGN.md §6: larger shared-memory segment for depth frames).
+sim_node + retarget_node always. The front end: with ``bag`` empty (the default), camera_node
+(``camera_source``: synthetic, the embedded default -- the synthetic operator seen by a synthetic depth
+camera --, file with ``input_path``, or realsense) feeding hpe_node; ``camera_source:=none`` runs neither,
+for an HPE of your own publishing /hand_pose/skeleton. With ``bag`` set, skeleton_player plays it instead.
+recorder_node with ``record:=true``. Every node loads its params file from the package share
+(``config/<node>.yaml``), as ``hand-retarget teleop`` does in a pip-only environment, and the Fast DDS
+profile of the package is used unless ``fastdds_profile:=''`` (DESIGN.md §6: larger shared-memory
+segment for depth frames).
 """
 import os
 
@@ -27,9 +32,17 @@ def generate_launch_description():
     method = LaunchConfiguration('method')
     eval_mode = LaunchConfiguration('eval_mode')
     output_dir = LaunchConfiguration('output_dir')
+    camera_source = LaunchConfiguration('camera_source')
+    camera = IfCondition(PythonExpression(["'", bag, "' == '' and '", camera_source, "' != 'none'"]))
     return LaunchDescription([
         DeclareLaunchArgument('bag', default_value='',
                               description='skeleton bag for skeleton_player (empty: no player, e.g. a live HPE)'),
+        DeclareLaunchArgument('camera_source', default_value='synthetic',
+                              description='camera_node source without a bag: synthetic | file | realsense | none '
+                                          '(none: no camera_node / hpe_node)'),
+        DeclareLaunchArgument('input_path', default_value='',
+                              description='camera_source file: a folder of 16-bit PNGs or a bag of depth images'),
+        DeclareLaunchArgument('seed', default_value='0', description='camera_source synthetic: operator seed'),
         DeclareLaunchArgument('record', default_value='false', description='run recorder_node'),
         DeclareLaunchArgument('method', default_value='hybrid', description='ik | pso | hybrid'),
         DeclareLaunchArgument('eval_mode', default_value='kinematic', description='kinematic | physics'),
@@ -49,6 +62,18 @@ def generate_launch_description():
             package=PACKAGE, executable='recorder_node', name='recorder_node', output='screen',
             parameters=[os.path.join(config, 'recorder_node.yaml'), {'output_dir': output_dir}],
             condition=IfCondition(record),
+        ),
+        Node(
+            package=PACKAGE, executable='camera_node', name='camera_node', output='screen',
+            parameters=[os.path.join(config, 'camera_node.yaml'),
+                        {'source': camera_source, 'input_path': LaunchConfiguration('input_path'),
+                         'seed': LaunchConfiguration('seed')}],
+            condition=camera,
+        ),
+        Node(
+            package=PACKAGE, executable='hpe_node', name='hpe_node', output='screen',
+            parameters=[os.path.join(config, 'hpe_node.yaml')],
+            condition=camera,
         ),
         Node(
             package=PACKAGE, executable='skeleton_player', name='skeleton_player', output='screen',

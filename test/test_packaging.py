@@ -18,7 +18,7 @@ REPO = Path(__file__).resolve().parents[1]
 LAUNCH = REPO / 'launch' / 'teleop.launch.py'
 PACKAGE = 'hand_retarget_ros'
 #: docs/live_graph.md: the node executables
-CONTRACT_EXECUTABLES = {'sim_node', 'retarget_node', 'recorder_node', 'skeleton_player'}
+CONTRACT_EXECUTABLES = {'sim_node', 'retarget_node', 'recorder_node', 'skeleton_player', 'camera_node', 'hpe_node'}
 COLCON_VENV = REPO / '.venv-colcon'
 COLCON_REQUIREMENTS = ['colcon-common-extensions', 'setuptools<80']
 
@@ -67,9 +67,12 @@ def test_launch_file_matches_setup_py_and_config() -> None:
     nodes = launch_nodes()
     executables = {n['executable'] for n in nodes}
     scripts = console_scripts()
-    # the live graph's nodes; the camera/HPE nodes (hand_pose_estimator) are not in the launch file yet
-    node_scripts = {k for k, v in scripts.items() if v.startswith('hand_retarget_ros.nodes.')}
+    # every node of both packages (the live graph's and the depth front end's), as hand-retarget teleop runs them
+    node_scripts = {k for k, v in scripts.items() if '.nodes.' in v}
     assert executables == node_scripts == CONTRACT_EXECUTABLES, (executables, node_scripts)
+    from hand_retarget_ros.teleop import NODE_MODULES
+
+    assert {k: f'{m}:main' for k, m in NODE_MODULES.items()} == {k: scripts[k] for k in node_scripts}
     for n in nodes:
         assert n['package'] == PACKAGE and n['name'] == n['executable'], n
         assert n['params'] == [f"{n['executable']}.yaml"], n  # joined onto the package share's config/

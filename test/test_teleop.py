@@ -1,7 +1,9 @@
-"""The launcher path end to end: `hand-retarget teleop` in a real process starts the graph (synthetic
-operator -> skeleton_player -> retarget_node -> sim_node, recorder_node), an independent subscriber of this
-test watches /hand_model/actions, and the recorded bag is read back with rosbags and with mcap + mcap_ros2.
-(The nodes' own behaviour is test_nodes.py's; here: the launcher, the recorder in the live graph, Ctrl-C.)"""
+"""The launcher path end to end: `hand-retarget teleop` in a real process starts the graph -- the closed loop
+(camera_node rendering the synthetic operator -> hpe_node -> retarget_node -> sim_node, recorder_node) and
+the skeleton path (skeleton_player -> retarget_node -> ...) --, an independent subscriber of this test
+watches /hand_model/actions, and the recorded bags are read back with rosbags and with mcap + mcap_ros2.
+(The nodes' own behaviour is test_nodes.py's / test_*_node.py's; here: the launcher, the recorder in the
+live graph, Ctrl-C.)"""
 from __future__ import annotations
 
 import json
@@ -59,7 +61,7 @@ def test_teleop_records_the_live_graph(tmp_path: Path) -> None:
     names = HandModel('hands/mpl_right.yaml', SceneConfig()).actuator_names
     with GraphProbe(env) as probe:
         actions = probe.collect('/hand_model/actions', JointState, 50)
-        proc = teleop(tmp_path, env, '--duration', '6', '--record')
+        proc = teleop(tmp_path, env, '--source', 'skeleton', '--duration', '6', '--record')
         rc, out, summary = finish(proc, 150)
     assert rc == 0, out
     assert summary['error'] is None and summary['stop_reason'] == '--duration 6 s', out
@@ -113,7 +115,8 @@ def test_teleop_forwards_ctrl_c_and_leaves_nothing_behind(tmp_path: Path) -> Non
     env = ros_env()
     with GraphProbe(env) as probe:
         actions = probe.collect('/hand_model/actions', JointState, 50)
-        proc = teleop(tmp_path, env, '--method', 'ik', '--param', 'skeleton_player:loop:=true')
+        # the closed loop, looping the camera's demonstration: every node has to stop on Ctrl-C
+        proc = teleop(tmp_path, env, '--method', 'ik', '--param', 'camera_node:loop:=true')
         try:
             actions.wait_for(30, timeout=120)
         except AssertionError:
@@ -125,12 +128,54 @@ def test_teleop_forwards_ctrl_c_and_leaves_nothing_behind(tmp_path: Path) -> Non
         took = time.monotonic() - t_int
         assert rc == 0, out
         assert summary['stop_reason'] == 'Ctrl-C' and summary['bags'] == []
+        assert set(summary['exit_codes']) == {'sim_node', 'retarget_node', 'hpe_node', 'camera_node'}
         assert all(code in CLEAN_EXIT for code in summary['exit_codes'].values()), summary['exit_codes']
         print(f'\nCtrl-C to exit: {took:.1f} s')
         assert took < 30
         # the nodes are gone from the graph (clean DDS shutdown) and the stream has stopped
-        wait_until(lambda: not {'sim_node', 'retarget_node', 'skeleton_player'} & set(probe.node.get_node_names()),
+        wait_until(lambda: not {'sim_node', 'retarget_node', 'hpe_node', 'camera_node'} & set(probe.node.get_node_names()),
                    10, 'the nodes to leave the graph')
         n = len(actions)
         time.sleep(1.0)
         assert len(actions) == n
+
+
+def test_teleop_closed_loop_camera_hpe_retarget_sim(tmp_path: Path) -> None:
+    """The default source: a depth camera sees the synthetic operator, the HPE's skeletons drive the hand,
+    and the HPE is scored against the camera's ground truth, live and again from the recorded bag."""
+    from geometry_msgs.msg import PoseArray
+    from sensor_msgs.msg import JointState
+
+    env = ros_env()
+    with GraphProbe(env) as probe:
+        actions = probe.collect('/hand_model/actions', JointState, 50)
+        skeletons = probe.collect('/hand_pose/skeleton', PoseArray, 50)
+        proc = teleop(tmp_path, env, '--duration', '20', '--record')
+        rc, out, summary = finish(proc, 180)
+    assert rc == 0, out
+    assert summary['source'] == 'synthetic' and summary['stop_reason'] == 'end of the camera stream', out
+    assert set(summary['exit_codes']) == {'sim_node', 'recorder_node', 'retarget_node', 'hpe_node', 'camera_node'}
+    assert all(code in CLEAN_EXIT for code in summary['exit_codes'].values()), summary['exit_codes']
+    # the HPE's skeletons are in the camera's optical frame and drive the hand
+    assert len(skeletons) > 30 and {m.header.frame_id for m in skeletons.msgs} == {'camera_depth_optical_frame'}
+    assert len(actions) > 50 and all(len(m.position) == 29 for m in actions.msgs)
+    live = summary['live']
+    hpe = live['hpe']
+    print(f'\nclosed loop: HPE {hpe}, actions {live["actions_rate_hz"]:.1f} Hz, latency p50 '
+          f'{live["latency_p50_ms"]:.1f} ms')
+    # loose bounds (the held-out accuracy is bench_hpe's): a working HPE is ~5-10 mm on these frames, a broken
+    # frame convention or a wrong camera transform is > 50 mm
+    assert hpe['detected'] >= 30 and hpe['detection_rate'] > 0.8, hpe
+    assert hpe['mean_mm'] < 25.0, hpe
+    assert 'HPE (live, vs /hand_pose/skeleton_gt): mean joint error' in out
+
+    (bag,) = [Path(b) for b in summary['bags']]
+    rb = read_with_rosbags(bag)
+    assert set(rb) == set(RECORDED) | {'/hand_pose/skeleton_gt', '/episode/metadata'}, sorted(rb)
+    gt = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in rb['/hand_pose/skeleton_gt']}
+    est = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in rb['/hand_pose/skeleton']}
+    assert len(est) >= 30 and len(est & gt) >= 0.9 * len(est)  # each HPE output carries its image's stamp
+    rec = summary['recorded'][0]
+    assert rec['hpe']['detected'] >= 30 and rec['hpe']['mean_mm'] < 25.0, rec['hpe']
+    assert rec['live'] is not None and 0.0 <= rec['live']['lifting_ratio'] <= 1.0
+    assert json.loads(rb['/episode/metadata'][-1][1].data)['source'] == 'synthetic'

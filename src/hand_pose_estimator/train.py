@@ -27,11 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .accuracy import joint_errors, summarize
+
 log = logging.getLogger("hand_pose_estimator.train")
-
-FINGER_SLICES = {"wrist": [0], "thumb": [1, 2, 3, 4], "index": [5, 6, 7, 8], "middle": [9, 10, 11, 12],
-                 "ring": [13, 14, 15, 16], "pinky": [17, 18, 19, 20]}
-
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--data", nargs="+", default=["synthetic"], metavar="SRC",
@@ -72,25 +70,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 # --------------------------------------------------------------------------------------------------
-def joint_errors(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
-    """(N, 21) Euclidean errors in mm of (N, 21, 3) predictions vs ground truth (metres)."""
-    return np.linalg.norm(np.asarray(pred) - np.asarray(gt), axis=-1) * 1000.0
-
-
-def summarize(err: np.ndarray, frames: int) -> dict:
-    """Accuracy of (N, 21) errors (mm) over the detected frames, out of ``frames`` in the set; the
-    max-error fractions count an undetected frame as a failure."""
-    out = {"frames": int(frames), "detected": int(len(err)), "detection_rate": len(err) / max(frames, 1)}
-    if len(err):
-        out["mean_mm"] = float(err.mean())
-        out["median_mm"] = float(np.median(err))
-        out["per_finger_mm"] = {k: float(err[:, v].mean()) for k, v in FINGER_SLICES.items()}
-        mx = err.max(1)
-        for t in (20, 40):
-            out[f"frac_max_below_{t}mm"] = float((mx < t).sum() / max(frames, 1))
-    return out
-
-
 def evaluate(estimator, source, progress: bool = True, desc: str = "test") -> tuple[dict, dict]:
     """End-to-end accuracy (``summarize``) and timing of ``estimator`` on a frame source."""
     from tqdm import tqdm

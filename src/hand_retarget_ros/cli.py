@@ -231,8 +231,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     from .teleop import add_teleop_arguments
 
-    t = sub.add_parser("teleop", help="run the live graph (player or synthetic operator, retarget, sim, "
-                       "optional recorder) as separate processes with a live status line")
+    t = sub.add_parser("teleop", help="run the live graph (depth camera -> HPE, or a skeleton player; retarget, "
+                       "sim, optional recorder) as separate processes with a live status line")
     add_teleop_arguments(t)
     t.set_defaults(func=cmd_teleop)
 

@@ -1,9 +1,19 @@
 """`hand-retarget teleop`: the live graph as separate processes, for a pip-only world (no ``ros2 launch``).
 
-Starts ``sim_node``, ``retarget_node``, optionally ``recorder_node`` (``--record``), waits until they
-are connected, then ``skeleton_player`` playing ``--bag`` or a freshly synthesised operator bag (the
-``synth`` code with the ``hpe`` noise model, written to a temporary directory). Every node runs as
-``python -m hand_retarget_ros.nodes.<node> --ros-args --params-file <config>/<node>.yaml -p ...`` in
+Starts ``sim_node``, ``retarget_node``, optionally ``recorder_node`` (``--record``) and the front end of
+``--source``, waits until they are connected, then the stream:
+
+* ``synthetic`` (the default): ``hpe_node``, then ``camera_node`` rendering the synthetic operator (seed
+  ``--seed``) with the depth sensor noise model; the camera also publishes the ground truth
+  (``/hand_pose/skeleton_gt``), which the monitor compares with the HPE's ``/hand_pose/skeleton`` by stamp
+  (and the recorder records, for the bag's analysis). The closed loop camera -> HPE -> retarget -> sim.
+* ``file`` (``--input``: a PNG folder or a bag with depth images) or ``realsense``: ``hpe_node`` +
+  ``camera_node`` with that source (no ground truth).
+* ``skeleton`` (implied by ``--bag``): ``skeleton_player`` playing ``--bag`` or a freshly synthesised
+  operator bag (the ``synth`` code with the ``--noise`` model on the ground-truth skeleton, written to a
+  temporary directory); no camera, no HPE.
+
+Every node runs as ``python -m <package>.nodes.<node> --ros-args --params-file <config>/<node>.yaml -p ...`` in
 its own session, with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, a random ``ROS_DOMAIN_ID`` (unless
 one is set), ``FASTRTPS_DEFAULT_PROFILES_FILE=<config>/fastdds_profile.xml`` and ``AMENT_PREFIX_PATH``.
 A node also gets SIGTERM when the launcher dies (``PR_SET_PDEATHSIG``), so nothing is left behind.
@@ -37,14 +47,29 @@ from typing import Any
 
 import numpy as np
 
-NODES = ('sim_node', 'retarget_node', 'recorder_node', 'skeleton_player')
+NODE_MODULES = {
+    'sim_node': 'hand_retarget_ros.nodes.sim_node',
+    'retarget_node': 'hand_retarget_ros.nodes.retarget_node',
+    'recorder_node': 'hand_retarget_ros.nodes.recorder_node',
+    'skeleton_player': 'hand_retarget_ros.nodes.skeleton_player',
+    'camera_node': 'hand_pose_estimator.nodes.camera_node',
+    'hpe_node': 'hand_pose_estimator.nodes.hpe_node',
+}
+NODES = tuple(NODE_MODULES)
+#: the nodes that feed the graph; their exit code 0 is the normal end of a finite stream
+STREAM_NODES = ('skeleton_player', 'camera_node')
 #: stop order: the stream first, the recorder after everything it records but the sim's last poses
-STOP_ORDER = ('skeleton_player', 'retarget_node', 'recorder_node', 'sim_node')
+STOP_ORDER = ('skeleton_player', 'camera_node', 'hpe_node', 'retarget_node', 'recorder_node', 'sim_node')
+#: --source: camera_node's sources, and the skeleton player
+SOURCES = ('synthetic', 'file', 'realsense', 'skeleton')
 #: a child's exit code after a clean stop: 0, or killed by the very SIGINT it was sent (a node that was
 #: already on its way out, e.g. the player at the end of its bag, has no handler left)
 CLEAN_EXIT = (0, -signal.SIGINT, None)
 RECORDED = ('/hand_pose/skeleton', '/hand_model/actions', '/hand_model/joint_states', '/hand_model/keypoints',
             '/object/pose', '/hand_model/contact_distances')
+GT_TOPIC = '/hand_pose/skeleton_gt'
+#: ground-truth frames kept for matching with the HPE's (a few seconds at 30 Hz)
+GT_WINDOW = 256
 
 # Run a node module so that it gets SIGTERM when the launcher goes away (PR_SET_PDEATHSIG = 1); set in
 # the child itself, not with preexec_fn (unsafe once DDS threads run in the launcher).
@@ -119,8 +144,8 @@ def _param_arg(name: str, value: Any) -> list[str]:
 
 
 def node_command(node: str, cfg: Path, params: dict[str, Any] | None = None) -> list[str]:
-    """``python -m hand_retarget_ros.nodes.<node> --ros-args --params-file <cfg>/<node>.yaml -p k:=v ...``."""
-    cmd = [sys.executable, '-m', f'hand_retarget_ros.nodes.{node}', '--ros-args', '--params-file',
+    """``python -m <package>.nodes.<node> --ros-args --params-file <cfg>/<node>.yaml -p k:=v ...``."""
+    cmd = [sys.executable, '-m', NODE_MODULES[node], '--ros-args', '--params-file',
            str(cfg / f'{node}.yaml')]
     for k, v in (params or {}).items():
         cmd += _param_arg(k, v)
@@ -167,10 +192,10 @@ class Processes:
         return child
 
     def failed(self) -> Child | None:
-        """A child that exited on its own (the player's normal end excepted)."""
+        """A child that exited on its own (the normal end of a finite stream excepted)."""
         for c in self.children.values():
             rc = c.proc.poll()
-            if rc is not None and not (c.name == 'skeleton_player' and rc == 0):
+            if rc is not None and not (c.name in STREAM_NODES and rc == 0):
                 return c
         return None
 
@@ -223,6 +248,10 @@ class LiveStats:
     skeletons: int = 0
     first_skeleton_t: float | None = None  # --duration counts from here
     last_action_t: float | None = None
+    hpe_errors_mm: list[np.ndarray] = field(default_factory=list)  # (21,) per HPE frame matched to its truth
+    gt_frames: int = 0  # ground-truth frames seen (the HPE's frames to answer)
+    no_hand: int = 0  # ground-truth frames the HPE answered with "no hand"
+    hpe_ms: list[float] = field(default_factory=list)  # hpe_node's /diagnostics total_ms (mean per period)
 
 
 class Monitor:
@@ -249,6 +278,9 @@ class Monitor:
         self.recorder: dict[str, str] | None = None  # the recorder's latest /diagnostics values
         self._z: float | None = None
         self._last_stamp = -1
+        self._gt: dict[int, np.ndarray] = {}  # unmatched ground truth by stamp (insertion order = age)
+        self._est: dict[int, np.ndarray] = {}  # unmatched HPE skeletons by stamp
+        self.hpe_ms = float('nan')
         self._need_rest = True
         self._thread: threading.Thread | None = None
         self._subscribe()
@@ -268,12 +300,40 @@ class Monitor:
         n.create_subscription(Float64MultiArray, '/hand_model/contact_distances', self._on_contact, 20)
         n.create_subscription(Int32, '/sim/episode', self._on_episode, LATCHED_QOS)
         n.create_subscription(PoseArray, '/hand_pose/skeleton', self._on_skeleton, 50)
+        n.create_subscription(PoseArray, GT_TOPIC, self._on_gt, 50)
 
-    def _on_skeleton(self, _msg: Any) -> None:
+    def _on_skeleton(self, msg: Any) -> None:
+        from .ros_conv import pose_array_to_points, stamp_to_ns
+
+        pts = pose_array_to_points(msg)
         with self.lock:
             self.stats.skeletons += 1
             if self.stats.first_skeleton_t is None:
                 self.stats.first_skeleton_t = time.monotonic()
+            self._match(stamp_to_ns(msg.header.stamp), est=pts)
+
+    def _on_gt(self, msg: Any) -> None:
+        from .ros_conv import pose_array_to_points, stamp_to_ns
+
+        pts = pose_array_to_points(msg)
+        if len(pts) == 21:
+            with self.lock:
+                self.stats.gt_frames += 1
+                self._match(stamp_to_ns(msg.header.stamp), gt=pts)
+
+    def _match(self, stamp: int, est: np.ndarray | None = None, gt: np.ndarray | None = None) -> None:
+        """Pair an HPE skeleton with the ground truth of the same image stamp (either may come first)."""
+        other, mine, value = (self._gt, self._est, est) if est is not None else (self._est, self._gt, gt)
+        if stamp in other:
+            a, b = (value, other.pop(stamp)) if est is not None else (other.pop(stamp), value)
+            if len(a) == 21:
+                self.stats.hpe_errors_mm.append(np.linalg.norm(a - b, axis=-1) * 1000.0)
+            else:
+                self.stats.no_hand += 1
+            return
+        mine[stamp] = value
+        while len(mine) > GT_WINDOW:
+            mine.pop(next(iter(mine)))
 
     # callbacks (executor thread)
     def _on_actions(self, msg: Any) -> None:
@@ -306,6 +366,12 @@ class Monitor:
                         self.loop_rate = rate
                         if self.stats.actions:
                             self.stats.loop_rates.append(rate)
+                elif st.name == 'hpe_node' and 'total_ms' in values:
+                    ms = float(values['total_ms'])
+                    with self.lock:
+                        self.hpe_ms = ms
+                        if np.isfinite(ms):
+                            self.stats.hpe_ms.append(ms)
                 elif st.name == 'sim_node' and 'rtf' in values:
                     self.rtf = float(values['rtf'])
                 elif st.name == 'recorder_node':
@@ -387,6 +453,9 @@ class Monitor:
             c = s.contact[-1] if s.contact else None
             loop, names, ep = self.loop_rate, s.action_names, s.episode
             rec = self.recorder
+            recent = s.hpe_errors_mm[-30:]
+            hpe_err = float(np.mean(recent)) if recent else None
+            hpe_ms = self.hpe_ms
         if c is None or not np.isfinite(dz):
             state = '-'
         else:
@@ -399,8 +468,11 @@ class Monitor:
                 state = 'touch'
             else:
                 state = 'free'
-        line = (f'[{elapsed:5.1f} s] actions {rate:3d} Hz ({names} names) | PSO loop {loop:5.1f} Hz | '
-                f'latency p50 {lat:6.1f} ms | object {dz * 100:+6.1f} cm {state:<7s} | episode {ep}')
+        line = f'[{elapsed:5.1f} s] '
+        if np.isfinite(hpe_ms):
+            line += f'HPE {hpe_ms:4.1f} ms' + (f' err {hpe_err:5.1f} mm' if hpe_err is not None else '') + ' | '
+        line += (f'actions {rate:3d} Hz ({names} names) | PSO loop {loop:5.1f} Hz | '
+                 f'latency p50 {lat:6.1f} ms | object {dz * 100:+6.1f} cm {state:<7s} | episode {ep}')
         if rec is not None:
             line += (f" | rec {rec.get('messages', '?')} msgs" if rec.get('recording') == 'true' else ' | rec off')
             if float(rec.get('max_lag_ms', 0) or 0) > 250:
@@ -408,6 +480,8 @@ class Monitor:
         return line
 
     def live_metrics(self) -> dict[str, Any]:
+        from hand_pose_estimator.accuracy import summarize
+
         from .metrics import episode_metrics
 
         with self.lock:
@@ -435,6 +509,15 @@ class Monitor:
                 'episode': s.episode,
                 'skeletons': s.skeletons,
             }
+            if s.gt_frames:
+                # the HPE against the camera's ground truth, by image stamp, over the frames it answered (a
+                # "no hand" answer counts as undetected); "unanswered" frames were dropped by its
+                # newest-image-only queue while it was busy
+                err = np.asarray(s.hpe_errors_mm).reshape(-1, 21)
+                out['hpe'] = summarize(err, len(err) + s.no_hand)
+                out['hpe'].update(camera_frames=s.gt_frames, unanswered=s.gt_frames - len(err) - s.no_hand)
+            if s.hpe_ms:
+                out['hpe_ms_mean'] = float(np.mean(s.hpe_ms))
             if s.contact and s.rest_z is not None:
                 m = episode_metrics(np.asarray(s.object_z), s.rest_z, np.vstack(s.contact))
                 out.update({k: m[k] for k in ('lifting_ratio', 'success', 'max_lift', 'interest_frames')})
@@ -448,7 +531,10 @@ class Monitor:
 
 @dataclass
 class TeleopOptions:
+    source: str | None = None  # one of SOURCES; None = 'skeleton' with a bag, else 'synthetic'
     bag: str | None = None  # skeleton bag to play; None = synthesise one
+    input: str | None = None  # source 'file': a PNG folder or a bag with depth images
+    record_depth: bool = False  # the recorder also records the depth image and camera_info
     duration: float | None = None  # s of streaming; None = until the player ends
     record: bool = False
     method: str | None = None
@@ -456,8 +542,8 @@ class TeleopOptions:
     params: dict[str, dict[str, Any]] = field(default_factory=dict)  # node -> overrides
     seed: int = 0
     object: str | None = None  # synth / scene object shape; None = the scene's
-    noise: str = 'hpe'
-    rate: float = 60.0
+    noise: str = 'hpe'  # skeleton: the skeleton noise model; synthetic: 'none' = a clean depth image
+    rate: float | None = None  # stream rate in Hz; None = 60 (skeleton) or camera_node.yaml's (camera)
     output_dir: str = 'bags'
     domain_id: int | None = None
     log_dir: str | None = None
@@ -488,6 +574,16 @@ class Teleop:
         self.monitor: Monitor | None = None
         self.scene_yaml: str | None = None
         self.bag: str | None = opts.bag
+        self.source = opts.source or ('skeleton' if opts.bag else 'synthetic')
+        if self.source not in SOURCES:
+            raise TeleopError(f'source must be one of {", ".join(SOURCES)}, got {self.source!r}')
+        if opts.bag and self.source != 'skeleton':
+            raise TeleopError(f'--bag plays a skeleton bag (source skeleton), not with source {self.source}')
+        if (self.source == 'file') != bool(opts.input):
+            raise TeleopError('source file needs --input (a PNG folder or a bag of depth images)'
+                              if self.source == 'file' else '--input is for source file')
+        #: the node that feeds the graph
+        self.stream = 'skeleton_player' if self.source == 'skeleton' else 'camera_node'
         self._stop = threading.Event()
         self.stop_reason = ''
         self.exit_codes: dict[str, int | None] = {}
@@ -530,7 +626,7 @@ class Teleop:
         scene, camera, frame_id = _load_scene(self.scene_yaml or 'scene.yaml')
         if self.opts.object is not None:
             scene = scene_for_object(scene, self.opts.object)
-        res = synthesize(DEFAULT_HAND, scene, OperatorConfig(seed=self.opts.seed, rate_hz=self.opts.rate),
+        res = synthesize(DEFAULT_HAND, scene, OperatorConfig(seed=self.opts.seed, rate_hz=self.opts.rate or 60.0),
                          HPENoise.preset(self.opts.noise), camera)
         path = self.tmp / f'operator_seed{self.opts.seed}.mcap'
         write_synth_bag(path, res, camera, frame_id)
@@ -538,7 +634,8 @@ class Teleop:
 
     def _node_params(self, node: str) -> dict[str, Any]:
         p: dict[str, Any] = {}
-        if node in ('sim_node', 'retarget_node') and self.scene_yaml:
+        o = self.opts
+        if node in ('sim_node', 'retarget_node', 'camera_node') and self.scene_yaml:
             p['scene_yaml'] = self.scene_yaml
         if node == 'retarget_node':
             if self.opts.method:
@@ -547,21 +644,41 @@ class Teleop:
                 p['eval_mode'] = self.opts.eval_mode
         if node == 'recorder_node':
             p['output_dir'] = str(self.output_dir)
-            info = {'operator': f'synthetic seed {self.opts.seed} noise {self.opts.noise} {self.opts.rate:g} Hz'
-                    if self.opts.bag is None else f'bag {self.opts.bag}'}
-            if self.opts.object:
-                info['object'] = self.opts.object
+            rate = f'{o.rate:g} Hz' if o.rate else 'default rate'
+            info = {'source': self.source,
+                    'operator': f'bag {o.bag}' if o.bag else f'input {o.input}' if o.input
+                    else 'realsense' if self.source == 'realsense' else f'synthetic seed {o.seed} noise {o.noise} {rate}'}
+            if o.object:
+                info['object'] = o.object
             p['episode_info'] = json.dumps(info)
+            if self.source == 'synthetic':
+                p['topics'] = list(RECORDED) + [GT_TOPIC]
+            if o.record_depth:
+                p['record_depth'] = True
         if node == 'skeleton_player':
             p['bag'] = str(self.bag)
+        if node == 'camera_node':
+            p['source'] = self.source
+            if o.rate:
+                p['rate_hz'] = float(o.rate)
+            if self.source == 'synthetic':
+                p['seed'] = int(o.seed)
+                if o.noise == 'none':
+                    p['noise_scale'] = 0.0
+            if self.source == 'file':
+                p['input_path'] = str(Path(o.input).resolve())  # the nodes run in the log directory
         p.update(self.opts.params.get(node, {}))
         return p
 
     def _wait_ready(self, record: bool) -> None:
-        """Until the nodes exist and are wired: sim <- actions, retarget <- skeleton, recorder <- all."""
+        """Until the nodes exist and are wired: sim <- actions, retarget <- skeleton, recorder <- all, and the
+        HPE <- depth when a camera feeds the graph."""
         assert self.monitor is not None
         t0 = time.monotonic()
-        want_nodes = {'sim_node', 'retarget_node'} | ({'recorder_node'} if record else set())
+        camera = self.stream == 'camera_node'
+        want_nodes = {'sim_node', 'retarget_node'} | ({'recorder_node'} if record else set()) \
+            | ({'hpe_node'} if camera else set())
+        recorded = list(RECORDED) + ([GT_TOPIC] if self.source == 'synthetic' else [])
         while True:
             self._check_children()
             if self._stop.is_set():
@@ -570,8 +687,10 @@ class Teleop:
             ok = want_nodes <= m.node_names()
             ok = ok and 'sim_node' in m.subscribers_of('/hand_model/actions')
             ok = ok and 'retarget_node' in m.subscribers_of('/hand_pose/skeleton')
+            if ok and camera:
+                ok = 'hpe_node' in m.subscribers_of('/camera/depth/image_raw')
             if ok and record:
-                ok = all('recorder_node' in m.subscribers_of(t) for t in RECORDED)
+                ok = all('recorder_node' in m.subscribers_of(t) for t in recorded)
             if ok:
                 return
             if time.monotonic() - t0 > self.opts.startup_timeout:
@@ -595,7 +714,10 @@ class Teleop:
         error: str | None = None
         try:
             self._scene()
-            if self.bag is None:
+            if self.source != 'skeleton':
+                if self.source == 'file' and not Path(o.input).exists():
+                    raise TeleopError(f'{o.input}: no such file or folder')
+            elif self.bag is None:
                 self._synth()
             elif not Path(self.bag).exists():
                 raise TeleopError(f'{self.bag}: no such bag')
@@ -606,8 +728,10 @@ class Teleop:
             if o.record:
                 self.procs.start('recorder_node', self._node_params('recorder_node'))
             self.procs.start('retarget_node', self._node_params('retarget_node'))
+            if self.stream == 'camera_node':
+                self.procs.start('hpe_node', self._node_params('hpe_node'))
             self._wait_ready(o.record)
-            self.procs.start('skeleton_player', self._node_params('skeleton_player'))
+            self.procs.start(self.stream, self._node_params(self.stream))
             self.monitor.start_thread()
             self._stream()
         except KeyboardInterrupt:
@@ -626,8 +750,10 @@ class Teleop:
             'error': error,
             'stop_reason': self.stop_reason,
             'domain_id': self.domain_id,
+            'source': self.source,
             'input_bag': self.bag if o.bag else None,
-            'synthetic': o.bag is None,
+            'input': o.input,
+            'synthetic': self.source in ('synthetic', 'skeleton') and o.bag is None,
             'wall_s': time.monotonic() - t_start,
             'exit_codes': self.exit_codes,
             'logs': str(self.log_dir),
@@ -647,11 +773,11 @@ class Teleop:
         while not self._stop.wait(0.1):
             now = time.monotonic()
             self._check_children()
-            player = self.procs.children['skeleton_player'].proc
+            player = self.procs.children[self.stream].proc
             if player.poll() is not None and player_done is None:
                 player_done = now
             if player_done is not None and now - player_done >= o.grace_s:
-                self.stop_reason = 'end of the bag'
+                self.stop_reason = 'end of the bag' if self.stream == 'skeleton_player' else 'end of the camera stream'
                 break
             if o.duration is not None:
                 with self.monitor.lock:
@@ -715,6 +841,16 @@ def analyse_bag(bag: str | Path, replay: bool = False, retarget: Any = None,
                            'duration_s': ((summary.end_ns or 0) - (summary.start_ns or 0)) * 1e-9,
                            'episode': stop.get('episode') if stop else None,
                            'live': stop.get('metrics') if stop else None}
+    if summary.counts.get(GT_TOPIC) and summary.counts.get('/hand_pose/skeleton'):
+        from hand_pose_estimator.accuracy import match_by_stamp, summarize
+
+        from .bag_io import read_skeleton_bag
+
+        est = {f.stamp_ns: f.joints if f.joints is not None else np.empty((0, 3)) for f in read_skeleton_bag(bag).frames}
+        gt = {f.stamp_ns: f.joints for f in read_skeleton_bag(bag, GT_TOPIC).frames if f.joints is not None}
+        err, answered = match_by_stamp(est, gt)
+        out['hpe'] = summarize(err, answered)
+        out['hpe'].update(camera_frames=len(gt), unanswered=len(gt) - answered)
     if replay and summary.counts.get('/hand_pose/skeleton'):
         from .cli import _load_scene
         from .replay import ReplayOptions, replay_bag
@@ -742,22 +878,37 @@ def _parse_param(text: str) -> tuple[str, str, Any]:
 
 
 def add_teleop_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument('--bag', default=None, help='skeleton bag to play (default: synthesise an operator with '
-                   'the hpe noise model into a temporary directory)')
+    p.add_argument('--source', choices=SOURCES, default=None,
+                   help='what feeds the graph: synthetic = camera_node rendering the synthetic operator as a depth '
+                        'camera sees it, then hpe_node (the default; the camera also publishes the ground truth and '
+                        'the HPE error is reported); file = camera_node playing --input, then hpe_node; realsense = '
+                        'a RealSense, then hpe_node; skeleton = skeleton_player playing --bag or a synthesised '
+                        'skeleton bag (no camera, no HPE; implied by --bag)')
+    p.add_argument('--bag', default=None, help='skeleton bag to play (source skeleton; default: synthesise an '
+                   'operator with the --noise model into a temporary directory)')
+    p.add_argument('--input', default=None, metavar='PATH',
+                   help='source file: a folder of 16-bit PNG depth frames (+ intrinsics.yaml) or a bag with '
+                        '/camera/depth/image_raw')
     p.add_argument('--duration', type=float, default=None,
                    help='stop S seconds after the first skeleton frame (default: at the end of the bag, or Ctrl-C)')
     p.add_argument('--record', action='store_true', help='run recorder_node: one bag per episode under --output-dir')
+    p.add_argument('--record-depth', action='store_true',
+                   help='the recorder also records /camera/depth/image_raw and camera_info (large bags)')
     p.add_argument('--method', choices=['ik', 'pso', 'hybrid'], default=None,
                    help="retarget method (default: config/retarget_node.yaml's)")
     p.add_argument('--eval', choices=['kinematic', 'physics'], default=None, dest='eval_mode',
                    help="PSO particle evaluation (default: config/retarget_node.yaml's)")
     p.add_argument('--param', action='append', type=_parse_param, default=[], metavar='NODE:NAME:=VALUE',
                    help='a parameter override, e.g. retarget_node:swarm:=10 (repeatable)')
-    p.add_argument('--seed', type=int, default=0, help='synthetic operator seed (without --bag)')
+    p.add_argument('--seed', type=int, default=0,
+                   help='synthetic operator seed: object placement, motion and (source synthetic) hand shape')
     p.add_argument('--object', choices=['sphere', 'cylinder', 'box'], default=None,
                    help="object (synthetic operator and sim; default: the scene's)")
-    p.add_argument('--noise', choices=['none', 'hpe'], default='hpe', help='synthetic operator noise model')
-    p.add_argument('--rate', type=float, default=60.0, help='synthetic skeleton rate in Hz')
+    p.add_argument('--noise', choices=['none', 'hpe'], default='hpe',
+                   help='source skeleton: noise model on the synthetic skeleton (hpe: ~17 mm, DESIGN §4); source '
+                        'synthetic: none = a clean depth image, hpe = the depth sensor noise model')
+    p.add_argument('--rate', type=float, default=None,
+                   help="stream rate in Hz (default: 60 for the skeleton source, camera_node.yaml's 30 for a camera)")
     p.add_argument('--output-dir', default='bags', help='where the recorder writes its bags (default bags/)')
     p.add_argument('--replay', action='store_true',
                    help='at the end, also replay each recorded bag offline and print its metrics')
@@ -770,19 +921,35 @@ def add_teleop_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--json', action='store_true', help='print the summary as one JSON object on the last line')
 
 
+def hpe_line(h: dict[str, Any], ms: float | None = None) -> str:
+    """One line of an HPE accuracy summary (hand_pose_estimator.accuracy.summarize)."""
+    if not h.get('detected'):
+        return f'no hand found in {h["frames"]} frames'
+    fingers = ', '.join(f'{k} {v:.1f}' for k, v in h['per_finger_mm'].items())
+    skipped = (f' ({h["unanswered"]} of {h["camera_frames"]} camera frames dropped while the HPE was busy)'
+               if h.get('unanswered') else '')
+    return (f'mean joint error {h["mean_mm"]:.1f} mm (median {h["median_mm"]:.1f}; {fingers}), hand found in '
+            f'{h["detected"]}/{h["frames"]} frames{skipped}; max error < 20 mm in {100 * h["frac_max_below_20mm"]:.0f} %, '
+            f'< 40 mm in {100 * h["frac_max_below_40mm"]:.0f} %' + (f'; {ms:.1f} ms/frame' if ms else ''))
+
+
 def run_teleop(a: argparse.Namespace) -> int:
     params: dict[str, dict[str, Any]] = {}
     for node, name, value in a.param:
         params.setdefault(node, {})[name] = value
-    opts = TeleopOptions(bag=a.bag, duration=a.duration, record=a.record, method=a.method, eval_mode=a.eval_mode,
+    opts = TeleopOptions(source=a.source, bag=a.bag, input=a.input, record_depth=a.record_depth, duration=a.duration, record=a.record, method=a.method, eval_mode=a.eval_mode,
                          params=params, seed=a.seed, object=a.object, noise=a.noise, rate=a.rate,
                          output_dir=a.output_dir, domain_id=a.domain_id, log_dir=a.log_dir, status=a.status,
                          startup_timeout=a.startup_timeout)
-    tele = Teleop(opts)
+    try:
+        tele = Teleop(opts)
+    except TeleopError as e:
+        print(f'hand-retarget teleop: error: {e}', file=sys.stderr)
+        return 2
     previous = {sig: signal.signal(sig, lambda *_, why=why: tele.request_stop(why))
                 for sig, why in ((signal.SIGINT, 'Ctrl-C'), (signal.SIGTERM, 'SIGTERM'))}
     summary: dict[str, Any] = {}
-    print(f'teleop: ROS_DOMAIN_ID={tele.domain_id}, config {tele.cfg}, logs {tele.log_dir}'
+    print(f'teleop: source {tele.source}, ROS_DOMAIN_ID={tele.domain_id}, config {tele.cfg}, logs {tele.log_dir}'
           f'{", recording into " + str(tele.output_dir) if opts.record else ""}', flush=True)
     try:
         summary = tele.run()
@@ -792,6 +959,8 @@ def run_teleop(a: argparse.Namespace) -> int:
         print(f'stopped ({summary["stop_reason"] or "error"}) after {summary["wall_s"]:.1f} s; exit codes '
               + ', '.join(f'{k} {v}' for k, v in codes.items()))
         live = summary['live']
+        if live.get('hpe'):
+            print('HPE (live, vs ' + GT_TOPIC + '): ' + hpe_line(live['hpe'], live.get('hpe_ms_mean')))
         if live:
             lat = live.get('latency_p50_ms')
             print(f'live: {live["actions"]} actions ({live["action_names"]} names) at {live["actions_rate_hz"]:.1f} Hz'
@@ -812,6 +981,8 @@ def run_teleop(a: argparse.Namespace) -> int:
             summary['recorded'].append(res)
             counts = ', '.join(f'{k} {v}' for k, v in sorted(res['counts'].items()))
             print(f'bag {bag} ({res["duration_s"]:.1f} s): {counts}')
+            if res.get('hpe'):
+                print(f'  HPE in the bag (vs {GT_TOPIC}): {hpe_line(res["hpe"])}')
             if res['live']:
                 m = res['live']
                 print(f'  recorded episode {res["episode"]}: lifting ratio {m["lifting_ratio"]:.3f} '

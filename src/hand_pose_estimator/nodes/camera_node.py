@@ -430,8 +430,8 @@ class CameraNode(Node):
             return False
         stamp = self.get_clock().now().nanoseconds
         self.info.header.stamp = rc.ns_to_stamp(stamp)
+        self.pub_info.publish(self.info)  # first: a subscriber then has the intrinsics of the first image
         self.pub_img.publish(rc.image(fr.depth_mm, "16UC1", stamp, self.frame_id))
-        self.pub_info.publish(self.info)
         if self.pub_gt is not None and fr.joints_cam is not None:
             self.pub_gt.publish(rc.points_to_pose_array(fr.joints_cam, stamp, self.frame_id))
         self.published += 1
