@@ -178,4 +178,4 @@ def test_teleop_closed_loop_camera_hpe_retarget_sim(tmp_path: Path) -> None:
     rec = summary['recorded'][0]
     assert rec['hpe']['detected'] >= 30 and rec['hpe']['mean_mm'] < 25.0, rec['hpe']
     assert rec['live'] is not None and 0.0 <= rec['live']['lifting_ratio'] <= 1.0
-    assert json.loads(rb['/episode/metadata'][-1][1].data)['source'] == 'synthetic'
+    assert json.loads(rb['/episode/metadata'][-1][1].data)['info']['source'] == 'synthetic'

@@ -1,5 +1,11 @@
 """Write a synthetic operator's demonstration as a rosbag2 (mcap), as a depth HPE would publish it:
-PoseArray skeletons in the camera optical frame at the operator's rate, plus the object's pose."""
+PoseArray skeletons in the camera optical frame at the operator's rate, the ground truth
+(``/hand_pose/skeleton_gt``), plus the object's pose.
+
+The skeleton is the ground truth with a skeleton noise model (:class:`~hand_pose_estimator.noise.HPENoise`),
+or (:func:`synthesize_depth_hpe`) what the real front end makes of it: each frame rendered as the depth
+camera sees it (:class:`~hand_pose_estimator.depth_render.OperatorCamera`, sensor noise on) and estimated by
+the HPE network, frame-synchronously -- the live closed loop's camera -> HPE, without its dropped frames."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -21,8 +27,10 @@ OBJECT_DEFAULTS = {"sphere": [0.035], "cylinder": [0.03, 0.045], "box": [0.03, 0
 @dataclass
 class SynthResult:
     demo: Demonstration
-    noisy_cam: np.ndarray
-    dropped: np.ndarray
+    noisy_cam: np.ndarray  # (T, 21, 3) the published skeletons, camera optical frame
+    dropped: np.ndarray  # (T,) frames published empty (no hand)
+    gt_cam: np.ndarray | None = None  # (T, 21, 3) ground truth; None = camera.to_camera(demo.skeleton_world)
+    hpe_ms: np.ndarray | None = None  # (T,) per-frame HPE time (depth-hpe only; NaN = no hand)
 
 
 def scene_for_object(scene: SceneConfig, shape: str) -> SceneConfig:
@@ -44,10 +52,47 @@ def synthesize(hand_yaml: str, scene: SceneConfig, op: OperatorConfig, noise: HP
     return SynthResult(demo, cam, dropped)
 
 
+def synthesize_depth_hpe(hand_yaml: str, scene: SceneConfig, op: OperatorConfig, camera: CameraExtrinsics,
+                         estimator=None, intrinsics=None, depth_noise="default", progress: bool = False
+                         ) -> SynthResult:
+    """The operator of ``op`` seen by the synthetic depth camera and estimated by ``estimator`` (default:
+    the shipped :class:`~hand_pose_estimator.estimator.HandPoseEstimator`, one pass as hpe_node runs it):
+    camera_node's synthetic source and hpe_node, offline. ``depth_noise``: a DepthNoise, None (clean depth)
+    or "default"; ``intrinsics`` default config/camera_intrinsics.yaml."""
+    from tqdm import tqdm
+
+    from hand_retarget_ros.hand_model import find_config
+
+    from .depth_render import DepthNoise, OperatorCamera
+    from .estimator import HandPoseEstimator
+    from .intrinsics import Intrinsics
+
+    hand = HandModel(hand_yaml, scene)
+    k = intrinsics or Intrinsics.from_yaml(find_config("camera_intrinsics.yaml"))
+    est = estimator or HandPoseEstimator(refine=False, threads=1)
+    cam = OperatorCamera(hand, k, camera, scene, DepthNoise() if depth_noise == "default" else depth_noise,
+                         op.rate_hz, hand_yaml=hand_yaml)
+    try:
+        demo = cam.load(op.seed)
+        n = len(cam)
+        out, gt = np.zeros((n, 21, 3)), np.zeros((n, 21, 3))
+        dropped, ms = np.zeros(n, bool), np.full(n, np.nan)
+        for i in tqdm(range(n), desc=f"depth + HPE, seed {op.seed}", unit="frame", disable=not progress):
+            depth, gt[i] = cam.frame(i)
+            p = est.predict_full(depth, k)
+            if p is None:
+                dropped[i] = True
+            else:
+                out[i], ms[i] = p.joints, p.preprocess_ms + p.network_ms
+    finally:
+        cam.close()
+    return SynthResult(demo, out, dropped, gt, ms)
+
+
 def write_synth_bag(path: str | Path, res: SynthResult, camera: CameraExtrinsics, frame_id: str,
                     overwrite: bool = False, t0_ns: int = 1_700_000_000_000_000_000) -> None:
     demo = res.demo
-    gt_cam = camera.to_camera(demo.skeleton_world)
+    gt_cam = camera.to_camera(demo.skeleton_world) if res.gt_cam is None else res.gt_cam
     with BagWriter(path, overwrite=overwrite) as w:
         w.write_pose_stamped("/object/pose", t0_ns, demo.object_pos, demo.object_quat, "world")
         for k, st in enumerate(demo.stamps_ns):

@@ -45,11 +45,20 @@ def cmd_synth(a: argparse.Namespace) -> int:
     scene, camera, frame_id = _load_scene(a.scene)
     scene = scene_for_object(scene, a.object)
     op = OperatorConfig(seed=a.seed, rate_hz=a.rate)
-    res = synthesize(a.hand, scene, op, HPENoise.preset(a.noise), camera)
+    if a.noise == "depth-hpe":
+        from hand_pose_estimator.accuracy import joint_errors
+        from hand_pose_estimator.synth_bag import synthesize_depth_hpe
+
+        res = synthesize_depth_hpe(a.hand, scene, op, camera, progress=True)
+        err = joint_errors(res.noisy_cam[~res.dropped], res.gt_cam[~res.dropped])
+        hpe = f" (HPE mean joint error {err.mean():.1f} mm)" if err.size else ""
+    else:
+        res = synthesize(a.hand, scene, op, HPENoise.preset(a.noise), camera)
+        hpe = ""
     write_synth_bag(a.out_bag, res, camera, frame_id, overwrite=a.overwrite)
     n = len(res.demo.stamps_ns)
     print(f"wrote {a.out_bag}: {n} skeleton frames at {a.rate:g} Hz ({n / a.rate:.1f} s), object {a.object}, "
-          f"noise {a.noise}, {int(res.dropped.sum())} dropped frames")
+          f"noise {a.noise}, {int(res.dropped.sum())} dropped frames{hpe}")
     return 0
 
 
@@ -162,8 +171,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("out_bag", help="output bag: a .mcap file or a rosbag2 directory")
     s.add_argument("--seed", type=int, default=0, help="randomises object placement, approach, timing, hand shape")
     s.add_argument("--object", choices=["sphere", "cylinder", "box"], default="sphere", help="object to grasp")
-    s.add_argument("--noise", choices=["none", "hpe"], default="hpe",
-                   help="'hpe': depth-HPE-like jitter, drifting bias, fingertip outliers, dropped frames")
+    s.add_argument("--noise", choices=["none", "hpe", "depth-hpe"], default="hpe",
+                   help="'hpe': depth-HPE-like jitter, drifting bias, fingertip outliers, dropped frames on the "
+                        "ground truth; 'depth-hpe': the real front end -- every frame rendered by the synthetic depth "
+                        "camera (sensor noise on) and estimated by the shipped HPE network (~30 ms/frame on CPU)")
     s.add_argument("--rate", type=float, default=60.0, help="skeleton rate in Hz (default 60, the paper's)")
     s.add_argument("--overwrite", action="store_true", help="replace OUT_BAG if it exists")
     _common(s)

@@ -124,57 +124,42 @@ class SyntheticSource(Source):
                  noise_scale: float, seed_step: int, max_range_m: float):
         from hand_retarget_ros.hand_model import HandModel
 
-        from ..depth_render import DepthNoise, DepthRenderer, carried_object_poses, random_thickness
-        from ..synthetic_operator import SyntheticOperator
+        from ..depth_render import DepthNoise, OperatorCamera
 
         self.intrinsics = intrinsics
         self.scene, self.camera, _ = _load_scene(scene_yaml)
-        self.hand = HandModel(hand_yaml, self.scene)
-        self.operator = SyntheticOperator(self.hand)
-        self.seed, self.seed_step, self.rate_hz = int(seed), int(seed_step), float(rate_hz)
-        self._carried = carried_object_poses
-        self._thickness = random_thickness
         noise = DepthNoise().scaled(noise_scale) if noise_scale > 0 else None
-        self._demo_for(self.seed)
+        self.seed, self.seed_step = int(seed), int(seed_step)
+        self.cam = OperatorCamera(HandModel(hand_yaml, self.scene), intrinsics, self.camera, self.scene, noise,
+                                  rate_hz, hand_yaml=hand_yaml, max_range_m=max_range_m)
         try:
-            self.renderer = DepthRenderer(self.demo.shape, intrinsics, self.camera, self.scene, noise,
-                                          hand_yaml=hand_yaml, thickness=self.thickness, max_range_m=max_range_m,
-                                          seed=self.seed)
+            self.cam.load(self.seed)
         except (ValueError, FileNotFoundError):
             raise
         except Exception as e:  # noqa: BLE001 - no usable GL (EGL missing, bad MUJOCO_GL): exit 2, no traceback
             raise SourceError(f"offscreen depth rendering unavailable (MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}): "
                               f"{type(e).__name__}: {e}") from None
-        self.pass_seed = self.seed
-
-    def _demo_for(self, seed: int) -> None:
-        from ..synthetic_operator import OperatorConfig
-
-        self.demo = self.operator.generate(OperatorConfig(seed=seed, rate_hz=self.rate_hz))
-        self.poses = self._carried(self.demo, self.hand.actuator_names)
-        self.thickness = self._thickness(np.random.default_rng([seed, 1]))
-        self.length = len(self.demo.intent)
+        self.length = len(self.cam)
 
     def begin_pass(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         seed = self.seed + n * self.seed_step
-        if seed != self.pass_seed:
-            self._demo_for(seed)
-            self.renderer.set_shape(self.demo.shape, self.thickness)
-            self.pass_seed = seed
-        return self.demo.object_pos, self.demo.object_quat
+        if seed != self.cam.seed:
+            self.cam.load(seed)
+            self.length = len(self.cam)
+        return self.cam.demo.object_pos, self.cam.demo.object_quat
 
     def frame(self, k: int) -> Frame:
-        depth, joints = self.renderer.render(self.demo.intent[k], self.poses[k])
-        return Frame(depth, None, joints, f"seed {self.pass_seed} frame {k}")
+        depth, joints = self.cam.frame(k)
+        return Frame(depth, None, joints, f"seed {self.cam.seed} frame {k}")
 
     def describe(self) -> str:
-        s = self.demo.shape
-        return (f"synthetic operator seed {self.pass_seed}: {self.length} frames ({self.length / self.rate_hz:.1f} s), "
-                f"hand scale {s.scale:.3f}, thickness {self.thickness:.2f}, object {self.scene.object.shape}, "
-                f"noise {'on' if self.renderer.noise is not None else 'off'}")
+        c = self.cam
+        return (f"synthetic operator seed {c.seed}: {self.length} frames ({self.length / c.rate_hz:.1f} s), "
+                f"hand scale {c.demo.shape.scale:.3f}, thickness {c.thickness:.2f}, object {self.scene.object.shape}, "
+                f"noise {'on' if c.noise is not None else 'off'}")
 
     def close(self) -> None:
-        self.renderer.close()
+        self.cam.close()
 
 
 class FolderSource(Source):
