@@ -116,20 +116,27 @@ class HandPoseEstimator:
         self.device = torch.device(device)
         self.model, pre, self.checkpoint = load_checkpoint(self.path, device)
         self.net = self.model
-        if self.device.type == "cpu":  # conv + batch-norm folded for inference: same outputs, ~10 % faster
-            try:
-                from torch.fx.experimental.optimization import fuse
-
-                self.net = fuse(self.model)
-            except Exception:  # noqa: BLE001  (an optimisation only: keep the eager model)
-                self.net = self.model
         self.cube_mm = float(pre["cube_mm"])
         self.size = int(pre["size"])
+        if self.device.type == "cpu":
+            self.net = self._frozen()
         self.detector = pp.DetectorConfig.from_dict(pre.get("detector"))
         self.refine = bool(refine) and bool(pre.get("refine", True))
 
-    def warmup(self, runs: int = 3) -> None:
-        """A few inferences on a blank crop (the first calls of a fresh model are several times slower)."""
+    def _frozen(self):
+        """The model as a frozen TorchScript graph for batch-1 inference (batch-norm folded into the convs,
+        constants inlined): the same outputs, measured 1.2-1.5x faster per pass than eager on one core
+        (bench_hpe); the eager model if tracing fails (an optimisation only)."""
+        x = torch.ones(1, 1, self.size, self.size)
+        try:
+            with torch.no_grad():
+                return torch.jit.freeze(torch.jit.trace(self.model.eval(), x))
+        except Exception:  # noqa: BLE001
+            return self.model
+
+    def warmup(self, runs: int = 5) -> None:
+        """A few inferences on a blank crop (the first calls of a fresh model, and TorchScript's profiling
+        runs, are several times slower)."""
         for _ in range(runs):
             self._net(np.ones((self.size, self.size), np.float32))
 
