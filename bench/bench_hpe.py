@@ -108,7 +108,10 @@ def main(argv: list[str] | None = None) -> int:
         timing_set = SyntheticSource(SyntheticConfig(samples=a.timing_frames, seed=SEED + 2))
         stored = [fr for _, fr in timing_set.iter_frames()]
         lat = {}
-        for name, e in (("two passes", est), ("single pass", HandPoseEstimator(a.checkpoint, threads=1, refine=False))):
+        eager = HandPoseEstimator(a.checkpoint, threads=1, refine=True)
+        eager.net = eager.model  # the baseline: the eager torch model (no frozen TorchScript graph)
+        for name, e in (("two passes", est), ("single pass", HandPoseEstimator(a.checkpoint, threads=1, refine=False)),
+                        ("two passes, eager torch (baseline)", eager)):
             e.warmup()
             ms = []
             for rep in range(2):
@@ -129,9 +132,14 @@ def main(argv: list[str] | None = None) -> int:
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(doc, indent=1) + "\n")
     print(table(rows))
-    for name, v in results.get("latency_back_to_back", {}).items():
-        print(f"back-to-back on {v['frames']} stored frames, {name}: mean {v['mean_ms']:.2f} ms, median "
-              f"{v['median_ms']:.2f} ms, p95 {v['p95_ms']:.2f} ms per frame (1 core, preprocessing included)")
+    lat = results.get("latency_back_to_back", {})
+    if lat:
+        base = lat["two passes, eager torch (baseline)"]["median_ms"]
+        print("\n| back to back, 1 core, preprocessing included | mean ms | median ms | p95 ms | eager two-pass ÷ this |")
+        print("|---|---|---|---|---|")
+        for name, v in lat.items():
+            print(f"| {name} ({v['frames']} frames) | {v['mean_ms']:.2f} | {v['median_ms']:.2f} | {v['p95_ms']:.2f} "
+                  f"| {base / v['median_ms']:.2f}x |")
     print(f"\nwrote {a.out} ({doc['wall_s']:.0f} s)")
     return 0
 

@@ -310,3 +310,40 @@ def test_shipped_checkpoint(rendered) -> None:
         assert j is not None and j.shape == (21, 3)
         errs.append(np.linalg.norm(j - joints, axis=1).mean() * 1000)
     assert np.mean(errs) < 30.0, errs
+
+
+def test_frozen_graph_matches_the_eager_model(rendered) -> None:
+    """The CPU estimator runs a frozen TorchScript graph: the same joints as the eager model."""
+    est = HandPoseEstimator(threads=None)
+    assert est.net is not est.model
+    frames, intr = rendered
+    depth, _ = frames[0]
+    frozen = est.predict(depth, intr)
+    est.net = est.model
+    assert np.abs(est.predict(depth, intr) - frozen).max() < 1e-5
+
+
+def test_synth_depth_hpe_bag_is_the_camera_and_hpe_offline(tmp_path) -> None:
+    """`hand-retarget synth --noise depth-hpe`: every frame rendered and estimated; the bag's ground truth is the
+    same operator's skeleton as the `hpe`-noise bag of that seed, the estimate is within a loose bound of it."""
+    import subprocess
+    import sys
+
+    from hand_retarget_ros.bag_io import read_skeleton_bag
+
+    for noise in ("depth-hpe", "none"):
+        r = subprocess.run([sys.executable, "-m", "hand_retarget_ros.cli", "synth", str(tmp_path / f"{noise}.mcap"),
+                            "--noise", noise, "--rate", "10", "--seed", "2"], capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr[-3000:]
+        assert ("HPE mean joint error" in r.stdout) == (noise == "depth-hpe"), r.stdout
+    est = read_skeleton_bag(tmp_path / "depth-hpe.mcap")
+    gt = read_skeleton_bag(tmp_path / "depth-hpe.mcap", "/hand_pose/skeleton_gt")
+    clean = read_skeleton_bag(tmp_path / "none.mcap")
+    assert len(est.frames) == len(gt.frames) == len(clean.frames) > 40
+    assert [f.stamp_ns for f in est.frames] == [f.stamp_ns for f in gt.frames]
+    for g, c in zip(gt.frames, clean.frames):
+        np.testing.assert_allclose(g.joints, c.joints, atol=1e-9)
+    found = [(f.joints, g.joints) for f, g in zip(est.frames, gt.frames) if f.joints is not None]
+    assert len(found) >= 0.9 * len(est.frames)
+    err = np.mean([np.linalg.norm(a - b, axis=1).mean() for a, b in found]) * 1000
+    assert 1.0 < err < 25.0, err  # an estimate, not a copy of the truth; a frame or transform bug is > 50 mm
