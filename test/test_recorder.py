@@ -267,6 +267,30 @@ def test_episode_stats_match_the_metrics_of_the_recorded_streams() -> None:
     assert not EpisodeStats().metrics()['success']
 
 
+def test_episode_stats_score_the_demonstration_not_the_hand_relaxing_after_it() -> None:
+    """Frames more than tail_s after the last skeleton (the watchdog relaxing the hand) are not scored."""
+    stats = EpisodeStats(tail_s=0.5)
+    ms = 1_000_000
+    z = np.r_[np.full(30, 0.035), 0.035 + np.linspace(0, 0.2, 50), np.full(40, 0.035)]  # lifted, then dropped
+    contact = np.full((120, 6), 0.003)
+    for k in range(120):
+        t = k * 20 * ms  # 50 Hz
+        if k < 80:
+            stats.feed('/hand_pose/skeleton', 'geometry_msgs/msg/PoseArray', b'', t)  # the stream ends at frame 79
+        stats.feed('/object/pose', PS, pose_cdr(k, k, float(z[k])), t)
+        stats.feed('/hand_model/contact_distances', FMA, contact_cdr(contact[k]), t)
+    m = stats.metrics()
+    # scored: frames up to 79 + 0.5 s / 20 ms = frame 104 (the object on the table again from frame 80)
+    assert m['unscored_tail_frames'] == 120 - 105 and m['frames'] == 105
+    assert m == {**episode_metrics(z[:105], 0.035, contact[:105]), 'rest_z': m['rest_z'], 'unscored_tail_frames': 15}
+    lifted = EpisodeStats(tail_s=0.0)
+    for k in range(80):
+        lifted.feed('/hand_pose/skeleton', 'geometry_msgs/msg/PoseArray', b'', k * 20 * ms)
+        lifted.feed('/object/pose', PS, pose_cdr(k, k, float(z[k])), k * 20 * ms)
+        lifted.feed('/hand_model/contact_distances', FMA, contact_cdr(contact[k]), k * 20 * ms)
+    assert lifted.metrics()['success'] and lifted.metrics()['unscored_tail_frames'] == 0
+
+
 # --------------------------------------------------------------------------------------------
 # recorder_node in a real process
 # --------------------------------------------------------------------------------------------

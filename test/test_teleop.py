@@ -101,7 +101,10 @@ def test_teleop_records_the_live_graph(tmp_path: Path) -> None:
     assert stop['object'] == 'sphere' and stop['parameters']['retarget_node']['swarm'] == 25
     # a frame = a contact message with an object pose before it
     assert stop['stop_reason'] == 'shutdown'
-    assert 0 <= counts['/hand_model/contact_distances'] - stop['metrics']['frames'] <= 2, (stop['metrics'], counts)
+    # (frames after the last skeleton + 0.5 s, the stop sequence, are recorded but not scored)
+    scored = stop['metrics']['frames'] + stop['metrics']['unscored_tail_frames']
+    assert 0 <= counts['/hand_model/contact_distances'] - scored <= 2, (stop['metrics'], counts)
+    assert stop['metrics']['frames'] >= 0.8 * counts['/hand_model/contact_distances'], (stop['metrics'], counts)
     assert summary['recorded'][0]['live']['lifting_ratio'] == stop['metrics']['lifting_ratio']
     custom = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']['custom_data']
     assert custom['method'] == 'hybrid' and custom['success'] in ('true', 'false')

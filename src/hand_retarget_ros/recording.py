@@ -64,6 +64,7 @@ DEFAULT_FLUSH_INTERVAL_S = 0.25
 EPISODE_METADATA_TOPIC = '/episode/metadata'
 STRING_TYPE = 'std_msgs/msg/String'
 OBJECT_TOPIC = '/object/pose'
+SKELETON_TOPIC = '/hand_pose/skeleton'
 CONTACT_TOPIC = '/hand_model/contact_distances'
 
 _MCAP_MAGIC = b'\x89MCAP0\r\n'
@@ -410,21 +411,33 @@ class EpisodeStats:
     A frame is a contact-distances message, paired with the latest object pose at or before it.
     The object's rest height is ``rest_z`` if given, else the first recorded object height (the
     sim resets the object onto the table at the start of an episode).
+
+    The metrics score the operator's demonstration: with receipt times (``log_ns``), the frames more than
+    ``tail_s`` after the last message of ``activity_topic`` (the skeleton stream) are recorded but not
+    scored -- after the stream ends, the retarget node stops publishing (its ``skeleton_timeout_s``, 0.5 s)
+    and the sim's watchdog then relaxes the hand, which would otherwise count as dropping the object.
     """
 
     def __init__(self, object_topic: str = OBJECT_TOPIC, contact_topic: str = CONTACT_TOPIC,
-                 rest_z: float | None = None, config: MetricsConfig | None = None) -> None:
+                 rest_z: float | None = None, config: MetricsConfig | None = None,
+                 activity_topic: str = SKELETON_TOPIC, tail_s: float = 0.5) -> None:
         self.object_topic = object_topic
         self.contact_topic = contact_topic
+        self.activity_topic, self.tail_ns = activity_topic, int(tail_s * 1e9)
         self.rest_z = rest_z
         self.config = config or MetricsConfig()
         self._z: float | None = None
         self._first_z: float | None = None
         self.object_z: list[float] = []
         self.contact: list[np.ndarray] = []
+        self.frame_ns: list[int | None] = []
+        self.last_activity_ns: int | None = None
         self.decode_errors = 0
 
-    def feed(self, topic: str, msgtype: str, data: bytes | memoryview) -> None:
+    def feed(self, topic: str, msgtype: str, data: bytes | memoryview, log_ns: int | None = None) -> None:
+        if topic == self.activity_topic and log_ns is not None:
+            self.last_activity_ns = max(log_ns, self.last_activity_ns or log_ns)
+            return
         try:
             if topic == self.object_topic and msgtype == 'geometry_msgs/msg/PoseStamped':
                 z = float(TYPESTORE.deserialize_cdr(bytes(data), msgtype).pose.position.z)
@@ -436,17 +449,28 @@ class EpisodeStats:
                 if self._z is not None and values.size == 6:
                     self.object_z.append(self._z)
                     self.contact.append(values)
+                    self.frame_ns.append(log_ns)
         except Exception:  # noqa: BLE001 - a bad message must not stop the recording
             self.decode_errors += 1
 
+    def scored_frames(self) -> int:
+        """How many of the frames (from the first) the metrics score (see the class docstring)."""
+        if self.last_activity_ns is None:
+            return len(self.contact)
+        end = self.last_activity_ns + self.tail_ns
+        return sum(1 for t in self.frame_ns if t is None or t <= end)
+
     def metrics(self) -> dict[str, Any]:
-        """:func:`metrics.episode_metrics` of the frames seen so far, plus ``rest_z``."""
+        """:func:`metrics.episode_metrics` of the scored frames seen so far, plus ``rest_z`` and
+        ``unscored_tail_frames``."""
         rest = self.rest_z if self.rest_z is not None else self._first_z
-        if rest is None or not self.contact:
+        n = self.scored_frames()
+        if rest is None or not n:
             m = episode_metrics(np.empty(0), 0.0, np.empty((0, 6)), self.config)
         else:
-            m = episode_metrics(np.asarray(self.object_z), rest, np.vstack(self.contact), self.config)
+            m = episode_metrics(np.asarray(self.object_z[:n]), rest, np.vstack(self.contact[:n]), self.config)
         m['rest_z'] = rest
+        m['unscored_tail_frames'] = len(self.contact) - n
         return m
 
 
@@ -653,7 +677,7 @@ def recover_bag(path: str | Path, out: str | Path | None = None, *, force: bool 
                         return
                     topic, msgtype = known
                     writer.write(topic, rec.data, rec.log_time, rec.publish_time, rec.sequence)
-                    stats.feed(topic, msgtype, rec.data)
+                    stats.feed(topic, msgtype, rec.data, rec.log_time)
                     if topic == EPISODE_METADATA_TOPIC and msgtype == STRING_TYPE:
                         try:
                             last_meta = json.loads(TYPESTORE.deserialize_cdr(bytes(rec.data), STRING_TYPE).data)

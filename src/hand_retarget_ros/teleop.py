@@ -68,6 +68,8 @@ CLEAN_EXIT = (0, -signal.SIGINT, None)
 RECORDED = ('/hand_pose/skeleton', '/hand_model/actions', '/hand_model/joint_states', '/hand_model/keypoints',
             '/object/pose', '/hand_model/contact_distances')
 GT_TOPIC = '/hand_pose/skeleton_gt'
+#: live metrics score the frames up to this long after the last skeleton (recording.EpisodeStats' tail_s)
+SCORE_TAIL_S = 0.5
 #: ground-truth frames kept for matching with the HPE's (a few seconds at 30 Hz)
 GT_WINDOW = 256
 
@@ -242,6 +244,8 @@ class LiveStats:
     loop_rates: list[float] = field(default_factory=list)
     object_z: list[float] = field(default_factory=list)  # one per contact message (current episode)
     contact: list[np.ndarray] = field(default_factory=list)
+    contact_t: list[float] = field(default_factory=list)  # monotonic receipt time of each contact sample
+    last_skeleton_t: float | None = None
     rest_z: float | None = None
     episode: int | None = None
     first_action_t: float | None = None
@@ -308,8 +312,9 @@ class Monitor:
         pts = pose_array_to_points(msg)
         with self.lock:
             self.stats.skeletons += 1
+            self.stats.last_skeleton_t = time.monotonic()
             if self.stats.first_skeleton_t is None:
-                self.stats.first_skeleton_t = time.monotonic()
+                self.stats.first_skeleton_t = self.stats.last_skeleton_t
             self._match(stamp_to_ns(msg.header.stamp), est=pts)
 
     def _on_gt(self, msg: Any) -> None:
@@ -394,12 +399,14 @@ class Monitor:
             if self._z is not None and d.size == 6:
                 self.stats.object_z.append(self._z)
                 self.stats.contact.append(d)
+                self.stats.contact_t.append(time.monotonic())
 
     def _on_episode(self, msg: Any) -> None:
         with self.lock:
             if self.stats.episode is not None and msg.data != self.stats.episode:
                 self.stats.object_z.clear()  # live metrics are per episode, like the recorder's bags
                 self.stats.contact.clear()
+                self.stats.contact_t.clear()
                 self._need_rest = True
             self.stats.episode = int(msg.data)
 
@@ -518,9 +525,14 @@ class Monitor:
                 out['hpe'].update(camera_frames=s.gt_frames, unanswered=s.gt_frames - len(err) - s.no_hand)
             if s.hpe_ms:
                 out['hpe_ms_mean'] = float(np.mean(s.hpe_ms))
-            if s.contact and s.rest_z is not None:
-                m = episode_metrics(np.asarray(s.object_z), s.rest_z, np.vstack(s.contact))
+            # scored like the recorder's episodes (recording.EpisodeStats): up to SCORE_TAIL_S after the last
+            # skeleton, not the hand relaxing once the stream has stopped
+            n = len(s.contact) if s.last_skeleton_t is None else \
+                int(np.searchsorted(s.contact_t, s.last_skeleton_t + SCORE_TAIL_S, side='right'))
+            if n and s.rest_z is not None:
+                m = episode_metrics(np.asarray(s.object_z[:n]), s.rest_z, np.vstack(s.contact[:n]))
                 out.update({k: m[k] for k in ('lifting_ratio', 'success', 'max_lift', 'interest_frames')})
+                out['unscored_tail_frames'] = len(s.contact) - n
         return out
 
 

@@ -301,7 +301,7 @@ class RecorderNode(Node):
             if sub is not None:
                 self.destroy_subscription(sub)
             return
-        ep.stats.feed(topic, msgtype, data)
+        ep.stats.feed(topic, msgtype, data, log_ns)
         if self.closing:
             self._close_caught_up()
 
