@@ -121,6 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jobs", type=int, default=2, help="worker processes for bags and replays (default 2)")
     ap.add_argument("--live", type=int, default=0, metavar="N",
                     help="also run the first N seeds live (teleop, both sources; ~25 s each, the whole machine)")
+    ap.add_argument("--live-only", action="store_true", help="skip the offline replays (the live runs only)")
     ap.add_argument("--out", default="bench/out/closed_loop", help="bags and results.json go here")
     a = ap.parse_args(argv)
     out = Path(a.out)
@@ -135,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
         for stream, seed, path, info in tqdm(ex.map(make_bag, jobs), total=len(jobs), desc="skeleton streams"):
             bags[stream, seed] = path
             skel[stream].append(info)
-        cfgs = methods(a.pso_seeds)
+        cfgs = {} if a.live_only else methods(a.pso_seeds)
         jobs = [(s, seed, m, k, bags[s, seed], rc) for m, rcs in cfgs.items() for k, rc in enumerate(rcs)
                 for seed in seeds for s in STREAMS]
         res: dict[tuple[str, str], list[dict]] = {}
@@ -157,6 +158,8 @@ def main(argv: list[str] | None = None) -> int:
         ms = f"{np.mean([x['hpe_ms'] for x in i]):.1f}" if "hpe_ms" in i[0] else "-"
         print(f"| {s} | {np.mean([x['mean_mm'] for x in i]):.1f} mm | {100 * np.mean([x['max_below_20mm'] for x in i]):.0f} % "
               f"| {sum(x['dropped'] for x in i)}/{sum(x['frames'] for x in i)} | {ms} |")
+    if not cfgs:
+        print("(offline replays skipped: --live-only)")
     print("\n| method | stream | lifting ratio (mean ± s.e.m.) | success | runs |")
     print("|---|---|---|---|---|")
     for m in cfgs:
@@ -166,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"{100 * np.mean([x['success'] for x in r]):.0f} % | {len(r)} |")
     print("\n| method | depth+HPE ÷ gt+hpe-noise (lifting ratio) | Hybrid ÷ IK on depth+HPE |")
     print("|---|---|---|")
-    ik_hpe = np.mean([x["lifting_ratio"] for x in res["depth+HPE", "IK"]])
+    ik_hpe = np.mean([x["lifting_ratio"] for x in res["depth+HPE", "IK"]]) if cfgs else 0.0
     for m in cfgs:
         a_ = np.mean([x["lifting_ratio"] for x in res["depth+HPE", m]])
         b_ = np.mean([x["lifting_ratio"] for x in res["gt+hpe-noise", m]])
@@ -174,19 +177,22 @@ def main(argv: list[str] | None = None) -> int:
         r2 = f"{a_ / ik_hpe:.2f}" if ik_hpe > 0 and m != "IK" else "-"
         print(f"| {m} | {r1} | {r2} |")
     if live:
-        print("\n| live run (Hybrid kinematic) | lifting ratio | success | HPE error | latency p50 / p95 | actions Hz |")
-        print("|---|---|---|---|---|---|")
+        print("\n| live run (Hybrid kinematic) | lifting ratio | success | HPE error | frame -> first actions p50 / p95 "
+              "| all actions p50 / p95 | actions Hz |")
+        print("|---|---|---|---|---|---|---|")
         for label, runs in live.items():
             hpe = [r["hpe"]["mean_mm"] for r in runs if r.get("hpe", {}).get("detected")]
             print(f"| {label} | {mean_sem([r.get('lifting_ratio', 0.0) for r in runs])} | "
                   f"{100 * np.mean([bool(r.get('success')) for r in runs]):.0f} % | "
                   f"{f'{np.mean(hpe):.1f} mm' if hpe else '-'} | "
+                  f"{np.median([r['frame_latency_p50_ms'] for r in runs]):.0f} / "
+                  f"{np.median([r['frame_latency_p95_ms'] for r in runs]):.0f} ms | "
                   f"{np.median([r['latency_p50_ms'] for r in runs]):.0f} / {np.median([r['latency_p95_ms'] for r in runs]):.0f} ms | "
                   f"{np.mean([r['actions_rate_hz'] for r in runs]):.1f} |")
-    (out / "results.json").write_text(json.dumps(
+    (out / ("results_live.json" if a.live_only else "results.json")).write_text(json.dumps(
         {"skeleton": skel, "replay": {f"{s} | {m}": v for (s, m), v in res.items()}, "live": live,
          "seeds": seeds, "pso_seeds": a.pso_seeds}, indent=1, default=str))
-    print(f"\nresults: {out / 'results.json'}")
+    print(f"\nresults: {out / ('results_live.json' if a.live_only else 'results.json')}")
     return 0
 
 

@@ -254,6 +254,7 @@ class LiveStats:
     last_action_t: float | None = None
     hpe_errors_mm: list[np.ndarray] = field(default_factory=list)  # (21,) per HPE frame matched to its truth
     gt_frames: int = 0  # ground-truth frames seen (the HPE's frames to answer)
+    gt_span: list[float] = field(default_factory=list)  # monotonic receipt time of the first and last ground truth
     no_hand: int = 0  # ground-truth frames the HPE answered with "no hand"
     hpe_ms: list[float] = field(default_factory=list)  # hpe_node's /diagnostics total_ms (mean per period)
 
@@ -324,6 +325,8 @@ class Monitor:
         if len(pts) == 21:
             with self.lock:
                 self.stats.gt_frames += 1
+                self.stats.gt_span[1:] = []
+                self.stats.gt_span.append(time.monotonic())
                 self._match(stamp_to_ns(msg.header.stamp), gt=pts)
 
     def _match(self, stamp: int, est: np.ndarray | None = None, gt: np.ndarray | None = None) -> None:
@@ -523,6 +526,10 @@ class Monitor:
                 err = np.asarray(s.hpe_errors_mm).reshape(-1, 21)
                 out['hpe'] = summarize(err, len(err) + s.no_hand)
                 out['hpe'].update(camera_frames=s.gt_frames, unanswered=s.gt_frames - len(err) - s.no_hand)
+                span = s.gt_span[-1] - s.gt_span[0] if len(s.gt_span) == 2 else 0.0
+                if span > 0:
+                    out['camera_rate_hz'] = (s.gt_frames - 1) / span
+                    out['hpe_rate_hz'] = (len(err) + s.no_hand - 1) / span
             if s.hpe_ms:
                 out['hpe_ms_mean'] = float(np.mean(s.hpe_ms))
             # scored like the recorder's episodes (recording.EpisodeStats): up to SCORE_TAIL_S after the last
@@ -973,6 +980,9 @@ def run_teleop(a: argparse.Namespace) -> int:
         live = summary['live']
         if live.get('hpe'):
             print('HPE (live, vs ' + GT_TOPIC + '): ' + hpe_line(live['hpe'], live.get('hpe_ms_mean')))
+            if live.get('camera_rate_hz'):
+                print(f'camera {live["hpe"]["camera_frames"]} frames at {live["camera_rate_hz"]:.1f} Hz, HPE answered '
+                      f'{live["hpe"]["frames"]} at {live["hpe_rate_hz"]:.1f} Hz')
         if live:
             lat = live.get('latency_p50_ms')
             print(f'live: {live["actions"]} actions ({live["action_names"]} names) at {live["actions_rate_hz"]:.1f} Hz'
