@@ -7,7 +7,7 @@ hpe_node:
     checkpoint: ""                # "" = the shipped src/hand_pose_estimator/models/hpe_small.pt
     device: cpu                   # cpu | cuda
     threads: 1                    # torch intra-op threads
-    refine: false                 # true: a second pass around the first estimate (-0.4 mm error, +2.5 ms)
+    refine: true                  # second pass around the first estimate (-0.4 mm error, +2.6 ms; bench_hpe)
     diagnostics_rate_hz: 1.0
     marker_radius: 0.007          # m
     publish_markers: true

@@ -56,7 +56,7 @@ def synthesize_depth_hpe(hand_yaml: str, scene: SceneConfig, op: OperatorConfig,
                          estimator=None, intrinsics=None, depth_noise="default", progress: bool = False
                          ) -> SynthResult:
     """The operator of ``op`` seen by the synthetic depth camera and estimated by ``estimator`` (default:
-    the shipped :class:`~hand_pose_estimator.estimator.HandPoseEstimator`, one pass as hpe_node runs it):
+    the shipped :class:`~hand_pose_estimator.estimator.HandPoseEstimator`, two passes as hpe_node runs it):
     camera_node's synthetic source and hpe_node, offline. ``depth_noise``: a DepthNoise, None (clean depth)
     or "default"; ``intrinsics`` default config/camera_intrinsics.yaml."""
     from tqdm import tqdm
@@ -69,7 +69,7 @@ def synthesize_depth_hpe(hand_yaml: str, scene: SceneConfig, op: OperatorConfig,
 
     hand = HandModel(hand_yaml, scene)
     k = intrinsics or Intrinsics.from_yaml(find_config("camera_intrinsics.yaml"))
-    est = estimator or HandPoseEstimator(refine=False, threads=1)
+    est = estimator or HandPoseEstimator(threads=1)
     cam = OperatorCamera(hand, k, camera, scene, DepthNoise() if depth_noise == "default" else depth_noise,
                          op.rate_hz, hand_yaml=hand_yaml)
     try:

@@ -91,8 +91,8 @@ class HPENode(Node):
                      f"{DEFAULT_CHECKPOINT.name}", True)
         device = declare(self, "device", "cpu", "torch device: cpu | cuda", True)
         threads = declare(self, "threads", 1, "torch intra-op threads (1: ~the 10 ms/frame budget on one core)", True)
-        refine = declare(self, "refine", False, "second pass around the first estimate (DeepPrior++-style "
-                         "centre refinement: about -0.4 mm error for +2.5 ms; off keeps the 10 ms budget)", True)
+        refine = declare(self, "refine", True, "second pass around the first estimate (DeepPrior++-style "
+                         "centre refinement: -0.4 mm error for +2.6 ms; bench_hpe)", True)
         rate = declare(self, "diagnostics_rate_hz", 1.0, "/diagnostics rate")
         self.marker_radius = declare(self, "marker_radius", 0.007,
                                      "radius of the joint spheres in /hand_pose/markers (m)")
