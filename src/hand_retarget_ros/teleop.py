@@ -986,7 +986,10 @@ def run_teleop(a: argparse.Namespace) -> int:
         if live:
             lat = live.get('latency_p50_ms')
             print(f'live: {live["actions"]} actions ({live["action_names"]} names) at {live["actions_rate_hz"]:.1f} Hz'
-                  + (f', latency p50 {lat:.1f} ms / p95 {live["latency_p95_ms"]:.1f} ms' if lat is not None else '')
+                  + (f', latency of a frame\'s first actions p50 {live["frame_latency_p50_ms"]:.1f} ms / p95 '
+                     f'{live["frame_latency_p95_ms"]:.1f} ms (all actions, repeats between frames included: p50 '
+                     f'{lat:.1f} / p95 {live["latency_p95_ms"]:.1f} ms)' if lat is not None and
+                     live.get('frame_latency_p50_ms') is not None else '')
                   + (f', PSO loop {live["pso_loop_hz_median"]:.1f} Hz' if live.get('pso_loop_hz_median') else '')
                   + (f', lifting ratio {live["lifting_ratio"]:.3f}, success {live["success"]}, max lift '
                      f'{100 * live["max_lift"]:.1f} cm' if 'lifting_ratio' in live else ''))
