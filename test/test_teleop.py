@@ -182,3 +182,49 @@ def test_teleop_closed_loop_camera_hpe_retarget_sim(tmp_path: Path) -> None:
     assert rec['hpe']['detected'] >= 30 and rec['hpe']['mean_mm'] < 25.0, rec['hpe']
     assert rec['live'] is not None and 0.0 <= rec['live']['lifting_ratio'] <= 1.0
     assert json.loads(rb['/episode/metadata'][-1][1].data)['info']['source'] == 'synthetic'
+
+
+def test_teleop_sources_and_their_parameters(tmp_path: Path) -> None:
+    """--source picks the front end and passes it on; contradictory options are refused before anything starts."""
+    from hand_retarget_ros.teleop import Teleop, TeleopError, TeleopOptions
+
+    frames = tmp_path / 'frames'
+    frames.mkdir()
+    t = Teleop(TeleopOptions(source='file', input=str(frames), rate=15.0, domain_id=0))
+    try:
+        assert t.stream == 'camera_node'
+        p = t._node_params('camera_node')
+        assert p['source'] == 'file' and p['input_path'] == str(frames.resolve()) and p['rate_hz'] == 15.0
+        assert 'topics' not in t._node_params('recorder_node')  # no ground truth to record from a file
+    finally:
+        t.close()
+    t = Teleop(TeleopOptions(seed=4, noise='none', domain_id=0))  # the default: the synthetic camera
+    try:
+        p = t._node_params('camera_node')
+        assert t.source == 'synthetic' and p == {'source': 'synthetic', 'seed': 4, 'noise_scale': 0.0}
+        assert '/hand_pose/skeleton_gt' in t._node_params('recorder_node')['topics']
+    finally:
+        t.close()
+    t = Teleop(TeleopOptions(bag=str(tmp_path / 'x.mcap'), domain_id=0))
+    try:
+        assert (t.source, t.stream) == ('skeleton', 'skeleton_player')
+    finally:
+        t.close()
+    for bad, why in ((TeleopOptions(source='file'), 'needs --input'),
+                     (TeleopOptions(source='synthetic', input='x'), 'for source file'),
+                     (TeleopOptions(source='synthetic', bag='x.mcap'), 'plays a skeleton bag'),
+                     (TeleopOptions(source='kinect'), 'source must be one of')):
+        with pytest.raises(TeleopError, match=why):
+            Teleop(bad)
+
+
+def test_teleop_realsense_without_a_device_fails_clearly(tmp_path: Path) -> None:
+    """No pyrealsense2 / no device: camera_node exits 2 with its reason, the launcher says which node failed and
+    stops the rest."""
+    env = ros_env()
+    proc = teleop(tmp_path, env, '--source', 'realsense')
+    rc, out, summary = finish(proc, 150)
+    assert rc == 1, out
+    assert 'camera_node exited with code 2' in summary['error'] and 'cannot start' in summary['error'], summary['error']
+    assert 'realsense' in summary['error'].lower()
+    assert all(code in CLEAN_EXIT for n, code in summary['exit_codes'].items() if n != 'camera_node'), summary
