@@ -40,7 +40,7 @@ from hand_pose_estimator.synth_bag import synthesize, synthesize_depth_hpe, writ
 from hand_pose_estimator.synthetic_operator import OperatorConfig  # noqa: E402
 from hand_retarget_ros.cli import DEFAULT_HAND, _load_scene  # noqa: E402
 from hand_retarget_ros.replay import ReplayOptions, replay_bag  # noqa: E402
-from hand_retarget_ros.teleop import live_retarget_config  # noqa: E402
+from hand_retarget_ros.teleop import TeleopOptions, live_retarget_config, run_live  # noqa: E402
 
 STREAMS = ("gt+hpe-noise", "depth+HPE")
 RATE_HZ = 30.0
@@ -93,20 +93,8 @@ def replay_job(job: tuple) -> tuple:
 
 
 def live_job(source: str, seed: int, bag: str | None) -> dict:
-    from hand_retarget_ros.teleop import Teleop, TeleopOptions
-
-    opts = TeleopOptions(source=source, bag=bag, seed=seed, rate=RATE_HZ, method="hybrid", eval_mode="kinematic",
-                         status="off", startup_timeout=90.0)
-    tele = Teleop(opts)
-    try:
-        summary = tele.run()
-    finally:
-        tele.close()
-    if summary["error"]:
-        raise RuntimeError(summary["error"])
-    live = summary["live"]
-    live["load"] = os.getloadavg()[0]
-    return live
+    return run_live(TeleopOptions(source=source, bag=bag, seed=seed, rate=RATE_HZ, method="hybrid",
+                                  eval_mode="kinematic", status="off", startup_timeout=90.0))
 
 
 def mean_sem(xs: list[float]) -> str:

@@ -37,7 +37,7 @@ from hand_pose_estimator.noise import HPENoise  # noqa: E402
 from hand_pose_estimator.synth_bag import synthesize, write_synth_bag  # noqa: E402
 from hand_pose_estimator.synthetic_operator import OperatorConfig  # noqa: E402
 from hand_retarget_ros.cli import DEFAULT_HAND, _load_scene  # noqa: E402
-from hand_retarget_ros.teleop import Teleop, TeleopOptions, live_retarget_config  # noqa: E402
+from hand_retarget_ros.teleop import TeleopOptions, live_retarget_config, run_live  # noqa: E402
 
 
 def make_bag(out: Path, seed: int, rate: float) -> Path:
@@ -51,18 +51,8 @@ def make_bag(out: Path, seed: int, rate: float) -> Path:
 
 
 def live_run(bag: Path, eval_mode: str = "kinematic", params: dict | None = None, timeout: float = 60.0) -> dict:
-    opts = TeleopOptions(bag=str(bag), method="hybrid", eval_mode=eval_mode, status="off",
-                         params={"retarget_node": params or {}}, startup_timeout=timeout)
-    tele = Teleop(opts)
-    try:
-        summary = tele.run()
-    finally:
-        tele.close()
-    if summary["error"]:
-        raise RuntimeError(summary["error"])
-    live = summary["live"]
-    live["load"] = os.getloadavg()[0]
-    return live
+    return run_live(TeleopOptions(bag=str(bag), method="hybrid", eval_mode=eval_mode, status="off",
+                                  params={"retarget_node": params or {}}, startup_timeout=timeout))
 
 
 def offline(bag: Path) -> dict:

@@ -827,6 +827,20 @@ class Teleop:
         self._tmp.cleanup()
 
 
+def run_live(opts: TeleopOptions) -> dict[str, Any]:
+    """One run of the graph (start, stream, stop, clean up); the monitor's live metrics
+    (:meth:`Monitor.live_metrics`) plus ``load`` (the 1-min load average at the end). Raises
+    :class:`TeleopError` when the run failed. For benchmarks: no status line unless ``opts.status`` asks."""
+    tele = Teleop(opts)
+    try:
+        summary = tele.run()
+    finally:
+        tele.close()
+    if summary['error']:
+        raise TeleopError(summary['error'])
+    return {**summary['live'], 'load': os.getloadavg()[0]}
+
+
 # --------------------------------------------------------------------------------------------
 # analysis of the recorded bags, CLI
 # --------------------------------------------------------------------------------------------
