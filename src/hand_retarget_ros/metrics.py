@@ -16,6 +16,21 @@ class MetricsConfig:
     interest_points: int = 2  # the sequence of interest starts when this many of the 6 points touch
 
 
+#: s after the last skeleton that an episode's frames still count (DESIGN §5 scores the demonstration): the
+#: pipeline's latency fits well inside; the hand relaxing after the stream has stopped (the retarget node's
+#: skeleton_timeout_s, 0.5 s, then the sim's watchdog, 0.5 s) does not
+SCORE_TAIL_S = 0.5
+
+
+def scored_frames(frame_t: np.ndarray, last_skeleton_t: float | None, tail: float = SCORE_TAIL_S) -> int:
+    """How many of an episode's frames (receipt times ``frame_t``, ascending, in seconds or any unit that
+    ``last_skeleton_t`` and ``tail`` share) are scored: those up to ``tail`` after the last skeleton; all of
+    them when no skeleton time is known."""
+    if last_skeleton_t is None:
+        return len(frame_t)
+    return int(np.searchsorted(np.asarray(frame_t, float), last_skeleton_t + tail, side="right"))
+
+
 def episode_metrics(object_z: np.ndarray, rest_z: float, contact: np.ndarray, cfg: MetricsConfig | None = None
                     ) -> dict:
     """Metrics of one trajectory: object_z (T,) object centre height; contact (T, 6) distances of

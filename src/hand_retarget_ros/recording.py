@@ -42,7 +42,7 @@ import numpy as np
 import yaml
 
 from .bag_io import TYPESTORE
-from .metrics import MetricsConfig, episode_metrics
+from .metrics import SCORE_TAIL_S, MetricsConfig, episode_metrics, scored_frames
 
 __all__ = [
     'DEFAULT_FLUSH_INTERVAL_S',
@@ -420,7 +420,7 @@ class EpisodeStats:
 
     def __init__(self, object_topic: str = OBJECT_TOPIC, contact_topic: str = CONTACT_TOPIC,
                  rest_z: float | None = None, config: MetricsConfig | None = None,
-                 activity_topic: str = SKELETON_TOPIC, tail_s: float = 0.5) -> None:
+                 activity_topic: str = SKELETON_TOPIC, tail_s: float = SCORE_TAIL_S) -> None:
         self.object_topic = object_topic
         self.contact_topic = contact_topic
         self.activity_topic, self.tail_ns = activity_topic, int(tail_s * 1e9)
@@ -430,7 +430,7 @@ class EpisodeStats:
         self._first_z: float | None = None
         self.object_z: list[float] = []
         self.contact: list[np.ndarray] = []
-        self.frame_ns: list[int | None] = []
+        self.frame_ns: list[int] = []  # receipt times; -1 = unknown (always scored)
         self.last_activity_ns: int | None = None
         self.decode_errors = 0
 
@@ -449,22 +449,15 @@ class EpisodeStats:
                 if self._z is not None and values.size == 6:
                     self.object_z.append(self._z)
                     self.contact.append(values)
-                    self.frame_ns.append(log_ns)
+                    self.frame_ns.append(-1 if log_ns is None else log_ns)
         except Exception:  # noqa: BLE001 - a bad message must not stop the recording
             self.decode_errors += 1
-
-    def scored_frames(self) -> int:
-        """How many of the frames (from the first) the metrics score (see the class docstring)."""
-        if self.last_activity_ns is None:
-            return len(self.contact)
-        end = self.last_activity_ns + self.tail_ns
-        return sum(1 for t in self.frame_ns if t is None or t <= end)
 
     def metrics(self) -> dict[str, Any]:
         """:func:`metrics.episode_metrics` of the scored frames seen so far, plus ``rest_z`` and
         ``unscored_tail_frames``."""
         rest = self.rest_z if self.rest_z is not None else self._first_z
-        n = self.scored_frames()
+        n = scored_frames(self.frame_ns, self.last_activity_ns, self.tail_ns)
         if rest is None or not n:
             m = episode_metrics(np.empty(0), 0.0, np.empty((0, 6)), self.config)
         else:

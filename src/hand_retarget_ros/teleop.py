@@ -68,8 +68,6 @@ CLEAN_EXIT = (0, -signal.SIGINT, None)
 RECORDED = ('/hand_pose/skeleton', '/hand_model/actions', '/hand_model/joint_states', '/hand_model/keypoints',
             '/object/pose', '/hand_model/contact_distances')
 GT_TOPIC = '/hand_pose/skeleton_gt'
-#: live metrics score the frames up to this long after the last skeleton (recording.EpisodeStats' tail_s)
-SCORE_TAIL_S = 0.5
 #: ground-truth frames kept for matching with the HPE's (a few seconds at 30 Hz)
 GT_WINDOW = 256
 
@@ -492,7 +490,7 @@ class Monitor:
     def live_metrics(self) -> dict[str, Any]:
         from hand_pose_estimator.accuracy import summarize
 
-        from .metrics import episode_metrics
+        from .metrics import episode_metrics, scored_frames
 
         with self.lock:
             s = self.stats
@@ -532,10 +530,8 @@ class Monitor:
                     out['hpe_rate_hz'] = (len(err) + s.no_hand - 1) / span
             if s.hpe_ms:
                 out['hpe_ms_mean'] = float(np.mean(s.hpe_ms))
-            # scored like the recorder's episodes (recording.EpisodeStats): up to SCORE_TAIL_S after the last
-            # skeleton, not the hand relaxing once the stream has stopped
-            n = len(s.contact) if s.last_skeleton_t is None else \
-                int(np.searchsorted(s.contact_t, s.last_skeleton_t + SCORE_TAIL_S, side='right'))
+            # scored like the recorder's episodes: not the hand relaxing once the stream has stopped
+            n = scored_frames(s.contact_t, s.last_skeleton_t)
             if n and s.rest_z is not None:
                 m = episode_metrics(np.asarray(s.object_z[:n]), s.rest_z, np.vstack(s.contact[:n]))
                 out.update({k: m[k] for k in ('lifting_ratio', 'success', 'max_lift', 'interest_frames')})
