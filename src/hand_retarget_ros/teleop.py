@@ -47,6 +47,8 @@ from typing import Any
 
 import numpy as np
 
+from hand_pose_estimator.accuracy import joint_errors, match_by_stamp, summarize
+
 NODE_MODULES = {
     'sim_node': 'hand_retarget_ros.nodes.sim_node',
     'retarget_node': 'hand_retarget_ros.nodes.retarget_node',
@@ -252,7 +254,8 @@ class LiveStats:
     last_action_t: float | None = None
     hpe_errors_mm: list[np.ndarray] = field(default_factory=list)  # (21,) per HPE frame matched to its truth
     gt_frames: int = 0  # ground-truth frames seen (the HPE's frames to answer)
-    gt_span: list[float] = field(default_factory=list)  # monotonic receipt time of the first and last ground truth
+    first_gt_t: float | None = None  # monotonic receipt times of the first and the last ground truth
+    last_gt_t: float | None = None
     no_hand: int = 0  # ground-truth frames the HPE answered with "no hand"
     hpe_ms: list[float] = field(default_factory=list)  # hpe_node's /diagnostics total_ms (mean per period)
 
@@ -322,24 +325,26 @@ class Monitor:
         pts = pose_array_to_points(msg)
         if len(pts) == 21:
             with self.lock:
-                self.stats.gt_frames += 1
-                self.stats.gt_span[1:] = []
-                self.stats.gt_span.append(time.monotonic())
+                s = self.stats
+                s.gt_frames += 1
+                s.last_gt_t = time.monotonic()
+                s.first_gt_t = s.first_gt_t or s.last_gt_t
                 self._match(stamp_to_ns(msg.header.stamp), gt=pts)
 
     def _match(self, stamp: int, est: np.ndarray | None = None, gt: np.ndarray | None = None) -> None:
-        """Pair an HPE skeleton with the ground truth of the same image stamp (either may come first)."""
-        other, mine, value = (self._gt, self._est, est) if est is not None else (self._est, self._gt, gt)
-        if stamp in other:
-            a, b = (value, other.pop(stamp)) if est is not None else (other.pop(stamp), value)
-            if len(a) == 21:
-                self.stats.hpe_errors_mm.append(np.linalg.norm(a - b, axis=-1) * 1000.0)
-            else:
-                self.stats.no_hand += 1
-            return
-        mine[stamp] = value
-        while len(mine) > GT_WINDOW:
-            mine.pop(next(iter(mine)))
+        """Pair an HPE skeleton with the ground truth of the same image stamp (either may come first; the
+        one that waits is kept, the oldest forgotten beyond GT_WINDOW)."""
+        est = self._est.pop(stamp, None) if est is None else est
+        gt = self._gt.pop(stamp, None) if gt is None else gt
+        if est is None or gt is None:
+            waiting, value = (self._gt, gt) if est is None else (self._est, est)
+            waiting[stamp] = value
+            while len(waiting) > GT_WINDOW:
+                waiting.pop(next(iter(waiting)))
+        elif len(est) == 21:
+            self.stats.hpe_errors_mm.append(joint_errors(est, gt))
+        else:
+            self.stats.no_hand += 1
 
     # callbacks (executor thread)
     def _on_actions(self, msg: Any) -> None:
@@ -488,8 +493,6 @@ class Monitor:
         return line
 
     def live_metrics(self) -> dict[str, Any]:
-        from hand_pose_estimator.accuracy import summarize
-
         from .metrics import episode_metrics, scored_frames
 
         with self.lock:
@@ -524,7 +527,7 @@ class Monitor:
                 err = np.asarray(s.hpe_errors_mm).reshape(-1, 21)
                 out['hpe'] = summarize(err, len(err) + s.no_hand)
                 out['hpe'].update(camera_frames=s.gt_frames, unanswered=s.gt_frames - len(err) - s.no_hand)
-                span = s.gt_span[-1] - s.gt_span[0] if len(s.gt_span) == 2 else 0.0
+                span = s.last_gt_t - s.first_gt_t
                 if span > 0:
                     out['camera_rate_hz'] = (s.gt_frames - 1) / span
                     out['hpe_rate_hz'] = (len(err) + s.no_hand - 1) / span
@@ -871,8 +874,6 @@ def analyse_bag(bag: str | Path, replay: bool = False, retarget: Any = None,
                            'episode': stop.get('episode') if stop else None,
                            'live': stop.get('metrics') if stop else None}
     if summary.counts.get(GT_TOPIC) and summary.counts.get('/hand_pose/skeleton'):
-        from hand_pose_estimator.accuracy import match_by_stamp, summarize
-
         from .bag_io import read_skeleton_bag
 
         est = {f.stamp_ns: f.joints if f.joints is not None else np.empty((0, 3)) for f in read_skeleton_bag(bag).frames}
