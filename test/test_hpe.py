@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+from render_helpers import operator_renderer
 from hand_pose_estimator import preprocess as pp
 from hand_pose_estimator.datasets import CropSet, FolderSource, build_crops, read_labels
 from hand_pose_estimator.intrinsics import Intrinsics
@@ -117,16 +118,7 @@ def test_blob_selection_rules() -> None:
 @pytest.fixture(scope="module")
 def rendered():
     """Five noisy renders of an unseen operator and hand shape: [(depth mm, joints (21, 3) m)], intrinsics."""
-    from hand_pose_estimator.depth_render import DepthNoise, DepthRenderer, Intrinsics, carried_object_poses
-    from hand_pose_estimator.synthetic_operator import OperatorConfig, SyntheticOperator
-    from hand_retarget_ros.cli import _load_scene
-    from hand_retarget_ros.hand_model import HandModel
-
-    scene, camera, _ = _load_scene("scene.yaml")
-    demo = SyntheticOperator(HandModel("hands/mpl_right.yaml", scene)).generate(OperatorConfig(seed=4242))
-    intr = Intrinsics()
-    with DepthRenderer(demo.shape, intr, camera, scene, DepthNoise(), seed=4242) as r:
-        poses = carried_object_poses(demo, r.actuator_names)
+    with operator_renderer(4242) as (demo, r, poses, intr):
         idx = np.linspace(10, len(demo.intent) - 1, 5).astype(int)  # reach, descend, grasp, lift, hold
         frames = [r.render(demo.intent[t], poses[t]) for t in idx]
     return frames, intr

@@ -16,6 +16,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from hand_retarget_ros import ros_conv as rc
 
+from render_helpers import operator_renderer
 from ros_helpers import GraphProbe, NodeProcess, ros_env, run_node_process, write_params
 
 NODE = "hand_pose_estimator.nodes.hpe_node"
@@ -26,16 +27,7 @@ T0 = 1_700_000_000_000_000_000
 @pytest.fixture(scope="module")
 def frames():
     """Four noisy renders of an operator and a hand shape not in the training data, and the intrinsics."""
-    from hand_pose_estimator.depth_render import DepthNoise, DepthRenderer, Intrinsics, carried_object_poses
-    from hand_pose_estimator.synthetic_operator import OperatorConfig, SyntheticOperator
-    from hand_retarget_ros.cli import _load_scene
-    from hand_retarget_ros.hand_model import HandModel
-
-    scene, camera, _ = _load_scene("scene.yaml")
-    demo = SyntheticOperator(HandModel("hands/mpl_right.yaml", scene)).generate(OperatorConfig(seed=777))
-    intr = Intrinsics()
-    with DepthRenderer(demo.shape, intr, camera, scene, DepthNoise(), seed=777) as r:
-        poses = carried_object_poses(demo, r.actuator_names)
+    with operator_renderer(777) as (demo, r, poses, intr):
         idx = np.linspace(20, len(demo.intent) - 1, 4).astype(int)
         away = demo.intent[0].copy()
         away[r.actuator_names.index("base_z")] += 1.5  # the hand out of view: table and object only

@@ -197,14 +197,20 @@ def test_recover_a_cut_file_at_any_point(tmp_path: Path) -> None:
     assert not recover_bag(tmp_path / f'cut{len(data) - 1}').recovered  # complete now: nothing to do
 
 
-def test_recover_to_another_path_and_bad_input(tmp_path: Path) -> None:
-    src = tmp_path / 'src'
+def killed_bag(src: Path) -> EpisodeWriter:
+    """A 5-message /object/pose bag whose writer died after a flush (no footer, no metadata.yaml)."""
     w = EpisodeWriter(src)
     w.add_topic('/object/pose', PS)
     for i in range(5):
         w.write('/object/pose', pose_cdr(i, i), i + 1)
     w.flush()
     w.abort()
+    return w
+
+
+def test_recover_to_another_path_and_bad_input(tmp_path: Path) -> None:
+    src = tmp_path / 'src'
+    w = killed_bag(src)
     before = w.storage_path.read_bytes()
     rep = recover_bag(src, tmp_path / 'fixed')
     assert rep.output == tmp_path / 'fixed' and rep.counts['/object/pose'] == 5
@@ -228,12 +234,7 @@ def test_recover_to_another_path_and_bad_input(tmp_path: Path) -> None:
 
 def test_recover_cli(tmp_path: Path) -> None:
     src = tmp_path / 'src'
-    w = EpisodeWriter(src)
-    w.add_topic('/object/pose', PS)
-    for i in range(5):
-        w.write('/object/pose', pose_cdr(i, i), i + 1)
-    w.flush()
-    w.abort()
+    killed_bag(src)
 
     def cli(*args: str) -> subprocess.CompletedProcess:
         return subprocess.run([sys.executable, '-m', 'hand_retarget_ros.cli', 'bag', 'recover', *args],

@@ -1,0 +1,21 @@
+"""Noisy depth renders of a synthetic operator for the HPE tests (test_hpe.py, test_hpe_node.py)."""
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator
+
+
+@contextlib.contextmanager
+def operator_renderer(seed: int) -> Iterator[tuple]:
+    """(demonstration, DepthRenderer with the depth noise, carried object poses, intrinsics) of the synthetic
+    operator ``seed`` -- an operator and hand shape the shipped HPE did not see, for a seed outside its data."""
+    from hand_pose_estimator.depth_render import DepthNoise, DepthRenderer, Intrinsics, carried_object_poses
+    from hand_pose_estimator.synthetic_operator import OperatorConfig, SyntheticOperator
+    from hand_retarget_ros.cli import _load_scene
+    from hand_retarget_ros.hand_model import HandModel
+
+    scene, camera, _ = _load_scene("scene.yaml")
+    demo = SyntheticOperator(HandModel("hands/mpl_right.yaml", scene)).generate(OperatorConfig(seed=seed))
+    intr = Intrinsics()
+    with DepthRenderer(demo.shape, intr, camera, scene, DepthNoise(), seed=seed) as r:
+        yield demo, r, carried_object_poses(demo, r.actuator_names), intr
