@@ -59,10 +59,9 @@ def make_bag(job: tuple[str, int, Path]) -> tuple[str, int, str, dict]:
     t0 = time.perf_counter()
     if stream == "depth+HPE":
         res = synthesize_depth_hpe(DEFAULT_HAND, scene, op, camera)
-        gt = res.gt_cam
     else:
         res = synthesize(DEFAULT_HAND, scene, op, HPENoise.preset("hpe"), camera)
-        gt = camera.to_camera(res.demo.skeleton_world)
+    gt = camera.to_camera(res.demo.skeleton_world)
     ok = ~res.dropped
     err = joint_errors(res.noisy_cam[ok], gt[ok])
     info = {"frames": int(len(ok)), "dropped": int((~ok).sum()), "mean_mm": float(err.mean()),

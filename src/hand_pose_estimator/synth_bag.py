@@ -29,7 +29,6 @@ class SynthResult:
     demo: Demonstration
     noisy_cam: np.ndarray  # (T, 21, 3) the published skeletons, camera optical frame
     dropped: np.ndarray  # (T,) frames published empty (no hand)
-    gt_cam: np.ndarray | None = None  # (T, 21, 3) ground truth; None = camera.to_camera(demo.skeleton_world)
     hpe_ms: np.ndarray | None = None  # (T,) per-frame HPE time (depth-hpe only; NaN = no hand)
 
 
@@ -58,7 +57,8 @@ def synthesize_depth_hpe(hand_yaml: str, scene: SceneConfig, op: OperatorConfig,
     """The operator of ``op`` seen by the synthetic depth camera and estimated by ``estimator`` (default:
     the shipped :class:`~hand_pose_estimator.estimator.HandPoseEstimator`, two passes as hpe_node runs it):
     camera_node's synthetic source and hpe_node, offline. ``depth_noise``: a DepthNoise, None (clean depth)
-    or "default"; ``intrinsics`` default config/camera_intrinsics.yaml."""
+    or "default"; ``intrinsics`` default config/camera_intrinsics.yaml. The renders' ground-truth joints are
+    the operator's skeleton (``camera.to_camera(demo.skeleton_world)``, what the bag gets)."""
     from tqdm import tqdm
 
     from hand_retarget_ros.hand_model import find_config
@@ -75,10 +75,10 @@ def synthesize_depth_hpe(hand_yaml: str, scene: SceneConfig, op: OperatorConfig,
     try:
         demo = cam.load(op.seed)
         n = len(cam)
-        out, gt = np.zeros((n, 21, 3)), np.zeros((n, 21, 3))
+        out = np.zeros((n, 21, 3))
         dropped, ms = np.zeros(n, bool), np.full(n, np.nan)
         for i in tqdm(range(n), desc=f"depth + HPE, seed {op.seed}", unit="frame", disable=not progress):
-            depth, gt[i] = cam.frame(i)
+            depth, _ = cam.frame(i)
             p = est.predict_full(depth, k)
             if p is None:
                 dropped[i] = True
@@ -86,13 +86,13 @@ def synthesize_depth_hpe(hand_yaml: str, scene: SceneConfig, op: OperatorConfig,
                 out[i], ms[i] = p.joints, p.preprocess_ms + p.network_ms
     finally:
         cam.close()
-    return SynthResult(demo, out, dropped, gt, ms)
+    return SynthResult(demo, out, dropped, ms)
 
 
 def write_synth_bag(path: str | Path, res: SynthResult, camera: CameraExtrinsics, frame_id: str,
                     overwrite: bool = False, t0_ns: int = 1_700_000_000_000_000_000) -> None:
     demo = res.demo
-    gt_cam = camera.to_camera(demo.skeleton_world) if res.gt_cam is None else res.gt_cam
+    gt_cam = camera.to_camera(demo.skeleton_world)
     with BagWriter(path, overwrite=overwrite) as w:
         w.write_pose_stamped("/object/pose", t0_ns, demo.object_pos, demo.object_quat, "world")
         for k, st in enumerate(demo.stamps_ns):

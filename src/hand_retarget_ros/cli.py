@@ -50,7 +50,7 @@ def cmd_synth(a: argparse.Namespace) -> int:
         from hand_pose_estimator.synth_bag import synthesize_depth_hpe
 
         res = synthesize_depth_hpe(a.hand, scene, op, camera, progress=True)
-        err = joint_errors(res.noisy_cam[~res.dropped], res.gt_cam[~res.dropped])
+        err = joint_errors(res.noisy_cam[~res.dropped], camera.to_camera(res.demo.skeleton_world)[~res.dropped])
         hpe = f" (HPE mean joint error {err.mean():.1f} mm)" if err.size else ""
     else:
         res = synthesize(a.hand, scene, op, HPENoise.preset(a.noise), camera)
