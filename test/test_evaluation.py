@@ -120,7 +120,7 @@ def test_physics_object_pose_from_final_state(hand, settled, fk):
     _, sd = pe.evaluate(hold)
     final = pe.raw_rollout(hold)[0]
     assert final.shape == (mujoco.mj_stateSize(hand.model, FULL_STATE),)
-    pos, quat = final[a:a + 3], final[a + 3:a + 7]
+    pos = final[a:a + 3]
     assert s[a + 2] - pos[2] == pytest.approx(0.5 * 9.81 * 0.05**2, abs=2e-3)
     # distances are to the object where it is at the end of the rollout, from the final hand pose
     _, tp = fk(final[1 + hand.act_qposadr], final[1:1 + hand.model.nq])
