@@ -575,6 +575,16 @@ class Teleop:
 
     def __init__(self, opts: TeleopOptions) -> None:
         self.opts = opts
+        self.source = opts.source or ('skeleton' if opts.bag else 'synthetic')
+        if self.source not in SOURCES:
+            raise TeleopError(f'source must be one of {", ".join(SOURCES)}, got {self.source!r}')
+        if opts.bag and self.source != 'skeleton':
+            raise TeleopError(f'--bag plays a skeleton bag (source skeleton), not with source {self.source}')
+        if (self.source == 'file') != bool(opts.input):
+            raise TeleopError('source file needs --input (a PNG folder or a bag of depth images)'
+                              if self.source == 'file' else '--input is for source file')
+        #: the node that feeds the graph
+        self.stream = 'skeleton_player' if self.source == 'skeleton' else 'camera_node'
         self.cfg = config_dir()
         self.domain_id = opts.domain_id if opts.domain_id is not None else pick_domain_id()
         self._tmp = tempfile.TemporaryDirectory(prefix='hand_retarget_teleop_')
@@ -592,16 +602,6 @@ class Teleop:
         self.monitor: Monitor | None = None
         self.scene_yaml: str | None = None
         self.bag: str | None = opts.bag
-        self.source = opts.source or ('skeleton' if opts.bag else 'synthetic')
-        if self.source not in SOURCES:
-            raise TeleopError(f'source must be one of {", ".join(SOURCES)}, got {self.source!r}')
-        if opts.bag and self.source != 'skeleton':
-            raise TeleopError(f'--bag plays a skeleton bag (source skeleton), not with source {self.source}')
-        if (self.source == 'file') != bool(opts.input):
-            raise TeleopError('source file needs --input (a PNG folder or a bag of depth images)'
-                              if self.source == 'file' else '--input is for source file')
-        #: the node that feeds the graph
-        self.stream = 'skeleton_player' if self.source == 'skeleton' else 'camera_node'
         self._stop = threading.Event()
         self.stop_reason = ''
         self.exit_codes: dict[str, int | None] = {}
