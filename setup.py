@@ -1,6 +1,6 @@
 """Build script for the hand_retarget_ros ament_python package.
 
-One ROS package holds three Python packages under ``src/`` (DESIGN.md §2). ``colcon build``
+One ROS package holds three Python packages under ``src/`` (docs/contracts.md §1). ``colcon build``
 and ``pip install -e .`` both use this file; ``setup.cfg`` puts the console scripts under
 ``lib/hand_retarget_ros`` so that ``ros2 run hand_retarget_ros <exe>`` finds them.
 """

@@ -3,7 +3,7 @@ skeleton plus the `hpe` noise model, IK vs. Hybrid PSO, on the same synthetic op
 
 Skeleton streams per operator seed, all at the camera's 30 Hz:
 
-* ``gt+hpe-noise``: the ground truth with the `hpe` noise model (DESIGN §4; what bench_experiment uses);
+* ``gt+hpe-noise``: the ground truth with the `hpe` noise model (docs/contracts.md §4; what bench_experiment uses);
 * ``depth+HPE``: every frame rendered by the synthetic depth camera (sensor noise on, the operator's own hand
   shape and skin thickness) and estimated by the shipped network, frame-synchronously
   (``hand-retarget synth --noise depth-hpe``: camera_node's synthetic source + hpe_node, offline).

@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<!-- Fast DDS participant profile for the live graph (DESIGN.md §6): a 16 MB shared-memory segment with
+<!-- Fast DDS participant profile for the live graph (docs/contracts.md §6): a 16 MB shared-memory segment with
      4 MB messages, so a 640x480 depth frame goes out unfragmented, plus UDPv4 for other hosts.
      Use: export FASTRTPS_DEFAULT_PROFILES_FILE=<share>/hand_retarget_ros/config/fastdds_profile.xml -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">

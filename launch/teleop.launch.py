@@ -10,7 +10,7 @@ camera --, file with ``input_path``, or realsense) feeding hpe_node; ``camera_so
 for an HPE of your own publishing /hand_pose/skeleton. With ``bag`` set, skeleton_player plays it instead.
 recorder_node with ``record:=true``. Every node loads its params file from the package share
 (``config/<node>.yaml``), as ``hand-retarget teleop`` does in a pip-only environment, and the Fast DDS
-profile of the package is used unless ``fastdds_profile:=''`` (DESIGN.md §6: larger shared-memory
+profile of the package is used unless ``fastdds_profile:=''`` (docs/contracts.md §6: larger shared-memory
 segment for depth frames).
 """
 import os

@@ -9,7 +9,7 @@ keypoints: [kp_wrist,
             kp_pinky_mcp, kp_pinky_pip, kp_pinky_dip, kp_pinky_tip]
 palm_point: palm_center
 tip_points: [kp_thumb_tip, kp_index_tip, kp_middle_tip, kp_ring_tip, kp_pinky_tip]
-# action order: 6 global DoF, then the 23 MPL joints (DESIGN.md §4)
+# action order: 6 global DoF, then the 23 MPL joints (docs/contracts.md §5)
 actuators: [base_x, base_y, base_z, base_rz, base_ry, base_rx,
             wrist_PRO, wrist_UDEV, wrist_FLEX,
             thumb_ABD, thumb_MCP, thumb_PIP, thumb_DIP,

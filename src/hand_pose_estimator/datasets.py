@@ -19,7 +19,7 @@ ground-truth joints (metres, camera optical frame, MANO order) and the intrinsic
                              camera_calibration layout, or flat width/height/fx/fy/cx/cy)
       ROOT/<filename>        16-bit PNG depth in millimetres, 0 = invalid (paths relative to ROOT)
 
-  ``joint_order="mano"`` expects DESIGN.md §4 order (wrist, thumb CMC..tip, index MCP..tip, ...);
+  ``joint_order="mano"`` expects docs/contracts.md §4 order (wrist, thumb CMC..tip, index MCP..tip, ...);
   ``"bighand"`` reorders BigHand2.2M labels (wrist, 5 MCPs T..P, then PIP/DIP/TIP per finger T..P)
   with ``hand_retarget_ros.skeleton.bighand_to_mano``. ``flip_y=True`` converts labels with y up
   (e.g. NYU's xyz export) to the optical frame's y down. Other datasets (NYU's 36 joints, ICVL's 16)

@@ -12,7 +12,7 @@ Improving Fast and Accurate 3D Hand Pose Estimation", ICCVW 2017):
 - the *prior*: a linear bottleneck of ``prior_dim`` (30) units followed by a linear layer to the
   63 joint coordinates, initialised with the PCA of the training poses (``init_prior``), so that
   the network predicts pose-space coefficients and the output stays close to plausible hands;
-- the output: the 21 joints (MANO order, DESIGN.md §4) as 3D offsets from the cube centre in
+- the output: the 21 joints (MANO order, docs/contracts.md §4) as 3D offsets from the cube centre in
   units of half the cube edge; ``Crop.to_camera`` gives metres in the camera optical frame.
 
 Why not 2.5D heatmaps (Iqbal et al., ECCV 2018): per-joint heatmaps need a decoder at a useful

@@ -5,7 +5,7 @@ with the ``rosbags`` library and its ROS 2 Jazzy typestore, so bags written here
 ``ros2 bag``, Foxglove and the ``mcap`` tools, and bags recorded by ``ros2 bag record`` or the
 recorder node read back here.
 
-Topic contracts it speaks (DESIGN.md §3; every name is an argument, these are the defaults):
+Topic contracts it speaks (docs/contracts.md §2; every name is an argument, these are the defaults):
 
 ==================================  ================================  ==========================================
 topic                               type                              content
@@ -75,7 +75,7 @@ __all__ = [
     'read_topic_arrays',
 ]
 
-#: Joints per skeleton (MANO / MediaPipe order, DESIGN.md §4).
+#: Joints per skeleton (MANO / MediaPipe order, docs/contracts.md §4).
 NUM_JOINTS = 21
 #: A joint coordinate beyond this magnitude (metres) is taken as garbage, not a hand.
 MAX_ABS_COORD_M = 10.0

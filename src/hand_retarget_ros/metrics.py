@@ -1,4 +1,4 @@
-"""Grasp metrics of the paper's §6.2 (DESIGN.md §5): lifting frames, sequence of interest, lifting
+"""Grasp metrics of the paper's §6.2 (docs/contracts.md §7): lifting frames, sequence of interest, lifting
 ratio, trajectory success."""
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ class MetricsConfig:
     interest_points: int = 2  # the sequence of interest starts when this many of the 6 points touch
 
 
-#: s after the last skeleton that an episode's frames still count (DESIGN §5 scores the demonstration): the
+#: s after the last skeleton that an episode's frames still count (docs/contracts.md §7 scores the demonstration): the
 #: pipeline's latency fits well inside; the hand relaxing after the stream has stopped (the retarget node's
 #: skeleton_timeout_s, 0.5 s, then the sim's watchdog, 0.5 s) does not
 SCORE_TAIL_S = 0.5

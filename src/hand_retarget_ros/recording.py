@@ -6,7 +6,7 @@ serialised CDR bytes straight to :class:`EpisodeWriter`; ``hand-retarget bag rec
 
 Why not the rosbags writer: it keeps up to 1 MiB of messages in memory (one chunk) and writes
 ``metadata.yaml`` only at close, so a killed recorder loses up to a megabyte of the newest
-messages (DESIGN.md §6). :class:`EpisodeWriter` writes the MCAP itself with the ``mcap`` library:
+messages (docs/contracts.md §6). :class:`EpisodeWriter` writes the MCAP itself with the ``mcap`` library:
 
 * chunked like rosbags / rosbag2 (``ros2`` profile, ``ros2msg`` schemas generated from the
   ROS 2 Jazzy typestore, channel metadata ``offered_qos_profiles`` + ``topic_type_hash``, no

@@ -99,7 +99,7 @@ def float_array_to_numpy(msg: Float64MultiArray) -> np.ndarray:
 
 def image(arr: np.ndarray, encoding: str, stamp_ns: int, frame_id: str) -> Image:
     """sensor_msgs/Image of an (H, W) or (H, W, C) C-contiguous array, filled without a per-element walk
-    (DESIGN.md §6: ``data.frombytes``; assigning the array itself iterates every element)."""
+    (docs/contracts.md §6: ``data.frombytes``; assigning the array itself iterates every element)."""
     a = np.ascontiguousarray(arr)
     msg = Image(header=header(stamp_ns, frame_id), height=a.shape[0], width=a.shape[1], encoding=encoding)
     msg.is_bigendian = 0

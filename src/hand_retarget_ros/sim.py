@@ -95,7 +95,7 @@ class Simulator:
                                pos, quat_to_mat(quat))
 
     def contact_distances(self) -> np.ndarray:
-        """/hand_model/contact_distances: signed distance, ω_cost·d_max when beyond d_max (DESIGN §3)."""
+        """/hand_model/contact_distances: signed distance, ω_cost·d_max when beyond d_max (docs/contracts.md §2)."""
         sd = self.signed_distances()
         w = self.weights
         return np.where(sd < w.d_max, sd, w.w_cost * w.d_max)

@@ -1,4 +1,4 @@
-"""Hand skeleton conventions and math (paper §4.1, eq. 7; DESIGN.md §4).
+"""Hand skeleton conventions and math (paper §4.1, eq. 7; docs/contracts.md §4).
 
 Joint order is MANO / MediaPipe (21 joints): 0 wrist; thumb 1 CMC, 2 MCP, 3 IP, 4 tip; index 5-8;
 middle 9-12; ring 13-16; pinky 17-20.  All functions accept leading batch dimensions.

@@ -15,7 +15,7 @@ from collections import deque
 from collections.abc import Callable
 from typing import Any
 
-# Offscreen rendering backend, set before mujoco is imported (DESIGN.md §6). `import mujoco` raises on a
+# Offscreen rendering backend, set before mujoco is imported (docs/contracts.md §6). `import mujoco` raises on a
 # MUJOCO_GL it does not know or whose library is missing (osmesa without libOSMesa): then the node runs
 # with rendering disabled instead of dying.
 _GL = os.environ.setdefault("MUJOCO_GL", "egl")
