@@ -1,0 +1,469 @@
+"""Import layering of the source tree (docs/contracts.md §1), checked on the AST: nothing is imported.
+
+Module names come from the file paths: ``src/<pkg>/a/b.py`` is ``<pkg>.a.b`` (``__init__.py``: the package);
+``bench/x.py`` and ``test/x.py`` are ``bench.x`` and ``test.x``. Relative imports are resolved against the
+importing module; ``from p import n`` counts as an import of ``p.n`` when that is a module of the tree.
+
+Module classes in ``hand_retarget_ros``:
+
+* nodes    -- ``hand_retarget_ros.nodes`` and below (rclpy shells);
+* launcher -- ``hand_retarget_ros.launcher`` and below (the pip-only launcher; starts nodes);
+* cli      -- ``hand_retarget_ros.cli`` and ``hand_retarget_ros.cli_*`` (and below, should they become packages);
+* adapter  -- ``hand_retarget_ros.ros_conv``: the message <-> numpy conversions. It builds ROS message objects, so
+  it may import message packages, but not rclpy; only nodes and the launcher (and hand_pose_estimator's nodes)
+  use it;
+* core     -- everything else.
+
+Rules (each failure message names file:line, the rule and what to do):
+
+a) core modules of ``hand_retarget_ros`` (and the non-node modules of ``hand_pose_estimator`` and
+   ``gail_policy``) import no ROS Python package (:data:`ROS_PACKAGES`, any ``*_msgs`` / ``*_srvs`` /
+   ``*_interfaces``) and none of nodes / launcher / cli / adapter. ``ament_index_python`` is a plain package-share
+   lookup without a ROS graph; it is allowed in the config lookup only (:data:`AMENT_INDEX_ALLOWED`).
+b) ``hand_pose_estimator`` imports from ``hand_retarget_ros`` only core modules; its ``nodes`` may also import the
+   shared node helpers (the ``hand_retarget_ros.nodes`` package itself, not a node module) and the adapter.
+c) nothing in src/ or bench/ imports a cli module except the cli modules themselves (tests may: they test it).
+d) no private name (one leading underscore, not a dunder) is imported across modules: ``from x import _y``,
+   ``import x._y``; over src/, bench/ and test/.
+e) no import cycles between the modules of src/ (module-level and function-level imports alike).
+f) function-level imports (any import not at module level: inside a def or a class) over src/, bench/ and test/:
+   at most :data:`MAX_FUNCTION_IMPORTS`, each of a module in :data:`HEAVY_OPTIONAL` (or below it), each with a
+   one-line reason comment on the same line or the line above (e.g. ``# heavy optional: torch``). Heavy = costs
+   seconds or hundreds of MB to import (torch); optional = not in requirements.txt (pyrealsense2, dex_retargeting);
+   a GL context module must be imported after ``MUJOCO_GL`` is chosen.
+
+``python test/test_layering.py --report`` prints the counts (cycles, function-level imports, cli importers, ...).
+"""
+from __future__ import annotations
+
+import ast
+import sys
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SRC = ROOT / "src"
+TREES = ("src", "bench", "test")
+
+#: top-level ROS 2 Python packages the core must not import (plus any *_msgs, *_srvs, *_interfaces)
+ROS_PACKAGES = frozenset({
+    "rclpy", "rcl_interfaces", "builtin_interfaces", "std_srvs", "launch", "launch_ros", "launch_testing",
+    "rosidl_runtime_py", "rosidl_parser", "rosbag2_py", "ros2cli", "tf2_ros", "message_filters", "rosgraph_msgs",
+    "ament_index_python",
+})
+ROS_SUFFIXES = ("_msgs", "_srvs", "_interfaces")
+#: core modules that may use ament_index_python: the package-share lookup of config files
+AMENT_INDEX_ALLOWED = frozenset({"hand_retarget_ros.config", "hand_retarget_ros.hand_model"})
+
+#: function-level imports may only import these (or their submodules)
+HEAVY_OPTIONAL = frozenset({
+    "torch", "torchvision",           # heavy: seconds and hundreds of MB
+    "matplotlib",                     # heavy, bench/plots only
+    "pyrealsense2",                   # optional: requirements-realsense.txt
+    "dex_retargeting",                # optional: requirements-bench.txt
+    # GL contexts: chosen after MUJOCO_GL is set, and a missing backend must not break `import mujoco`
+    "mujoco.egl", "mujoco.osmesa", "mujoco.glfw", "mujoco.cgl", "mujoco.rendering", "mujoco.viewer",
+})
+MAX_FUNCTION_IMPORTS = 20
+
+
+@dataclass(frozen=True)
+class Imp:
+    """One imported module (``names``: the names of a ``from`` import, empty for ``import x``)."""
+
+    file: str  # path relative to the repository root
+    line: int
+    importer: str  # module name of the importing file
+    target: str  # absolute module name (resolved)
+    names: tuple[str, ...]
+    function_level: bool
+    comment_ok: bool  # a comment on the same line or the line above
+
+
+@dataclass
+class Tree:
+    modules: dict[str, Path] = field(default_factory=dict)  # module name -> file
+    imports: list[Imp] = field(default_factory=list)
+
+
+def module_name(path: Path) -> str:
+    rel = path.relative_to(ROOT).with_suffix("")
+    parts = list(rel.parts)
+    if parts[0] == "src":
+        parts = parts[1:]
+    if parts[-1] == "__init__":
+        parts = parts[:-1]
+    return ".".join(parts)
+
+
+def _is_package(path: Path) -> bool:
+    return path.name == "__init__.py"
+
+
+def _resolve(importer: str, is_pkg: bool, level: int, module: str | None) -> str:
+    if level == 0:
+        return module or ""
+    base = importer.split(".") if is_pkg else importer.split(".")[:-1]
+    if level > 1:
+        base = base[: len(base) - (level - 1)]
+    return ".".join(base + ([module] if module else []))
+
+
+class _Visitor(ast.NodeVisitor):
+    def __init__(self, rel: str, importer: str, is_pkg: bool, lines: list[str], modules: dict[str, Path]):
+        self.rel, self.importer, self.is_pkg, self.lines, self.modules = rel, importer, is_pkg, lines, modules
+        self.depth = 0
+        self.out: list[Imp] = []
+
+    def _scoped(self, node: ast.AST) -> None:
+        self.depth += 1
+        self.generic_visit(node)
+        self.depth -= 1
+
+    visit_FunctionDef = visit_AsyncFunctionDef = visit_ClassDef = _scoped
+
+    def _comment_ok(self, node: ast.stmt) -> bool:
+        after = self.lines[node.end_lineno - 1][node.end_col_offset:]
+        above = self.lines[node.lineno - 2].strip() if node.lineno >= 2 else ""
+        return "#" in after or above.startswith("#")
+
+    def _add(self, node: ast.stmt, target: str, names: tuple[str, ...]) -> None:
+        self.out.append(Imp(self.rel, node.lineno, self.importer, target, names, self.depth > 0,
+                            self._comment_ok(node)))
+
+    def visit_Import(self, node: ast.Import) -> None:
+        for a in node.names:
+            self._add(node, a.name, ())
+
+    def visit_ImportFrom(self, node: ast.ImportFrom) -> None:
+        base = _resolve(self.importer, self.is_pkg, node.level, node.module)
+        if base == "__future__":
+            return
+        plain = []
+        for a in node.names:
+            sub = f"{base}.{a.name}"
+            if sub in self.modules:  # `from pkg import submodule`
+                self._add(node, sub, ())
+            else:
+                plain.append(a.name)
+        if plain or not node.names:
+            self._add(node, base, tuple(plain))
+
+
+def scan() -> Tree:
+    tree = Tree()
+    files = [p for t in TREES if (ROOT / t).is_dir() for p in sorted((ROOT / t).rglob("*.py"))]
+    files = [p for p in files if "__pycache__" not in p.parts]
+    for p in files:
+        tree.modules[module_name(p)] = p
+    for p in files:
+        src = p.read_text()
+        v = _Visitor(str(p.relative_to(ROOT)), module_name(p), _is_package(p), src.splitlines(), tree.modules)
+        v.visit(ast.parse(src, filename=str(p)))
+        tree.imports.extend(v.out)
+    return tree
+
+
+# ---- classification -------------------------------------------------------------------------------------------
+
+def _under(name: str, prefix: str) -> bool:
+    return name == prefix or name.startswith(prefix + ".")
+
+
+def kind(module: str) -> str:
+    """core | nodes | launcher | cli | adapter (hand_retarget_ros); hpe-core | hpe-nodes; other."""
+    top = module.split(".")[0]
+    if top == "hand_retarget_ros":
+        if _under(module, "hand_retarget_ros.nodes"):
+            return "nodes"
+        if _under(module, "hand_retarget_ros.launcher"):
+            return "launcher"
+        second = module.split(".")[1] if "." in module else ""
+        if second == "cli" or second.startswith("cli_"):
+            return "cli"
+        if module == "hand_retarget_ros.ros_conv":
+            return "adapter"
+        return "core"
+    if top == "hand_pose_estimator":
+        return "hpe-nodes" if _under(module, "hand_pose_estimator.nodes") else "hpe-core"
+    if top == "gail_policy":
+        return "hpe-core" if ".nodes" not in module else "hpe-nodes"  # same rules: no ROS outside nodes
+    return "other"
+
+
+def is_ros(target: str) -> bool:
+    top = target.split(".")[0]
+    return top in ROS_PACKAGES or top.endswith(ROS_SUFFIXES)
+
+
+def _where(i: Imp) -> str:
+    return f"{i.file}:{i.line}: `{i.importer}` imports `{i.target}`"
+
+
+# ---- rules ----------------------------------------------------------------------------------------------------
+
+def rule_a(tree: Tree) -> list[str]:
+    bad = []
+    for i in tree.imports:
+        k = kind(i.importer)
+        if k not in ("core", "hpe-core") or not i.file.startswith("src/"):
+            continue
+        if is_ros(i.target):
+            if i.target.split(".")[0] == "ament_index_python" and i.importer in AMENT_INDEX_ALLOWED:
+                continue
+            bad.append(f"{_where(i)}: rule a (core imports no ROS package): move the ROS code into a node "
+                       f"(nodes/) or the adapter (ros_conv); the core takes and returns numpy / dataclasses")
+        elif k == "core" and kind(i.target) in ("nodes", "launcher", "cli", "adapter"):
+            bad.append(f"{_where(i)}: rule a (core imports no {kind(i.target)} module): move what the core needs "
+                       f"into a core module, or move this code out of the core")
+    return bad
+
+
+def rule_b(tree: Tree) -> list[str]:
+    bad = []
+    for i in tree.imports:
+        k = kind(i.importer)
+        if k not in ("hpe-core", "hpe-nodes") or not _under(i.target, "hand_retarget_ros"):
+            continue
+        tk = kind(i.target)
+        if tk == "core":
+            continue
+        if k == "hpe-nodes" and (i.target == "hand_retarget_ros.nodes" or tk == "adapter"):
+            continue
+        allowed = "core modules, the node helpers (hand_retarget_ros.nodes) and ros_conv" if k == "hpe-nodes" \
+            else "core modules"
+        bad.append(f"{_where(i)}: rule b (hand_pose_estimator uses only {allowed} of hand_retarget_ros; "
+                   f"`{i.target}` is {tk}): move what it needs into a core module / the node helpers")
+    return bad
+
+
+def rule_c(tree: Tree) -> list[str]:
+    return [f"{_where(i)}: rule c (nothing imports the CLI but the CLI): move the shared code into a core "
+            f"module (or the launcher) and import it from there"
+            for i in tree.imports
+            if kind(i.target) == "cli" and kind(i.importer) != "cli" and not i.file.startswith("test/")]
+
+
+def _private(name: str) -> bool:
+    return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
+
+
+def rule_d(tree: Tree) -> list[str]:
+    bad = []
+    for i in tree.imports:
+        priv = [n for n in i.names if _private(n)] + [p for p in i.target.split(".") if _private(p)]
+        if priv:
+            bad.append(f"{_where(i)} {', '.join(priv)}: rule d (no private name across modules): make it public "
+                       f"(drop the underscore, document it) or keep the use inside its module")
+    return bad
+
+
+def module_graph(tree: Tree) -> dict[str, set[str]]:
+    src = {m for m, p in tree.modules.items() if p.is_relative_to(SRC)}
+    g: dict[str, set[str]] = {m: set() for m in src}
+    for i in tree.imports:
+        if i.importer in src and i.target in src and i.target != i.importer:
+            g[i.importer].add(i.target)
+    return g
+
+
+def cycles(g: dict[str, set[str]]) -> list[tuple[list[str], list[str]]]:
+    """(one cycle a -> ... -> a, the whole component) per strongly connected component of more than one module
+    (Tarjan; the cycle is a shortest one through the component's first module)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    sccs: list[list[str]] = []
+    counter = [0]
+
+    def strong(v: str) -> None:  # recursion depth = module count (~60), fine
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on.add(v)
+        for w in sorted(g[v]):
+            if w not in index:
+                strong(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                sccs.append(sorted(comp))
+
+    for v in sorted(g):
+        if v not in index:
+            strong(v)
+    out = []
+    for comp in sorted(sccs):
+        members = set(comp)
+        start = comp[0]
+        # shortest path back to start inside the component (BFS)
+        prev: dict[str, str] = {}
+        frontier = [start]
+        found = None
+        while frontier and found is None:
+            nxt = []
+            for v in frontier:
+                for w in sorted(g[v] & members):
+                    if w == start:
+                        found = v
+                        break
+                    if w not in prev:
+                        prev[w] = v
+                        nxt.append(w)
+                if found is not None:
+                    break
+            frontier = nxt
+        path = [start]
+        v = found
+        while v is not None and v != start:
+            path.insert(1, v)
+            v = prev.get(v)
+        out.append((path + [start], comp))
+    return out
+
+
+def _describe(cycle: list[str], comp: list[str]) -> str:
+    text = " -> ".join(cycle)
+    return text + (f" (component of {len(comp)}: {', '.join(comp)})" if len(comp) > len(cycle) - 1 else "")
+
+
+def mutual_pairs(g: dict[str, set[str]], members: set[str] | None = None) -> list[tuple[str, str]]:
+    """Pairs of modules that import each other (the shortest cycles)."""
+    return sorted((a, b) for a in g for b in g[a] if a < b and a in g.get(b, ()) and
+                  (members is None or {a, b} <= members))
+
+
+def rule_e(tree: Tree) -> list[str]:
+    g = module_graph(tree)
+    bad = []
+    for chain, comp in cycles(g):
+        lines = []
+        for a, b in zip(chain, chain[1:]):
+            hit = next(i for i in tree.imports if i.importer == a and i.target == b)
+            lines.append(f"{hit.file}:{hit.line} ({a} -> {b}{', function-level' if hit.function_level else ''})")
+        extra = ""
+        mutual = mutual_pairs(g, set(comp))
+        if mutual and len(chain) > 3:
+            extra += "; mutual imports: " + ", ".join(f"{a} <-> {b}" for a, b in mutual)
+        bad.append(f"rule e (no import cycles): {_describe(chain, comp)}{extra}; edges: {'; '.join(lines)}. Break it: "
+                   f"move the shared code into a module both can import")
+    return bad
+
+
+def function_imports(tree: Tree) -> list[Imp]:
+    return [i for i in tree.imports if i.function_level]
+
+
+def _heavy(target: str) -> bool:
+    return any(_under(target, h) for h in HEAVY_OPTIONAL)
+
+
+def rule_f(tree: Tree) -> list[str]:
+    fi = function_imports(tree)
+    bad = []
+    if len(fi) > MAX_FUNCTION_IMPORTS:
+        bad.append(f"rule f: {len(fi)} function-level imports, at most {MAX_FUNCTION_IMPORTS}: move the others to the "
+                   f"module top (the listed ones below)")
+    for i in fi:
+        if not _heavy(i.target):
+            bad.append(f"{_where(i)} inside a function: rule f (function-level imports only for a heavy optional "
+                       f"module, test_layering.HEAVY_OPTIONAL): import it at the module top")
+        elif not i.comment_ok:
+            bad.append(f"{_where(i)} inside a function: rule f (give the reason in a one-line comment on the line "
+                       f"above or the same line, e.g. `# heavy optional: {i.target.split('.')[0]}`)")
+    return bad
+
+
+def _fail(problems: list[str]) -> None:
+    if problems:
+        raise AssertionError(f"{len(problems)} problem(s):\n  " + "\n  ".join(problems))
+
+
+# ---- tests ----------------------------------------------------------------------------------------------------
+
+def test_scanner_resolves_modules_and_relative_imports():
+    tree = scan()
+    assert "hand_retarget_ros.skeleton" in tree.modules and "hand_pose_estimator.nodes" in tree.modules
+    hit = [i for i in tree.imports if i.file == "src/hand_retarget_ros/hand_model.py"
+           and i.target == "hand_retarget_ros.skeleton" and not i.function_level]
+    assert hit, "`from . import skeleton as sk` in hand_model.py should resolve to hand_retarget_ros.skeleton"
+    assert _resolve("a.b.c", False, 2, "d") == "a.d" and _resolve("a.b", True, 1, None) == "a.b"
+    assert kind("hand_retarget_ros.cli_teleop") == "cli" and kind("hand_retarget_ros.nodes.sim_node") == "nodes"
+    assert kind("hand_retarget_ros.skeleton") == "core" and is_ros("sensor_msgs.msg") and not is_ros("numpy")
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [(["a", "b", "c", "a"], ["a", "b", "c"])]
+    assert mutual_pairs({"a": {"b"}, "b": {"a"}, "c": {"a"}}) == [("a", "b")]
+    assert cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_a_core_imports_no_ros_nor_nodes_launcher_cli():
+    _fail(rule_a(scan()))
+
+
+def test_b_hand_pose_estimator_uses_only_the_core():
+    _fail(rule_b(scan()))
+
+
+def test_c_nothing_imports_the_cli():
+    _fail(rule_c(scan()))
+
+
+def test_d_no_private_names_across_modules():
+    _fail(rule_d(scan()))
+
+
+def test_e_no_import_cycles():
+    _fail(rule_e(scan()))
+
+
+def test_f_function_level_imports():
+    _fail(rule_f(scan()))
+
+
+def report() -> None:
+    tree = scan()
+    fi = function_imports(tree)
+    print(f"modules scanned: {len(tree.modules)} ({sum(1 for p in tree.modules.values() if p.is_relative_to(SRC))}"
+          f" in src/), imports: {len(tree.imports)}")
+    g = module_graph(tree)
+    cyc = cycles(g)
+    print(f"import cycles (src/, one per strongly connected component): {len(cyc)}")
+    for chain, comp in cyc:
+        print("  " + _describe(chain, comp))
+    mutual = mutual_pairs(g)
+    print(f"mutually importing module pairs: {len(mutual)}: " + ", ".join(f"{a} <-> {b}" for a, b in mutual))
+    per_tree = Counter(i.file.split("/")[0] for i in fi)
+    print(f"function-level imports: {len(fi)} (" + ", ".join(f"{t} {per_tree.get(t, 0)}" for t in TREES)
+          + f"; limit {MAX_FUNCTION_IMPORTS}); not heavy/optional: {sum(not _heavy(i.target) for i in fi)}; "
+          f"without a reason comment: {sum(not i.comment_ok for i in fi)}")
+    per_mod = Counter(i.target.split(".")[0] for i in fi)
+    print("  by imported package: " + ", ".join(f"{m} {n}" for m, n in per_mod.most_common()))
+    cli_imp = sorted({i.importer for i in tree.imports if kind(i.target) == "cli" and kind(i.importer) != "cli"})
+    print(f"modules importing the CLI (outside it): {len(cli_imp)}: {', '.join(cli_imp)}")
+    up = sorted({i.importer for i in tree.imports if _under(i.target, "hand_pose_estimator")
+                 and kind(i.importer) in ("core", "adapter", "nodes")})
+    print(f"hand_retarget_ros modules (not cli / launcher) importing hand_pose_estimator: {len(up)}: {', '.join(up)}")
+    for name, rule in (("a core -> ROS / nodes / launcher / cli / adapter", rule_a),
+                       ("b hand_pose_estimator -> non-core hand_retarget_ros", rule_b),
+                       ("c CLI importers (src, bench)", rule_c), ("d private-name imports", rule_d),
+                       ("e cycles", rule_e), ("f function-level import problems", rule_f)):
+        print(f"rule {name}: {len(rule(tree))}")
+
+
+if __name__ == "__main__":
+    if "--report" in sys.argv[1:]:
+        report()
+    else:
+        for problem in (rule_a, rule_b, rule_c, rule_d, rule_e, rule_f):
+            for line in problem(scan()):
+                print(line)
