@@ -10,7 +10,7 @@ SHARE := $(VENV)/share/hand_retarget_ros
 # (the ros-jazzy-* wheels and our own data_files install there); DDS discovery stays on loopback.
 RUN_ENV := AMENT_PREFIX_PATH=$(CURDIR)/$(VENV) ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 
-.PHONY: all venv demo test bench bench-deps clean distclean
+.PHONY: all venv demo lint test bench bench-deps clean distclean
 
 all: test
 
@@ -39,7 +39,14 @@ $(STAMP): requirements.txt requirements-test.txt setup.py setup.cfg package.xml 
 demo: venv
 	$(RUN_ENV) scripts/demo.sh
 
-test: venv
+# ruff's settings are in pyproject.toml (line length 120, rules E W F I B, double quotes)
+LINT_PATHS := src test bench
+
+lint: venv
+	$(VENV)/bin/ruff check $(LINT_PATHS)
+	$(VENV)/bin/ruff format --check $(LINT_PATHS)
+
+test: venv lint
 	$(RUN_ENV) MUJOCO_GL=egl $(VENV)/bin/python -m pytest -q test
 
 # benchmark-only extras (dex-retargeting for bench/bench_ik.py); the torch pin in the file keeps the CPU build
