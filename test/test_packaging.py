@@ -1,6 +1,6 @@
 """Packaging for real ROS 2 installs: the launch file against setup.py and config/ (parsed with ast: the
 launch packages have no wheel here), and a real `colcon build` of the package (colcon in its own cached
-venv, .venv-colcon, with setuptools<80 as DESIGN.md §6 says) whose install tree `ros2 run` and
+venv, .venv-colcon, with setuptools<80 as docs/contracts.md §6 says) whose install tree `ros2 run` and
 ament_index resolve."""
 from __future__ import annotations
 
