@@ -37,9 +37,13 @@ f) function-level imports (any import not at module level: inside a def or a cla
 from __future__ import annotations
 
 import ast
+import os
+import re
 import sys
 from collections import Counter
 from dataclasses import dataclass, field
+from functools import cache
+from itertools import pairwise
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -151,6 +155,7 @@ class _Visitor(ast.NodeVisitor):
             self._add(node, base, tuple(plain))
 
 
+@cache  # one scan per process: every rule reads the same tree
 def scan() -> Tree:
     tree = Tree()
     files = [p for t in TREES if (ROOT / t).is_dir() for p in sorted((ROOT / t).rglob("*.py"))]
@@ -349,7 +354,7 @@ def rule_e(tree: Tree) -> list[str]:
     bad = []
     for chain, comp in cycles(g):
         lines = []
-        for a, b in zip(chain, chain[1:]):
+        for a, b in pairwise(chain):
             hit = next(i for i in tree.imports if i.importer == a and i.target == b)
             lines.append(f"{hit.file}:{hit.line} ({a} -> {b}{', function-level' if hit.function_level else ''})")
         extra = ""
@@ -428,6 +433,28 @@ def test_e_no_import_cycles():
 
 def test_f_function_level_imports():
     _fail(rule_f(scan()))
+
+
+#: a citation of the design document that is not in the repository (the contracts are in docs/contracts.md)
+_DESIGN_CITATION = re.compile(r"DESIGN(?:\.md)?\s*\u00a7")
+_DOC_SUFFIXES = (".py", ".md", ".yaml", ".yml", ".xml", ".cfg", ".toml", ".txt", ".sh")
+
+
+def test_no_citations_of_the_missing_design_document():
+    skip = {".git", ".venv", ".venv-colcon", "build", "install", "log", "out", "__pycache__"}
+    assert _DESIGN_CITATION.search("see DESIGN.md \u00a74") and _DESIGN_CITATION.search("(DESIGN \u00a73)")
+    bad = []
+    files = []
+    for top, dirs, names in os.walk(ROOT):
+        dirs[:] = sorted(d for d in dirs if d not in skip and not d.startswith(".venv"))
+        files += [Path(top) / n for n in sorted(names) if n.endswith(_DOC_SUFFIXES) or n == "Makefile"]
+    for p in files:
+        rel = p.relative_to(ROOT)
+        for n, line in enumerate(p.read_text(errors="replace").splitlines(), 1):
+            if _DESIGN_CITATION.search(line):
+                bad.append(f"{rel}:{n}: cites the design document, which is not in the repository: cite the "
+                           f"section of docs/contracts.md (or another docs/*.md) instead")
+    _fail(bad)
 
 
 def report() -> None:
