@@ -238,7 +238,7 @@ def rule_b(tree: Tree) -> list[str]:
             continue
         allowed = "core modules, the node helpers (hand_retarget_ros.nodes) and ros_conv" if k == "hpe-nodes" \
             else "core modules"
-        bad.append(f"{_where(i)}: rule b (hand_pose_estimator uses only {allowed} of hand_retarget_ros; "
+        bad.append(f"{_where(i)}: rule b ({i.importer.split('.')[0]} uses only {allowed} of hand_retarget_ros; "
                    f"`{i.target}` is {tk}): move what it needs into a core module / the node helpers")
     return bad
 
