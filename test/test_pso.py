@@ -198,6 +198,10 @@ def test_hybrid_not_worse_than_ik_and_consistent(hand, settled, grasp_frame):
         f = hp.objective(ik.x_prime)
         assert float(f(res.actions[None])[0]) == pytest.approx(res.fitness, rel=1e-12, abs=1e-15)
         assert float(f(ik.actions[None])[0]) == pytest.approx(res.fitness_ik, rel=1e-12, abs=1e-15)
+        # ... and the signed distances it returns are the evaluator's at the best and at the IK centre
+        np.testing.assert_array_equal(res.signed, f.evaluate(res.actions[None]).aux[0])
+        np.testing.assert_array_equal(res.signed_ik, f.evaluate(ik.actions[None]).aux[0])
+        assert not hasattr(hp, "last_signed")
 
 
 def test_hybrid_ik_fitness_far_from_object(hand, settled, grasp_frame):

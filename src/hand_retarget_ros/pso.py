@@ -48,10 +48,21 @@ class PSOResult:
     best_fitness: float
     iterations: int
     history: list[float] = field(default_factory=list)
+    evaluations: int = 0  # fitness evaluations (particles) spent
+    best_aux: np.ndarray | None = None  # the best particle's Evaluation.aux, when ``f`` returns an Evaluation
+
+
+@dataclass
+class Evaluation:
+    """A batched fitness with a per-particle by-product carried along with the best (Hybrid PSO: the
+    signed distances of eq. 6 that E_task was computed from)."""
+
+    fitness: np.ndarray  # (N,)
+    aux: np.ndarray  # (N, ...)
 
 
 def pso_minimize(
-    f: Callable[[np.ndarray], np.ndarray],
+    f: Callable[[np.ndarray], np.ndarray | Evaluation],
     lower: np.ndarray,
     upper: np.ndarray,
     cfg: PSOConfig,
@@ -60,9 +71,10 @@ def pso_minimize(
     swarm: int | None = None,
     iterations: int | None = None,
 ) -> PSOResult:
-    """Minimise a batched fitness ``f`` ((N, D) -> (N,)) over the box [lower, upper].
+    """Minimise a batched fitness ``f`` ((N, D) -> (N,), or -> Evaluation) over the box [lower, upper].
 
     ``init`` rows, if given, replace the first particles (Hybrid PSO seeds the IK solution there).
+    When ``f`` returns an Evaluation, the result's ``best_aux`` is the aux row of the returned best.
     """
     n = swarm or cfg.swarm
     iters = cfg.iterations if iterations is None else iterations
@@ -72,42 +84,86 @@ def pso_minimize(
         k = min(len(init), n)
         p[:k] = init[:k]
     v = np.zeros_like(p)
-    fp = f(p)
+    fp, aux = _split(f(p))
     pbest, pbest_f = p.copy(), fp.copy()
+    pbest_aux = None if aux is None else aux.copy()
     g = int(np.argmin(fp))
     gbest, gbest_f = p[g].copy(), float(fp[g])
+    gbest_aux = None if aux is None else aux[g].copy()
     history = [gbest_f]
     stall, t = 0, 0
     for t in range(1, iters + 1):
         rp, rg = rng.random(p.shape), rng.random(p.shape)
         v = cfg.inertia * v + cfg.phi_p * rp * (pbest - p) + cfg.phi_g * rg * (gbest - p)  # eq. 1
         p = np.clip(p + v, lower, upper)  # eq. 2 (p + v), clamped to the box
-        fp = f(p)
+        fp, aux = _split(f(p))
         better = fp < pbest_f
         pbest[better], pbest_f[better] = p[better], fp[better]
+        if aux is not None:
+            pbest_aux[better] = aux[better]
         g = int(np.argmin(pbest_f))
         improvement = gbest_f - float(pbest_f[g])
         if improvement > 0:
             gbest, gbest_f = pbest[g].copy(), float(pbest_f[g])
+            gbest_aux = None if aux is None else pbest_aux[g].copy()
         history.append(gbest_f)
         stall = stall + 1 if improvement < cfg.tol else 0
         if stall >= cfg.patience:
             break
-    return PSOResult(gbest, gbest_f, t, history)
+    return PSOResult(gbest, gbest_f, t, history, n * (t + 1), gbest_aux)
+
+
+def _split(out: np.ndarray | Evaluation) -> tuple[np.ndarray, np.ndarray | None]:
+    return (out.fitness, out.aux) if isinstance(out, Evaluation) else (out, None)
 
 
 @dataclass
 class HybridResult:
     actions: np.ndarray
     fitness: float
-    fitness_ik: float
+    fitness_ik: float  # E at the centre (the IK actions)
     iterations: int
-    evaluations: int
+    evaluations: int  # particles evaluated, the centre included
     gated: bool
+    signed: np.ndarray  # (6,) signed distances (eq. 6) of palm, thumb..pinky tips to the object at ``actions``
+    signed_ik: np.ndarray  # (6,) the same at the centre: what the gate counted
+
+
+@dataclass
+class Objective:
+    """E (eq. 3) of one frame as a batched function of the actions, against the evaluator's current state.
+
+    Calling it gives E (N,); ``evaluate`` gives E with the signed distances it was computed from.  It keeps
+    nothing between calls.  ``previous`` (the last frame's best) enters only the optional smoothness term.
+    """
+
+    hand: HandModel
+    evaluator: Evaluator
+    x_prime: np.ndarray  # rescaled skeleton (eq. 7)
+    weights: EnergyWeights
+    previous: np.ndarray | None = None
+    theta_x: np.ndarray = field(init=False)
+
+    def __post_init__(self):
+        self.theta_x = sk.joint_angles(self.x_prime)
+
+    def evaluate(self, actions: np.ndarray) -> Evaluation:
+        h, w = self.hand, self.weights
+        y, sd = self.evaluator.evaluate(actions)
+        e = fitness(self.x_prime, self.theta_x, y, sd, w, h.joint_weights, h.angle_mask, h.task_mask)
+        if w.w_smooth > 0 and self.previous is not None:
+            e = e + w.w_smooth * np.mean(((actions - self.previous) * (1.0 / (h.upper - h.lower))) ** 2, axis=-1)
+        return Evaluation(e, sd)
+
+    def __call__(self, actions: np.ndarray) -> np.ndarray:
+        return self.evaluate(actions).fitness
 
 
 class HybridPSO:
-    """Algorithm 1: IK start, swarm in a clamped box around it, fitness E (eq. 3) from an evaluator."""
+    """Algorithm 1: IK start, swarm in a clamped box around it, fitness E (eq. 3) from an evaluator.
+
+    State kept between frames: the random generator and ``previous`` (the last best, seeded into the swarm).
+    """
 
     def __init__(self, hand: HandModel, evaluator: Evaluator, weights: EnergyWeights | None = None,
                  config: PSOConfig | None = None):
@@ -119,43 +175,34 @@ class HybridPSO:
         self.half = self.cfg.box_fraction * (hand.upper - hand.lower)
         for name, v in hand.mapping.pso_box.items():
             self.half[hand.actuator_names.index(name)] = v
-        self.evaluations = 0
         self.previous: np.ndarray | None = None
 
-    def objective(self, x_prime: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
-        theta_x = sk.joint_angles(x_prime)
-        h = self.hand
+    def objective(self, x_prime: np.ndarray, weights: EnergyWeights | None = None) -> Objective:
+        """E (eq. 3) for this frame's rescaled skeleton; ``weights`` default to this optimiser's."""
+        return Objective(self.hand, self.evaluator, x_prime, weights or self.w, self.previous)
 
-        prev = self.previous
-        inv_range = 1.0 / (h.upper - h.lower)
+    def refine(self, x_prime: np.ndarray, center: np.ndarray, state: np.ndarray,
+               weights: EnergyWeights | None = None, half: np.ndarray | None = None) -> HybridResult:
+        """Optimise around ``center`` (the IK actions) from sim ``state``; x_prime is the rescaled skeleton.
 
-        def f(actions: np.ndarray) -> np.ndarray:
-            y, sd = self.evaluator.evaluate(actions)
-            self.evaluations += len(actions)
-            self.last_signed = sd
-            e = fitness(x_prime, theta_x, y, sd, self.w, h.joint_weights, h.angle_mask, h.task_mask)
-            if self.w.w_smooth > 0 and prev is not None:
-                e = e + self.w.w_smooth * np.mean(((actions - prev) * inv_range) ** 2, axis=-1)
-            return e
-
-        return f
-
-    def refine(self, x_prime: np.ndarray, center: np.ndarray, state: np.ndarray) -> HybridResult:
-        """Optimise around ``center`` (the IK actions) from sim ``state``; x_prime is the rescaled skeleton."""
+        ``weights`` and ``half`` (the box half-width per actuator) override this optimiser's for this call
+        only (the retargeter's E_task-only mode); nothing shared is changed.
+        """
         h, cfg = self.hand, self.cfg
+        half = self.half if half is None else half
         self.evaluator.set_state(state)
-        self.evaluations = 0
-        f = self.objective(x_prime)
+        f = self.objective(x_prime, weights)
         center = h.clip(center)
-        f_center = f(center[None])
-        sd = self.last_signed
-        near_tips = int((sd[0, 1:][h.task_mask[1:] > 0] < self.w.d_max).sum())
+        at_center = f.evaluate(center[None])
+        sd = at_center.aux[0]
+        near_tips = int((sd[1:][h.task_mask[1:] > 0] < f.weights.d_max).sum())
         gated = cfg.gating and near_tips <= cfg.gate_tips
         swarm, iters = (cfg.gated_swarm, cfg.gated_iterations) if gated else (cfg.swarm, cfg.iterations)
-        lo, hi = np.maximum(center - self.half, h.lower), np.minimum(center + self.half, h.upper)
+        lo, hi = np.maximum(center - half, h.lower), np.minimum(center + half, h.upper)
         init = center[None]
         if cfg.seed_previous and self.previous is not None:
             init = np.stack([center, np.clip(self.previous, lo, hi)])
-        res = pso_minimize(f, lo, hi, cfg, self.rng, init=init, swarm=swarm, iterations=iters)
+        res = pso_minimize(f.evaluate, lo, hi, cfg, self.rng, init=init, swarm=swarm, iterations=iters)
         self.previous = res.best.copy()
-        return HybridResult(res.best, res.best_fitness, float(f_center[0]), res.iterations, self.evaluations, gated)
+        return HybridResult(res.best, res.best_fitness, float(at_center.fitness[0]), res.iterations,
+                            1 + res.evaluations, gated, res.best_aux, sd.copy())

@@ -82,11 +82,11 @@ def replay_frames(bag: SkeletonBag, opts: ReplayOptions, writer: BagWriter | Non
                 log.warning("frame %d (stamp %d): %s; holding the last actions", k, fr.stamp_ns, err)
                 x = None
         if x is not None:
+            target = rt.prepare(x)
             if not started:  # place the hand at the first pose instead of flinging it there
-                first = rt.ik.solve(x).actions
-                sim.reset(obj_pos, obj_quat, actions=first)
+                sim.reset(obj_pos, obj_quat, actions=target.center)
                 started = True
-            res = rt.step(x, sim.get_state())
+            res = rt.refine(target, sim.get_state())
             actions = res.actions
             iters += res.iterations
             evals += res.evaluations
@@ -108,6 +108,7 @@ def replay_frames(bag: SkeletonBag, opts: ReplayOptions, writer: BagWriter | Non
             writer.write_pose_stamped("/object/pose", fr.stamp_ns, obj_pos_now, obj_quat_now, "world")
             writer.write_float_array("/hand_model/contact_distances", fr.stamp_ns, contact[k], label="palm,thumb,index,middle,ring,pinky")
     wall = time.perf_counter() - t0
+    rt.close()
     if video is not None:
         video.close()
         log.info("wrote %s (%d frames)", opts.video, video.frames)

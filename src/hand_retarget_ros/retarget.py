@@ -1,8 +1,8 @@
-"""One retargeting step, shared by the replay CLI and the live retarget node: IK, then (optionally)
-Hybrid PSO (Algorithm 1) or plain PSO around the previous solution."""
+"""One retargeting path, shared by the replay CLI and the live retarget node: IK, then (optionally)
+Hybrid PSO (Algorithm 1) or plain PSO around the previous solution (``Retargeter``)."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -40,6 +40,17 @@ class RetargetConfig:
 
 
 @dataclass
+class Target:
+    """One skeleton made ready for the optimiser (``Retargeter.prepare``)."""
+
+    x_prime: np.ndarray  # (21, 3) rescaled skeleton (eq. 7), world frame
+    center: np.ndarray  # where the swarm is centred: the IK actions (method pso: the previous solution)
+    scale: float  # eq. 7's scale factor
+    ik_error: float  # weighted RMS keypoint error of the IK solution (m); nan when IK did not run
+    ik_actions: np.ndarray | None  # None when IK did not run (method pso after the first frame)
+
+
+@dataclass
 class StepResult:
     actions: np.ndarray
     ik_actions: np.ndarray | None
@@ -50,9 +61,18 @@ class StepResult:
     iterations: int = 0
     evaluations: int = 0
     gated: bool = False
+    signed: np.ndarray | None = None  # (6,) signed contact distances at ``actions`` (None without a PSO)
 
 
 class Retargeter:
+    """The one retargeting path, used by the replay CLI and the live retarget node alike.
+
+    Per valid skeleton: ``prepare`` (IK, or for method pso only eq. 7's rescale), then ``refine`` against the
+    simulator's state (Algorithm 1: Hybrid PSO with fitness E of eq. 3, updates eq. 1-2); ``step`` is both.
+    State kept between frames, the warm start: the IK solver's previous solution, the PSO's previous best
+    and random generator, and the last returned actions.
+    """
+
     def __init__(self, hand: HandModel, cfg: RetargetConfig | None = None):
         self.hand = hand
         self.cfg = cfg or RetargetConfig()
@@ -64,25 +84,59 @@ class Retargeter:
         self.last: np.ndarray | None = None
 
     def reset(self) -> None:
+        """Forget the warm start (a new episode)."""
         self.ik.reset()
         self.last = None
+        if self.pso is not None:
+            self.pso.previous = None
+
+    def prepare(self, x_world: np.ndarray) -> Target:
+        """IK of one valid skeleton (21, 3), world frame; method pso: eq. 7's rescale around the previous
+        solution (IK only for the first frame).  Raises ValueError on a degenerate skeleton."""
+        if self.cfg.method == "pso":
+            s = sk.scale_factor(x_world, self.hand.bone_lengths, self.hand.bone_mask)
+            center = self.last if self.last is not None else self.ik.solve(x_world).actions
+            return Target(sk.rescale(x_world, s), center, s, float("nan"), None)
+        ik = self.ik.solve(x_world)
+        return Target(ik.x_prime, ik.actions, ik.scale, ik.error, ik.actions)
+
+    def refine(self, target: Target, state: np.ndarray | None, task_only: bool = False) -> StepResult:
+        """Hybrid PSO (Algorithm 1) or PSO around ``target.center`` against the sim's full ``state``.
+
+        Method ik, or no state to evaluate against: the centre itself.  ``task_only`` (no hand seen): E_task
+        only (ω_pose = 0 in eq. 3) around the last returned actions, global (base) DoFs held.
+        """
+        center = self.last if task_only and self.last is not None else target.center
+        res = StepResult(center, target.ik_actions, target.scale, target.ik_error)
+        if self.pso is not None and state is not None:
+            weights = half = None
+            if task_only:
+                weights = replace(self.pso.w, w_pose=0.0)
+                half = np.where(self.hand.is_base, 0.0, self.pso.half)
+            r = self.pso.refine(target.x_prime, center, state, weights, half)
+            res.actions, res.fitness, res.fitness_ik, res.signed = r.actions, r.fitness, r.fitness_ik, r.signed
+            res.iterations, res.evaluations, res.gated = r.iterations, r.evaluations, r.gated
+        self.last = res.actions.copy()
+        return res
 
     def step(self, x_world: np.ndarray, state: np.ndarray | None) -> StepResult:
         """Retarget one valid skeleton (21, 3), world frame; ``state`` is the sim's full state now."""
-        cfg = self.cfg
-        if cfg.method == "pso":
-            s = sk.scale_factor(x_world, self.hand.bone_lengths, self.hand.bone_mask)
-            xp = sk.rescale(x_world, s)
-            center = self.last if self.last is not None else self.ik.solve(x_world).actions
-            r = self.pso.refine(xp, center, state)
-            res = StepResult(r.actions, None, s, float("nan"), r.fitness, r.fitness_ik, r.iterations, r.evaluations,
-                             r.gated)
-        else:
-            ik = self.ik.solve(x_world)
-            res = StepResult(ik.actions, ik.actions, ik.scale, ik.error)
-            if cfg.method == "hybrid":
-                r = self.pso.refine(ik.x_prime, ik.actions, state)
-                res.actions, res.fitness, res.fitness_ik = r.actions, r.fitness, r.fitness_ik
-                res.iterations, res.evaluations, res.gated = r.iterations, r.evaluations, r.gated
-        self.last = res.actions.copy()
-        return res
+        return self.refine(self.prepare(x_world), state)
+
+    def rebuild(self, cfg: RetargetConfig) -> Retargeter:
+        """A retargeter for a new configuration that keeps this one's warm start (IK solver state, PSO
+        previous best, last actions); this one is closed."""
+        new = Retargeter(self.hand, cfg)
+        if cfg.ik == self.cfg.ik:
+            new.ik = self.ik
+        new.last = self.last
+        if new.pso is not None and self.pso is not None:
+            new.pso.previous = self.pso.previous
+        self.close()
+        return new
+
+    def close(self) -> None:
+        """Release the evaluator's resources (physics mode: the rollout thread pool)."""
+        close = getattr(self.pso.evaluator, "close", None) if self.pso is not None else None
+        if close is not None:
+            close()

@@ -1,16 +1,17 @@
 """retarget_node: /hand_pose/skeleton -> IK at once -> Hybrid PSO on a timer -> /hand_model/actions.
 
-Each valid skeleton is moved camera -> world and solved by IK in the subscription callback (with
-``method: ik`` the IK actions are published right there). A separate timer at ``pso_rate_hz``
-refines the latest skeleton's IK solution with Hybrid PSO against the latest ``/sim/state``, mirrored
-into this node's own MuJoCo model, and publishes the result with the source skeleton's stamp.
+Each valid skeleton is moved camera -> world and prepared (IK) by ``Retargeter.prepare`` in the subscription
+callback (with ``method: ik`` the IK actions are published right there). A separate timer at ``pso_rate_hz``
+refines the latest prepared skeleton with ``Retargeter.refine`` (Hybrid PSO) against the latest
+``/sim/state``, mirrored into this node's own MuJoCo model, and publishes the result with the source
+skeleton's stamp. With ``sync: true`` the callback refines at once instead (once per skeleton, as replay
+does) and the timer is idle. All retargeting is the Retargeter's; this node only schedules it.
 """
 from __future__ import annotations
 
 import sys
 import time
 from collections import deque
-from dataclasses import dataclass
 from typing import Any
 
 import mujoco
@@ -30,7 +31,7 @@ from ..energies import EnergyWeights
 from ..evaluation import MODES
 from ..hand_model import HandModel
 from ..pso import PSOConfig
-from ..retarget import METHODS, RetargetConfig, Retargeter
+from ..retarget import METHODS, RetargetConfig, Retargeter, Target
 from ..sim import FULL_STATE
 from . import LATEST_QOS, WORLD_FRAMES, ConfigError, LogLimiter, declare, run_node
 
@@ -40,16 +41,7 @@ REBUILD = {"method", "eval_mode", "swarm", "iterations", "w_task", "w_pose", "ho
            "grip_offset", "w_smooth", "seed"}
 PARAMETERS = ("method", "eval_mode", "pso_rate_hz", "swarm", "iterations", "w_task", "w_pose", "horizon", "threads",
               "gating", "grip_offset", "w_smooth", "seed", "empty_behavior", "skeleton_timeout_s",
-              "diagnostics_rate_hz", "camera_frame_id", "camera_position", "camera_quat_wxyz")
-
-
-@dataclass
-class Target:
-    """The latest usable skeleton: what the PSO timer refines."""
-
-    stamp_ns: int
-    x_prime: np.ndarray  # rescaled skeleton (eq. 7), world frame
-    center: np.ndarray  # IK actions (method pso: the previous solution)
+              "diagnostics_rate_hz", "camera_frame_id", "camera_position", "camera_quat_wxyz", "sync")
 
 
 def check_parameters(p: dict) -> str | None:
@@ -119,6 +111,8 @@ class RetargetNode(Node):
                 "base held; hold = publish nothing")
         declare(self, "skeleton_timeout_s", 0.5, "stop publishing when no skeleton arrived for this long (s)")
         declare(self, "diagnostics_rate_hz", 1.0, "/diagnostics rate")
+        declare(self, "sync", False, "refine once per skeleton in its callback (as replay does) instead of "
+                "on the PSO timer")
         declare(self, "camera_frame_id", cam_frame, "skeleton frame the camera->world transform applies to", True)
         declare(self, "camera_position", camera.position.tolist(), "camera optical frame origin in the world (m); "
                 "default from scene_yaml")
@@ -135,7 +129,8 @@ class RetargetNode(Node):
         self.rt: Retargeter | None = None
         self._apply(p, set(p))
 
-        self.target: Target | None = None
+        self.target: Target | None = None  # the latest prepared skeleton: what the PSO timer refines
+        self.target_stamp = 0
         self.hand_visible = False
         self.last_msg_t: float | None = None  # monotonic receipt time of the last skeleton (incl. empty)
         self.last_stamp = 0
@@ -173,15 +168,8 @@ class RetargetNode(Node):
                                           np.asarray(p["camera_quat_wxyz"], float) / np.linalg.norm(
                                               p["camera_quat_wxyz"]))
         if changed & REBUILD:
-            old = self.rt
-            self.rt = Retargeter(self.hand, retarget_config(p))
-            if old is not None:
-                self.rt.ik = old.ik  # keep the warm start
-                if self.rt.pso is not None and old.pso is not None:
-                    self.rt.pso.previous = old.pso.previous
-                close = getattr(old.pso.evaluator, "close", None) if old.pso is not None else None
-                if close is not None:
-                    close()  # physics mode: the rollout thread pool
+            cfg = retarget_config(p)
+            self.rt = Retargeter(self.hand, cfg) if self.rt is None else self.rt.rebuild(cfg)
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         err = check_parameters(self._params(params))
@@ -215,6 +203,8 @@ class RetargetNode(Node):
             self.hand_visible = False
             self.last_stamp = stamp
             self.last_msg_t = now
+            if self.p["sync"] and self.p["method"] != "ik" and self._task_only_ready():
+                self._refine(stamp, task_only=True)
             return
         err = sk.validate(pts)
         if err is not None:  # a malformed message does not keep the stream alive
@@ -230,50 +220,40 @@ class RetargetNode(Node):
         x = pts if frame in WORLD_FRAMES else self.camera.to_world(pts)
         t0 = time.perf_counter()
         try:
-            if self.p["method"] == "pso" and self.last_actions is not None:
-                xp = sk.rescale(x, sk.scale_factor(x, self.hand.bone_lengths, self.hand.bone_mask))
-                center = self.last_actions
-            else:
-                ik = self.rt.ik.solve(x)
-                xp, center = ik.x_prime, ik.actions
+            target = self.rt.prepare(x)
         except ValueError as e:  # degenerate skeleton the validation let through
             self.errors(str(e), f"skipping /hand_pose/skeleton (stamp {stamp}): {e}")
             return
         self.stats["ik_ms"] = (time.perf_counter() - t0) * 1e3
-        self.target = Target(stamp, xp, center)
+        self.target, self.target_stamp = target, stamp
         self.hand_visible = True
         self.last_stamp = stamp
-        if self.p["method"] == "ik":
-            self._publish_actions(center, stamp)
+        if self.p["method"] == "ik" or self.p["sync"]:
+            self._refine(stamp)
 
     # --- PSO loop ---------------------------------------------------------------------------------
     def _pso_tick(self) -> None:
-        if self.p["method"] == "ik" or self.last_msg_t is None:
+        if self.p["method"] == "ik" or self.p["sync"] or self.last_msg_t is None:
             return
         if time.monotonic() - self.last_msg_t > self.p["skeleton_timeout_s"]:
             return  # skeleton stream stopped: let the sim's watchdog take over
         if self.hand_visible and self.target is not None:
-            t = self.target
-            if self.state is None:
-                self._publish_actions(t.center, t.stamp_ns)
-                return
-            self._refine(t.x_prime, t.center, t.stamp_ns)
-        elif (self.p["empty_behavior"] == "task_only" and self.state is not None
-              and self.last_actions is not None and self.target is not None):
-            self._refine(self.target.x_prime, self.last_actions, self.last_stamp, task_only=True)
+            self._refine(self.target_stamp)
+        elif self._task_only_ready():
+            self._refine(self.last_stamp, task_only=True)
 
-    def _refine(self, x_prime: np.ndarray, center: np.ndarray, stamp: int, task_only: bool = False) -> None:
-        pso = self.rt.pso
-        w_pose, half = pso.w.w_pose, pso.half
-        if task_only:  # no hand: E_task only, base (global DoFs) held where it is
-            pso.w.w_pose, pso.half = 0.0, np.where(self.hand.is_base, 0.0, half)
+    def _task_only_ready(self) -> bool:
+        """On 'no hand': refine E_task-only around the last actions (needs a state, actions and a skeleton)."""
+        return (self.p["empty_behavior"] == "task_only" and self.state is not None
+                and self.last_actions is not None and self.target is not None)
+
+    def _refine(self, stamp: int, task_only: bool = False) -> None:
+        """Refine the latest target against the latest state (without a state: its centre) and publish."""
         t0 = time.perf_counter()
-        try:
-            r = pso.refine(x_prime, center, self.state)
-        finally:
-            pso.w.w_pose, pso.half = w_pose, half
-        self.stats.update(pso_ms=(time.perf_counter() - t0) * 1e3, pso_iterations=r.iterations,
-                          best_fitness=r.fitness, evaluations=r.evaluations, gated=r.gated)
+        r = self.rt.refine(self.target, self.state, task_only)
+        if r.evaluations:
+            self.stats.update(pso_ms=(time.perf_counter() - t0) * 1e3, pso_iterations=r.iterations,
+                              best_fitness=r.fitness, evaluations=r.evaluations, gated=r.gated)
         self._publish_actions(r.actions, stamp)
 
     def _publish_actions(self, actions: np.ndarray, stamp: int) -> None:
