@@ -39,7 +39,8 @@ FRAMES = (125, 145)  # the fingers close around the object: the gate opens on so
 
 def config() -> RetargetConfig:
     """What the node builds from ``swarm``/``iterations``/``seed`` and its other defaults."""
-    return RetargetConfig(method="hybrid", eval_mode="kinematic", pso=PSOConfig(swarm=SWARM, iterations=ITERS, seed=SEED))
+    return RetargetConfig(method="hybrid", eval_mode="kinematic",
+                          pso=PSOConfig(swarm=SWARM, iterations=ITERS, seed=SEED))
 
 
 @pytest.fixture(scope="module")
