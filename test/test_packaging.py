@@ -13,6 +13,8 @@ from pathlib import Path
 
 import yaml
 
+from hand_retarget_ros.launcher import GRAPH, GT_TOPIC, SOURCES
+
 REPO = Path(__file__).resolve().parents[1]
 LAUNCH = REPO / 'launch' / 'teleop.launch.py'
 PACKAGE = 'hand_retarget_ros'
@@ -69,9 +71,7 @@ def test_launch_file_matches_setup_py_and_config() -> None:
     # every node of both packages (the live graph's and the depth front end's), as hand-retarget teleop runs them
     node_scripts = {k for k, v in scripts.items() if '.nodes.' in v}
     assert executables == node_scripts == CONTRACT_EXECUTABLES, (executables, node_scripts)
-    from hand_retarget_ros.teleop import NODE_MODULES
-
-    assert {k: f'{m}:main' for k, m in NODE_MODULES.items()} == {k: scripts[k] for k in node_scripts}
+    assert {n.executable: f'{n.module}:main' for n in GRAPH} == {k: scripts[k] for k in node_scripts}
     for n in nodes:
         assert n['package'] == PACKAGE and n['name'] == n['executable'], n
         assert n['params'] == [f"{n['executable']}.yaml"], n  # joined onto the package share's config/
@@ -82,6 +82,33 @@ def test_launch_file_matches_setup_py_and_config() -> None:
         r = subprocess.run([sys.executable, '-c', f'import {module} as m; assert callable(m.{func})'],
                            capture_output=True, text=True, timeout=120)
         assert r.returncode == 0, (name, r.stderr[-2000:])
+
+
+def test_launcher_graph_table_matches_launch_file() -> None:
+    """hand-retarget teleop's node table (hand_retarget_ros.launcher.GRAPH) starts what the launch file starts:
+    the same executables with the same params files, each node's module the console script's, and the
+    orders / roles the launcher relies on."""
+    launch = {n['executable']: n['params'] for n in launch_nodes()}
+    scripts = console_scripts()
+    assert set(GRAPH.names) == set(launch) == CONTRACT_EXECUTABLES
+    for n in GRAPH:
+        assert n.name == n.executable and launch[n.executable] == [n.params_file], n
+        assert scripts[n.executable] == f'{n.module}:main', n
+        assert (REPO / 'config' / n.params_file).is_file(), n
+    assert len({n.start for n in GRAPH if not n.stream}) == len([n for n in GRAPH if not n.stream])
+    assert sorted(n.stop for n in GRAPH) == list(range(len(GRAPH.nodes)))
+    # the stream stops first, the sim (whose last poses the recorder records) last
+    assert GRAPH.stop_order()[:2] == ('skeleton_player', 'camera_node') and GRAPH.stop_order()[-1] == 'sim_node'
+    for source in SOURCES:  # exactly one stream per source, started after everything it feeds
+        nodes = GRAPH.for_run(source, record=True)
+        assert [n.name for n in nodes if n.stream] == (['skeleton_player'] if source == 'skeleton' else ['camera_node'])
+        assert nodes[-1].stream and 'recorder_node' in [n.name for n in nodes]
+        assert 'recorder_node' not in [n.name for n in GRAPH.for_run(source, record=False)]
+    # what the recorder records without the camera's ground truth: config/recorder_node.yaml's default topics
+    defaults = yaml.safe_load((REPO / 'config' / 'recorder_node.yaml').read_text())['recorder_node']['ros__parameters']
+    for source in ('skeleton', 'file', 'realsense'):
+        assert list(GRAPH.recorded_topics(source)) == defaults['topics'], source
+    assert set(GRAPH.recorded_topics('synthetic')) == set(defaults['topics']) | {GT_TOPIC}
 
 
 def _colcon() -> Path:

@@ -23,7 +23,7 @@ from test_recorder import bag_mcap, read_with_mcap_ros2, read_with_rosbags  # no
 
 from hand_retarget_ros.hand_model import HandModel  # noqa: E402
 from hand_retarget_ros.scene import SceneConfig  # noqa: E402
-from hand_retarget_ros.teleop import CLEAN_EXIT  # noqa: E402
+from hand_retarget_ros.launcher import CLEAN_EXIT  # noqa: E402
 
 RECORDED = ['/hand_pose/skeleton', '/hand_model/actions', '/hand_model/joint_states', '/hand_model/keypoints',
             '/object/pose', '/hand_model/contact_distances']
@@ -186,23 +186,23 @@ def test_teleop_closed_loop_camera_hpe_retarget_sim(tmp_path: Path) -> None:
 
 def test_teleop_sources_and_their_parameters(tmp_path: Path) -> None:
     """--source picks the front end and passes it on; contradictory options are refused before anything starts."""
-    from hand_retarget_ros.teleop import Teleop, TeleopError, TeleopOptions
+    from hand_retarget_ros.launcher import Teleop, TeleopError, TeleopOptions
 
     frames = tmp_path / 'frames'
     frames.mkdir()
     t = Teleop(TeleopOptions(source='file', input=str(frames), rate=15.0, domain_id=0))
     try:
         assert t.stream == 'camera_node'
-        p = t._node_params('camera_node')
+        p = t.node_params('camera_node')
         assert p['source'] == 'file' and p['input_path'] == str(frames.resolve()) and p['rate_hz'] == 15.0
-        assert 'topics' not in t._node_params('recorder_node')  # no ground truth to record from a file
+        assert 'topics' not in t.node_params('recorder_node')  # no ground truth to record from a file
     finally:
         t.close()
     t = Teleop(TeleopOptions(seed=4, noise='none', domain_id=0))  # the default: the synthetic camera
     try:
-        p = t._node_params('camera_node')
+        p = t.node_params('camera_node')
         assert t.source == 'synthetic' and p == {'source': 'synthetic', 'seed': 4, 'noise_scale': 0.0}
-        assert '/hand_pose/skeleton_gt' in t._node_params('recorder_node')['topics']
+        assert '/hand_pose/skeleton_gt' in t.node_params('recorder_node')['topics']
     finally:
         t.close()
     t = Teleop(TeleopOptions(bag=str(tmp_path / 'x.mcap'), domain_id=0))

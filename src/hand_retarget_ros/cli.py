@@ -148,7 +148,7 @@ def cmd_play(a: argparse.Namespace) -> int:
 
 
 def cmd_teleop(a: argparse.Namespace) -> int:
-    from .teleop import run_teleop
+    from .cli_teleop import run_teleop
 
     return run_teleop(a)
 
@@ -239,7 +239,7 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--start-delay", type=float, default=1.0, help="seconds to wait before the first frame")
     pl.set_defaults(func=cmd_play)
 
-    from .teleop import add_teleop_arguments
+    from .cli_teleop import add_teleop_arguments
 
     t = sub.add_parser("teleop", help="run the live graph (depth camera -> HPE, or a skeleton player; retarget, "
                        "sim, optional recorder) as separate processes with a live status line")

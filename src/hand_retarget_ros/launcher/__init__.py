@@ -1,0 +1,20 @@
+"""`hand-retarget teleop`'s machinery as a Python API: the live graph as separate node processes, for a
+pip-only world (no ``ros2 launch``; ``launch/teleop.launch.py`` starts the same nodes in a ROS install).
+
+* :mod:`.graph` -- the graph as one table of nodes (:data:`GRAPH`);
+* :mod:`.processes` -- the node processes: environment, command lines, start, stop;
+* :mod:`.monitor` -- the launcher's own rclpy node: readiness, the status line, the live metrics;
+* :mod:`.session` -- one run (:class:`Teleop`, :func:`run_live`) from :class:`TeleopOptions`;
+* :mod:`.analysis` -- the recorded bags afterwards (:func:`analyse_bag`).
+
+Argument parsing and printing are the CLI's (``hand_retarget_ros.cli_teleop``); benches import from here.
+"""
+from .analysis import analyse_bag, live_retarget_config
+from .graph import GRAPH, GT_TOPIC, Graph, NodeSpec, RunInputs
+from .options import SOURCES, TeleopError, TeleopOptions
+from .processes import CLEAN_EXIT, config_dir, node_command, ros_env
+from .session import Teleop, run_live
+
+__all__ = ['CLEAN_EXIT', 'GRAPH', 'GT_TOPIC', 'Graph', 'NodeSpec', 'RunInputs', 'SOURCES', 'Teleop', 'TeleopError',
+           'TeleopOptions', 'analyse_bag', 'config_dir', 'live_retarget_config', 'node_command', 'ros_env',
+           'run_live']

@@ -1,0 +1,42 @@
+"""What a launcher run is asked to do: :class:`TeleopOptions` (the ``hand-retarget teleop`` flags as data),
+the front ends it knows, and the one error type of the launcher."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+#: --source: camera_node's sources, and the skeleton player
+SOURCES = ('synthetic', 'file', 'realsense', 'skeleton')
+#: the sources whose stream is camera_node (-> hpe_node); 'skeleton' is the skeleton player's
+CAMERA_SOURCES = frozenset(s for s in SOURCES if s != 'skeleton')
+
+
+class TeleopError(Exception):
+    """The graph could not be started or a node failed; the message says which and why."""
+
+
+@dataclass
+class TeleopOptions:
+    source: str | None = None  # one of SOURCES; None = 'skeleton' with a bag, else 'synthetic'
+    bag: str | None = None  # skeleton bag to play; None = synthesise one
+    input: str | None = None  # source 'file': a PNG folder or a bag with depth images
+    record_depth: bool = False  # the recorder also records the depth image and camera_info
+    duration: float | None = None  # s of streaming; None = until the player ends
+    record: bool = False
+    method: str | None = None
+    eval_mode: str | None = None
+    params: dict[str, dict[str, Any]] = field(default_factory=dict)  # node -> overrides
+    seed: int = 0
+    object: str | None = None  # synth / scene object shape; None = the scene's
+    noise: str = 'hpe'  # skeleton: the skeleton noise model; synthetic: 'none' = a clean depth image
+    rate: float | None = None  # stream rate in Hz; None = 60 (skeleton) or camera_node.yaml's (camera)
+    output_dir: str = 'bags'
+    domain_id: int | None = None
+    log_dir: str | None = None
+    status: str = 'auto'  # auto | line | lines | off
+    startup_timeout: float = 60.0
+    grace_s: float = 1.0  # after the player ends, before stopping
+
+    def resolved_source(self) -> str:
+        """``source``, or its default: 'skeleton' with a bag, else 'synthetic'."""
+        return self.source or ('skeleton' if self.bag else 'synthetic')

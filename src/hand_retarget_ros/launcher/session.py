@@ -1,0 +1,243 @@
+"""One launcher run: start the graph of :data:`~hand_retarget_ros.launcher.graph.GRAPH` for the options'
+source, wait until it is connected, stream, stop in order, and collect what the monitor saw.
+
+The sources:
+
+* ``synthetic`` (the default): ``hpe_node``, then ``camera_node`` rendering the synthetic operator (seed
+  ``seed``) with the depth sensor noise model; the camera also publishes the ground truth
+  (``/hand_pose/skeleton_gt``), which the monitor compares with the HPE's ``/hand_pose/skeleton`` by stamp
+  (and the recorder records, for the bag's analysis). The closed loop camera -> HPE -> retarget -> sim.
+* ``file`` (``input``: a PNG folder or a bag with depth images) or ``realsense``: ``hpe_node`` +
+  ``camera_node`` with that source (no ground truth).
+* ``skeleton`` (implied by ``bag``): ``skeleton_player`` playing ``bag`` or a freshly synthesised
+  operator bag (the ``synth`` code with the ``noise`` model on the ground-truth skeleton, written to a
+  temporary directory); no camera, no HPE.
+
+Ctrl-C (:meth:`Teleop.request_stop`), ``duration`` or the end of the stream stops the children in the
+graph's stop order -- stream, HPE, retarget, recorder, sim.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from hand_pose_estimator.noise import HPENoise
+from hand_pose_estimator.synth_bag import scene_for_object, synthesize, write_synth_bag
+from hand_pose_estimator.synthetic_operator import OperatorConfig
+
+from .graph import GRAPH, RunInputs
+from .options import SOURCES, TeleopError, TeleopOptions
+from .processes import Processes, config_dir, pick_domain_id, ros_env
+from .scene_files import load_scene, write_object_scene
+
+if TYPE_CHECKING:
+    from .monitor import Monitor
+
+
+class Teleop:
+    """Start the graph, stream, stop; ``run()`` returns the summary dict (see ``hand-retarget teleop``)."""
+
+    def __init__(self, opts: TeleopOptions) -> None:
+        self.opts = opts
+        self.source = opts.resolved_source()
+        if self.source not in SOURCES:
+            raise TeleopError(f'source must be one of {", ".join(SOURCES)}, got {self.source!r}')
+        if opts.bag and self.source != 'skeleton':
+            raise TeleopError(f'--bag plays a skeleton bag (source skeleton), not with source {self.source}')
+        if (self.source == 'file') != bool(opts.input):
+            raise TeleopError('source file needs --input (a PNG folder or a bag of depth images)'
+                              if self.source == 'file' else '--input is for source file')
+        #: the nodes of this run, in start order; the one that feeds the graph
+        self.nodes = GRAPH.for_run(self.source, opts.record)
+        self.stream = next(n.name for n in self.nodes if n.stream)
+        self.cfg = config_dir()
+        self.domain_id = opts.domain_id if opts.domain_id is not None else pick_domain_id()
+        self._tmp = tempfile.TemporaryDirectory(prefix='hand_retarget_teleop_')
+        self.tmp = Path(self._tmp.name)
+        self.log_dir = Path(opts.log_dir) if opts.log_dir else self.tmp / 'logs'
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.output_dir = Path(opts.output_dir).resolve()
+        self.env = ros_env(self.domain_id, self.cfg)
+        # the monitor runs in this process: same discovery range and (read once per process) DDS profile
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        for key in ('FASTRTPS_DEFAULT_PROFILES_FILE', 'AMENT_PREFIX_PATH'):
+            if key in self.env:
+                os.environ.setdefault(key, self.env[key])
+        self.procs = Processes(self.cfg, self.env, self.log_dir)
+        self.monitor: Monitor | None = None
+        self.scene_yaml: str | None = None
+        self.bag: str | None = opts.bag
+        self._stop = threading.Event()
+        self.stop_reason = ''
+        self.exit_codes: dict[str, int | None] = {}
+        self._line_len = 0
+
+    def request_stop(self, reason: str = 'Ctrl-C') -> None:
+        self.stop_reason = self.stop_reason or reason
+        self._stop.set()
+
+    # -- set-up ------------------------------------------------------------------------------
+
+    def _synth(self) -> None:
+        """The synthetic operator's bag (``hand-retarget synth`` with the chosen noise model)."""
+        s = load_scene(self.scene_yaml)
+        scene = s.scene if self.opts.object is None else scene_for_object(s.scene, self.opts.object)
+        res = synthesize(s.hand, scene, OperatorConfig(seed=self.opts.seed, rate_hz=self.opts.rate or 60.0),
+                         HPENoise.preset(self.opts.noise), s.camera)
+        path = self.tmp / f'operator_seed{self.opts.seed}.mcap'
+        write_synth_bag(path, res, s.camera, s.camera_frame_id)
+        self.bag = str(path)
+
+    def node_params(self, node: str) -> dict[str, Any]:
+        """The ``-p`` overrides ``node`` starts with: the graph table's from the options, then ``opts.params``."""
+        inputs = RunInputs(self.opts, self.source, self.scene_yaml, self.bag, self.output_dir)
+        return {**GRAPH[node].params(inputs), **self.opts.params.get(node, {})}
+
+    def _wait_ready(self) -> None:
+        """Until the nodes before the stream exist and are wired: sim <- actions, retarget <- skeleton, the
+        HPE <- depth when a camera feeds the graph, the recorder <- everything it records."""
+        assert self.monitor is not None
+        t0 = time.monotonic()
+        waiting = [n for n in self.nodes if not n.stream]
+        want_nodes = {n.name for n in waiting}
+        wiring = [(t, n.name) for n in waiting
+                  for t in (GRAPH.recorded_topics(self.source) if n.name == 'recorder_node' else n.inputs)]
+        while True:
+            self._check_children()
+            if self._stop.is_set():
+                raise KeyboardInterrupt
+            m = self.monitor
+            if want_nodes <= m.node_names() and all(name in m.subscribers_of(t) for t, name in wiring):
+                return
+            if time.monotonic() - t0 > self.opts.startup_timeout:
+                missing = sorted(want_nodes - m.node_names())
+                raise TeleopError(f'the graph did not come up within {self.opts.startup_timeout:g} s'
+                                  + (f' (missing nodes: {", ".join(missing)})' if missing else ' (not connected)')
+                                  + f'; logs in {self.log_dir}')
+            m.spin_for(0.1)
+
+    def _check_children(self) -> None:
+        c = self.procs.failed()
+        if c is not None:
+            raise TeleopError(f'{c.name} exited with code {c.proc.returncode}; the end of {c.log}:\n{c.tail()}')
+
+    # -- run ---------------------------------------------------------------------------------
+
+    def run(self) -> dict[str, Any]:
+        # rclpy: only a run needs it (the options, the graph table and the analysis import without ROS)
+        from .monitor import Monitor
+
+        o = self.opts
+        before = set(self.output_dir.iterdir()) if self.output_dir.is_dir() else set()
+        t_start = time.monotonic()
+        error: str | None = None
+        try:
+            self.scene_yaml = write_object_scene(o.object, self.tmp)
+            if self.source != 'skeleton':
+                if self.source == 'file' and (o.input is None or not Path(o.input).exists()):
+                    raise TeleopError(f'{o.input}: no such file or folder')
+            elif self.bag is None:
+                self._synth()
+            elif not Path(self.bag).exists():
+                raise TeleopError(f'{self.bag}: no such bag')
+            else:
+                self.bag = str(Path(self.bag).resolve())  # the nodes run in the log directory
+            self.monitor = Monitor(self.domain_id)
+            for node in self.nodes:
+                if not node.stream:
+                    self.procs.start(node, self.node_params(node.name))
+            self._wait_ready()
+            self.procs.start(GRAPH[self.stream], self.node_params(self.stream))
+            self.monitor.start_thread()
+            self._stream()
+        except KeyboardInterrupt:
+            self.stop_reason = self.stop_reason or 'Ctrl-C'
+        except TeleopError as e:
+            error = str(e)
+        finally:
+            self._end_status()
+            self.exit_codes = self.procs.stop()
+            live = self.monitor.live_metrics() if self.monitor else {}
+            if self.monitor is not None:
+                self.monitor.close()
+        after = set(self.output_dir.iterdir()) if self.output_dir.is_dir() else set()
+        bags = sorted(p for p in after - before if p.is_dir())
+        return {
+            'error': error,
+            'stop_reason': self.stop_reason,
+            'domain_id': self.domain_id,
+            'source': self.source,
+            'input_bag': self.bag if o.bag else None,
+            'input': o.input,
+            'synthetic': self.source in ('synthetic', 'skeleton') and o.bag is None,
+            'wall_s': time.monotonic() - t_start,
+            'exit_codes': self.exit_codes,
+            'logs': str(self.log_dir),
+            'live': live,
+            'bags': [str(b) for b in bags],
+        }
+
+    def _stream(self) -> None:
+        assert self.monitor is not None
+        o = self.opts
+        tty = sys.stdout.isatty()
+        mode = o.status if o.status != 'auto' else ('line' if tty else 'lines')
+        t0 = time.monotonic()
+        last_line = 0.0
+        player_done: float | None = None
+        self._line_len = 0
+        while not self._stop.wait(0.1):
+            now = time.monotonic()
+            self._check_children()
+            player = self.procs.children[self.stream].proc
+            if player.poll() is not None and player_done is None:
+                player_done = now
+            if player_done is not None and now - player_done >= o.grace_s:
+                self.stop_reason = 'end of the bag' if self.stream == 'skeleton_player' else 'end of the camera stream'
+                break
+            if o.duration is not None:
+                with self.monitor.lock:
+                    first = self.monitor.stats.first_skeleton_t
+                # the duration counts from the first skeleton (the player's start-up is not part of it)
+                if (first is not None and now - first >= o.duration) or now - t0 >= o.duration + 20.0:
+                    self.stop_reason = f'--duration {o.duration:g} s'
+                    break
+            if mode == 'line' and now - last_line >= 0.25:
+                text = self.monitor.status_line(now - t0)
+                sys.stdout.write('\r' + text.ljust(self._line_len))
+                sys.stdout.flush()
+                self._line_len = len(text)
+                last_line = now
+            elif mode == 'lines' and now - last_line >= 2.0:
+                print(self.monitor.status_line(now - t0), flush=True)
+                last_line = now
+        if self._stop.is_set():
+            self.stop_reason = self.stop_reason or 'Ctrl-C'
+
+    def _end_status(self) -> None:
+        if self._line_len:
+            sys.stdout.write('\n')
+            sys.stdout.flush()
+            self._line_len = 0
+
+    def close(self) -> None:
+        self._tmp.cleanup()
+
+
+def run_live(opts: TeleopOptions) -> dict[str, Any]:
+    """One run of the graph (start, stream, stop, clean up); the monitor's live metrics
+    (:meth:`Monitor.live_metrics`) plus ``load`` (the 1-min load average at the end). Raises
+    :class:`TeleopError` when the run failed. For benchmarks: no status line unless ``opts.status`` asks."""
+    tele = Teleop(opts)
+    try:
+        summary = tele.run()
+    finally:
+        tele.close()
+    if summary['error']:
+        raise TeleopError(summary['error'])
+    return {**summary['live'], 'load': os.getloadavg()[0]}
