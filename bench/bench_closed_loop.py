@@ -34,13 +34,13 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
+import bench_common  # noqa: E402
+from bench_common import mean_sem, table_header  # noqa: E402
+
 from hand_pose_estimator.accuracy import joint_errors  # noqa: E402
-from hand_pose_estimator.noise import HPENoise  # noqa: E402
-from hand_pose_estimator.synth_bag import synthesize, synthesize_depth_hpe, write_synth_bag  # noqa: E402
-from hand_pose_estimator.synthetic_operator import OperatorConfig  # noqa: E402
-from hand_retarget_ros.cli import DEFAULT_HAND, _load_scene  # noqa: E402
+from hand_pose_estimator.synth_bag import SynthResult  # noqa: E402
+from hand_retarget_ros.launcher import TeleopOptions, live_retarget_config, run_live  # noqa: E402
 from hand_retarget_ros.replay import ReplayOptions, replay_bag  # noqa: E402
-from hand_retarget_ros.teleop import TeleopOptions, live_retarget_config, run_live  # noqa: E402
 
 STREAMS = ("gt+hpe-noise", "depth+HPE")
 RATE_HZ = 30.0
@@ -53,22 +53,20 @@ def make_bag(job: tuple[str, int, Path]) -> tuple[str, int, str, dict]:
     meta = path.with_suffix(".json")
     if path.exists() and meta.exists():
         return stream, seed, str(path), json.loads(meta.read_text())
-    path.parent.mkdir(parents=True, exist_ok=True)
-    scene, camera, frame_id = _load_scene("scene.yaml")
-    op = OperatorConfig(seed=seed, rate_hz=RATE_HZ)
+    _, camera, _ = bench_common.load_scene()
     t0 = time.perf_counter()
-    if stream == "depth+HPE":
-        res = synthesize_depth_hpe(DEFAULT_HAND, scene, op, camera)
-    else:
-        res = synthesize(DEFAULT_HAND, scene, op, HPENoise.preset("hpe"), camera)
-    gt = camera.to_camera(res.demo.skeleton_world)
-    ok = ~res.dropped
-    err = joint_errors(res.noisy_cam[ok], gt[ok])
-    info = {"frames": int(len(ok)), "dropped": int((~ok).sum()), "mean_mm": float(err.mean()),
-            "max_below_20mm": float((err.max(1) < 20).mean()), "gen_s": time.perf_counter() - t0}
-    if res.hpe_ms is not None:
-        info["hpe_ms"] = float(np.nanmean(res.hpe_ms))
-    write_synth_bag(path, res, camera, frame_id, overwrite=True)
+    info: dict = {}
+
+    def describe(res: SynthResult) -> None:
+        gt = camera.to_camera(res.demo.skeleton_world)
+        ok = ~res.dropped
+        err = joint_errors(res.noisy_cam[ok], gt[ok])
+        info.update(frames=int(len(ok)), dropped=int((~ok).sum()), mean_mm=float(err.mean()),
+                    max_below_20mm=float((err.max(1) < 20).mean()), gen_s=time.perf_counter() - t0)
+        if res.hpe_ms is not None:
+            info["hpe_ms"] = float(np.nanmean(res.hpe_ms))
+
+    bench_common.make_bag(path, seed, RATE_HZ, depth_hpe=stream == "depth+HPE", overwrite=True, on_write=describe)
     meta.write_text(json.dumps(info))
     return stream, seed, str(path), info
 
@@ -86,7 +84,7 @@ def methods(pso_seeds: int) -> dict[str, list]:
 
 def replay_job(job: tuple) -> tuple:
     stream, seed, method, k, bag, rc = job
-    scene, camera, _ = _load_scene("scene.yaml")
+    scene, camera, _ = bench_common.load_scene()
     m = replay_bag(bag, None, ReplayOptions(scene=scene, camera=camera, retarget=rc, progress=False)).metrics
     return stream, seed, method, k, {key: m[key] for key in ("lifting_ratio", "success", "max_lift", "fps")}
 
@@ -94,11 +92,6 @@ def replay_job(job: tuple) -> tuple:
 def live_job(source: str, seed: int, bag: str | None) -> dict:
     return run_live(TeleopOptions(source=source, bag=bag, seed=seed, rate=RATE_HZ, method="hybrid",
                                   eval_mode="kinematic", status="off", startup_timeout=90.0))
-
-
-def mean_sem(xs: list[float]) -> str:
-    a = np.asarray(xs, float)
-    return f"{a.mean():.3f} ± {a.std() / np.sqrt(len(a)):.3f}" if len(a) else "-"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -138,8 +131,8 @@ def main(argv: list[str] | None = None) -> int:
 
     print(f"\n## Closed loop vs noise model: seeds 0..{a.seeds - 1} at {RATE_HZ:g} Hz "
           f"(load {os.getloadavg()[0]:.1f}, {time.perf_counter() - t_start:.0f} s)\n")
-    print("| skeleton stream | mean joint error | frames with max error < 20 mm | dropped frames | HPE ms/frame |")
-    print("|---|---|---|---|---|")
+    print(table_header(["skeleton stream", "mean joint error", "frames with max error < 20 mm", "dropped frames",
+                        "HPE ms/frame"]))
     for s in STREAMS:
         i = skel[s]
         ms = f"{np.mean([x['hpe_ms'] for x in i]):.1f}" if "hpe_ms" in i[0] else "-"
@@ -147,15 +140,13 @@ def main(argv: list[str] | None = None) -> int:
               f"| {sum(x['dropped'] for x in i)}/{sum(x['frames'] for x in i)} | {ms} |")
     if not cfgs:
         print("(offline replays skipped: --live-only)")
-    print("\n| method | stream | lifting ratio (mean ± s.e.m.) | success | runs |")
-    print("|---|---|---|---|---|")
+    print("\n" + table_header(["method", "stream", "lifting ratio (mean ± s.e.m.)", "success", "runs"]))
     for m in cfgs:
         for s in STREAMS:
             r = res[s, m]
             print(f"| {m} | {s} | {mean_sem([x['lifting_ratio'] for x in r])} | "
                   f"{100 * np.mean([x['success'] for x in r]):.0f} % | {len(r)} |")
-    print("\n| method | depth+HPE ÷ gt+hpe-noise (lifting ratio) | Hybrid ÷ IK on depth+HPE |")
-    print("|---|---|---|")
+    print("\n" + table_header(["method", "depth+HPE ÷ gt+hpe-noise (lifting ratio)", "Hybrid ÷ IK on depth+HPE"]))
     ik_hpe = np.mean([x["lifting_ratio"] for x in res["depth+HPE", "IK"]]) if cfgs else 0.0
     for m in cfgs:
         a_ = np.mean([x["lifting_ratio"] for x in res["depth+HPE", m]])
@@ -164,9 +155,8 @@ def main(argv: list[str] | None = None) -> int:
         r2 = f"{a_ / ik_hpe:.2f}" if ik_hpe > 0 and m != "IK" else "-"
         print(f"| {m} | {r1} | {r2} |")
     if live:
-        print("\n| live run (Hybrid kinematic) | lifting ratio | success | HPE error | frame -> first actions p50 / p95 "
-              "| all actions p50 / p95 | actions Hz |")
-        print("|---|---|---|---|---|---|---|")
+        print("\n" + table_header(["live run (Hybrid kinematic)", "lifting ratio", "success", "HPE error",
+                                   "frame -> first actions p50 / p95", "all actions p50 / p95", "actions Hz"]))
         for label, runs in live.items():
             hpe = [r["hpe"]["mean_mm"] for r in runs if r.get("hpe", {}).get("detected")]
             print(f"| {label} | {mean_sem([r.get('lifting_ratio', 0.0) for r in runs])} | "

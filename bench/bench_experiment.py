@@ -21,26 +21,17 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from hand_pose_estimator.noise import HPENoise  # noqa: E402
-from hand_pose_estimator.synth_bag import synthesize, write_synth_bag  # noqa: E402
-from hand_pose_estimator.synthetic_operator import OperatorConfig  # noqa: E402
+import bench_common  # noqa: E402
+from bench_common import HAND, table_header  # noqa: E402
+
 from hand_retarget_ros.energies import EnergyWeights  # noqa: E402
 from hand_retarget_ros.pso import PSOConfig  # noqa: E402
 from hand_retarget_ros.replay import ReplayOptions, replay_bag  # noqa: E402
 from hand_retarget_ros.retarget import RetargetConfig  # noqa: E402
-from hand_retarget_ros.scene import SceneConfig  # noqa: E402
-from hand_retarget_ros.skeleton import CameraExtrinsics  # noqa: E402
-
-HAND = "hands/mpl_right.yaml"
 
 
 def make_bag(seed: int, out: Path) -> Path:
-    path = out / "bags" / f"hpe_seed{seed}.mcap"
-    if not path.exists():
-        cam = CameraExtrinsics()
-        res = synthesize(HAND, SceneConfig(), OperatorConfig(seed=seed), HPENoise(), cam)
-        write_synth_bag(path, res, cam, "camera_depth_optical_frame")
-    return path
+    return bench_common.make_bag(out / "bags" / f"hpe_seed{seed}.mcap", seed)
 
 
 def run_one(job: tuple) -> tuple:
@@ -142,8 +133,8 @@ def main() -> None:
     sel = "first seeds where IK fails" if not a.all_seeds else "seeds 0..N-1"
     print(f"\nFig. 5 left: {len(seeds)} trajectories ({sel}: {seeds}) x {a.pso_seeds} PSO seeds, eval={a.eval}, "
           f"hpe noise")
-    print("| method | runs | lifting ratio (mean ± s.e.m.; std) | vs IK | success | PSO iterations/frame | frames/s |")
-    print("|---|---|---|---|---|---|---|")
+    print(table_header(["method", "runs", "lifting ratio (mean ± s.e.m.; std)", "vs IK", "success",
+                        "PSO iterations/frame", "frames/s"]))
     for name, r in rows:
         ratio = r["lifting_ratio"] / ik_ratio if ik_ratio > 0 else float("inf")
         print(f"| {name} | {r['n']} | {r['lifting_ratio']:.3f} ± {r['lifting_ratio_sem']:.3f}; {r['lifting_ratio_std']:.3f} "
@@ -155,8 +146,7 @@ def main() -> None:
         if ms:
             wrows.append((wt, summarize(ms)))
     print(f"\nFig. 5 right: success vs ω_task (25x50, ω_pose = 1 - ω_task); IK success {rows[0][1]['success']:.0%}")
-    print("| ω_task | success | lifting ratio |")
-    print("|---|---|---|")
+    print(table_header(["ω_task", "success", "lifting ratio"]))
     for wt, r in wrows:
         print(f"| {wt:g} | {r['success']:.0%} | {r['lifting_ratio']:.3f} |")
 

@@ -37,13 +37,11 @@ from pathlib import Path  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "src"))  # works from a plain checkout too
-
 from hand_retarget_ros import skeleton as sk  # noqa: E402
 from hand_retarget_ros.hand_model import HandMapping, HandModel  # noqa: E402
 from hand_retarget_ros.ik import IKSolver  # noqa: E402
 
+REPO = Path(__file__).resolve().parents[1]
 FPS = 60.0
 ALLEGRO_SCALE = 1.6  # dex-retargeting's teleop/allegro_hand_right.yml scaling_factor
 ALLEGRO_TIPS = ["link_15.0_tip", "link_3.0_tip", "link_7.0_tip", "link_11.0_tip"]  # thumb, index, middle, ring

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Live-graph benchmark: the real node processes (hand_retarget_ros.teleop), measured from outside.
+"""Live-graph benchmark: the real node processes (hand_retarget_ros.launcher), measured from outside.
 
 (a) End-to-end latency: skeleton stamp (the player restamps every frame with its publish time) ->
     /hand_model/actions received by a subscriber in this process (the launcher's monitor node);
@@ -29,25 +29,17 @@ import time
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "src"))  # works from a plain checkout too
 os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
 
-from hand_pose_estimator.noise import HPENoise  # noqa: E402
-from hand_pose_estimator.synth_bag import synthesize, write_synth_bag  # noqa: E402
-from hand_pose_estimator.synthetic_operator import OperatorConfig  # noqa: E402
-from hand_retarget_ros.cli import DEFAULT_HAND, _load_scene  # noqa: E402
-from hand_retarget_ros.teleop import TeleopOptions, live_retarget_config, run_live  # noqa: E402
+import bench_common  # noqa: E402
+from bench_common import fmt, table_header  # noqa: E402
+
+from hand_retarget_ros.launcher import TeleopOptions, live_retarget_config, run_live  # noqa: E402
+from hand_retarget_ros.replay import ReplayOptions, replay_bag  # noqa: E402
 
 
 def make_bag(out: Path, seed: int, rate: float) -> Path:
-    path = out / "bags" / f"operator_seed{seed}_{rate:g}hz.mcap"
-    if not path.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
-        scene, camera, frame_id = _load_scene("scene.yaml")
-        res = synthesize(DEFAULT_HAND, scene, OperatorConfig(seed=seed, rate_hz=rate), HPENoise.preset("hpe"), camera)
-        write_synth_bag(path, res, camera, frame_id)
-    return path
+    return bench_common.make_bag(out / "bags" / f"operator_seed{seed}_{rate:g}hz.mcap", seed, rate)
 
 
 def live_run(bag: Path, eval_mode: str = "kinematic", params: dict | None = None, timeout: float = 60.0) -> dict:
@@ -58,16 +50,10 @@ def live_run(bag: Path, eval_mode: str = "kinematic", params: dict | None = None
 def offline(bag: Path) -> dict:
     """``hand-retarget replay`` of the bag with exactly the live node's optimiser settings
     (config/retarget_node.yaml through the node's own retarget_config)."""
-    from hand_retarget_ros.replay import ReplayOptions, replay_bag
-
-    scene, camera, _ = _load_scene("scene.yaml")
+    scene, camera, _ = bench_common.load_scene()
     opts = ReplayOptions(scene=scene, camera=camera, retarget=live_retarget_config(), progress=False)
     m = replay_bag(bag, None, opts).metrics
     return {k: m[k] for k in ("lifting_ratio", "success", "max_lift", "fps")}
-
-
-def fmt(x, spec: str = ".1f") -> str:
-    return "-" if x is None else format(x, spec)
 
 
 def main() -> int:
@@ -114,23 +100,21 @@ def main() -> int:
           f"hybrid / kinematic, {results['cpus']} CPUs\n")
     print("frame: the first actions of each new skeleton frame; all: every actions message (the PSO timer "
           "republishes the latest target between frames, so these include the frame's age).\n")
-    print("| skeleton rate | actions rate | frame p50 ms | frame p95 ms | all p50 ms | all p95 ms | load avg |")
-    print("|---|---|---|---|---|---|---|")
+    print(table_header(["skeleton rate", "actions rate", "frame p50 ms", "frame p95 ms", "all p50 ms", "all p95 ms",
+                        "load avg"]))
     for r in results["latency"]:
         print(f"| {r['rate_hz']:g} Hz | {r['actions_rate_hz']:.1f} Hz | {fmt(r['frame_latency_p50_ms'])} | "
               f"{fmt(r['frame_latency_p95_ms'])} | {fmt(r['latency_p50_ms'])} | {fmt(r['latency_p95_ms'])} | "
               f"{r['load']:.1f} |")
     print(f"\n## Live PSO loop rate (retarget_node /diagnostics, pso_rate_hz 60, {hpe_rate:g} Hz skeletons)\n")
-    print("| eval | horizon | loop rate (median) | actions rate | frame p50 ms | load avg |")
-    print("|---|---|---|---|---|---|")
+    print(table_header(["eval", "horizon", "loop rate (median)", "actions rate", "frame p50 ms", "load avg"]))
     for r in results["loop_rate"]:
         hz = f"{r['horizon']:g} s" if r["horizon"] else "-"
         print(f"| {r['eval']} | {hz} | {fmt(r['pso_loop_hz_median'])} Hz | {r['actions_rate_hz']:.1f} Hz | "
               f"{fmt(r['frame_latency_p50_ms'])} | {r['load']:.1f} |")
     print("\n## Lifting ratio: live graph vs offline replay of the same bag (hybrid, kinematic, hpe noise, "
           "the live node's parameters)\n")
-    print("| seed | live: ratio / success / max lift | offline replay: ratio / success / max lift |")
-    print("|---|---|---|")
+    print(table_header(["seed", "live: ratio / success / max lift", "offline replay: ratio / success / max lift"]))
     for r in results["lifting"]:
         lv, off = r["live"], r.get("offline")
         live_s = (f"{lv['lifting_ratio']:.3f} / {lv['success']} / {100 * lv['max_lift']:.1f} cm"

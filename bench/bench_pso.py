@@ -66,12 +66,9 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 from mujoco import rollout  # noqa: E402
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "src"))  # works from a plain checkout too
+import bench_common  # noqa: E402
+from bench_common import HAND  # noqa: E402
 
-from hand_pose_estimator.noise import HPENoise  # noqa: E402
-from hand_pose_estimator.synth_bag import synthesize  # noqa: E402
-from hand_pose_estimator.synthetic_operator import OperatorConfig  # noqa: E402
 from hand_retarget_ros.evaluation import KinematicEvaluator, make_evaluator  # noqa: E402
 from hand_retarget_ros.hand_model import HandModel  # noqa: E402
 from hand_retarget_ros.ik import IKSolver  # noqa: E402
@@ -81,7 +78,7 @@ from hand_retarget_ros.scene import SceneConfig  # noqa: E402
 from hand_retarget_ros.sim import FULL_STATE, Simulator  # noqa: E402
 from hand_retarget_ros.skeleton import CameraExtrinsics  # noqa: E402
 
-HAND = "hands/mpl_right.yaml"
+REPO = Path(__file__).resolve().parents[1]
 FPS = 60.0
 
 
@@ -96,7 +93,7 @@ class Frame:
 def scenario(seed: int, noise: str):
     """Synthetic demonstration, then a closed-loop IK-driven simulation of it; every frame's state."""
     scene = SceneConfig()
-    res = synthesize(HAND, scene, OperatorConfig(seed=seed), HPENoise.preset("hpe"), CameraExtrinsics())
+    res = bench_common.synth_operator(seed)
     demo = res.demo
     if noise == "hpe":
         cam = CameraExtrinsics()

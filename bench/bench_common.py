@@ -1,0 +1,68 @@
+"""What the benchmarks share: the scene they run in, the cached synthetic operator bags, seeds, table printing.
+
+A benchmark imports it as ``import bench_common`` (a script's own folder is on ``sys.path``); the package
+itself comes from the install (``pip install -e .`` / the Makefile's venv).
+"""
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from hand_pose_estimator.noise import HPENoise
+from hand_pose_estimator.synth_bag import SynthResult, synthesize, synthesize_depth_hpe, write_synth_bag
+from hand_pose_estimator.synthetic_operator import OperatorConfig
+from hand_retarget_ros.cli import DEFAULT_HAND, _load_scene
+from hand_retarget_ros.scene import SceneConfig
+from hand_retarget_ros.skeleton import CameraExtrinsics
+
+#: the hand every benchmark's synthetic operator and replay use (the CLI's default)
+HAND = DEFAULT_HAND
+
+
+def load_scene(path: str = "scene.yaml") -> tuple[SceneConfig, CameraExtrinsics, str]:
+    """The scene, depth camera extrinsics and camera frame id of ``path`` (config/scene.yaml by default), as the
+    nodes and the CLI read them."""
+    return _load_scene(path)
+
+
+def synth_operator(seed: int, rate_hz: float = 60.0, *, depth_hpe: bool = False) -> SynthResult:
+    """A seeded synthetic operator in the default scene: the ground truth with the ``hpe`` noise model, or with
+    ``depth_hpe`` every frame rendered by the synthetic depth camera and estimated by the shipped network."""
+    scene, camera, _ = load_scene()
+    op = OperatorConfig(seed=seed, rate_hz=rate_hz)
+    if depth_hpe:
+        return synthesize_depth_hpe(HAND, scene, op, camera)
+    return synthesize(HAND, scene, op, HPENoise.preset("hpe"), camera)
+
+
+def make_bag(path: Path, seed: int, rate_hz: float = 60.0, *, depth_hpe: bool = False, overwrite: bool = False,
+             on_write: Callable[[SynthResult], None] | None = None) -> Path:
+    """The skeleton bag of :func:`synth_operator` at ``path``, cached: written only when missing (or with
+    ``overwrite``); ``on_write`` sees the freshly synthesised operator."""
+    if path.exists() and not overwrite:
+        return path
+    path.parent.mkdir(parents=True, exist_ok=True)
+    _, camera, frame_id = load_scene()
+    res = synth_operator(seed, rate_hz, depth_hpe=depth_hpe)
+    write_synth_bag(path, res, camera, frame_id, overwrite=overwrite)
+    if on_write is not None:
+        on_write(res)
+    return path
+
+
+def fmt(x: float | None, spec: str = ".1f") -> str:
+    """A table cell: ``x`` formatted, or "-" for no value."""
+    return "-" if x is None else format(x, spec)
+
+
+def mean_sem(xs: Iterable[float]) -> str:
+    """"mean ± standard error of the mean" (3 decimals), "-" for no values."""
+    a = np.asarray(list(xs), float)
+    return f"{a.mean():.3f} ± {a.std() / np.sqrt(len(a)):.3f}" if len(a) else "-"
+
+
+def table_header(columns: Sequence[str]) -> str:
+    """A markdown table's header and separator lines."""
+    return "| " + " | ".join(columns) + " |\n" + "|---" * len(columns) + "|"
