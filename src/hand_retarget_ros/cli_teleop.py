@@ -65,7 +65,7 @@ def add_teleop_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--object', choices=['sphere', 'cylinder', 'box'], default=None,
                    help="object (synthetic operator and sim; default: the scene's)")
     p.add_argument('--noise', choices=['none', 'hpe'], default='hpe',
-                   help='source skeleton: noise model on the synthetic skeleton (hpe: ~17 mm, DESIGN §4); source '
+                   help='source skeleton: noise on the synthetic skeleton (hpe: ~17 mm, docs/contracts.md §4); source '
                         'synthetic: none = a clean depth image, hpe = the depth sensor noise model')
     p.add_argument('--rate', type=float, default=None,
                    help="stream rate in Hz (default: 60 for the skeleton source, camera_node.yaml's 30 for a camera)")
