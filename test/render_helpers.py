@@ -11,10 +11,11 @@ def operator_renderer(seed: int) -> Iterator[tuple]:
     operator ``seed`` -- an operator and hand shape the shipped HPE did not see, for a seed outside its data."""
     from hand_pose_estimator.depth_render import DepthNoise, DepthRenderer, Intrinsics, carried_object_poses
     from hand_pose_estimator.synthetic_operator import OperatorConfig, SyntheticOperator
-    from hand_retarget_ros.cli import _load_scene
+    from hand_retarget_ros.config import load_scene
     from hand_retarget_ros.hand_model import HandModel
 
-    scene, camera, _ = _load_scene("scene.yaml")
+    setup = load_scene()
+    scene, camera = setup.scene, setup.camera
     demo = SyntheticOperator(HandModel("hands/mpl_right.yaml", scene)).generate(OperatorConfig(seed=seed))
     intr = Intrinsics()
     with DepthRenderer(demo.shape, intr, camera, scene, DepthNoise(), seed=seed) as r:

@@ -107,7 +107,7 @@ def test_file_source_skips_bad_frames(tmp_path: Path) -> None:
     assert infos.msgs[0].k[0] == 300.0 and infos.msgs[0].k[2] == 159.5
 
 
-def test_realsense_without_driver_or_device_exits_2_bad_parameters_1(tmp_path: Path) -> None:
+def test_realsense_without_driver_or_device_or_bad_parameters_exit_2(tmp_path: Path) -> None:
     env = ros_env()
     params = write_params(tmp_path / "cam.yaml", "camera_node", source="realsense")
     bad = write_params(tmp_path / "bad.yaml", "camera_node", source="file")
@@ -126,7 +126,7 @@ def test_realsense_without_driver_or_device_exits_2_bad_parameters_1(tmp_path: P
     assert code_a == 2 and "cannot start:" in out_a and "Traceback" not in out_a, out_a
     assert "pyrealsense2 is not installed" in out_a or "no RealSense device found" in out_a
     assert code_b == 2 and "cannot start: no RealSense device found" in out_b and "Traceback" not in out_b, out_b
-    assert code_c == 1 and "cannot start: source 'file' needs parameter 'input_path'" in out_c, out_c
+    assert code_c == 2 and "cannot start: source 'file' needs parameter 'input_path'" in out_c, out_c
     assert "Traceback" not in out_c
 
 

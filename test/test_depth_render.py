@@ -9,7 +9,8 @@ import pytest
 from hand_pose_estimator.depth_render import (CAMERA_NAME, DepthNoise, DepthRenderer, Intrinsics,
                                               carried_object_poses, metres_to_mm)
 from hand_pose_estimator.synthetic_operator import HumanHandShape, OperatorConfig, SyntheticOperator
-from hand_retarget_ros.hand_model import HandModel, find_config
+from hand_retarget_ros.config import find_config
+from hand_retarget_ros.hand_model import HandModel
 from hand_retarget_ros.scene import ObjectConfig, SceneConfig
 from hand_retarget_ros.skeleton import CameraExtrinsics, look_at_quat
 

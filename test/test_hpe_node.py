@@ -124,11 +124,11 @@ def test_hpe_node_end_to_end(tmp_path: Path, frames) -> None:
         assert len(ok.poses) == 21
 
 
-def test_hpe_node_with_a_broken_checkpoint_exits_1(tmp_path: Path) -> None:
+def test_hpe_node_with_a_broken_checkpoint_exits_2(tmp_path: Path) -> None:
     junk = tmp_path / "junk.pt"
     junk.write_bytes(b"not a checkpoint" * 100)
     params = write_params(tmp_path / "hpe.yaml", "hpe_node", checkpoint=str(junk))
     rc_, out = run_node_process(NODE, ros_env(), tmp_path / "hpe.log", params, timeout=30)
-    assert rc_ == 1, out
+    assert rc_ == 2, out
     assert "cannot start" in out and "junk.pt: not a readable torch checkpoint" in out
     assert "Traceback" not in out

@@ -220,10 +220,10 @@ def test_bad_parameters_at_startup(graph, tmp_path) -> None:
     """A clear one-line error and a non-zero exit code, no traceback (each in its own domain)."""
     env = ros_env()
     cases = [
-        (RETARGET, {"method": "bogus"}, 1, "method must be one of ik|pso|hybrid"),
-        (RETARGET, {"swarm": 0}, 1, "swarm must be >= 1"),
-        (RETARGET, {"pso_rate_hz": -5.0}, 1, "pso_rate_hz must be > 0"),
-        (SIM, {"publish_rate_hz": -1.0}, 1, "publish_rate_hz must be > 0"),
+        (RETARGET, {"method": "bogus"}, 2, "method must be one of ik|pso|hybrid"),
+        (RETARGET, {"swarm": 0}, 2, "swarm must be >= 1"),
+        (RETARGET, {"pso_rate_hz": -5.0}, 2, "pso_rate_hz must be > 0"),
+        (SIM, {"publish_rate_hz": -1.0}, 2, "publish_rate_hz must be > 0"),
         (PLAYER, {"bag": str(tmp_path / "missing.mcap")}, 2, "missing.mcap"),
     ]
     procs = []

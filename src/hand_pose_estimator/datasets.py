@@ -100,7 +100,7 @@ class SyntheticSource:
         import mujoco  # noqa: F401  (after hand_retarget_ros set MUJOCO_GL)
         from scipy.spatial.transform import Rotation
 
-        from hand_retarget_ros.cli import _load_scene
+        from hand_retarget_ros.config import load_scene
         from hand_retarget_ros.hand_model import HandModel
         from hand_retarget_ros.skeleton import CameraExtrinsics
 
@@ -108,7 +108,8 @@ class SyntheticSource:
         from .synthetic_operator import HumanHandShape, OperatorConfig, SyntheticOperator
 
         c = self.cfg
-        scene, camera, _ = _load_scene(c.scene_yaml)
+        setup = load_scene(c.scene_yaml)
+        scene, camera = setup.scene, setup.camera
         hand = HandModel(c.hand_yaml, scene)
         op = SyntheticOperator(hand)
         names = hand.actuator_names

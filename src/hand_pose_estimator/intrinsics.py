@@ -1,7 +1,8 @@
 """Pinhole intrinsics of a depth image, with ROS CameraInfo and camera_calibration YAML conversion.
 
-One class for the renderer, the camera driver, preprocessing and the HPE node; numpy + yaml only, so
-the HPE side does not import MuJoCo. (image_geometry's PinholeCameraModel has no PyPI wheel here.)
+One class for the renderer, the camera driver, preprocessing and the HPE node; YAML files are read through
+the config layer (``hand_retarget_ros.config``: mistakes raise ConfigError naming the file and key).
+(image_geometry's PinholeCameraModel has no PyPI wheel here.)
 """
 from __future__ import annotations
 
@@ -11,6 +12,15 @@ from typing import Any
 
 import numpy as np
 import yaml
+
+from hand_retarget_ros.config import ConfigError, build, check_keys, convert, join_key, read_yaml
+
+#: keys of the ROS camera_calibration layout, of its matrices, and of a CameraInfo-like mapping
+CALIBRATION_KEYS = ("image_width", "image_height", "camera_name", "camera_matrix", "distortion_model",
+                    "distortion_coefficients", "rectification_matrix", "projection_matrix")
+MATRIX_KEYS = ("rows", "cols", "data")
+CAMERA_INFO_KEYS = ("width", "height", "k", "K", "d", "D", "distortion_model", "r", "R", "p", "P", "binning_x",
+                    "binning_y")
 
 
 @dataclass
@@ -28,9 +38,11 @@ class Intrinsics:
         self.width, self.height = int(self.width), int(self.height)
         self.fx, self.fy, self.cx, self.cy = (float(v) for v in (self.fx, self.fy, self.cx, self.cy))
         if self.width < 1 or self.height < 1:
-            raise ValueError(f"image size must be positive, got {self.width}x{self.height}")
-        if not (self.fx > 0 and self.fy > 0 and np.isfinite([self.cx, self.cy]).all()):
-            raise ValueError(f"focal lengths must be > 0 and the principal point finite, got {self}")
+            raise ValueError(f"width and height must be positive, got {self.width}x{self.height}")
+        for name in ("fx", "fy", "cx", "cy"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and (v > 0 or name in ("cx", "cy"))):
+                raise ValueError(f"{name} must be {'> 0' if name in ('fx', 'fy') else 'finite'}, got {v}")
 
     @property
     def K(self) -> np.ndarray:
@@ -100,17 +112,43 @@ class Intrinsics:
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> "Intrinsics":
-        """Load a YAML written by :meth:`to_yaml` / ROS camera_calibration, or a flat one (see from_dict);
-        a top-level ``intrinsics:`` key is looked into."""
-        with open(path) as f:
-            d = yaml.safe_load(f) or {}
+        """Load a YAML written by :meth:`to_yaml` / ROS camera_calibration, a CameraInfo-like one (``width,
+        height, k[, d]``) or a flat one (``width, height, fx, fy, cx, cy``), strictly: unknown or missing keys,
+        wrong types and bad values raise ConfigError naming the file and key. A top-level ``intrinsics:`` key
+        is looked into; a relative path is also looked for under config/."""
+        path, d = read_yaml(path)
+        key = ""
+        if "intrinsics" in d:
+            d, key = d["intrinsics"], "intrinsics"
         if not isinstance(d, dict):
-            raise ValueError(f"{path}: not a YAML mapping")
-        d = d.get("intrinsics", d)
+            raise ConfigError(f"expected a mapping, got {type(d).__name__}", path, key)
+        if "camera_matrix" in d:
+            d = check_keys(d, CALIBRATION_KEYS, path, key, required=("image_width", "image_height"))
+            for m in ("camera_matrix", "distortion_coefficients", "rectification_matrix", "projection_matrix"):
+                if m in d:
+                    check_keys(d[m], MATRIX_KEYS, path, join_key(key, m), required=("data",))
+            size, k_key, dist_key = ("image_width", "image_height"), "camera_matrix.data", "distortion_coefficients"
+            k = d["camera_matrix"]["data"]
+            dist = d.get("distortion_coefficients", {}).get("data")
+        elif "k" in d or "K" in d:
+            d = check_keys(d, CAMERA_INFO_KEYS, path, key, required=("width", "height"))
+            size, k_key, dist_key = ("width", "height"), "k" if "k" in d else "K", "d" if "d" in d else "D"
+            k, dist = d[k_key], d.get(dist_key)
+        else:  # flat: all six, as from_dict wants them
+            names = list(cls.__dataclass_fields__)
+            return build(cls, check_keys(d, names, path, key, required=names), path, key)
+        w, h = (convert(int, d[n], path, join_key(key, n)) for n in size)
+        k = convert(list[float], k, path, join_key(key, k_key))
+        if len(k) != 9:
+            raise ConfigError(f"expected the 9 values of the row-major 3x3 camera matrix, got {len(k)}", path,
+                              join_key(key, k_key))
+        if dist is not None and np.any(np.abs(convert(list[float], dist, path, join_key(key, dist_key))) > 1e-9):
+            raise ConfigError("intrinsics with lens distortion are not supported: rectify the images (D must be 0)",
+                              path, join_key(key, dist_key))
         try:
-            return cls.from_dict(d)
-        except (KeyError, TypeError, ValueError) as e:
-            raise ValueError(f"{path}: bad intrinsics: {e}") from None
+            return cls.from_k(w, h, k)
+        except ValueError as e:
+            raise ConfigError(str(e), path, key) from None
 
     def to_yaml(self, path: str | Path, camera_name: str = "depth") -> None:
         """Write the ROS camera_calibration layout (readable by camera_info_manager)."""

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from hand_retarget_ros.bag_io import BagWriter
+from hand_retarget_ros.config import DEFAULT_INTRINSICS
 from hand_retarget_ros.hand_model import HandModel
 from hand_retarget_ros.scene import SceneConfig
 from hand_retarget_ros.skeleton import CameraExtrinsics
@@ -61,14 +62,12 @@ def synthesize_depth_hpe(hand_yaml: str, scene: SceneConfig, op: OperatorConfig,
     the operator's skeleton (``camera.to_camera(demo.skeleton_world)``, what the bag gets)."""
     from tqdm import tqdm
 
-    from hand_retarget_ros.hand_model import find_config
-
     from .depth_render import DepthNoise, OperatorCamera
     from .estimator import HandPoseEstimator
     from .intrinsics import Intrinsics
 
     hand = HandModel(hand_yaml, scene)
-    k = intrinsics or Intrinsics.from_yaml(find_config("camera_intrinsics.yaml"))
+    k = intrinsics or Intrinsics.from_yaml(DEFAULT_INTRINSICS)
     est = estimator or HandPoseEstimator(threads=1)
     cam = OperatorCamera(hand, k, camera, scene, DepthNoise() if depth_noise == "default" else depth_noise,
                          op.rate_hz, hand_yaml=hand_yaml)

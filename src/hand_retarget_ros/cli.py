@@ -7,25 +7,14 @@ import json
 import logging
 import sys
 
-import yaml
-
 from .bag_io import BagError
+from .config import DEFAULT_HAND, DEFAULT_SCENE, ConfigError, load_scene
+from .energies import EnergyWeights
+from .evaluation import MODES
+from .pso import PSOConfig
+from .retarget import METHODS, RetargetConfig
 
-DEFAULT_HAND = "hands/mpl_right.yaml"
-DEFAULT_SCENE = "scene.yaml"
-
-
-def _load_scene(path: str):
-    from .hand_model import find_config
-    from .scene import SceneConfig
-    from .skeleton import CameraExtrinsics
-
-    p = find_config(path)
-    with open(p) as f:
-        d = yaml.safe_load(f) or {}
-    cam = d.get("camera", {})
-    camera = CameraExtrinsics.from_dict(cam) if cam else CameraExtrinsics()
-    return SceneConfig.from_dict(d.get("scene", {})), camera, cam.get("frame_id", "camera_depth_optical_frame")
+RETARGET_DEFAULTS = RetargetConfig()  # argparse defaults of `replay` (each default written once, in the dataclass)
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -41,8 +30,8 @@ def cmd_synth(a: argparse.Namespace) -> int:
     from hand_pose_estimator.synth_bag import scene_for_object, synthesize, write_synth_bag
     from hand_pose_estimator.synthetic_operator import OperatorConfig
 
-    scene, camera, frame_id = _load_scene(a.scene)
-    scene = scene_for_object(scene, a.object)
+    setup = load_scene(a.scene)
+    scene, camera, frame_id = scene_for_object(setup.scene, a.object), setup.camera, setup.camera_frame_id
     op = OperatorConfig(seed=a.seed, rate_hz=a.rate)
     if a.noise == "depth-hpe":
         from hand_pose_estimator.accuracy import joint_errors
@@ -62,21 +51,19 @@ def cmd_synth(a: argparse.Namespace) -> int:
 
 
 def cmd_replay(a: argparse.Namespace) -> int:
-    from .pso import PSOConfig
     from .replay import ReplayOptions, replay_bag
-    from .retarget import RetargetConfig
 
-    scene, camera, _ = _load_scene(a.scene)
+    setup = load_scene(a.scene)
+    scene, camera = setup.scene, setup.camera
     if a.object is not None:
         from hand_pose_estimator.synth_bag import scene_for_object
 
         scene = scene_for_object(scene, a.object)
+    w_pose = 1.0 - a.w_task if a.w_pose is None else a.w_pose
     rc = RetargetConfig(method=a.method, eval_mode=a.eval, horizon=a.horizon, threads=a.threads,
                         pso=PSOConfig(swarm=a.swarm, iterations=a.iters, seed=a.seed, gating=not a.no_gating),
+                        weights=EnergyWeights(w_task=a.w_task, w_pose=w_pose, w_smooth=a.w_smooth),
                         grip_offset=a.grip_offset)
-    rc.weights.w_task = a.w_task
-    rc.weights.w_smooth = a.w_smooth
-    rc.weights.w_pose = 1.0 - a.w_task if a.w_pose is None else a.w_pose
     opts = ReplayOptions(hand=a.hand, scene=scene, camera=camera, retarget=rc, skeleton_topic=a.topic,
                          object_topic=a.object_topic, progress=not a.no_progress, video=a.video)
     res = replay_bag(a.in_bag, a.out_bag, opts, overwrite=a.overwrite)
@@ -95,8 +82,9 @@ def cmd_replay(a: argparse.Namespace) -> int:
 def cmd_info(a: argparse.Namespace) -> int:
     from .hand_model import HandModel
 
-    scene, camera, frame_id = _load_scene(a.scene)
-    info = HandModel(a.hand, scene).describe()
+    setup = load_scene(a.scene)
+    camera, frame_id = setup.camera, setup.camera_frame_id
+    info = HandModel(a.hand, setup.scene).describe()
     if a.json:
         print(json.dumps(info, indent=1))
         return 0
@@ -182,24 +170,24 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("replay", help="retarget a bag's skeleton stream through the simulator; write a bag + metrics")
     r.add_argument("in_bag", help="input bag with a geometry_msgs/PoseArray skeleton topic (21 joints, MANO order)")
     r.add_argument("out_bag", nargs="?", default=None, help="output bag (omit to only print metrics)")
-    r.add_argument("--method", choices=["ik", "pso", "hybrid"], default="hybrid",
+    r.add_argument("--method", choices=METHODS, default=RETARGET_DEFAULTS.method,
                    help="ik: IK baseline; pso: PSO around the previous solution, no IK; hybrid: Algorithm 1")
-    r.add_argument("--eval", choices=["physics", "kinematic"], default="kinematic",
+    r.add_argument("--eval", choices=MODES, default=RETARGET_DEFAULTS.eval_mode,
                    help="particle evaluation: physics = simulate --horizon s per particle (paper-faithful); "
                         "kinematic = forward kinematics only (fast, ignores dynamics and contact forces)")
-    r.add_argument("--swarm", type=int, default=25, help="PSO swarm size")
-    r.add_argument("--iters", type=int, default=50, help="PSO iterations (upper bound; stops on a 1e-4 stall)")
-    r.add_argument("--w-task", type=float, default=0.8, help="ω_task (eq. 3); ω_pose defaults to 1 - ω_task")
+    r.add_argument("--swarm", type=int, default=RETARGET_DEFAULTS.pso.swarm, help="PSO swarm size")
+    r.add_argument("--iters", type=int, default=RETARGET_DEFAULTS.pso.iterations, help="PSO iterations (upper bound; stops on a 1e-4 stall)")
+    r.add_argument("--w-task", type=float, default=RETARGET_DEFAULTS.weights.w_task, help="ω_task (eq. 3); ω_pose defaults to 1 - ω_task")
     r.add_argument("--w-pose", type=float, default=None, help="ω_pose (eq. 3); default 1 - ω_task")
-    r.add_argument("--w-smooth", type=float, default=0.0,
+    r.add_argument("--w-smooth", type=float, default=RETARGET_DEFAULTS.weights.w_smooth,
                    help="weight of a temporal smoothness term (not in the paper; 0 = paper-faithful)")
     r.add_argument("--grip-offset", type=float, default=None,
                    help="E_task optimum penetration in m (default 0.004, the authors')")
-    r.add_argument("--horizon", type=float, default=0.1, help="seconds simulated per particle in physics mode")
-    r.add_argument("--threads", type=int, default=1, help="native rollout threads in physics mode")
+    r.add_argument("--horizon", type=float, default=RETARGET_DEFAULTS.horizon, help="seconds simulated per particle in physics mode")
+    r.add_argument("--threads", type=int, default=RETARGET_DEFAULTS.threads, help="native rollout threads in physics mode")
     r.add_argument("--no-gating", action="store_true",
                    help="always run the full swarm (default: 2 particles x 3 iterations unless > 2 tips near)")
-    r.add_argument("--seed", type=int, default=0, help="PSO random seed (results are deterministic per seed)")
+    r.add_argument("--seed", type=int, default=RETARGET_DEFAULTS.pso.seed, help="PSO random seed (results are deterministic per seed)")
     r.add_argument("--topic", default="/hand_pose/skeleton", help="skeleton topic in IN_BAG")
     r.add_argument("--object-topic", default="/object/pose", help="object pose topic (optional in IN_BAG)")
     r.add_argument("--object", choices=["sphere", "cylinder", "box"], default=None,
@@ -262,6 +250,9 @@ def main(argv: list[str] | None = None) -> int:
     logging.getLogger("hand_retarget_ros").setLevel(logging.DEBUG if getattr(a, "verbose", False) else logging.INFO)
     try:
         return a.func(a)
+    except ConfigError as e:  # one line naming the file and key, exit code 2 (as the nodes do)
+        print(f"hand-retarget {a.cmd}: error: {e}", file=sys.stderr)
+        return 2
     except BagError as e:
         print(f"hand-retarget {a.cmd}: error: {e}", file=sys.stderr)
         return 2

@@ -39,6 +39,20 @@ class EnergyWeights:
 
     def __post_init__(self):
         self.joint = np.asarray(self.joint, dtype=float)
+        for name in ("w_pose", "w_task", "w_p", "w_a", "w_palm", "w_ee", "w_smooth"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be a finite weight >= 0, got {v}")
+        if not self.w_task + self.w_pose > 0:
+            raise ValueError(f"w_task + w_pose must be > 0, got {self.w_task} + {self.w_pose}")
+        for name in ("w_cost", "d_max"):  # E_task divides by ω_cost·d_max (eq. 8)
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be > 0, got {v}")
+        if not np.isfinite(self.grip_offset):
+            raise ValueError(f"grip_offset must be finite, got {self.grip_offset}")
+        if self.joint.shape != (sk.N_JOINTS,) or not np.isfinite(self.joint).all() or (self.joint < 0).any():
+            raise ValueError(f"joint must be {sk.N_JOINTS} finite weights >= 0, got {self.joint.tolist()}")
 
 
 def position_energy(x_prime: np.ndarray, y: np.ndarray, joint_w: np.ndarray) -> np.ndarray:

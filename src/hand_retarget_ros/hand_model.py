@@ -10,33 +10,13 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-import yaml
 
 from . import skeleton as sk
+from .config import PACKAGE_DIR, ConfigError, build, read_yaml
+from .config import find_config  # noqa: F401 - still imported from here by teleop.py until it moves
 from .scene import SceneConfig, add_scene
 
-PACKAGE_DIR = Path(__file__).resolve().parent
-CONFIG_DIRS = (PACKAGE_DIR.parents[1] / "config", PACKAGE_DIR / "config")
 BASE_JOINTS = ("base_x", "base_y", "base_z", "base_rz", "base_ry", "base_rx")  # slides, then hinges z-y-x
-
-
-def find_config(rel: str) -> Path:
-    """Resolve a file under config/ (source checkout or installed share/)."""
-    p = Path(rel)
-    if p.is_file():
-        return p
-    for d in CONFIG_DIRS:
-        if (d / rel).is_file():
-            return d / rel
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        share = Path(get_package_share_directory("hand_retarget_ros")) / "config" / rel
-        if share.is_file():
-            return share
-    except Exception:  # ament index absent or package not installed through colcon
-        pass
-    raise FileNotFoundError(f"config file {rel!r} not found in {[str(d) for d in CONFIG_DIRS]}")
 
 
 def resolve_pkg_path(uri: str) -> Path:
@@ -84,19 +64,27 @@ class HandMapping:
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> "HandMapping":
-        path = find_config(str(path)) if not Path(path).is_file() else Path(path)
-        with open(path) as f:
-            d = yaml.safe_load(f)
-        raw = str(d.pop("mjcf"))
-        mjcf = resolve_pkg_path(raw) if raw.startswith("pkg://") else Path(raw).expanduser()
+        """Strictly (``config.build``): unknown, missing or mistyped keys raise ConfigError naming the file."""
+        path, d = read_yaml(path)
+        raw = d.get("mjcf")
+        if not isinstance(raw, str):
+            raise ConfigError("missing required key" if raw is None else f"expected a string, got {raw!r}",
+                              path, "mjcf")
+        try:
+            mjcf = resolve_pkg_path(raw) if raw.startswith("pkg://") else Path(raw).expanduser()
+        except FileNotFoundError as e:
+            raise ConfigError(str(e), path, "mjcf") from None
         if not mjcf.is_absolute():
             cand = [path.parent / mjcf, PACKAGE_DIR / "models" / mjcf.name]
             mjcf = next((c for c in cand if c.is_file()), cand[0])
-        if len(d.get("keypoints", [])) != sk.N_JOINTS:
-            raise ValueError(f"{path}: 'keypoints' must list {sk.N_JOINTS} entries in MANO order")
-        if len(d.get("tip_points", [])) != 5:
-            raise ValueError(f"{path}: 'tip_points' must list 5 entries (thumb..pinky)")
-        return cls(mjcf=mjcf.resolve(), **d)
+        mapping = build(cls, {**d, "mjcf": mjcf.resolve()}, path)
+        if len(mapping.keypoints) != sk.N_JOINTS:
+            raise ConfigError(f"must list {sk.N_JOINTS} entries in MANO order, got {len(mapping.keypoints)}",
+                              path, "keypoints")
+        if len(mapping.tip_points) != 5:
+            raise ConfigError(f"must list 5 entries (thumb..pinky), got {len(mapping.tip_points)}", path,
+                              "tip_points")
+        return mapping
 
 
 @contextlib.contextmanager

@@ -28,6 +28,18 @@ class IKConfig:
     restart_error: float = 0.002  # m
     seed: int = 0
 
+    def __post_init__(self):
+        for name in ("iterations", "cold_iterations", "restarts"):
+            v = getattr(self, name)
+            if not v >= 0:
+                raise ValueError(f"{name} must be >= 0, got {v}")
+        for name in ("damping", "tolerance", "restart_error"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be finite and >= 0, got {v}")
+        if not (np.isfinite(self.jump_threshold) and self.jump_threshold > 0):
+            raise ValueError(f"jump_threshold must be > 0, got {self.jump_threshold}")
+
 
 @dataclass
 class IKResult:

@@ -36,8 +36,15 @@ class PSOConfig:
     seed: int | None = 0
 
     def __post_init__(self):
-        if self.swarm < 1 or self.iterations < 0:
-            raise ValueError(f"swarm must be >= 1 and iterations >= 0, got {self.swarm}, {self.iterations}")
+        for name, low in (("swarm", 1), ("iterations", 0), ("patience", 1), ("gate_tips", 0), ("gated_swarm", 1),
+                          ("gated_iterations", 0)):
+            v = getattr(self, name)
+            if not v >= low:
+                raise ValueError(f"{name} must be >= {low}, got {v}")
+        for name in ("inertia", "phi_p", "phi_g", "tol"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be finite and >= 0, got {v}")
         if not 0.0 < self.box_fraction <= 1.0:
             raise ValueError(f"box_fraction must be in (0, 1], got {self.box_fraction}")
 

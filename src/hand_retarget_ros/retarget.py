@@ -8,7 +8,7 @@ import numpy as np
 
 from . import skeleton as sk
 from .energies import EnergyWeights
-from .evaluation import make_evaluator
+from .evaluation import MODES, make_evaluator
 from .hand_model import HandModel
 from .ik import IKConfig, IKSolver
 from .pso import HybridPSO, PSOConfig
@@ -31,9 +31,15 @@ class RetargetConfig:
 
     def __post_init__(self):
         if self.method not in METHODS:
-            raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
-        if self.horizon <= 0:
-            raise ValueError(f"horizon must be positive, got {self.horizon}")
+            raise ValueError(f"method must be one of {'|'.join(METHODS)}, got {self.method!r}")
+        if self.eval_mode not in MODES:
+            raise ValueError(f"eval_mode must be one of {'|'.join(MODES)}, got {self.eval_mode!r}")
+        if not (np.isfinite(self.horizon) and self.horizon > 0):
+            raise ValueError(f"horizon must be > 0, got {self.horizon}")
+        if not self.threads >= 1:
+            raise ValueError(f"threads must be >= 1, got {self.threads}")
+        if self.grip_offset is not None and not np.isfinite(self.grip_offset):
+            raise ValueError(f"grip_offset must be finite, got {self.grip_offset}")
         if self.grip_offset is None:
             self.grip_offset = 0.004
         self.weights.grip_offset = self.grip_offset

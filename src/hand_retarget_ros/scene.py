@@ -2,11 +2,9 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 
 import mujoco
 import numpy as np
-import yaml
 
 from .object_distance import SHAPES
 
@@ -22,12 +20,18 @@ class ObjectConfig:
 
     def __post_init__(self):
         if self.shape not in SHAPES[:3]:
-            raise ValueError(f"object shape must be one of sphere, cylinder, box; got {self.shape!r}")
+            raise ValueError(f"shape must be one of sphere, cylinder, box; got {self.shape!r}")
         need = {"sphere": 1, "cylinder": 2, "box": 3}[self.shape]
-        if len(self.size) < need or min(self.size[:need]) <= 0:
-            raise ValueError(f"{self.shape} needs {need} positive size values, got {self.size}")
-        if self.mass <= 0:
-            raise ValueError(f"object mass must be positive, got {self.mass}")
+        if len(self.size) < need or not all(np.isfinite(v) and v > 0 for v in self.size[:need]):
+            raise ValueError(f"size: a {self.shape} needs {need} positive values, got {self.size}")
+        if not (np.isfinite(self.mass) and self.mass > 0):
+            raise ValueError(f"mass must be > 0, got {self.mass}")
+        if len(self.friction) != 3 or not all(np.isfinite(v) and v >= 0 for v in self.friction):
+            raise ValueError(f"friction must be 3 values >= 0 (sliding, torsional, rolling), got {self.friction}")
+        if self.pos is not None and (len(self.pos) != 3 or not np.isfinite(self.pos).all()):
+            raise ValueError(f"pos must be 3 finite values (or absent), got {self.pos}")
+        if len(self.quat) != 4 or not np.isfinite(self.quat).all() or not np.any(self.quat):
+            raise ValueError(f"quat must be 4 finite values (w, x, y, z), not all 0, got {self.quat}")
         self.size = [float(v) for v in self.size[:need]]
 
     @property
@@ -44,19 +48,25 @@ class SceneConfig:
     table_friction: list[float] = field(default_factory=lambda: [0.8, 0.02, 0.001])
     timestep: float = 0.002
 
+    def __post_init__(self):
+        if not np.isfinite(self.table_height):
+            raise ValueError(f"table_height must be finite, got {self.table_height}")
+        if len(self.table_half_size) != 3 or not all(np.isfinite(v) and v > 0 for v in self.table_half_size):
+            raise ValueError(f"table_half_size must be 3 positive values, got {self.table_half_size}")
+        if len(self.table_friction) != 3 or not all(np.isfinite(v) and v >= 0 for v in self.table_friction):
+            raise ValueError(f"table_friction must be 3 values >= 0, got {self.table_friction}")
+        if not (np.isfinite(self.timestep) and self.timestep > 0):
+            raise ValueError(f"timestep must be > 0, got {self.timestep}")
+
     @classmethod
     def from_dict(cls, d: dict | None) -> "SceneConfig":
+        """From :meth:`to_dict`'s layout (trusted input; YAML goes through ``config.load_scene``)."""
         d = dict(d or {})
         obj = ObjectConfig(**d.pop("object", {}))
         unknown = set(d) - set(cls.__dataclass_fields__)
         if unknown:
             raise ValueError(f"unknown scene keys: {sorted(unknown)}")
         return cls(object=obj, **d)
-
-    @classmethod
-    def from_yaml(cls, path: str | Path) -> "SceneConfig":
-        with open(path) as f:
-            return cls.from_dict((yaml.safe_load(f) or {}).get("scene", {}))
 
     def object_pos(self) -> np.ndarray:
         if self.object.pos is not None:

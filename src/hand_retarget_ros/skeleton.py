@@ -120,6 +120,14 @@ class CameraExtrinsics:
     position: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.45, 0.45]))
     quat_wxyz: np.ndarray = field(default_factory=lambda: look_at_quat([0.0, 0.45, 0.45], [0.0, -0.05, 0.08]))
 
+    def __post_init__(self):
+        self.position = np.asarray(self.position, float)
+        self.quat_wxyz = np.asarray(self.quat_wxyz, float)
+        if self.position.shape != (3,) or not np.isfinite(self.position).all():
+            raise ValueError(f"position must be 3 finite values, got {self.position.tolist()}")
+        if self.quat_wxyz.shape != (4,) or not np.isfinite(self.quat_wxyz).all() or not np.any(self.quat_wxyz):
+            raise ValueError(f"quat_wxyz must be 4 finite values, not all 0, got {self.quat_wxyz.tolist()}")
+
     @classmethod
     def from_dict(cls, d: dict) -> "CameraExtrinsics":
         if "look_at" in d:

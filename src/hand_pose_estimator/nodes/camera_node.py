@@ -27,8 +27,8 @@ Publishes ``sensor_msgs/Image`` (``16UC1``, millimetres, 0 = invalid; REP 118) o
 
 Bad frames (unreadable PNG, not 16-bit, wrong size, all zeros, an undecodable bag image) are logged
 (rate-limited, with the reason) and skipped; the node keeps running. A source that cannot start exits
-with code 2 and a ``cannot start: <reason>`` line, bad parameters with code 1. Without ``loop`` the node
-exits 0 at the end of a finite source.
+with code 2 and a ``cannot start: <reason>`` line, as do bad parameters and config files. Without ``loop``
+the node exits 0 at the end of a finite source.
 """
 from __future__ import annotations
 
@@ -49,14 +49,13 @@ from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 
 from hand_retarget_ros import ros_conv as rc
-from hand_retarget_ros.cli import DEFAULT_HAND, DEFAULT_SCENE, _load_scene
-from hand_retarget_ros.hand_model import find_config
+from hand_retarget_ros.config import (DEFAULT_CAMERA_FRAME, DEFAULT_HAND, DEFAULT_INTRINSICS, DEFAULT_SCENE,
+                                      find_config, load_scene)
 
 from ..intrinsics import Intrinsics
 from . import LATCHED_QOS, SENSOR_QOS, ConfigError, LogLimiter, declare, run_node
 
 SOURCES = ("synthetic", "file", "realsense")
-DEFAULT_INTRINSICS = "camera_intrinsics.yaml"
 REALSENSE_SIZE = (848, 480)
 
 
@@ -127,7 +126,8 @@ class SyntheticSource(Source):
         from ..depth_render import DepthNoise, OperatorCamera
 
         self.intrinsics = intrinsics
-        self.scene, self.camera, _ = _load_scene(scene_yaml)
+        setup = load_scene(scene_yaml)
+        self.scene, self.camera = setup.scene, setup.camera
         noise = DepthNoise().scaled(noise_scale) if noise_scale > 0 else None
         self.seed, self.seed_step = int(seed), int(seed_step)
         self.cam = OperatorCamera(HandModel(hand_yaml, self.scene), intrinsics, self.camera, self.scene, noise,
@@ -327,7 +327,7 @@ class CameraNode(Node):
                             f"config/{DEFAULT_INTRINSICS} (realsense: the device's)", True)
         width = declare(self, "width", 0, "image width; 0 = the intrinsics' (realsense: 848)", True)
         height = declare(self, "height", 0, "image height; 0 = the intrinsics' (realsense: 480)", True)
-        self.frame_id = declare(self, "frame_id", "camera_depth_optical_frame", "frame of image and camera_info", True)
+        self.frame_id = declare(self, "frame_id", DEFAULT_CAMERA_FRAME, "frame of image and camera_info", True)
         self.loop = declare(self, "loop", False, "start again at the end of a finite source instead of exiting", True)
         self.start_delay = declare(self, "start_delay_s", 1.0,
                                    "wait after the initial object pose before the first frame (s)", True)

@@ -15,7 +15,7 @@ mean over the last period, and ``last_total_ms``), ``frame_rate_hz``, ``hand_rat
 hand), ``skipped_frames``, the checkpoint. Bad frames — an unsupported encoding, a size that disagrees with
 camera_info, a truncated buffer, all zeros, or no camera_info yet — are logged (rate-limited, with the
 reason) and skipped: nothing is published for them. A missing or broken checkpoint stops the node at
-start (``cannot start: ...``, exit code 1).
+start (``cannot start: ...``, exit code 2).
 """
 from __future__ import annotations
 

@@ -15,16 +15,16 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from ..config import ConfigError
+
 WORLD_FRAMES = ("world", "map", "odom")
 
 #: /object/initial_pose, /sim/episode: the last value reaches late subscribers.
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: /sim/state: only the newest state matters.
 LATEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
-
-
-class ConfigError(Exception):
-    """A parameter value a node cannot run with; ``main`` logs it and exits with code 1."""
+#: exit code of a node that cannot start with its configuration (the CLI's for a bad argument or file too)
+CONFIG_ERROR_EXIT = 2
 
 
 def declare(node: Node, name: str, default: Any, description: str, read_only: bool = False) -> Any:
@@ -65,12 +65,14 @@ def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = No
              fatal: dict[type[BaseException], int] | None = None) -> int:
     """init, build the node, spin it until shutdown; returns the process exit code.
 
-    A ``ConfigError``, a parameter of the wrong type, a missing or invalid config file while building
-    is logged as one line and gives exit code 1 (no traceback); ``fatal`` maps further exception types
-    to exit codes. ``spin`` replaces ``rclpy.spin`` and may return the exit code.
+    A ``ConfigError`` (a bad parameter, or a config file's mistake naming file and key), a parameter of
+    the wrong type, a missing or invalid file while building is logged as one line and gives exit code
+    ``CONFIG_ERROR_EXIT`` (2, no traceback); ``fatal`` maps further exception types to exit codes.
+    ``spin`` replaces ``rclpy.spin`` and may return the exit code.
     """
-    codes: dict[type[BaseException], int] = {**(fatal or {}), ConfigError: 1, ParameterException: 1,
-                                             FileNotFoundError: 1, ValueError: 1}
+    codes: dict[type[BaseException], int] = {**(fatal or {}), ConfigError: CONFIG_ERROR_EXIT,
+                                             ParameterException: CONFIG_ERROR_EXIT,
+                                             FileNotFoundError: CONFIG_ERROR_EXIT, ValueError: CONFIG_ERROR_EXIT}
     rclpy.init(args=args)
     node = None
     try:

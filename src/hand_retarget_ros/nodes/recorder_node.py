@@ -38,6 +38,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_msgs.msg import Int32
 from std_srvs.srv import Trigger
 
+from hand_retarget_ros.config import load_scene
 from hand_retarget_ros.recording import (
     EPISODE_METADATA_TOPIC,
     EpisodeStats,
@@ -94,12 +95,7 @@ def _param_value(v: Any) -> Any:
 def _scene_object(scene_yaml: str) -> str | None:
     """Object shape named by a scene YAML (as the sim node resolves it), or None."""
     try:
-        import yaml
-
-        from hand_retarget_ros.hand_model import find_config
-
-        with open(find_config(scene_yaml)) as f:
-            return str(((yaml.safe_load(f) or {}).get('scene', {}).get('object', {}) or {}).get('shape', 'sphere'))
+        return load_scene(scene_yaml).scene.object.shape
     except Exception:  # noqa: BLE001 - metadata only
         return None
 

@@ -25,16 +25,16 @@ from std_msgs.msg import Float64MultiArray
 
 from .. import ros_conv as rc
 from .. import skeleton as sk
-from ..cli import DEFAULT_HAND, DEFAULT_SCENE, _load_scene
+from ..config import DEFAULT_HAND, DEFAULT_SCENE, load_scene
 from ..energies import EnergyWeights
-from ..evaluation import MODES
 from ..hand_model import HandModel
 from ..pso import PSOConfig
-from ..retarget import METHODS, RetargetConfig, Retargeter
+from ..retarget import RetargetConfig, Retargeter
 from ..sim import FULL_STATE
 from . import LATEST_QOS, WORLD_FRAMES, ConfigError, LogLimiter, declare, run_node
 
 EMPTY_BEHAVIORS = ("task_only", "hold")
+DEFAULTS = RetargetConfig()  # the parameters' defaults (written once, in the core's dataclasses)
 # parameters whose change rebuilds the optimiser (everything else is read on use)
 REBUILD = {"method", "eval_mode", "swarm", "iterations", "w_task", "w_pose", "horizon", "threads", "gating",
            "grip_offset", "w_smooth", "seed"}
@@ -53,41 +53,28 @@ class Target:
 
 
 def check_parameters(p: dict) -> str | None:
-    """Why this parameter set cannot run, or None."""
-    if p["method"] not in METHODS:
-        return f"method must be one of {'|'.join(METHODS)}, got {p['method']!r}"
-    if p["eval_mode"] not in MODES:
-        return f"eval_mode must be one of {'|'.join(MODES)}, got {p['eval_mode']!r}"
+    """Why this parameter set cannot run, or None: the core configs' own checks (RetargetConfig and
+    the configs in it, CameraExtrinsics) plus the node-only parameters'."""
     if p["empty_behavior"] not in EMPTY_BEHAVIORS:
         return f"empty_behavior must be one of {'|'.join(EMPTY_BEHAVIORS)}, got {p['empty_behavior']!r}"
-    for k in ("pso_rate_hz", "horizon", "skeleton_timeout_s", "diagnostics_rate_hz"):
+    for k in ("pso_rate_hz", "skeleton_timeout_s", "diagnostics_rate_hz"):
         if not (np.isfinite(p[k]) and p[k] > 0):
             return f"{k} must be > 0, got {p[k]}"
-    for k in ("w_task", "w_pose", "w_smooth"):
-        if not (np.isfinite(p[k]) and p[k] >= 0):
-            return f"{k} must be >= 0, got {p[k]}"
-    if not np.isfinite(p["grip_offset"]):
-        return f"grip_offset must be finite, got {p['grip_offset']}"
-    if p["w_task"] + p["w_pose"] <= 0:
-        return "w_task + w_pose must be > 0"
-    if p["swarm"] < 1:
-        return f"swarm must be >= 1, got {p['swarm']}"
-    if p["iterations"] < 0:
-        return f"iterations must be >= 0, got {p['iterations']}"
-    if p["threads"] < 1:
-        return f"threads must be >= 1, got {p['threads']}"
-    cp, cq = np.asarray(p["camera_position"], float), np.asarray(p["camera_quat_wxyz"], float)
-    if cp.shape != (3,) or not np.isfinite(cp).all():
-        return f"camera_position must be 3 finite values, got {list(cp)}"
-    if cq.shape != (4,) or not np.isfinite(cq).all() or np.linalg.norm(cq) < 1e-9:
-        return f"camera_quat_wxyz must be 4 finite values, not all 0, got {list(cq)}"
+    try:
+        retarget_config(p)
+    except ValueError as e:
+        return str(e)
+    try:
+        sk.CameraExtrinsics(np.asarray(p["camera_position"], float), np.asarray(p["camera_quat_wxyz"], float))
+    except ValueError as e:  # its messages name `position` / `quat_wxyz`: the parameters are camera_*
+        return f"camera_{e}"
     return None
 
 
 def retarget_config(p: dict) -> RetargetConfig:
     pso = PSOConfig(swarm=p["swarm"], iterations=p["iterations"], gating=p["gating"], seed=p["seed"])
     w = EnergyWeights(w_pose=p["w_pose"], w_task=p["w_task"], w_smooth=p["w_smooth"])
-    grip = p["grip_offset"] if p["grip_offset"] >= 0 else None  # None: RetargetConfig's default for eval_mode
+    grip = None if p["grip_offset"] < 0 else p["grip_offset"]  # None: RetargetConfig's default (NaN: rejected)
     return RetargetConfig(method=p["method"], eval_mode=p["eval_mode"], horizon=p["horizon"], threads=p["threads"],
                           pso=pso, weights=w, grip_offset=grip)
 
@@ -99,21 +86,23 @@ class RetargetNode(Node):
         hand_yaml = declare(self, "hand_yaml", DEFAULT_HAND, "hand-mapping YAML (path or relative to config/)", True)
         scene_yaml = declare(self, "scene_yaml", DEFAULT_SCENE,
                              "scene YAML: object, table, timestep, camera->world transform", True)
-        scene, camera, cam_frame = _load_scene(scene_yaml)
-        declare(self, "method", "hybrid", "ik | pso (around the previous solution) | hybrid (IK + PSO, Algorithm 1)")
-        declare(self, "eval_mode", "kinematic", "particle evaluation: kinematic (FK only) | physics (rollouts)")
+        setup = load_scene(scene_yaml)
+        scene, camera, cam_frame = setup.scene, setup.camera, setup.camera_frame_id
+        d = DEFAULTS
+        declare(self, "method", d.method, "ik | pso (around the previous solution) | hybrid (IK + PSO, Algorithm 1)")
+        declare(self, "eval_mode", d.eval_mode, "particle evaluation: kinematic (FK only) | physics (rollouts)")
         declare(self, "pso_rate_hz", 60.0, "rate of the PSO timer (publishes /hand_model/actions)")
-        declare(self, "swarm", 25, "PSO swarm size")
-        declare(self, "iterations", 50, "PSO iterations (upper bound; stops on a 1e-4 stall)")
-        declare(self, "w_task", 0.8, "ω_task (eq. 3)")
-        declare(self, "w_pose", 0.2, "ω_pose (eq. 3)")
-        declare(self, "horizon", 0.1, "s simulated per particle in physics mode")
-        declare(self, "threads", 1, "native rollout threads in physics mode")
-        declare(self, "gating", True, "full swarm only when > 2 fingertips are near the object")
+        declare(self, "swarm", d.pso.swarm, "PSO swarm size")
+        declare(self, "iterations", d.pso.iterations, "PSO iterations (upper bound; stops on a 1e-4 stall)")
+        declare(self, "w_task", d.weights.w_task, "ω_task (eq. 3)")
+        declare(self, "w_pose", d.weights.w_pose, "ω_pose (eq. 3)")
+        declare(self, "horizon", d.horizon, "s simulated per particle in physics mode")
+        declare(self, "threads", d.threads, "native rollout threads in physics mode")
+        declare(self, "gating", d.pso.gating, "full swarm only when > 2 fingertips are near the object")
         declare(self, "grip_offset", -1.0, "E_task optimum penetration (m); < 0: the core's default for "
                 "eval_mode (RetargetConfig: the authors' 0.004)")
-        declare(self, "w_smooth", 0.0, "temporal smoothness weight (not in the paper; 0 = off)")
-        declare(self, "seed", 0, "PSO random seed")
+        declare(self, "w_smooth", d.weights.w_smooth, "temporal smoothness weight (not in the paper; 0 = off)")
+        declare(self, "seed", d.pso.seed, "PSO random seed")
         declare(self, "empty_behavior", "task_only",
                 "on 'no hand' (empty skeleton): task_only = E_task-only PSO around the last actions, "
                 "base held; hold = publish nothing")

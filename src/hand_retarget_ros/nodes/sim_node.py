@@ -39,7 +39,7 @@ from std_msgs.msg import Float64MultiArray, Int32  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
 from .. import ros_conv as rc  # noqa: E402
-from ..cli import DEFAULT_HAND, DEFAULT_SCENE, _load_scene  # noqa: E402
+from ..config import DEFAULT_HAND, DEFAULT_SCENE, load_scene  # noqa: E402
 from ..hand_model import HandModel  # noqa: E402
 from ..sim import Simulator  # noqa: E402
 from . import LATCHED_QOS, LATEST_QOS, WORLD_FRAMES, ConfigError, LogLimiter, declare, run_node  # noqa: E402
@@ -79,7 +79,7 @@ class SimNode(Node):
             raise ConfigError(f"render size must be positive, got {width}x{height}")
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        scene, _, _ = _load_scene(scene_yaml)
+        scene = load_scene(scene_yaml).scene
         if physics_dt > 0:
             scene.timestep = physics_dt
         self.hand = HandModel(hand_yaml, scene)
