@@ -176,18 +176,23 @@ def build_parser() -> argparse.ArgumentParser:
                    help="particle evaluation: physics = simulate --horizon s per particle (paper-faithful); "
                         "kinematic = forward kinematics only (fast, ignores dynamics and contact forces)")
     r.add_argument("--swarm", type=int, default=RETARGET_DEFAULTS.pso.swarm, help="PSO swarm size")
-    r.add_argument("--iters", type=int, default=RETARGET_DEFAULTS.pso.iterations, help="PSO iterations (upper bound; stops on a 1e-4 stall)")
-    r.add_argument("--w-task", type=float, default=RETARGET_DEFAULTS.weights.w_task, help="ω_task (eq. 3); ω_pose defaults to 1 - ω_task")
+    r.add_argument("--iters", type=int, default=RETARGET_DEFAULTS.pso.iterations,
+                   help="PSO iterations (upper bound; stops on a 1e-4 stall)")
+    r.add_argument("--w-task", type=float, default=RETARGET_DEFAULTS.weights.w_task,
+                   help="ω_task (eq. 3); ω_pose defaults to 1 - ω_task")
     r.add_argument("--w-pose", type=float, default=None, help="ω_pose (eq. 3); default 1 - ω_task")
     r.add_argument("--w-smooth", type=float, default=RETARGET_DEFAULTS.weights.w_smooth,
                    help="weight of a temporal smoothness term (not in the paper; 0 = paper-faithful)")
     r.add_argument("--grip-offset", type=float, default=None,
-                   help="E_task optimum penetration in m (default 0.004, the authors')")
-    r.add_argument("--horizon", type=float, default=RETARGET_DEFAULTS.horizon, help="seconds simulated per particle in physics mode")
-    r.add_argument("--threads", type=int, default=RETARGET_DEFAULTS.threads, help="native rollout threads in physics mode")
+                   help=f"E_task optimum penetration in m (default {RETARGET_DEFAULTS.grip_offset:g}, the authors')")
+    r.add_argument("--horizon", type=float, default=RETARGET_DEFAULTS.horizon,
+                   help="seconds simulated per particle in physics mode")
+    r.add_argument("--threads", type=int, default=RETARGET_DEFAULTS.threads,
+                   help="native rollout threads in physics mode")
     r.add_argument("--no-gating", action="store_true",
                    help="always run the full swarm (default: 2 particles x 3 iterations unless > 2 tips near)")
-    r.add_argument("--seed", type=int, default=RETARGET_DEFAULTS.pso.seed, help="PSO random seed (results are deterministic per seed)")
+    r.add_argument("--seed", type=int, default=RETARGET_DEFAULTS.pso.seed,
+                   help="PSO random seed (results are deterministic per seed)")
     r.add_argument("--topic", default="/hand_pose/skeleton", help="skeleton topic in IN_BAG")
     r.add_argument("--object-topic", default="/object/pose", help="object pose topic (optional in IN_BAG)")
     r.add_argument("--object", choices=["sphere", "cylinder", "box"], default=None,
