@@ -53,7 +53,7 @@ def make_bag(job: tuple[str, int, Path]) -> tuple[str, int, str, dict]:
     meta = path.with_suffix(".json")
     if path.exists() and meta.exists():
         return stream, seed, str(path), json.loads(meta.read_text())
-    _, camera, _ = bench_common.load_scene()
+    camera = bench_common.load_scene().camera
     t0 = time.perf_counter()
     info: dict = {}
 
@@ -84,7 +84,8 @@ def methods(pso_seeds: int) -> dict[str, list]:
 
 def replay_job(job: tuple) -> tuple:
     stream, seed, method, k, bag, rc = job
-    scene, camera, _ = bench_common.load_scene()
+    setup = bench_common.load_scene()
+    scene, camera = setup.scene, setup.camera
     m = replay_bag(bag, None, ReplayOptions(scene=scene, camera=camera, retarget=rc, progress=False)).metrics
     return stream, seed, method, k, {key: m[key] for key in ("lifting_ratio", "success", "max_lift", "fps")}
 

@@ -13,24 +13,24 @@ import numpy as np
 from hand_pose_estimator.noise import HPENoise
 from hand_pose_estimator.synth_bag import SynthResult, synthesize, synthesize_depth_hpe, write_synth_bag
 from hand_pose_estimator.synthetic_operator import OperatorConfig
-from hand_retarget_ros.cli import DEFAULT_HAND, _load_scene
-from hand_retarget_ros.scene import SceneConfig
-from hand_retarget_ros.skeleton import CameraExtrinsics
+from hand_retarget_ros.config import DEFAULT_HAND, DEFAULT_SCENE, SceneSetup
+from hand_retarget_ros.config import load_scene as load_scene_file
 
 #: the hand every benchmark's synthetic operator and replay use (the CLI's default)
 HAND = DEFAULT_HAND
 
 
-def load_scene(path: str = "scene.yaml") -> tuple[SceneConfig, CameraExtrinsics, str]:
+def load_scene(path: str = DEFAULT_SCENE) -> SceneSetup:
     """The scene, depth camera extrinsics and camera frame id of ``path`` (config/scene.yaml by default), as the
     nodes and the CLI read them."""
-    return _load_scene(path)
+    return load_scene_file(path)
 
 
 def synth_operator(seed: int, rate_hz: float = 60.0, *, depth_hpe: bool = False) -> SynthResult:
     """A seeded synthetic operator in the default scene: the ground truth with the ``hpe`` noise model, or with
     ``depth_hpe`` every frame rendered by the synthetic depth camera and estimated by the shipped network."""
-    scene, camera, _ = load_scene()
+    setup = load_scene()
+    scene, camera = setup.scene, setup.camera
     op = OperatorConfig(seed=seed, rate_hz=rate_hz)
     if depth_hpe:
         return synthesize_depth_hpe(HAND, scene, op, camera)
@@ -44,9 +44,9 @@ def make_bag(path: Path, seed: int, rate_hz: float = 60.0, *, depth_hpe: bool = 
     if path.exists() and not overwrite:
         return path
     path.parent.mkdir(parents=True, exist_ok=True)
-    _, camera, frame_id = load_scene()
+    setup = load_scene()
     res = synth_operator(seed, rate_hz, depth_hpe=depth_hpe)
-    write_synth_bag(path, res, camera, frame_id, overwrite=overwrite)
+    write_synth_bag(path, res, setup.camera, setup.camera_frame_id, overwrite=overwrite)
     if on_write is not None:
         on_write(res)
     return path

@@ -50,7 +50,8 @@ def live_run(bag: Path, eval_mode: str = "kinematic", params: dict | None = None
 def offline(bag: Path) -> dict:
     """``hand-retarget replay`` of the bag with exactly the live node's optimiser settings
     (config/retarget_node.yaml through the node's own retarget_config)."""
-    scene, camera, _ = bench_common.load_scene()
+    setup = bench_common.load_scene()
+    scene, camera = setup.scene, setup.camera
     opts = ReplayOptions(scene=scene, camera=camera, retarget=live_retarget_config(), progress=False)
     m = replay_bag(bag, None, opts).metrics
     return {k: m[k] for k in ("lifting_ratio", "success", "max_lift", "fps")}

@@ -13,7 +13,6 @@ import numpy as np
 
 from . import skeleton as sk
 from .config import PACKAGE_DIR, ConfigError, build, read_yaml
-from .config import find_config  # noqa: F401 - still imported from here by teleop.py until it moves
 from .scene import SceneConfig, add_scene
 
 BASE_JOINTS = ("base_x", "base_y", "base_z", "base_rz", "base_ry", "base_rx")  # slides, then hinges z-y-x

@@ -1,7 +1,7 @@
 """The launcher's scene files: the scene a run uses, and a scene file for ``--object``.
 
-The one place the launcher reads scene YAML (through the CLI's loader for now; it moves to
-``hand_retarget_ros.config`` with the configuration layer).
+Scene files are read by the configuration layer (``hand_retarget_ros.config``); this module only picks the
+file of a run and writes the ``--object`` variant.
 """
 from __future__ import annotations
 
@@ -12,11 +12,10 @@ import yaml
 
 from hand_pose_estimator.synth_bag import scene_for_object
 
-from ..hand_model import find_config
+from ..config import DEFAULT_HAND, DEFAULT_SCENE, read_yaml
+from ..config import load_scene as load_scene_file
 from ..scene import SceneConfig
 from ..skeleton import CameraExtrinsics
-
-DEFAULT_SCENE = 'scene.yaml'
 
 
 @dataclass(frozen=True)
@@ -31,11 +30,8 @@ class RunScene:
 
 def load_scene(path: str | None = None) -> RunScene:
     """``path`` (default config/scene.yaml), as the nodes read it."""
-    # the CLI imports the launcher (cli_teleop), so its loader is read at call time, not at import
-    from ..cli import DEFAULT_HAND, _load_scene
-
-    scene, camera, frame_id = _load_scene(path or DEFAULT_SCENE)
-    return RunScene(DEFAULT_HAND, scene, camera, frame_id)
+    s = load_scene_file(path or DEFAULT_SCENE)
+    return RunScene(DEFAULT_HAND, s.scene, s.camera, s.camera_frame_id)
 
 
 def write_object_scene(shape: str | None, directory: Path) -> str | None:
@@ -43,12 +39,11 @@ def write_object_scene(shape: str | None, directory: Path) -> str | None:
     the sim, retarget and camera nodes; None when ``shape`` is None or already the scene's."""
     if shape is None:
         return None
-    with open(find_config(DEFAULT_SCENE)) as f:
-        d = yaml.safe_load(f) or {}
-    scene = SceneConfig.from_dict(d.get('scene', {}))
-    if scene.object.shape == shape:
+    setup = load_scene_file(DEFAULT_SCENE)
+    if setup.scene.object.shape == shape:
         return None
-    d['scene'] = scene_for_object(scene, shape).to_dict()
+    _, d = read_yaml(setup.path)  # the other sections (camera) are written back as they are
+    d['scene'] = scene_for_object(setup.scene, shape).to_dict()
     path = directory / DEFAULT_SCENE
     path.write_text(yaml.safe_dump(d, sort_keys=False))
     return str(path)
