@@ -17,10 +17,9 @@ from .metrics import MetricsConfig, episode_metrics
 from .retarget import RetargetConfig, Retargeter
 from .scene import SceneConfig
 from .sim import Simulator
+from .skeleton import WORLD_FRAMES
 
 log = logging.getLogger("hand_retarget_ros.replay")
-
-WORLD_FRAMES = ("world", "map", "odom")
 
 
 @dataclass

@@ -11,6 +11,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 N_JOINTS = 21
+#: Frame ids whose points are already in the world frame: no camera extrinsics are applied to them.
+WORLD_FRAMES = ("world", "map", "odom")
 N_ANGLES = 15
 
 JOINT_NAMES: tuple[str, ...] = (

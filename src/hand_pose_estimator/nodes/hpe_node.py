@@ -44,30 +44,19 @@ from . import SENSOR_QOS, ConfigError, LogLimiter, declare, run_node
 #: sensor-data QoS (best effort, volatile) keeping only the newest depth frame
 NEWEST_SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
                                durability=DurabilityPolicy.VOLATILE)
-ENCODINGS = {"16UC1": np.uint16, "mono16": np.uint16, "32FC1": np.float32}
 
 
 def depth_from_image(msg: Image, info: Intrinsics | None) -> tuple[np.ndarray | None, str | None]:
-    """(uint16-range float32 millimetres (H, W), None) or (None, why the frame is unusable)."""
+    """(float32 millimetres (H, W), None) or (None, why the frame is unusable); decoded by
+    :func:`hand_retarget_ros.ros_conv.depth_image_to_mm` (whole millimetres, 0 = invalid)."""
     if info is None:
         return None, "no camera_info received yet"
-    enc = msg.encoding
-    if enc not in ENCODINGS:
-        return None, f"unsupported encoding {enc!r} (expected {', '.join(ENCODINGS)})"
     if (msg.width, msg.height) != (info.width, info.height):
         return None, (f"image is {msg.width}x{msg.height} but camera_info says {info.width}x{info.height}")
-    dt = np.dtype(ENCODINGS[enc])
-    if msg.step < msg.width * dt.itemsize or len(msg.data) < msg.step * msg.height:
-        return None, (f"truncated image buffer: {len(msg.data)} bytes for {msg.height} rows of step {msg.step} "
-                      f"({msg.width} x {dt.itemsize} bytes per row needed)")
-    if msg.width == 0 or msg.height == 0:
-        return None, "empty image"
-    a = rc.image_to_numpy(msg, dt.newbyteorder(">" if msg.is_bigendian else "<"))
-    if enc == "32FC1":
-        d = np.nan_to_num(a.astype(np.float32) * 1000.0, nan=0.0, posinf=0.0, neginf=0.0)
-        d[d < 0] = 0.0
-    else:
-        d = a.astype(np.float32)
+    try:
+        d = rc.depth_image_to_mm(msg).astype(np.float32)
+    except ValueError as e:
+        return None, str(e)
     if not d.any():
         return None, "all pixels are 0 (no depth)"
     return d, None

@@ -15,8 +15,6 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-WORLD_FRAMES = ("world", "map", "odom")
-
 #: /object/initial_pose, /sim/episode: the last value reaches late subscribers.
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: /sim/state: only the newest state matters.

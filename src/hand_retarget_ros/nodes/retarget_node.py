@@ -32,7 +32,8 @@ from ..hand_model import HandModel
 from ..pso import PSOConfig
 from ..retarget import METHODS, RetargetConfig, Retargeter
 from ..sim import FULL_STATE
-from . import LATEST_QOS, WORLD_FRAMES, ConfigError, LogLimiter, declare, run_node
+from ..skeleton import WORLD_FRAMES
+from . import LATEST_QOS, ConfigError, LogLimiter, declare, run_node
 
 EMPTY_BEHAVIORS = ("task_only", "hold")
 # parameters whose change rebuilds the optimiser (everything else is read on use)

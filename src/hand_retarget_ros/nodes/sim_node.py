@@ -42,7 +42,8 @@ from .. import ros_conv as rc  # noqa: E402
 from ..cli import DEFAULT_HAND, DEFAULT_SCENE, _load_scene  # noqa: E402
 from ..hand_model import HandModel  # noqa: E402
 from ..sim import Simulator  # noqa: E402
-from . import LATCHED_QOS, LATEST_QOS, WORLD_FRAMES, ConfigError, LogLimiter, declare, run_node  # noqa: E402
+from ..skeleton import WORLD_FRAMES  # noqa: E402
+from . import LATCHED_QOS, LATEST_QOS, ConfigError, LogLimiter, declare, run_node  # noqa: E402
 
 CONTACT_LABEL = "palm,thumb,index,middle,ring,pinky"
 MAX_CATCH_UP_S = 0.1  # physics skipped rather than run faster than real time after a stall
