@@ -13,7 +13,7 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
 
 from hand_pose_estimator.intrinsics import Intrinsics
-from hand_pose_estimator.nodes.camera_node import BagSource, check_frame, image_msg_to_mm
+from hand_pose_estimator.frame_sources import BagCameraSource, check_frame
 from hand_retarget_ros import ros_conv as rc
 from hand_retarget_ros.bag_io import TYPESTORE, BagWriter
 from hand_retarget_ros.nodes import LATCHED_QOS
@@ -161,7 +161,7 @@ def test_bag_images_and_intrinsics(tmp_path: Path) -> None:
             k=np.array(d["k"]), r=np.array(d["r"]), p=np.array(d["p"]), binning_x=0, binning_y=0,
             roi=TYPESTORE.types["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
                                                                     do_rectify=False)))
-    src = BagSource(bag, "/camera/depth/image_raw", "/camera/depth/camera_info", Intrinsics())
+    src = BagCameraSource(bag, "/camera/depth/image_raw", "/camera/depth/camera_info", Intrinsics())
     assert src.length == 3 and src.intrinsics == k
     f0, f1, f2 = (src.frame(i) for i in range(3))
     assert np.array_equal(f0.depth_mm, mm) and check_frame(f0.depth_mm, 32, 24) is None
@@ -170,8 +170,8 @@ def test_bag_images_and_intrinsics(tmp_path: Path) -> None:
     assert check_frame(mm, 64, 48).startswith("wrong size")
     big = _ros_image(mm.byteswap(), "16UC1", t0)
     big.is_bigendian = 1
-    assert np.array_equal(image_msg_to_mm(big), mm)
+    assert np.array_equal(rc.depth_image_to_mm(big), mm)
     with pytest.raises(ValueError, match="inconsistent"):
         bad = _ros_image(mm, "16UC1", t0)
         bad.height = 100
-        image_msg_to_mm(bad)
+        rc.depth_image_to_mm(bad)
