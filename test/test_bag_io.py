@@ -1,4 +1,4 @@
-"""Tests of hand_retarget_ros.bag_io: rosbag2 / MCAP round trips, flags, errors, recovery."""
+"""Tests of hand_retarget_ros.bag_read / bag_write / bag_types: rosbag2 / MCAP round trips, flags, errors, recovery."""
 
 from __future__ import annotations
 
@@ -10,15 +10,9 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from hand_retarget_ros.bag_io import (
-    TYPESTORE,
-    BagError,
-    BagWriter,
-    describe_bag,
-    msg_class,
-    read_skeleton_bag,
-    read_topic_arrays,
-)
+from hand_retarget_ros.bag_read import describe_bag, read_skeleton_bag, read_topic_arrays
+from hand_retarget_ros.bag_types import TYPESTORE, BagError, msg_class
+from hand_retarget_ros.bag_write import BagWriter
 
 SKEL = '/hand_pose/skeleton'
 T0 = 1_700_000_000_123_456_789  # sec and nanosec both non-trivial

@@ -15,7 +15,8 @@ from sensor_msgs.msg import CameraInfo, Image
 from hand_pose_estimator.intrinsics import Intrinsics
 from hand_pose_estimator.frame_sources import BagCameraSource, check_frame
 from hand_retarget_ros import ros_conv as rc
-from hand_retarget_ros.bag_io import TYPESTORE, BagWriter
+from hand_retarget_ros.bag_types import TYPESTORE
+from hand_retarget_ros.bag_write import BagWriter
 from hand_retarget_ros.nodes import LATCHED_QOS
 
 from ros_helpers import GraphProbe, NodeProcess, ros_env, wait_until, write_params

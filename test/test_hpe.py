@@ -321,7 +321,7 @@ def test_synth_depth_hpe_bag_is_the_camera_and_hpe_offline(tmp_path) -> None:
     import subprocess
     import sys
 
-    from hand_retarget_ros.bag_io import read_skeleton_bag
+    from hand_retarget_ros.bag_read import read_skeleton_bag
 
     for noise in ("depth-hpe", "none"):
         r = subprocess.run([sys.executable, "-m", "hand_retarget_ros.cli", "synth", str(tmp_path / f"{noise}.mcap"),

@@ -18,7 +18,7 @@ from hand_pose_estimator.noise import HPENoise
 from hand_pose_estimator.synth_bag import synthesize
 from hand_pose_estimator.synthetic_operator import OperatorConfig
 from hand_retarget_ros import ros_conv as rc
-from hand_retarget_ros.bag_io import BagWriter
+from hand_retarget_ros.bag_write import BagWriter
 from hand_retarget_ros.hand_model import HandModel
 from hand_retarget_ros.scene import SceneConfig
 from hand_retarget_ros.skeleton import CameraExtrinsics

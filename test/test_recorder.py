@@ -13,18 +13,17 @@ import numpy as np
 import pytest
 import yaml
 
-from hand_retarget_ros.bag_io import TYPESTORE, BagError, describe_bag
-from hand_retarget_ros.metrics import episode_metrics
-from hand_retarget_ros.recording import (
+from hand_retarget_ros.bag_read import describe_bag
+from hand_retarget_ros.bag_recovery import recover_bag
+from hand_retarget_ros.bag_types import TYPESTORE, BagError
+from hand_retarget_ros.episode_metadata import (
     EPISODE_METADATA_TOPIC,
     EpisodeStats,
-    EpisodeWriter,
-    RecordingError,
     episode_metadata_json,
-    qos_profile_dict,
     read_episode_metadata,
-    recover_bag,
 )
+from hand_retarget_ros.episode_writer import EpisodeWriter, RecordingError, qos_profile_dict
+from hand_retarget_ros.metrics import episode_metrics
 
 PS = 'geometry_msgs/msg/PoseStamped'
 FMA = 'std_msgs/msg/Float64MultiArray'

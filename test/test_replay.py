@@ -15,7 +15,9 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from hand_pose_estimator.noise import HPENoise
 from hand_pose_estimator.synth_bag import SynthResult, synthesize, write_synth_bag
 from hand_pose_estimator.synthetic_operator import OperatorConfig
-from hand_retarget_ros.bag_io import TYPESTORE, BagWriter, read_topic_arrays
+from hand_retarget_ros.bag_read import read_topic_arrays
+from hand_retarget_ros.bag_types import TYPESTORE
+from hand_retarget_ros.bag_write import BagWriter
 from hand_retarget_ros.pso import PSOConfig
 from hand_retarget_ros.replay import ReplayOptions, replay_bag
 from hand_retarget_ros.retarget import RetargetConfig

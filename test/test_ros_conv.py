@@ -6,7 +6,7 @@ import pytest
 from sensor_msgs.msg import Image
 
 from hand_retarget_ros import ros_conv as rc
-from hand_retarget_ros.bag_io import TYPESTORE
+from hand_retarget_ros.bag_types import TYPESTORE
 
 
 def _msg(arr: np.ndarray, encoding: str, pad: int = 0, bigendian: bool = False) -> Image:

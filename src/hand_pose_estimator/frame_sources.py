@@ -16,7 +16,8 @@ import cv2
 import numpy as np
 
 from hand_retarget_ros import ros_conv as rc
-from hand_retarget_ros.bag_io import BagError, read_topic_arrays
+from hand_retarget_ros.bag_read import read_topic_arrays
+from hand_retarget_ros.bag_types import BagError
 from hand_retarget_ros.cli import _load_scene
 
 from .intrinsics import Intrinsics

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hand_retarget_ros.bag_io import BagWriter
+from hand_retarget_ros.bag_write import BagWriter
 from hand_retarget_ros.hand_model import HandModel
 from hand_retarget_ros.scene import SceneConfig
 from hand_retarget_ros.skeleton import CameraExtrinsics

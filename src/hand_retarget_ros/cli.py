@@ -9,7 +9,7 @@ import sys
 
 import yaml
 
-from .bag_io import BagError
+from .bag_types import BagError
 
 DEFAULT_HAND = "hands/mpl_right.yaml"
 DEFAULT_SCENE = "scene.yaml"
@@ -116,7 +116,8 @@ def cmd_info(a: argparse.Namespace) -> int:
 
 
 def cmd_bag_recover(a: argparse.Namespace) -> int:
-    from .recording import RecordingError, recover_bag
+    from .bag_recovery import recover_bag
+    from .episode_writer import RecordingError
 
     try:
         rep = recover_bag(a.path, a.out, force=a.force)

@@ -11,7 +11,8 @@ import numpy as np
 from tqdm import tqdm
 
 from . import skeleton as sk
-from .bag_io import BagWriter, SkeletonBag, read_skeleton_bag
+from .bag_read import SkeletonBag, read_skeleton_bag
+from .bag_write import BagWriter
 from .hand_model import HandModel
 from .metrics import MetricsConfig, episode_metrics
 from .retarget import RetargetConfig, Retargeter
@@ -129,7 +130,7 @@ def replay_bag(in_bag: str | Path, out_bag: str | Path | None, opts: ReplayOptio
                ) -> ReplayResult:
     bag = read_skeleton_bag(in_bag, opts.skeleton_topic, opts.object_topic)
     if not bag.frames:
-        from .bag_io import BagError
+        from .bag_types import BagError
 
         raise BagError(f"{in_bag}: topic {opts.skeleton_topic} has no messages")
     if out_bag is None:

@@ -863,8 +863,8 @@ def analyse_bag(bag: str | Path, replay: bool = False, retarget: Any = None,
     """Counts and the recorder's stop metadata of a recorded bag; with ``replay``, the offline replay's
     metrics of its skeleton stream (``hand-retarget replay``: the same bag through IK + Hybrid PSO, with
     ``retarget`` (a RetargetConfig; default: :func:`live_retarget_config`))."""
-    from .bag_io import describe_bag
-    from .recording import read_episode_metadata
+    from .bag_read import describe_bag
+    from .episode_metadata import read_episode_metadata
 
     summary = describe_bag(bag)
     metas = read_episode_metadata(bag)
@@ -874,7 +874,7 @@ def analyse_bag(bag: str | Path, replay: bool = False, retarget: Any = None,
                            'episode': stop.get('episode') if stop else None,
                            'live': stop.get('metrics') if stop else None}
     if summary.counts.get(GT_TOPIC) and summary.counts.get('/hand_pose/skeleton'):
-        from .bag_io import read_skeleton_bag
+        from .bag_read import read_skeleton_bag
 
         est = {f.stamp_ns: f.joints if f.joints is not None else np.empty((0, 3)) for f in read_skeleton_bag(bag).frames}
         gt = {f.stamp_ns: f.joints for f in read_skeleton_bag(bag, GT_TOPIC).frames if f.joints is not None}

@@ -1,6 +1,7 @@
 """recorder_node: records the live graph's topics into rosbag2 (MCAP) episode bags.
 
-A thin shell around :mod:`hand_retarget_ros.recording` (docs/live_graph.md):
+A thin shell around :mod:`hand_retarget_ros.episode_writer` and :mod:`hand_retarget_ros.episode_metadata`
+(docs/live_graph.md):
 
 * subscribes with ``raw=True`` to every topic of the ``topics`` parameter once it has a publisher
   (the type and the QoS come from the graph: reliable unless a publisher is best effort,
@@ -38,15 +39,13 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_msgs.msg import Int32
 from std_srvs.srv import Trigger
 
-from hand_retarget_ros.recording import (
+from hand_retarget_ros.episode_metadata import (
     EPISODE_METADATA_TOPIC,
     EpisodeStats,
-    EpisodeWriter,
-    RecordingError,
     custom_data_from_metadata,
     episode_metadata_json,
-    qos_profile_dict,
 )
+from hand_retarget_ros.episode_writer import EpisodeWriter, RecordingError, qos_profile_dict
 
 from . import LATCHED_QOS, ConfigError, declare, run_node
 

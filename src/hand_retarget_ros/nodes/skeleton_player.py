@@ -18,7 +18,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from .. import ros_conv as rc
-from ..bag_io import BagError, read_skeleton_bag
+from ..bag_read import read_skeleton_bag
+from ..bag_types import BagError
 from . import LATCHED_QOS, ConfigError, LogLimiter, declare, run_node
 
 

@@ -1,11 +1,11 @@
-"""rosbag2 (MCAP) reading and writing for demonstrations, replays and metrics.
+"""rosbag2 (MCAP) reading for demonstrations, replays and metrics.
 
 Part of the algorithmic core: this module never imports rclpy. Messages are (de)serialised
 with the ``rosbags`` library and its ROS 2 Jazzy typestore, so bags written here open in
 ``ros2 bag``, Foxglove and the ``mcap`` tools, and bags recorded by ``ros2 bag record`` or the
 recorder node read back here.
 
-Topic contracts it speaks (DESIGN.md §3; every name is an argument, these are the defaults):
+Topic contracts it speaks (docs/live_graph.md; every name is an argument, these are the defaults):
 
 ==================================  ================================  ==========================================
 topic                               type                              content
@@ -25,12 +25,12 @@ topic                               type                              content
 Reading (:func:`read_skeleton_bag`, :func:`read_topic_arrays`, :func:`describe_bag`) accepts
 
 * a rosbag2 directory (``metadata.yaml`` plus ``.mcap`` or ``.db3`` storage files), as written
-  by ``ros2 bag record``, by rosbags or by :class:`BagWriter`;
-* a bare ``.mcap`` file (what :class:`BagWriter` writes when its path ends in ``.mcap``) or a bare
+  by ``ros2 bag record``, by rosbags or by :class:`~hand_retarget_ros.bag_write.BagWriter`;
+* a bare ``.mcap`` file (what :class:`~hand_retarget_ros.bag_write.BagWriter` writes when its path ends in ``.mcap``) or a bare
   ``.db3`` file;
 * an unfinished MCAP: a file cut mid-way (no footer, e.g. a killed recorder) or a bag directory
   whose ``metadata.yaml`` was never written. The complete records are recovered with mcap's
-  ``StreamReader`` and a :class:`warnings.warn` says how many messages were recovered; when
+  ``StreamReader`` (:mod:`hand_retarget_ros.mcap_stream`, CRCs checked) and a :class:`warnings.warn` says how many messages were recovered; when
   nothing at all can be recovered, :class:`BagError` is raised.
 
 Every failure a caller can act on is a :class:`BagError` with the path and what is wrong; the
@@ -42,14 +42,12 @@ or the bag log time if the header stamp is zero. :func:`read_topic_arrays` retur
 time (messages such as ``Float64MultiArray`` have no header).
 
 Note for live recording: the rosbags MCAP writer holds up to 1 MiB of messages in memory before
-it writes a chunk, so a killed process loses that much; :meth:`BagWriter.close` is what makes a
-bag complete and indexed.
+it writes a chunk, so a killed process loses that much; :meth:`~hand_retarget_ros.bag_write.BagWriter.close` is what
+makes a bag complete and indexed.
 """
 
 from __future__ import annotations
 
-import shutil
-import struct
 import warnings
 from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field
@@ -57,46 +55,25 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from rosbags.rosbag2 import Reader, StoragePlugin, Writer
-from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
+from mcap.records import Channel, Message, Schema
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import get_types_from_idl, get_types_from_msg
+
+from .bag_types import MAX_ABS_COORD_M, NUM_JOINTS, POSE_ARRAY, POSE_STAMPED, TYPESTORE, BagError
+from .mcap_stream import is_mcap, stream_records
 
 __all__ = [
-    'BagError',
     'BagSummary',
-    'BagWriter',
-    'MAX_ABS_COORD_M',
-    'NUM_JOINTS',
     'SkeletonBag',
     'SkeletonFrame',
-    'TYPESTORE',
     'describe_bag',
-    'msg_class',
     'read_skeleton_bag',
     'read_topic_arrays',
 ]
 
-#: Joints per skeleton (MANO / MediaPipe order, DESIGN.md §4).
-NUM_JOINTS = 21
-#: A joint coordinate beyond this magnitude (metres) is taken as garbage, not a hand.
-MAX_ABS_COORD_M = 10.0
 #: Frame rate assumed when a bag has fewer than two skeleton frames.
 DEFAULT_RATE_HZ = 60.0
-
-POSE_ARRAY = 'geometry_msgs/msg/PoseArray'
-POSE_STAMPED = 'geometry_msgs/msg/PoseStamped'
-JOINT_STATE = 'sensor_msgs/msg/JointState'
-FLOAT64_MULTI_ARRAY = 'std_msgs/msg/Float64MultiArray'
-
-#: The ROS 2 Jazzy message types used for every (de)serialisation in this module. Build message
-#: objects for :meth:`BagWriter.write` from it, e.g. ``msg_class('std_msgs/msg/String')(data='x')``.
-TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
-
-_MCAP_MAGIC = b'\x89MCAP0\r\n'
 _NS = 1_000_000_000
-
-
-class BagError(Exception):
-    """A bag cannot be read or written as asked; the message names the path and the problem."""
 
 
 @dataclass
@@ -137,16 +114,8 @@ class BagSummary:
     recovered: bool  # True when read from an unfinished / corrupt file
 
 
-def msg_class(msgtype: str) -> Any:
-    """The :data:`TYPESTORE` class for ``msgtype`` (e.g. ``'sensor_msgs/msg/JointState'``)."""
-    try:
-        return TYPESTORE.types[msgtype]
-    except KeyError:
-        raise BagError(f'unknown message type {msgtype!r} (not in the ROS 2 Jazzy typestore)') from None
-
-
 # --------------------------------------------------------------------------------------------
-# Reading
+# Loading the raw messages of any bag form
 # --------------------------------------------------------------------------------------------
 
 
@@ -193,50 +162,36 @@ def _read_with_rosbags(path: Path, wanted: Collection[str] | None, raw: _RawBag)
 
 
 def _stream_mcap(path: Path, wanted: Collection[str] | None, raw: _RawBag) -> str | None:
-    """Read an MCAP file sequentially, keeping every complete record.
+    """Read an MCAP file sequentially (:func:`mcap_stream.stream_records`), keeping every complete record.
 
-    Returns ``None`` when the file reads to its footer, else a description of why it stopped.
-    mcap's StreamReader only yields records whose bytes are all present, so a file cut mid-way
-    gives the messages of every chunk written before the cut.
+    Returns ``None`` when the file reads to its footer, else a description of why it stopped: a file
+    cut mid-way gives the messages of every chunk written before the cut.
     """
-    from mcap.exceptions import EndOfFile
-    from mcap.records import Channel, Footer, Message, Schema
-    from mcap.stream_reader import StreamReader
-
     schemas: dict[int, Schema] = {}
     channels: dict[int, tuple[str, str]] = {}
     seen_counts: dict[str, int] = {}
     messages: list[tuple[str, str, int, bytes]] = []
-    problem: str | None = None
-    footer = False
-    try:
-        with path.open('rb') as stream:
-            for record in StreamReader(stream, record_size_limit=1 << 31).records:
-                if isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    schema = schemas.get(record.schema_id)
-                    msgtype = schema.name if schema else ''
-                    channels[record.id] = (record.topic, msgtype)
-                    if schema and schema.data and msgtype not in raw.msgdefs:
-                        fmt = 'idl' if schema.encoding == 'ros2idl' else 'msg'
-                        raw.msgdefs[msgtype] = (schema.data.decode('utf-8', 'replace'), fmt)
-                elif isinstance(record, Message):
-                    topic, msgtype = channels.get(record.channel_id, ('', ''))
-                    if not topic:
-                        continue
-                    seen_counts[topic] = seen_counts.get(topic, 0) + 1
-                    raw.note_time(record.log_time)
-                    if _wants(wanted, topic):
-                        messages.append((topic, msgtype, record.log_time, bytes(record.data)))
-                elif isinstance(record, Footer):
-                    footer = True
-    except (EndOfFile, struct.error):
-        problem = 'file ends mid-record (truncated)'
-    except Exception as err:  # noqa: BLE001 - any parse failure ends recovery at that point
-        problem = f'{type(err).__name__}: {err}' if str(err) else type(err).__name__
-    if not footer and problem is None:
-        problem = 'no footer'
+
+    def on_record(record: Any) -> None:
+        if isinstance(record, Schema):
+            schemas[record.id] = record
+        elif isinstance(record, Channel):
+            schema = schemas.get(record.schema_id)
+            msgtype = schema.name if schema else ''
+            channels[record.id] = (record.topic, msgtype)
+            if schema and schema.data and msgtype not in raw.msgdefs:
+                fmt = 'idl' if schema.encoding == 'ros2idl' else 'msg'
+                raw.msgdefs[msgtype] = (schema.data.decode('utf-8', 'replace'), fmt)
+        elif isinstance(record, Message):
+            topic, msgtype = channels.get(record.channel_id, ('', ''))
+            if not topic:
+                return
+            seen_counts[topic] = seen_counts.get(topic, 0) + 1
+            raw.note_time(record.log_time)
+            if _wants(wanted, topic):
+                messages.append((topic, msgtype, record.log_time, bytes(record.data)))
+
+    problem = stream_records(path, on_record)
     for topic, msgtype in channels.values():
         raw.topics.setdefault(topic, msgtype)
         raw.counts.setdefault(topic, 0)
@@ -277,14 +232,6 @@ def _merge(into: _RawBag, part: _RawBag) -> None:
             into.note_time(stamp)
 
 
-def _is_mcap(path: Path) -> bool:
-    try:
-        with path.open('rb') as stream:
-            return stream.read(len(_MCAP_MAGIC)) == _MCAP_MAGIC
-    except OSError:
-        return False
-
-
 def _read_raw(path: str | Path, wanted: Collection[str] | None) -> _RawBag:
     """Load the messages of ``wanted`` topics (all when ``None``) from any supported bag form."""
     p = Path(path)
@@ -319,7 +266,7 @@ def _read_raw(path: str | Path, wanted: Collection[str] | None) -> _RawBag:
                     )
         elif p.suffix == '.db3':
             _read_with_rosbags(p, wanted, raw)
-        elif p.suffix == '.mcap' or _is_mcap(p):
+        elif p.suffix == '.mcap' or is_mcap(p):
             _read_mcap_file(p, wanted, raw)
         else:
             raise BagError(
@@ -506,292 +453,3 @@ def describe_bag(path: str | Path) -> BagSummary:
         end_ns=raw.end_ns,
         recovered=bool(raw.problems),
     )
-
-
-# --------------------------------------------------------------------------------------------
-# Writing
-# --------------------------------------------------------------------------------------------
-
-
-def _header(stamp_ns: int, frame_id: str) -> Any:
-    sec, nanosec = divmod(stamp_ns, _NS)
-    return msg_class('std_msgs/msg/Header')(
-        stamp=msg_class('builtin_interfaces/msg/Time')(sec=sec, nanosec=nanosec),
-        frame_id=frame_id,
-    )
-
-
-def _float_vector(values: Any, what: str) -> np.ndarray:
-    arr = np.asarray(values if values is not None else (), dtype=np.float64)
-    if arr.ndim != 1:
-        raise BagError(f'{what} must be one-dimensional, got shape {arr.shape}')
-    return np.ascontiguousarray(arr)
-
-
-def _looks_like_bag_dir(path: Path) -> bool:
-    if (path / 'metadata.yaml').exists():
-        return True
-    entries = list(path.iterdir())
-    return bool(entries) and all(
-        x.is_file() and x.suffix in {'.mcap', '.db3', '.yaml', '.zstd'} for x in entries
-    )
-
-
-class BagWriter:
-    """Write a rosbag2 bag (MCAP storage, rosbag2 format version 9) with the rosbags library.
-
-    ``path`` is the bag directory to create (``metadata.yaml`` + ``<name>.mcap``), or, when it
-    ends in ``.mcap``, a single bare MCAP file (written in a hidden sibling directory and moved
-    into place on :meth:`close`; the rosbag2 metadata is embedded in the MCAP either way). Both
-    forms read back with :func:`read_skeleton_bag` and open in ``ros2 bag`` / Foxglove.
-
-    The bag is opened on construction; use it as a context manager (or call :meth:`close`).
-    Leaving the ``with`` block by an exception aborts: the unfinished MCAP is kept (without
-    index) where the complete one would have gone, readable by the recovery path.
-
-    Connections are created lazily, one per topic, on the first write; a topic keeps its type.
-    Every write takes ``stamp_ns`` (int nanoseconds): it is the bag log time and, for messages
-    with a header, the header stamp (``sec``, ``nanosec``).
-    """
-
-    def __init__(self, path: str | Path, overwrite: bool = False) -> None:
-        """Create the bag at ``path``; :class:`BagError` if it exists and ``overwrite`` is False.
-
-        With ``overwrite=True`` an existing bag (file, or directory that holds only bag files) is
-        removed first; any other existing directory is refused rather than deleted.
-        """
-        self.path = Path(path)
-        self._single_file = self.path.suffix == '.mcap'
-        self._connections: dict[str, tuple[str, Any]] = {}
-        self._writer: Writer | None = None
-        self.counts: dict[str, int] = {}
-        if self.path.exists() or self.path.is_symlink():
-            if not overwrite:
-                raise BagError(f'{self.path}: already exists (pass overwrite=True to replace it)')
-            self._remove_existing()
-        self._bag_dir = (
-            self.path.with_name(f'.{self.path.name}.partial') if self._single_file else self.path
-        )
-        try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            if self._single_file and self._bag_dir.exists():
-                shutil.rmtree(self._bag_dir)
-            writer = Writer(self._bag_dir, version=9, storage_plugin=StoragePlugin.MCAP)
-            writer.open()
-        except Exception as err:
-            raise BagError(f'{self.path}: cannot create bag: {err}') from err
-        self._writer = writer
-
-    def _remove_existing(self) -> None:
-        p = self.path
-        try:
-            if p.is_dir() and not p.is_symlink():
-                if not _looks_like_bag_dir(p):
-                    raise BagError(f'{p}: exists and is not a bag directory; refusing to delete it')
-                shutil.rmtree(p)
-            else:
-                p.unlink()
-        except BagError:
-            raise
-        except OSError as err:
-            raise BagError(f'{p}: cannot remove existing bag: {err}') from err
-
-    # -- lifecycle ---------------------------------------------------------------------------
-
-    @property
-    def is_open(self) -> bool:
-        """True until :meth:`close` or :meth:`abort`."""
-        return self._writer is not None
-
-    @property
-    def storage_path(self) -> Path:
-        """The MCAP file of this bag (``path`` itself for a bare ``.mcap``)."""
-        if self._single_file:
-            return self.path
-        return self.path / f'{self.path.name}.mcap'
-
-    def _partial_mcap(self) -> Path:
-        return self._bag_dir / f'{self._bag_dir.name}.mcap'
-
-    def _finish_single_file(self) -> None:
-        if self._single_file:
-            src = self._partial_mcap()
-            if src.exists():
-                src.replace(self.path)
-            shutil.rmtree(self._bag_dir, ignore_errors=True)
-
-    def close(self) -> None:
-        """Write the index, footer and ``metadata.yaml``. Idempotent."""
-        writer, self._writer = self._writer, None
-        if writer is None:
-            return
-        try:
-            writer.close()
-            self._finish_single_file()
-        except Exception as err:
-            raise BagError(f'{self.path}: cannot finish bag: {err}') from err
-
-    def abort(self) -> None:
-        """Stop without index or metadata; what was flushed stays on disk. Idempotent."""
-        writer, self._writer = self._writer, None
-        if writer is None:
-            return
-        try:
-            writer.abort()
-        finally:
-            self._finish_single_file()
-
-    def __enter__(self) -> BagWriter:
-        return self
-
-    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
-        if exc_type is None:
-            self.close()
-        else:
-            self.abort()
-
-    def __del__(self) -> None:  # pragma: no cover - safety net for a forgotten close()
-        if getattr(self, '_writer', None) is not None:
-            try:
-                self.close()
-            except Exception:  # noqa: BLE001
-                pass
-
-    # -- writing -----------------------------------------------------------------------------
-
-    def _connection(self, topic: str, msgtype: str) -> Any:
-        if self._writer is None:
-            raise BagError(f'{self.path}: bag is closed')
-        known = self._connections.get(topic)
-        if known is not None:
-            if known[0] != msgtype:
-                raise BagError(
-                    f'{self.path}: topic {topic!r} already has type {known[0]!r}, not {msgtype!r}'
-                )
-            return known[1]
-        msg_class(msgtype)  # clear error for unknown types
-        try:
-            conn = self._writer.add_connection(topic, msgtype, typestore=TYPESTORE)
-        except Exception as err:
-            raise BagError(f'{self.path}: cannot add topic {topic!r} [{msgtype}]: {err}') from err
-        self._connections[topic] = (msgtype, conn)
-        self.counts[topic] = 0
-        return conn
-
-    @staticmethod
-    def _check_stamp(stamp_ns: int) -> int:
-        stamp = int(stamp_ns)
-        if stamp != stamp_ns or stamp < 0:
-            raise BagError(f'stamp_ns must be a non-negative integer of nanoseconds, got {stamp_ns!r}')
-        return stamp
-
-    def write_serialized(self, topic: str, msgtype: str, stamp_ns: int, data: bytes | memoryview) -> None:
-        """Write an already CDR-serialised message (e.g. ``rclpy.serialization.serialize_message``)."""
-        stamp = self._check_stamp(stamp_ns)
-        conn = self._connection(topic, msgtype)
-        assert self._writer is not None
-        try:
-            self._writer.write(conn, stamp, data)
-        except Exception as err:
-            raise BagError(f'{self.path}: cannot write to {topic!r}: {err}') from err
-        self.counts[topic] += 1
-
-    def write(self, topic: str, msgtype: str, stamp_ns: int, msg: Any) -> None:
-        """Write a rosbags message object of type ``msgtype`` (see :func:`msg_class`)."""
-        msg_class(msgtype)  # clear error for unknown types
-        try:
-            data = TYPESTORE.serialize_cdr(msg, msgtype)
-        except Exception as err:
-            raise BagError(f'cannot serialise {type(msg).__name__} as {msgtype!r} for {topic!r}: {err}') from err
-        self.write_serialized(topic, msgtype, stamp_ns, data)
-
-    def write_pose_array(self, topic: str, stamp_ns: int, points: np.ndarray, frame_id: str) -> None:
-        """``geometry_msgs/msg/PoseArray`` of ``points`` (N, 3) metres, identity orientations.
-
-        ``N = 0`` writes an empty array ("no hand" on ``/hand_pose/skeleton``).
-        """
-        stamp = self._check_stamp(stamp_ns)
-        pts = np.asarray(points, dtype=np.float64)
-        if pts.size == 0:
-            pts = pts.reshape(0, 3)
-        if pts.ndim != 2 or pts.shape[1] != 3:
-            raise BagError(f'points must have shape (N, 3), got {pts.shape}')
-        pose_t = msg_class('geometry_msgs/msg/Pose')
-        point_t = msg_class('geometry_msgs/msg/Point')
-        quat_t = msg_class('geometry_msgs/msg/Quaternion')
-        poses = [
-            pose_t(
-                position=point_t(x=float(x), y=float(y), z=float(z)),
-                orientation=quat_t(x=0.0, y=0.0, z=0.0, w=1.0),
-            )
-            for x, y, z in pts.tolist()
-        ]
-        msg = msg_class(POSE_ARRAY)(header=_header(stamp, frame_id), poses=poses)
-        self.write(topic, POSE_ARRAY, stamp, msg)
-
-    def write_joint_state(
-        self,
-        topic: str,
-        stamp_ns: int,
-        names: Sequence[str],
-        position: Any,
-        velocity: Any = None,
-        effort: Any = None,
-        frame_id: str = '',
-    ) -> None:
-        """``sensor_msgs/msg/JointState``; ``velocity`` / ``effort`` ``None`` mean empty arrays.
-
-        Each non-empty array must have one value per name.
-        """
-        stamp = self._check_stamp(stamp_ns)
-        names = [str(n) for n in names]
-        arrays = {
-            'position': _float_vector(position, 'position'),
-            'velocity': _float_vector(velocity, 'velocity'),
-            'effort': _float_vector(effort, 'effort'),
-        }
-        for key, arr in arrays.items():
-            if arr.size and arr.size != len(names):
-                raise BagError(f'{key} has {arr.size} values for {len(names)} joint names')
-        msg = msg_class(JOINT_STATE)(header=_header(stamp, frame_id), name=names, **arrays)
-        self.write(topic, JOINT_STATE, stamp, msg)
-
-    def write_pose_stamped(
-        self, topic: str, stamp_ns: int, pos: Any, quat_wxyz: Any, frame_id: str
-    ) -> None:
-        """``geometry_msgs/msg/PoseStamped`` from a position (3,) and a quaternion (w, x, y, z)."""
-        stamp = self._check_stamp(stamp_ns)
-        p = np.asarray(pos, dtype=np.float64).reshape(-1)
-        q = np.asarray(quat_wxyz, dtype=np.float64).reshape(-1)
-        if p.shape != (3,) or q.shape != (4,):
-            raise BagError(f'pos must have 3 values and quat_wxyz 4, got {p.shape} and {q.shape}')
-        pose = msg_class('geometry_msgs/msg/Pose')(
-            position=msg_class('geometry_msgs/msg/Point')(x=p[0].item(), y=p[1].item(), z=p[2].item()),
-            orientation=msg_class('geometry_msgs/msg/Quaternion')(
-                x=q[1].item(), y=q[2].item(), z=q[3].item(), w=q[0].item()
-            ),
-        )
-        msg = msg_class(POSE_STAMPED)(header=_header(stamp, frame_id), pose=pose)
-        self.write(topic, POSE_STAMPED, stamp, msg)
-
-    def write_float_array(
-        self, topic: str, stamp_ns: int, values: Any, label: str | None = None
-    ) -> None:
-        """``std_msgs/msg/Float64MultiArray`` of a 1-D ``values``.
-
-        With ``label`` the layout has one dimension ``(label, size=len, stride=len)``; without,
-        the layout is empty (plain vector). The message has no header: ``stamp_ns`` is the bag
-        log time only.
-        """
-        stamp = self._check_stamp(stamp_ns)
-        data = _float_vector(values, 'values')
-        dims = []
-        if label is not None:
-            dims.append(
-                msg_class('std_msgs/msg/MultiArrayDimension')(
-                    label=label, size=data.size, stride=data.size
-                )
-            )
-        layout = msg_class('std_msgs/msg/MultiArrayLayout')(dim=dims, data_offset=0)
-        msg = msg_class(FLOAT64_MULTI_ARRAY)(layout=layout, data=data)
-        self.write(topic, FLOAT64_MULTI_ARRAY, stamp, msg)
