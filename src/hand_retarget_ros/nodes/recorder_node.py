@@ -19,14 +19,11 @@ A thin shell around :mod:`hand_retarget_ros.episode_writer` and :mod:`hand_retar
 """
 from __future__ import annotations
 
-import datetime as _dt
 import importlib
 import json
 import math
-import shutil
 import sys
 import time
-from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -39,12 +36,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_msgs.msg import Int32
 from std_srvs.srv import Trigger
 
-from hand_retarget_ros.episode_metadata import (
-    EPISODE_METADATA_TOPIC,
-    EpisodeStats,
-    custom_data_from_metadata,
-    episode_metadata_json,
-)
+from hand_retarget_ros.episode_metadata import EPISODE_METADATA_TOPIC
+from hand_retarget_ros.episode_recorder import EpisodeRecorder, RecorderConfig
 from hand_retarget_ros.episode_writer import EpisodeWriter, RecordingError, qos_profile_dict
 
 from . import LATCHED_QOS, ConfigError, declare, run_node
@@ -110,18 +103,6 @@ def _qos_dict(qos: QoSProfile) -> dict[str, Any]:
         liveliness=qos.liveliness.name, liveliness_lease_ns=qos.liveliness_lease_duration.nanoseconds)
 
 
-@dataclass
-class _Episode:
-    writer: EpisodeWriter
-    stats: EpisodeStats
-    episode: int | None
-    started_ns: int
-    split_ns: int = 0  # set when split off: DDS receipt time of the /sim/episode change
-    deadline: float = 0.0
-    reason: str = ''
-    caught_up: set[str] = field(default_factory=set)  # topics that delivered a message received after split_ns
-
-
 class RecorderNode(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
@@ -169,6 +150,13 @@ class RecorderNode(Node):
         if not isinstance(self.info, dict):
             raise ConfigError('episode_info must be a JSON object')
         self.rest_z = None if math.isnan(rest_z) else float(rest_z)
+        self.rec = EpisodeRecorder(
+            RecorderConfig(output_dir=self.output_dir, bag_prefix=self.prefix, split_on_episode=self.split,
+                           flush_interval_s=self.flush_interval, discard_idle_episodes=self.discard_idle,
+                           activity_topics=tuple(self.activity_topics), split_grace_s=self.split_grace,
+                           metadata_topic=self.metadata_topic, object_rest_z=self.rest_z,
+                           library='hand_retarget_ros recorder_node'),
+            describe=self._describe, log=self._info, warn=lambda text: self.get_logger().warning(text))
 
         self._subs: dict[str, Any] = {}
         self._types: dict[str, str] = {}
@@ -176,10 +164,6 @@ class RecorderNode(Node):
         self._skipped: set[str] = set()
         self._classes: dict[str, Any] = {}
         self._sub_qos: dict[str, tuple[bool, bool]] = {}
-        self.current: _Episode | None = None  # the open episode
-        self.closing: list[_Episode] = []  # split off, waiting for their last queued messages
-        self.episode: int | None = None  # latest /sim/episode value
-        self.bags: list[Path] = []  # closed bags, oldest first
         self.node_params: dict[str, dict[str, Any]] = {}
         self._param_clients: dict[str, tuple[Any, Any]] = {}
         self._param_pending: dict[str, tuple[str, Any, list[str], float]] = {}  # node -> (stage, future, names, t)
@@ -261,11 +245,12 @@ class RecorderNode(Node):
     @property
     def writer(self) -> EpisodeWriter | None:
         """The open episode's writer (None when not recording)."""
-        return self.current.writer if self.current is not None else None
+        return self.rec.writer
 
     @property
-    def bag_episode(self) -> int | None:
-        return self.current.episode if self.current is not None else None
+    def bags(self) -> list[Path]:
+        """Closed bags, oldest first."""
+        return self.rec.bags
 
     def _on_message(self, topic: str, data: bytes, info: Any) -> None:
         # two arguments after the topic: rclpy then passes the message info (receive / source stamps)
@@ -277,59 +262,23 @@ class RecorderNode(Node):
         win = self._window
         win['messages'] += 1
         win['max_lag_ms'] = max(win['max_lag_ms'], (now - log_ns) * 1e-6)  # DDS receipt -> this callback
-        ep = self.current
-        for old in self.closing:  # received before the episode changed: the old episode's message
-            if log_ns < old.split_ns:
-                ep = old
-                break
-            old.caught_up.add(topic)
-        if ep is None:
-            return
-        msgtype = self._types[topic]
-        w = ep.writer
         try:
-            if not w.has_topic(topic):
-                if topic not in self._qos:  # a message came before the discovery tick saw its publisher
-                    self._qos[topic] = [_qos_dict(p.qos_profile) for p in self.get_publishers_info_by_topic(topic)]
-                w.add_topic(topic, msgtype, self._qos[topic])
-            w.write(topic, data, log_ns, pub_ns)
+            self.rec.record(topic, self._types[topic], data, log_ns, pub_ns, partial(self._offered_qos, topic),
+                            self._subs)
         except RecordingError as e:
             self.get_logger().error(f'cannot record {topic}: {e}; topic dropped')
             self._skipped.add(topic)
             sub = self._subs.pop(topic, None)
             if sub is not None:
                 self.destroy_subscription(sub)
-            return
-        ep.stats.feed(topic, msgtype, data, log_ns)
-        if self.closing:
-            self._close_caught_up()
+
+    def _offered_qos(self, topic: str) -> list[dict[str, Any]]:
+        if topic not in self._qos:  # a message came before the discovery tick saw its publisher
+            self._qos[topic] = [_qos_dict(p.qos_profile) for p in self.get_publishers_info_by_topic(topic)]
+        return self._qos[topic]
 
     def _flush_tick(self) -> None:
-        if self.current is not None:
-            self.current.writer.maybe_flush()
-        for old in self.closing:
-            old.writer.maybe_flush()
-        if self.closing:
-            self._close_caught_up()
-
-    def _close_caught_up(self) -> None:
-        """Close a split-off episode once every subscription delivered a message received after the split
-        (the queues hold nothing older), or after split_grace_s."""
-        now = time.monotonic()
-        for old in list(self.closing):
-            if set(self._subs) <= old.caught_up or now >= old.deadline:
-                self.closing.remove(old)
-                self._finish(old, old.reason, discard_idle=True)
-
-    def _bag_path(self, episode: int | None, stamp: str | None = None) -> Path:
-        stamp = stamp or _dt.datetime.now().strftime('%Y%m%d-%H%M%S')
-        ep = f'ep{episode:03d}' if episode is not None else 'ep-'
-        base = self.output_dir / f'{self.prefix}_{stamp}_{ep}'
-        path, i = base, 1
-        while path.exists():
-            path = base.with_name(f'{base.name}_{i}')
-            i += 1
-        return path
+        self.rec.flush_tick(self._subs)
 
     def _describe(self) -> dict[str, Any]:
         """object / method / eval / parameters / info for the metadata (what is known now)."""
@@ -355,84 +304,24 @@ class RecorderNode(Node):
             'info': dict(self.info),
         }
 
-    def _write_metadata(self, ep: _Episode, phase: str, stamp_ns: int, **extra: Any) -> dict[str, Any]:
-        meta = {'phase': phase, 'episode': ep.episode, 'bag': ep.writer.path.name, 'started_ns': ep.started_ns,
-                **self._describe(), **extra}
-        ep.writer.write_string(self.metadata_topic, episode_metadata_json(**meta), stamp_ns)
-        ep.writer.flush()
-        return meta
-
     def start(self, stamp_ns: int | None = None) -> Path:
         """Open a new episode bag (error if one is open)."""
-        if self.current is not None:
-            raise RecordingError(f'already recording {self.current.writer.path}')
-        self.output_dir.mkdir(parents=True, exist_ok=True)
-        path = self._bag_path(self.episode)
-        writer = EpisodeWriter(path, flush_interval_s=self.flush_interval, library='hand_retarget_ros recorder_node')
-        stamp = stamp_ns or time.time_ns()
-        self.current = _Episode(writer, EpisodeStats(rest_z=self.rest_z), self.episode, stamp)
-        self._write_metadata(self.current, 'start', stamp)
+        path = self.rec.start(stamp_ns)
         self._fetch_params()
-        self._info(f'recording episode {self.episode if self.episode is not None else "?"} into {path}')
         return path
 
     def stop(self, reason: str = 'stop service', discard_idle: bool = False) -> tuple[Path, dict[str, Any]]:
-        """Close the open bag with its stop metadata; (bag, metadata). With ``discard_idle`` (automatic
-        splits and shutdown) a bag without activity is deleted (``discard_idle_episodes``)."""
-        for old in list(self.closing):
-            self.closing.remove(old)
-            self._finish(old, old.reason, discard_idle=True)
-        ep, self.current = self.current, None
-        if ep is None:
-            raise RecordingError('not recording')
-        return self._finish(ep, reason, discard_idle)
-
-    def _finish(self, ep: _Episode, reason: str, discard_idle: bool,
-                stamp_ns: int | None = None) -> tuple[Path, dict[str, Any]]:
-        w = ep.writer
-        m = ep.stats.metrics()
-        stamp = max(stamp_ns or time.time_ns(), w.end_ns or 0)
-        meta = self._write_metadata(ep, 'stop', stamp, stopped_ns=stamp, stop_reason=reason, success=m['success'],
-                                    metrics=m, counts=w.counts)
-        for key, value in custom_data_from_metadata(meta).items():
-            w.set_custom_data(key, value)
-        path = w.close()
-        counts = w.counts
-        if discard_idle and self.discard_idle and not any(counts.get(t, 0) for t in self.activity_topics):
-            shutil.rmtree(path, ignore_errors=True)
-            self._info(f'discarded {path}: no message on {", ".join(self.activity_topics)} ({reason})')
-            return path, {**meta, 'discarded': True}
-        self.bags.append(path)
-        self._info(
-            f'closed {path}: {w.message_count} messages, success {m["success"]}, lifting ratio '
-            f'{m["lifting_ratio"]:.3f} ({m["lifting_frames"]}/{m["interest_frames"]}), '
-            f'max lift {100 * m["max_lift"]:.1f} cm ({reason})')
-        return path, meta
+        """Close the open bag with its stop metadata; (bag, metadata)."""
+        return self.rec.stop(reason, discard_idle)
 
     def _on_episode(self, msg: Int32, info: Any) -> None:
         value = int(msg.data)
         split_ns = int(info.get('received_timestamp') or 0) if isinstance(info, dict) else 0
-        split_ns = split_ns or time.time_ns()
-        self.episode = value
-        ep = self.current
-        if ep is None:
-            return
-        if ep.episode is None:
-            ep.episode = value  # first value since the start: this bag's episode
-            try:
-                ep.writer.rename(self._bag_path(value, ep.writer.path.name.split('_')[-2]))
-            except (RecordingError, OSError, IndexError) as e:
-                self.get_logger().warning(f'cannot rename {ep.writer.path}: {e}')
-            self._info(f'episode {value} (from {self._episode_topic}): recording into {ep.writer.path}')
-            return
-        if self.split and value != ep.episode:
-            # messages received before the change still go to the old bag: it closes once every queue has
-            # moved past the change (or after split_grace_s)
-            ep.split_ns, ep.deadline = split_ns, time.monotonic() + self.split_grace
-            ep.reason = f'episode {ep.episode} -> {value}'
-            self.closing.append(ep)
-            self.current = None
-            self.start(stamp_ns=split_ns)
+        first = self.rec.current is not None and self.rec.current.episode is None
+        if self.rec.on_episode(value, split_ns or time.time_ns()):
+            self._fetch_params()
+        elif first:
+            self._info(f'episode {value} (from {self._episode_topic}): recording into {self.rec.writer.path}')
 
     def _srv_start(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         try:
@@ -501,7 +390,7 @@ class RecorderNode(Node):
         values = {
             'recording': str(w is not None).lower(),
             'bag': str(w.path) if w is not None else '',
-            'episode': str(self.bag_episode if w is not None else self.episode),
+            'episode': str(self.rec.bag_episode if w is not None else self.rec.episode),
             'messages': str(w.message_count if w is not None else 0),
             'rate_hz': f"{win['messages']:.0f}",
             'max_lag_ms': f"{win['max_lag_ms']:.1f}",
@@ -525,16 +414,10 @@ class RecorderNode(Node):
     # -- shutdown ----------------------------------------------------------------------------
 
     def destroy_node(self) -> None:
-        if self.current is not None or self.closing:
-            try:
-                if self.current is not None:
-                    self.stop(reason='shutdown', discard_idle=True)
-                else:
-                    for old in list(self.closing):
-                        self.closing.remove(old)
-                        self._finish(old, old.reason, discard_idle=True)
-            except Exception as e:  # noqa: BLE001 - leave the flushed data recoverable
-                print(f'[ERROR] [{NODE_NAME}]: cannot close the bag: {e}', file=sys.stderr, flush=True)
+        try:
+            self.rec.shutdown()
+        except Exception as e:  # noqa: BLE001 - leave the flushed data recoverable
+            print(f'[ERROR] [{NODE_NAME}]: cannot close the bag: {e}', file=sys.stderr, flush=True)
         super().destroy_node()
 
 

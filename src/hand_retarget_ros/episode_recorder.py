@@ -1,0 +1,231 @@
+"""The episode-recording state machine of the recorder node, without rclpy (docs/live_graph.md).
+
+:class:`EpisodeRecorder` owns the episode bags: one :class:`~hand_retarget_ros.episode_writer.EpisodeWriter`
+per episode under ``output_dir``, opened by :meth:`~EpisodeRecorder.start`, closed with its stop metadata by
+:meth:`~EpisodeRecorder.stop`, and split when the ``/sim/episode`` counter changes
+(:meth:`~EpisodeRecorder.on_episode`). After a split, messages received before the change still go to the
+old bag, which closes once every subscription delivered a message received after the change (its queue
+holds nothing older) or after ``split_grace_s``. The node (``nodes/recorder_node.py``) feeds it serialised
+messages with their receipt times and supplies the episode description and a logger.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import shutil
+import time
+from collections.abc import Callable, Collection, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .episode_metadata import EPISODE_METADATA_TOPIC, EpisodeStats, custom_data_from_metadata, episode_metadata_json
+from .episode_writer import EpisodeWriter, RecordingError
+
+__all__ = ['Episode', 'EpisodeRecorder', 'RecorderConfig']
+
+
+@dataclass
+class RecorderConfig:
+    """How episodes are recorded (the recorder node's parameters of the same names)."""
+
+    output_dir: Path = Path('bags')
+    bag_prefix: str = 'teleop'  # bag names: <prefix>_<YYYYmmdd-HHMMSS>_ep<episode>
+    split_on_episode: bool = True
+    flush_interval_s: float = 0.25
+    discard_idle_episodes: bool = True
+    activity_topics: tuple[str, ...] = ('/hand_pose/skeleton', '/hand_model/actions')
+    split_grace_s: float = 1.0
+    metadata_topic: str = EPISODE_METADATA_TOPIC
+    object_rest_z: float | None = None
+    library: str = 'hand_retarget_ros recorder_node'
+
+
+@dataclass
+class Episode:
+    """One open episode bag."""
+
+    writer: EpisodeWriter
+    stats: EpisodeStats
+    episode: int | None
+    started_ns: int
+    split_ns: int = 0  # set when split off: DDS receipt time of the /sim/episode change
+    deadline: float = 0.0
+    reason: str = ''
+    caught_up: set[str] = field(default_factory=set)  # topics that delivered a message received after split_ns
+
+
+class EpisodeRecorder:
+    """Episode bags: start / stop / split on an episode change / route each message to its bag.
+
+    ``describe()`` gives the object / method / eval / parameters / info part of the metadata (what is known
+    now); ``log(text)`` reports what happened, ``warn(text)`` what went wrong but does not stop it. Not thread-safe (one executor thread calls it).
+    """
+
+    def __init__(self, config: RecorderConfig, describe: Callable[[], Mapping[str, Any]],
+                 log: Callable[[str], None], warn: Callable[[str], None] | None = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.config = config
+        self.describe = describe
+        self.log = log
+        self.warn = warn or log
+        self.clock = clock
+        self.current: Episode | None = None  # the open episode
+        self.closing: list[Episode] = []  # split off, waiting for their last queued messages
+        self.episode: int | None = None  # latest /sim/episode value
+        self.bags: list[Path] = []  # closed bags, oldest first
+
+    @property
+    def writer(self) -> EpisodeWriter | None:
+        """The open episode's writer (None when not recording)."""
+        return self.current.writer if self.current is not None else None
+
+    @property
+    def bag_episode(self) -> int | None:
+        return self.current.episode if self.current is not None else None
+
+    # -- messages ----------------------------------------------------------------------------
+
+    def record(self, topic: str, msgtype: str, data: bytes, log_ns: int, pub_ns: int,
+               offered_qos: Callable[[], Sequence[Mapping[str, Any]]], subscribed: Collection[str]) -> None:
+        """Write one received message into the episode it belongs to (the old one after a split when it was
+        received before the change). ``offered_qos()`` gives the topic's QoS profiles when its channel is
+        added; ``subscribed`` are the recorded topics (for closing split-off episodes).
+
+        Raises:
+            RecordingError: the writer refuses the topic or the message.
+        """
+        ep = self.current
+        for old in self.closing:  # received before the episode changed: the old episode's message
+            if log_ns < old.split_ns:
+                ep = old
+                break
+            old.caught_up.add(topic)
+        if ep is None:
+            return
+        w = ep.writer
+        if not w.has_topic(topic):
+            w.add_topic(topic, msgtype, offered_qos())
+        w.write(topic, data, log_ns, pub_ns)
+        ep.stats.feed(topic, msgtype, data, log_ns)
+        if self.closing:
+            self.close_caught_up(subscribed)
+
+    def flush_tick(self, subscribed: Collection[str]) -> None:
+        """Flush the open writers when their interval has passed; close caught-up split-off episodes."""
+        if self.current is not None:
+            self.current.writer.maybe_flush()
+        for old in self.closing:
+            old.writer.maybe_flush()
+        if self.closing:
+            self.close_caught_up(subscribed)
+
+    def close_caught_up(self, subscribed: Collection[str]) -> None:
+        """Close a split-off episode once every subscription delivered a message received after the split
+        (the queues hold nothing older), or after split_grace_s."""
+        now = self.clock()
+        for old in list(self.closing):
+            if set(subscribed) <= old.caught_up or now >= old.deadline:
+                self.closing.remove(old)
+                self._finish(old, old.reason, discard_idle=True)
+
+    # -- episodes ----------------------------------------------------------------------------
+
+    def bag_path(self, episode: int | None, stamp: str | None = None) -> Path:
+        """``<output_dir>/<prefix>_<stamp>_ep<episode>``, with a ``_<n>`` suffix when that exists."""
+        stamp = stamp or _dt.datetime.now().strftime('%Y%m%d-%H%M%S')
+        ep = f'ep{episode:03d}' if episode is not None else 'ep-'
+        base = self.config.output_dir / f'{self.config.bag_prefix}_{stamp}_{ep}'
+        path, i = base, 1
+        while path.exists():
+            path = base.with_name(f'{base.name}_{i}')
+            i += 1
+        return path
+
+    def _write_metadata(self, ep: Episode, phase: str, stamp_ns: int, **extra: Any) -> dict[str, Any]:
+        meta = {'phase': phase, 'episode': ep.episode, 'bag': ep.writer.path.name, 'started_ns': ep.started_ns,
+                **self.describe(), **extra}
+        ep.writer.write_string(self.config.metadata_topic, episode_metadata_json(**meta), stamp_ns)
+        ep.writer.flush()
+        return meta
+
+    def start(self, stamp_ns: int | None = None) -> Path:
+        """Open a new episode bag (error if one is open)."""
+        if self.current is not None:
+            raise RecordingError(f'already recording {self.current.writer.path}')
+        self.config.output_dir.mkdir(parents=True, exist_ok=True)
+        path = self.bag_path(self.episode)
+        writer = EpisodeWriter(path, flush_interval_s=self.config.flush_interval_s, library=self.config.library)
+        stamp = stamp_ns or time.time_ns()
+        self.current = Episode(writer, EpisodeStats(rest_z=self.config.object_rest_z), self.episode, stamp)
+        self._write_metadata(self.current, 'start', stamp)
+        self.log(f'recording episode {self.episode if self.episode is not None else "?"} into {path}')
+        return path
+
+    def stop(self, reason: str = 'stop service', discard_idle: bool = False) -> tuple[Path, dict[str, Any]]:
+        """Close the open bag with its stop metadata; (bag, metadata). With ``discard_idle`` (automatic
+        splits and shutdown) a bag without activity is deleted (``discard_idle_episodes``)."""
+        self.finish_closing()
+        ep, self.current = self.current, None
+        if ep is None:
+            raise RecordingError('not recording')
+        return self._finish(ep, reason, discard_idle)
+
+    def finish_closing(self) -> None:
+        """Close every split-off episode now."""
+        for old in list(self.closing):
+            self.closing.remove(old)
+            self._finish(old, old.reason, discard_idle=True)
+
+    def _finish(self, ep: Episode, reason: str, discard_idle: bool,
+                stamp_ns: int | None = None) -> tuple[Path, dict[str, Any]]:
+        w = ep.writer
+        m = ep.stats.metrics()
+        stamp = max(stamp_ns or time.time_ns(), w.end_ns or 0)
+        meta = self._write_metadata(ep, 'stop', stamp, stopped_ns=stamp, stop_reason=reason, success=m['success'],
+                                    metrics=m, counts=w.counts)
+        for key, value in custom_data_from_metadata(meta).items():
+            w.set_custom_data(key, value)
+        path = w.close()
+        counts = w.counts
+        activity = self.config.activity_topics
+        if discard_idle and self.config.discard_idle_episodes and not any(counts.get(t, 0) for t in activity):
+            shutil.rmtree(path, ignore_errors=True)
+            self.log(f'discarded {path}: no message on {", ".join(activity)} ({reason})')
+            return path, {**meta, 'discarded': True}
+        self.bags.append(path)
+        self.log(
+            f'closed {path}: {w.message_count} messages, success {m["success"]}, lifting ratio '
+            f'{m["lifting_ratio"]:.3f} ({m["lifting_frames"]}/{m["interest_frames"]}), '
+            f'max lift {100 * m["max_lift"]:.1f} cm ({reason})')
+        return path, meta
+
+    def on_episode(self, value: int, split_ns: int) -> bool:
+        """A ``/sim/episode`` value received at ``split_ns``; True when a new episode bag was started."""
+        self.episode = value
+        ep = self.current
+        if ep is None:
+            return False
+        if ep.episode is None:
+            ep.episode = value  # first value since the start: this bag's episode
+            try:
+                ep.writer.rename(self.bag_path(value, ep.writer.path.name.split('_')[-2]))
+            except (RecordingError, OSError, IndexError) as e:
+                self.warn(f'cannot rename {ep.writer.path}: {e}')
+            return False
+        if self.config.split_on_episode and value != ep.episode:
+            # messages received before the change still go to the old bag: it closes once every queue has
+            # moved past the change (or after split_grace_s)
+            ep.split_ns, ep.deadline = split_ns, self.clock() + self.config.split_grace_s
+            ep.reason = f'episode {ep.episode} -> {value}'
+            self.closing.append(ep)
+            self.current = None
+            self.start(stamp_ns=split_ns)
+            return True
+        return False
+
+    def shutdown(self) -> None:
+        """Close what is open (idle bags discarded), as at node shutdown."""
+        if self.current is not None:
+            self.stop(reason='shutdown', discard_idle=True)
+        else:
+            self.finish_closing()
