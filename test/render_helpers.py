@@ -9,7 +9,9 @@ from collections.abc import Iterator
 def operator_renderer(seed: int) -> Iterator[tuple]:
     """(demonstration, DepthRenderer with the depth noise, carried object poses, intrinsics) of the synthetic
     operator ``seed`` -- an operator and hand shape the shipped HPE did not see, for a seed outside its data."""
-    from hand_pose_estimator.depth_render import DepthNoise, DepthRenderer, Intrinsics, carried_object_poses
+    from hand_pose_estimator.depth_noise import DepthNoise
+    from hand_pose_estimator.depth_render import DepthRenderer, Intrinsics
+    from hand_pose_estimator.operator_camera import carried_object_poses
     from hand_pose_estimator.synthetic_operator import OperatorConfig, SyntheticOperator
     from hand_retarget_ros.cli import _load_scene
     from hand_retarget_ros.hand_model import HandModel

@@ -6,8 +6,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hand_pose_estimator.depth_render import (CAMERA_NAME, DepthNoise, DepthRenderer, Intrinsics,
-                                              carried_object_poses, metres_to_mm)
+from hand_pose_estimator.depth_noise import DepthNoise
+from hand_pose_estimator.depth_render import CAMERA_NAME, DepthRenderer, Intrinsics, metres_to_mm
+from hand_pose_estimator.operator_camera import carried_object_poses
 from hand_pose_estimator.synthetic_operator import HumanHandShape, OperatorConfig, SyntheticOperator
 from hand_retarget_ros.hand_model import HandModel, find_config
 from hand_retarget_ros.scene import ObjectConfig, SceneConfig

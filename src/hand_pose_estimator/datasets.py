@@ -104,7 +104,9 @@ class SyntheticSource:
         from hand_retarget_ros.hand_model import HandModel
         from hand_retarget_ros.skeleton import CameraExtrinsics
 
-        from .depth_render import DepthNoise, DepthRenderer, carried_object_poses, random_thickness
+        from .depth_noise import DepthNoise
+        from .depth_render import DepthRenderer, random_thickness
+        from .operator_camera import carried_object_poses
         from .synthetic_operator import HumanHandShape, OperatorConfig, SyntheticOperator
 
         c = self.cfg

@@ -96,7 +96,8 @@ class SyntheticCameraSource(CameraSource):
         # imported here: mujoco and its GL context are only needed by this source
         from hand_retarget_ros.hand_model import HandModel
 
-        from .depth_render import DepthNoise, OperatorCamera
+        from .depth_noise import DepthNoise
+        from .operator_camera import OperatorCamera
 
         self.intrinsics = intrinsics
         self.scene, self.camera, _ = _load_scene(scene_yaml)

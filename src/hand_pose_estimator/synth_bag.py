@@ -63,9 +63,10 @@ def synthesize_depth_hpe(hand_yaml: str, scene: SceneConfig, op: OperatorConfig,
 
     from hand_retarget_ros.hand_model import find_config
 
-    from .depth_render import DepthNoise, OperatorCamera
+    from .depth_noise import DepthNoise
     from .estimator import HandPoseEstimator
     from .intrinsics import Intrinsics
+    from .operator_camera import OperatorCamera
 
     hand = HandModel(hand_yaml, scene)
     k = intrinsics or Intrinsics.from_yaml(find_config("camera_intrinsics.yaml"))
