@@ -87,7 +87,7 @@ class CameraSource:
 
 
 class SyntheticCameraSource(CameraSource):
-    """The synthetic operator's demonstration rendered with sensor noise (see the module docstring)."""
+    """The synthetic operator's demonstration rendered with sensor noise (see the camera_node docstring)."""
 
     realtime = True
 

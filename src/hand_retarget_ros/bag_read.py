@@ -26,12 +26,12 @@ Reading (:func:`read_skeleton_bag`, :func:`read_topic_arrays`, :func:`describe_b
 
 * a rosbag2 directory (``metadata.yaml`` plus ``.mcap`` or ``.db3`` storage files), as written
   by ``ros2 bag record``, by rosbags or by :class:`~hand_retarget_ros.bag_write.BagWriter`;
-* a bare ``.mcap`` file (what :class:`~hand_retarget_ros.bag_write.BagWriter` writes when its path ends in ``.mcap``) or a bare
-  ``.db3`` file;
+* a bare ``.mcap`` file (what :class:`~hand_retarget_ros.bag_write.BagWriter` writes when its path
+  ends in ``.mcap``) or a bare ``.db3`` file;
 * an unfinished MCAP: a file cut mid-way (no footer, e.g. a killed recorder) or a bag directory
   whose ``metadata.yaml`` was never written. The complete records are recovered with mcap's
-  ``StreamReader`` (:mod:`hand_retarget_ros.mcap_stream`, CRCs checked) and a :class:`warnings.warn` says how many messages were recovered; when
-  nothing at all can be recovered, :class:`BagError` is raised.
+  ``StreamReader`` (:mod:`hand_retarget_ros.mcap_stream`, CRCs checked) and a :class:`warnings.warn`
+  says how many messages were recovered; when nothing at all can be recovered, :class:`BagError` is raised.
 
 Every failure a caller can act on is a :class:`BagError` with the path and what is wrong; the
 libraries' own exceptions are rewrapped (chained as ``__cause__``).

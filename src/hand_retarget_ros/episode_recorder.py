@@ -58,7 +58,8 @@ class EpisodeRecorder:
     """Episode bags: start / stop / split on an episode change / route each message to its bag.
 
     ``describe()`` gives the object / method / eval / parameters / info part of the metadata (what is known
-    now); ``log(text)`` reports what happened, ``warn(text)`` what went wrong but does not stop it. Not thread-safe (one executor thread calls it).
+    now); ``log(text)`` reports what happened, ``warn(text)`` what went wrong but does not stop it. Not
+    thread-safe (one executor thread calls it).
     """
 
     def __init__(self, config: RecorderConfig, describe: Callable[[], Mapping[str, Any]],

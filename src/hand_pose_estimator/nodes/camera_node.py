@@ -8,7 +8,7 @@ Publishes ``sensor_msgs/Image`` (``16UC1``, millimetres, 0 = invalid; REP 118) o
 
 * ``synthetic``: a synthetic operator (``SyntheticOperator(HandModel(hand_yaml, scene))``, seed ``seed``,
   its random human hand shape and a random skin thickness) rendered by
-  :class:`~hand_pose_estimator.depth_render.DepthRenderer` with the :class:`DepthNoise` sensor model, in
+  :class:`~hand_pose_estimator.depth_render.DepthRenderer` with the :class:`~hand_pose_estimator.depth_noise.DepthNoise` sensor model, in
   real time (the frame shown is the one due at the wall-clock time: frames are skipped, not slowed, when
   rendering lags). The object rests on the table until the grasp and then moves with the hand.
   Also publishes the ground truth on ``/hand_pose/skeleton_gt`` (PoseArray, optical frame, the image's
@@ -158,8 +158,8 @@ class CameraNode(Node):
             w, h = (width, height) if width else REALSENSE_SIZE
             return RealSenseCameraSource(w, h, int(round(self.rate_hz)), serial)
         if source == "synthetic":
-            return SyntheticCameraSource(intrinsics(), hand_yaml, scene_yaml, seed, self.rate_hz, noise_scale, seed_step,
-                                   max_range)
+            return SyntheticCameraSource(intrinsics(), hand_yaml, scene_yaml, seed, self.rate_hz, noise_scale,
+                                         seed_step, max_range)
         if not path:
             raise ConfigError("source 'file' needs parameter 'input_path' (a PNG folder or a bag)")
         p = Path(path).expanduser()
