@@ -9,8 +9,8 @@ Publishes ``sensor_msgs/Image`` (``16UC1``, millimetres, 0 = invalid; REP 118) o
 * ``synthetic``: a synthetic operator (``SyntheticOperator(HandModel(hand_yaml, scene))``, seed ``seed``,
   its random human hand shape and a random skin thickness) rendered by
   :class:`~hand_pose_estimator.depth_render.DepthRenderer` with the
-  :class:`~hand_pose_estimator.depth_noise.DepthNoise` sensor model, in real time (the frame shown is the one due at the wall-clock time: frames are skipped, not slowed, when
-  rendering lags). The object rests on the table until the grasp and then moves with the hand.
+  :class:`~hand_pose_estimator.depth_noise.DepthNoise` sensor model, in real time (the frame shown is the
+  one due at the wall-clock time: frames are skipped, not slowed, when rendering lags). The object rests on the table until the grasp and then moves with the hand.
   Also publishes the ground truth on ``/hand_pose/skeleton_gt`` (PoseArray, optical frame, the image's
   stamp) and, before each pass, the object's start pose on ``/object/initial_pose`` (transient local; the
   sim resets the scene there). ``loop``: start again, with seed ``seed + pass * loop_seed_step``.
