@@ -19,7 +19,8 @@ from std_msgs.msg import Float64MultiArray
 from hand_pose_estimator.synth_bag import synthesize
 from hand_pose_estimator.synthetic_operator import OperatorConfig
 from hand_retarget_ros import ros_conv as rc
-from hand_retarget_ros.bag_io import BagWriter, read_skeleton_bag
+from hand_retarget_ros.bag_read import read_skeleton_bag
+from hand_retarget_ros.bag_write import BagWriter
 from hand_retarget_ros.hand_model import HandModel
 from hand_retarget_ros.nodes import LATEST_QOS
 from hand_retarget_ros.nodes.retarget_node import RetargetNode

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hand_retarget_ros.bag_io import BagWriter
+from hand_retarget_ros.bag_write import BagWriter
 from hand_retarget_ros.config import DEFAULT_INTRINSICS
 from hand_retarget_ros.hand_model import HandModel
 from hand_retarget_ros.scene import SceneConfig
@@ -62,9 +62,10 @@ def synthesize_depth_hpe(hand_yaml: str, scene: SceneConfig, op: OperatorConfig,
     the operator's skeleton (``camera.to_camera(demo.skeleton_world)``, what the bag gets)."""
     from tqdm import tqdm
 
-    from .depth_render import DepthNoise, OperatorCamera
+    from .depth_noise import DepthNoise
     from .estimator import HandPoseEstimator
     from .intrinsics import Intrinsics
+    from .operator_camera import OperatorCamera
 
     hand = HandModel(hand_yaml, scene)
     k = intrinsics or Intrinsics.from_yaml(DEFAULT_INTRINSICS)

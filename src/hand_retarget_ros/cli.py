@@ -7,7 +7,7 @@ import json
 import logging
 import sys
 
-from .bag_io import BagError
+from .bag_types import BagError
 from .config import DEFAULT_HAND, DEFAULT_SCENE, ConfigError, load_scene
 from .energies import EnergyWeights
 from .evaluation import MODES
@@ -104,7 +104,8 @@ def cmd_info(a: argparse.Namespace) -> int:
 
 
 def cmd_bag_recover(a: argparse.Namespace) -> int:
-    from .recording import RecordingError, recover_bag
+    from .bag_recovery import recover_bag
+    from .episode_writer import RecordingError
 
     try:
         rep = recover_bag(a.path, a.out, force=a.force)

@@ -10,8 +10,8 @@ import yaml
 
 from hand_pose_estimator.accuracy import match_by_stamp, summarize
 
-from ..bag_io import describe_bag, read_skeleton_bag
-from ..recording import read_episode_metadata
+from ..bag_read import describe_bag, read_skeleton_bag
+from ..episode_metadata import read_episode_metadata
 from ..replay import ReplayOptions, replay_bag
 from ..retarget import RetargetConfig
 from .graph import GRAPH, GT_TOPIC, SKELETON_TOPIC

@@ -17,8 +17,6 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from ..config import ConfigError
 
-WORLD_FRAMES = ("world", "map", "odom")
-
 #: /object/initial_pose, /sim/episode: the last value reaches late subscribers.
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: /sim/state: only the newest state matters.
