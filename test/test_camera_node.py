@@ -15,6 +15,7 @@ from sensor_msgs.msg import CameraInfo, Image
 from hand_pose_estimator.intrinsics import Intrinsics
 from hand_pose_estimator.frame_sources import BagCameraSource, check_frame
 from hand_retarget_ros import ros_conv as rc
+from hand_retarget_ros.depth_image import depth_image_to_mm
 from hand_retarget_ros.bag_types import TYPESTORE
 from hand_retarget_ros.bag_write import BagWriter
 from hand_retarget_ros.nodes import LATCHED_QOS
@@ -171,8 +172,8 @@ def test_bag_images_and_intrinsics(tmp_path: Path) -> None:
     assert check_frame(mm, 64, 48).startswith("wrong size")
     big = _ros_image(mm.byteswap(), "16UC1", t0)
     big.is_bigendian = 1
-    assert np.array_equal(rc.depth_image_to_mm(big), mm)
+    assert np.array_equal(depth_image_to_mm(big), mm)
     with pytest.raises(ValueError, match="inconsistent"):
         bad = _ros_image(mm, "16UC1", t0)
         bad.height = 100
-        rc.depth_image_to_mm(bad)
+        depth_image_to_mm(bad)

@@ -15,7 +15,7 @@ import hand_retarget_ros  # noqa: F401  (MUJOCO_GL=egl before mujoco)
 import cv2
 import numpy as np
 
-from hand_retarget_ros import ros_conv as rc
+from hand_retarget_ros.depth_image import depth_image_to_mm
 from hand_retarget_ros.bag_read import read_topic_arrays
 from hand_retarget_ros.bag_types import BagError
 from hand_retarget_ros.config import load_scene
@@ -183,7 +183,7 @@ class BagCameraSource(CameraSource):
         stamp, msg = self.msgs[k]
         name = f"message {k} (t={stamp})"
         try:
-            return CameraFrame(rc.depth_image_to_mm(msg), None, name=name)
+            return CameraFrame(depth_image_to_mm(msg), None, name=name)
         except ValueError as e:
             return CameraFrame(None, str(e), name=name)
 

@@ -6,7 +6,6 @@ nodes and the tests share. Stamps are integer nanoseconds since the epoch throug
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -15,8 +14,6 @@ from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension
 
 NS = 1_000_000_000
-#: Depth encodings :func:`depth_image_to_mm` accepts (lower case; matched case-insensitively) and their pixel type.
-DEPTH_ENCODINGS = {"16uc1": np.uint16, "mono16": np.uint16, "32fc1": np.float32}
 
 
 def ns_to_stamp(ns: int) -> Time:
@@ -117,41 +114,3 @@ def image_to_numpy(msg: Image, dtype: np.dtype | type = np.uint8, channels: int 
     shape = (msg.height, msg.step // (np.dtype(dtype).itemsize * channels))
     a = a.reshape(shape + ((channels,) if channels > 1 else ()))
     return a[:, :msg.width]
-
-
-def depth_image_to_mm(msg: Any) -> np.ndarray:
-    """(H, W) ``uint16`` millimetres, 0 = invalid (REP 118), of a depth ``sensor_msgs/Image``.
-
-    ``msg`` is an rclpy or a rosbags message object (only its fields are read; ``data`` may be bytes, an
-    ``array.array`` or an ``np.ndarray``). Encodings, case-insensitive: ``16UC1`` / ``mono16`` (millimetres,
-    returned as they are) and ``32FC1`` (metres: rounded to whole millimetres, clipped to 65535; NaN, inf and
-    values <= 0 become 0). Big-endian data is byte-swapped; row padding (``step`` beyond ``width`` pixels) is
-    dropped. The result is a copy, independent of the message.
-
-    Raises:
-        ValueError: another encoding; an empty image; ``step`` shorter than a row; fewer bytes than
-            ``height * step``.
-    """
-    enc = str(msg.encoding).lower()
-    dtype = DEPTH_ENCODINGS.get(enc)
-    if dtype is None:
-        raise ValueError(f"unsupported encoding {msg.encoding!r} (expected 16UC1, mono16 or 32FC1)")
-    h, w, step = int(msg.height), int(msg.width), int(msg.step)
-    item = np.dtype(dtype).itemsize
-    try:  # bytes, array.array (rclpy), np.ndarray (rosbags): all expose a buffer
-        buf = np.frombuffer(msg.data, np.uint8)
-    except (TypeError, ValueError):
-        buf = np.asarray(msg.data, np.uint8).reshape(-1)
-    if h < 1 or w < 1:
-        raise ValueError(f"inconsistent image: empty ({w}x{h})")
-    if step < w * item:
-        raise ValueError(f"inconsistent image: step {step} < {w} x {item} bytes per row")
-    if buf.size < h * step:
-        raise ValueError(f"inconsistent image: truncated buffer, {buf.size} bytes for {h} rows of step {step}")
-    order = ">" if msg.is_bigendian else "<"
-    a = buf[:h * step].reshape(h, step)[:, :w * item].copy().view(np.dtype(dtype).newbyteorder(order))
-    if dtype is np.float32:
-        a = a.astype(np.float32)
-        ok = np.isfinite(a) & (a > 0)
-        return np.where(ok, np.clip(np.rint(a * 1000.0), 0, 65535), 0).astype(np.uint16)
-    return a.astype(np.uint16)

@@ -35,6 +35,7 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from hand_retarget_ros import ros_conv as rc
+from hand_retarget_ros.depth_image import depth_image_to_mm
 from hand_retarget_ros.skeleton import BONE_CHILD, PARENT
 
 from ..intrinsics import Intrinsics
@@ -48,13 +49,13 @@ NEWEST_SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliabi
 
 def depth_from_image(msg: Image, info: Intrinsics | None) -> tuple[np.ndarray | None, str | None]:
     """(float32 millimetres (H, W), None) or (None, why the frame is unusable); decoded by
-    :func:`hand_retarget_ros.ros_conv.depth_image_to_mm` (whole millimetres, 0 = invalid)."""
+    :func:`hand_retarget_ros.depth_image.depth_image_to_mm` (whole millimetres, 0 = invalid)."""
     if info is None:
         return None, "no camera_info received yet"
     if (msg.width, msg.height) != (info.width, info.height):
         return None, (f"image is {msg.width}x{msg.height} but camera_info says {info.width}x{info.height}")
     try:
-        d = rc.depth_image_to_mm(msg).astype(np.float32)
+        d = depth_image_to_mm(msg).astype(np.float32)
     except ValueError as e:
         return None, str(e)
     if not d.any():

@@ -1,11 +1,11 @@
-"""hand_retarget_ros.ros_conv.depth_image_to_mm: the one depth-image decoder (camera bag source, hpe_node)."""
+"""hand_retarget_ros.depth_image.depth_image_to_mm: the one depth-image decoder (camera bag source, hpe_node)."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 from sensor_msgs.msg import Image
 
-from hand_retarget_ros import ros_conv as rc
+from hand_retarget_ros.depth_image import depth_image_to_mm
 from hand_retarget_ros.bag_types import TYPESTORE
 
 
@@ -25,30 +25,30 @@ MM = np.array([[0, 1, 600], [65535, 1234, 7]], np.uint16)
 
 @pytest.mark.parametrize("encoding", ["16UC1", "16uc1", "mono16", "MONO16"])
 def test_16bit_millimetres_pass_through_case_insensitive(encoding: str) -> None:
-    out = rc.depth_image_to_mm(_msg(MM, encoding))
+    out = depth_image_to_mm(_msg(MM, encoding))
     assert out.dtype == np.uint16 and out.shape == (2, 3)
     assert np.array_equal(out, MM)
 
 
 def test_32fc1_metres_to_whole_millimetres_with_invalid_as_zero() -> None:
     m = np.array([[0.6, 0.0004, np.nan], [-1.0, np.inf, 1.2346]], np.float32)
-    out = rc.depth_image_to_mm(_msg(m, "32fc1"))
+    out = depth_image_to_mm(_msg(m, "32fc1"))
     assert out.dtype == np.uint16
     assert out.tolist() == [[600, 0, 0], [0, 0, 1235]]
 
 
 def test_row_padding_and_big_endian() -> None:
-    out = rc.depth_image_to_mm(_msg(MM, "16UC1", pad=4))
+    out = depth_image_to_mm(_msg(MM, "16UC1", pad=4))
     assert np.array_equal(out, MM)
-    out = rc.depth_image_to_mm(_msg(MM, "16UC1", pad=2, bigendian=True))
+    out = depth_image_to_mm(_msg(MM, "16UC1", pad=2, bigendian=True))
     assert np.array_equal(out, MM)
     m = np.array([[0.5, 2.0]], np.float32)
-    assert rc.depth_image_to_mm(_msg(m, "32FC1", pad=8, bigendian=True)).tolist() == [[500, 2000]]
+    assert depth_image_to_mm(_msg(m, "32FC1", pad=8, bigendian=True)).tolist() == [[500, 2000]]
 
 
 def test_result_is_a_copy() -> None:
     msg = _msg(MM, "16UC1")
-    out = rc.depth_image_to_mm(msg)
+    out = depth_image_to_mm(msg)
     msg.data[0] = 0xFF
     assert np.array_equal(out, MM)
 
@@ -59,7 +59,7 @@ def test_rosbags_message_object() -> None:
     Time = TYPESTORE.types["builtin_interfaces/msg/Time"]
     msg = Img(header=Hdr(stamp=Time(sec=0, nanosec=0), frame_id="c"), height=2, width=3, encoding="16UC1",
               is_bigendian=0, step=6, data=MM.reshape(-1).view(np.uint8))
-    assert np.array_equal(rc.depth_image_to_mm(msg), MM)
+    assert np.array_equal(depth_image_to_mm(msg), MM)
 
 
 @pytest.mark.parametrize("change, match", [
@@ -74,4 +74,4 @@ def test_bad_images_raise_value_error(change: dict, match: str) -> None:
     for k, v in change.items():
         setattr(msg, k, v)
     with pytest.raises(ValueError, match=match):
-        rc.depth_image_to_mm(msg)
+        depth_image_to_mm(msg)
