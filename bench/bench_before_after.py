@@ -10,7 +10,10 @@ ratio this / base (< 1 is faster for times, > 1 is faster for rates).
 Each tree runs with its own ``src/`` first on ``PYTHONPATH`` and its own ``config/``, so the base runs
 its own code even where the venv's editable install points at this checkout.
 
-Usage: .venv/bin/python bench/bench_before_after.py --base HEAD~5 [--benches ik pso] [--repeats 2]
+``experiment`` (a short bench_experiment.py run: seeded, deterministic) runs once per tree; its lifting ratios
+come with their standard error over trajectories x PSO seeds, the error bar to compare the two trees by.
+
+Usage: .venv/bin/python bench/bench_before_after.py --base HEAD~5 [--benches ik pso experiment] [--repeats 2]
 """
 
 from __future__ import annotations
@@ -33,7 +36,12 @@ BENCH_ARGS = {
     "ik": ["--frames", "300", "--no-peer"],
     "pso": ["--frames", "10", "--physics-frames", "1", "--repeats", "1", "--threads", "1", "--modes", "kinematic",
             "physics-frame", "--no-gil-check"],
+    # a short Fig. 5 run: the first 4 seeds, IK vs Hybrid 25x50 (2 PSO seeds), no physics row
+    "experiment": ["--trajectories", "4", "--all-seeds", "--configs", "25x50", "--w-tasks", "0.8", "--pso-seeds", "2",
+                   "--physics-row", "0", "--jobs", "2"],
 }
+#: benches whose numbers are deterministic (fixed seeds): run once per tree, whatever --repeats says
+DETERMINISTIC = {"experiment"}
 
 
 def metrics_ik(d: dict) -> dict[str, float]:
@@ -57,7 +65,16 @@ def metrics_pso(d: dict) -> dict[str, float]:
     return out
 
 
-READERS = {"ik": metrics_ik, "pso": metrics_pso}
+def metrics_experiment(d: dict) -> dict[str, float]:
+    out = {}
+    for name, r in d["rows"].items():
+        out[f"{name}: lifting ratio"] = r["lifting_ratio"]
+        out[f"{name}: lifting ratio s.e.m."] = r["lifting_ratio_sem"]
+        out[f"{name}: success"] = r["success"]
+    return out
+
+
+READERS = {"ik": metrics_ik, "pso": metrics_pso, "experiment": metrics_experiment}
 
 
 def tree_args(bench: str) -> list[str]:
@@ -73,7 +90,8 @@ def run_one(tree: Path, bench: str, extra: list[str], out: Path) -> dict[str, fl
     p = subprocess.run(cmd, env=env, cwd=tree, capture_output=True, text=True)
     if p.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)} failed ({p.returncode}):\n{p.stdout[-2000:]}\n{p.stderr[-4000:]}")
-    return READERS[bench](json.loads(out.read_text()))
+    result = out / "results.json" if out.is_dir() else out  # bench_experiment's --out is a folder
+    return READERS[bench](json.loads(result.read_text()))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -97,9 +115,11 @@ def main(argv: list[str] | None = None) -> int:
         subprocess.run(["git", "worktree", "add", "--detach", "-q", str(base_tree), base_rev], cwd=REPO, check=True)
         try:
             trees = {"base": base_tree, "this": REPO}
-            jobs = [(b, r, side) for b in args.benches for r in range(args.repeats) for side in ("base", "this")]
+            jobs = [(b, r, side) for b in args.benches for r in range(1 if b in DETERMINISTIC else args.repeats)
+                    for side in ("base", "this")]
             for bench, rep, side in tqdm(jobs, desc="bench runs", unit="run"):
-                vals = run_one(trees[side], bench, tree_args(bench), Path(tmp) / f"{bench}_{side}_{rep}.json")
+                out = Path(tmp) / (f"{bench}_{side}_{rep}" if bench in DETERMINISTIC else f"{bench}_{side}_{rep}.json")
+                vals = run_one(trees[side], bench, tree_args(bench), out)
                 for k, v in vals.items():
                     results.setdefault(bench, {}).setdefault(k, {}).setdefault(side, []).append(v)
         finally:
