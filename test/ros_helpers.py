@@ -29,7 +29,13 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+import rclpy
 import yaml
+from rcl_interfaces.srv import GetParameters, SetParameters
+from rclpy.context import Context
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter, parameter_value_to_python
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "config"
@@ -239,11 +245,6 @@ class GraphProbe:
     """
 
     def __init__(self, env: dict[str, str], name: str = "test_probe"):
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
-
         for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE", "AMENT_PREFIX_PATH"):
             os.environ.setdefault(k, env[k])
         self.context = Context()
@@ -255,8 +256,6 @@ class GraphProbe:
         self._thread.start()
 
     def _spin(self) -> None:
-        from rclpy.executors import ExternalShutdownException
-
         try:
             self.executor.spin()
         except (ExternalShutdownException, KeyboardInterrupt):
@@ -305,24 +304,16 @@ class GraphProbe:
     def set_parameters(self, node_name: str, timeout: float = 10.0, **params: Any) -> list[Any]:
         """``rcl_interfaces/srv/SetParameters`` on ``/<node_name>/set_parameters``; one
         ``SetParametersResult`` (successful, reason) per parameter, in order."""
-        from rcl_interfaces.srv import SetParameters
-        from rclpy.parameter import Parameter
-
         req = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in params.items()])
         return list(self.call(SetParameters, f"/{node_name}/set_parameters", req, timeout).results)
 
     def get_parameters(self, node_name: str, names: Iterable[str], timeout: float = 10.0) -> dict[str, Any]:
         """Current values of a node's parameters via ``rcl_interfaces/srv/GetParameters``."""
-        from rcl_interfaces.srv import GetParameters
-        from rclpy.parameter import parameter_value_to_python
-
         names = list(names)
         res = self.call(GetParameters, f"/{node_name}/get_parameters", GetParameters.Request(names=names), timeout)
         return {n: parameter_value_to_python(v) for n, v in zip(names, res.values)}
 
     def close(self) -> None:
-        import rclpy
-
         self.executor.shutdown(timeout_sec=2.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)

@@ -10,6 +10,10 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 
+with warnings.catch_warnings():  # mcap_ros2.reader warns on import that it is deprecated (naming mcap_ros1)
+    warnings.simplefilter('ignore', DeprecationWarning)
+    from mcap_ros2.reader import read_ros2_messages
+
 from hand_retarget_ros.bag_read import describe_bag, read_skeleton_bag, read_topic_arrays
 from hand_retarget_ros.bag_types import TYPESTORE, BagError, msg_class
 from hand_retarget_ros.bag_write import BagWriter
@@ -128,11 +132,7 @@ def test_every_write_method_round_trips(bag_path: Path) -> None:
     assert (summary.start_ns, summary.end_ns, summary.recovered) == (T0, T0 + 7, False)
 
 
-# mcap_ros2.reader warns that it is deprecated (its message wrongly names mcap_ros1) on import.
-@pytest.mark.filterwarnings('ignore::DeprecationWarning')
 def test_written_bag_is_readable_by_mcap_ros2(bag_path: Path) -> None:
-    from mcap_ros2.reader import read_ros2_messages
-
     frames = write_skeleton_bag(bag_path, n=3)
     with BagWriter(bag_path.with_name('js'), overwrite=True) as w:
         w.write_joint_state('/hand_model/actions', T0, ['a', 'b'], [0.5, -0.5])

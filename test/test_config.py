@@ -13,17 +13,25 @@ import pytest
 import yaml
 
 from hand_pose_estimator.intrinsics import Intrinsics
-from hand_retarget_ros.config import (DEFAULT_CAMERA_FRAME, DEFAULT_HAND, DEFAULT_SCENE, ConfigError, SceneSetup,
-                                      find_config, load_scene)
+from hand_retarget_ros.cli import build_parser
+from hand_retarget_ros.config import (
+    DEFAULT_CAMERA_FRAME,
+    DEFAULT_HAND,
+    DEFAULT_SCENE,
+    ConfigError,
+    SceneSetup,
+    find_config,
+    load_scene,
+)
 from hand_retarget_ros.energies import EnergyWeights
 from hand_retarget_ros.hand_model import HandMapping
 from hand_retarget_ros.ik import IKConfig
+from hand_retarget_ros.nodes.retarget_node import PARAMETERS, check_parameters
 from hand_retarget_ros.pso import PSOConfig
 from hand_retarget_ros.retarget import RetargetConfig
 from hand_retarget_ros.scene import ObjectConfig, SceneConfig
 from hand_retarget_ros.skeleton import CameraExtrinsics
-
-from ros_helpers import CONFIG, run_node_process, ros_env, write_params
+from ros_helpers import CONFIG, ros_env, run_node_process, write_params
 
 SCENE = yaml.safe_load((CONFIG / "scene.yaml").read_text())
 
@@ -149,8 +157,6 @@ def test_defaults_are_valid() -> None:
 
 
 def test_node_check_parameters_uses_the_core_configs() -> None:
-    from hand_retarget_ros.nodes.retarget_node import PARAMETERS, check_parameters
-
     node_yaml = yaml.safe_load((CONFIG / "retarget_node.yaml").read_text())["retarget_node"]["ros__parameters"]
     s = load_scene()
     p = {**node_yaml, "camera_frame_id": s.camera_frame_id, "camera_position": s.camera.position.tolist(),
@@ -182,8 +188,6 @@ def test_params_yamls_repeat_the_core_defaults_exactly() -> None:
 
 
 def test_cli_defaults_come_from_the_dataclasses() -> None:
-    from hand_retarget_ros.cli import build_parser
-
     a = build_parser().parse_args(["replay", "in.mcap"])
     d = RetargetConfig()
     assert (a.method, a.eval, a.swarm, a.iters, a.w_task, a.w_smooth, a.horizon, a.threads, a.seed) == (

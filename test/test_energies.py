@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -285,8 +286,6 @@ GEOM_XML = """<mujoco><worldbody>
 def test_signed_distance_agrees_with_mujoco(shape, size):
     """Oracle: MuJoCo's mj_geomDistance between the rotated object and a 1 µm sphere at each point
     (negative = penetration depth), inside and outside."""
-    import mujoco
-
     m = mujoco.MjModel.from_xml_string(GEOM_XML.format(shape=shape, size=' '.join(map(str, size))))
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)

@@ -4,20 +4,23 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
 
 import cv2
 import numpy as np
 import pytest
 import torch
 
-from render_helpers import operator_renderer
 from hand_pose_estimator import preprocess as pp
 from hand_pose_estimator.datasets import CropSet, FolderSource, build_crops, read_labels
+from hand_pose_estimator.estimator import DEFAULT_CHECKPOINT, HandPoseEstimator, load_checkpoint, save_checkpoint
 from hand_pose_estimator.intrinsics import Intrinsics
-from hand_pose_estimator.estimator import (DEFAULT_CHECKPOINT, HandPoseEstimator, load_checkpoint,
-                                           save_checkpoint)
 from hand_pose_estimator.network import HandPoseNet
+from hand_retarget_ros.bag_read import read_skeleton_bag
+from hand_retarget_ros.cli import main as cli_main
 from hand_retarget_ros.skeleton import mano_to_bighand
+from render_helpers import operator_renderer
 
 K = Intrinsics()  # 320x240, f = 285 px: the synthetic camera
 TINY = {"size": 32, "channels": [4, 8, 8, 8], "reduce": 4, "fc": 16, "prior_dim": 5}
@@ -262,8 +265,6 @@ def test_folder_dataset_loader(tmp_path, rendered) -> None:
 def test_train_hpe_on_a_tiny_folder_dataset(tmp_path, rendered) -> None:
     """train-hpe end to end (data, training, validation, checkpoint, held-out evaluation, JSON) on
     four frames, with the CLI's own parser."""
-    from hand_retarget_ros.cli import main as cli_main
-
     frames, intr = rendered
     root = tmp_path / "data"
     write_folder(root, frames[:4], intr)
@@ -318,11 +319,6 @@ def test_frozen_graph_matches_the_eager_model(rendered) -> None:
 def test_synth_depth_hpe_bag_is_the_camera_and_hpe_offline(tmp_path) -> None:
     """`hand-retarget synth --noise depth-hpe`: every frame rendered and estimated; the bag's ground truth is the
     same operator's skeleton as the `hpe`-noise bag of that seed, the estimate is within a loose bound of it."""
-    import subprocess
-    import sys
-
-    from hand_retarget_ros.bag_read import read_skeleton_bag
-
     for noise in ("depth-hpe", "none"):
         r = subprocess.run([sys.executable, "-m", "hand_retarget_ros.cli", "synth", str(tmp_path / f"{noise}.mcap"),
                             "--noise", noise, "--rate", "10", "--seed", "2"], capture_output=True, text=True, timeout=300)

@@ -9,10 +9,13 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray
+from rclpy.context import Context
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, Int32
+from std_srvs.srv import Trigger
 
 from hand_pose_estimator.noise import HPENoise
 from hand_pose_estimator.synth_bag import synthesize
@@ -20,9 +23,10 @@ from hand_pose_estimator.synthetic_operator import OperatorConfig
 from hand_retarget_ros import ros_conv as rc
 from hand_retarget_ros.bag_write import BagWriter
 from hand_retarget_ros.hand_model import HandModel
+from hand_retarget_ros.nodes import LATCHED_QOS
+from hand_retarget_ros.nodes.sim_node import SimNode
 from hand_retarget_ros.scene import SceneConfig
 from hand_retarget_ros.skeleton import CameraExtrinsics
-
 from ros_helpers import GraphProbe, NodeProcess, random_domain_id, ros_env, wait_until, write_params
 
 HAND = "hands/mpl_right.yaml"
@@ -339,11 +343,6 @@ def test_killed_retarget_node_watchdog_and_restart(graph) -> None:
 
 
 def test_sim_reset_service_and_episode(graph) -> None:
-    from std_msgs.msg import Int32
-    from std_srvs.srv import Trigger
-
-    from hand_retarget_ros.nodes import LATCHED_QOS
-
     g = graph
     episodes = g.probe.collect("/sim/episode", Int32, LATCHED_QOS)
     before = episodes.wait_for(1, timeout=5).data  # transient local: the current episode at once
@@ -355,11 +354,6 @@ def test_sim_reset_service_and_episode(graph) -> None:
 
 def test_sim_node_resets_on_instability() -> None:
     """In-process: a NaN in the physics state resets the scene and starts a new episode; the node lives on."""
-    import rclpy
-    from rclpy.context import Context
-
-    from hand_retarget_ros.nodes.sim_node import SimNode
-
     ctx = Context()
     rclpy.init(context=ctx, domain_id=random_domain_id())
     try:

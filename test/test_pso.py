@@ -8,7 +8,7 @@ import pytest
 
 from hand_retarget_ros import skeleton as sk
 from hand_retarget_ros.energies import EnergyWeights
-from hand_retarget_ros.evaluation import KinematicEvaluator
+from hand_retarget_ros.evaluation import KinematicEvaluator, PhysicsEvaluator
 from hand_retarget_ros.ik import IKSolver
 from hand_retarget_ros.pso import HybridPSO, PSOConfig, pso_minimize
 
@@ -260,8 +260,6 @@ def test_hybrid_improves_task_energy_near_object(hand, settled, grasp_frame):
 
 def test_hybrid_physics_mode(hand, settled, grasp_frame):
     """Physics evaluation (short horizon): still never worse than the IK centre, and deterministic."""
-    from hand_retarget_ros.evaluation import PhysicsEvaluator
-
     x, ik, tp = grasp_frame
     out = []
     for _ in range(2):

@@ -12,6 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.rosbag2 import Reader
 
 from hand_retarget_ros.bag_read import describe_bag
 from hand_retarget_ros.bag_recovery import recover_bag
@@ -52,8 +55,6 @@ def contact_cdr(values) -> bytes:
 
 
 def read_with_rosbags(bag: Path) -> dict[str, list]:
-    from rosbags.rosbag2 import Reader
-
     out: dict[str, list] = {}
     with Reader(bag) as r:
         for conn, stamp, data in r.messages():
@@ -63,9 +64,6 @@ def read_with_rosbags(bag: Path) -> dict[str, list]:
 
 def read_with_mcap_ros2(mcap: Path) -> dict[str, list]:
     """The independent decoder: mcap's indexed reader + mcap_ros2 (parses the ros2msg schemas)."""
-    from mcap.reader import make_reader
-    from mcap_ros2.decoder import DecoderFactory
-
     out: dict[str, list] = {}
     with mcap.open('rb') as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
@@ -127,8 +125,6 @@ def test_closed_bag_reads_with_rosbags_and_mcap_ros2(tmp_path: Path) -> None:
     summary = describe_bag(bag)
     assert not summary.recovered and summary.counts['/object/pose'] == 50
     # the rosbag2 metadata record inside the MCAP, as the rosbag2 mcap plugin writes it
-    from mcap.reader import make_reader
-
     with bag_mcap(bag).open('rb') as f:
         (rec,) = list(make_reader(f).iter_metadata())
     assert rec.name == 'rosbag2' and 'serialized_metadata' in rec.metadata
@@ -297,6 +293,11 @@ def test_episode_stats_score_the_demonstration_not_the_hand_relaxing_after_it() 
 
 rclpy = pytest.importorskip('rclpy')
 
+from geometry_msgs.msg import PoseStamped  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile  # noqa: E402
+from std_msgs.msg import Float64MultiArray, Int32  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
 from ros_helpers import GraphProbe, NodeProcess, ros_env, wait_until, write_params  # noqa: E402
 
 
@@ -320,24 +321,16 @@ def graph(tmp_path: Path):
 
 
 def publishers(probe: GraphProbe):
-    from geometry_msgs.msg import PoseStamped
-    from rclpy.qos import DurabilityPolicy, QoSProfile
-    from std_msgs.msg import Float64MultiArray, Int32
-
     return (probe.publisher('/object/pose', PoseStamped), probe.publisher('/hand_model/contact_distances',
                                                                           Float64MultiArray),
             probe.publisher('/sim/episode', Int32, QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)))
 
 
 def trigger(probe: GraphProbe, name: str):
-    from std_srvs.srv import Trigger
-
     return probe.call(Trigger, name, Trigger.Request())
 
 
 def publish_pose(pub, seq: int, z: float) -> int:
-    from geometry_msgs.msg import PoseStamped
-
     m = PoseStamped()
     now = time.time_ns()
     m.header.stamp.sec, m.header.stamp.nanosec = divmod(now, 10**9)
@@ -350,8 +343,6 @@ def publish_pose(pub, seq: int, z: float) -> int:
 
 
 def publish_contact(pub, d: float) -> None:
-    from std_msgs.msg import Float64MultiArray
-
     pub.publish(Float64MultiArray(data=[d] * 6))
 
 
@@ -364,8 +355,6 @@ def subscribed(rec: NodeProcess, *pubs) -> None:
 
 def test_sigkill_loses_at_most_one_second_and_recovers(tmp_path: Path, graph) -> None:
     """~3 s of a 100 Hz stream, SIGKILL while it goes on, recover: no gap, and nothing older than 1 s lost."""
-    from std_msgs.msg import Int32
-
     env, probe = graph
     pose, contact, episode = publishers(probe)
     episode.publish(Int32(data=4))
@@ -406,8 +395,6 @@ def test_sigkill_loses_at_most_one_second_and_recovers(tmp_path: Path, graph) ->
 
 
 def test_services_episode_split_metadata_and_ctrl_c(tmp_path: Path, graph) -> None:
-    from std_msgs.msg import Int32
-
     env, probe = graph
     pose, contact, episode = publishers(probe)
     episode.publish(Int32(data=5))

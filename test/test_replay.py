@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from geometry_msgs.msg import Pose, PoseArray
+from rclpy.serialization import serialize_message
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from hand_pose_estimator.noise import HPENoise
@@ -101,9 +103,6 @@ def test_hybrid_is_deterministic_per_seed(tmp_path: Path, demo_clean: SynthResul
 def test_bag_from_other_tools_replays(tmp_path: Path, demo_clean: SynthResult) -> None:
     """A sqlite3 rosbag2 written directly with rosbags (as ros2 bag's default storage), in world frame,
     without /object/pose, with a custom topic name; serialised by rclpy like `ros2 bag record` does."""
-    from geometry_msgs.msg import Pose, PoseArray
-    from rclpy.serialization import serialize_message
-
     path = tmp_path / "ros2bag"
     with Writer(path, version=8, storage_plugin=StoragePlugin.SQLITE3) as w:
         conn = w.add_connection("/hpe/joints", "geometry_msgs/msg/PoseArray", typestore=TYPESTORE)

@@ -12,6 +12,8 @@ pytest.importorskip("gymnasium_robotics")
 from hand_retarget_ros import skeleton as sk  # noqa: E402
 from hand_retarget_ros.hand_model import BASE_JOINTS, HandMapping, HandModel, resolve_pkg_path  # noqa: E402
 from hand_retarget_ros.ik import IKSolver  # noqa: E402
+from hand_retarget_ros.scene import SceneConfig  # noqa: E402
+from hand_retarget_ros.sim import Simulator  # noqa: E402
 
 SHADOW = "hands/shadow_right.yaml"
 COUPLED = "FMRL"  # fingers whose J0 follows J1 through a tendon in the Shadow MJCF
@@ -96,9 +98,6 @@ def test_shadow_base_moves_the_hand_rigidly(shadow):
 
 def test_shadow_in_the_scene_holds_its_pose():
     """gravcomp + the added base's actuators: the 5.3 kg hand+forearm neither sags nor blows up."""
-    from hand_retarget_ros.scene import SceneConfig
-    from hand_retarget_ros.sim import Simulator
-
     sim = Simulator(HandModel(SHADOW, scene=SceneConfig()))
     k0 = sim.keypoints().copy()
     assert sim.step(0.5)

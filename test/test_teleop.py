@@ -18,12 +18,14 @@ import yaml
 
 pytest.importorskip('rclpy')
 
-from ros_helpers import CONFIG, GraphProbe, ros_env, wait_until  # noqa: E402
-from test_recorder import bag_mcap, read_with_mcap_ros2, read_with_rosbags  # noqa: E402
+from geometry_msgs.msg import PoseArray  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
 
 from hand_retarget_ros.hand_model import HandModel  # noqa: E402
+from hand_retarget_ros.launcher import CLEAN_EXIT, Teleop, TeleopError, TeleopOptions  # noqa: E402
 from hand_retarget_ros.scene import SceneConfig  # noqa: E402
-from hand_retarget_ros.launcher import CLEAN_EXIT  # noqa: E402
+from ros_helpers import CONFIG, GraphProbe, ros_env, wait_until  # noqa: E402
+from test_recorder import bag_mcap, read_with_mcap_ros2, read_with_rosbags  # noqa: E402
 
 RECORDED = ['/hand_pose/skeleton', '/hand_model/actions', '/hand_model/joint_states', '/hand_model/keypoints',
             '/object/pose', '/hand_model/contact_distances']
@@ -55,8 +57,6 @@ def actions_window(probe_times: list[float]) -> tuple[float, float]:
 
 
 def test_teleop_records_the_live_graph(tmp_path: Path) -> None:
-    from sensor_msgs.msg import JointState
-
     env = ros_env()
     names = HandModel('hands/mpl_right.yaml', SceneConfig()).actuator_names
     with GraphProbe(env) as probe:
@@ -113,8 +113,6 @@ def test_teleop_records_the_live_graph(tmp_path: Path) -> None:
 
 
 def test_teleop_forwards_ctrl_c_and_leaves_nothing_behind(tmp_path: Path) -> None:
-    from sensor_msgs.msg import JointState
-
     env = ros_env()
     with GraphProbe(env) as probe:
         actions = probe.collect('/hand_model/actions', JointState, 50)
@@ -146,9 +144,6 @@ def test_teleop_forwards_ctrl_c_and_leaves_nothing_behind(tmp_path: Path) -> Non
 def test_teleop_closed_loop_camera_hpe_retarget_sim(tmp_path: Path) -> None:
     """The default source: a depth camera sees the synthetic operator, the HPE's skeletons drive the hand,
     and the HPE is scored against the camera's ground truth, live and again from the recorded bag."""
-    from geometry_msgs.msg import PoseArray
-    from sensor_msgs.msg import JointState
-
     env = ros_env()
     with GraphProbe(env) as probe:
         actions = probe.collect('/hand_model/actions', JointState, 50)
@@ -186,8 +181,6 @@ def test_teleop_closed_loop_camera_hpe_retarget_sim(tmp_path: Path) -> None:
 
 def test_teleop_sources_and_their_parameters(tmp_path: Path) -> None:
     """--source picks the front end and passes it on; contradictory options are refused before anything starts."""
-    from hand_retarget_ros.launcher import Teleop, TeleopError, TeleopOptions
-
     frames = tmp_path / 'frames'
     frames.mkdir()
     t = Teleop(TeleopOptions(source='file', input=str(frames), rate=15.0, domain_id=0))
