@@ -125,8 +125,11 @@ def main(argv: list[str] | None = None) -> int:
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(base_tree)], cwd=REPO, check=False)
 
-    print(f"\nbase {base_rev} vs this checkout {head_rev}{' + uncommitted changes' if dirty else ''}; "
-          f"median of {args.repeats} alternating runs each")
+    timed = [b for b in args.benches if b not in DETERMINISTIC]
+    print(f"\nbase {base_rev} vs this checkout {head_rev}{' + uncommitted changes' if dirty else ''}"
+          + (f"; {', '.join(timed)}: median of {args.repeats} alternating runs each" if timed else "")
+          + (f"; {', '.join(sorted(set(args.benches) & DETERMINISTIC))}: one run each (deterministic)"
+             if set(args.benches) & DETERMINISTIC else ""))
     w = max(len(k) for b in results.values() for k in b)
     print(f"{'bench':<6} {'quantity':<{w}} {'base':>10} {'this':>10} {'this/base':>10}")
     table = []
