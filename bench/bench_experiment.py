@@ -150,11 +150,9 @@ def main() -> None:
     for wt, r in wrows:
         print(f"| {wt:g} | {r['success']:.0%} | {r['lifting_ratio']:.3f} |")
 
-    import matplotlib
+    import matplotlib.pyplot as plt  # heavy optional: matplotlib (only the figure needs it)
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt.switch_backend("Agg")
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
     names = [n for n, _ in rows]
     ax[0].bar(names, [r["lifting_ratio"] * 100 for _, r in rows],

@@ -36,6 +36,7 @@ from pathlib import Path  # noqa: E402
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
+from scipy.spatial.transform import Rotation  # noqa: E402
 
 from hand_retarget_ros import skeleton as sk  # noqa: E402
 from hand_retarget_ros.hand_model import HandMapping, HandModel  # noqa: E402
@@ -123,8 +124,6 @@ def allegro_tips_fn(hand: HandModel):
 def dummy_base_pose(v: np.ndarray) -> np.ndarray:
     """dex-retargeting's dummy free joint (yourdfpy._add_dummy_joints): a chain of x, y, z prismatic
     then x, y, z revolute joints about the moving axes: T = Trans(v[:3]) · Rx · Ry · Rz."""
-    from scipy.spatial.transform import Rotation
-
     T = np.eye(4)
     T[:3, :3] = Rotation.from_euler("XYZ", v[3:6]).as_matrix()  # intrinsic x-y-z
     T[:3, 3] = v[:3]
@@ -132,8 +131,9 @@ def dummy_base_pose(v: np.ndarray) -> np.ndarray:
 
 
 def run_dex(kind: str, urdf_dir: Path, refs: np.ndarray, mj_joint_names: list[str], override=None):
+    # heavy optional: dex_retargeting (requirements-bench.txt; bench_allegro checks first that it imports)
     from dex_retargeting.constants import HandType, RetargetingType, RobotName, get_default_config_path
-    from dex_retargeting.retargeting_config import RetargetingConfig
+    from dex_retargeting.retargeting_config import RetargetingConfig  # heavy optional: dex_retargeting
 
     RetargetingConfig.set_default_urdf_dir(str(urdf_dir))
     rtype = {"position": RetargetingType.position, "vector": RetargetingType.vector}[kind]
@@ -202,10 +202,10 @@ def bench_allegro(args, rows: list, notes: list) -> None:
         notes.append("(b) dex-retargeting rows skipped (--no-peer)")
         return
     try:
-        import torch
+        import torch  # heavy optional: torch (dex-retargeting loads it; one thread, as the rest of the bench)
 
         torch.set_num_threads(1)
-        import dex_retargeting  # noqa: F401
+        import dex_retargeting  # noqa: F401  (heavy optional: requirements-bench.txt)
     except Exception as e:  # not installed, or a broken install
         notes.append(f"(b) dex-retargeting rows skipped: cannot import it ({type(e).__name__}: {e}); "
                      f"install with: .venv/bin/pip install -r requirements-bench.txt")

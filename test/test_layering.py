@@ -30,7 +30,10 @@ f) function-level imports (any import not at module level: inside a def or a cla
    at most :data:`MAX_FUNCTION_IMPORTS`, each of a module in :data:`HEAVY_OPTIONAL` (or below it), each with a
    one-line reason comment on the same line or the line above (e.g. ``# heavy optional: torch``). Heavy = costs
    seconds or hundreds of MB to import (torch); optional = not in requirements.txt (pyrealsense2, dex_retargeting);
-   a GL context module must be imported after ``MUJOCO_GL`` is chosen.
+   a GL context module must be imported after ``MUJOCO_GL`` is chosen. A module of the tree counts as heavy too
+   when its module-level imports reach a :data:`HEAVY_OPTIONAL` module, directly or through other modules of the
+   tree imported at their module level (:func:`heavy_first_party`; e.g. ``hand_pose_estimator.estimator``, which
+   imports torch at its top): importing it lazily is what keeps torch out of a light import path (the CLI).
 
 ``python test/test_layering.py --report`` prints the counts (cycles, function-level imports, cli importers, ...).
 """
@@ -370,18 +373,55 @@ def function_imports(tree: Tree) -> list[Imp]:
     return [i for i in tree.imports if i.function_level]
 
 
-def _heavy(target: str) -> bool:
+def _heavy_optional(target: str) -> bool:
     return any(_under(target, h) for h in HEAVY_OPTIONAL)
+
+
+def _loaded(tree: Tree, target: str) -> list[str]:
+    """The modules of the tree that importing ``target`` runs: it and its packages (``a.b.c``: ``a``, ``a.b``)."""
+    parts = target.split(".")
+    return [m for m in (".".join(parts[:k]) for k in range(1, len(parts) + 1)) if m in tree.modules]
+
+
+def heavy_first_party(tree: Tree) -> dict[str, str]:
+    """Module of the tree -> the :data:`HEAVY_OPTIONAL` module that importing it imports: one of its own
+    module-level imports, or (transitively) one of a module of the tree it imports at its module level."""
+    deps: dict[str, set[str]] = {m: set() for m in tree.modules}
+    heavy: dict[str, str] = {}
+    for i in tree.imports:
+        if i.function_level:
+            continue
+        if _heavy_optional(i.target):
+            heavy.setdefault(i.importer, i.target)
+        for m in _loaded(tree, i.target):
+            if m != i.importer:
+                deps[i.importer].add(m)
+    changed = True
+    while changed:  # fixpoint: ~100 modules, a few rounds
+        changed = False
+        for m, ds in deps.items():
+            if m in heavy:
+                continue
+            reached = next((heavy[d] for d in sorted(ds) if d in heavy), None)
+            if reached is not None:
+                heavy[m] = reached
+                changed = True
+    return heavy
+
+
+def _heavy(tree: Tree, target: str, heavy: dict[str, str]) -> bool:
+    return _heavy_optional(target) or any(m in heavy for m in _loaded(tree, target))
 
 
 def rule_f(tree: Tree) -> list[str]:
     fi = function_imports(tree)
+    heavy = heavy_first_party(tree)
     bad = []
     if len(fi) > MAX_FUNCTION_IMPORTS:
         bad.append(f"rule f: {len(fi)} function-level imports, at most {MAX_FUNCTION_IMPORTS}: move the others to the "
                    f"module top (the listed ones below)")
     for i in fi:
-        if not _heavy(i.target):
+        if not _heavy(tree, i.target, heavy):
             bad.append(f"{_where(i)} inside a function: rule f (function-level imports only for a heavy optional "
                        f"module, test_layering.HEAVY_OPTIONAL): import it at the module top")
         elif not i.comment_ok:
@@ -435,6 +475,18 @@ def test_f_function_level_imports():
     _fail(rule_f(scan()))
 
 
+def test_f_heavy_first_party_modules():
+    """The estimator and the network import torch at their top (so a lazy import of them is a lazy torch);
+    the CLI and the training module's top do not (``hand-retarget --help`` stays free of torch)."""
+    heavy = heavy_first_party(scan())
+    assert heavy.get("hand_pose_estimator.network") == "torch"
+    assert heavy.get("hand_pose_estimator.estimator") == "torch"  # through its own `import torch`
+    assert heavy.get("hand_pose_estimator.nodes.hpe_node") == "torch"
+    for light in ("hand_retarget_ros.cli", "hand_pose_estimator.train", "hand_pose_estimator.synth_bag",
+                  "hand_pose_estimator.datasets", "hand_retarget_ros.launcher"):
+        assert light not in heavy, f"{light} imports {heavy.get(light)} at module level (through the tree)"
+
+
 #: a citation of the design document that is not in the repository (the contracts are in docs/contracts.md)
 _DESIGN_CITATION = re.compile(r"DESIGN(?:\.md)?\s*\u00a7")
 _DOC_SUFFIXES = (".py", ".md", ".yaml", ".yml", ".xml", ".cfg", ".toml", ".txt", ".sh")
@@ -470,9 +522,13 @@ def report() -> None:
     mutual = mutual_pairs(g)
     print(f"mutually importing module pairs: {len(mutual)}: " + ", ".join(f"{a} <-> {b}" for a, b in mutual))
     per_tree = Counter(i.file.split("/")[0] for i in fi)
+    hf = heavy_first_party(tree)
     print(f"function-level imports: {len(fi)} (" + ", ".join(f"{t} {per_tree.get(t, 0)}" for t in TREES)
-          + f"; limit {MAX_FUNCTION_IMPORTS}); not heavy/optional: {sum(not _heavy(i.target) for i in fi)}; "
+          + f"; limit {MAX_FUNCTION_IMPORTS}); not heavy/optional: {sum(not _heavy(tree, i.target, hf) for i in fi)}; "
           f"without a reason comment: {sum(not i.comment_ok for i in fi)}")
+    via = sorted({i.target for i in fi if not _heavy_optional(i.target) and _heavy(tree, i.target, hf)})
+    print(f"  of modules of the tree that import a heavy optional one at their top: {len(via)}: "
+          + ", ".join(f"{m} ({next(hf[p] for p in _loaded(tree, m) if p in hf)})" for m in via))
     per_mod = Counter(i.target.split(".")[0] for i in fi)
     print("  by imported package: " + ", ".join(f"{m} {n}" for m, n in per_mod.most_common()))
     cli_imp = sorted({i.importer for i in tree.imports if kind(i.target) == "cli" and kind(i.importer) != "cli"})

@@ -38,12 +38,21 @@ from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import cv2
 import numpy as np
+from scipy.spatial.transform import Rotation
+from tqdm import tqdm
 
-from hand_retarget_ros.skeleton import N_JOINTS, bighand_to_mano
+from hand_retarget_ros.config import load_scene
+from hand_retarget_ros.hand_model import HandModel
+from hand_retarget_ros.skeleton import N_JOINTS, CameraExtrinsics, bighand_to_mano
 
 from . import preprocess as pp
+from .depth_noise import DepthNoise
+from .depth_render import DepthRenderer, random_thickness
 from .intrinsics import Intrinsics
+from .operator_camera import carried_object_poses
+from .synthetic_operator import HumanHandShape, OperatorConfig, SyntheticOperator
 
 JOINT_ORDERS = ("mano", "bighand")
 
@@ -97,18 +106,6 @@ class SyntheticSource:
 
     def iter_frames(self, shard: int = 0, shards: int = 1) -> Iterator[tuple[int, Frame]]:
         """(index, frame) for the groups ``shard, shard + shards, ...`` (frames in index order within)."""
-        import mujoco  # noqa: F401  (after hand_retarget_ros set MUJOCO_GL)
-        from scipy.spatial.transform import Rotation
-
-        from hand_retarget_ros.config import load_scene
-        from hand_retarget_ros.hand_model import HandModel
-        from hand_retarget_ros.skeleton import CameraExtrinsics
-
-        from .depth_noise import DepthNoise
-        from .depth_render import DepthRenderer, random_thickness
-        from .operator_camera import carried_object_poses
-        from .synthetic_operator import HumanHandShape, OperatorConfig, SyntheticOperator
-
         c = self.cfg
         setup = load_scene(c.scene_yaml)
         scene, camera = setup.scene, setup.camera
@@ -225,8 +222,6 @@ class FolderSource:
                 "flip_y": self.flip_y}
 
     def __getitem__(self, i: int) -> Frame:
-        import cv2
-
         p = self.root / self.files[i]
         d = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
         if d is None:
@@ -307,11 +302,10 @@ class CropSet:
                        self.cube, dict(self.meta), self.kind[idx])
 
     def torch_dataset(self):
-        import torch
-        from torch.utils.data import TensorDataset
+        import torch.utils.data  # heavy optional: torch (seconds to import; only training needs it)
 
-        return TensorDataset(torch.from_numpy(np.ascontiguousarray(self.images)),
-                             torch.from_numpy(np.ascontiguousarray(self.targets, dtype=np.float32)))
+        return torch.utils.data.TensorDataset(torch.from_numpy(np.ascontiguousarray(self.images)),
+                                              torch.from_numpy(np.ascontiguousarray(self.targets, dtype=np.float32)))
 
 
 def refined_center(joints_m: np.ndarray) -> np.ndarray:
@@ -321,8 +315,6 @@ def refined_center(joints_m: np.ndarray) -> np.ndarray:
 
 def _crop_shard(args: tuple) -> tuple[list[int], list[int], list, list, list, list, list]:
     source, shard, shards, cube_mm, size, det, refine_prob, jitter_mm, seed = args
-    import cv2
-
     cv2.setNumThreads(1)
     cfg = pp.DetectorConfig.from_dict(det)
     ok, missed, imgs, tg, cen, jts, kind = [], [], [], [], [], [], []
@@ -355,8 +347,6 @@ def build_crops(source, cube_mm: float = 250.0, size: int = 96, detector: pp.Det
     frame's crop is the *second-pass* one (``estimator.HandPoseEstimator`` re-crops around its first
     estimate): centred at the joints' centroid plus Gaussian ``refine_jitter_mm`` per axis; ``kind``
     in the meta says which (0 = detector, 1 = second pass)."""
-    from tqdm import tqdm
-
     det = (detector or pp.DetectorConfig()).to_dict()
     n = len(source)
     workers = max(1, int(workers))

@@ -83,13 +83,13 @@ def _ensure_headless_gl() -> None:
     MuJoCo then picks GLFW, which needs an X display) and there is no display, use EGL: the same choice
     the package makes, for a process whose first import happened to be ``mujoco`` (e.g. a test conftest)."""
     try:
-        from mujoco.rendering.classic import gl_context
+        from mujoco.rendering.classic import gl_context  # GL context module: after MUJOCO_GL is chosen
     except ImportError:
         return
     if (getattr(gl_context, "_MUJOCO_GL", "x") in ("", "glfw") and not os.environ.get("DISPLAY")
             and os.environ.get("PYOPENGL_PLATFORM", "egl").lower() == "egl" and "OpenGL.GL" not in sys.modules):
         try:
-            from mujoco.egl import GLContext
+            from mujoco.egl import GLContext  # GL context module: only when EGL is the choice
         except Exception:  # noqa: BLE001 - no EGL: Renderer() will raise its own error
             return
         gl_context.GLContext = GLContext

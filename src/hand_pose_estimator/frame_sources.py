@@ -11,16 +11,19 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-import hand_retarget_ros  # noqa: F401  (MUJOCO_GL=egl before mujoco)
 import cv2
 import numpy as np
 
-from hand_retarget_ros.depth_image import depth_image_to_mm
+import hand_retarget_ros  # noqa: F401  (MUJOCO_GL=egl before mujoco)
 from hand_retarget_ros.bag_read import read_topic_arrays
 from hand_retarget_ros.bag_types import BagError
 from hand_retarget_ros.config import load_scene
+from hand_retarget_ros.depth_image import depth_image_to_mm
+from hand_retarget_ros.hand_model import HandModel
 
+from .depth_noise import DepthNoise
 from .intrinsics import Intrinsics
+from .operator_camera import OperatorCamera
 
 __all__ = [
     "BagCameraSource",
@@ -93,12 +96,6 @@ class SyntheticCameraSource(CameraSource):
 
     def __init__(self, intrinsics: Intrinsics, hand_yaml: str, scene_yaml: str, seed: int, rate_hz: float,
                  noise_scale: float, seed_step: int, max_range_m: float):
-        # imported here: mujoco and its GL context are only needed by this source
-        from hand_retarget_ros.hand_model import HandModel
-
-        from .depth_noise import DepthNoise
-        from .operator_camera import OperatorCamera
-
         self.intrinsics = intrinsics
         setup = load_scene(scene_yaml)
         self.scene, self.camera = setup.scene, setup.camera
@@ -197,7 +194,7 @@ class RealSenseCameraSource(CameraSource):
 
     def __init__(self, width: int, height: int, fps: int, serial: str):
         try:
-            import pyrealsense2 as rs
+            import pyrealsense2 as rs  # heavy optional: pyrealsense2 (requirements-realsense.txt)
         except ImportError as e:
             raise SourceError(f"pyrealsense2 is not installed ({e}); install the optional extra with "
                               "`pip install -r requirements-realsense.txt` (needs Debian's libusb-1.0-0)") from None

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from hand_retarget_ros.bag_write import BagWriter
 from hand_retarget_ros.config import DEFAULT_INTRINSICS
@@ -19,7 +20,10 @@ from hand_retarget_ros.hand_model import HandModel
 from hand_retarget_ros.scene import SceneConfig
 from hand_retarget_ros.skeleton import CameraExtrinsics
 
+from .depth_noise import DepthNoise
+from .intrinsics import Intrinsics
 from .noise import HPENoise
+from .operator_camera import OperatorCamera
 from .synthetic_operator import Demonstration, OperatorConfig, SyntheticOperator
 
 OBJECT_DEFAULTS = {"sphere": [0.035], "cylinder": [0.03, 0.045], "box": [0.03, 0.03, 0.04]}
@@ -60,12 +64,7 @@ def synthesize_depth_hpe(hand_yaml: str, scene: SceneConfig, op: OperatorConfig,
     camera_node's synthetic source and hpe_node, offline. ``depth_noise``: a DepthNoise, None (clean depth)
     or "default"; ``intrinsics`` default config/camera_intrinsics.yaml. The renders' ground-truth joints are
     the operator's skeleton (``camera.to_camera(demo.skeleton_world)``, what the bag gets)."""
-    from tqdm import tqdm
-
-    from .depth_noise import DepthNoise
-    from .estimator import HandPoseEstimator
-    from .intrinsics import Intrinsics
-    from .operator_camera import OperatorCamera
+    from .estimator import HandPoseEstimator  # heavy optional: torch (the estimator imports it at its top)
 
     hand = HandModel(hand_yaml, scene)
     k = intrinsics or Intrinsics.from_yaml(DEFAULT_INTRINSICS)

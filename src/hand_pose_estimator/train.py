@@ -26,8 +26,11 @@ import time
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from .accuracy import joint_errors, summarize
+from .datasets import CropSet, FolderSource, Subset, SyntheticConfig, SyntheticSource, build_crops
+from .preprocess import DetectorConfig
 
 log = logging.getLogger("hand_pose_estimator.train")
 
@@ -72,8 +75,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 # --------------------------------------------------------------------------------------------------
 def evaluate(estimator, source, progress: bool = True, desc: str = "test") -> tuple[dict, dict]:
     """End-to-end accuracy (``summarize``) and timing of ``estimator`` on a frame source."""
-    from tqdm import tqdm
-
     errs, pre, net, tot = [], [], [], []
     n = 0
     for _, fr in tqdm(source.iter_frames(), total=len(source), desc=desc, disable=not progress, unit="frame",
@@ -99,8 +100,6 @@ def _key(d: dict) -> str:
 
 
 def _crops(source, a, name: str, refine_prob: float, seed: int):
-    from .datasets import CropSet, build_crops
-
     desc = {"source": source.describe(), "cube_mm": a.cube_mm, "size": a.size, "refine_prob": refine_prob,
             "seed": seed, "version": 1}
     path = Path(a.cache) / f"{name}_{_key(desc)}.npz" if a.cache else None
@@ -119,8 +118,6 @@ def _crops(source, a, name: str, refine_prob: float, seed: int):
 
 
 def _sources(a):
-    from .datasets import FolderSource, Subset, SyntheticConfig, SyntheticSource
-
     kind = a.data[0]
     if kind == "synthetic" and len(a.data) == 1:
         base = dict(frames_per_shape=a.frames_per_shape)
@@ -140,12 +137,11 @@ def _sources(a):
 
 
 def run(a: argparse.Namespace) -> int:
+    # heavy optional: torch (seconds to import); the estimator and the network import it at their top
     import torch
-    from tqdm import tqdm
 
-    from .estimator import HandPoseEstimator, load_checkpoint, save_checkpoint
-    from .network import HandPoseNet, count_parameters
-    from .preprocess import DetectorConfig
+    from .estimator import HandPoseEstimator, load_checkpoint, save_checkpoint  # heavy optional: torch (above)
+    from .network import HandPoseNet, count_parameters  # heavy optional: torch (above)
 
     logging.basicConfig(level=logging.INFO, format="[%(levelname)s] %(name)s: %(message)s", stream=sys.stderr)
     log.setLevel(logging.INFO)

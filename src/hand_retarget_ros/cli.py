@@ -7,11 +7,24 @@ import json
 import logging
 import sys
 
+from hand_pose_estimator.accuracy import joint_errors
+from hand_pose_estimator.noise import HPENoise
+from hand_pose_estimator.synth_bag import scene_for_object, synthesize, synthesize_depth_hpe, write_synth_bag
+from hand_pose_estimator.synthetic_operator import OperatorConfig
+from hand_pose_estimator.train import add_arguments as add_train_hpe_arguments
+from hand_pose_estimator.train import run as run_train_hpe
+
+from .bag_recovery import recover_bag
 from .bag_types import BagError
+from .cli_teleop import add_teleop_arguments, run_teleop
 from .config import DEFAULT_HAND, DEFAULT_SCENE, ConfigError, load_scene
 from .energies import EnergyWeights
+from .episode_writer import RecordingError
 from .evaluation import MODES
+from .hand_model import HandModel
+from .nodes.skeleton_player import main as play_main
 from .pso import PSOConfig
+from .replay import ReplayOptions, replay_bag
 from .retarget import METHODS, RetargetConfig
 
 RETARGET_DEFAULTS = RetargetConfig()  # argparse defaults of `replay` (each default written once, in the dataclass)
@@ -26,17 +39,10 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 
 def cmd_synth(a: argparse.Namespace) -> int:
-    from hand_pose_estimator.noise import HPENoise
-    from hand_pose_estimator.synth_bag import scene_for_object, synthesize, write_synth_bag
-    from hand_pose_estimator.synthetic_operator import OperatorConfig
-
     setup = load_scene(a.scene)
     scene, camera, frame_id = scene_for_object(setup.scene, a.object), setup.camera, setup.camera_frame_id
     op = OperatorConfig(seed=a.seed, rate_hz=a.rate)
     if a.noise == "depth-hpe":
-        from hand_pose_estimator.accuracy import joint_errors
-        from hand_pose_estimator.synth_bag import synthesize_depth_hpe
-
         res = synthesize_depth_hpe(a.hand, scene, op, camera, progress=True)
         err = joint_errors(res.noisy_cam[~res.dropped], camera.to_camera(res.demo.skeleton_world)[~res.dropped])
         hpe = f" (HPE mean joint error {err.mean():.1f} mm)" if err.size else ""
@@ -51,13 +57,9 @@ def cmd_synth(a: argparse.Namespace) -> int:
 
 
 def cmd_replay(a: argparse.Namespace) -> int:
-    from .replay import ReplayOptions, replay_bag
-
     setup = load_scene(a.scene)
     scene, camera = setup.scene, setup.camera
     if a.object is not None:
-        from hand_pose_estimator.synth_bag import scene_for_object
-
         scene = scene_for_object(scene, a.object)
     w_pose = 1.0 - a.w_task if a.w_pose is None else a.w_pose
     rc = RetargetConfig(method=a.method, eval_mode=a.eval, horizon=a.horizon, threads=a.threads,
@@ -80,8 +82,6 @@ def cmd_replay(a: argparse.Namespace) -> int:
 
 
 def cmd_info(a: argparse.Namespace) -> int:
-    from .hand_model import HandModel
-
     setup = load_scene(a.scene)
     camera, frame_id = setup.camera, setup.camera_frame_id
     info = HandModel(a.hand, setup.scene).describe()
@@ -104,9 +104,6 @@ def cmd_info(a: argparse.Namespace) -> int:
 
 
 def cmd_bag_recover(a: argparse.Namespace) -> int:
-    from .bag_recovery import recover_bag
-    from .episode_writer import RecordingError
-
     try:
         rep = recover_bag(a.path, a.out, force=a.force)
     except RecordingError as e:
@@ -130,24 +127,18 @@ def cmd_bag_recover(a: argparse.Namespace) -> int:
 
 
 def cmd_play(a: argparse.Namespace) -> int:
-    from .nodes.skeleton_player import main as play_main
-
     return play_main(overrides={"bag": a.bag, "topic": a.topic, "rate_scale": a.rate_scale, "loop": a.loop,
                                 "restamp": a.restamp, "start_delay_s": a.start_delay})
 
 
 def cmd_teleop(a: argparse.Namespace) -> int:
-    from .cli_teleop import run_teleop
-
     return run_teleop(a)
 
 
 def cmd_train_hpe(a: argparse.Namespace) -> int:
-    from hand_pose_estimator.train import run
-
     words = getattr(a, "command_line", [])
     a.argv = words[words.index("train-hpe") + 1:] if "train-hpe" in words else None
-    return run(a)
+    return run_train_hpe(a)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -233,14 +224,10 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--start-delay", type=float, default=1.0, help="seconds to wait before the first frame")
     pl.set_defaults(func=cmd_play)
 
-    from .cli_teleop import add_teleop_arguments
-
     t = sub.add_parser("teleop", help="run the live graph (depth camera -> HPE, or a skeleton player; retarget, "
                        "sim, optional recorder) as separate processes with a live status line")
     add_teleop_arguments(t)
     t.set_defaults(func=cmd_teleop)
-
-    from hand_pose_estimator.train import add_arguments as add_train_hpe_arguments
 
     th = sub.add_parser("train-hpe", help="train the depth hand pose network on synthetic renders or a real "
                         "dataset folder; writes a checkpoint + JSON report (hand_pose_estimator.train)")

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 import yaml
+from ament_index_python.packages import get_package_share_directory
 
 from .scene import SceneConfig
 from .skeleton import CameraExtrinsics, look_at_quat
@@ -51,12 +52,10 @@ def find_config(rel: str | Path) -> Path:
         if (d / rel).is_file():
             return d / rel
     try:
-        from ament_index_python.packages import get_package_share_directory  # ROS environment only
-
         share = Path(get_package_share_directory("hand_retarget_ros")) / "config" / rel
         if share.is_file():
             return share
-    except Exception:  # ament index absent or package not installed through colcon
+    except Exception:  # no ament index (AMENT_PREFIX_PATH unset) or the package not installed through colcon
         pass
     raise FileNotFoundError(f"config file {str(rel)!r} not found in {[str(d) for d in CONFIG_DIRS]}")
 

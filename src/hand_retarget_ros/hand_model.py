@@ -13,6 +13,7 @@ import numpy as np
 
 from . import skeleton as sk
 from .config import PACKAGE_DIR, ConfigError, build, read_yaml
+from .energies import default_joint_weights
 from .scene import SceneConfig, add_scene
 
 BASE_JOINTS = ("base_x", "base_y", "base_z", "base_rz", "base_ry", "base_rx")  # slides, then hinges z-y-x
@@ -282,8 +283,6 @@ class HandModel:
         self.bone_mask = self.kp_mask[sk.BONE_CHILD] & self.kp_mask[sk.PARENT[sk.BONE_CHILD]]
         self.angle_mask = self.kp_mask[sk.ANGLE_TRIPLETS].all(axis=1).astype(float)
         jw = np.asarray(mp.joint_weights, float) if mp.joint_weights else None
-        from .energies import default_joint_weights
-
         self.joint_weights = (jw if jw is not None else default_joint_weights()) * self.kp_mask
         self.neutral_actions = self._neutral()
         # the model's bone lengths are constant for rigid links: read them once at the neutral pose

@@ -12,6 +12,7 @@ from tqdm import tqdm
 
 from . import skeleton as sk
 from .bag_read import SkeletonBag, read_skeleton_bag
+from .bag_types import BagError
 from .bag_write import BagWriter
 from .hand_model import HandModel
 from .metrics import MetricsConfig, episode_metrics
@@ -19,6 +20,7 @@ from .retarget import RetargetConfig, Retargeter
 from .scene import SceneConfig
 from .sim import Simulator
 from .skeleton import WORLD_FRAMES
+from .video import EpisodeVideo
 
 log = logging.getLogger("hand_retarget_ros.replay")
 
@@ -60,8 +62,6 @@ def replay_frames(bag: SkeletonBag, opts: ReplayOptions, writer: BagWriter | Non
     iters = evals = gated = 0
     video = None
     if opts.video:
-        from .video import EpisodeVideo
-
         every = max(1, int(round(bag.rate_hz / 30)))
         video = EpisodeVideo(opts.video, hand.model, fps=bag.rate_hz / every, every=every)
     t0 = time.perf_counter()
@@ -131,8 +131,6 @@ def replay_bag(in_bag: str | Path, out_bag: str | Path | None, opts: ReplayOptio
                ) -> ReplayResult:
     bag = read_skeleton_bag(in_bag, opts.skeleton_topic, opts.object_topic)
     if not bag.frames:
-        from .bag_types import BagError
-
         raise BagError(f"{in_bag}: topic {opts.skeleton_topic} has no messages")
     if out_bag is None:
         return replay_frames(bag, opts)

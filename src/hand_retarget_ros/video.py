@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import mujoco
 import numpy as np
 
@@ -12,9 +13,6 @@ class EpisodeVideo:
 
     def __init__(self, path: str | Path, model: mujoco.MjModel, fps: float, every: int = 1,
                  size: tuple[int, int] = (640, 480)):
-        import cv2
-
-        self.cv2 = cv2
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.renderer = mujoco.Renderer(model, size[1], size[0])
@@ -35,8 +33,7 @@ class EpisodeVideo:
         self.renderer.update_scene(data, self.cam)
         img = np.ascontiguousarray(self.renderer.render()[:, :, ::-1])
         if text:
-            self.cv2.putText(img, text, (10, 24), self.cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1,
-                             self.cv2.LINE_AA)
+            cv2.putText(img, text, (10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
         self.writer.write(img)
         self.frames += 1
 

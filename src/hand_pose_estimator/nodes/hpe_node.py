@@ -25,9 +25,9 @@ from collections import deque
 from typing import Any
 
 import numpy as np
+import torch
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point
-from geometry_msgs.msg import PoseArray
+from geometry_msgs.msg import Point, PoseArray
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
@@ -38,8 +38,8 @@ from hand_retarget_ros import ros_conv as rc
 from hand_retarget_ros.depth_image import depth_image_to_mm
 from hand_retarget_ros.skeleton import BONE_CHILD, PARENT
 
-from ..intrinsics import Intrinsics
 from ..estimator import DEFAULT_CHECKPOINT, HandPoseEstimator
+from ..intrinsics import Intrinsics
 from . import SENSOR_QOS, ConfigError, LogLimiter, declare, run_node
 
 #: sensor-data QoS (best effort, volatile) keeping only the newest depth frame
@@ -96,8 +96,6 @@ class HPENode(Node):
         if not (np.isfinite(self.marker_radius) and self.marker_radius > 0):
             raise ConfigError(f"marker_radius must be > 0, got {self.marker_radius}")
         if device == "cuda":
-            import torch
-
             if not torch.cuda.is_available():
                 raise ConfigError("device cuda: no CUDA device (or torch is a CPU build)")
         self.est = HandPoseEstimator(ck or None, device=device, threads=threads, refine=refine)

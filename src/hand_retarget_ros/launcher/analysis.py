@@ -12,6 +12,7 @@ from hand_pose_estimator.accuracy import match_by_stamp, summarize
 
 from ..bag_read import describe_bag, read_skeleton_bag
 from ..episode_metadata import read_episode_metadata
+from ..nodes.retarget_node import retarget_config
 from ..replay import ReplayOptions, replay_bag
 from ..retarget import RetargetConfig
 from .graph import GRAPH, GT_TOPIC, SKELETON_TOPIC
@@ -25,9 +26,6 @@ REPLAY_KEYS = ('frames', 'lifting_ratio', 'success', 'max_lift', 'interest_frame
 def live_retarget_config(overrides: dict[str, Any] | None = None, cfg: Path | None = None) -> RetargetConfig:
     """The RetargetConfig the live retarget node runs: config/retarget_node.yaml plus ``overrides``,
     through the node's own ``retarget_config`` (so an offline replay optimises exactly the same way)."""
-    # the node module imports rclpy: only this function needs it
-    from ..nodes.retarget_node import retarget_config
-
     node = GRAPH['retarget_node']
     path = (cfg or config_dir()) / node.params_file
     p = dict((yaml.safe_load(path.read_text()) or {}).get(node.name, {}).get('ros__parameters', {}))

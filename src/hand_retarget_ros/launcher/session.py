@@ -24,19 +24,17 @@ import tempfile
 import threading
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from hand_pose_estimator.noise import HPENoise
 from hand_pose_estimator.synth_bag import scene_for_object, synthesize, write_synth_bag
 from hand_pose_estimator.synthetic_operator import OperatorConfig
 
 from .graph import GRAPH, RunInputs
+from .monitor import Monitor
 from .options import SOURCES, TeleopError, TeleopOptions
 from .processes import Processes, config_dir, pick_domain_id, ros_env
 from .scene_files import load_scene, write_object_scene
-
-if TYPE_CHECKING:
-    from .monitor import Monitor
 
 
 class Teleop:
@@ -129,9 +127,6 @@ class Teleop:
     # -- run ---------------------------------------------------------------------------------
 
     def run(self) -> dict[str, Any]:
-        # rclpy: only a run needs it (the options, the graph table and the analysis import without ROS)
-        from .monitor import Monitor
-
         o = self.opts
         before = set(self.output_dir.iterdir()) if self.output_dir.is_dir() else set()
         t_start = time.monotonic()
