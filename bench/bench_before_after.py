@@ -34,11 +34,36 @@ REPO = Path(__file__).resolve().parents[1]
 #: per bench: the script's small-run arguments, and how to read the tracked numbers from its JSON
 BENCH_ARGS = {
     "ik": ["--frames", "300", "--no-peer"],
-    "pso": ["--frames", "10", "--physics-frames", "1", "--repeats", "1", "--threads", "1", "--modes", "kinematic",
-            "physics-frame", "--no-gil-check"],
+    "pso": [
+        "--frames",
+        "10",
+        "--physics-frames",
+        "1",
+        "--repeats",
+        "1",
+        "--threads",
+        "1",
+        "--modes",
+        "kinematic",
+        "physics-frame",
+        "--no-gil-check",
+    ],
     # a short Fig. 5 run: the first 4 seeds, IK vs Hybrid 25x50 (2 PSO seeds), no physics row
-    "experiment": ["--trajectories", "4", "--all-seeds", "--configs", "25x50", "--w-tasks", "0.8", "--pso-seeds", "2",
-                   "--physics-row", "0", "--jobs", "2"],
+    "experiment": [
+        "--trajectories",
+        "4",
+        "--all-seeds",
+        "--configs",
+        "25x50",
+        "--w-tasks",
+        "0.8",
+        "--pso-seeds",
+        "2",
+        "--physics-row",
+        "0",
+        "--jobs",
+        "2",
+    ],
 }
 #: benches whose numbers are deterministic (fixed seeds): run once per tree, whatever --repeats says
 DETERMINISTIC = {"experiment"}
@@ -95,19 +120,27 @@ def run_one(tree: Path, bench: str, extra: list[str], out: Path) -> dict[str, fl
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    ap = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__
+    )
     ap.add_argument("--base", required=True, help="git revision to compare against (e.g. a commit hash, HEAD~3)")
-    ap.add_argument("--benches", nargs="+", choices=sorted(BENCH_ARGS), default=sorted(BENCH_ARGS),
-                    help="which bench/bench_<name>.py scripts to run (default: all of them)")
+    ap.add_argument(
+        "--benches",
+        nargs="+",
+        choices=sorted(BENCH_ARGS),
+        default=sorted(BENCH_ARGS),
+        help="which bench/bench_<name>.py scripts to run (default: all of them)",
+    )
     ap.add_argument("--repeats", type=int, default=2, help="alternating runs per tree and bench (default 2)")
     ap.add_argument("--out", default=str(REPO / "bench" / "out" / "before_after.json"), help="JSON results file")
     args = ap.parse_args(argv)
 
-    base_rev = subprocess.run(["git", "rev-parse", "--short", args.base], cwd=REPO, capture_output=True, text=True,
-                              check=True).stdout.strip()
-    head_rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True, text=True,
-                              check=True).stdout.strip()
+    base_rev = subprocess.run(
+        ["git", "rev-parse", "--short", args.base], cwd=REPO, capture_output=True, text=True, check=True
+    ).stdout.strip()
+    head_rev = subprocess.run(
+        ["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True, text=True, check=True
+    ).stdout.strip()
     dirty = subprocess.run(["git", "status", "--porcelain"], cwd=REPO, capture_output=True, text=True).stdout.strip()
     results: dict[str, dict[str, dict[str, list[float]]]] = {}
     with tempfile.TemporaryDirectory(prefix="bench_base_") as tmp:
@@ -115,8 +148,12 @@ def main(argv: list[str] | None = None) -> int:
         subprocess.run(["git", "worktree", "add", "--detach", "-q", str(base_tree), base_rev], cwd=REPO, check=True)
         try:
             trees = {"base": base_tree, "this": REPO}
-            jobs = [(b, r, side) for b in args.benches for r in range(1 if b in DETERMINISTIC else args.repeats)
-                    for side in ("base", "this")]
+            jobs = [
+                (b, r, side)
+                for b in args.benches
+                for r in range(1 if b in DETERMINISTIC else args.repeats)
+                for side in ("base", "this")
+            ]
             for bench, rep, side in tqdm(jobs, desc="bench runs", unit="run"):
                 out = Path(tmp) / (f"{bench}_{side}_{rep}" if bench in DETERMINISTIC else f"{bench}_{side}_{rep}.json")
                 vals = run_one(trees[side], bench, tree_args(bench), out)
@@ -126,10 +163,15 @@ def main(argv: list[str] | None = None) -> int:
             subprocess.run(["git", "worktree", "remove", "--force", str(base_tree)], cwd=REPO, check=False)
 
     timed = [b for b in args.benches if b not in DETERMINISTIC]
-    print(f"\nbase {base_rev} vs this checkout {head_rev}{' + uncommitted changes' if dirty else ''}"
-          + (f"; {', '.join(timed)}: median of {args.repeats} alternating runs each" if timed else "")
-          + (f"; {', '.join(sorted(set(args.benches) & DETERMINISTIC))}: one run each (deterministic)"
-             if set(args.benches) & DETERMINISTIC else ""))
+    print(
+        f"\nbase {base_rev} vs this checkout {head_rev}{' + uncommitted changes' if dirty else ''}"
+        + (f"; {', '.join(timed)}: median of {args.repeats} alternating runs each" if timed else "")
+        + (
+            f"; {', '.join(sorted(set(args.benches) & DETERMINISTIC))}: one run each (deterministic)"
+            if set(args.benches) & DETERMINISTIC
+            else ""
+        )
+    )
     w = max(len(k) for b in results.values() for k in b)
     print(f"{'bench':<6} {'quantity':<{w}} {'base':>10} {'this':>10} {'this/base':>10}")
     table = []
@@ -144,8 +186,11 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{bench:<6} {k:<{w}} {b:10.3f} {t:10.3f} {ratio:9.3f}x")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"base": base_rev, "this": head_rev, "dirty": bool(dirty), "repeats": args.repeats,
-                               "rows": table}, indent=1))
+    out.write_text(
+        json.dumps(
+            {"base": base_rev, "this": head_rev, "dirty": bool(dirty), "repeats": args.repeats, "rows": table}, indent=1
+        )
+    )
     print(f"wrote {out}")
     return 0
 

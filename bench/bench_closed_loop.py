@@ -17,6 +17,7 @@ dropped when a node lags) and ``--source skeleton`` on the gt+hpe-noise bag, bot
 Prints markdown tables (skeleton error, lifting ratio mean ± s.e.m. and success per stream and method, the
 ratio of the HPE stream to the noise model) and writes JSON under --out.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -36,7 +37,6 @@ from tqdm import tqdm  # noqa: E402
 
 import bench_common  # noqa: E402
 from bench_common import mean_sem, table_header  # noqa: E402
-
 from hand_pose_estimator.accuracy import joint_errors  # noqa: E402
 from hand_pose_estimator.synth_bag import SynthResult  # noqa: E402
 from hand_retarget_ros.launcher import TeleopOptions, live_retarget_config, run_live  # noqa: E402
@@ -61,8 +61,13 @@ def make_bag(job: tuple[str, int, Path]) -> tuple[str, int, str, dict]:
         gt = camera.to_camera(res.demo.skeleton_world)
         ok = ~res.dropped
         err = joint_errors(res.noisy_cam[ok], gt[ok])
-        info.update(frames=int(len(ok)), dropped=int((~ok).sum()), mean_mm=float(err.mean()),
-                    max_below_20mm=float((err.max(1) < 20).mean()), gen_s=time.perf_counter() - t0)
+        info.update(
+            frames=int(len(ok)),
+            dropped=int((~ok).sum()),
+            mean_mm=float(err.mean()),
+            max_below_20mm=float((err.max(1) < 20).mean()),
+            gen_s=time.perf_counter() - t0,
+        )
         if res.hpe_ms is not None:
             info["hpe_ms"] = float(np.nanmean(res.hpe_ms))
 
@@ -91,8 +96,18 @@ def replay_job(job: tuple) -> tuple:
 
 
 def live_job(source: str, seed: int, bag: str | None) -> dict:
-    return run_live(TeleopOptions(source=source, bag=bag, seed=seed, rate=RATE_HZ, method="hybrid",
-                                  eval_mode="kinematic", status="off", startup_timeout=90.0))
+    return run_live(
+        TeleopOptions(
+            source=source,
+            bag=bag,
+            seed=seed,
+            rate=RATE_HZ,
+            method="hybrid",
+            eval_mode="kinematic",
+            status="off",
+            startup_timeout=90.0,
+        )
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -100,8 +115,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=10, help="operator seeds 0..N-1, unselected (default 10)")
     ap.add_argument("--pso-seeds", type=int, default=2, help="PSO seeds per Hybrid configuration (default 2)")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes for bags and replays (default 2)")
-    ap.add_argument("--live", type=int, default=0, metavar="N",
-                    help="also run the first N seeds live (teleop, both sources; ~25 s each, the whole machine)")
+    ap.add_argument(
+        "--live",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also run the first N seeds live (teleop, both sources; ~25 s each, the whole machine)",
+    )
     ap.add_argument("--live-only", action="store_true", help="skip the offline replays (the live runs only)")
     ap.add_argument("--out", default="bench/out/closed_loop", help="bags and results.json go here")
     a = ap.parse_args(argv)
@@ -118,35 +138,53 @@ def main(argv: list[str] | None = None) -> int:
             bags[stream, seed] = path
             skel[stream].append(info)
         cfgs = {} if a.live_only else methods(a.pso_seeds)
-        jobs = [(s, seed, m, k, bags[s, seed], rc) for m, rcs in cfgs.items() for k, rc in enumerate(rcs)
-                for seed in seeds for s in STREAMS]
+        jobs = [
+            (s, seed, m, k, bags[s, seed], rc)
+            for m, rcs in cfgs.items()
+            for k, rc in enumerate(rcs)
+            for seed in seeds
+            for s in STREAMS
+        ]
         res: dict[tuple[str, str], list[dict]] = {}
         for stream, seed, method, k, m in tqdm(ex.map(replay_job, jobs), total=len(jobs), desc="replays"):
             res.setdefault((stream, method), []).append(dict(m, seed=seed, pso_seed=k))
 
     live: dict[str, list[dict]] = {}
-    for seed in tqdm(seeds[:a.live], desc="live runs", disable=not a.live):
-        live.setdefault("live closed loop (camera -> HPE)", []).append(dict(live_job("synthetic", seed, None), seed=seed))
+    for seed in tqdm(seeds[: a.live], desc="live runs", disable=not a.live):
+        live.setdefault("live closed loop (camera -> HPE)", []).append(
+            dict(live_job("synthetic", seed, None), seed=seed)
+        )
         live.setdefault("live skeleton player (gt+hpe-noise)", []).append(
-            dict(live_job("skeleton", seed, bags["gt+hpe-noise", seed]), seed=seed))
+            dict(live_job("skeleton", seed, bags["gt+hpe-noise", seed]), seed=seed)
+        )
 
-    print(f"\n## Closed loop vs noise model: seeds 0..{a.seeds - 1} at {RATE_HZ:g} Hz "
-          f"(load {os.getloadavg()[0]:.1f}, {time.perf_counter() - t_start:.0f} s)\n")
-    print(table_header(["skeleton stream", "mean joint error", "frames with max error < 20 mm", "dropped frames",
-                        "HPE ms/frame"]))
+    print(
+        f"\n## Closed loop vs noise model: seeds 0..{a.seeds - 1} at {RATE_HZ:g} Hz "
+        f"(load {os.getloadavg()[0]:.1f}, {time.perf_counter() - t_start:.0f} s)\n"
+    )
+    print(
+        table_header(
+            ["skeleton stream", "mean joint error", "frames with max error < 20 mm", "dropped frames", "HPE ms/frame"]
+        )
+    )
     for s in STREAMS:
         i = skel[s]
         ms = f"{np.mean([x['hpe_ms'] for x in i]):.1f}" if "hpe_ms" in i[0] else "-"
-        print(f"| {s} | {np.mean([x['mean_mm'] for x in i]):.1f} mm | {100 * np.mean([x['max_below_20mm'] for x in i]):.0f} % "
-              f"| {sum(x['dropped'] for x in i)}/{sum(x['frames'] for x in i)} | {ms} |")
+        print(
+            f"| {s} | {np.mean([x['mean_mm'] for x in i]):.1f} mm "
+            f"| {100 * np.mean([x['max_below_20mm'] for x in i]):.0f} % "
+            f"| {sum(x['dropped'] for x in i)}/{sum(x['frames'] for x in i)} | {ms} |"
+        )
     if not cfgs:
         print("(offline replays skipped: --live-only)")
     print("\n" + table_header(["method", "stream", "lifting ratio (mean ± s.e.m.)", "success", "runs"]))
     for m in cfgs:
         for s in STREAMS:
             r = res[s, m]
-            print(f"| {m} | {s} | {mean_sem([x['lifting_ratio'] for x in r])} | "
-                  f"{100 * np.mean([x['success'] for x in r]):.0f} % | {len(r)} |")
+            print(
+                f"| {m} | {s} | {mean_sem([x['lifting_ratio'] for x in r])} | "
+                f"{100 * np.mean([x['success'] for x in r]):.0f} % | {len(r)} |"
+            )
     print("\n" + table_header(["method", "depth+HPE ÷ gt+hpe-noise (lifting ratio)", "Hybrid ÷ IK on depth+HPE"]))
     ik_hpe = np.mean([x["lifting_ratio"] for x in res["depth+HPE", "IK"]]) if cfgs else 0.0
     for m in cfgs:
@@ -156,20 +194,45 @@ def main(argv: list[str] | None = None) -> int:
         r2 = f"{a_ / ik_hpe:.2f}" if ik_hpe > 0 and m != "IK" else "-"
         print(f"| {m} | {r1} | {r2} |")
     if live:
-        print("\n" + table_header(["live run (Hybrid kinematic)", "lifting ratio", "success", "HPE error",
-                                   "frame -> first actions p50 / p95", "all actions p50 / p95", "actions Hz"]))
+        print(
+            "\n"
+            + table_header(
+                [
+                    "live run (Hybrid kinematic)",
+                    "lifting ratio",
+                    "success",
+                    "HPE error",
+                    "frame -> first actions p50 / p95",
+                    "all actions p50 / p95",
+                    "actions Hz",
+                ]
+            )
+        )
         for label, runs in live.items():
             hpe = [r["hpe"]["mean_mm"] for r in runs if r.get("hpe", {}).get("detected")]
-            print(f"| {label} | {mean_sem([r.get('lifting_ratio', 0.0) for r in runs])} | "
-                  f"{100 * np.mean([bool(r.get('success')) for r in runs]):.0f} % | "
-                  f"{f'{np.mean(hpe):.1f} mm' if hpe else '-'} | "
-                  f"{np.median([r['frame_latency_p50_ms'] for r in runs]):.0f} / "
-                  f"{np.median([r['frame_latency_p95_ms'] for r in runs]):.0f} ms | "
-                  f"{np.median([r['latency_p50_ms'] for r in runs]):.0f} / {np.median([r['latency_p95_ms'] for r in runs]):.0f} ms | "
-                  f"{np.mean([r['actions_rate_hz'] for r in runs]):.1f} |")
-    (out / ("results_live.json" if a.live_only else "results.json")).write_text(json.dumps(
-        {"skeleton": skel, "replay": {f"{s} | {m}": v for (s, m), v in res.items()}, "live": live,
-         "seeds": seeds, "pso_seeds": a.pso_seeds}, indent=1, default=str))
+            print(
+                f"| {label} | {mean_sem([r.get('lifting_ratio', 0.0) for r in runs])} | "
+                f"{100 * np.mean([bool(r.get('success')) for r in runs]):.0f} % | "
+                f"{f'{np.mean(hpe):.1f} mm' if hpe else '-'} | "
+                f"{np.median([r['frame_latency_p50_ms'] for r in runs]):.0f} / "
+                f"{np.median([r['frame_latency_p95_ms'] for r in runs]):.0f} ms | "
+                f"{np.median([r['latency_p50_ms'] for r in runs]):.0f} / "
+                f"{np.median([r['latency_p95_ms'] for r in runs]):.0f} ms | "
+                f"{np.mean([r['actions_rate_hz'] for r in runs]):.1f} |"
+            )
+    (out / ("results_live.json" if a.live_only else "results.json")).write_text(
+        json.dumps(
+            {
+                "skeleton": skel,
+                "replay": {f"{s} | {m}": v for (s, m), v in res.items()},
+                "live": live,
+                "seeds": seeds,
+                "pso_seeds": a.pso_seeds,
+            },
+            indent=1,
+            default=str,
+        )
+    )
     print(f"\nresults: {out / ('results_live.json' if a.live_only else 'results.json')}")
     return 0
 

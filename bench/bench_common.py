@@ -3,6 +3,7 @@
 A benchmark imports it as ``import bench_common`` (a script's own folder is on ``sys.path``); the package
 itself comes from the install (``pip install -e .`` / the Makefile's venv).
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Sequence
@@ -37,8 +38,15 @@ def synth_operator(seed: int, rate_hz: float = 60.0, *, depth_hpe: bool = False)
     return synthesize(HAND, scene, op, HPENoise.preset("hpe"), camera)
 
 
-def make_bag(path: Path, seed: int, rate_hz: float = 60.0, *, depth_hpe: bool = False, overwrite: bool = False,
-             on_write: Callable[[SynthResult], None] | None = None) -> Path:
+def make_bag(
+    path: Path,
+    seed: int,
+    rate_hz: float = 60.0,
+    *,
+    depth_hpe: bool = False,
+    overwrite: bool = False,
+    on_write: Callable[[SynthResult], None] | None = None,
+) -> Path:
     """The skeleton bag of :func:`synth_operator` at ``path``, cached: written only when missing (or with
     ``overwrite``); ``on_write`` sees the freshly synthesised operator."""
     if path.exists() and not overwrite:
@@ -58,7 +66,7 @@ def fmt(x: float | None, spec: str = ".1f") -> str:
 
 
 def mean_sem(xs: Iterable[float]) -> str:
-    """"mean ± standard error of the mean" (3 decimals), "-" for no values."""
+    """ "mean ± standard error of the mean" (3 decimals), "-" for no values."""
     a = np.asarray(list(xs), float)
     return f"{a.mean():.3f} ± {a.std() / np.sqrt(len(a)):.3f}" if len(a) else "-"
 

@@ -6,6 +6,7 @@ As in the paper, the trajectories are ones where IK mostly fails: by default the
 IK replay is not successful (``--all-seeds`` takes the first N seeds whatever IK does).
 Prints markdown tables and writes PNG plots + JSON under --out.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -23,7 +24,6 @@ from tqdm import tqdm  # noqa: E402
 
 import bench_common  # noqa: E402
 from bench_common import HAND, table_header  # noqa: E402
-
 from hand_retarget_ros.energies import EnergyWeights  # noqa: E402
 from hand_retarget_ros.pso import PSOConfig  # noqa: E402
 from hand_retarget_ros.replay import ReplayOptions, replay_bag  # noqa: E402
@@ -38,9 +38,14 @@ def run_one(job: tuple) -> tuple:
     key, bag, method, swarm, iters, w_task, eval_mode, horizon, extra = job
     pso_seed = key[-1] if isinstance(key, tuple) else 0  # keys end with the PSO seed
     w = EnergyWeights(w_task=w_task, w_pose=1.0 - w_task)
-    rc = RetargetConfig(method=method, eval_mode=eval_mode, horizon=horizon, weights=w,
-                        grip_offset=extra.get("grip_offset"),
-                        pso=PSOConfig(swarm=swarm, iterations=iters, seed=pso_seed))
+    rc = RetargetConfig(
+        method=method,
+        eval_mode=eval_mode,
+        horizon=horizon,
+        weights=w,
+        grip_offset=extra.get("grip_offset"),
+        pso=PSOConfig(swarm=swarm, iterations=iters, seed=pso_seed),
+    )
     t0 = time.perf_counter()
     m = replay_bag(bag, None, ReplayOptions(hand=HAND, retarget=rc, progress=False)).metrics
     m["wall_s"] = time.perf_counter() - t0
@@ -62,22 +67,42 @@ def summarize(ms: list[dict]) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--trajectories", type=int, default=10, help="number of trajectories (default 10, the paper's)")
-    ap.add_argument("--all-seeds", action="store_true",
-                    help="use seeds 0..N-1 instead of the first N seeds on which IK fails (the paper's selection)")
+    ap.add_argument(
+        "--all-seeds",
+        action="store_true",
+        help="use seeds 0..N-1 instead of the first N seeds on which IK fails (the paper's selection)",
+    )
     ap.add_argument("--max-seed", type=int, default=60, help="how many seeds to scan for IK failures")
     ap.add_argument("--configs", default="5x5,25x25,25x50,100x100", help="swarm x iterations list for Fig. 5 left")
     ap.add_argument("--w-tasks", default="0,0.2,0.5,0.8,1", help="ω_task values for Fig. 5 right (at 25x50)")
-    ap.add_argument("--eval", choices=["kinematic", "physics"], default="kinematic",
-                    help="particle evaluation mode (physics is ~20-50x slower)")
+    ap.add_argument(
+        "--eval",
+        choices=["kinematic", "physics"],
+        default="kinematic",
+        help="particle evaluation mode (physics is ~20-50x slower)",
+    )
     ap.add_argument("--horizon", type=float, default=1 / 60, help="physics horizon in s (the authors' 0.1 is slowest)")
-    ap.add_argument("--grip-offset", type=float, default=0.012,
-                    help="also run 25x50 with this E_task penetration optimum in m, next to the default (the "
-                         "authors' 4 mm); default 0.012: a deeper kinematic target that squeezes harder")
-    ap.add_argument("--pso-seeds", type=int, default=3,
-                    help="PSO seeds per trajectory (results vary a lot between seeds; means are over all runs)")
-    ap.add_argument("--physics-row", type=float, default=1 / 60, metavar="HORIZON",
-                    help="with --eval kinematic, also run Hybrid 25x50 in physics mode with this horizon (s) on the "
-                         "same trajectories, one PSO seed (0 = skip; physics is ~20x slower)")
+    ap.add_argument(
+        "--grip-offset",
+        type=float,
+        default=0.012,
+        help="also run 25x50 with this E_task penetration optimum in m, next to the default (the "
+        "authors' 4 mm); default 0.012: a deeper kinematic target that squeezes harder",
+    )
+    ap.add_argument(
+        "--pso-seeds",
+        type=int,
+        default=3,
+        help="PSO seeds per trajectory (results vary a lot between seeds; means are over all runs)",
+    )
+    ap.add_argument(
+        "--physics-row",
+        type=float,
+        default=1 / 60,
+        metavar="HORIZON",
+        help="with --eval kinematic, also run Hybrid 25x50 in physics mode with this horizon (s) on the "
+        "same trajectories, one PSO seed (0 = skip; physics is ~20x slower)",
+    )
     ap.add_argument("--jobs", type=int, default=2, help="worker processes")
     ap.add_argument("--out", default="bench/out/experiment", help="output folder for bags, JSON and plots")
     a = ap.parse_args()
@@ -112,8 +137,10 @@ def main() -> None:
             if wt != 0.8:
                 jobs += [(("wtask", wt, s, r), bags[s], "hybrid", 25, 50, wt, a.eval, a.horizon, {}) for s, r in runs]
         if a.grip_offset is not None:
-            jobs += [(("grip", s, r), bags[s], "hybrid", 25, 50, 0.8, a.eval, a.horizon,
-                      {"grip_offset": a.grip_offset}) for s, r in runs]
+            jobs += [
+                (("grip", s, r), bags[s], "hybrid", 25, 50, 0.8, a.eval, a.horizon, {"grip_offset": a.grip_offset})
+                for s, r in runs
+            ]
         if a.physics_row > 0 and a.eval == "kinematic":
             jobs += [(("phys", s, 0), bags[s], "hybrid", 25, 50, 0.8, "physics", a.physics_row, {}) for s in seeds]
         res = {}
@@ -124,25 +151,48 @@ def main() -> None:
     for sw, it in configs:
         rows.append((f"Hybrid {sw}x{it}", summarize([res[("size", sw, it, s, r)] for s, r in runs])))
     if a.grip_offset is not None:
-        rows.append((f"Hybrid 25x50, grip {a.grip_offset * 1000:g} mm",
-                     summarize([res[("grip", s, r)] for s, r in runs])))
+        rows.append(
+            (f"Hybrid 25x50, grip {a.grip_offset * 1000:g} mm", summarize([res[("grip", s, r)] for s, r in runs]))
+        )
     if a.physics_row > 0 and a.eval == "kinematic":
-        rows.append((f"Hybrid 25x50, physics {a.physics_row * 1000:.1f} ms horizon",
-                     summarize([res[("phys", s, 0)] for s in seeds])))
+        rows.append(
+            (
+                f"Hybrid 25x50, physics {a.physics_row * 1000:.1f} ms horizon",
+                summarize([res[("phys", s, 0)] for s in seeds]),
+            )
+        )
     ik_ratio = rows[0][1]["lifting_ratio"]
     sel = "first seeds where IK fails" if not a.all_seeds else "seeds 0..N-1"
-    print(f"\nFig. 5 left: {len(seeds)} trajectories ({sel}: {seeds}) x {a.pso_seeds} PSO seeds, eval={a.eval}, "
-          f"hpe noise")
-    print(table_header(["method", "runs", "lifting ratio (mean ± s.e.m.; std)", "vs IK", "success",
-                        "PSO iterations/frame", "frames/s"]))
+    print(
+        f"\nFig. 5 left: {len(seeds)} trajectories ({sel}: {seeds}) x {a.pso_seeds} PSO seeds, eval={a.eval}, hpe noise"
+    )
+    print(
+        table_header(
+            [
+                "method",
+                "runs",
+                "lifting ratio (mean ± s.e.m.; std)",
+                "vs IK",
+                "success",
+                "PSO iterations/frame",
+                "frames/s",
+            ]
+        )
+    )
     for name, r in rows:
         ratio = r["lifting_ratio"] / ik_ratio if ik_ratio > 0 else float("inf")
-        print(f"| {name} | {r['n']} | {r['lifting_ratio']:.3f} ± {r['lifting_ratio_sem']:.3f}; {r['lifting_ratio_std']:.3f} "
-              f"| {ratio:.2f}x | {r['success']:.0%} | {r['mean_pso_iterations']:.1f} | {r['fps']:.0f} |")
+        print(
+            f"| {name} | {r['n']} | {r['lifting_ratio']:.3f} ± {r['lifting_ratio_sem']:.3f}; "
+            f"{r['lifting_ratio_std']:.3f} "
+            f"| {ratio:.2f}x | {r['success']:.0%} | {r['mean_pso_iterations']:.1f} | {r['fps']:.0f} |"
+        )
     wrows = []
     for wt in w_tasks:
-        ms = [res[("size", 25, 50, s, r)] if wt == 0.8 else res[("wtask", wt, s, r)] for s, r in runs] \
-            if (25, 50) in configs or wt != 0.8 else None
+        ms = (
+            [res[("size", 25, 50, s, r)] if wt == 0.8 else res[("wtask", wt, s, r)] for s, r in runs]
+            if (25, 50) in configs or wt != 0.8
+            else None
+        )
         if ms:
             wrows.append((wt, summarize(ms)))
     print(f"\nFig. 5 right: success vs ω_task (25x50, ω_pose = 1 - ω_task); IK success {rows[0][1]['success']:.0%}")
@@ -155,9 +205,13 @@ def main() -> None:
     plt.switch_backend("Agg")
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
     names = [n for n, _ in rows]
-    ax[0].bar(names, [r["lifting_ratio"] * 100 for _, r in rows],
-              yerr=[r["lifting_ratio_sem"] * 100 for _, r in rows], capsize=3,
-              color=["gray"] + ["tab:blue"] * (len(rows) - 1))
+    ax[0].bar(
+        names,
+        [r["lifting_ratio"] * 100 for _, r in rows],
+        yerr=[r["lifting_ratio_sem"] * 100 for _, r in rows],
+        capsize=3,
+        color=["gray"] + ["tab:blue"] * (len(rows) - 1),
+    )
     ax[0].set_ylabel("lifting frames in sequence of interest (%, ± s.e.m.)")
     ax[0].set_title(f"Lifting ratio, {len(seeds)} hpe trajectories ({a.eval})")
     ax[0].tick_params(axis="x", rotation=30)
@@ -169,10 +223,19 @@ def main() -> None:
     ax[1].legend()
     fig.tight_layout()
     fig.savefig(out / "fig5.png", dpi=120)
-    (out / "results.json").write_text(json.dumps({
-        "seeds": seeds, "eval": a.eval, "ik": {str(s): ik[s] for s in seeds},
-        "rows": {n: r for n, r in rows}, "w_task": {str(w): r for w, r in wrows},
-        "runs": {"/".join(map(str, k)): m for k, m in res.items()}}, indent=1))
+    (out / "results.json").write_text(
+        json.dumps(
+            {
+                "seeds": seeds,
+                "eval": a.eval,
+                "ik": {str(s): ik[s] for s in seeds},
+                "rows": {n: r for n, r in rows},
+                "w_task": {str(w): r for w, r in wrows},
+                "runs": {"/".join(map(str, k)): m for k, m in res.items()},
+            },
+            indent=1,
+        )
+    )
     print(f"\nwrote {out / 'fig5.png'} and {out / 'results.json'}")
 
 

@@ -19,12 +19,18 @@
 
 Usage: .venv/bin/python bench/bench_ik.py [--frames 1000] [--no-peer] [--peer-dir DIR] [--out FILE]
 """
+
 from __future__ import annotations
 
 import os
 
-for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS",
-           "VECLIB_MAXIMUM_THREADS"):
+for _v in (
+    "OMP_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "NUMEXPR_NUM_THREADS",
+    "VECLIB_MAXIMUM_THREADS",
+):
     os.environ[_v] = "1"  # single core, before numpy / torch load their BLAS
 
 import argparse  # noqa: E402
@@ -50,8 +56,9 @@ ALLEGRO_KP_TIPS = np.array([4, 8, 12, 16])
 DEFAULT_PEER_DIR = REPO.parent / "shared" / "peers" / "dex-urdf" / "robots" / "hands"
 
 
-def smooth_actions(hand: HandModel, n: int, rng: np.random.Generator, base_amp=(0.04, 0.4),
-                   wrist_amp: float = 0.15, frac: float = 0.4) -> np.ndarray:
+def smooth_actions(
+    hand: HandModel, n: int, rng: np.random.Generator, base_amp=(0.04, 0.4), wrist_amp: float = 0.15, frac: float = 0.4
+) -> np.ndarray:
     """(n, n_act) joint targets: per joint a sum of two sinusoids at 0.1-0.5 Hz, 60 fps.
     Fingers sweep 50 % ± ``frac`` of their range; the base moves ±4 cm / ±0.4 rad around neutral."""
     t = np.arange(n)[:, None] / FPS
@@ -99,8 +106,13 @@ def self_fk_row(label: str, hand: HandModel, n: int, seed: int) -> dict:
     acts, ms = run_ours(hand, x)
     y = fk_keypoints(hand, acts)
     tip = np.linalg.norm(y[:, sk.TIPS] - x[:, sk.TIPS], axis=-1)[:, hand.kp_mask[sk.TIPS]]
-    return {"method": label, "ms_median": float(np.median(ms)), "ms_p90": float(np.percentile(ms, 90)),
-            "tip_err_mm": float(tip.mean() * 1e3), "tip_err_p95_mm": float(np.percentile(tip, 95) * 1e3)}
+    return {
+        "method": label,
+        "ms_median": float(np.median(ms)),
+        "ms_p90": float(np.percentile(ms, 90)),
+        "tip_err_mm": float(tip.mean() * 1e3),
+        "tip_err_p95_mm": float(np.percentile(tip, 95) * 1e3),
+    }
 
 
 # --- (b) Allegro ---------------------------------------------------------------------------------
@@ -170,8 +182,9 @@ def bench_allegro(args, rows: list, notes: list) -> None:
     urdf_dir = Path(args.peer_dir)
     urdf = urdf_dir / "allegro_hand" / "allegro_hand_right.urdf"
     if not urdf.is_file():
-        notes.append(f"(b) skipped: Allegro URDF not found at {urdf} (the peer data in ../shared is absent; "
-                     f"pass --peer-dir)")
+        notes.append(
+            f"(b) skipped: Allegro URDF not found at {urdf} (the peer data in ../shared is absent; pass --peer-dir)"
+        )
         return
     mapping = dataclasses.replace(HandMapping.from_yaml(REPO / "bench" / "allegro_right.yaml"), mjcf=urdf.resolve())
     hand = HandModel(mapping)
@@ -191,9 +204,16 @@ def bench_allegro(args, rows: list, notes: list) -> None:
     def add_row(label, qs, ms, bases=None, extra=None):
         tips = np.array([tips_fn(q, None if bases is None else bases[i]) for i, q in enumerate(qs)])
         e = np.linalg.norm(tips - tip_gt, axis=-1)
-        rows.append({"method": label, "ms_median": float(np.median(ms)), "ms_p90": float(np.percentile(ms, 90)),
-                     "tip_err_mm": float(e.mean() * 1e3), "tip_err_p95_mm": float(np.percentile(e, 95) * 1e3),
-                     **(extra or {})})
+        rows.append(
+            {
+                "method": label,
+                "ms_median": float(np.median(ms)),
+                "ms_p90": float(np.percentile(ms, 90)),
+                "tip_err_mm": float(e.mean() * 1e3),
+                "tip_err_p95_mm": float(np.percentile(e, 95) * 1e3),
+                **(extra or {}),
+            }
+        )
 
     acts, ms = run_ours(hand, x_h)
     add_row("ours IK, Allegro (17 keypoints, fixed base)", acts, ms, extra={"ref": True})
@@ -207,8 +227,10 @@ def bench_allegro(args, rows: list, notes: list) -> None:
         torch.set_num_threads(1)
         import dex_retargeting  # noqa: F401  (heavy optional: requirements-bench.txt)
     except Exception as e:  # not installed, or a broken install
-        notes.append(f"(b) dex-retargeting rows skipped: cannot import it ({type(e).__name__}: {e}); "
-                     f"install with: .venv/bin/pip install -r requirements-bench.txt")
+        notes.append(
+            f"(b) dex-retargeting rows skipped: cannot import it ({type(e).__name__}: {e}); "
+            f"install with: .venv/bin/pip install -r requirements-bench.txt"
+        )
         return
 
     # vector: wrist -> tip vectors of the human-size stream (dex scales them by 1.6)
@@ -227,8 +249,10 @@ def bench_allegro(args, rows: list, notes: list) -> None:
             continue
         names = list(rt.joint_names)
         fk_gap = check_same_fk(rt, tips_fn, q_raw, [names.index(j) for j in mj_names])
-        notes.append(f"(b) {label}: FK cross-check at its last solution, |tips(pinocchio) - tips(MuJoCo)| "
-                     f"max {fk_gap * 1e3:.2g} mm" + ("  <-- MISMATCH, errors above are suspect" if fk_gap > 1e-5 else ""))
+        notes.append(
+            f"(b) {label}: FK cross-check at its last solution, |tips(pinocchio) - tips(MuJoCo)| "
+            f"max {fk_gap * 1e3:.2g} mm" + ("  <-- MISMATCH, errors above are suspect" if fk_gap > 1e-5 else "")
+        )
         add_row(label, qs, ms, bases, extra={"fk_check_mm": fk_gap * 1e3})
 
 
@@ -240,27 +264,43 @@ def print_table(title: str, rows: list) -> None:
     w = max(len(r["method"]) for r in rows)
     print(f"{'method':<{w}}  {'ms/frame':>8}  {'p90 ms':>7}  {'vs ours':>7}  {'tip err mm':>10}  {'p95 mm':>7}")
     for r in rows:
-        print(f"{r['method']:<{w}}  {r['ms_median']:8.3f}  {r['ms_p90']:7.3f}  {r['ms_median'] / ref['ms_median']:6.2f}x"
-              f"  {r['tip_err_mm']:10.2f}  {r['tip_err_p95_mm']:7.2f}")
+        print(
+            f"{r['method']:<{w}}  {r['ms_median']:8.3f}  {r['ms_p90']:7.3f}  {r['ms_median'] / ref['ms_median']:6.2f}x"
+            f"  {r['tip_err_mm']:10.2f}  {r['tip_err_p95_mm']:7.2f}"
+        )
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    ap = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__
+    )
     ap.add_argument("--frames", type=int, default=1000, help="frames per trajectory (default 1000, 60 fps)")
     ap.add_argument("--no-peer", action="store_true", help="skip the dex-retargeting rows")
-    ap.add_argument("--peer-dir", default=str(DEFAULT_PEER_DIR),
-                    help="dex-urdf robots/hands folder holding allegro_hand/ (default ../shared/peers/...)")
+    ap.add_argument(
+        "--peer-dir",
+        default=str(DEFAULT_PEER_DIR),
+        help="dex-urdf robots/hands folder holding allegro_hand/ (default ../shared/peers/...)",
+    )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=str(REPO / "bench" / "out" / "bench_ik.json"), help="JSON results file")
     args = ap.parse_args(argv)
 
     print(f"bench_ik: {args.frames} frames, 1 thread, numpy {np.__version__}, mujoco {mujoco.__version__}")
-    rows_a = [self_fk_row("ours IK, MPL hand (self FK, 21 kp, 6-DoF base)", HandModel("hands/mpl_right.yaml"),
-                          args.frames, args.seed) | {"ref": True}]
+    rows_a = [
+        self_fk_row(
+            "ours IK, MPL hand (self FK, 21 kp, 6-DoF base)", HandModel("hands/mpl_right.yaml"), args.frames, args.seed
+        )
+        | {"ref": True}
+    ]
     try:
-        rows_a.append(self_fk_row("ours IK, Shadow hand (self FK, 21 kp, 6-DoF base)",
-                                  HandModel("hands/shadow_right.yaml"), args.frames, args.seed))
+        rows_a.append(
+            self_fk_row(
+                "ours IK, Shadow hand (self FK, 21 kp, 6-DoF base)",
+                HandModel("hands/shadow_right.yaml"),
+                args.frames,
+                args.seed,
+            )
+        )
     except Exception as e:  # gymnasium-robotics missing
         print(f"(a) Shadow row skipped: {type(e).__name__}: {e}")
     print_table("(a) our IK, own-FK trajectories (ms/frame: median of one IKSolver.solve)", rows_a)

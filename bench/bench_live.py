@@ -19,6 +19,7 @@ load: the load average is printed with them.
 Usage: .venv/bin/python bench/bench_live.py [--seeds 0 1 2 3 4] [--rates 30 60] [--physics-horizon 0.02]
                                             [--no-physics] [--no-offline] [--out bench/out/bench_live.json]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -33,7 +34,6 @@ os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
 
 import bench_common  # noqa: E402
 from bench_common import fmt, table_header  # noqa: E402
-
 from hand_retarget_ros.launcher import TeleopOptions, live_retarget_config, run_live  # noqa: E402
 from hand_retarget_ros.replay import ReplayOptions, replay_bag  # noqa: E402
 
@@ -43,8 +43,16 @@ def make_bag(out: Path, seed: int, rate: float) -> Path:
 
 
 def live_run(bag: Path, eval_mode: str = "kinematic", params: dict | None = None, timeout: float = 60.0) -> dict:
-    return run_live(TeleopOptions(bag=str(bag), method="hybrid", eval_mode=eval_mode, status="off",
-                                  params={"retarget_node": params or {}}, startup_timeout=timeout))
+    return run_live(
+        TeleopOptions(
+            bag=str(bag),
+            method="hybrid",
+            eval_mode=eval_mode,
+            status="off",
+            params={"retarget_node": params or {}},
+            startup_timeout=timeout,
+        )
+    )
 
 
 def offline(bag: Path) -> dict:
@@ -58,8 +66,9 @@ def offline(bag: Path) -> dict:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    ap = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__
+    )
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4], help="synthetic operator seeds for (c)")
     ap.add_argument("--rates", type=float, nargs="+", default=[30.0, 60.0], help="skeleton rates (Hz) for (a)")
     ap.add_argument("--physics-horizon", type=float, default=0.02, help="s simulated per particle in physics mode")
@@ -97,30 +106,48 @@ def main() -> int:
         results["lifting"].append(row)
         print(f"seed {seed} done ({time.monotonic() - t0:.0f} s)", flush=True)
 
-    print(f"\n## End-to-end latency (skeleton stamp -> /hand_model/actions at an external subscriber), "
-          f"hybrid / kinematic, {results['cpus']} CPUs\n")
-    print("frame: the first actions of each new skeleton frame; all: every actions message (the PSO timer "
-          "republishes the latest target between frames, so these include the frame's age).\n")
-    print(table_header(["skeleton rate", "actions rate", "frame p50 ms", "frame p95 ms", "all p50 ms", "all p95 ms",
-                        "load avg"]))
+    print(
+        f"\n## End-to-end latency (skeleton stamp -> /hand_model/actions at an external subscriber), "
+        f"hybrid / kinematic, {results['cpus']} CPUs\n"
+    )
+    print(
+        "frame: the first actions of each new skeleton frame; all: every actions message (the PSO timer "
+        "republishes the latest target between frames, so these include the frame's age).\n"
+    )
+    print(
+        table_header(
+            ["skeleton rate", "actions rate", "frame p50 ms", "frame p95 ms", "all p50 ms", "all p95 ms", "load avg"]
+        )
+    )
     for r in results["latency"]:
-        print(f"| {r['rate_hz']:g} Hz | {r['actions_rate_hz']:.1f} Hz | {fmt(r['frame_latency_p50_ms'])} | "
-              f"{fmt(r['frame_latency_p95_ms'])} | {fmt(r['latency_p50_ms'])} | {fmt(r['latency_p95_ms'])} | "
-              f"{r['load']:.1f} |")
+        print(
+            f"| {r['rate_hz']:g} Hz | {r['actions_rate_hz']:.1f} Hz | {fmt(r['frame_latency_p50_ms'])} | "
+            f"{fmt(r['frame_latency_p95_ms'])} | {fmt(r['latency_p50_ms'])} | {fmt(r['latency_p95_ms'])} | "
+            f"{r['load']:.1f} |"
+        )
     print(f"\n## Live PSO loop rate (retarget_node /diagnostics, pso_rate_hz 60, {hpe_rate:g} Hz skeletons)\n")
     print(table_header(["eval", "horizon", "loop rate (median)", "actions rate", "frame p50 ms", "load avg"]))
     for r in results["loop_rate"]:
         hz = f"{r['horizon']:g} s" if r["horizon"] else "-"
-        print(f"| {r['eval']} | {hz} | {fmt(r['pso_loop_hz_median'])} Hz | {r['actions_rate_hz']:.1f} Hz | "
-              f"{fmt(r['frame_latency_p50_ms'])} | {r['load']:.1f} |")
-    print("\n## Lifting ratio: live graph vs offline replay of the same bag (hybrid, kinematic, hpe noise, "
-          "the live node's parameters)\n")
+        print(
+            f"| {r['eval']} | {hz} | {fmt(r['pso_loop_hz_median'])} Hz | {r['actions_rate_hz']:.1f} Hz | "
+            f"{fmt(r['frame_latency_p50_ms'])} | {r['load']:.1f} |"
+        )
+    print(
+        "\n## Lifting ratio: live graph vs offline replay of the same bag (hybrid, kinematic, hpe noise, "
+        "the live node's parameters)\n"
+    )
     print(table_header(["seed", "live: ratio / success / max lift", "offline replay: ratio / success / max lift"]))
     for r in results["lifting"]:
         lv, off = r["live"], r.get("offline")
-        live_s = (f"{lv['lifting_ratio']:.3f} / {lv['success']} / {100 * lv['max_lift']:.1f} cm"
-                  if "lifting_ratio" in lv else "-")
-        off_s = "-" if off is None else f"{off['lifting_ratio']:.3f} / {off['success']} / {100 * off['max_lift']:.1f} cm"
+        live_s = (
+            f"{lv['lifting_ratio']:.3f} / {lv['success']} / {100 * lv['max_lift']:.1f} cm"
+            if "lifting_ratio" in lv
+            else "-"
+        )
+        off_s = (
+            "-" if off is None else f"{off['lifting_ratio']:.3f} / {off['success']} / {100 * off['max_lift']:.1f} cm"
+        )
         print(f"| {r['seed']} | {live_s} | {off_s} |")
     if results["lifting"] and "offline" in results["lifting"][0]:
         n = len(results["lifting"])

@@ -46,12 +46,18 @@ average does not show); the ratios, measured interleaved, are the robust numbers
 Usage: .venv/bin/python bench/bench_pso.py [--frames 30] [--physics-frames 5] [--repeats 3] [--out FILE]
 Results also go to --out (JSON).
 """
+
 from __future__ import annotations
 
 import os
 
-for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS",
-           "VECLIB_MAXIMUM_THREADS"):
+for _v in (
+    "OMP_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "NUMEXPR_NUM_THREADS",
+    "VECLIB_MAXIMUM_THREADS",
+):
     os.environ.setdefault(_v, "1")  # numpy's BLAS on one core: threads are the variable under test
 
 import argparse  # noqa: E402
@@ -68,7 +74,6 @@ from mujoco import rollout  # noqa: E402
 
 import bench_common  # noqa: E402
 from bench_common import HAND  # noqa: E402
-
 from hand_retarget_ros.evaluation import KinematicEvaluator, make_evaluator  # noqa: E402
 from hand_retarget_ros.hand_model import HandModel  # noqa: E402
 from hand_retarget_ros.ik import IKSolver  # noqa: E402
@@ -223,17 +228,24 @@ class RawRollout:
                 n = len(a)
                 ctrl = np.zeros((n, m.nu))
                 ctrl[:, hand.act_ids] = a
-                calls.append(([m] * n, np.ascontiguousarray(np.repeat(state[None], n, 0)),
-                              np.ascontiguousarray(np.repeat(ctrl[:, None], nstep, 1)),
-                              np.empty((n, nstep, nstate)), np.empty((n, nstep, m.nsensordata))))
+                calls.append(
+                    (
+                        [m] * n,
+                        np.ascontiguousarray(np.repeat(state[None], n, 0)),
+                        np.ascontiguousarray(np.repeat(ctrl[:, None], nstep, 1)),
+                        np.empty((n, nstep, nstate)),
+                        np.empty((n, nstep, m.nsensordata)),
+                    )
+                )
             self.frames.append(calls)
 
     def frame(self, k: int) -> float:
         spec, nstep, pool, datas = mujoco.mjtState.mjSTATE_CTRL.value, self.nstep, self.pool, self.datas
         t0 = time.perf_counter()
         for models, init, control, st, sd in self.frames[k]:  # skip_checks: one model per rollout, no tiling
-            pool.rollout(models, datas, init, control, nstep=nstep, skip_checks=True, state=st, sensordata=sd,
-                         control_spec=spec)
+            pool.rollout(
+                models, datas, init, control, nstep=nstep, skip_checks=True, state=st, sensordata=sd, control_spec=spec
+            )
         return time.perf_counter() - t0
 
     def close(self):
@@ -352,11 +364,15 @@ def measure(hand, ev, rec: Recording, frames: list[Frame], cfg: PSOConfig, raw, 
 
 def gil_check() -> dict:
     """Does mj_kinematics release the GIL?  Two threads on a big model (calls ~0.2 ms), and on the hand."""
-    bodies = "".join(f'<body pos="{i % 50 * 0.1} {i // 50 * 0.1} 0"><joint type="free"/><geom size="0.01"/>'
-                     '<site/><body pos="0 0 0.1"><joint type="hinge"/><geom size="0.01"/><site/></body></body>'
-                     for i in range(2000))
-    m = mujoco.MjModel.from_xml_string('<mujoco><option><flag contact="disable"/></option><size memory="200M"/>'
-                                       f"<worldbody>{bodies}</worldbody></mujoco>")
+    bodies = "".join(
+        f'<body pos="{i % 50 * 0.1} {i // 50 * 0.1} 0"><joint type="free"/><geom size="0.01"/>'
+        '<site/><body pos="0 0 0.1"><joint type="hinge"/><geom size="0.01"/><site/></body></body>'
+        for i in range(2000)
+    )
+    m = mujoco.MjModel.from_xml_string(
+        '<mujoco><option><flag contact="disable"/></option><size memory="200M"/>'
+        f"<worldbody>{bodies}</worldbody></mujoco>"
+    )
     out = {}
     for name, model, n in (("big", m, 200), ("hand", HandModel(HAND, SceneConfig()).model, 20000)):
         ds = [mujoco.MjData(model) for _ in range(2)]
@@ -410,8 +426,14 @@ def gated_trajectory(hand, demo, skel, mode, horizon, threads) -> dict:
     close = getattr(rt.pso.evaluator, "close", None)
     if close:
         close()
-    return {"frames": n, "fps": n / t_step, "pso_fps": n / t_pso, "gated_frames": gated,
-            "evals_per_frame": evals / n, "lifted_m": float(sim.object_pose()[0][2] - sim.object_rest_z)}
+    return {
+        "frames": n,
+        "fps": n / t_step,
+        "pso_fps": n / t_pso,
+        "gated_frames": gated,
+        "evals_per_frame": evals / n,
+        "lifted_m": float(sim.object_pose()[0][2] - sim.object_rest_z),
+    }
 
 
 def fmt_t(s: dict) -> str:
@@ -419,33 +441,55 @@ def fmt_t(s: dict) -> str:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
-    ap.add_argument("--frames", type=int, default=30,
-                    help="grasp frames for the kinematic fixed-work rows (default 30)")
-    ap.add_argument("--physics-frames", type=int, default=5,
-                    help="grasp frames for the physics fixed-work rows (default 5: the work per frame is "
-                         "fixed, and at --horizon 0.1 one frame is ~4 s on one core)")
+    ap = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__
+    )
+    ap.add_argument(
+        "--frames", type=int, default=30, help="grasp frames for the kinematic fixed-work rows (default 30)"
+    )
+    ap.add_argument(
+        "--physics-frames",
+        type=int,
+        default=5,
+        help="grasp frames for the physics fixed-work rows (default 5: the work per frame is "
+        "fixed, and at --horizon 0.1 one frame is ~4 s on one core)",
+    )
     ap.add_argument("--swarm", type=int, default=25, help="particles per PSO iteration (default 25)")
     ap.add_argument("--iters", type=int, default=50, help="PSO iterations, all run (default 50)")
-    ap.add_argument("--horizon", type=float, default=0.1,
-                    help="seconds each particle is simulated in the physics rows (default 0.1, the authors'); "
-                         "a one-frame horizon of 1/60 s is always reported too")
-    ap.add_argument("--threads", type=int, nargs="+", default=[1, 2],
-                    help="thread counts to run each mode with (default: 1 2)")
-    ap.add_argument("--modes", nargs="+", default=["kinematic", "physics", "physics-frame"],
-                    choices=["kinematic", "physics", "physics-frame"],
-                    help="rows: kinematic; physics at --horizon; physics-frame at 1/60 s (default: all)")
+    ap.add_argument(
+        "--horizon",
+        type=float,
+        default=0.1,
+        help="seconds each particle is simulated in the physics rows (default 0.1, the authors'); "
+        "a one-frame horizon of 1/60 s is always reported too",
+    )
+    ap.add_argument(
+        "--threads", type=int, nargs="+", default=[1, 2], help="thread counts to run each mode with (default: 1 2)"
+    )
+    ap.add_argument(
+        "--modes",
+        nargs="+",
+        default=["kinematic", "physics", "physics-frame"],
+        choices=["kinematic", "physics", "physics-frame"],
+        help="rows: kinematic; physics at --horizon; physics-frame at 1/60 s (default: all)",
+    )
     ap.add_argument("--repeats", type=int, default=3, help="timing repetitions, median reported (default 3)")
     ap.add_argument("--seed", type=int, default=0, help="synthetic operator seed (default 0)")
-    ap.add_argument("--noise", choices=["none", "hpe"], default="none",
-                    help="skeletons fed to IK/PSO: the clean demonstration or with the 'hpe' noise preset "
-                         "(default none)")
-    ap.add_argument("--gated-modes", nargs="*", default=["kinematic"],
-                    choices=["kinematic", "physics", "physics-frame"],
-                    help="modes of the gated whole-trajectory rows (default: kinematic, the default "
-                         "RetargetConfig; physics modes run with the largest of --threads; the flag alone, "
-                         "with no mode, skips them)")
+    ap.add_argument(
+        "--noise",
+        choices=["none", "hpe"],
+        default="none",
+        help="skeletons fed to IK/PSO: the clean demonstration or with the 'hpe' noise preset (default none)",
+    )
+    ap.add_argument(
+        "--gated-modes",
+        nargs="*",
+        default=["kinematic"],
+        choices=["kinematic", "physics", "physics-frame"],
+        help="modes of the gated whole-trajectory rows (default: kinematic, the default "
+        "RetargetConfig; physics modes run with the largest of --threads; the flag alone, "
+        "with no mode, skips them)",
+    )
     ap.add_argument("--no-gil-check", action="store_true", help="skip the GIL-release measurement")
     ap.add_argument("--out", default=str(REPO / "bench" / "out" / "bench_pso.json"), help="JSON results file")
     args = ap.parse_args()
@@ -455,9 +499,11 @@ def main() -> None:
     hand, demo, skel, frames, near = scenario(args.seed, args.noise)
     nstep_of = {"physics": args.horizon, "physics-frame": 1.0 / FPS}
     cfg = fixed_cfg(args)
-    print(f"trajectory: {len(skel)} frames, {int((near > 2).sum())} with > 2 fingertips within d_max; "
-          f"fixed work: Hybrid PSO {args.swarm}x{args.iters}, gating off, all iterations; "
-          f"{args.repeats} repeats, median; {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}")
+    print(
+        f"trajectory: {len(skel)} frames, {int((near > 2).sum())} with > 2 fingertips within d_max; "
+        f"fixed work: Hybrid PSO {args.swarm}x{args.iters}, gating off, all iterations; "
+        f"{args.repeats} repeats, median; {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}"
+    )
     rows = []
     for mode in args.modes:
         kind = "kinematic" if mode == "kinematic" else "physics"
@@ -482,13 +528,29 @@ def main() -> None:
             # ratios: median over repeats of each repeat's ratio (numerator and denominator ran interleaved)
             r_pso = float(np.median(np.divide(t["pso"], t["raw"])))
             r_ev = float(np.median(np.divide(t["eval"], t["raw"])))
-            row = {"mode": mode, "horizon_s": horizon if kind == "physics" else None, "nstep": nstep,
-                   "threads": threads, "frames": len(sel), "evals_per_frame": evals, "pso_counted": t["counted"],
-                   "iterations": t["iterations"], "pso_s": s_pso, "pso_cpu_s": stats(t["pso_cpu"]), "eval_s": s_ev,
-                   "raw_s": s_raw, "fps": 1.0 / s_pso["median"], "ratio_pso_raw": r_pso, "ratio_eval_raw": r_ev}
+            row = {
+                "mode": mode,
+                "horizon_s": horizon if kind == "physics" else None,
+                "nstep": nstep,
+                "threads": threads,
+                "frames": len(sel),
+                "evals_per_frame": evals,
+                "pso_counted": t["counted"],
+                "iterations": t["iterations"],
+                "pso_s": s_pso,
+                "pso_cpu_s": stats(t["pso_cpu"]),
+                "eval_s": s_ev,
+                "raw_s": s_raw,
+                "fps": 1.0 / s_pso["median"],
+                "ratio_pso_raw": r_pso,
+                "ratio_eval_raw": r_ev,
+            }
             rows.append(row)
-            print(f"  {mode} threads={threads}: {row['fps']:.2f} frames/s, PSO/raw {row['ratio_pso_raw']:.2f}, "
-                  f"eval/raw {row['ratio_eval_raw']:.2f}", flush=True)
+            print(
+                f"  {mode} threads={threads}: {row['fps']:.2f} frames/s, PSO/raw {row['ratio_pso_raw']:.2f}, "
+                f"eval/raw {row['ratio_eval_raw']:.2f}",
+                flush=True,
+            )
 
     gated = []
     for mode in args.gated_modes or []:
@@ -508,23 +570,30 @@ def main() -> None:
         return f"physics {r['horizon_s']:.4g} s ({r['nstep']} st)"
 
     print()
-    print(f"Hybrid PSO {args.swarm}x{args.iters}, gating off, every iteration run; ms per frame, median of "
-          f"{args.repeats}")
-    hdr = (f"{'mode':<31}{'thr':>4}{'frames':>7}{'evals/fr':>9}{'PSO ms':>10}{'PSO cpu':>10}{'eval ms':>10}"
-           f"{'raw ms':>10}{'PSO/raw':>9}{'eval/raw':>9}{'frames/s':>10}")
+    print(
+        f"Hybrid PSO {args.swarm}x{args.iters}, gating off, every iteration run; ms per frame, median of {args.repeats}"
+    )
+    hdr = (
+        f"{'mode':<31}{'thr':>4}{'frames':>7}{'evals/fr':>9}{'PSO ms':>10}{'PSO cpu':>10}{'eval ms':>10}"
+        f"{'raw ms':>10}{'PSO/raw':>9}{'eval/raw':>9}{'frames/s':>10}"
+    )
     print(hdr)
     print("-" * len(hdr))
     for r in rows:
-        print(f"{label(r):<31}{r['threads']:>4}{r['frames']:>7}{r['evals_per_frame']:>9}{fmt_t(r['pso_s']):>10}"
-              f"{fmt_t(r['pso_cpu_s']):>10}"
-              f"{fmt_t(r['eval_s']):>10}{fmt_t(r['raw_s']):>10}{r['ratio_pso_raw']:>8.2f}x{r['ratio_eval_raw']:>8.2f}x"
-              f"{r['fps']:>10.2f}")
+        print(
+            f"{label(r):<31}{r['threads']:>4}{r['frames']:>7}{r['evals_per_frame']:>9}{fmt_t(r['pso_s']):>10}"
+            f"{fmt_t(r['pso_cpu_s']):>10}"
+            f"{fmt_t(r['eval_s']):>10}{fmt_t(r['raw_s']):>10}{r['ratio_pso_raw']:>8.2f}x{r['ratio_eval_raw']:>8.2f}x"
+            f"{r['fps']:>10.2f}"
+        )
     for g in gated:
         h = nstep_of.get(g["mode"], 0.0)
         lab = label({"mode": g["mode"], "horizon_s": h, "nstep": int(round(h / hand.model.opt.timestep))})
-        print(f"{'gated ' + lab:<31}{g['threads']:>4}{g['frames']:>7}{g['evals_per_frame']:>9.0f}"
-              f"{'default RetargetConfig, whole trajectory closed loop':>68}"
-              f"{g['fps']:>10.2f}")
+        print(
+            f"{'gated ' + lab:<31}{g['threads']:>4}{g['frames']:>7}{g['evals_per_frame']:>9.0f}"
+            f"{'default RetargetConfig, whole trajectory closed loop':>68}"
+            f"{g['fps']:>10.2f}"
+        )
     print()
     print("raw = kinematic: mj_kinematics x evals/frame in a tight loop (2 threads: split over two persistent Python")
     print("      threads, one MjData each); physics: mujoco.rollout alone on the same batches (prebuilt inputs,")
@@ -539,35 +608,52 @@ def main() -> None:
         print("holds it, so splitting the batch over threads is slower (raw column at 2 threads; split line below).")
     if split:
         o, t2 = split["one_s"]["median"], split["two_s"]["median"]
-        print(f"kinematic evaluator split over 2 persistent threads (experiment, bench only): {t2 * 1e3:.2f} "
-              f"ms/frame vs {o * 1e3:.2f} single-threaded ({o / t2:.2f}x; outputs identical: {split['identical']})")
+        print(
+            f"kinematic evaluator split over 2 persistent threads (experiment, bench only): {t2 * 1e3:.2f} "
+            f"ms/frame vs {o * 1e3:.2f} single-threaded ({o / t2:.2f}x; outputs identical: {split['identical']})"
+        )
     for g in gated:
-        print(f"gated {g['mode']}: {g['frames']} frames, {g['gated_frames']} gated (2x3), "
-              f"{g['evals_per_frame']:.1f} evaluations/frame on average; frames/s includes IK "
-              f"(PSO alone {g['pso_fps']:.1f} frames/s); object lifted {g['lifted_m'] * 100:.1f} cm")
+        print(
+            f"gated {g['mode']}: {g['frames']} frames, {g['gated_frames']} gated (2x3), "
+            f"{g['evals_per_frame']:.1f} evaluations/frame on average; frames/s includes IK "
+            f"(PSO alone {g['pso_fps']:.1f} frames/s); object lifted {g['lifted_m'] * 100:.1f} cm"
+        )
     if gil:
         b, h = gil["big"], gil["hand"]
-        verdict = ("it releases the GIL" if b["speedup_2threads"] > 1.3 else
-                   "no speed-up: the second core was busy (see load) or the GIL is held")
-        print(f"GIL: mj_kinematics on a 4000-body model ({b['call_us']:.0f} us/call), 2 threads: "
-              f"{b['speedup_2threads']:.2f}x ({verdict}); on the hand ({h['call_us']:.1f} us/call): "
-              f"{h['speedup_2threads']:.2f}x")
+        verdict = (
+            "it releases the GIL"
+            if b["speedup_2threads"] > 1.3
+            else "no speed-up: the second core was busy (see load) or the GIL is held"
+        )
+        print(
+            f"GIL: mj_kinematics on a 4000-body model ({b['call_us']:.0f} us/call), 2 threads: "
+            f"{b['speedup_2threads']:.2f}x ({verdict}); on the hand ({h['call_us']:.1f} us/call): "
+            f"{h['speedup_2threads']:.2f}x"
+        )
     kin = [r for r in rows if r["mode"] == "kinematic"]
     if kin:
         best = max(kin, key=lambda r: r["fps"])
-        print(f"goal kinematic >= 60 Hz: best {best['fps']:.1f} Hz (threads={best['threads']}) -> "
-              f"{'met' if best['fps'] >= 60 else 'NOT met'}")
+        print(
+            f"goal kinematic >= 60 Hz: best {best['fps']:.1f} Hz (threads={best['threads']}) -> "
+            f"{'met' if best['fps'] >= 60 else 'NOT met'}"
+        )
     if rows:
         ok = [f"{label(r)}/{r['threads']}" for r in rows if r["ratio_pso_raw"] <= 1.2]
-        print(f"goal PSO/raw <= 1.2x: met by {', '.join(ok) if ok else 'none'}; "
-              f"eval/raw <= 1.2x: {sum(r['ratio_eval_raw'] <= 1.2 for r in rows)} of {len(rows)} rows")
+        print(
+            f"goal PSO/raw <= 1.2x: met by {', '.join(ok) if ok else 'none'}; "
+            f"eval/raw <= 1.2x: {sum(r['ratio_eval_raw'] <= 1.2 for r in rows)} of {len(rows)} rows"
+        )
     print(f"load average at start {load0:.2f}, at end {os.getloadavg()[0]:.2f} (other jobs share the CPUs)")
     print(f"command: {' '.join([Path(sys.executable).name] + sys.argv)}  ({time.perf_counter() - t_start:.0f} s)")
 
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"args": vars(args), "rows": rows, "gated": gated, "gil": gil, "split": split,
-                               "cpus": os.cpu_count()}, indent=1))
+    out.write_text(
+        json.dumps(
+            {"args": vars(args), "rows": rows, "gated": gated, "gil": gil, "split": split, "cpus": os.cpu_count()},
+            indent=1,
+        )
+    )
     print(f"wrote {out}")
 
 

@@ -12,13 +12,13 @@ from hand_retarget_ros.scene import SceneConfig
 from hand_retarget_ros.sim import Simulator
 
 
-@pytest.fixture(scope='session')
+@pytest.fixture(scope="session")
 def hand() -> HandModel:
     """Our MPL-like right hand with the default scene (table + 3.5 cm sphere at the origin)."""
-    return HandModel('hands/mpl_right.yaml', SceneConfig())
+    return HandModel("hands/mpl_right.yaml", SceneConfig())
 
 
-@pytest.fixture(scope='session')
+@pytest.fixture(scope="session")
 def fk(hand):
     """fk(actions) -> (keypoints (21, 3), task points (6, 3)) by a direct mj_kinematics."""
     data = mujoco.MjData(hand.model)
@@ -32,7 +32,7 @@ def fk(hand):
     return _fk
 
 
-@pytest.fixture(scope='session')
+@pytest.fixture(scope="session")
 def settled(hand):
     """(full physics state, ctrl) after 0.2 s at the neutral pose: hand and sphere at rest."""
     sim = Simulator(hand)
@@ -45,9 +45,9 @@ def random_actions(hand):
     """random_actions(rng): a feasible pose of our hand: every finger joint uniform in [10 %, 70 %] of
     its range, wrist joints 0, base within ±5 cm and ±0.4 rad of the model's home."""
     finger = ~hand.is_base
-    for n in ('wrist_PRO', 'wrist_UDEV', 'wrist_FLEX'):
+    for n in ("wrist_PRO", "wrist_UDEV", "wrist_FLEX"):
         finger[hand.actuator_names.index(n)] = False
-    base = np.array([hand.base_idx[n] for n in ('base_x', 'base_y', 'base_z', 'base_rz', 'base_ry', 'base_rx')])
+    base = np.array([hand.base_idx[n] for n in ("base_x", "base_y", "base_z", "base_rz", "base_ry", "base_rx")])
 
     def _draw(rng: np.random.Generator) -> np.ndarray:
         q = np.zeros(hand.n_act)

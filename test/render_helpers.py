@@ -1,4 +1,5 @@
 """Noisy depth renders of a synthetic operator for the HPE tests (test_hpe.py, test_hpe_node.py)."""
+
 from __future__ import annotations
 
 import contextlib

@@ -15,6 +15,7 @@ log file (read it while the node runs); ``GraphProbe`` is the test's own rclpy n
 background thread, with collectors, publishers, service and parameter calls. Waits are bounded:
 a timeout fails the test with the node's log tail in the message.
 """
+
 from __future__ import annotations
 
 import os
@@ -89,8 +90,14 @@ def write_params(path: Path, node_name: str, base: Path | str | None = "default"
 class NodeProcess:
     """One node in its own process: ``python -m module --ros-args [--params-file F] [args...]``."""
 
-    def __init__(self, module: str, env: dict[str, str], log_path: Path, params_file: Path | None = None,
-                 args: Sequence[str] = ()):
+    def __init__(
+        self,
+        module: str,
+        env: dict[str, str],
+        log_path: Path,
+        params_file: Path | None = None,
+        args: Sequence[str] = (),
+    ):
         self.module = module
         self.env = env
         self.log_path = Path(log_path)
@@ -103,8 +110,9 @@ class NodeProcess:
     def start(self) -> "NodeProcess":
         """Start it (again, after it ended: the log file is appended to)."""
         self._log = open(self.log_path, "ab")
-        self.proc = subprocess.Popen(self.cmd, env=self.env, stdout=self._log, stderr=subprocess.STDOUT,
-                                     cwd=REPO, start_new_session=True)
+        self.proc = subprocess.Popen(
+            self.cmd, env=self.env, stdout=self._log, stderr=subprocess.STDOUT, cwd=REPO, start_new_session=True
+        )
         return self
 
     @property
@@ -133,8 +141,9 @@ class NodeProcess:
             if m:
                 return m
             if not self.alive:
-                raise AssertionError(f"{self.module} exited ({self.returncode}) without printing {pattern!r}:\n"
-                                     f"{self.tail()}")
+                raise AssertionError(
+                    f"{self.module} exited ({self.returncode}) without printing {pattern!r}:\n{self.tail()}"
+                )
             if time.monotonic() > deadline:
                 raise AssertionError(f"{self.module}: no {pattern!r} within {timeout} s:\n{self.tail()}")
             time.sleep(0.05)
@@ -173,8 +182,14 @@ class NodeProcess:
         self.stop()
 
 
-def run_node_process(module: str, env: dict[str, str], log_path: Path, params_file: Path | None = None,
-                     args: Sequence[str] = (), timeout: float = 30.0) -> tuple[int, str]:
+def run_node_process(
+    module: str,
+    env: dict[str, str],
+    log_path: Path,
+    params_file: Path | None = None,
+    args: Sequence[str] = (),
+    timeout: float = 30.0,
+) -> tuple[int, str]:
     """Run a node that is expected to exit by itself: (exit code, output)."""
     n = NodeProcess(module, env, log_path, params_file, args).start()
     rc = n.wait(timeout)
@@ -200,15 +215,23 @@ class Collector:
         with self._cv:
             return len(self.msgs)
 
-    def wait_for(self, n: int = 1, timeout: float = 10.0, predicate: Callable[[Any], bool] | None = None,
-                 since: float | None = None) -> Any:
+    def wait_for(
+        self,
+        n: int = 1,
+        timeout: float = 10.0,
+        predicate: Callable[[Any], bool] | None = None,
+        since: float | None = None,
+    ) -> Any:
         """Wait until ``n`` messages (received after monotonic time ``since``, matching ``predicate``) are
         in; returns the n-th such message. Fails after ``timeout`` s."""
         deadline = time.monotonic() + timeout
         with self._cv:
             while True:
-                hits = [m for m, t in zip(self.msgs, self.times)
-                        if (since is None or t >= since) and (predicate is None or predicate(m))]
+                hits = [
+                    m
+                    for m, t in zip(self.msgs, self.times)
+                    if (since is None or t >= since) and (predicate is None or predicate(m))
+                ]
                 if len(hits) >= n:
                     return hits[n - 1]
                 left = deadline - time.monotonic()
@@ -281,8 +304,10 @@ class GraphProbe:
             if npub >= publishers and nsub >= subscribers:
                 return
             if time.monotonic() > deadline:
-                raise AssertionError(f"{topic}: {npub} publishers, {nsub} subscribers after {timeout} s "
-                                     f"(want {publishers}, {subscribers})")
+                raise AssertionError(
+                    f"{topic}: {npub} publishers, {nsub} subscribers after {timeout} s "
+                    f"(want {publishers}, {subscribers})"
+                )
             time.sleep(0.05)
 
     def call(self, srv_type: type, name: str, request: Any, timeout: float = 10.0) -> Any:

@@ -1,6 +1,7 @@
 """camera_node in real processes over Fast DDS (loopback, random domain): the synthetic source with
 ground truth, a PNG folder with bad frames, the realsense source without a driver or device; plus the
 bag image conversion in-process."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -12,14 +13,13 @@ from geometry_msgs.msg import PoseArray, PoseStamped
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
 
-from hand_pose_estimator.intrinsics import Intrinsics
 from hand_pose_estimator.frame_sources import BagCameraSource, check_frame
+from hand_pose_estimator.intrinsics import Intrinsics
 from hand_retarget_ros import ros_conv as rc
-from hand_retarget_ros.depth_image import depth_image_to_mm
 from hand_retarget_ros.bag_types import TYPESTORE
 from hand_retarget_ros.bag_write import BagWriter
+from hand_retarget_ros.depth_image import depth_image_to_mm
 from hand_retarget_ros.nodes import LATCHED_QOS
-
 from ros_helpers import GraphProbe, NodeProcess, ros_env, wait_until, write_params
 
 NODE = "hand_pose_estimator.nodes.camera_node"
@@ -32,8 +32,16 @@ def _stamp(msg) -> int:
 
 def test_synthetic_source_publishes_depth_info_and_ground_truth(tmp_path: Path) -> None:
     env = ros_env()
-    params = write_params(tmp_path / "cam.yaml", "camera_node", source="synthetic", rate_hz=15.0, width=160,
-                          height=120, start_delay_s=0.5, seed=2)
+    params = write_params(
+        tmp_path / "cam.yaml",
+        "camera_node",
+        source="synthetic",
+        rate_hz=15.0,
+        width=160,
+        height=120,
+        start_delay_s=0.5,
+        seed=2,
+    )
     with GraphProbe(env) as probe:
         imgs = probe.collect("/camera/depth/image_raw", Image, qos_profile_sensor_data)
         infos = probe.collect("/camera/depth/camera_info", CameraInfo, qos_profile_sensor_data)
@@ -64,7 +72,7 @@ def test_synthetic_source_publishes_depth_info_and_ground_truth(tmp_path: Path) 
         assert gt.header.frame_id == FRAME and pts.shape == (21, 3) and (pts[:, 2] > 0.3).all()
         # the hand is where its ground truth projects: the middle MCP's pixel is on the hand's skin
         u, v = np.rint(k.project(pts[9])).astype(int)
-        patch = depth[max(v - 1, 0):v + 2, max(u - 1, 0):u + 2].astype(float)
+        patch = depth[max(v - 1, 0) : v + 2, max(u - 1, 0) : u + 2].astype(float)
         patch = patch[patch > 0]
         assert patch.size and abs(np.median(patch) / 1000.0 - pts[9, 2]) < 0.03
 
@@ -89,8 +97,15 @@ def test_file_source_skips_bad_frames(tmp_path: Path) -> None:
     (folder / "notes.txt").write_text("ignored")
     Intrinsics(320, 240, 300.0, 300.0, 159.5, 119.5).to_yaml(folder / "intrinsics.yaml")
     env = ros_env()
-    params = write_params(tmp_path / "cam.yaml", "camera_node", source="file", input_path=str(folder), rate_hz=20.0,
-                          start_delay_s=0.3, wait_for_subscribers=1)
+    params = write_params(
+        tmp_path / "cam.yaml",
+        "camera_node",
+        source="file",
+        input_path=str(folder),
+        rate_hz=20.0,
+        start_delay_s=0.3,
+        wait_for_subscribers=1,
+    )
     with GraphProbe(env) as probe:
         imgs = probe.collect("/camera/depth/image_raw", Image, qos_profile_sensor_data)
         infos = probe.collect("/camera/depth/camera_info", CameraInfo, qos_profile_sensor_data)
@@ -100,8 +115,12 @@ def test_file_source_skips_bad_frames(tmp_path: Path) -> None:
         wait_until(lambda: len(imgs) >= 3, 2, "3 good frames")
     log = node.output()
     assert rc_ == 0 and "Traceback" not in log, log
-    for reason in ("001.png: unreadable PNG", "003.png: wrong size 160x120 (expected 320x240)",
-                   "004.png: all pixels invalid", "005.png: not a 16-bit depth image"):
+    for reason in (
+        "001.png: unreadable PNG",
+        "003.png: wrong size 160x120 (expected 320x240)",
+        "004.png: all pixels invalid",
+        "005.png: not a 16-bit depth image",
+    ):
         assert f"skipping bad frame {reason}" in log, log
     assert "published 3 frames, skipped 4 bad ones of 7" in log
     got = [rc.image_to_numpy(m, np.uint16) for m in imgs.msgs]
@@ -115,11 +134,12 @@ def test_realsense_without_driver_or_device_or_bad_parameters_exit_2(tmp_path: P
     bad = write_params(tmp_path / "bad.yaml", "camera_node", source="file")
     stub = tmp_path / "stub"
     stub.mkdir()
-    (stub / "pyrealsense2.py").write_text(
-        "class context:\n    def query_devices(self):\n        return []\n")
+    (stub / "pyrealsense2.py").write_text("class context:\n    def query_devices(self):\n        return []\n")
     stub_env = dict(env, PYTHONPATH=f"{stub}:{env['PYTHONPATH']}")
-    runs = [NodeProcess(NODE, e, tmp_path / f"rs{i}.log", p).start()
-            for i, (e, p) in enumerate(((env, params), (stub_env, params), (env, bad)))]  # concurrently
+    runs = [
+        NodeProcess(NODE, e, tmp_path / f"rs{i}.log", p).start()
+        for i, (e, p) in enumerate(((env, params), (stub_env, params), (env, bad)))
+    ]  # concurrently
     (code_a, code_b, code_c) = (n.wait(30) for n in runs)
     out_a, out_b, out_c = (n.output() for n in runs)
     for n in runs:
@@ -138,9 +158,15 @@ def _ros_image(arr: np.ndarray, encoding: str, stamp: int):
     Hdr = TYPESTORE.types["std_msgs/msg/Header"]
     Time = TYPESTORE.types["builtin_interfaces/msg/Time"]
     a = np.ascontiguousarray(arr)
-    return Img(header=Hdr(stamp=Time(sec=stamp // 10**9, nanosec=stamp % 10**9), frame_id=FRAME),
-               height=a.shape[0], width=a.shape[1], encoding=encoding, is_bigendian=0, step=a.strides[0],
-               data=a.reshape(-1).view(np.uint8))
+    return Img(
+        header=Hdr(stamp=Time(sec=stamp // 10**9, nanosec=stamp % 10**9), frame_id=FRAME),
+        height=a.shape[0],
+        width=a.shape[1],
+        encoding=encoding,
+        is_bigendian=0,
+        step=a.strides[0],
+        data=a.reshape(-1).view(np.uint8),
+    )
 
 
 def test_bag_images_and_intrinsics(tmp_path: Path) -> None:
@@ -154,15 +180,31 @@ def test_bag_images_and_intrinsics(tmp_path: Path) -> None:
     with BagWriter(bag) as w:
         w.write("/camera/depth/image_raw", "sensor_msgs/msg/Image", t0, _ros_image(mm, "16UC1", t0))
         w.write("/camera/depth/image_raw", "sensor_msgs/msg/Image", t0 + 1, _ros_image(metres, "32FC1", t0 + 1))
-        w.write("/camera/depth/image_raw", "sensor_msgs/msg/Image", t0 + 2, _ros_image(mm.astype(np.uint8), "rgb8",
-                                                                                       t0 + 2))
+        w.write(
+            "/camera/depth/image_raw", "sensor_msgs/msg/Image", t0 + 2, _ros_image(mm.astype(np.uint8), "rgb8", t0 + 2)
+        )
         ci = _ros_image(mm, "16UC1", t0)  # borrow its header
         d = k.to_camera_info_dict()
-        w.write("/camera/depth/camera_info", "sensor_msgs/msg/CameraInfo", t0, Info(
-            header=ci.header, height=24, width=32, distortion_model="plumb_bob", d=np.zeros(5),
-            k=np.array(d["k"]), r=np.array(d["r"]), p=np.array(d["p"]), binning_x=0, binning_y=0,
-            roi=TYPESTORE.types["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
-                                                                    do_rectify=False)))
+        w.write(
+            "/camera/depth/camera_info",
+            "sensor_msgs/msg/CameraInfo",
+            t0,
+            Info(
+                header=ci.header,
+                height=24,
+                width=32,
+                distortion_model="plumb_bob",
+                d=np.zeros(5),
+                k=np.array(d["k"]),
+                r=np.array(d["r"]),
+                p=np.array(d["p"]),
+                binning_x=0,
+                binning_y=0,
+                roi=TYPESTORE.types["sensor_msgs/msg/RegionOfInterest"](
+                    x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
+                ),
+            ),
+        )
     src = BagCameraSource(bag, "/camera/depth/image_raw", "/camera/depth/camera_info", Intrinsics())
     assert src.length == 3 and src.intrinsics == k
     f0, f1, f2 = (src.frame(i) for i in range(3))

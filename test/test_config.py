@@ -1,5 +1,6 @@
 """The configuration layer: strict YAML loading (ConfigError naming file + key path), configs that validate
 themselves, each default written once, and one-line exit code 2 for config mistakes in nodes and the CLI."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -120,8 +121,7 @@ def test_intrinsics_yaml_is_strict(tmp_path: Path) -> None:
     p.write_text(yaml.safe_dump({**good, "lens": "fisheye"}))
     e = config_error(Intrinsics.from_yaml, p)
     assert e.key == "lens" and "camera_matrix" in str(e)
-    p.write_text(yaml.safe_dump({"intrinsics": {"width": 320, "height": 240, "fx": 1.0, "fy": -2.0, "cx": 1,
-                                                "cy": 1}}))
+    p.write_text(yaml.safe_dump({"intrinsics": {"width": 320, "height": 240, "fx": 1.0, "fy": -2.0, "cx": 1, "cy": 1}}))
     e = config_error(Intrinsics.from_yaml, p)
     assert e.key == "intrinsics.fy" and "fy must be > 0, got -2.0" in str(e)
     p.write_text(yaml.safe_dump({"width": 320, "fx": 1.0, "fy": 2.0, "cx": 1, "cy": 1}))
@@ -129,22 +129,25 @@ def test_intrinsics_yaml_is_strict(tmp_path: Path) -> None:
 
 
 # --- configs validate themselves ---------------------------------------------------------------------
-@pytest.mark.parametrize("make, field, value", [
-    (lambda: EnergyWeights(w_task=-0.5), "w_task", "-0.5"),
-    (lambda: EnergyWeights(w_pose=float("nan")), "w_pose", "nan"),
-    (lambda: EnergyWeights(w_task=0.0, w_pose=0.0), "w_task + w_pose", "0.0"),
-    (lambda: EnergyWeights(d_max=0.0), "d_max", "0.0"),
-    (lambda: PSOConfig(swarm=0), "swarm", "0"),
-    (lambda: PSOConfig(phi_g=-1.0), "phi_g", "-1.0"),
-    (lambda: PSOConfig(patience=0), "patience", "0"),
-    (lambda: IKConfig(damping=-1e-3), "damping", "-0.001"),
-    (lambda: RetargetConfig(eval_mode="magic"), "eval_mode", "'magic'"),
-    (lambda: RetargetConfig(threads=0), "threads", "0"),
-    (lambda: RetargetConfig(grip_offset=float("inf")), "grip_offset", "inf"),
-    (lambda: ObjectConfig(shape="box", size=[0.03, 0.03]), "size", "[0.03, 0.03]"),
-    (lambda: SceneConfig(table_half_size=[0.4, 0.4]), "table_half_size", "[0.4, 0.4]"),
-    (lambda: CameraExtrinsics(np.zeros(3), np.zeros(4)), "quat_wxyz", "[0.0, 0.0, 0.0, 0.0]"),
-])
+@pytest.mark.parametrize(
+    "make, field, value",
+    [
+        (lambda: EnergyWeights(w_task=-0.5), "w_task", "-0.5"),
+        (lambda: EnergyWeights(w_pose=float("nan")), "w_pose", "nan"),
+        (lambda: EnergyWeights(w_task=0.0, w_pose=0.0), "w_task + w_pose", "0.0"),
+        (lambda: EnergyWeights(d_max=0.0), "d_max", "0.0"),
+        (lambda: PSOConfig(swarm=0), "swarm", "0"),
+        (lambda: PSOConfig(phi_g=-1.0), "phi_g", "-1.0"),
+        (lambda: PSOConfig(patience=0), "patience", "0"),
+        (lambda: IKConfig(damping=-1e-3), "damping", "-0.001"),
+        (lambda: RetargetConfig(eval_mode="magic"), "eval_mode", "'magic'"),
+        (lambda: RetargetConfig(threads=0), "threads", "0"),
+        (lambda: RetargetConfig(grip_offset=float("inf")), "grip_offset", "inf"),
+        (lambda: ObjectConfig(shape="box", size=[0.03, 0.03]), "size", "[0.03, 0.03]"),
+        (lambda: SceneConfig(table_half_size=[0.4, 0.4]), "table_half_size", "[0.4, 0.4]"),
+        (lambda: CameraExtrinsics(np.zeros(3), np.zeros(4)), "quat_wxyz", "[0.0, 0.0, 0.0, 0.0]"),
+    ],
+)
 def test_configs_reject_bad_values_naming_field_and_value(make, field, value) -> None:
     with pytest.raises(ValueError) as e:
         make()
@@ -159,8 +162,12 @@ def test_defaults_are_valid() -> None:
 def test_node_check_parameters_uses_the_core_configs() -> None:
     node_yaml = yaml.safe_load((CONFIG / "retarget_node.yaml").read_text())["retarget_node"]["ros__parameters"]
     s = load_scene()
-    p = {**node_yaml, "camera_frame_id": s.camera_frame_id, "camera_position": s.camera.position.tolist(),
-         "camera_quat_wxyz": s.camera.quat_wxyz.tolist()}
+    p = {
+        **node_yaml,
+        "camera_frame_id": s.camera_frame_id,
+        "camera_position": s.camera.position.tolist(),
+        "camera_quat_wxyz": s.camera.quat_wxyz.tolist(),
+    }
     assert set(PARAMETERS) <= set(p) and check_parameters(p) is None
     assert check_parameters({**p, "w_task": -0.5}).startswith("w_task must be a finite weight >= 0, got -0.5")
     assert check_parameters({**p, "w_task": 0.0, "w_pose": 0.0}).startswith("w_task + w_pose must be > 0")
@@ -175,9 +182,19 @@ def test_params_yamls_repeat_the_core_defaults_exactly() -> None:
     """config/*_node.yaml spell the defaults out for the reader; they must equal the dataclasses'."""
     node = yaml.safe_load((CONFIG / "retarget_node.yaml").read_text())["retarget_node"]["ros__parameters"]
     d = RetargetConfig()
-    core = {"method": d.method, "eval_mode": d.eval_mode, "swarm": d.pso.swarm, "iterations": d.pso.iterations,
-            "w_task": d.weights.w_task, "w_pose": d.weights.w_pose, "horizon": d.horizon, "threads": d.threads,
-            "gating": d.pso.gating, "w_smooth": d.weights.w_smooth, "seed": d.pso.seed}
+    core = {
+        "method": d.method,
+        "eval_mode": d.eval_mode,
+        "swarm": d.pso.swarm,
+        "iterations": d.pso.iterations,
+        "w_task": d.weights.w_task,
+        "w_pose": d.weights.w_pose,
+        "horizon": d.horizon,
+        "threads": d.threads,
+        "gating": d.pso.gating,
+        "w_smooth": d.weights.w_smooth,
+        "seed": d.pso.seed,
+    }
     assert {k: node[k] for k in core} == core
     assert node["grip_offset"] < 0 and RetargetConfig(grip_offset=None).grip_offset == EnergyWeights().grip_offset
     for name in ("retarget_node", "sim_node", "camera_node"):
@@ -191,8 +208,16 @@ def test_cli_defaults_come_from_the_dataclasses() -> None:
     a = build_parser().parse_args(["replay", "in.mcap"])
     d = RetargetConfig()
     assert (a.method, a.eval, a.swarm, a.iters, a.w_task, a.w_smooth, a.horizon, a.threads, a.seed) == (
-        d.method, d.eval_mode, d.pso.swarm, d.pso.iterations, d.weights.w_task, d.weights.w_smooth, d.horizon,
-        d.threads, d.pso.seed)
+        d.method,
+        d.eval_mode,
+        d.pso.swarm,
+        d.pso.iterations,
+        d.weights.w_task,
+        d.weights.w_smooth,
+        d.horizon,
+        d.threads,
+        d.pso.seed,
+    )
     assert (a.hand, a.scene) == (DEFAULT_HAND, DEFAULT_SCENE)
     fields = {f.name for f in dataclasses.fields(RetargetConfig)}
     assert {"method", "eval_mode", "horizon", "threads"} <= fields
@@ -201,8 +226,13 @@ def test_cli_defaults_come_from_the_dataclasses() -> None:
 # --- one line and exit code 2 ------------------------------------------------------------------------
 def test_cli_bad_scene_exits_2_with_one_line(tmp_path: Path) -> None:
     p = scene_file(tmp_path, size="big")
-    r = subprocess.run([sys.executable, "-m", "hand_retarget_ros.cli", "info", "--scene", str(p)],
-                       capture_output=True, text=True, env=dict(os.environ, MUJOCO_GL="egl"), timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-m", "hand_retarget_ros.cli", "info", "--scene", str(p)],
+        capture_output=True,
+        text=True,
+        env=dict(os.environ, MUJOCO_GL="egl"),
+        timeout=120,
+    )
     assert r.returncode == 2, (r.stdout, r.stderr)
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
@@ -211,9 +241,22 @@ def test_cli_bad_scene_exits_2_with_one_line(tmp_path: Path) -> None:
 
 def test_cli_replay_rejects_a_negative_derived_weight(tmp_path: Path) -> None:
     """--w-task 1.5 leaves ω_pose = 1 - ω_task < 0: EnergyWeights refuses it before any bag is read."""
-    r = subprocess.run([sys.executable, "-m", "hand_retarget_ros.cli", "replay", str(tmp_path / "none.mcap"),
-                        "--w-task", "1.5", "--no-progress"], capture_output=True, text=True,
-                       env=dict(os.environ, MUJOCO_GL="egl"), timeout=120)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "hand_retarget_ros.cli",
+            "replay",
+            str(tmp_path / "none.mcap"),
+            "--w-task",
+            "1.5",
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+        env=dict(os.environ, MUJOCO_GL="egl"),
+        timeout=120,
+    )
     assert r.returncode == 2 and "w_pose must be a finite weight >= 0, got -0.5" in r.stderr, r.stderr
     assert "Traceback" not in r.stderr
 
@@ -221,8 +264,7 @@ def test_cli_replay_rejects_a_negative_derived_weight(tmp_path: Path) -> None:
 def test_node_with_a_bad_scene_yaml_exits_2_with_one_line(tmp_path: Path) -> None:
     p = scene_file(tmp_path, mass=-1.0)
     params = write_params(tmp_path / "sim.yaml", "sim_node", scene_yaml=str(p))
-    rc_, out = run_node_process("hand_retarget_ros.nodes.sim_node", ros_env(), tmp_path / "sim.log", params,
-                                timeout=60)
+    rc_, out = run_node_process("hand_retarget_ros.nodes.sim_node", ros_env(), tmp_path / "sim.log", params, timeout=60)
     assert rc_ == 2, out
     errors = [ln for ln in out.splitlines() if "cannot start" in ln]
     assert len(errors) == 1 and str(p) in errors[0] and "scene.object.mass" in errors[0], out

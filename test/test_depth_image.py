@@ -1,12 +1,13 @@
 """hand_retarget_ros.depth_image.depth_image_to_mm: the one depth-image decoder (camera bag source, hpe_node)."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
 from sensor_msgs.msg import Image
 
-from hand_retarget_ros.depth_image import depth_image_to_mm
 from hand_retarget_ros.bag_types import TYPESTORE
+from hand_retarget_ros.depth_image import depth_image_to_mm
 
 
 def _msg(arr: np.ndarray, encoding: str, pad: int = 0, bigendian: bool = False) -> Image:
@@ -14,8 +15,7 @@ def _msg(arr: np.ndarray, encoding: str, pad: int = 0, bigendian: bool = False) 
     a = np.ascontiguousarray(arr.byteswap() if bigendian else arr)
     rows = a.reshape(a.shape[0], -1).view(np.uint8)
     rows = np.hstack([rows, np.full((a.shape[0], pad), 0xAB, np.uint8)])
-    msg = Image(height=a.shape[0], width=a.shape[1], encoding=encoding, is_bigendian=int(bigendian),
-                step=rows.shape[1])
+    msg = Image(height=a.shape[0], width=a.shape[1], encoding=encoding, is_bigendian=int(bigendian), step=rows.shape[1])
     msg.data.frombytes(rows.reshape(-1).tobytes())
     return msg
 
@@ -57,18 +57,28 @@ def test_rosbags_message_object() -> None:
     Img = TYPESTORE.types["sensor_msgs/msg/Image"]
     Hdr = TYPESTORE.types["std_msgs/msg/Header"]
     Time = TYPESTORE.types["builtin_interfaces/msg/Time"]
-    msg = Img(header=Hdr(stamp=Time(sec=0, nanosec=0), frame_id="c"), height=2, width=3, encoding="16UC1",
-              is_bigendian=0, step=6, data=MM.reshape(-1).view(np.uint8))
+    msg = Img(
+        header=Hdr(stamp=Time(sec=0, nanosec=0), frame_id="c"),
+        height=2,
+        width=3,
+        encoding="16UC1",
+        is_bigendian=0,
+        step=6,
+        data=MM.reshape(-1).view(np.uint8),
+    )
     assert np.array_equal(depth_image_to_mm(msg), MM)
 
 
-@pytest.mark.parametrize("change, match", [
-    (dict(encoding="rgb8"), "unsupported encoding 'rgb8'"),
-    (dict(encoding="32FC3"), "unsupported encoding"),
-    (dict(height=3), "truncated buffer"),
-    (dict(step=4), "step 4 < 3 x 2 bytes"),
-    (dict(width=0), "empty"),
-])
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (dict(encoding="rgb8"), "unsupported encoding 'rgb8'"),
+        (dict(encoding="32FC3"), "unsupported encoding"),
+        (dict(height=3), "truncated buffer"),
+        (dict(step=4), "step 4 < 3 x 2 bytes"),
+        (dict(width=0), "empty"),
+    ],
+)
 def test_bad_images_raise_value_error(change: dict, match: str) -> None:
     msg = _msg(MM, "16UC1")
     for k, v in change.items():

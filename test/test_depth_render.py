@@ -1,4 +1,5 @@
 """Synthetic depth renderer (MuJoCo EGL) and the depth sensor noise model (docs/hpe.md)."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -101,8 +102,10 @@ def test_intrinsics_render_exactly_also_off_centre():
 def test_set_shape_matches_a_fresh_renderer(world):
     _, demo, _ = world
     other = HumanHandShape.random(np.random.default_rng(5))
-    with DepthRenderer(HumanHandShape(), Intrinsics(), CameraExtrinsics()) as r1, \
-            DepthRenderer(other, Intrinsics(), CameraExtrinsics(), thickness=1.25) as r2:
+    with (
+        DepthRenderer(HumanHandShape(), Intrinsics(), CameraExtrinsics()) as r1,
+        DepthRenderer(other, Intrinsics(), CameraExtrinsics(), thickness=1.25) as r2,
+    ):
         r1.set_shape(other, thickness=1.25)
         z1, j1 = r1.render_metres(demo.intent[30])
         z2, j2 = r2.render_metres(demo.intent[30])
@@ -179,8 +182,9 @@ def test_dropout_fractions_and_where():
     e = dataclasses.replace(DepthNoise.none(), edge_prob=1.0).apply(z, rng, k)
     assert (e[120, 137:143] == 0).any() and (e[120, 217:223] == 0).any() and (e[60, 20:300] > 0).all()
     # seeded: the same rng state gives the same frame
-    np.testing.assert_array_equal(noise.apply(z, np.random.default_rng(3), k),
-                                  noise.apply(z, np.random.default_rng(3), k))
+    np.testing.assert_array_equal(
+        noise.apply(z, np.random.default_rng(3), k), noise.apply(z, np.random.default_rng(3), k)
+    )
 
 
 def test_oblique_surfaces_drop_out():

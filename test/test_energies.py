@@ -196,33 +196,36 @@ def rot_y(a: float) -> np.ndarray:
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
-@pytest.mark.parametrize('shape,size,point,expect', [
-    # sphere r 3.5 cm at (0, 0, 0.035)
-    ('sphere', [0.035], [0.0, 0.0, 0.1], 0.1 - 0.035 - 0.035),
-    ('sphere', [0.035], [0.0, 0.0, 0.035], -0.035),
-    ('sphere', [0.035], [0.035, 0.0, 0.035], 0.0),
-    ('sphere', [0.035], [0.03, 0.04, 0.035], 0.05 - 0.035),
-    # box half-extents (2, 3, 4) cm
-    ('box', [0.02, 0.03, 0.04], [0.05, 0.0, 0.035], 0.03),
-    ('box', [0.02, 0.03, 0.04], [0.05, 0.07, 0.035], 0.05),  # edge: |(0.03, 0.04)|
-    ('box', [0.02, 0.03, 0.04], [0.05, 0.07, 0.115], np.sqrt(0.03**2 + 0.04**2 + 0.04**2)),  # corner
-    ('box', [0.02, 0.03, 0.04], [0.01, 0.0, 0.035], -0.01),  # inside: nearest face x
-    ('box', [0.02, 0.03, 0.04], [0.0, 0.0, 0.07], -0.005),  # inside: nearest face +z
-    ('box', [0.02, 0.03, 0.04], [0.02, 0.01, 0.035], 0.0),  # on the face
-    # cylinder r 3 cm, half-height 5 cm
-    ('cylinder', [0.03, 0.05], [0.05, 0.0, 0.035], 0.02),
-    ('cylinder', [0.03, 0.05], [0.0, 0.0, 0.115], 0.03),
-    ('cylinder', [0.03, 0.05], [0.0, 0.05, 0.115], np.sqrt(0.02**2 + 0.03**2)),  # beyond the rim
-    ('cylinder', [0.03, 0.05], [0.01, 0.0, 0.035], -0.02),
-    ('cylinder', [0.03, 0.05], [0.0, 0.0, 0.08], -0.005),
-    ('cylinder', [0.03, 0.05], [0.0, 0.03, 0.0], 0.0),
-    # capsule r 2 cm, half-height 5 cm
-    ('capsule', [0.02, 0.05], [0.05, 0.0, 0.035], 0.03),
-    ('capsule', [0.02, 0.05], [0.0, 0.0, 0.135], 0.03),
-    ('capsule', [0.02, 0.05], [0.03, 0.0, 0.125], 0.03),  # |(0.03, 0.04)| - 0.02 from the end cap
-    ('capsule', [0.02, 0.05], [0.0, 0.0, 0.035], -0.02),
-    ('capsule', [0.02, 0.05], [0.0, 0.0, 0.105], 0.0),  # on the cap's pole
-])
+@pytest.mark.parametrize(
+    "shape,size,point,expect",
+    [
+        # sphere r 3.5 cm at (0, 0, 0.035)
+        ("sphere", [0.035], [0.0, 0.0, 0.1], 0.1 - 0.035 - 0.035),
+        ("sphere", [0.035], [0.0, 0.0, 0.035], -0.035),
+        ("sphere", [0.035], [0.035, 0.0, 0.035], 0.0),
+        ("sphere", [0.035], [0.03, 0.04, 0.035], 0.05 - 0.035),
+        # box half-extents (2, 3, 4) cm
+        ("box", [0.02, 0.03, 0.04], [0.05, 0.0, 0.035], 0.03),
+        ("box", [0.02, 0.03, 0.04], [0.05, 0.07, 0.035], 0.05),  # edge: |(0.03, 0.04)|
+        ("box", [0.02, 0.03, 0.04], [0.05, 0.07, 0.115], np.sqrt(0.03**2 + 0.04**2 + 0.04**2)),  # corner
+        ("box", [0.02, 0.03, 0.04], [0.01, 0.0, 0.035], -0.01),  # inside: nearest face x
+        ("box", [0.02, 0.03, 0.04], [0.0, 0.0, 0.07], -0.005),  # inside: nearest face +z
+        ("box", [0.02, 0.03, 0.04], [0.02, 0.01, 0.035], 0.0),  # on the face
+        # cylinder r 3 cm, half-height 5 cm
+        ("cylinder", [0.03, 0.05], [0.05, 0.0, 0.035], 0.02),
+        ("cylinder", [0.03, 0.05], [0.0, 0.0, 0.115], 0.03),
+        ("cylinder", [0.03, 0.05], [0.0, 0.05, 0.115], np.sqrt(0.02**2 + 0.03**2)),  # beyond the rim
+        ("cylinder", [0.03, 0.05], [0.01, 0.0, 0.035], -0.02),
+        ("cylinder", [0.03, 0.05], [0.0, 0.0, 0.08], -0.005),
+        ("cylinder", [0.03, 0.05], [0.0, 0.03, 0.0], 0.0),
+        # capsule r 2 cm, half-height 5 cm
+        ("capsule", [0.02, 0.05], [0.05, 0.0, 0.035], 0.03),
+        ("capsule", [0.02, 0.05], [0.0, 0.0, 0.135], 0.03),
+        ("capsule", [0.02, 0.05], [0.03, 0.0, 0.125], 0.03),  # |(0.03, 0.04)| - 0.02 from the end cap
+        ("capsule", [0.02, 0.05], [0.0, 0.0, 0.035], -0.02),
+        ("capsule", [0.02, 0.05], [0.0, 0.0, 0.105], 0.0),  # on the cap's pole
+    ],
+)
 def test_signed_distance_axis_aligned(shape, size, point, expect):
     pos = np.array([0.0, 0.0, 0.035])
     d = signed_distance(np.array([point]), shape, np.array(size), pos, I3)
@@ -235,11 +238,11 @@ def test_signed_distance_rotated_box():
     pos = np.array([0.1, 0.2, 0.3])
     r = rot_z(np.pi / 2)  # local x -> world y, local y -> world -x: world extents (3, 2, 4) cm
     pts = pos + np.array([[0.05, 0.0, 0.0], [0.0, 0.05, 0.0], [0.0, 0.0, 0.05]])
-    np.testing.assert_allclose(signed_distance(pts, 'box', size, pos, r), [0.02, 0.03, 0.01], atol=1e-12)
-    np.testing.assert_allclose(signed_distance(pts, 'box', size, pos, I3), [0.03, 0.02, 0.01], atol=1e-12)
+    np.testing.assert_allclose(signed_distance(pts, "box", size, pos, r), [0.02, 0.03, 0.01], atol=1e-12)
+    np.testing.assert_allclose(signed_distance(pts, "box", size, pos, I3), [0.03, 0.02, 0.01], atol=1e-12)
     # a 2 cm cube turned 45° about z: along world x the nearest feature is the vertical edge at 2√2 cm
     cube = np.array([0.02, 0.02, 0.02])
-    d = signed_distance(np.array([[0.05, 0.0, 0.0]]), 'box', cube, np.zeros(3), rot_z(np.pi / 4))
+    d = signed_distance(np.array([[0.05, 0.0, 0.0]]), "box", cube, np.zeros(3), rot_z(np.pi / 4))
     assert d[0] == pytest.approx(0.05 - 0.02 * np.sqrt(2), abs=1e-12)
 
 
@@ -248,8 +251,7 @@ def test_signed_distance_rotated_cylinder():
     r = rot_y(np.pi / 2)
     size = np.array([0.03, 0.05])
     pts = np.array([[0.08, 0.0, 0.0], [0.0, 0.05, 0.0], [0.0, 0.0, 0.04]])
-    np.testing.assert_allclose(signed_distance(pts, 'cylinder', size, np.zeros(3), r), [0.03, 0.02, 0.01],
-                               atol=1e-12)
+    np.testing.assert_allclose(signed_distance(pts, "cylinder", size, np.zeros(3), r), [0.03, 0.02, 0.01], atol=1e-12)
 
 
 def test_signed_distance_batched_pose():
@@ -258,21 +260,27 @@ def test_signed_distance_batched_pose():
     pts = rng.uniform(-0.1, 0.1, (n, k, 3))
     pos = rng.uniform(-0.05, 0.05, (n, 3))
     rots = np.stack([rot_z(a) @ rot_y(b) for a, b in rng.uniform(-2, 2, (n, 2))])
-    for shape, size in [('sphere', [0.03]), ('box', [0.02, 0.03, 0.04]), ('cylinder', [0.03, 0.05]),
-                        ('capsule', [0.02, 0.05])]:
+    for shape, size in [
+        ("sphere", [0.03]),
+        ("box", [0.02, 0.03, 0.04]),
+        ("cylinder", [0.03, 0.05]),
+        ("capsule", [0.02, 0.05]),
+    ]:
         size = np.array(size)
         batched = signed_distance(pts, shape, size, pos, rots)
         assert batched.shape == (n, k)
         for i in range(n):
             np.testing.assert_allclose(batched[i], signed_distance(pts[i], shape, size, pos[i], rots[i]), atol=1e-15)
     # the rotation matters for a box
-    assert not np.allclose(signed_distance(pts, 'box', np.array([0.02, 0.03, 0.04]), pos, rots),
-                           signed_distance(pts, 'box', np.array([0.02, 0.03, 0.04]), pos, np.broadcast_to(I3, rots.shape)))
+    assert not np.allclose(
+        signed_distance(pts, "box", np.array([0.02, 0.03, 0.04]), pos, rots),
+        signed_distance(pts, "box", np.array([0.02, 0.03, 0.04]), pos, np.broadcast_to(I3, rots.shape)),
+    )
 
 
 def test_signed_distance_unknown_shape():
     with pytest.raises(ValueError):
-        signed_distance(np.zeros((1, 3)), 'torus', np.array([0.1]), np.zeros(3), I3)
+        signed_distance(np.zeros((1, 3)), "torus", np.array([0.1]), np.zeros(3), I3)
 
 
 GEOM_XML = """<mujoco><worldbody>
@@ -281,12 +289,14 @@ GEOM_XML = """<mujoco><worldbody>
 </worldbody></mujoco>"""
 
 
-@pytest.mark.parametrize('shape,size', [('sphere', [0.035]), ('box', [0.02, 0.03, 0.04]),
-                                        ('cylinder', [0.03, 0.05]), ('capsule', [0.02, 0.05])])
+@pytest.mark.parametrize(
+    "shape,size",
+    [("sphere", [0.035]), ("box", [0.02, 0.03, 0.04]), ("cylinder", [0.03, 0.05]), ("capsule", [0.02, 0.05])],
+)
 def test_signed_distance_agrees_with_mujoco(shape, size):
     """Oracle: MuJoCo's mj_geomDistance between the rotated object and a 1 µm sphere at each point
     (negative = penetration depth), inside and outside."""
-    m = mujoco.MjModel.from_xml_string(GEOM_XML.format(shape=shape, size=' '.join(map(str, size))))
+    m = mujoco.MjModel.from_xml_string(GEOM_XML.format(shape=shape, size=" ".join(map(str, size))))
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
     pos, rot = d.geom_xpos[0].copy(), d.geom_xmat[0].reshape(3, 3).copy()

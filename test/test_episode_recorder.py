@@ -1,4 +1,5 @@
 """hand_retarget_ros.episode_recorder: the recorder's episode state machine, in-process (no rclpy)."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -6,19 +7,22 @@ from pathlib import Path
 from hand_retarget_ros.bag_read import read_topic_arrays
 from hand_retarget_ros.episode_metadata import read_episode_metadata
 from hand_retarget_ros.episode_recorder import EpisodeRecorder, RecorderConfig
-
 from test_recorder import PS, pose_cdr
 
-SKEL = '/hand_pose/skeleton'
-OBJ = '/object/pose'
+SKEL = "/hand_pose/skeleton"
+OBJ = "/object/pose"
 T0 = 1_700_000_000_000_000_000
 
 
 def make(tmp_path: Path, **cfg) -> tuple[EpisodeRecorder, list[str], list[float]]:
     logs: list[str] = []
     now = [0.0]
-    rec = EpisodeRecorder(RecorderConfig(output_dir=tmp_path, activity_topics=(OBJ,), **cfg),
-                          describe=lambda: {'object': 'sphere'}, log=logs.append, clock=lambda: now[0])
+    rec = EpisodeRecorder(
+        RecorderConfig(output_dir=tmp_path, activity_topics=(OBJ,), **cfg),
+        describe=lambda: {"object": "sphere"},
+        log=logs.append,
+        clock=lambda: now[0],
+    )
     return rec, logs, now
 
 
@@ -30,7 +34,7 @@ def test_split_routes_late_messages_to_the_old_bag_and_closes_it_when_caught_up(
     rec, logs, now = make(tmp_path)
     rec.on_episode(3, T0)  # before start: only remembered
     first = rec.start(T0)
-    assert first.name.endswith('_ep003') and rec.bag_episode == 3
+    assert first.name.endswith("_ep003") and rec.bag_episode == 3
     put(rec, 0, T0 + 1)
     assert rec.on_episode(4, T0 + 100)  # a change: new bag, the old one waits for its queued messages
     assert rec.bag_episode == 4 and len(rec.closing) == 1 and rec.bags == []
@@ -41,11 +45,11 @@ def test_split_routes_late_messages_to_the_old_bag_and_closes_it_when_caught_up(
     old = [m.pose.position.x for _, m in read_topic_arrays(first, OBJ)]
     assert old == [0.0, 1.0]
     meta = read_episode_metadata(first)
-    assert [m['phase'] for m in meta] == ['start', 'stop'] and meta[-1]['object'] == 'sphere'
-    assert meta[-1]['stop_reason'] == 'episode 3 -> 4'
+    assert [m["phase"] for m in meta] == ["start", "stop"] and meta[-1]["object"] == "sphere"
+    assert meta[-1]["stop_reason"] == "episode 3 -> 4"
     path, stop = rec.stop()
     assert [m.pose.position.x for _, m in read_topic_arrays(path, OBJ)] == [2.0]
-    assert stop['counts'][OBJ] == 1 and rec.bags == [first, path] and rec.writer is None
+    assert stop["counts"][OBJ] == 1 and rec.bags == [first, path] and rec.writer is None
 
 
 def test_grace_period_and_idle_discard(tmp_path: Path) -> None:
@@ -59,6 +63,6 @@ def test_grace_period_and_idle_discard(tmp_path: Path) -> None:
     now[0] = 1.5
     rec.flush_tick({OBJ})
     assert rec.closing == [] and rec.bags == []  # closed after the grace period, and discarded as idle
-    assert any(line.startswith('discarded') for line in logs)
+    assert any(line.startswith("discarded") for line in logs)
     rec.shutdown()
     assert rec.writer is None and not any(tmp_path.iterdir())  # the idle second episode went too

@@ -15,7 +15,7 @@ N = 3
 
 def object_pose(hand, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     a = 1 + hand.object_qposadr  # FULLPHYSICS layout: time, qpos, ...
-    return state[a:a + 3], state[a + 3:a + 7]
+    return state[a : a + 3], state[a + 3 : a + 7]
 
 
 @pytest.fixture
@@ -30,13 +30,14 @@ def test_kinematic_matches_direct_fk(hand, fk, settled, particles):
     ev.set_state(state)
     kp, sd = ev.evaluate(particles)
     assert kp.shape == (N, 21, 3) and sd.shape == (N, 6)
-    qpos = state[1:1 + hand.model.nq]
+    qpos = state[1 : 1 + hand.model.nq]
     pos, quat = object_pose(hand, state)
     for i in range(N):
         x, tp = fk(particles[i], qpos)
         np.testing.assert_allclose(kp[i], x, atol=1e-12)
-        np.testing.assert_allclose(sd[i], signed_distance(tp, 'sphere', np.array([0.035]), pos, quat_to_mat(quat)),
-                                   atol=1e-12)
+        np.testing.assert_allclose(
+            sd[i], signed_distance(tp, "sphere", np.array([0.035]), pos, quat_to_mat(quat)), atol=1e-12
+        )
         # the default object is a 3.5 cm sphere: |p - c| - r
         np.testing.assert_allclose(sd[i], np.linalg.norm(tp - pos, axis=1) - 0.035, atol=1e-12)
     assert not np.allclose(kp[0], kp[1])  # particles really are evaluated separately
@@ -75,7 +76,7 @@ def test_physics_short_horizon(hand, settled, particles):
 def test_physics_hold_current_pose_matches_kinematics(hand, settled):
     state, ctrl = settled
     hold = np.repeat(ctrl[hand.act_ids][None], N, axis=0)
-    qpos = state[1:1 + hand.model.nq]
+    qpos = state[1 : 1 + hand.model.nq]
     np.testing.assert_allclose(qpos[hand.act_qposadr], hold[0], atol=1e-6)  # settled: qpos = targets
     pe = PhysicsEvaluator(hand, horizon=0.01)
     pe.set_state(state)
@@ -92,11 +93,11 @@ def test_physics_simulates_actuator_lag(hand, settled, fk):
     state, ctrl = settled
     hold = ctrl[hand.act_ids].copy()
     moved = hold.copy()
-    moved[hand.actuator_names.index('index_MCP')] = 1.2  # from 0.15
+    moved[hand.actuator_names.index("index_MCP")] = 1.2  # from 0.15
     pe = PhysicsEvaluator(hand, horizon=0.01)
     pe.set_state(state)
     kp, _ = pe.evaluate(np.stack([hold, moved]))
-    qpos = state[1:1 + hand.model.nq]
+    qpos = state[1 : 1 + hand.model.nq]
     target, _ = fk(moved, qpos)
     start, _ = fk(hold, qpos)
     tip = 8
@@ -120,10 +121,10 @@ def test_physics_object_pose_from_final_state(hand, settled, fk):
     _, sd = pe.evaluate(hold)
     final = pe.raw_rollout(hold)[0]
     assert final.shape == (mujoco.mj_stateSize(hand.model, FULL_STATE),)
-    pos = final[a:a + 3]
+    pos = final[a : a + 3]
     assert s[a + 2] - pos[2] == pytest.approx(0.5 * 9.81 * 0.05**2, abs=2e-3)
     # distances are to the object where it is at the end of the rollout, from the final hand pose
-    _, tp = fk(final[1 + hand.act_qposadr], final[1:1 + hand.model.nq])
+    _, tp = fk(final[1 + hand.act_qposadr], final[1 : 1 + hand.model.nq])
     np.testing.assert_allclose(sd[0], np.linalg.norm(tp - pos, axis=1) - 0.035, atol=1e-12)
     ke = KinematicEvaluator(hand)
     ke.set_state(s)
@@ -133,8 +134,8 @@ def test_physics_object_pose_from_final_state(hand, settled, fk):
 
 
 def test_make_evaluator(hand):
-    assert isinstance(make_evaluator('kinematic', hand), KinematicEvaluator)
-    pe = make_evaluator('physics', hand, horizon=0.02)
+    assert isinstance(make_evaluator("kinematic", hand), KinematicEvaluator)
+    pe = make_evaluator("physics", hand, horizon=0.02)
     assert isinstance(pe, PhysicsEvaluator) and pe.nstep == 10
     with pytest.raises(ValueError):
-        make_evaluator('magic', hand)
+        make_evaluator("magic", hand)

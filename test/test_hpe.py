@@ -1,5 +1,6 @@
 """Hand pose estimator core: preprocessing (synthetic arrays and rendered frames), the network, checkpoints
 (round trip, corrupt and mismatched files), the dataset loaders, a tiny train-hpe run, the shipped model."""
+
 from __future__ import annotations
 
 import json
@@ -38,7 +39,7 @@ def scene_depth(hand=True, obj=True) -> tuple[np.ndarray, np.ndarray]:
     # a plane in 3D has 1/z affine in (u, v): 0.9 m at the top row, 0.55 m at the bottom row
     z = 1.0 / (1 / 900.0 + (1 / 550.0 - 1 / 900.0) * v / 239.0)
     if obj:
-        z = np.where((u - 160) ** 2 + (v - 150) ** 2 < 12 ** 2, z - 60.0, z)  # ~23 cm^2, like the sphere
+        z = np.where((u - 160) ** 2 + (v - 150) ** 2 < 12**2, z - 60.0, z)  # ~23 cm^2, like the sphere
     centre = None
     if hand:
         m = ((u - 150) / 35) ** 2 + ((v - 110) / 45) ** 2 < 1
@@ -271,9 +272,29 @@ def test_train_hpe_on_a_tiny_folder_dataset(tmp_path, rendered) -> None:
     out = tmp_path / "run" / "m.pt"
     threads = torch.get_num_threads()
     try:
-        rc = cli_main(["train-hpe", "--data", "folder", str(root), "--epochs", "2", "--batch", "2", "--size", "32",
-                       "--val-fraction", "0.25", "--out", str(out), "--no-progress", "--threads", "1",
-                       "--cache", str(tmp_path / "cache")])
+        rc = cli_main(
+            [
+                "train-hpe",
+                "--data",
+                "folder",
+                str(root),
+                "--epochs",
+                "2",
+                "--batch",
+                "2",
+                "--size",
+                "32",
+                "--val-fraction",
+                "0.25",
+                "--out",
+                str(out),
+                "--no-progress",
+                "--threads",
+                "1",
+                "--cache",
+                str(tmp_path / "cache"),
+            ]
+        )
     finally:
         torch.set_num_threads(threads)
     assert rc == 0
@@ -320,8 +341,24 @@ def test_synth_depth_hpe_bag_is_the_camera_and_hpe_offline(tmp_path) -> None:
     """`hand-retarget synth --noise depth-hpe`: every frame rendered and estimated; the bag's ground truth is the
     same operator's skeleton as the `hpe`-noise bag of that seed, the estimate is within a loose bound of it."""
     for noise in ("depth-hpe", "none"):
-        r = subprocess.run([sys.executable, "-m", "hand_retarget_ros.cli", "synth", str(tmp_path / f"{noise}.mcap"),
-                            "--noise", noise, "--rate", "10", "--seed", "2"], capture_output=True, text=True, timeout=300)
+        r = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "hand_retarget_ros.cli",
+                "synth",
+                str(tmp_path / f"{noise}.mcap"),
+                "--noise",
+                noise,
+                "--rate",
+                "10",
+                "--seed",
+                "2",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
         assert r.returncode == 0, r.stderr[-3000:]
         assert ("HPE mean joint error" in r.stdout) == (noise == "depth-hpe"), r.stdout
     est = read_skeleton_bag(tmp_path / "depth-hpe.mcap")

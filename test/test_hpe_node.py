@@ -1,6 +1,7 @@
 """hpe_node in a real process over Fast DDS (loopback, random domain), with the shipped checkpoint: the
 test publishes rendered depth frames + camera_info and checks the skeletons (error, stamp, frame), the
 markers and the diagnostics; bad frames are skipped with a reason; a broken checkpoint stops the node."""
+
 from __future__ import annotations
 
 import time
@@ -15,7 +16,6 @@ from sensor_msgs.msg import CameraInfo, Image
 from visualization_msgs.msg import Marker, MarkerArray
 
 from hand_retarget_ros import ros_conv as rc
-
 from render_helpers import operator_renderer
 from ros_helpers import GraphProbe, NodeProcess, ros_env, run_node_process, write_params
 
@@ -36,8 +36,16 @@ def frames():
 
 def camera_info(intr, stamp: int) -> CameraInfo:
     d = intr.to_camera_info_dict()
-    return CameraInfo(header=rc.header(stamp, FRAME), width=d["width"], height=d["height"],
-                      distortion_model=d["distortion_model"], d=d["d"], k=d["k"], r=d["r"], p=d["p"])
+    return CameraInfo(
+        header=rc.header(stamp, FRAME),
+        width=d["width"],
+        height=d["height"],
+        distortion_model=d["distortion_model"],
+        d=d["d"],
+        k=d["k"],
+        r=d["r"],
+        p=d["p"],
+    )
 
 
 def test_hpe_node_end_to_end(tmp_path: Path, frames) -> None:
@@ -103,17 +111,22 @@ def test_hpe_node_end_to_end(tmp_path: Path, frames) -> None:
         assert all(mk.header.frame_id == FRAME for mk in m.markers)
         gone = markers.wait_for(1, timeout=5, predicate=lambda a: a.markers[0].action == Marker.DELETEALL)
         assert rc.stamp_to_ns(gone.markers[0].header.stamp) == T0 + 2 * 10**9
-        d = diag.wait_for(1, timeout=5, predicate=lambda a: any(s.name == "hpe_node" and s.values and
-                                                                  s.values[1].value != "nan" for s in a.status))
+        d = diag.wait_for(
+            1,
+            timeout=5,
+            predicate=lambda a: any(s.name == "hpe_node" and s.values and s.values[1].value != "nan" for s in a.status),
+        )
         vals = {kv.key: kv.value for s in d.status if s.name == "hpe_node" for kv in s.values}
         print(f"hpe_node diagnostics: {vals}")
         assert float(vals["total_ms"]) > 0 and "hpe_small.pt" in vals["checkpoint"]
 
         # bad frames: logged with the reason and skipped (no skeleton for their stamps); the node lives on
         depth = imgs[2][0]
-        bad = [(rc.image(np.zeros((240, 320, 3), np.uint8), "rgb8", T0 + 3 * 10**9, FRAME), "unsupported encoding"),
-               (rc.image(depth[:200], "16UC1", T0 + 3 * 10**9 + 1, FRAME), "camera_info says 320x240"),
-               (rc.image(np.zeros_like(depth), "16UC1", T0 + 3 * 10**9 + 2, FRAME), "all pixels are 0")]
+        bad = [
+            (rc.image(np.zeros((240, 320, 3), np.uint8), "rgb8", T0 + 3 * 10**9, FRAME), "unsupported encoding"),
+            (rc.image(depth[:200], "16UC1", T0 + 3 * 10**9 + 1, FRAME), "camera_info says 320x240"),
+            (rc.image(np.zeros_like(depth), "16UC1", T0 + 3 * 10**9 + 2, FRAME), "all pixels are 0"),
+        ]
         for msg_bad, reason in bad:
             expect_skip(msg_bad, reason)
         time.sleep(0.3)

@@ -19,7 +19,7 @@ def in_limits(hand, q: np.ndarray) -> bool:
     return bool((q >= hand.lower - 1e-12).all() and (q <= hand.upper + 1e-12).all())
 
 
-@pytest.mark.parametrize('seed', range(8))
+@pytest.mark.parametrize("seed", range(8))
 def test_round_trip_random_poses(hand, fk, random_actions, seed):
     q = random_actions(np.random.default_rng(seed))
     x, _ = fk(q)
@@ -40,8 +40,9 @@ def test_round_trip_recovers_finger_joints(hand, fk, random_actions):
     """Fingers: the keypoints pin the finger joints down (the thumb's two CMC axes too)."""
     q = random_actions(np.random.default_rng(42))
     r = IKSolver(hand).solve(fk(q)[0])
-    finger = np.array([n.split('_')[0] in ('index', 'middle', 'ring', 'pinky') and not n.endswith('ABD')
-                       for n in hand.actuator_names])
+    finger = np.array(
+        [n.split("_")[0] in ("index", "middle", "ring", "pinky") and not n.endswith("ABD") for n in hand.actuator_names]
+    )
     np.testing.assert_allclose(r.actions[finger], q[finger], atol=0.02)
 
 
@@ -56,10 +57,10 @@ def test_warm_start_smooth_sequence(hand, fk, random_actions):
         q = qa + (qb - qa) * k / 19
         x, _ = fk(q)
         r = ik.solve(x)
-        assert max_err(r.keypoints, x) < TOL, f'frame {k}'
+        assert max_err(r.keypoints, x) < TOL, f"frame {k}"
         assert in_limits(hand, r.actions)
         if k > 0:
-            assert r.iterations <= cfg.iterations, f'frame {k} was not warm-started'
+            assert r.iterations <= cfg.iterations, f"frame {k} was not warm-started"
             wrist_steps.append(np.linalg.norm(x[0] - prev_wrist))
         prev_wrist = x[0]
     assert max(wrist_steps) < cfg.jump_threshold  # the sequence really was smooth
@@ -71,7 +72,7 @@ def test_jump_triggers_cold_start(hand, fk, random_actions):
     ik = IKSolver(hand, IKConfig(iterations=1))
     ik.solve(fk(qa)[0])
     qb = random_actions(rng)  # another pose (fingers too: the palm alignment alone doesn't solve it) ...
-    qb[hand.base_idx['base_z']] = qa[hand.base_idx['base_z']] + 0.1  # ... 10 cm higher: > jump_threshold
+    qb[hand.base_idx["base_z"]] = qa[hand.base_idx["base_z"]] + 0.1  # ... 10 cm higher: > jump_threshold
     xb, _ = fk(qb)
     assert np.linalg.norm(xb[0] - fk(qa)[0][0]) > ik.cfg.jump_threshold
     r = ik.solve(xb)
@@ -134,13 +135,13 @@ def test_round_trip_straight_adducted_flexed_thumb(hand, fk):
     ABD 0.9 with ~10 mm keypoint error.  Cold starts restart the fingers from other seeds and find it;
     warm-started tracking stays on the branch it is on (a known limit of local IK), until a reset."""
     q = hand.neutral_actions.copy()
-    q[hand.actuator_names.index('thumb_ABD')] = 0.0
-    q[hand.actuator_names.index('thumb_MCP')] = 0.5
+    q[hand.actuator_names.index("thumb_ABD")] = 0.0
+    q[hand.actuator_names.index("thumb_MCP")] = 0.5
     x, _ = fk(q)
-    assert max_err(IKSolver(hand).solve(x).keypoints, x) < TOL, 'cold start'
+    assert max_err(IKSolver(hand).solve(x).keypoints, x) < TOL, "cold start"
     ik = IKSolver(hand)
     for k in range(21):  # smooth approach from neutral
         r = ik.solve(fk(hand.neutral_actions + (q - hand.neutral_actions) * k / 20)[0])
-    assert max_err(r.keypoints, x) > TOL, 'warm tracking is expected to stay on the mirror branch'
+    assert max_err(r.keypoints, x) > TOL, "warm tracking is expected to stay on the mirror branch"
     ik.reset()
-    assert max_err(ik.solve(x).keypoints, x) < TOL, 'a cold re-solve recovers'
+    assert max_err(ik.solve(x).keypoints, x) < TOL, "a cold re-solve recovers"

@@ -37,6 +37,7 @@ f) function-level imports (any import not at module level: inside a def or a cla
 
 ``python test/test_layering.py --report`` prints the counts (cycles, function-level imports, cli importers, ...).
 """
+
 from __future__ import annotations
 
 import ast
@@ -54,24 +55,46 @@ SRC = ROOT / "src"
 TREES = ("src", "bench", "test")
 
 #: top-level ROS 2 Python packages the core must not import (plus any *_msgs, *_srvs, *_interfaces)
-ROS_PACKAGES = frozenset({
-    "rclpy", "rcl_interfaces", "builtin_interfaces", "std_srvs", "launch", "launch_ros", "launch_testing",
-    "rosidl_runtime_py", "rosidl_parser", "rosbag2_py", "ros2cli", "tf2_ros", "message_filters", "rosgraph_msgs",
-    "ament_index_python",
-})
+ROS_PACKAGES = frozenset(
+    {
+        "rclpy",
+        "rcl_interfaces",
+        "builtin_interfaces",
+        "std_srvs",
+        "launch",
+        "launch_ros",
+        "launch_testing",
+        "rosidl_runtime_py",
+        "rosidl_parser",
+        "rosbag2_py",
+        "ros2cli",
+        "tf2_ros",
+        "message_filters",
+        "rosgraph_msgs",
+        "ament_index_python",
+    }
+)
 ROS_SUFFIXES = ("_msgs", "_srvs", "_interfaces")
 #: core modules that may use ament_index_python: the package-share lookup of config files
 AMENT_INDEX_ALLOWED = frozenset({"hand_retarget_ros.config", "hand_retarget_ros.hand_model"})
 
 #: function-level imports may only import these (or their submodules)
-HEAVY_OPTIONAL = frozenset({
-    "torch", "torchvision",           # heavy: seconds and hundreds of MB
-    "matplotlib",                     # heavy, bench/plots only
-    "pyrealsense2",                   # optional: requirements-realsense.txt
-    "dex_retargeting",                # optional: requirements-bench.txt
-    # GL contexts: chosen after MUJOCO_GL is set, and a missing backend must not break `import mujoco`
-    "mujoco.egl", "mujoco.osmesa", "mujoco.glfw", "mujoco.cgl", "mujoco.rendering", "mujoco.viewer",
-})
+HEAVY_OPTIONAL = frozenset(
+    {
+        "torch",
+        "torchvision",  # heavy: seconds and hundreds of MB
+        "matplotlib",  # heavy, bench/plots only
+        "pyrealsense2",  # optional: requirements-realsense.txt
+        "dex_retargeting",  # optional: requirements-bench.txt
+        # GL contexts: chosen after MUJOCO_GL is set, and a missing backend must not break `import mujoco`
+        "mujoco.egl",
+        "mujoco.osmesa",
+        "mujoco.glfw",
+        "mujoco.cgl",
+        "mujoco.rendering",
+        "mujoco.viewer",
+    }
+)
 MAX_FUNCTION_IMPORTS = 20
 
 
@@ -131,13 +154,14 @@ class _Visitor(ast.NodeVisitor):
     visit_FunctionDef = visit_AsyncFunctionDef = visit_ClassDef = _scoped
 
     def _comment_ok(self, node: ast.stmt) -> bool:
-        after = self.lines[node.end_lineno - 1][node.end_col_offset:]
+        after = self.lines[node.end_lineno - 1][node.end_col_offset :]
         above = self.lines[node.lineno - 2].strip() if node.lineno >= 2 else ""
         return "#" in after or above.startswith("#")
 
     def _add(self, node: ast.stmt, target: str, names: tuple[str, ...]) -> None:
-        self.out.append(Imp(self.rel, node.lineno, self.importer, target, names, self.depth > 0,
-                            self._comment_ok(node)))
+        self.out.append(
+            Imp(self.rel, node.lineno, self.importer, target, names, self.depth > 0, self._comment_ok(node))
+        )
 
     def visit_Import(self, node: ast.Import) -> None:
         for a in node.names:
@@ -175,6 +199,7 @@ def scan() -> Tree:
 
 # ---- classification -------------------------------------------------------------------------------------------
 
+
 def _under(name: str, prefix: str) -> bool:
     return name == prefix or name.startswith(prefix + ".")
 
@@ -211,6 +236,7 @@ def _where(i: Imp) -> str:
 
 # ---- rules ----------------------------------------------------------------------------------------------------
 
+
 def rule_a(tree: Tree) -> list[str]:
     bad = []
     for i in tree.imports:
@@ -220,11 +246,15 @@ def rule_a(tree: Tree) -> list[str]:
         if is_ros(i.target):
             if i.target.split(".")[0] == "ament_index_python" and i.importer in AMENT_INDEX_ALLOWED:
                 continue
-            bad.append(f"{_where(i)}: rule a (core imports no ROS package): move the ROS code into a node "
-                       f"(nodes/) or the adapter (ros_conv); the core takes and returns numpy / dataclasses")
+            bad.append(
+                f"{_where(i)}: rule a (core imports no ROS package): move the ROS code into a node "
+                f"(nodes/) or the adapter (ros_conv); the core takes and returns numpy / dataclasses"
+            )
         elif k == "core" and kind(i.target) in ("nodes", "launcher", "cli", "adapter"):
-            bad.append(f"{_where(i)}: rule a (core imports no {kind(i.target)} module): move what the core needs "
-                       f"into a core module, or move this code out of the core")
+            bad.append(
+                f"{_where(i)}: rule a (core imports no {kind(i.target)} module): move what the core needs "
+                f"into a core module, or move this code out of the core"
+            )
     return bad
 
 
@@ -239,18 +269,25 @@ def rule_b(tree: Tree) -> list[str]:
             continue
         if k == "hpe-nodes" and (i.target == "hand_retarget_ros.nodes" or tk == "adapter"):
             continue
-        allowed = "core modules, the node helpers (hand_retarget_ros.nodes) and ros_conv" if k == "hpe-nodes" \
+        allowed = (
+            "core modules, the node helpers (hand_retarget_ros.nodes) and ros_conv"
+            if k == "hpe-nodes"
             else "core modules"
-        bad.append(f"{_where(i)}: rule b ({i.importer.split('.')[0]} uses only {allowed} of hand_retarget_ros; "
-                   f"`{i.target}` is {tk}): move what it needs into a core module / the node helpers")
+        )
+        bad.append(
+            f"{_where(i)}: rule b ({i.importer.split('.')[0]} uses only {allowed} of hand_retarget_ros; "
+            f"`{i.target}` is {tk}): move what it needs into a core module / the node helpers"
+        )
     return bad
 
 
 def rule_c(tree: Tree) -> list[str]:
-    return [f"{_where(i)}: rule c (nothing imports the CLI but the CLI): move the shared code into a core "
-            f"module (or the launcher) and import it from there"
-            for i in tree.imports
-            if kind(i.target) == "cli" and kind(i.importer) != "cli" and not i.file.startswith("test/")]
+    return [
+        f"{_where(i)}: rule c (nothing imports the CLI but the CLI): move the shared code into a core "
+        f"module (or the launcher) and import it from there"
+        for i in tree.imports
+        if kind(i.target) == "cli" and kind(i.importer) != "cli" and not i.file.startswith("test/")
+    ]
 
 
 def _private(name: str) -> bool:
@@ -262,8 +299,10 @@ def rule_d(tree: Tree) -> list[str]:
     for i in tree.imports:
         priv = [n for n in i.names if _private(n)] + [p for p in i.target.split(".") if _private(p)]
         if priv:
-            bad.append(f"{_where(i)} {', '.join(priv)}: rule d (no private name across modules): make it public "
-                       f"(drop the underscore, document it) or keep the use inside its module")
+            bad.append(
+                f"{_where(i)} {', '.join(priv)}: rule d (no private name across modules): make it public "
+                f"(drop the underscore, document it) or keep the use inside its module"
+            )
     return bad
 
 
@@ -348,8 +387,9 @@ def _describe(cycle: list[str], comp: list[str]) -> str:
 
 def mutual_pairs(g: dict[str, set[str]], members: set[str] | None = None) -> list[tuple[str, str]]:
     """Pairs of modules that import each other (the shortest cycles)."""
-    return sorted((a, b) for a in g for b in g[a] if a < b and a in g.get(b, ()) and
-                  (members is None or {a, b} <= members))
+    return sorted(
+        (a, b) for a in g for b in g[a] if a < b and a in g.get(b, ()) and (members is None or {a, b} <= members)
+    )
 
 
 def rule_e(tree: Tree) -> list[str]:
@@ -364,8 +404,10 @@ def rule_e(tree: Tree) -> list[str]:
         mutual = mutual_pairs(g, set(comp))
         if mutual and len(chain) > 3:
             extra += "; mutual imports: " + ", ".join(f"{a} <-> {b}" for a, b in mutual)
-        bad.append(f"rule e (no import cycles): {_describe(chain, comp)}{extra}; edges: {'; '.join(lines)}. Break it: "
-                   f"move the shared code into a module both can import")
+        bad.append(
+            f"rule e (no import cycles): {_describe(chain, comp)}{extra}; edges: {'; '.join(lines)}. Break it: "
+            f"move the shared code into a module both can import"
+        )
     return bad
 
 
@@ -418,15 +460,21 @@ def rule_f(tree: Tree) -> list[str]:
     heavy = heavy_first_party(tree)
     bad = []
     if len(fi) > MAX_FUNCTION_IMPORTS:
-        bad.append(f"rule f: {len(fi)} function-level imports, at most {MAX_FUNCTION_IMPORTS}: move the others to the "
-                   f"module top (the listed ones below)")
+        bad.append(
+            f"rule f: {len(fi)} function-level imports, at most {MAX_FUNCTION_IMPORTS}: move the others to the "
+            f"module top (the listed ones below)"
+        )
     for i in fi:
         if not _heavy(tree, i.target, heavy):
-            bad.append(f"{_where(i)} inside a function: rule f (function-level imports only for a heavy optional "
-                       f"module, test_layering.HEAVY_OPTIONAL): import it at the module top")
+            bad.append(
+                f"{_where(i)} inside a function: rule f (function-level imports only for a heavy optional "
+                f"module, test_layering.HEAVY_OPTIONAL): import it at the module top"
+            )
         elif not i.comment_ok:
-            bad.append(f"{_where(i)} inside a function: rule f (give the reason in a one-line comment on the line "
-                       f"above or the same line, e.g. `# heavy optional: {i.target.split('.')[0]}`)")
+            bad.append(
+                f"{_where(i)} inside a function: rule f (give the reason in a one-line comment on the line "
+                f"above or the same line, e.g. `# heavy optional: {i.target.split('.')[0]}`)"
+            )
     return bad
 
 
@@ -437,11 +485,17 @@ def _fail(problems: list[str]) -> None:
 
 # ---- tests ----------------------------------------------------------------------------------------------------
 
+
 def test_scanner_resolves_modules_and_relative_imports():
     tree = scan()
     assert "hand_retarget_ros.skeleton" in tree.modules and "hand_pose_estimator.nodes" in tree.modules
-    hit = [i for i in tree.imports if i.file == "src/hand_retarget_ros/hand_model.py"
-           and i.target == "hand_retarget_ros.skeleton" and not i.function_level]
+    hit = [
+        i
+        for i in tree.imports
+        if i.file == "src/hand_retarget_ros/hand_model.py"
+        and i.target == "hand_retarget_ros.skeleton"
+        and not i.function_level
+    ]
     assert hit, "`from . import skeleton as sk` in hand_model.py should resolve to hand_retarget_ros.skeleton"
     assert _resolve("a.b.c", False, 2, "d") == "a.d" and _resolve("a.b", True, 1, None) == "a.b"
     assert kind("hand_retarget_ros.cli_teleop") == "cli" and kind("hand_retarget_ros.nodes.sim_node") == "nodes"
@@ -482,8 +536,13 @@ def test_f_heavy_first_party_modules():
     assert heavy.get("hand_pose_estimator.network") == "torch"
     assert heavy.get("hand_pose_estimator.estimator") == "torch"  # through its own `import torch`
     assert heavy.get("hand_pose_estimator.nodes.hpe_node") == "torch"
-    for light in ("hand_retarget_ros.cli", "hand_pose_estimator.train", "hand_pose_estimator.synth_bag",
-                  "hand_pose_estimator.datasets", "hand_retarget_ros.launcher"):
+    for light in (
+        "hand_retarget_ros.cli",
+        "hand_pose_estimator.train",
+        "hand_pose_estimator.synth_bag",
+        "hand_pose_estimator.datasets",
+        "hand_retarget_ros.launcher",
+    ):
         assert light not in heavy, f"{light} imports {heavy.get(light)} at module level (through the tree)"
 
 
@@ -504,16 +563,20 @@ def test_no_citations_of_the_missing_design_document():
         rel = p.relative_to(ROOT)
         for n, line in enumerate(p.read_text(errors="replace").splitlines(), 1):
             if _DESIGN_CITATION.search(line):
-                bad.append(f"{rel}:{n}: cites the design document, which is not in the repository: cite the "
-                           f"section of docs/contracts.md (or another docs/*.md) instead")
+                bad.append(
+                    f"{rel}:{n}: cites the design document, which is not in the repository: cite the "
+                    f"section of docs/contracts.md (or another docs/*.md) instead"
+                )
     _fail(bad)
 
 
 def report() -> None:
     tree = scan()
     fi = function_imports(tree)
-    print(f"modules scanned: {len(tree.modules)} ({sum(1 for p in tree.modules.values() if p.is_relative_to(SRC))}"
-          f" in src/), imports: {len(tree.imports)}")
+    print(
+        f"modules scanned: {len(tree.modules)} ({sum(1 for p in tree.modules.values() if p.is_relative_to(SRC))}"
+        f" in src/), imports: {len(tree.imports)}"
+    )
     g = module_graph(tree)
     cyc = cycles(g)
     print(f"import cycles (src/, one per strongly connected component): {len(cyc)}")
@@ -523,23 +586,37 @@ def report() -> None:
     print(f"mutually importing module pairs: {len(mutual)}: " + ", ".join(f"{a} <-> {b}" for a, b in mutual))
     per_tree = Counter(i.file.split("/")[0] for i in fi)
     hf = heavy_first_party(tree)
-    print(f"function-level imports: {len(fi)} (" + ", ".join(f"{t} {per_tree.get(t, 0)}" for t in TREES)
-          + f"; limit {MAX_FUNCTION_IMPORTS}); not heavy/optional: {sum(not _heavy(tree, i.target, hf) for i in fi)}; "
-          f"without a reason comment: {sum(not i.comment_ok for i in fi)}")
+    print(
+        f"function-level imports: {len(fi)} ("
+        + ", ".join(f"{t} {per_tree.get(t, 0)}" for t in TREES)
+        + f"; limit {MAX_FUNCTION_IMPORTS}); not heavy/optional: {sum(not _heavy(tree, i.target, hf) for i in fi)}; "
+        f"without a reason comment: {sum(not i.comment_ok for i in fi)}"
+    )
     via = sorted({i.target for i in fi if not _heavy_optional(i.target) and _heavy(tree, i.target, hf)})
-    print(f"  of modules of the tree that import a heavy optional one at their top: {len(via)}: "
-          + ", ".join(f"{m} ({next(hf[p] for p in _loaded(tree, m) if p in hf)})" for m in via))
+    print(
+        f"  of modules of the tree that import a heavy optional one at their top: {len(via)}: "
+        + ", ".join(f"{m} ({next(hf[p] for p in _loaded(tree, m) if p in hf)})" for m in via)
+    )
     per_mod = Counter(i.target.split(".")[0] for i in fi)
     print("  by imported package: " + ", ".join(f"{m} {n}" for m, n in per_mod.most_common()))
     cli_imp = sorted({i.importer for i in tree.imports if kind(i.target) == "cli" and kind(i.importer) != "cli"})
     print(f"modules importing the CLI (outside it): {len(cli_imp)}: {', '.join(cli_imp)}")
-    up = sorted({i.importer for i in tree.imports if _under(i.target, "hand_pose_estimator")
-                 and kind(i.importer) in ("core", "adapter", "nodes")})
+    up = sorted(
+        {
+            i.importer
+            for i in tree.imports
+            if _under(i.target, "hand_pose_estimator") and kind(i.importer) in ("core", "adapter", "nodes")
+        }
+    )
     print(f"hand_retarget_ros modules (not cli / launcher) importing hand_pose_estimator: {len(up)}: {', '.join(up)}")
-    for name, rule in (("a core -> ROS / nodes / launcher / cli / adapter", rule_a),
-                       ("b hand_pose_estimator -> non-core hand_retarget_ros", rule_b),
-                       ("c CLI importers (src, bench)", rule_c), ("d private-name imports", rule_d),
-                       ("e cycles", rule_e), ("f function-level import problems", rule_f)):
+    for name, rule in (
+        ("a core -> ROS / nodes / launcher / cli / adapter", rule_a),
+        ("b hand_pose_estimator -> non-core hand_retarget_ros", rule_b),
+        ("c CLI importers (src, bench)", rule_c),
+        ("d private-name imports", rule_d),
+        ("e cycles", rule_e),
+        ("f function-level import problems", rule_f),
+    ):
         print(f"rule {name}: {len(rule(tree))}")
 
 

@@ -1,6 +1,7 @@
 """The live graph in real processes over Fast DDS (loopback, random domain): skeleton_player ->
 retarget_node -> sim_node observed by the test's own rclpy node; bad input, bad parameters,
 a killed and restarted retarget node. Plus the ros_conv message conversions."""
+
 from __future__ import annotations
 
 import time
@@ -110,7 +111,13 @@ def graph(tmp_path_factory):
     rt = NodeProcess(RETARGET, env, tmp / "rt.log", rt_params).start()
     probe = GraphProbe(env)
     g = SimpleNamespace(
-        tmp=tmp, env=env, bag=bag, sim=sim, rt=rt, rt_params=rt_params, probe=probe,
+        tmp=tmp,
+        env=env,
+        bag=bag,
+        sim=sim,
+        rt=rt,
+        rt_params=rt_params,
+        probe=probe,
         hand=HandModel(HAND, SceneConfig()),
         # a still hand in the air, fingers closed (late lift, noise-free), camera frame
         still=cam.to_camera(d.skeleton_world[240]),
@@ -123,8 +130,11 @@ def graph(tmp_path_factory):
     )
     try:
         g.joints.wait_for(1, timeout=30)
-        g.diag.wait_for(1, timeout=30, predicate=lambda m: (r := retarget_diag(m)) is not None
-                        and "state from sim: yes" in r["message"])
+        g.diag.wait_for(
+            1,
+            timeout=30,
+            predicate=lambda m: (r := retarget_diag(m)) is not None and "state from sim: yes" in r["message"],
+        )
         g.probe.wait_for_topic("/hand_pose/skeleton", publishers=1, subscribers=1, timeout=10)  # probe <-> rt
         g.probe.wait_for_topic("/hand_model/actions", publishers=1, subscribers=1, timeout=10)  # probe <-> sim
         yield g
@@ -151,8 +161,9 @@ def stream_still_hand(g, hz: float = 30.0):
 def test_player_drives_retarget_and_sim(graph) -> None:
     """skeleton_player -> retarget_node (hybrid PSO, 25x50) -> sim_node, seen by an independent subscriber."""
     g = graph
-    params = write_params(g.tmp / "player.yaml", "skeleton_player", bag=str(g.bag), start_delay_s=0.3,
-                          wait_for_subscribers=1)
+    params = write_params(
+        g.tmp / "player.yaml", "skeleton_player", bag=str(g.bag), start_delay_s=0.3, wait_for_subscribers=1
+    )
     t_start = time.monotonic()
     player = NodeProcess(PLAYER, g.env, g.tmp / "player.log", params).start()
     try:
@@ -246,8 +257,12 @@ def test_bad_parameters_at_startup(graph, tmp_path) -> None:
 def test_runtime_parameters(graph) -> None:
     """Invalid values are rejected with a reason and the node keeps running; valid ones apply live."""
     g = graph
-    for params, reason in (({"method": "bogus"}, "method must be one of"), ({"swarm": 0}, "swarm must be >= 1"),
-                           ({"pso_rate_hz": -1.0}, "pso_rate_hz must be > 0"), ({"hand_yaml": "x.yaml"}, "read-only")):
+    for params, reason in (
+        ({"method": "bogus"}, "method must be one of"),
+        ({"swarm": 0}, "swarm must be >= 1"),
+        ({"pso_rate_hz": -1.0}, "pso_rate_hz must be > 0"),
+        ({"hand_yaml": "x.yaml"}, "read-only"),
+    ):
         res = g.probe.set_parameters("retarget_node", **params)
         assert not res[0].successful and reason in res[0].reason, res[0].reason
     assert g.probe.get_parameters("retarget_node", ["method", "swarm"]) == {"method": "hybrid", "swarm": 25}
@@ -293,8 +308,10 @@ def test_no_hand_task_only_and_hold(graph) -> None:
     timer = g.probe.timer(1 / 30, empty)
     try:
         t = time.monotonic()
-        msgs = [g.actions.wait_for(k, timeout=5, since=t, predicate=lambda m: rc.stamp_to_ns(m.header.stamp)
-                                   in stamps) for k in (1, 10)]
+        msgs = [
+            g.actions.wait_for(k, timeout=5, since=t, predicate=lambda m: rc.stamp_to_ns(m.header.stamp) in stamps)
+            for k in (1, 10)
+        ]
         base = g.hand.is_base
         for m in msgs:
             assert np.allclose(np.asarray(m.position)[base], last_hand[base])

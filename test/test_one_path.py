@@ -1,6 +1,7 @@
 """One retargeting path: the live retarget_node (``sync: true``, one refine per skeleton, driven in-process over
 a real rclpy context) and the offline replay give the same actions for the same skeletons and sim states.
 Plus the Retargeter surface itself: E_task-only refinement without side effects, rebuild keeping the warm start."""
+
 from __future__ import annotations
 
 import time
@@ -30,7 +31,6 @@ from hand_retarget_ros.retarget import RetargetConfig, Retargeter
 from hand_retarget_ros.scene import SceneConfig
 from hand_retarget_ros.sim import Simulator
 from hand_retarget_ros.skeleton import CameraExtrinsics
-
 from ros_helpers import random_domain_id
 
 HAND = "hands/mpl_right.yaml"
@@ -40,8 +40,9 @@ FRAMES = (125, 145)  # the fingers close around the object: the gate opens on so
 
 def config() -> RetargetConfig:
     """What the node builds from ``swarm``/``iterations``/``seed`` and its other defaults."""
-    return RetargetConfig(method="hybrid", eval_mode="kinematic",
-                          pso=PSOConfig(swarm=SWARM, iterations=ITERS, seed=SEED))
+    return RetargetConfig(
+        method="hybrid", eval_mode="kinematic", pso=PSOConfig(swarm=SWARM, iterations=ITERS, seed=SEED)
+    )
 
 
 @pytest.fixture(scope="module")
@@ -54,8 +55,9 @@ def bag(tmp_path_factory) -> Path:
     with BagWriter(path) as w:
         w.write_pose_stamped("/object/pose", t0, d.object_pos, d.object_quat, "world")
         for k in range(a, b):
-            w.write_pose_array("/hand_pose/skeleton", t0 + int(d.stamps_ns[k] - d.stamps_ns[a]), d.skeleton_world[k],
-                               "world")
+            w.write_pose_array(
+                "/hand_pose/skeleton", t0 + int(d.stamps_ns[k] - d.stamps_ns[a]), d.skeleton_world[k], "world"
+            )
     return path
 
 
@@ -102,9 +104,16 @@ def test_live_node_sync_matches_replay(offline) -> None:
     rclpy.init(context=ctx, domain_id=random_domain_id())
     node = probe = executor = None
     try:
-        node = RetargetNode(context=ctx, parameter_overrides=[
-            Parameter("sync", value=True), Parameter("method", value="hybrid"), Parameter("swarm", value=SWARM),
-            Parameter("iterations", value=ITERS), Parameter("seed", value=SEED)])
+        node = RetargetNode(
+            context=ctx,
+            parameter_overrides=[
+                Parameter("sync", value=True),
+                Parameter("method", value="hybrid"),
+                Parameter("swarm", value=SWARM),
+                Parameter("iterations", value=ITERS),
+                Parameter("seed", value=SEED),
+            ],
+        )
         probe = rclpy.create_node("one_path_probe", context=ctx)
         state_pub = probe.create_publisher(Float64MultiArray, "/sim/state", LATEST_QOS)
         skel_pub = probe.create_publisher(PoseArray, "/hand_pose/skeleton", LATEST_QOS)
@@ -120,14 +129,20 @@ def test_live_node_sync_matches_replay(offline) -> None:
                 assert time.monotonic() < end, f"timed out waiting for {what}"
                 executor.spin_once(timeout_sec=0.01)
 
-        spin_until(lambda: state_pub.get_subscription_count() > 0 and skel_pub.get_subscription_count() > 0
-                   and node.pub.get_subscription_count() > 0, "discovery")
+        spin_until(
+            lambda: (
+                state_pub.get_subscription_count() > 0
+                and skel_pub.get_subscription_count() > 0
+                and node.pub.get_subscription_count() > 0
+            ),
+            "discovery",
+        )
         ctrl = np.zeros(hand.n_act)  # the sim's ctrl tail of /sim/state; the node ignores it
         for k, fr in enumerate(sk_bag.frames):
             state_pub.publish(rc.float_array(np.concatenate([states[k], ctrl])))
-            spin_until(lambda: node.state is not None and np.array_equal(node.state, states[k]), f"state {k}")
+            spin_until(lambda k=k: node.state is not None and np.array_equal(node.state, states[k]), f"state {k}")
             skel_pub.publish(rc.points_to_pose_array(fr.joints, fr.stamp_ns, "world"))
-            spin_until(lambda: len(got) == k + 1, f"actions {k}")
+            spin_until(lambda k=k: len(got) == k + 1, f"actions {k}")
             assert rc.stamp_to_ns(got[k].header.stamp) == fr.stamp_ns
         live = np.array([np.asarray(m.position) for m in got])
         assert node.stats["evaluations"] > 0  # the node's own PSO ran (sync mode), not just IK

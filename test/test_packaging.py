@@ -2,6 +2,7 @@
 launch packages have no wheel here), and a real `colcon build` of the package (colcon in its own cached
 venv, .venv-colcon, with setuptools<80 as docs/contracts.md §6 says) whose install tree `ros2 run` and
 ament_index resolve."""
+
 from __future__ import annotations
 
 import ast
@@ -16,31 +17,36 @@ import yaml
 from hand_retarget_ros.launcher import GRAPH, GT_TOPIC, SOURCES
 
 REPO = Path(__file__).resolve().parents[1]
-LAUNCH = REPO / 'launch' / 'teleop.launch.py'
-PACKAGE = 'hand_retarget_ros'
+LAUNCH = REPO / "launch" / "teleop.launch.py"
+PACKAGE = "hand_retarget_ros"
 #: docs/live_graph.md: the node executables
-CONTRACT_EXECUTABLES = {'sim_node', 'retarget_node', 'recorder_node', 'skeleton_player', 'camera_node', 'hpe_node'}
-COLCON_VENV = REPO / '.venv-colcon'
-COLCON_REQUIREMENTS = ['colcon-common-extensions', 'setuptools<80']
+CONTRACT_EXECUTABLES = {"sim_node", "retarget_node", "recorder_node", "skeleton_player", "camera_node", "hpe_node"}
+COLCON_VENV = REPO / ".venv-colcon"
+COLCON_REQUIREMENTS = ["colcon-common-extensions", "setuptools<80"]
 
 
 def console_scripts() -> dict[str, str]:
     """name -> 'module:function' of setup.py's console_scripts (read with ast, setup.py is not run)."""
-    tree = ast.parse((REPO / 'setup.py').read_text())
+    tree = ast.parse((REPO / "setup.py").read_text())
     for node in ast.walk(tree):
         if isinstance(node, ast.Dict):
             for k, v in zip(node.keys, node.values):
-                if isinstance(k, ast.Constant) and k.value == 'console_scripts':
+                if isinstance(k, ast.Constant) and k.value == "console_scripts":
                     entries = [ast.literal_eval(e) for e in v.elts]
-                    return {e.split('=')[0].strip(): e.split('=')[1].strip() for e in entries}
-    raise AssertionError('no console_scripts in setup.py')
+                    return {e.split("=")[0].strip(): e.split("=")[1].strip() for e in entries}
+    raise AssertionError("no console_scripts in setup.py")
 
 
 def launch_nodes() -> list[dict]:
     """Every launch_ros Node(...) of the launch file: package, executable, name, the params files it loads."""
     tree = ast.parse(LAUNCH.read_text())
-    consts = {t.id: n.value.value for n in tree.body if isinstance(n, ast.Assign)
-              for t in n.targets if isinstance(t, ast.Name) and isinstance(n.value, ast.Constant)}
+    consts = {
+        t.id: n.value.value
+        for n in tree.body
+        if isinstance(n, ast.Assign)
+        for t in n.targets
+        if isinstance(t, ast.Name) and isinstance(n.value, ast.Constant)
+    }
 
     def value(expr: ast.expr):
         if isinstance(expr, ast.Constant):
@@ -51,36 +57,53 @@ def launch_nodes() -> list[dict]:
 
     nodes = []
     for call in ast.walk(tree):
-        if isinstance(call, ast.Call) and isinstance(call.func, ast.Name) and call.func.id == 'Node':
+        if isinstance(call, ast.Call) and isinstance(call.func, ast.Name) and call.func.id == "Node":
             kw = {k.arg: k.value for k in call.keywords}
-            yamls = [c.value for c in ast.walk(kw['parameters']) if isinstance(c, ast.Constant)
-                     and isinstance(c.value, str) and c.value.endswith('.yaml')] if 'parameters' in kw else []
-            nodes.append({'package': value(kw.get('package')), 'executable': value(kw.get('executable')),
-                          'name': value(kw.get('name')), 'params': yamls})
+            yamls = (
+                [
+                    c.value
+                    for c in ast.walk(kw["parameters"])
+                    if isinstance(c, ast.Constant) and isinstance(c.value, str) and c.value.endswith(".yaml")
+                ]
+                if "parameters" in kw
+                else []
+            )
+            nodes.append(
+                {
+                    "package": value(kw.get("package")),
+                    "executable": value(kw.get("executable")),
+                    "name": value(kw.get("name")),
+                    "params": yamls,
+                }
+            )
     return nodes
 
 
 def test_launch_file_matches_setup_py_and_config() -> None:
     tree = ast.parse(LAUNCH.read_text())
-    assert any(isinstance(n, ast.FunctionDef) and n.name == 'generate_launch_description' for n in tree.body)
+    assert any(isinstance(n, ast.FunctionDef) and n.name == "generate_launch_description" for n in tree.body)
     imports = {a.name for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) for a in n.names}
-    assert {'Node', 'get_package_share_directory', 'LaunchDescription'} <= imports
+    assert {"Node", "get_package_share_directory", "LaunchDescription"} <= imports
     nodes = launch_nodes()
-    executables = {n['executable'] for n in nodes}
+    executables = {n["executable"] for n in nodes}
     scripts = console_scripts()
     # every node of both packages (the live graph's and the depth front end's), as hand-retarget teleop runs them
-    node_scripts = {k for k, v in scripts.items() if '.nodes.' in v}
+    node_scripts = {k for k, v in scripts.items() if ".nodes." in v}
     assert executables == node_scripts == CONTRACT_EXECUTABLES, (executables, node_scripts)
-    assert {n.executable: f'{n.module}:main' for n in GRAPH} == {k: scripts[k] for k in node_scripts}
+    assert {n.executable: f"{n.module}:main" for n in GRAPH} == {k: scripts[k] for k in node_scripts}
     for n in nodes:
-        assert n['package'] == PACKAGE and n['name'] == n['executable'], n
-        assert n['params'] == [f"{n['executable']}.yaml"], n  # joined onto the package share's config/
-        params = yaml.safe_load((REPO / 'config' / n['params'][0]).read_text())
-        assert list(params) == [n['name']] and 'ros__parameters' in params[n['name']], n
+        assert n["package"] == PACKAGE and n["name"] == n["executable"], n
+        assert n["params"] == [f"{n['executable']}.yaml"], n  # joined onto the package share's config/
+        params = yaml.safe_load((REPO / "config" / n["params"][0]).read_text())
+        assert list(params) == [n["name"]] and "ros__parameters" in params[n["name"]], n
     for name in node_scripts:  # every entry point resolves to a main() (imports the node modules)
-        module, func = scripts[name].split(':')
-        r = subprocess.run([sys.executable, '-c', f'import {module} as m; assert callable(m.{func})'],
-                           capture_output=True, text=True, timeout=120)
+        module, func = scripts[name].split(":")
+        r = subprocess.run(
+            [sys.executable, "-c", f"import {module} as m; assert callable(m.{func})"],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         assert r.returncode == 0, (name, r.stderr[-2000:])
 
 
@@ -88,67 +111,102 @@ def test_launcher_graph_table_matches_launch_file() -> None:
     """hand-retarget teleop's node table (hand_retarget_ros.launcher.GRAPH) starts what the launch file starts:
     the same executables with the same params files, each node's module the console script's, and the
     orders / roles the launcher relies on."""
-    launch = {n['executable']: n['params'] for n in launch_nodes()}
+    launch = {n["executable"]: n["params"] for n in launch_nodes()}
     scripts = console_scripts()
     assert set(GRAPH.names) == set(launch) == CONTRACT_EXECUTABLES
     for n in GRAPH:
         assert n.name == n.executable and launch[n.executable] == [n.params_file], n
-        assert scripts[n.executable] == f'{n.module}:main', n
-        assert (REPO / 'config' / n.params_file).is_file(), n
+        assert scripts[n.executable] == f"{n.module}:main", n
+        assert (REPO / "config" / n.params_file).is_file(), n
     assert len({n.start for n in GRAPH if not n.stream}) == len([n for n in GRAPH if not n.stream])
     assert sorted(n.stop for n in GRAPH) == list(range(len(GRAPH.nodes)))
     # the stream stops first, the sim (whose last poses the recorder records) last
-    assert GRAPH.stop_order()[:2] == ('skeleton_player', 'camera_node') and GRAPH.stop_order()[-1] == 'sim_node'
+    assert GRAPH.stop_order()[:2] == ("skeleton_player", "camera_node") and GRAPH.stop_order()[-1] == "sim_node"
     for source in SOURCES:  # exactly one stream per source, started after everything it feeds
         nodes = GRAPH.for_run(source, record=True)
-        assert [n.name for n in nodes if n.stream] == (['skeleton_player'] if source == 'skeleton' else ['camera_node'])
-        assert nodes[-1].stream and 'recorder_node' in [n.name for n in nodes]
-        assert 'recorder_node' not in [n.name for n in GRAPH.for_run(source, record=False)]
+        assert [n.name for n in nodes if n.stream] == (["skeleton_player"] if source == "skeleton" else ["camera_node"])
+        assert nodes[-1].stream and "recorder_node" in [n.name for n in nodes]
+        assert "recorder_node" not in [n.name for n in GRAPH.for_run(source, record=False)]
     # what the recorder records without the camera's ground truth: config/recorder_node.yaml's default topics
-    defaults = yaml.safe_load((REPO / 'config' / 'recorder_node.yaml').read_text())['recorder_node']['ros__parameters']
-    for source in ('skeleton', 'file', 'realsense'):
-        assert list(GRAPH.recorded_topics(source)) == defaults['topics'], source
-    assert set(GRAPH.recorded_topics('synthetic')) == set(defaults['topics']) | {GT_TOPIC}
+    defaults = yaml.safe_load((REPO / "config" / "recorder_node.yaml").read_text())["recorder_node"]["ros__parameters"]
+    for source in ("skeleton", "file", "realsense"):
+        assert list(GRAPH.recorded_topics(source)) == defaults["topics"], source
+    assert set(GRAPH.recorded_topics("synthetic")) == set(defaults["topics"]) | {GT_TOPIC}
 
 
 def _colcon() -> Path:
     """colcon in a dedicated venv (created once, then cached): the test venv keeps its setuptools."""
-    colcon = COLCON_VENV / 'bin' / 'colcon'
-    stamp = COLCON_VENV / '.installed'
+    colcon = COLCON_VENV / "bin" / "colcon"
+    stamp = COLCON_VENV / ".installed"
     if colcon.exists() and stamp.exists():
         return colcon
-    subprocess.run([sys.executable, '-m', 'venv', '--clear', str(COLCON_VENV)], check=True, timeout=300)
-    r = subprocess.run([str(COLCON_VENV / 'bin' / 'pip'), 'install', '-q', *COLCON_REQUIREMENTS],
-                       capture_output=True, text=True, timeout=900)
-    assert r.returncode == 0, f'cannot install colcon into {COLCON_VENV}:\n{r.stdout[-2000:]}\n{r.stderr[-2000:]}'
-    stamp.write_text('\n'.join(COLCON_REQUIREMENTS) + '\n')
+    subprocess.run([sys.executable, "-m", "venv", "--clear", str(COLCON_VENV)], check=True, timeout=300)
+    r = subprocess.run(
+        [str(COLCON_VENV / "bin" / "pip"), "install", "-q", *COLCON_REQUIREMENTS],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert r.returncode == 0, f"cannot install colcon into {COLCON_VENV}:\n{r.stdout[-2000:]}\n{r.stderr[-2000:]}"
+    stamp.write_text("\n".join(COLCON_REQUIREMENTS) + "\n")
     return colcon
 
 
 def test_colcon_build_installs_ros2_run_layout() -> None:
     colcon = _colcon()
-    with tempfile.TemporaryDirectory(prefix='hand_retarget_colcon_') as tmp:
+    with tempfile.TemporaryDirectory(prefix="hand_retarget_colcon_") as tmp:
         base = Path(tmp)
-        env = {k: v for k, v in os.environ.items() if not k.startswith(('AMENT_', 'COLCON_', 'PYTHON'))}
+        env = {k: v for k, v in os.environ.items() if not k.startswith(("AMENT_", "COLCON_", "PYTHON"))}
         r = subprocess.run(
-            [str(colcon), '--log-base', str(base / 'log'), 'build', '--packages-select', PACKAGE,
-             '--base-paths', '.', '--build-base', str(base / 'build'), '--install-base', str(base / 'install'),
-             '--event-handlers', 'console_direct-'],
-            cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
-        assert r.returncode == 0, f'colcon build failed:\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}'
-        prefix = base / 'install' / PACKAGE
-        lib = prefix / 'lib' / PACKAGE
-        for exe in CONTRACT_EXECUTABLES | {'hand-retarget'}:
-            assert (lib / exe).is_file() and os.access(lib / exe, os.X_OK), f'{lib / exe} missing'
-        share = prefix / 'share' / PACKAGE
-        assert (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / PACKAGE).is_file()
-        for rel in ('package.xml', 'launch/teleop.launch.py', 'config/fastdds_profile.xml', 'config/scene.yaml',
-                    'config/hands/mpl_right.yaml', *(f'config/{e}.yaml' for e in CONTRACT_EXECUTABLES)):
-            assert (share / rel).is_file(), f'{share / rel} not installed'
+            [
+                str(colcon),
+                "--log-base",
+                str(base / "log"),
+                "build",
+                "--packages-select",
+                PACKAGE,
+                "--base-paths",
+                ".",
+                "--build-base",
+                str(base / "build"),
+                "--install-base",
+                str(base / "install"),
+                "--event-handlers",
+                "console_direct-",
+            ],
+            cwd=REPO,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
+        assert r.returncode == 0, f"colcon build failed:\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}"
+        prefix = base / "install" / PACKAGE
+        lib = prefix / "lib" / PACKAGE
+        for exe in CONTRACT_EXECUTABLES | {"hand-retarget"}:
+            assert (lib / exe).is_file() and os.access(lib / exe, os.X_OK), f"{lib / exe} missing"
+        share = prefix / "share" / PACKAGE
+        assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / PACKAGE).is_file()
+        for rel in (
+            "package.xml",
+            "launch/teleop.launch.py",
+            "config/fastdds_profile.xml",
+            "config/scene.yaml",
+            "config/hands/mpl_right.yaml",
+            *(f"config/{e}.yaml" for e in CONTRACT_EXECUTABLES),
+        ):
+            assert (share / rel).is_file(), f"{share / rel} not installed"
         # what `ros2 run` / get_package_share_directory see after `source install/setup.bash`
-        probe = ('from ament_index_python.packages import get_package_prefix, get_package_share_directory as g; '
-                 f'print(g("{PACKAGE}")); print(get_package_prefix("{PACKAGE}"))')
-        r = subprocess.run([sys.executable, '-c', probe], env=dict(os.environ, AMENT_PREFIX_PATH=str(prefix)),
-                           capture_output=True, text=True, timeout=60)
+        probe = (
+            "from ament_index_python.packages import get_package_prefix, get_package_share_directory as g; "
+            f'print(g("{PACKAGE}")); print(get_package_prefix("{PACKAGE}"))'
+        )
+        r = subprocess.run(
+            [sys.executable, "-c", probe],
+            env=dict(os.environ, AMENT_PREFIX_PATH=str(prefix)),
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         assert r.returncode == 0, r.stderr
         assert r.stdout.split() == [str(share), str(prefix)]

@@ -43,7 +43,7 @@ class Recorder:
         return self.f(p)
 
 
-@pytest.mark.parametrize('seed', [0, 1, 2])
+@pytest.mark.parametrize("seed", [0, 1, 2])
 def test_shifted_sphere_5d(seed):
     r = pso_minimize(shifted_sphere, -np.ones(5), np.ones(5), standard(), np.random.default_rng(seed))
     np.testing.assert_allclose(r.best, CENTER5, atol=1e-3)
@@ -51,7 +51,7 @@ def test_shifted_sphere_5d(seed):
     assert r.best_fitness == pytest.approx(float(shifted_sphere(r.best[None])[0]))
 
 
-@pytest.mark.parametrize('seed', [0, 1, 2])
+@pytest.mark.parametrize("seed", [0, 1, 2])
 def test_rosenbrock_2d(seed):
     r = pso_minimize(rosenbrock, -2 * np.ones(2), 2 * np.ones(2), standard(), np.random.default_rng(seed))
     np.testing.assert_allclose(r.best, [1.0, 1.0], atol=0.05)
@@ -59,8 +59,9 @@ def test_rosenbrock_2d(seed):
 
 
 def test_history_is_monotone_and_consistent():
-    r = pso_minimize(rosenbrock, -2 * np.ones(2), 2 * np.ones(2), standard(iterations=40, patience=100),
-                     np.random.default_rng(3))
+    r = pso_minimize(
+        rosenbrock, -2 * np.ones(2), 2 * np.ones(2), standard(iterations=40, patience=100), np.random.default_rng(3)
+    )
     h = np.array(r.history)
     assert len(h) == r.iterations + 1 == 41  # initial swarm + one entry per iteration
     assert (np.diff(h) <= 0).all()
@@ -96,15 +97,16 @@ def test_all_evaluations_inside_the_box():
 
 def test_init_row_seeds_the_swarm():
     rec = Recorder(shifted_sphere)
-    r = pso_minimize(rec, -np.ones(5), np.ones(5), standard(swarm=6, iterations=5), np.random.default_rng(0),
-                     init=CENTER5[None])
+    r = pso_minimize(
+        rec, -np.ones(5), np.ones(5), standard(swarm=6, iterations=5), np.random.default_rng(0), init=CENTER5[None]
+    )
     np.testing.assert_array_equal(rec.batches[0][0], CENTER5)
     assert rec.batches[0].shape == (6, 5)
     np.testing.assert_array_equal(r.best, CENTER5)  # already optimal: never replaced
     assert r.best_fitness == 0.0
 
 
-@pytest.mark.parametrize('patience', [1, 4])
+@pytest.mark.parametrize("patience", [1, 4])
 def test_early_stop_on_constant_function(patience):
     rec = Recorder(lambda p: np.full(len(p), 3.0))
     cfg = PSOConfig(swarm=5, iterations=50, tol=1e-4, patience=patience)
@@ -138,11 +140,21 @@ def test_config_validation():
 
 # --- Hybrid PSO ----------------------------------------------------------------------------------
 
-GRASP = dict(thumb_ABD=1.0, thumb_MCP=0.5, index_MCP=0.6, middle_MCP=0.6, ring_MCP=0.6, pinky_MCP=0.6,
-             index_PIP=0.5, middle_PIP=0.5, ring_PIP=0.5, pinky_PIP=0.5)
+GRASP = dict(
+    thumb_ABD=1.0,
+    thumb_MCP=0.5,
+    index_MCP=0.6,
+    middle_MCP=0.6,
+    ring_MCP=0.6,
+    pinky_MCP=0.6,
+    index_PIP=0.5,
+    middle_PIP=0.5,
+    ring_PIP=0.5,
+    pinky_PIP=0.5,
+)
 
 
-@pytest.fixture(scope='module')
+@pytest.fixture(scope="module")
 def grasp_frame(hand, fk):
     """A half-closed hand pose: its keypoints x, the IK result on them, and its task points."""
     q = hand.neutral_actions.copy()
@@ -156,7 +168,7 @@ def grasp_frame(hand, fk):
 def state_with_object_at(state: np.ndarray, hand, pos) -> np.ndarray:
     s = state.copy()
     a = 1 + hand.object_qposadr  # FULLPHYSICS layout: time, qpos, ...
-    s[a:a + 3] = pos
+    s[a : a + 3] = pos
     return s
 
 
@@ -169,11 +181,11 @@ def object_with_near_tips(hand, tp: np.ndarray, k: int, d_max=0.04) -> np.ndarra
     """A sphere position with exactly k fingertips within d_max of its surface (nearest the tip centroid)."""
     c = tp[1:].mean(0)
     g = np.linspace(-0.12, 0.12, 25)
-    cand = c + np.stack(np.meshgrid(g, g, g, indexing='ij'), -1).reshape(-1, 3)
+    cand = c + np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
     sd = np.linalg.norm(tp[None, 1:] - cand[:, None], axis=-1) - hand.object_size[0]
     # k tips near with a 3 mm margin either side of d_max, so that IK's µm errors can't flip the count
     ok = cand[((sd < d_max - 0.003).sum(1) == k) & ((sd < d_max + 0.003).sum(1) == k)]
-    assert len(ok), f'no position with {k} tips near'
+    assert len(ok), f"no position with {k} tips near"
     best = ok[np.argmin(np.linalg.norm(ok - c, axis=1))]
     assert tips_near(hand, tp, best) == k
     return best
@@ -215,7 +227,7 @@ def test_hybrid_ik_fitness_far_from_object(hand, settled, grasp_frame):
 
 def settled_obj(settled, hand) -> np.ndarray:
     a = 1 + hand.object_qposadr
-    return settled[0][a:a + 3]
+    return settled[0][a : a + 3]
 
 
 def test_hybrid_gating(hand, settled, grasp_frame):
@@ -251,8 +263,9 @@ def test_hybrid_improves_task_energy_near_object(hand, settled, grasp_frame):
     x, ik, tp = grasp_frame
     obj = object_with_near_tips(hand, tp, 3)
     state = state_with_object_at(settled[0], hand, obj)
-    res = HybridPSO(hand, KinematicEvaluator(hand), EnergyWeights(),
-                    PSOConfig(swarm=12, iterations=10, seed=0)).refine(ik.x_prime, ik.actions, state)
+    res = HybridPSO(hand, KinematicEvaluator(hand), EnergyWeights(), PSOConfig(swarm=12, iterations=10, seed=0)).refine(
+        ik.x_prime, ik.actions, state
+    )
     assert not res.gated
     assert res.fitness < res.fitness_ik - 1e-3
     assert sk.scale_factor(x, hand.bone_lengths, hand.bone_mask) == pytest.approx(1.0, abs=1e-9)
@@ -263,8 +276,12 @@ def test_hybrid_physics_mode(hand, settled, grasp_frame):
     x, ik, tp = grasp_frame
     out = []
     for _ in range(2):
-        hp = HybridPSO(hand, PhysicsEvaluator(hand, horizon=0.01), EnergyWeights(),
-                       PSOConfig(swarm=4, iterations=3, gating=False, seed=0))
+        hp = HybridPSO(
+            hand,
+            PhysicsEvaluator(hand, horizon=0.01),
+            EnergyWeights(),
+            PSOConfig(swarm=4, iterations=3, gating=False, seed=0),
+        )
         out.append(hp.refine(ik.x_prime, ik.actions, settled[0]))
     a, b = out
     assert np.isfinite(a.fitness) and a.fitness <= a.fitness_ik + 1e-12

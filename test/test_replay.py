@@ -1,5 +1,6 @@
 """End-to-end replay: synthetic bag -> IK / Hybrid PSO -> simulated hand -> output bag + metrics,
 including bags written by other tools and bad input."""
+
 from __future__ import annotations
 
 import json
@@ -29,8 +30,13 @@ from hand_retarget_ros.skeleton import CameraExtrinsics
 HAND = "hands/mpl_right.yaml"
 CAM = CameraExtrinsics()
 FRAME = "camera_depth_optical_frame"
-OUT_TOPICS = ["/hand_model/actions", "/hand_model/joint_states", "/hand_model/keypoints", "/object/pose",
-              "/hand_model/contact_distances"]
+OUT_TOPICS = [
+    "/hand_model/actions",
+    "/hand_model/joint_states",
+    "/hand_model/keypoints",
+    "/object/pose",
+    "/hand_model/contact_distances",
+]
 
 
 @pytest.fixture(scope="module")
@@ -40,15 +46,17 @@ def demo_clean() -> SynthResult:
 
 def sliced(res: SynthResult, a: int, b: int) -> SynthResult:
     d = res.demo
-    demo = type(d)(d.stamps_ns[a:b] - d.stamps_ns[a], d.skeleton_world[a:b], d.intent[a:b], d.object_pos,
-                   d.object_quat, d.shape)
+    demo = type(d)(
+        d.stamps_ns[a:b] - d.stamps_ns[a], d.skeleton_world[a:b], d.intent[a:b], d.object_pos, d.object_quat, d.shape
+    )
     return SynthResult(demo, res.noisy_cam[a:b], res.dropped[a:b])
 
 
 def run_cli(*args: str) -> subprocess.CompletedProcess:
     env = dict(os.environ, MUJOCO_GL="egl")
-    return subprocess.run([sys.executable, "-m", "hand_retarget_ros.cli", *args], capture_output=True, text=True,
-                          env=env, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "hand_retarget_ros.cli", *args], capture_output=True, text=True, env=env, timeout=300
+    )
 
 
 def test_clean_operator_grasps_with_ik(tmp_path: Path, demo_clean: SynthResult) -> None:
@@ -68,8 +76,21 @@ def test_replay_cli_hybrid_writes_all_topics(tmp_path: Path, demo_clean: SynthRe
     part = sliced(noisy, 120, 180)
     bag, out = tmp_path / "in.mcap", tmp_path / "out.mcap"
     write_synth_bag(bag, part, CAM, FRAME)
-    p = run_cli("replay", str(bag), str(out), "--method", "hybrid", "--eval", "kinematic", "--swarm", "8",
-                "--iters", "5", "--json", "--no-progress")
+    p = run_cli(
+        "replay",
+        str(bag),
+        str(out),
+        "--method",
+        "hybrid",
+        "--eval",
+        "kinematic",
+        "--swarm",
+        "8",
+        "--iters",
+        "5",
+        "--json",
+        "--no-progress",
+    )
     assert p.returncode == 0, p.stderr
     m = json.loads(p.stdout.strip().splitlines()[-1])
     assert m["frames"] == 60 and {"lifting_ratio", "success", "fps"} <= set(m)
@@ -93,8 +114,13 @@ def test_replay_cli_hybrid_writes_all_topics(tmp_path: Path, demo_clean: SynthRe
 def test_hybrid_is_deterministic_per_seed(tmp_path: Path, demo_clean: SynthResult) -> None:
     bag = tmp_path / "in.mcap"
     write_synth_bag(bag, sliced(demo_clean, 130, 150), CAM, FRAME)
-    opts = lambda seed: ReplayOptions(retarget=RetargetConfig(  # noqa: E731
-        method="hybrid", pso=PSOConfig(swarm=6, iterations=4, seed=seed, gating=False)), progress=False)
+
+    def opts(seed: int) -> ReplayOptions:
+        return ReplayOptions(
+            retarget=RetargetConfig(method="hybrid", pso=PSOConfig(swarm=6, iterations=4, seed=seed, gating=False)),
+            progress=False,
+        )
+
     a, b, c = (replay_bag(bag, None, opts(s)).actions for s in (1, 1, 2))
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a, c)
@@ -117,8 +143,17 @@ def test_bag_from_other_tools_replays(tmp_path: Path, demo_clean: SynthResult) -
                 pose.orientation.w = 1.0
                 msg.poses.append(pose)
             w.write(conn, st, serialize_message(msg))
-    p = run_cli("replay", str(path), str(tmp_path / "o.mcap"), "--method", "ik", "--topic", "/hpe/joints", "--json",
-                "--no-progress")
+    p = run_cli(
+        "replay",
+        str(path),
+        str(tmp_path / "o.mcap"),
+        "--method",
+        "ik",
+        "--topic",
+        "/hpe/joints",
+        "--json",
+        "--no-progress",
+    )
     assert p.returncode == 0, p.stderr
     assert json.loads(p.stdout.strip().splitlines()[-1])["frames"] == 30
 

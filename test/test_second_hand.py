@@ -1,6 +1,7 @@
 """A second, third-party hand through a mapping YAML only: the Shadow Hand that gymnasium-robotics
 ships (config/hands/shadow_right.yaml), plus a URDF four-fingered hand built on the fly (URDF +
 compiler options + missing pinky keypoints).  Self-contained: nothing here reads /work/shared."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -147,10 +148,18 @@ def test_mpl_skeleton_onto_shadow(mpl, shadow):
         "open": _mpl_pose(mpl, thumb_ABD=0.8),
         "half_grasp": _mpl_pose(mpl, **_flex(0.5), thumb_ABD=1.0, thumb_MCP=0.3, thumb_PIP=0.3, thumb_DIP=0.2),
         "power": _mpl_pose(mpl, **_flex(0.9), thumb_ABD=1.2, thumb_MCP=0.5, thumb_PIP=0.4, thumb_DIP=0.3),
-        "pinch": _mpl_pose(mpl, index_MCP=0.7, index_PIP=0.6, index_DIP=0.4,
-                           thumb_ABD=1.1, thumb_MCP=0.5, thumb_PIP=0.3, thumb_DIP=0.2),
-        "point_rotated": _mpl_pose(mpl, **_flex(1.2, ("middle", "ring", "pinky")), base_x=0.05,
-                                   base_rz=0.6, base_ry=-0.4, base_rx=0.3, wrist_FLEX=0.3),
+        "pinch": _mpl_pose(
+            mpl, index_MCP=0.7, index_PIP=0.6, index_DIP=0.4, thumb_ABD=1.1, thumb_MCP=0.5, thumb_PIP=0.3, thumb_DIP=0.2
+        ),
+        "point_rotated": _mpl_pose(
+            mpl,
+            **_flex(1.2, ("middle", "ring", "pinky")),
+            base_x=0.05,
+            base_rz=0.6,
+            base_ry=-0.4,
+            base_rx=0.3,
+            wrist_FLEX=0.3,
+        ),
     }
     d = mujoco.MjData(mpl.model)
     ik = IKSolver(shadow)
@@ -171,18 +180,26 @@ def test_mpl_skeleton_onto_shadow(mpl, shadow):
 # --- URDF + compiler options + a four-fingered hand ------------------------------------------------
 def _four_finger_urdf() -> str:
     def link(name, mass=0.02):
-        return (f'<link name="{name}"><inertial><mass value="{mass}"/><inertia ixx="1e-6" iyy="1e-6" izz="1e-6"'
-                f' ixy="0" ixz="0" iyz="0"/></inertial><collision><geometry><sphere radius="0.008"/></geometry>'
-                f'</collision></link>')
+        return (
+            f'<link name="{name}"><inertial><mass value="{mass}"/><inertia ixx="1e-6" iyy="1e-6" izz="1e-6"'
+            f' ixy="0" ixz="0" iyz="0"/></inertial><collision><geometry><sphere radius="0.008"/></geometry>'
+            f"</collision></link>"
+        )
 
     def joint(name, parent, child, xyz, axis="0 1 0", rpy="0 0 0", kind="revolute"):
         lim = '<limit lower="-0.3" upper="1.6" effort="1" velocity="1"/>' if kind == "revolute" else ""
-        return (f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
-                f'<origin xyz="{xyz}" rpy="{rpy}"/><axis xyz="{axis}"/>{lim}</joint>')
+        return (
+            f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+            f'<origin xyz="{xyz}" rpy="{rpy}"/><axis xyz="{axis}"/>{lim}</joint>'
+        )
 
     parts = [link("base_link", 0.2)]
-    fingers = {"thumb": ("0.02 0.04 0.03", "0 -0.8 0"), "index": ("0 0.03 0.09", "0 0 0"),
-               "middle": ("0 0.0 0.095", "0 0 0"), "ring": ("0 -0.03 0.09", "0 0 0")}
+    fingers = {
+        "thumb": ("0.02 0.04 0.03", "0 -0.8 0"),
+        "index": ("0 0.03 0.09", "0 0 0"),
+        "middle": ("0 0.0 0.095", "0 0 0"),
+        "ring": ("0 -0.03 0.09", "0 0 0"),
+    }
     for f, (xyz, rpy) in fingers.items():
         parts += [link(f"{f}_abd"), joint(f"{f}_j0", "base_link", f"{f}_abd", xyz, "1 0 0", rpy)]
         parent = f"{f}_abd"
@@ -215,8 +232,9 @@ def test_urdf_four_fingered_hand(tmp_path):
     # fusestatic false kept the fixed tip links as bodies
     assert mujoco.mj_name2id(hand.model, mujoco.mjtObj.mjOBJ_BODY, "ring_tip") >= 0
     with pytest.raises(ValueError, match="compiler option"):
-        HandModel(HandMapping(**{**HandMapping.from_yaml(tmp_path / "toy4.yaml").__dict__,
-                                 "compiler": {"no_such_option": 1}}))
+        HandModel(
+            HandMapping(**{**HandMapping.from_yaml(tmp_path / "toy4.yaml").__dict__, "compiler": {"no_such_option": 1}})
+        )
     # IK on its own FK: the masked pinky neither contributes nor breaks anything
     d = mujoco.MjData(hand.model)
     rng = np.random.default_rng(0)

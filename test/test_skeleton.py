@@ -36,19 +36,18 @@ def random_hand(seed: int = 0) -> np.ndarray:
 
 # --- joint orders ----------------------------------------------------------------------------------
 
-BIGHAND_NAMES = (['wrist'] + [f'{f}_mcp' for f in 'TIMRP']
-                 + [f'{f}_{k}' for f in 'TIMRP' for k in ('pip', 'dip', 'tip')])
+BIGHAND_NAMES = ["wrist"] + [f"{f}_mcp" for f in "TIMRP"] + [f"{f}_{k}" for f in "TIMRP" for k in ("pip", "dip", "tip")]
 
 
 def mano_name_in_bighand(mano_name: str) -> str:
     """MANO joint name -> BigHand name (the thumb's BigHand MCP/PIP/DIP are MANO's CMC/MCP/IP)."""
-    if mano_name == 'wrist':
-        return 'wrist'
-    finger, joint = mano_name.split('_')
+    if mano_name == "wrist":
+        return "wrist"
+    finger, joint = mano_name.split("_")
     f = finger[0].upper()
-    if finger == 'thumb':
-        return 'T_' + {'cmc': 'mcp', 'mcp': 'pip', 'ip': 'dip', 'tip': 'tip'}[joint]
-    return f'{f}_{joint}'
+    if finger == "thumb":
+        return "T_" + {"cmc": "mcp", "mcp": "pip", "ip": "dip", "tip": "tip"}[joint]
+    return f"{f}_{joint}"
 
 
 def test_bighand_to_mano_matches_joint_names():
@@ -56,7 +55,7 @@ def test_bighand_to_mano_matches_joint_names():
     mano = sk.bighand_to_mano(bh)
     for i, name in enumerate(sk.JOINT_NAMES):
         j = BIGHAND_NAMES.index(mano_name_in_bighand(name))
-        np.testing.assert_array_equal(mano[i], bh[j], err_msg=f'{name} should be BigHand {j}')
+        np.testing.assert_array_equal(mano[i], bh[j], err_msg=f"{name} should be BigHand {j}")
 
 
 def test_bighand_specific_indices():
@@ -80,6 +79,7 @@ def test_bighand_round_trip_batched():
 
 # --- bones, scale (eq. 7), rescale -----------------------------------------------------------------
 
+
 def test_bone_vectors():
     x = random_hand()
     b = sk.bone_vectors(x)
@@ -93,10 +93,10 @@ def test_bone_vectors():
     np.testing.assert_allclose(sk.bone_lengths(straight_hand()), [0.03, 0.02, 0.02, 0.02] * 5, atol=1e-12)
 
 
-@pytest.mark.parametrize('center', [(0.0, 0.0, 0.0), (0.3, -1.0, 2.0), 'wrist', 'tip'])
+@pytest.mark.parametrize("center", [(0.0, 0.0, 0.0), (0.3, -1.0, 2.0), "wrist", "tip"])
 def test_scale_factor_of_scaled_skeleton(center):
     x = random_hand(3)
-    c = x[0] if center == 'wrist' else x[8] if center == 'tip' else np.array(center)
+    c = x[0] if center == "wrist" else x[8] if center == "tip" else np.array(center)
     big = c + 1.25 * (x - c)
     assert sk.scale_factor(big, sk.bone_lengths(x)) == pytest.approx(0.8, abs=1e-12)
     assert sk.scale_factor(x, sk.bone_lengths(big)) == pytest.approx(1.25, abs=1e-12)
@@ -193,14 +193,15 @@ def test_hand_extent():
 
 # --- validate ------------------------------------------------------------------------------------
 
+
 def test_validate_good_and_bad():
     x = random_hand(6)
     assert sk.validate(x) is None
     msg = sk.validate(x[:20])
-    assert msg is not None and '20' in msg
+    assert msg is not None and "20" in msg
     bad = x.copy()
     bad[3, 1] = np.nan
-    assert 'NaN' in sk.validate(bad)
+    assert "NaN" in sk.validate(bad)
     bad[3, 1] = np.inf
     assert sk.validate(bad) is not None
     huge = x.copy()
@@ -217,10 +218,11 @@ def test_validate_wrong_width_message():
     """BUG: a (21, 2) array reports "expected 21 joints, got 21"."""
     msg = sk.validate(np.ones((21, 2)))
     assert msg is not None
-    assert 'got 21' not in msg, msg
+    assert "got 21" not in msg, msg
 
 
 # --- camera extrinsics ---------------------------------------------------------------------------
+
 
 def test_camera_round_trip_and_rotation():
     cam = CameraExtrinsics()
@@ -233,13 +235,16 @@ def test_camera_round_trip_and_rotation():
     np.testing.assert_allclose(cam.to_world(np.zeros(3)), cam.position)  # optical centre
 
 
-@pytest.mark.parametrize('eye,target', [
-    ([0.0, 0.45, 0.45], [0.0, -0.05, 0.08]),  # the default
-    ([0.6, -0.3, 0.4], [0.0, 0.1, 0.0]),
-    ([-0.2, 0.0, 0.1], [0.3, 0.05, 0.12]),
-])
+@pytest.mark.parametrize(
+    "eye,target",
+    [
+        ([0.0, 0.45, 0.45], [0.0, -0.05, 0.08]),  # the default
+        ([0.6, -0.3, 0.4], [0.0, 0.1, 0.0]),
+        ([-0.2, 0.0, 0.1], [0.3, 0.05, 0.12]),
+    ],
+)
 def test_camera_looks_at_target(eye, target):
-    cam = CameraExtrinsics.from_dict({'position': eye, 'look_at': target})
+    cam = CameraExtrinsics.from_dict({"position": eye, "look_at": target})
     dist = np.linalg.norm(np.subtract(target, eye))
     np.testing.assert_allclose(cam.to_camera(np.array(target)), [0.0, 0.0, dist], atol=1e-12)
     r = cam.rotation
@@ -254,10 +259,10 @@ def test_camera_looks_at_target(eye, target):
 def test_camera_default_and_quat_dict():
     cam = CameraExtrinsics()
     np.testing.assert_allclose(cam.to_camera(np.array([0.0, -0.05, 0.08]))[:2], 0.0, atol=1e-12)
-    again = CameraExtrinsics.from_dict({'position': cam.position.tolist(), 'quat_wxyz': cam.quat_wxyz.tolist()})
+    again = CameraExtrinsics.from_dict({"position": cam.position.tolist(), "quat_wxyz": cam.quat_wxyz.tolist()})
     np.testing.assert_allclose(again.rotation, cam.rotation, atol=1e-12)
     # identity quaternion: camera axes = world axes
-    ident = CameraExtrinsics.from_dict({'position': [1.0, 2.0, 3.0], 'quat_wxyz': [1.0, 0.0, 0.0, 0.0]})
+    ident = CameraExtrinsics.from_dict({"position": [1.0, 2.0, 3.0], "quat_wxyz": [1.0, 0.0, 0.0, 0.0]})
     np.testing.assert_allclose(ident.to_world(np.array([0.1, 0.2, 0.3])), [1.1, 2.2, 3.3])
 
 

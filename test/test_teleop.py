@@ -4,6 +4,7 @@ the skeleton path (skeleton_player -> retarget_node -> ...) --, an independent s
 watches /hand_model/actions, and the recorded bags are read back with rosbags and with mcap + mcap_ros2.
 (The nodes' own behaviour is test_nodes.py's / test_*_node.py's; here: the launcher, the recorder in the
 live graph, Ctrl-C.)"""
+
 from __future__ import annotations
 
 import json
@@ -16,7 +17,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-pytest.importorskip('rclpy')
+pytest.importorskip("rclpy")
 
 from geometry_msgs.msg import PoseArray  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
@@ -27,17 +28,37 @@ from hand_retarget_ros.scene import SceneConfig  # noqa: E402
 from ros_helpers import CONFIG, GraphProbe, ros_env, wait_until  # noqa: E402
 from test_recorder import bag_mcap, read_with_mcap_ros2, read_with_rosbags  # noqa: E402
 
-RECORDED = ['/hand_pose/skeleton', '/hand_model/actions', '/hand_model/joint_states', '/hand_model/keypoints',
-            '/object/pose', '/hand_model/contact_distances']
-PSO_RATE = yaml.safe_load((CONFIG / 'retarget_node.yaml').read_text())['retarget_node']['ros__parameters'][
-    'pso_rate_hz']
+RECORDED = [
+    "/hand_pose/skeleton",
+    "/hand_model/actions",
+    "/hand_model/joint_states",
+    "/hand_model/keypoints",
+    "/object/pose",
+    "/hand_model/contact_distances",
+]
+PSO_RATE = yaml.safe_load((CONFIG / "retarget_node.yaml").read_text())["retarget_node"]["ros__parameters"][
+    "pso_rate_hz"
+]
 
 
 def teleop(tmp_path: Path, env: dict[str, str], *args: str) -> subprocess.Popen:
-    cmd = [sys.executable, '-m', 'hand_retarget_ros.cli', 'teleop', '--output-dir', str(tmp_path / 'bags'),
-           '--log-dir', str(tmp_path / 'logs'), '--status', 'lines', '--json', *args]
-    return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True)
+    cmd = [
+        sys.executable,
+        "-m",
+        "hand_retarget_ros.cli",
+        "teleop",
+        "--output-dir",
+        str(tmp_path / "bags"),
+        "--log-dir",
+        str(tmp_path / "logs"),
+        "--status",
+        "lines",
+        "--json",
+        *args,
+    ]
+    return subprocess.Popen(
+        cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True
+    )
 
 
 def finish(proc: subprocess.Popen, timeout: float) -> tuple[int, str, dict]:
@@ -46,7 +67,7 @@ def finish(proc: subprocess.Popen, timeout: float) -> tuple[int, str, dict]:
     except subprocess.TimeoutExpired:
         proc.send_signal(signal.SIGINT)
         out, _ = proc.communicate(timeout=30)
-        raise AssertionError(f'teleop still running after {timeout} s:\n{out}') from None
+        raise AssertionError(f"teleop still running after {timeout} s:\n{out}") from None
     summary = json.loads(out.strip().splitlines()[-1])
     return proc.returncode, out, summary
 
@@ -58,66 +79,68 @@ def actions_window(probe_times: list[float]) -> tuple[float, float]:
 
 def test_teleop_records_the_live_graph(tmp_path: Path) -> None:
     env = ros_env()
-    names = HandModel('hands/mpl_right.yaml', SceneConfig()).actuator_names
+    names = HandModel("hands/mpl_right.yaml", SceneConfig()).actuator_names
     with GraphProbe(env) as probe:
-        actions = probe.collect('/hand_model/actions', JointState, 50)
-        proc = teleop(tmp_path, env, '--source', 'skeleton', '--duration', '6', '--record')
+        actions = probe.collect("/hand_model/actions", JointState, 50)
+        proc = teleop(tmp_path, env, "--source", "skeleton", "--duration", "6", "--record")
         rc, out, summary = finish(proc, 150)
     assert rc == 0, out
-    assert summary['error'] is None and summary['stop_reason'] == '--duration 6 s', out
-    assert set(summary['exit_codes']) == {'sim_node', 'recorder_node', 'retarget_node', 'skeleton_player'}
-    assert all(code in CLEAN_EXIT for code in summary['exit_codes'].values()), summary['exit_codes']
-    assert 'recorded episode 1' in out and 'bag ' in out
+    assert summary["error"] is None and summary["stop_reason"] == "--duration 6 s", out
+    assert set(summary["exit_codes"]) == {"sim_node", "recorder_node", "retarget_node", "skeleton_player"}
+    assert all(code in CLEAN_EXIT for code in summary["exit_codes"].values()), summary["exit_codes"]
+    assert "recorded episode 1" in out and "bag " in out
 
     # the independent subscriber: 29 names in the model's order, at about the PSO rate
     assert len(actions) > 100, out
     assert all(list(m.name) == names and len(m.position) == 29 for m in actions.msgs)
     t0, t1 = actions_window(actions.times)
     rate = actions.rate(t0, t1)
-    print(f'\nactions at an independent subscriber: {rate:.1f} Hz (pso_rate_hz {PSO_RATE:g}); live summary '
-          f'{summary["live"]}')
+    print(
+        f"\nactions at an independent subscriber: {rate:.1f} Hz (pso_rate_hz {PSO_RATE:g}); live summary "
+        f"{summary['live']}"
+    )
     assert 0.5 * PSO_RATE <= rate <= 1.15 * PSO_RATE
-    assert summary['live']['action_names'] == 29 and summary['live']['latency_p50_ms'] < 300  # sanity, loaded CI
+    assert summary["live"]["action_names"] == 29 and summary["live"]["latency_p50_ms"] < 300  # sanity, loaded CI
 
     # one episode bag (the idle moment before the player's initial pose is discarded), complete
-    (bag,) = [Path(b) for b in summary['bags']]
-    assert bag.name.endswith('_ep001') and (bag / 'metadata.yaml').exists()
+    (bag,) = [Path(b) for b in summary["bags"]]
+    assert bag.name.endswith("_ep001") and (bag / "metadata.yaml").exists()
     rb, mc = read_with_rosbags(bag), read_with_mcap_ros2(bag_mcap(bag))
     for got in (rb, mc):
-        assert set(got) == set(RECORDED) | {'/episode/metadata'}, sorted(got)
-        assert len(got['/hand_model/actions']) == len(rb['/hand_model/actions'])
-        assert [json.loads(m.data)['phase'] for _, m in got['/episode/metadata']] == ['start', 'stop']
+        assert set(got) == set(RECORDED) | {"/episode/metadata"}, sorted(got)
+        assert len(got["/hand_model/actions"]) == len(rb["/hand_model/actions"])
+        assert [json.loads(m.data)["phase"] for _, m in got["/episode/metadata"]] == ["start", "stop"]
     counts = {t: len(v) for t, v in rb.items()}
     # the recorder saw what the test's subscriber saw (both from the start of the stream)
-    assert abs(counts['/hand_model/actions'] - len(actions)) <= max(5, 0.05 * len(actions)), (counts, len(actions))
-    assert counts['/hand_pose/skeleton'] >= 0.8 * 60 * 5, counts  # 60 Hz operator, ~6 s
+    assert abs(counts["/hand_model/actions"] - len(actions)) <= max(5, 0.05 * len(actions)), (counts, len(actions))
+    assert counts["/hand_pose/skeleton"] >= 0.8 * 60 * 5, counts  # 60 Hz operator, ~6 s
     # the sim publishes both every tick (the recorder's shutdown may fall between the two)
-    assert abs(counts['/object/pose'] - counts['/hand_model/contact_distances']) <= 2, counts
-    assert counts['/hand_model/contact_distances'] >= 100, counts
-    assert all(list(m.name) == names for _, m in mc['/hand_model/actions'][:5])
-    assert all(len(m.poses) in (0, 21) for _, m in rb['/hand_pose/skeleton'])
-    stop = json.loads(rb['/episode/metadata'][-1][1].data)
-    assert stop['episode'] == 1 and stop['method'] == 'hybrid' and stop['eval'] == 'kinematic'
-    assert stop['object'] == 'sphere' and stop['parameters']['retarget_node']['swarm'] == 25
+    assert abs(counts["/object/pose"] - counts["/hand_model/contact_distances"]) <= 2, counts
+    assert counts["/hand_model/contact_distances"] >= 100, counts
+    assert all(list(m.name) == names for _, m in mc["/hand_model/actions"][:5])
+    assert all(len(m.poses) in (0, 21) for _, m in rb["/hand_pose/skeleton"])
+    stop = json.loads(rb["/episode/metadata"][-1][1].data)
+    assert stop["episode"] == 1 and stop["method"] == "hybrid" and stop["eval"] == "kinematic"
+    assert stop["object"] == "sphere" and stop["parameters"]["retarget_node"]["swarm"] == 25
     # a frame = a contact message with an object pose before it
-    assert stop['stop_reason'] == 'shutdown'
+    assert stop["stop_reason"] == "shutdown"
     # (frames after the last skeleton + 0.5 s, the stop sequence, are recorded but not scored)
-    scored = stop['metrics']['frames'] + stop['metrics']['unscored_tail_frames']
-    assert 0 <= counts['/hand_model/contact_distances'] - scored <= 2, (stop['metrics'], counts)
-    assert stop['metrics']['frames'] >= 0.8 * counts['/hand_model/contact_distances'], (stop['metrics'], counts)
-    assert summary['recorded'][0]['live']['lifting_ratio'] == stop['metrics']['lifting_ratio']
-    custom = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']['custom_data']
-    assert custom['method'] == 'hybrid' and custom['success'] in ('true', 'false')
-    rec_log = (tmp_path / 'logs' / 'recorder_node.log').read_text()
-    assert 'Traceback' not in rec_log and 'discarded' in rec_log, rec_log  # the idle episode 0 bag
+    scored = stop["metrics"]["frames"] + stop["metrics"]["unscored_tail_frames"]
+    assert 0 <= counts["/hand_model/contact_distances"] - scored <= 2, (stop["metrics"], counts)
+    assert stop["metrics"]["frames"] >= 0.8 * counts["/hand_model/contact_distances"], (stop["metrics"], counts)
+    assert summary["recorded"][0]["live"]["lifting_ratio"] == stop["metrics"]["lifting_ratio"]
+    custom = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]["custom_data"]
+    assert custom["method"] == "hybrid" and custom["success"] in ("true", "false")
+    rec_log = (tmp_path / "logs" / "recorder_node.log").read_text()
+    assert "Traceback" not in rec_log and "discarded" in rec_log, rec_log  # the idle episode 0 bag
 
 
 def test_teleop_forwards_ctrl_c_and_leaves_nothing_behind(tmp_path: Path) -> None:
     env = ros_env()
     with GraphProbe(env) as probe:
-        actions = probe.collect('/hand_model/actions', JointState, 50)
+        actions = probe.collect("/hand_model/actions", JointState, 50)
         # the closed loop, looping the camera's demonstration: every node has to stop on Ctrl-C
-        proc = teleop(tmp_path, env, '--method', 'ik', '--param', 'camera_node:loop:=true')
+        proc = teleop(tmp_path, env, "--method", "ik", "--param", "camera_node:loop:=true")
         try:
             actions.wait_for(30, timeout=120)
         except AssertionError:
@@ -128,14 +151,17 @@ def test_teleop_forwards_ctrl_c_and_leaves_nothing_behind(tmp_path: Path) -> Non
         rc, out, summary = finish(proc, 60)
         took = time.monotonic() - t_int
         assert rc == 0, out
-        assert summary['stop_reason'] == 'Ctrl-C' and summary['bags'] == []
-        assert set(summary['exit_codes']) == {'sim_node', 'retarget_node', 'hpe_node', 'camera_node'}
-        assert all(code in CLEAN_EXIT for code in summary['exit_codes'].values()), summary['exit_codes']
-        print(f'\nCtrl-C to exit: {took:.1f} s')
+        assert summary["stop_reason"] == "Ctrl-C" and summary["bags"] == []
+        assert set(summary["exit_codes"]) == {"sim_node", "retarget_node", "hpe_node", "camera_node"}
+        assert all(code in CLEAN_EXIT for code in summary["exit_codes"].values()), summary["exit_codes"]
+        print(f"\nCtrl-C to exit: {took:.1f} s")
         assert took < 30
         # the nodes are gone from the graph (clean DDS shutdown) and the stream has stopped
-        wait_until(lambda: not {'sim_node', 'retarget_node', 'hpe_node', 'camera_node'} & set(probe.node.get_node_names()),
-                   10, 'the nodes to leave the graph')
+        wait_until(
+            lambda: not {"sim_node", "retarget_node", "hpe_node", "camera_node"} & set(probe.node.get_node_names()),
+            10,
+            "the nodes to leave the graph",
+        )
         n = len(actions)
         time.sleep(1.0)
         assert len(actions) == n
@@ -146,67 +172,71 @@ def test_teleop_closed_loop_camera_hpe_retarget_sim(tmp_path: Path) -> None:
     and the HPE is scored against the camera's ground truth, live and again from the recorded bag."""
     env = ros_env()
     with GraphProbe(env) as probe:
-        actions = probe.collect('/hand_model/actions', JointState, 50)
-        skeletons = probe.collect('/hand_pose/skeleton', PoseArray, 50)
-        proc = teleop(tmp_path, env, '--duration', '20', '--record')
+        actions = probe.collect("/hand_model/actions", JointState, 50)
+        skeletons = probe.collect("/hand_pose/skeleton", PoseArray, 50)
+        proc = teleop(tmp_path, env, "--duration", "20", "--record")
         rc, out, summary = finish(proc, 180)
     assert rc == 0, out
-    assert summary['source'] == 'synthetic' and summary['stop_reason'] == 'end of the camera stream', out
-    assert set(summary['exit_codes']) == {'sim_node', 'recorder_node', 'retarget_node', 'hpe_node', 'camera_node'}
-    assert all(code in CLEAN_EXIT for code in summary['exit_codes'].values()), summary['exit_codes']
+    assert summary["source"] == "synthetic" and summary["stop_reason"] == "end of the camera stream", out
+    assert set(summary["exit_codes"]) == {"sim_node", "recorder_node", "retarget_node", "hpe_node", "camera_node"}
+    assert all(code in CLEAN_EXIT for code in summary["exit_codes"].values()), summary["exit_codes"]
     # the HPE's skeletons are in the camera's optical frame and drive the hand
-    assert len(skeletons) > 30 and {m.header.frame_id for m in skeletons.msgs} == {'camera_depth_optical_frame'}
+    assert len(skeletons) > 30 and {m.header.frame_id for m in skeletons.msgs} == {"camera_depth_optical_frame"}
     assert len(actions) > 50 and all(len(m.position) == 29 for m in actions.msgs)
-    live = summary['live']
-    hpe = live['hpe']
-    print(f'\nclosed loop: HPE {hpe}, actions {live["actions_rate_hz"]:.1f} Hz, latency p50 '
-          f'{live["latency_p50_ms"]:.1f} ms')
+    live = summary["live"]
+    hpe = live["hpe"]
+    print(
+        f"\nclosed loop: HPE {hpe}, actions {live['actions_rate_hz']:.1f} Hz, latency p50 "
+        f"{live['latency_p50_ms']:.1f} ms"
+    )
     # loose bounds (the held-out accuracy is bench_hpe's): a working HPE is ~5-10 mm on these frames, a broken
     # frame convention or a wrong camera transform is > 50 mm
-    assert hpe['detected'] >= 30 and hpe['detection_rate'] > 0.8, hpe
-    assert hpe['mean_mm'] < 25.0, hpe
-    assert 'HPE (live, vs /hand_pose/skeleton_gt): mean joint error' in out
+    assert hpe["detected"] >= 30 and hpe["detection_rate"] > 0.8, hpe
+    assert hpe["mean_mm"] < 25.0, hpe
+    assert "HPE (live, vs /hand_pose/skeleton_gt): mean joint error" in out
 
-    (bag,) = [Path(b) for b in summary['bags']]
+    (bag,) = [Path(b) for b in summary["bags"]]
     rb = read_with_rosbags(bag)
-    assert set(rb) == set(RECORDED) | {'/hand_pose/skeleton_gt', '/episode/metadata'}, sorted(rb)
-    gt = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in rb['/hand_pose/skeleton_gt']}
-    est = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in rb['/hand_pose/skeleton']}
+    assert set(rb) == set(RECORDED) | {"/hand_pose/skeleton_gt", "/episode/metadata"}, sorted(rb)
+    gt = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in rb["/hand_pose/skeleton_gt"]}
+    est = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in rb["/hand_pose/skeleton"]}
     assert len(est) >= 30 and len(est & gt) >= 0.9 * len(est)  # each HPE output carries its image's stamp
-    rec = summary['recorded'][0]
-    assert rec['hpe']['detected'] >= 30 and rec['hpe']['mean_mm'] < 25.0, rec['hpe']
-    assert rec['live'] is not None and 0.0 <= rec['live']['lifting_ratio'] <= 1.0
-    assert json.loads(rb['/episode/metadata'][-1][1].data)['info']['source'] == 'synthetic'
+    rec = summary["recorded"][0]
+    assert rec["hpe"]["detected"] >= 30 and rec["hpe"]["mean_mm"] < 25.0, rec["hpe"]
+    assert rec["live"] is not None and 0.0 <= rec["live"]["lifting_ratio"] <= 1.0
+    assert json.loads(rb["/episode/metadata"][-1][1].data)["info"]["source"] == "synthetic"
 
 
 def test_teleop_sources_and_their_parameters(tmp_path: Path) -> None:
     """--source picks the front end and passes it on; contradictory options are refused before anything starts."""
-    frames = tmp_path / 'frames'
+    frames = tmp_path / "frames"
     frames.mkdir()
-    t = Teleop(TeleopOptions(source='file', input=str(frames), rate=15.0, domain_id=0))
+    t = Teleop(TeleopOptions(source="file", input=str(frames), rate=15.0, domain_id=0))
     try:
-        assert t.stream == 'camera_node'
-        p = t.node_params('camera_node')
-        assert p['source'] == 'file' and p['input_path'] == str(frames.resolve()) and p['rate_hz'] == 15.0
-        assert 'topics' not in t.node_params('recorder_node')  # no ground truth to record from a file
+        assert t.stream == "camera_node"
+        p = t.node_params("camera_node")
+        assert p["source"] == "file" and p["input_path"] == str(frames.resolve()) and p["rate_hz"] == 15.0
+        assert "topics" not in t.node_params("recorder_node")  # no ground truth to record from a file
     finally:
         t.close()
-    t = Teleop(TeleopOptions(seed=4, noise='none', domain_id=0))  # the default: the synthetic camera
+    t = Teleop(TeleopOptions(seed=4, noise="none", domain_id=0))  # the default: the synthetic camera
     try:
-        p = t.node_params('camera_node')
-        assert t.source == 'synthetic' and p == {'source': 'synthetic', 'seed': 4, 'noise_scale': 0.0}
-        assert '/hand_pose/skeleton_gt' in t.node_params('recorder_node')['topics']
+        p = t.node_params("camera_node")
+        assert t.source == "synthetic" and p == {"source": "synthetic", "seed": 4, "noise_scale": 0.0}
+        assert "/hand_pose/skeleton_gt" in t.node_params("recorder_node")["topics"]
     finally:
         t.close()
-    t = Teleop(TeleopOptions(bag=str(tmp_path / 'x.mcap'), domain_id=0))
+    t = Teleop(TeleopOptions(bag=str(tmp_path / "x.mcap"), domain_id=0))
     try:
-        assert (t.source, t.stream) == ('skeleton', 'skeleton_player')
+        assert (t.source, t.stream) == ("skeleton", "skeleton_player")
     finally:
         t.close()
-    for bad, why in ((TeleopOptions(source='file'), 'needs --input'),
-                     (TeleopOptions(source='synthetic', input='x'), 'for source file'),
-                     (TeleopOptions(source='synthetic', bag='x.mcap'), 'plays a skeleton bag'),
-                     (TeleopOptions(source='kinect'), 'source must be one of')):
+    for bad, why in (
+        (TeleopOptions(source="file"), "needs --input"),
+        (TeleopOptions(source="synthetic", input="x"), "for source file"),
+        (TeleopOptions(source="synthetic", bag="x.mcap"), "plays a skeleton bag"),
+        (TeleopOptions(source="kinect"), "source must be one of"),
+    ):
         with pytest.raises(TeleopError, match=why):
             Teleop(bad)
 
@@ -215,9 +245,9 @@ def test_teleop_realsense_without_a_device_fails_clearly(tmp_path: Path) -> None
     """No pyrealsense2 / no device: camera_node exits 2 with its reason, the launcher says which node failed and
     stops the rest."""
     env = ros_env()
-    proc = teleop(tmp_path, env, '--source', 'realsense')
+    proc = teleop(tmp_path, env, "--source", "realsense")
     rc, out, summary = finish(proc, 150)
     assert rc == 1, out
-    assert 'camera_node exited with code 2' in summary['error'] and 'cannot start' in summary['error'], summary['error']
-    assert 'realsense' in summary['error'].lower()
-    assert all(code in CLEAN_EXIT for n, code in summary['exit_codes'].items() if n != 'camera_node'), summary
+    assert "camera_node exited with code 2" in summary["error"] and "cannot start" in summary["error"], summary["error"]
+    assert "realsense" in summary["error"].lower()
+    assert all(code in CLEAN_EXIT for n, code in summary["exit_codes"].items() if n != "camera_node"), summary

@@ -1,4 +1,5 @@
 """One of each: no class name is defined twice across hand_retarget_ros and hand_pose_estimator."""
+
 from __future__ import annotations
 
 import ast
@@ -37,4 +38,5 @@ def test_the_check_catches_a_duplicate(tmp_path: Path) -> None:
 def test_class_names_are_unique() -> None:
     dups = {name: where for name, where in class_definitions().items() if len(where) > 1}
     assert not dups, "class names defined more than once: " + "; ".join(
-        f"{name} ({', '.join(where)})" for name, where in sorted(dups.items()))
+        f"{name} ({', '.join(where)})" for name, where in sorted(dups.items())
+    )

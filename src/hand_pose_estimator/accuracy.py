@@ -1,11 +1,18 @@
 """3D joint accuracy of a hand pose estimate (numpy only): the numbers of bench_hpe, train-hpe's report,
 the live graph's HPE monitor and the recorded bags' analysis."""
+
 from __future__ import annotations
 
 import numpy as np
 
-FINGER_SLICES = {"wrist": [0], "thumb": [1, 2, 3, 4], "index": [5, 6, 7, 8], "middle": [9, 10, 11, 12],
-                 "ring": [13, 14, 15, 16], "pinky": [17, 18, 19, 20]}
+FINGER_SLICES = {
+    "wrist": [0],
+    "thumb": [1, 2, 3, 4],
+    "index": [5, 6, 7, 8],
+    "middle": [9, 10, 11, 12],
+    "ring": [13, 14, 15, 16],
+    "pinky": [17, 18, 19, 20],
+}
 
 
 def joint_errors(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:

@@ -29,6 +29,7 @@ ground-truth joints (metres, camera optical frame, MANO order) and the intrinsic
 :class:`CropSet` — normalised crops + normalised targets + crop centres — which can be cached to an
 ``.npz`` and wrapped as a ``torch.utils.data.Dataset``.
 """
+
 from __future__ import annotations
 
 import json
@@ -43,7 +44,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
-from hand_retarget_ros.config import load_scene
+from hand_retarget_ros.config import DEFAULT_HAND, DEFAULT_SCENE, load_scene
 from hand_retarget_ros.hand_model import HandModel
 from hand_retarget_ros.skeleton import N_JOINTS, CameraExtrinsics, bighand_to_mano
 
@@ -82,8 +83,8 @@ class SyntheticConfig:
     camera_sigma: float = 0.015  # m, camera position jitter (per frame)
     camera_rot_sigma: float = 0.03  # rad, camera orientation jitter (per frame)
     noise_scale: tuple[float, float] = (0.5, 1.5)  # DepthNoise().scaled(U(lo, hi)) per group; (0, 0) = clean
-    hand_yaml: str = "hands/mpl_right.yaml"
-    scene_yaml: str = "scene.yaml"
+    hand_yaml: str = DEFAULT_HAND
+    scene_yaml: str = DEFAULT_SCENE
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -112,10 +113,16 @@ class SyntheticSource:
         hand = HandModel(c.hand_yaml, scene)
         op = SyntheticOperator(hand)
         names = hand.actuator_names
-        fingers = np.array([i for i, n in enumerate(names) if n.split("_")[0] in
-                            ("thumb", "index", "middle", "ring", "pinky")])
-        wrist = np.array([names.index(n) for n in ("wrist_PRO", "wrist_UDEV", "wrist_FLEX", "base_rx", "base_ry",
-                                                    "base_rz") if n in names])
+        fingers = np.array(
+            [i for i, n in enumerate(names) if n.split("_")[0] in ("thumb", "index", "middle", "ring", "pinky")]
+        )
+        wrist = np.array(
+            [
+                names.index(n)
+                for n in ("wrist_PRO", "wrist_UDEV", "wrist_FLEX", "base_rx", "base_ry", "base_rz")
+                if n in names
+            ]
+        )
         base = np.array([names.index(n) for n in ("base_x", "base_y", "base_z")])
         intr = Intrinsics()
         renderer = None
@@ -127,7 +134,7 @@ class SyntheticSource:
                 traj = g // max(1, c.shapes_per_trajectory)
                 if traj not in demo_cache:
                     demo_cache.clear()
-                    demo = op.generate(OperatorConfig(seed=int(c.seed * 1_000_003 + traj) % (2 ** 31)))
+                    demo = op.generate(OperatorConfig(seed=int(c.seed * 1_000_003 + traj) % (2**31)))
                     demo_cache[traj] = (demo, carried_object_poses(demo, names))
                 demo, poses = demo_cache[traj]
                 shape = HumanHandShape.random(rng)
@@ -136,8 +143,7 @@ class SyntheticSource:
                 scale = float(rng.uniform(lo, hi)) if hi > 0 else 0.0
                 noise = DepthNoise().scaled(scale) if scale > 0 else None
                 if renderer is None:  # (render() gets the group's rng: the renderer's own seed is unused)
-                    renderer = DepthRenderer(shape, intr, camera, scene, noise, hand_yaml=c.hand_yaml,
-                                             thickness=thick)
+                    renderer = DepthRenderer(shape, intr, camera, scene, noise, hand_yaml=c.hand_yaml, thickness=thick)
                 else:
                     renderer.set_shape(shape, thick)
                     renderer.noise = noise
@@ -153,8 +159,9 @@ class SyntheticSource:
                     a = hand.clip(a)
                     dq = Rotation.from_rotvec(rng.normal(0.0, c.camera_rot_sigma, 3))
                     q = (r_cam * dq).as_quat()
-                    renderer.camera = CameraExtrinsics(camera.position + rng.normal(0.0, c.camera_sigma, 3),
-                                                       np.array([q[3], q[0], q[1], q[2]]))
+                    renderer.camera = CameraExtrinsics(
+                        camera.position + rng.normal(0.0, c.camera_sigma, 3), np.array([q[3], q[0], q[1], q[2]])
+                    )
                     depth, joints = renderer.render(a, object_pose=poses[t], rng=rng)
                     yield i, Frame(depth, joints, intr)
         finally:
@@ -177,8 +184,10 @@ def read_labels(path: str | Path, joint_order: str = "mano", flip_y: bool = Fals
                 continue
             parts = line.split()
             if len(parts) != 1 + 3 * N_JOINTS:
-                raise ValueError(f"{path}:{ln}: expected a file name and {3 * N_JOINTS} numbers "
-                                 f"(21 joints x, y, z in mm), got {len(parts) - 1} numbers")
+                raise ValueError(
+                    f"{path}:{ln}: expected a file name and {3 * N_JOINTS} numbers "
+                    f"(21 joints x, y, z in mm), got {len(parts) - 1} numbers"
+                )
             try:
                 vals = np.array([float(v) for v in parts[1:]]).reshape(N_JOINTS, 3)
             except ValueError as e:
@@ -200,8 +209,14 @@ def read_labels(path: str | Path, joint_order: str = "mano", flip_y: bool = Fals
 class FolderSource:
     """A real depth dataset in the layout of the module docstring."""
 
-    def __init__(self, root: str | Path, joint_order: str = "mano", flip_y: bool = False,
-                 labels: str = "labels.txt", intrinsics: str = "intrinsics.yaml"):
+    def __init__(
+        self,
+        root: str | Path,
+        joint_order: str = "mano",
+        flip_y: bool = False,
+        labels: str = "labels.txt",
+        intrinsics: str = "intrinsics.yaml",
+    ):
 
         self.root = Path(root)
         if not self.root.is_dir():
@@ -218,8 +233,13 @@ class FolderSource:
         return len(self.files)
 
     def describe(self) -> dict:
-        return {"kind": "folder", "root": str(self.root), "frames": len(self), "joint_order": self.joint_order,
-                "flip_y": self.flip_y}
+        return {
+            "kind": "folder",
+            "root": str(self.root),
+            "frames": len(self),
+            "joint_order": self.joint_order,
+            "flip_y": self.flip_y,
+        }
 
     def __getitem__(self, i: int) -> Frame:
         p = self.root / self.files[i]
@@ -284,28 +304,55 @@ class CropSet:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + ".tmp.npz")
-        np.savez(tmp, images=self.images, targets=self.targets, centers=self.centers, joints=self.joints,
-                 found=self.found, cube=np.float64(self.cube), meta=np.array(json.dumps(self.meta)), kind=self.kind)
+        np.savez(
+            tmp,
+            images=self.images,
+            targets=self.targets,
+            centers=self.centers,
+            joints=self.joints,
+            found=self.found,
+            cube=np.float64(self.cube),
+            meta=np.array(json.dumps(self.meta)),
+            kind=self.kind,
+        )
         os.replace(tmp, path)
 
     @classmethod
     def load(cls, path: str | Path) -> "CropSet":
         try:
             z = np.load(path, allow_pickle=False)
-            return cls(z["images"], z["targets"], z["centers"], z["joints"], z["found"], float(z["cube"]),
-                       json.loads(str(z["meta"])), z["kind"])
+            return cls(
+                z["images"],
+                z["targets"],
+                z["centers"],
+                z["joints"],
+                z["found"],
+                float(z["cube"]),
+                json.loads(str(z["meta"])),
+                z["kind"],
+            )
         except (OSError, KeyError, ValueError) as e:
             raise ValueError(f"{path}: not a crop cache ({e})") from None
 
     def subset(self, idx: np.ndarray) -> "CropSet":
-        return CropSet(self.images[idx], self.targets[idx], self.centers[idx], self.joints[idx], self.found,
-                       self.cube, dict(self.meta), self.kind[idx])
+        return CropSet(
+            self.images[idx],
+            self.targets[idx],
+            self.centers[idx],
+            self.joints[idx],
+            self.found,
+            self.cube,
+            dict(self.meta),
+            self.kind[idx],
+        )
 
     def torch_dataset(self):
         import torch.utils.data  # heavy optional: torch (seconds to import; only training needs it)
 
-        return torch.utils.data.TensorDataset(torch.from_numpy(np.ascontiguousarray(self.images)),
-                                              torch.from_numpy(np.ascontiguousarray(self.targets, dtype=np.float32)))
+        return torch.utils.data.TensorDataset(
+            torch.from_numpy(np.ascontiguousarray(self.images)),
+            torch.from_numpy(np.ascontiguousarray(self.targets, dtype=np.float32)),
+        )
 
 
 def refined_center(joints_m: np.ndarray) -> np.ndarray:
@@ -338,9 +385,18 @@ def _crop_shard(args: tuple) -> tuple[list[int], list[int], list, list, list, li
     return ok, missed, imgs, tg, cen, jts, kind
 
 
-def build_crops(source, cube_mm: float = 250.0, size: int = 96, detector: pp.DetectorConfig | None = None,
-                workers: int = 1, progress: bool = True, desc: str = "frames", refine_prob: float = 0.0,
-                refine_jitter_mm: float = 10.0, seed: int = 0) -> CropSet:
+def build_crops(
+    source,
+    cube_mm: float = 250.0,
+    size: int = 96,
+    detector: pp.DetectorConfig | None = None,
+    workers: int = 1,
+    progress: bool = True,
+    desc: str = "frames",
+    refine_prob: float = 0.0,
+    refine_jitter_mm: float = 10.0,
+    seed: int = 0,
+) -> CropSet:
     """Preprocess every frame of ``source`` (``workers`` processes, spawn; order preserved).
 
     Frames where the hand is not detected are left out (``found``). With probability ``refine_prob`` a
@@ -367,13 +423,29 @@ def build_crops(source, cube_mm: float = 250.0, size: int = 96, detector: pp.Det
     bar.close()
     idx = np.concatenate([np.asarray(r[0], int) for r in results])
     order = np.argsort(idx, kind="stable")
-    cat = lambda k, shape: (np.stack([x for r in results for x in r[k]])[order]  # noqa: E731
-                            if len(idx) else np.zeros((0, *shape), np.float32))
+
+    def cat(k: int, shape: tuple[int, ...]) -> np.ndarray:
+        return np.stack([x for r in results for x in r[k]])[order] if len(idx) else np.zeros((0, *shape), np.float32)
+
     found = np.zeros(n, bool)
     found[idx] = True
     kind = np.concatenate([np.asarray(r[6], np.int8) for r in results])[order] if len(idx) else np.zeros(0, np.int8)
-    return CropSet(cat(2, (size, size)).astype(np.float16), cat(3, (N_JOINTS, 3)).astype(np.float32),
-                   cat(4, (3,)).astype(np.float64), cat(5, (N_JOINTS, 3)).astype(np.float32), found,
-                   cube_mm / 1000.0, {"source": source.describe(), "cube_mm": cube_mm, "size": size, "detector": det,
-                                      "frames": n, "detected": int(found.sum()), "refine_prob": refine_prob,
-                                      "refine_jitter_mm": refine_jitter_mm}, kind)
+    return CropSet(
+        cat(2, (size, size)).astype(np.float16),
+        cat(3, (N_JOINTS, 3)).astype(np.float32),
+        cat(4, (3,)).astype(np.float64),
+        cat(5, (N_JOINTS, 3)).astype(np.float32),
+        found,
+        cube_mm / 1000.0,
+        {
+            "source": source.describe(),
+            "cube_mm": cube_mm,
+            "size": size,
+            "detector": det,
+            "frames": n,
+            "detected": int(found.sum()),
+            "refine_prob": refine_prob,
+            "refine_jitter_mm": refine_jitter_mm,
+        },
+        kind,
+    )

@@ -3,6 +3,7 @@
 No rendering here: it takes a clean depth image in metres (``DepthRenderer.render_metres``) and returns
 the image a RealSense-like sensor would deliver (0 = invalid).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
@@ -61,19 +62,33 @@ class DepthNoise:
     @classmethod
     def none(cls) -> "DepthNoise":
         """A model that changes nothing (for tests and ablations)."""
-        return cls(sigma_disparity_px=0.0, disparity_step_px=0.0, sigma_depth_m=0.0, shadow=False, edge_prob=0.0,
-                   oblique_prob=0.0, speckle_prob=0.0, dropout_prob=0.0, patch_prob=0.0)
+        return cls(
+            sigma_disparity_px=0.0,
+            disparity_step_px=0.0,
+            sigma_depth_m=0.0,
+            shadow=False,
+            edge_prob=0.0,
+            oblique_prob=0.0,
+            speckle_prob=0.0,
+            dropout_prob=0.0,
+            patch_prob=0.0,
+        )
 
     def scaled(self, factor: float) -> "DepthNoise":
         """Every noise magnitude and probability times ``factor`` (augmentation strength)."""
         f = float(factor)
-        return replace(self, sigma_disparity_px=self.sigma_disparity_px * f, sigma_depth_m=self.sigma_depth_m * f,
-                       edge_prob=min(1.0, self.edge_prob * f), oblique_prob=min(1.0, self.oblique_prob * f),
-                       speckle_prob=self.speckle_prob * f, dropout_prob=self.dropout_prob * f,
-                       patch_prob=self.patch_prob * f)
+        return replace(
+            self,
+            sigma_disparity_px=self.sigma_disparity_px * f,
+            sigma_depth_m=self.sigma_depth_m * f,
+            edge_prob=min(1.0, self.edge_prob * f),
+            oblique_prob=min(1.0, self.oblique_prob * f),
+            speckle_prob=self.speckle_prob * f,
+            dropout_prob=self.dropout_prob * f,
+            patch_prob=self.patch_prob * f,
+        )
 
-    def apply(self, depth_m: np.ndarray, rng: np.random.Generator,
-              intrinsics: Intrinsics | None = None) -> np.ndarray:
+    def apply(self, depth_m: np.ndarray, rng: np.random.Generator, intrinsics: Intrinsics | None = None) -> np.ndarray:
         """Noisy copy of an (H, W) depth image in metres (0 = invalid); ``intrinsics`` of the image
         (default: :class:`Intrinsics` scaled to its size)."""
         z = np.asarray(depth_m, np.float32)
@@ -87,8 +102,12 @@ class DepthNoise:
         if self.edge_prob > 0:
             drop |= self._edges(z, valid) & (u[0] < self.edge_prob)
         if self.oblique_prob > 0:
-            p = self.oblique_prob * np.clip((self._view_angle_deg(z, k) - self.oblique_start_deg)
-                                            / max(self.oblique_full_deg - self.oblique_start_deg, 1e-6), 0, 1)
+            p = self.oblique_prob * np.clip(
+                (self._view_angle_deg(z, k) - self.oblique_start_deg)
+                / max(self.oblique_full_deg - self.oblique_start_deg, 1e-6),
+                0,
+                1,
+            )
             drop |= u[1] < p
         if self.speckle_prob > 0:
             seeds = (u[2] < self.speckle_prob).astype(np.uint8)
@@ -164,6 +183,6 @@ class DepthNoise:
     def _patches(self, h: int, w: int, rng: np.random.Generator) -> np.ndarray:
         s = max(int(self.patch_px), 1)
         low = rng.random((h // s + 2, w // s + 2)).astype(np.float32)
-        up = cv2.resize(low, (w + 2 * s, h + 2 * s), interpolation=cv2.INTER_LINEAR)[s:s + h, s:s + w]
+        up = cv2.resize(low, (w + 2 * s, h + 2 * s), interpolation=cv2.INTER_LINEAR)[s : s + h, s : s + w]
         # the lowest patch_prob quantile of a smooth random field: blobs covering that share of the image
         return up < np.quantile(up[::3, ::3], min(self.patch_prob, 1.0))

@@ -54,15 +54,16 @@ Example::
     r.set_shape(HumanHandShape.random(np.random.default_rng(1)), thickness=1.2)  # new hand, same GL context
     r.close()
 """
+
 from __future__ import annotations
 
 import os
 import sys
 
-import hand_retarget_ros  # noqa: F401  (sets MUJOCO_GL=egl before mujoco is imported)
 import mujoco
 import numpy as np
 
+from hand_retarget_ros.config import DEFAULT_HAND
 from hand_retarget_ros.hand_model import HandMapping
 from hand_retarget_ros.scene import SceneConfig, add_scene
 from hand_retarget_ros.skeleton import CameraExtrinsics
@@ -71,8 +72,6 @@ from .depth_noise import DepthNoise
 from .intrinsics import Intrinsics  # re-exported: renders and their intrinsics travel together
 from .synthetic_operator import HumanHandShape, human_hand_spec
 
-
-DEFAULT_HAND = "hands/mpl_right.yaml"
 CAMERA_NAME = "depth_optical"
 #: optical frame -> MuJoCo camera frame: 180° about x (wxyz)
 _Q_X180 = np.array([0.0, 1.0, 0.0, 0.0])
@@ -86,8 +85,12 @@ def _ensure_headless_gl() -> None:
         from mujoco.rendering.classic import gl_context  # GL context module: after MUJOCO_GL is chosen
     except ImportError:
         return
-    if (getattr(gl_context, "_MUJOCO_GL", "x") in ("", "glfw") and not os.environ.get("DISPLAY")
-            and os.environ.get("PYOPENGL_PLATFORM", "egl").lower() == "egl" and "OpenGL.GL" not in sys.modules):
+    if (
+        getattr(gl_context, "_MUJOCO_GL", "x") in ("", "glfw")
+        and not os.environ.get("DISPLAY")
+        and os.environ.get("PYOPENGL_PLATFORM", "egl").lower() == "egl"
+        and "OpenGL.GL" not in sys.modules
+    ):
         try:
             from mujoco.egl import GLContext  # GL context module: only when EGL is the choice
         except Exception:  # noqa: BLE001 - no EGL: Renderer() will raise its own error
@@ -107,8 +110,9 @@ def _mj_cam_quat(quat_wxyz_optical: np.ndarray) -> np.ndarray:
     return q
 
 
-def human_depth_spec(mjcf: str, shape: HumanHandShape, thickness: float = 1.1,
-                     forearm_length: float = 0.16) -> mujoco.MjSpec:
+def human_depth_spec(
+    mjcf: str, shape: HumanHandShape, thickness: float = 1.1, forearm_length: float = 0.16
+) -> mujoco.MjSpec:
     """:func:`human_hand_spec` with skin-like volume: capsule radii and the palm's thickness (its x half
     size, the palmar normal) times ``shape.scale * thickness``; the forearm capsule runs ``forearm_length``
     back from the wrist (a depth camera sees the arm). Sites stay where the bones are."""
@@ -148,10 +152,21 @@ class DepthRenderer:
     Not thread safe; the GL context belongs to the thread that created the renderer.
     """
 
-    def __init__(self, shape: HumanHandShape, intrinsics: Intrinsics, camera: CameraExtrinsics,
-                 scene: SceneConfig | None = None, noise: DepthNoise | None = None, *,
-                 hand_yaml: str = DEFAULT_HAND, thickness: float = 1.1, forearm_length: float = 0.16,
-                 min_range_m: float = 0.105, max_range_m: float = 1.5, seed: int = 0):
+    def __init__(
+        self,
+        shape: HumanHandShape,
+        intrinsics: Intrinsics,
+        camera: CameraExtrinsics,
+        scene: SceneConfig | None = None,
+        noise: DepthNoise | None = None,
+        *,
+        hand_yaml: str = DEFAULT_HAND,
+        thickness: float = 1.1,
+        forearm_length: float = 0.16,
+        min_range_m: float = 0.105,
+        max_range_m: float = 1.5,
+        seed: int = 0,
+    ):
         self.intrinsics = intrinsics
         self.scene = scene if scene is not None else SceneConfig()
         self.noise = noise
@@ -178,8 +193,13 @@ class DepthRenderer:
         self._renderer = mujoco.Renderer(m, intrinsics.height, intrinsics.width)
         self._renderer.enable_depth_rendering()
         flags = self._renderer.scene.flags  # depth needs none of the lighting passes
-        for f in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION, mujoco.mjtRndFlag.mjRND_SKYBOX,
-                  mujoco.mjtRndFlag.mjRND_FOG, mujoco.mjtRndFlag.mjRND_HAZE):
+        for f in (
+            mujoco.mjtRndFlag.mjRND_SHADOW,
+            mujoco.mjtRndFlag.mjRND_REFLECTION,
+            mujoco.mjtRndFlag.mjRND_SKYBOX,
+            mujoco.mjtRndFlag.mjRND_FOG,
+            mujoco.mjtRndFlag.mjRND_HAZE,
+        ):
             flags[f] = False
 
     # --- model ------------------------------------------------------------------------------------
@@ -226,8 +246,19 @@ class DepthRenderer:
         thickness = self.thickness if thickness is None else float(thickness)
         new = self._compile(shape, thickness)
         m = self.model
-        for name in ("body_pos", "body_quat", "body_ipos", "body_iquat", "geom_size", "geom_pos", "geom_quat",
-                     "geom_rbound", "geom_aabb", "site_pos", "site_quat"):
+        for name in (
+            "body_pos",
+            "body_quat",
+            "body_ipos",
+            "body_iquat",
+            "geom_size",
+            "geom_pos",
+            "geom_quat",
+            "geom_rbound",
+            "geom_aabb",
+            "site_pos",
+            "site_quat",
+        ):
             getattr(m, name)[:] = getattr(new, name)
         self.shape, self.thickness = shape, thickness
 
@@ -238,8 +269,9 @@ class DepthRenderer:
         (MANO order)."""
         a = np.asarray(actions, float).reshape(-1)
         if a.shape != (len(self.actuator_names),):
-            raise ValueError(f"expected {len(self.actuator_names)} actions ({self.actuator_names[0]} ...), "
-                             f"got {a.shape}")
+            raise ValueError(
+                f"expected {len(self.actuator_names)} actions ({self.actuator_names[0]} ...), got {a.shape}"
+            )
         d = self.data
         d.qpos[self._qadr] = a
         if object_pose is None:
@@ -248,14 +280,15 @@ class DepthRenderer:
             pos, quat = np.asarray(object_pose[:3], float), np.asarray(object_pose[3:], float)
         else:
             pos, quat = (np.asarray(v, float) for v in object_pose)
-        d.qpos[self._obj_qadr:self._obj_qadr + 3] = pos
-        d.qpos[self._obj_qadr + 3:self._obj_qadr + 7] = quat / np.linalg.norm(quat)
+        d.qpos[self._obj_qadr : self._obj_qadr + 3] = pos
+        d.qpos[self._obj_qadr + 3 : self._obj_qadr + 7] = quat / np.linalg.norm(quat)
         mujoco.mj_kinematics(self.model, d)
         mujoco.mj_camlight(self.model, d)
         return self.camera.to_camera(d.site_xpos[self._sites])
 
-    def render_metres(self, actions: np.ndarray,
-                      object_pose: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def render_metres(
+        self, actions: np.ndarray, object_pose: tuple[np.ndarray, np.ndarray] | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Clean float32 depth in metres (0 = no geometry or out of range) and the (21, 3) joints."""
         joints = self.pose(actions, object_pose)
         r = self._renderer
@@ -264,8 +297,12 @@ class DepthRenderer:
         z = np.where((z >= self.min_range_m) & (z <= self.max_range_m), z, 0.0).astype(np.float32)
         return z, joints
 
-    def render(self, actions: np.ndarray, object_pose: tuple[np.ndarray, np.ndarray] | None = None,
-               rng: np.random.Generator | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def render(
+        self,
+        actions: np.ndarray,
+        object_pose: tuple[np.ndarray, np.ndarray] | None = None,
+        rng: np.random.Generator | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
         """(depth uint16 millimetres (H, W), 0 = invalid; ground-truth 21 joints (21, 3) in the camera
         optical frame, metres, MANO order) for model-order actions (HandModel.actuator_names)."""
         z, joints = self.render_metres(actions, object_pose)
@@ -304,5 +341,11 @@ def random_thickness(rng: np.random.Generator, low: float = 0.95, high: float = 
     return float(rng.uniform(low, high))
 
 
-__all__ = ["Intrinsics", "DepthRenderer", "human_depth_spec", "metres_to_mm", "mm_to_metres", "random_thickness",
-           "DEFAULT_HAND"]
+__all__ = [
+    "Intrinsics",
+    "DepthRenderer",
+    "human_depth_spec",
+    "metres_to_mm",
+    "mm_to_metres",
+    "random_thickness",
+]

@@ -9,6 +9,7 @@ Checkpoints (``save_checkpoint``) are plain dicts of tensors and JSON-like value
 ``torch.load(path, weights_only=True)``: ``format``, ``net`` (the ``HandPoseNet`` config), ``state_dict``,
 ``preprocess`` (cube, size, detector parameters), ``train`` (how it was made).
 """
+
 from __future__ import annotations
 
 import pickle
@@ -31,9 +32,13 @@ DEFAULT_CHECKPOINT = MODELS / "hpe_small.pt"
 
 def save_checkpoint(path: str | Path, model: HandPoseNet, preprocess: dict, train: dict | None = None) -> None:
     """Write a weights-only-loadable checkpoint (float32 state dict + config dicts)."""
-    ck = {"format": FORMAT, "net": dict(model.config),
-          "state_dict": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
-          "preprocess": dict(preprocess), "train": dict(train or {})}
+    ck = {
+        "format": FORMAT,
+        "net": dict(model.config),
+        "state_dict": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
+        "preprocess": dict(preprocess),
+        "train": dict(train or {}),
+    }
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
@@ -49,14 +54,25 @@ def load_checkpoint(path: str | Path, device: str = "cpu") -> tuple[HandPoseNet,
         raise ValueError(f"HPE checkpoint {path}: no such file")
     try:
         ck = torch.load(path, map_location=device, weights_only=True)
-    except (RuntimeError, pickle.UnpicklingError, EOFError, zipfile.BadZipFile, OSError, ValueError,
-            AttributeError, TypeError, KeyError, IndexError) as e:
+    except (
+        RuntimeError,
+        pickle.UnpicklingError,
+        EOFError,
+        zipfile.BadZipFile,
+        OSError,
+        ValueError,
+        AttributeError,
+        TypeError,
+        KeyError,
+        IndexError,
+    ) as e:
         msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         raise ValueError(f"HPE checkpoint {path}: not a readable torch checkpoint ({msg})") from None
     if not isinstance(ck, dict) or ck.get("format") != FORMAT:
         fmt = ck.get("format") if isinstance(ck, dict) else type(ck).__name__
-        raise ValueError(f"HPE checkpoint {path}: format {fmt!r}, expected {FORMAT!r} (a file written by "
-                         f"hand-retarget train-hpe)")
+        raise ValueError(
+            f"HPE checkpoint {path}: format {fmt!r}, expected {FORMAT!r} (a file written by hand-retarget train-hpe)"
+        )
     for k in ("net", "state_dict", "preprocess"):
         if not isinstance(ck.get(k), dict):
             raise ValueError(f"HPE checkpoint {path}: missing or malformed {k!r}")
@@ -108,8 +124,9 @@ class HandPoseEstimator:
         refine: second pass around the first estimate (see the module docstring).
     """
 
-    def __init__(self, checkpoint: str | Path | None = None, device: str = "cpu", threads: int | None = None,
-                 refine: bool = True):
+    def __init__(
+        self, checkpoint: str | Path | None = None, device: str = "cpu", threads: int | None = None, refine: bool = True
+    ):
         if threads is not None:
             torch.set_num_threads(int(threads))
         self.path = Path(checkpoint) if checkpoint else DEFAULT_CHECKPOINT

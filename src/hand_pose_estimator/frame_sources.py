@@ -5,6 +5,7 @@ Each source yields :class:`CameraFrame` (``uint16`` millimetres, 0 = invalid, RE
 frame is unusable; :func:`check_frame` says whether a frame can be published at the expected size. The
 node (``nodes/camera_node.py``) picks one from its parameters and publishes what it delivers.
 """
+
 from __future__ import annotations
 
 import os
@@ -94,22 +95,41 @@ class SyntheticCameraSource(CameraSource):
 
     realtime = True
 
-    def __init__(self, intrinsics: Intrinsics, hand_yaml: str, scene_yaml: str, seed: int, rate_hz: float,
-                 noise_scale: float, seed_step: int, max_range_m: float):
+    def __init__(
+        self,
+        intrinsics: Intrinsics,
+        hand_yaml: str,
+        scene_yaml: str,
+        seed: int,
+        rate_hz: float,
+        noise_scale: float,
+        seed_step: int,
+        max_range_m: float,
+    ):
         self.intrinsics = intrinsics
         setup = load_scene(scene_yaml)
         self.scene, self.camera = setup.scene, setup.camera
         noise = DepthNoise().scaled(noise_scale) if noise_scale > 0 else None
         self.seed, self.seed_step = int(seed), int(seed_step)
-        self.cam = OperatorCamera(HandModel(hand_yaml, self.scene), intrinsics, self.camera, self.scene, noise,
-                                  rate_hz, hand_yaml=hand_yaml, max_range_m=max_range_m)
+        self.cam = OperatorCamera(
+            HandModel(hand_yaml, self.scene),
+            intrinsics,
+            self.camera,
+            self.scene,
+            noise,
+            rate_hz,
+            hand_yaml=hand_yaml,
+            max_range_m=max_range_m,
+        )
         try:
             self.cam.load(self.seed)
         except (ValueError, FileNotFoundError):
             raise
         except Exception as e:  # noqa: BLE001 - no usable GL (EGL missing, bad MUJOCO_GL): exit 2, no traceback
-            raise SourceError(f"offscreen depth rendering unavailable (MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}): "
-                              f"{type(e).__name__}: {e}") from None
+            raise SourceError(
+                f"offscreen depth rendering unavailable (MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}): "
+                f"{type(e).__name__}: {e}"
+            ) from None
         self.length = len(self.cam)
 
     def begin_pass(self, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -125,9 +145,11 @@ class SyntheticCameraSource(CameraSource):
 
     def describe(self) -> str:
         c = self.cam
-        return (f"synthetic operator seed {c.seed}: {self.length} frames ({self.length / c.rate_hz:.1f} s), "
-                f"hand scale {c.demo.shape.scale:.3f}, thickness {c.thickness:.2f}, object {self.scene.object.shape}, "
-                f"noise {'on' if c.noise is not None else 'off'}")
+        return (
+            f"synthetic operator seed {c.seed}: {self.length} frames ({self.length / c.rate_hz:.1f} s), "
+            f"hand scale {c.demo.shape.scale:.3f}, thickness {c.thickness:.2f}, object {self.scene.object.shape}, "
+            f"noise {'on' if c.noise is not None else 'off'}"
+        )
 
     def close(self) -> None:
         self.cam.close()
@@ -185,8 +207,10 @@ class BagCameraSource(CameraSource):
             return CameraFrame(None, str(e), name=name)
 
     def describe(self) -> str:
-        return (f"{self.path} {self.topic}: {self.length} images, intrinsics from "
-                f"{'the bag' if self.from_bag_info else 'YAML'}")
+        return (
+            f"{self.path} {self.topic}: {self.length} images, intrinsics from "
+            f"{'the bag' if self.from_bag_info else 'YAML'}"
+        )
 
 
 class RealSenseCameraSource(CameraSource):
@@ -196,8 +220,10 @@ class RealSenseCameraSource(CameraSource):
         try:
             import pyrealsense2 as rs  # heavy optional: pyrealsense2 (requirements-realsense.txt)
         except ImportError as e:
-            raise SourceError(f"pyrealsense2 is not installed ({e}); install the optional extra with "
-                              "`pip install -r requirements-realsense.txt` (needs Debian's libusb-1.0-0)") from None
+            raise SourceError(
+                f"pyrealsense2 is not installed ({e}); install the optional extra with "
+                "`pip install -r requirements-realsense.txt` (needs Debian's libusb-1.0-0)"
+            ) from None
         try:
             ctx = rs.context()
             devices = list(ctx.query_devices())
@@ -216,8 +242,10 @@ class RealSenseCameraSource(CameraSource):
             self.scale_mm = profile.get_device().first_depth_sensor().get_depth_scale() * 1000.0
             i = profile.get_stream(rs.stream.depth).as_video_stream_profile().get_intrinsics()
         except Exception as e:  # noqa: BLE001
-            raise SourceError(f"RealSense: cannot start a {width}x{height} z16 depth stream at {fps} Hz"
-                              f"{' on ' + serial if serial else ''}: {e}") from None
+            raise SourceError(
+                f"RealSense: cannot start a {width}x{height} z16 depth stream at {fps} Hz"
+                f"{' on ' + serial if serial else ''}: {e}"
+            ) from None
         self.intrinsics = Intrinsics(i.width, i.height, i.fx, i.fy, i.ppx, i.ppy)
         self.name = devices[0].get_info(rs.camera_info.name) if hasattr(devices[0], "get_info") else "RealSense"
 

@@ -4,6 +4,7 @@ One class for the renderer, the camera driver, preprocessing and the HPE node; Y
 the config layer (``hand_retarget_ros.config``: mistakes raise ConfigError naming the file and key).
 (image_geometry's PinholeCameraModel has no PyPI wheel here.)
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -16,11 +17,32 @@ import yaml
 from hand_retarget_ros.config import ConfigError, build, check_keys, convert, join_key, read_yaml
 
 #: keys of the ROS camera_calibration layout, of its matrices, and of a CameraInfo-like mapping
-CALIBRATION_KEYS = ("image_width", "image_height", "camera_name", "camera_matrix", "distortion_model",
-                    "distortion_coefficients", "rectification_matrix", "projection_matrix")
+CALIBRATION_KEYS = (
+    "image_width",
+    "image_height",
+    "camera_name",
+    "camera_matrix",
+    "distortion_model",
+    "distortion_coefficients",
+    "rectification_matrix",
+    "projection_matrix",
+)
 MATRIX_KEYS = ("rows", "cols", "data")
-CAMERA_INFO_KEYS = ("width", "height", "k", "K", "d", "D", "distortion_model", "r", "R", "p", "P", "binning_x",
-                    "binning_y")
+CAMERA_INFO_KEYS = (
+    "width",
+    "height",
+    "k",
+    "K",
+    "d",
+    "D",
+    "distortion_model",
+    "r",
+    "R",
+    "p",
+    "P",
+    "binning_x",
+    "binning_y",
+)
 
 
 @dataclass
@@ -56,8 +78,9 @@ class Intrinsics:
     def scaled(self, width: int, height: int) -> "Intrinsics":
         """The same lens at another resolution (pixel-centre convention kept)."""
         sx, sy = width / self.width, height / self.height
-        return Intrinsics(width, height, self.fx * sx, self.fy * sy,
-                          (self.cx + 0.5) * sx - 0.5, (self.cy + 0.5) * sy - 0.5)
+        return Intrinsics(
+            width, height, self.fx * sx, self.fy * sy, (self.cx + 0.5) * sx - 0.5, (self.cy + 0.5) * sy - 0.5
+        )
 
     def project(self, points: np.ndarray) -> np.ndarray:
         """(..., 2) pixel coordinates (u, v) of (..., 3) points in the optical frame."""
@@ -78,9 +101,15 @@ class Intrinsics:
         """Fields of sensor_msgs/CameraInfo: ``width, height, distortion_model`` (plumb_bob), ``d``
         (5 zeros), ``k`` (9), ``r`` (identity, 9), ``p`` (12), ``binning_x/y`` (0)."""
         return {
-            "width": self.width, "height": self.height, "distortion_model": "plumb_bob",
-            "d": [0.0] * 5, "k": self.K.reshape(-1).tolist(), "r": np.eye(3).reshape(-1).tolist(),
-            "p": np.hstack([self.K, np.zeros((3, 1))]).reshape(-1).tolist(), "binning_x": 0, "binning_y": 0,
+            "width": self.width,
+            "height": self.height,
+            "distortion_model": "plumb_bob",
+            "d": [0.0] * 5,
+            "k": self.K.reshape(-1).tolist(),
+            "r": np.eye(3).reshape(-1).tolist(),
+            "p": np.hstack([self.K, np.zeros((3, 1))]).reshape(-1).tolist(),
+            "binning_x": 0,
+            "binning_y": 0,
         }
 
     @classmethod
@@ -140,11 +169,15 @@ class Intrinsics:
         w, h = (convert(int, d[n], path, join_key(key, n)) for n in size)
         k = convert(list[float], k, path, join_key(key, k_key))
         if len(k) != 9:
-            raise ConfigError(f"expected the 9 values of the row-major 3x3 camera matrix, got {len(k)}", path,
-                              join_key(key, k_key))
+            raise ConfigError(
+                f"expected the 9 values of the row-major 3x3 camera matrix, got {len(k)}", path, join_key(key, k_key)
+            )
         if dist is not None and np.any(np.abs(convert(list[float], dist, path, join_key(key, dist_key))) > 1e-9):
-            raise ConfigError("intrinsics with lens distortion are not supported: rectify the images (D must be 0)",
-                              path, join_key(key, dist_key))
+            raise ConfigError(
+                "intrinsics with lens distortion are not supported: rectify the images (D must be 0)",
+                path,
+                join_key(key, dist_key),
+            )
         try:
             return cls.from_k(w, h, k)
         except ValueError as e:
@@ -153,9 +186,14 @@ class Intrinsics:
     def to_yaml(self, path: str | Path, camera_name: str = "depth") -> None:
         """Write the ROS camera_calibration layout (readable by camera_info_manager)."""
         ci = self.to_camera_info_dict()
-        d = {"image_width": self.width, "image_height": self.height, "camera_name": camera_name,
-             "camera_matrix": {"rows": 3, "cols": 3, "data": ci["k"]}, "distortion_model": "plumb_bob",
-             "distortion_coefficients": {"rows": 1, "cols": 5, "data": ci["d"]},
-             "rectification_matrix": {"rows": 3, "cols": 3, "data": ci["r"]},
-             "projection_matrix": {"rows": 3, "cols": 4, "data": ci["p"]}}
+        d = {
+            "image_width": self.width,
+            "image_height": self.height,
+            "camera_name": camera_name,
+            "camera_matrix": {"rows": 3, "cols": 3, "data": ci["k"]},
+            "distortion_model": "plumb_bob",
+            "distortion_coefficients": {"rows": 1, "cols": 5, "data": ci["d"]},
+            "rectification_matrix": {"rows": 3, "cols": 3, "data": ci["r"]},
+            "projection_matrix": {"rows": 3, "cols": 4, "data": ci["p"]},
+        }
         Path(path).write_text(yaml.safe_dump(d, sort_keys=False))

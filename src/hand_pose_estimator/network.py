@@ -22,6 +22,7 @@ on NYU with direct regression, and our synthetic domain is far narrower than tho
 
 About 35 M multiply-accumulates and 1.6 M parameters (6.5 MB float32): ~2 ms per crop on one core.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -32,8 +33,15 @@ N_JOINTS = 21
 
 
 def default_config() -> dict:
-    return {"size": 96, "channels": [16, 32, 64, 128], "reduce": 48, "fc": 512, "prior_dim": 30,
-            "n_joints": N_JOINTS, "dropout": 0.1}
+    return {
+        "size": 96,
+        "channels": [16, 32, 64, 128],
+        "reduce": 48,
+        "fc": 512,
+        "prior_dim": 30,
+        "n_joints": N_JOINTS,
+        "dropout": 0.1,
+    }
 
 
 class ResBlock(nn.Module):
@@ -73,10 +81,12 @@ class HandPoseNet(nn.Module):
         blocks = [ResBlock(ch[i], ch[i + 1], 2) for i in range(len(ch) - 1)]
         self.features = nn.Sequential(*blocks)
         side = s // 2 ** len(ch)
-        self.reduce = nn.Sequential(nn.Conv2d(ch[-1], cfg["reduce"], 1, bias=False), nn.BatchNorm2d(cfg["reduce"]),
-                                    nn.ReLU(True))
-        self.fc = nn.Sequential(nn.Flatten(), nn.Linear(cfg["reduce"] * side * side, cfg["fc"]), nn.ReLU(True),
-                                nn.Dropout(cfg["dropout"]))
+        self.reduce = nn.Sequential(
+            nn.Conv2d(ch[-1], cfg["reduce"], 1, bias=False), nn.BatchNorm2d(cfg["reduce"]), nn.ReLU(True)
+        )
+        self.fc = nn.Sequential(
+            nn.Flatten(), nn.Linear(cfg["reduce"] * side * side, cfg["fc"]), nn.ReLU(True), nn.Dropout(cfg["dropout"])
+        )
         self.bottleneck = nn.Linear(cfg["fc"], cfg["prior_dim"])
         self.prior = nn.Linear(cfg["prior_dim"], cfg["n_joints"] * 3)
 
@@ -94,7 +104,7 @@ class HandPoseNet(nn.Module):
         k = self.prior.in_features
         basis = vt[:k] * (sv[:k, None] / np.sqrt(len(y)))  # unit-variance coefficients
         w = np.zeros((y.shape[1], k))
-        w[:, :basis.shape[0]] = basis.T
+        w[:, : basis.shape[0]] = basis.T
         self.prior.weight.copy_(torch.as_tensor(w, dtype=torch.float32))
         self.prior.bias.copy_(torch.as_tensor(mean, dtype=torch.float32))
 

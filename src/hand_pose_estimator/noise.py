@@ -4,6 +4,7 @@ Per-joint white jitter (larger along the depth axis), a slowly drifting bias (Or
 per joint plus a common hand offset), occasional fingertip outliers lasting a few frames, and a few
 dropped frames (no hand detected).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -52,6 +53,6 @@ class HPENoise:
         for t, k in starts:
             d = rng.normal(size=3)
             d *= rng.uniform(*self.outlier_size) / np.linalg.norm(d)
-            noisy[t:t + rng.integers(*self.outlier_frames, endpoint=True), TIPS[k]] += d
+            noisy[t : t + rng.integers(*self.outlier_frames, endpoint=True), TIPS[k]] += d
         dropped = rng.random(t_len) < self.drop_prob
         return noisy, dropped

@@ -3,15 +3,17 @@
 Shared by camera_node's synthetic source and ``hand-retarget synth --noise depth-hpe``, so both see the
 same frames; :func:`carried_object_poses` moves the object with the hand after the grasp.
 """
+
 from __future__ import annotations
 
 import numpy as np
 
+from hand_retarget_ros.config import DEFAULT_HAND
 from hand_retarget_ros.scene import SceneConfig
 from hand_retarget_ros.skeleton import CameraExtrinsics
 
 from .depth_noise import DepthNoise
-from .depth_render import DEFAULT_HAND, DepthRenderer, random_thickness
+from .depth_render import DepthRenderer, random_thickness
 from .intrinsics import Intrinsics
 from .synthetic_operator import Demonstration, OperatorConfig, SyntheticOperator
 
@@ -44,9 +46,18 @@ class OperatorCamera:
     renders its frame ``k``: (depth uint16 mm, ground-truth joints (21, 3) in the optical frame).
     """
 
-    def __init__(self, hand, intrinsics: Intrinsics, camera: CameraExtrinsics, scene: SceneConfig,
-                 noise: DepthNoise | None, rate_hz: float, *, hand_yaml: str = DEFAULT_HAND,
-                 max_range_m: float = 1.5):
+    def __init__(
+        self,
+        hand,
+        intrinsics: Intrinsics,
+        camera: CameraExtrinsics,
+        scene: SceneConfig,
+        noise: DepthNoise | None,
+        rate_hz: float,
+        *,
+        hand_yaml: str = DEFAULT_HAND,
+        max_range_m: float = 1.5,
+    ):
         self.hand, self.intrinsics, self.camera, self.scene = hand, intrinsics, camera, scene
         self.operator = SyntheticOperator(hand)
         self.noise, self.rate_hz, self.hand_yaml, self.max_range_m = noise, float(rate_hz), hand_yaml, max_range_m
@@ -58,9 +69,17 @@ class OperatorCamera:
         self.poses = carried_object_poses(self.demo, self.hand.actuator_names)
         self.thickness = random_thickness(np.random.default_rng([int(seed), 1]))
         if self.renderer is None:
-            self.renderer = DepthRenderer(self.demo.shape, self.intrinsics, self.camera, self.scene, self.noise,
-                                          hand_yaml=self.hand_yaml, thickness=self.thickness,
-                                          max_range_m=self.max_range_m, seed=int(seed))
+            self.renderer = DepthRenderer(
+                self.demo.shape,
+                self.intrinsics,
+                self.camera,
+                self.scene,
+                self.noise,
+                hand_yaml=self.hand_yaml,
+                thickness=self.thickness,
+                max_range_m=self.max_range_m,
+                seed=int(seed),
+            )
         else:
             self.renderer.set_shape(self.demo.shape, self.thickness)
             self.renderer.rng = np.random.default_rng(int(seed))

@@ -34,6 +34,7 @@ synthetic camera does (config/scene.yaml: 0.45 m above the table, 0.5 m in front
 With no dominant plane (e.g. a hand in front of a distant wall, the NYU/ICVL setting) step 2 is
 skipped; use ``select="nearest"`` there when the body is in view.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -132,8 +133,9 @@ def _rays(h: int, w: int, intr: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
 def _plane_dist(points: np.ndarray, normals: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """|n·p + c| for (N, 3) points and (K, 3) planes -> (N, K), element-wise: no BLAS call (a threaded
     BLAS on a loaded machine turns this microsecond product into tens of milliseconds)."""
-    return np.abs(points[:, 0:1] * normals[:, 0] + points[:, 1:2] * normals[:, 1] + points[:, 2:3] * normals[:, 2]
-                  + offsets)
+    return np.abs(
+        points[:, 0:1] * normals[:, 0] + points[:, 1:2] * normals[:, 1] + points[:, 2:3] * normals[:, 2] + offsets
+    )
 
 
 def fit_plane(points: np.ndarray, thresh: float, iters: int, seed: int = 0) -> tuple[np.ndarray, float, int] | None:
@@ -158,7 +160,7 @@ def fit_plane(points: np.ndarray, thresh: float, iters: int, seed: int = 0) -> t
     off = -(nrm * a[ok]).sum(1)
     counts = (_plane_dist(points, nrm, off) < thresh).sum(0)
     best = int(np.argmax(counts))
-    inl = points[_plane_dist(points, nrm[best:best + 1], off[best:best + 1])[:, 0] < thresh].astype(np.float64)
+    inl = points[_plane_dist(points, nrm[best : best + 1], off[best : best + 1])[:, 0] < thresh].astype(np.float64)
     if len(inl) < 3:
         return None
     centroid = inl.mean(0)
@@ -203,8 +205,13 @@ def find_plane(depth_mm: np.ndarray, intr: Intrinsics, cfg: DetectorConfig) -> P
     return Plane(np.asarray(fit[0], np.float32), float(fit[1]), float(thresh))
 
 
-def foreground(depth_mm: np.ndarray, intr: Intrinsics, cfg: DetectorConfig, plane: Plane | None = None,
-               window: tuple[int, int, int, int] | None = None) -> np.ndarray:
+def foreground(
+    depth_mm: np.ndarray,
+    intr: Intrinsics,
+    cfg: DetectorConfig,
+    plane: Plane | None = None,
+    window: tuple[int, int, int, int] | None = None,
+) -> np.ndarray:
     """Bool mask of valid pixels in front of ``plane`` (if any), speckle removed (3x3 cross opening: it
     keeps 3-px-wide fingers);
     ``window`` = (v0, v1, u0, u1) restricts it to that part of the image (the mask has its shape)."""
@@ -233,8 +240,9 @@ def _edges(d: np.ndarray, fg: np.ndarray, edge_mm: float) -> np.ndarray:
     return e
 
 
-def _cube_com(d: np.ndarray, fg: np.ndarray, intr: Intrinsics, c: np.ndarray, cube_mm: float,
-              min_px: int = 20) -> tuple[np.ndarray, float] | None:
+def _cube_com(
+    d: np.ndarray, fg: np.ndarray, intr: Intrinsics, c: np.ndarray, cube_mm: float, min_px: int = 20
+) -> tuple[np.ndarray, float] | None:
     """(centre of mass (mm), metric area (cm^2)) of the foreground points inside the cube around ``c``."""
     h, w = d.shape
     half = cube_mm / 2
@@ -258,8 +266,13 @@ def _cube_com(d: np.ndarray, fg: np.ndarray, intr: Intrinsics, c: np.ndarray, cu
     return np.array([x[ins].mean(), y[ins].mean(), zz[ins].mean()]), area
 
 
-def find_hand(depth_mm: np.ndarray, intr: Intrinsics, cube_mm: float = 250.0,
-              cfg: DetectorConfig | None = None, fg: np.ndarray | None = None) -> np.ndarray | None:
+def find_hand(
+    depth_mm: np.ndarray,
+    intr: Intrinsics,
+    cube_mm: float = 250.0,
+    cfg: DetectorConfig | None = None,
+    fg: np.ndarray | None = None,
+) -> np.ndarray | None:
     """The hand's 3D centre (mm, camera frame) in a float32 depth image, or None when no sizeable blob
     is in view. ``fg``: the foreground mask (default ``foreground`` with the image's dominant plane)."""
     cfg = cfg or DetectorConfig()
@@ -288,7 +301,7 @@ def find_hand(depth_mm: np.ndarray, intr: Intrinsics, cube_mm: float = 250.0,
     if cfg.select == "nearest":
         cand = cand[np.argsort(zmean[cand])[:1]]
     elif cfg.select == "largest":
-        cand = cand[np.argsort(-area_cm2[cand])[:max(1, cfg.candidates)]]
+        cand = cand[np.argsort(-area_cm2[cand])[: max(1, cfg.candidates)]]
     else:
         raise ValueError(f"select must be 'largest' or 'nearest', got {cfg.select!r}")
     h, w = d.shape
@@ -296,7 +309,7 @@ def find_hand(depth_mm: np.ndarray, intr: Intrinsics, cube_mm: float = 250.0,
     best, best_area = None, -1.0
     for lb in cand:
         x, y, bw, bh = stats[lb, :4]
-        sl = np.s_[y:y + bh, x:x + bw]
+        sl = np.s_[y : y + bh, x : x + bw]
         sel = labels[sl] == lb
         zz = d[sl][sel]
         c = np.array([(rx[sl][sel] * zz).mean(), (ry[sl][sel] * zz).mean(), zz.mean()])
@@ -313,20 +326,32 @@ def find_hand(depth_mm: np.ndarray, intr: Intrinsics, cube_mm: float = 250.0,
     return best
 
 
-def _window(intr: Intrinsics, center_mm: np.ndarray, cube_mm: float, h: int, w: int
-            ) -> tuple[float, float, float, float, tuple[int, int, int, int]]:
+def _window(
+    intr: Intrinsics, center_mm: np.ndarray, cube_mm: float, h: int, w: int
+) -> tuple[float, float, float, float, tuple[int, int, int, int]]:
     """Projected centre (u, v), half window (hu, hv) in pixels and the clipped pixel window."""
     z = float(center_mm[2])
     u = intr.fx * center_mm[0] / z + intr.cx
     v = intr.fy * center_mm[1] / z + intr.cy
     hu, hv = intr.fx * cube_mm / 2 / z, intr.fy * cube_mm / 2 / z
-    win = (int(np.clip(np.floor(v - hv), 0, h)), int(np.clip(np.ceil(v + hv) + 1, 0, h)),
-           int(np.clip(np.floor(u - hu), 0, w)), int(np.clip(np.ceil(u + hu) + 1, 0, w)))
+    win = (
+        int(np.clip(np.floor(v - hv), 0, h)),
+        int(np.clip(np.ceil(v + hv) + 1, 0, h)),
+        int(np.clip(np.floor(u - hu), 0, w)),
+        int(np.clip(np.ceil(u + hu) + 1, 0, w)),
+    )
     return u, v, hu, hv, win
 
 
-def crop_at(depth_mm: np.ndarray, intr: Intrinsics, center_mm: np.ndarray, cube_mm: float = 250.0,
-            size: int = 96, plane: Plane | None = None, cfg: DetectorConfig | None = None) -> Crop:
+def crop_at(
+    depth_mm: np.ndarray,
+    intr: Intrinsics,
+    center_mm: np.ndarray,
+    cube_mm: float = 250.0,
+    size: int = 96,
+    plane: Plane | None = None,
+    cfg: DetectorConfig | None = None,
+) -> Crop:
     """The normalised crop of the cube centred at ``center_mm`` (camera frame, mm); pixels on or behind
     ``plane`` and speckle are blanked (background = +1)."""
     cfg = cfg or DetectorConfig()
@@ -346,16 +371,26 @@ def crop_at(depth_mm: np.ndarray, intr: Intrinsics, center_mm: np.ndarray, cube_
         sub = np.where(fg, d[v0:v1, u0:u1], np.float32(0.0))
         a_sub = aff.copy()
         a_sub[:, 2] += aff[:, :2] @ np.array([u0, v0], float)  # sub-image pixel -> crop pixel
-        img = cv2.warpAffine(sub, a_sub, (size, size), flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
-                             borderValue=0.0)
+        img = cv2.warpAffine(
+            sub, a_sub, (size, size), flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0
+        )
     else:
         img = np.zeros((size, size), np.float32)
     rel = (img - np.float32(z)) / np.float32(half)
     far = (img <= 0) | (rel > 1.0)
     out = np.clip(rel, -1.0, 1.0)
     out[far] = 1.0
-    return Crop(out.astype(np.float32), np.asarray(center_mm, np.float64) / 1000.0, cube_mm / 1000.0, aff,
-                float(intr.fx), float(intr.fy), float(intr.cx), float(intr.cy), float((~far).mean()))
+    return Crop(
+        out.astype(np.float32),
+        np.asarray(center_mm, np.float64) / 1000.0,
+        cube_mm / 1000.0,
+        aff,
+        float(intr.fx),
+        float(intr.fy),
+        float(intr.cx),
+        float(intr.cy),
+        float((~far).mean()),
+    )
 
 
 @dataclass
@@ -366,8 +401,9 @@ class _Scaled:
     cy: float
 
 
-def detect(depth_mm: np.ndarray, intrinsics: Intrinsics, cube_mm: float = 250.0,
-           config: DetectorConfig | None = None) -> tuple[np.ndarray | None, Plane | None]:
+def detect(
+    depth_mm: np.ndarray, intrinsics: Intrinsics, cube_mm: float = 250.0, config: DetectorConfig | None = None
+) -> tuple[np.ndarray | None, Plane | None]:
     """(hand centre in mm or None, table plane or None). Runs on every ``config.downsample``-th pixel
     (the centre of mass and the plane hardly change; the cost drops by its square)."""
     cfg = config or DetectorConfig()
@@ -383,8 +419,14 @@ def detect(depth_mm: np.ndarray, intrinsics: Intrinsics, cube_mm: float = 250.0,
     return find_hand(d, intr, cube_mm, cfg, fg), plane
 
 
-def crop(depth_mm: np.ndarray, intrinsics: Intrinsics, cube_mm: float = 250.0, size: int = 96,
-         config: DetectorConfig | None = None, center_m: np.ndarray | None = None) -> Crop | None:
+def crop(
+    depth_mm: np.ndarray,
+    intrinsics: Intrinsics,
+    cube_mm: float = 250.0,
+    size: int = 96,
+    config: DetectorConfig | None = None,
+    center_m: np.ndarray | None = None,
+) -> Crop | None:
     """Find the hand in a depth frame (uint16 mm or float mm, 0 = invalid) and crop the cube around it.
 
     Returns None when no hand is found. ``center_m`` (camera frame, metres) skips the hand search and

@@ -6,6 +6,7 @@ The skeleton is the ground truth with a skeleton noise model (:class:`~hand_pose
 or (:func:`synthesize_depth_hpe`) what the real front end makes of it: each frame rendered as the depth
 camera sees it (:class:`~hand_pose_estimator.depth_render.OperatorCamera`, sensor noise on) and estimated by
 the HPE network, frame-synchronously -- the live closed loop's camera -> HPE, without its dropped frames."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -45,8 +46,9 @@ def scene_for_object(scene: SceneConfig, shape: str) -> SceneConfig:
     return SceneConfig.from_dict(d)
 
 
-def synthesize(hand_yaml: str, scene: SceneConfig, op: OperatorConfig, noise: HPENoise | None,
-               camera: CameraExtrinsics) -> SynthResult:
+def synthesize(
+    hand_yaml: str, scene: SceneConfig, op: OperatorConfig, noise: HPENoise | None, camera: CameraExtrinsics
+) -> SynthResult:
     hand = HandModel(hand_yaml, scene)
     demo = SyntheticOperator(hand).generate(op)
     cam = camera.to_camera(demo.skeleton_world)
@@ -56,9 +58,16 @@ def synthesize(hand_yaml: str, scene: SceneConfig, op: OperatorConfig, noise: HP
     return SynthResult(demo, cam, dropped)
 
 
-def synthesize_depth_hpe(hand_yaml: str, scene: SceneConfig, op: OperatorConfig, camera: CameraExtrinsics,
-                         estimator=None, intrinsics=None, depth_noise="default", progress: bool = False
-                         ) -> SynthResult:
+def synthesize_depth_hpe(
+    hand_yaml: str,
+    scene: SceneConfig,
+    op: OperatorConfig,
+    camera: CameraExtrinsics,
+    estimator=None,
+    intrinsics=None,
+    depth_noise="default",
+    progress: bool = False,
+) -> SynthResult:
     """The operator of ``op`` seen by the synthetic depth camera and estimated by ``estimator`` (default:
     the shipped :class:`~hand_pose_estimator.estimator.HandPoseEstimator`, two passes as hpe_node runs it):
     camera_node's synthetic source and hpe_node, offline. ``depth_noise``: a DepthNoise, None (clean depth)
@@ -69,8 +78,15 @@ def synthesize_depth_hpe(hand_yaml: str, scene: SceneConfig, op: OperatorConfig,
     hand = HandModel(hand_yaml, scene)
     k = intrinsics or Intrinsics.from_yaml(DEFAULT_INTRINSICS)
     est = estimator or HandPoseEstimator(threads=1)
-    cam = OperatorCamera(hand, k, camera, scene, DepthNoise() if depth_noise == "default" else depth_noise,
-                         op.rate_hz, hand_yaml=hand_yaml)
+    cam = OperatorCamera(
+        hand,
+        k,
+        camera,
+        scene,
+        DepthNoise() if depth_noise == "default" else depth_noise,
+        op.rate_hz,
+        hand_yaml=hand_yaml,
+    )
     try:
         demo = cam.load(op.seed)
         n = len(cam)
@@ -88,8 +104,14 @@ def synthesize_depth_hpe(hand_yaml: str, scene: SceneConfig, op: OperatorConfig,
     return SynthResult(demo, out, dropped, ms)
 
 
-def write_synth_bag(path: str | Path, res: SynthResult, camera: CameraExtrinsics, frame_id: str,
-                    overwrite: bool = False, t0_ns: int = 1_700_000_000_000_000_000) -> None:
+def write_synth_bag(
+    path: str | Path,
+    res: SynthResult,
+    camera: CameraExtrinsics,
+    frame_id: str,
+    overwrite: bool = False,
+    t0_ns: int = 1_700_000_000_000_000_000,
+) -> None:
     demo = res.demo
     gt_cam = camera.to_camera(demo.skeleton_world)
     with BagWriter(path, overwrite=overwrite) as w:

@@ -6,6 +6,7 @@ squares on the model's kinematics); the skeleton the camera sees is that joint t
 *human* hand: the same joint topology with human bone lengths, so its proportions differ from the
 model's and retargeting has the domain gap the paper deals with.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -25,8 +26,13 @@ FINGER_BODIES = {
     "ring": ("ring_mid", "ring_dist", "kp_ring_tip"),
     "pinky": ("pinky_mid", "pinky_dist", "kp_pinky_tip"),
 }
-MCP_BODIES = {"thumb": "thumb_meta", "index": "index_prox", "middle": "middle_prox", "ring": "ring_prox",
-              "pinky": "pinky_prox"}
+MCP_BODIES = {
+    "thumb": "thumb_meta",
+    "index": "index_prox",
+    "middle": "middle_prox",
+    "ring": "ring_prox",
+    "pinky": "pinky_prox",
+}
 
 
 @dataclass
@@ -36,9 +42,15 @@ class HumanHandShape:
     scale: float = 1.08
     palm_length: float = 1.0
     palm_width: float = 1.05
-    finger: dict[str, list[float]] = field(default_factory=lambda: {
-        "thumb": [1.05, 1.0, 0.95], "index": [0.95, 1.05, 1.0], "middle": [1.0, 1.05, 1.0],
-        "ring": [0.97, 1.05, 1.0], "pinky": [1.0, 1.1, 1.05]})
+    finger: dict[str, list[float]] = field(
+        default_factory=lambda: {
+            "thumb": [1.05, 1.0, 0.95],
+            "index": [0.95, 1.05, 1.0],
+            "middle": [1.0, 1.05, 1.0],
+            "ring": [0.97, 1.05, 1.0],
+            "pinky": [1.0, 1.1, 1.05],
+        }
+    )
 
     @classmethod
     def random(cls, rng: np.random.Generator) -> "HumanHandShape":
@@ -122,13 +134,15 @@ class GraspPlanner:
             normals = tp - obj_pos
             normals /= np.linalg.norm(normals, axis=1, keepdims=True)
             balance = (normals * [[3.0], [2.0], [1], [1], [1], [1]]).sum(0)  # contact normals cancel: a squeeze
-            return np.concatenate([
-                (sd[1:] + press) * 10.0,
-                balance * 0.05,
-                [(sd[0] - 0.004) * 10.0],
-                np.minimum(mid - 0.010, 0.0) * 20.0,
-                (z[3:] - self.nominal[self.fingers]) * 0.05,
-            ])
+            return np.concatenate(
+                [
+                    (sd[1:] + press) * 10.0,
+                    balance * 0.05,
+                    [(sd[0] - 0.004) * 10.0],
+                    np.minimum(mid - 0.010, 0.0) * 20.0,
+                    (z[3:] - self.nominal[self.fingers]) * 0.05,
+                ]
+            )
 
         lo, hi = h.lower[idx], h.upper[idx]
         z0 = np.clip(a0[idx], lo, hi)
@@ -209,7 +223,10 @@ class SyntheticOperator:
         pre[ib] += 0.06
         start = h.neutral_actions.copy()
         start[[n.index("base_x"), n.index("base_y"), ib]] = pre[[n.index("base_x"), n.index("base_y"), ib]] + [
-            rng.uniform(-0.05, 0.05), -0.1, 0.08]
+            rng.uniform(-0.05, 0.05),
+            -0.1,
+            0.08,
+        ]
         start[n.index("base_rz")] = yaw * 0.5
         closing = grasp[fingers] > opened[fingers]
         squeezed = grasp.copy()
@@ -219,15 +236,17 @@ class SyntheticOperator:
         lifted[ib] += cfg.lift_height
         tscale = rng.uniform(0.85, 1.15) if cfg.random_shape else 1.0
         seg = lambda s: max(2, int(round(s * tscale * cfg.rate_hz)))  # noqa: E731
-        path = np.concatenate([
-            start[None],
-            _smooth(start, pre, seg(cfg.reach_s)),
-            _smooth(pre, opened, seg(cfg.descend_s)),
-            _smooth(opened, grasp, seg(cfg.close_s)),
-            _smooth(grasp, squeezed, seg(cfg.squeeze_s)),
-            _smooth(squeezed, lifted, seg(cfg.lift_s)),
-            np.repeat(lifted[None], seg(cfg.hold_s), axis=0),
-        ])
+        path = np.concatenate(
+            [
+                start[None],
+                _smooth(start, pre, seg(cfg.reach_s)),
+                _smooth(pre, opened, seg(cfg.descend_s)),
+                _smooth(opened, grasp, seg(cfg.close_s)),
+                _smooth(grasp, squeezed, seg(cfg.squeeze_s)),
+                _smooth(squeezed, lifted, seg(cfg.lift_s)),
+                np.repeat(lifted[None], seg(cfg.hold_s), axis=0),
+            ]
+        )
         shape = HumanHandShape.random(rng) if cfg.random_shape else HumanHandShape()
         m, qadr, sites = self.human_model(shape)
         d = mujoco.MjData(m)

@@ -13,6 +13,7 @@ the validation crops, and the checkpoint is written (so an interrupted run leave
 the end the estimator (two passes, as the node runs it) is evaluated end-to-end on the held-out test
 frames and ``<out>.json`` gets the command, seed, data sizes, accuracy and wall times.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -34,17 +35,31 @@ from .preprocess import DetectorConfig
 
 log = logging.getLogger("hand_pose_estimator.train")
 
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--data", nargs="+", default=["synthetic"], metavar="SRC",
-                   help="'synthetic' (MuJoCo depth renders of the synthetic operator, default) or "
-                        "'folder PATH' (labels.txt + intrinsics.yaml + 16-bit PNGs, see hand_pose_estimator.datasets)")
+    p.add_argument(
+        "--data",
+        nargs="+",
+        default=["synthetic"],
+        metavar="SRC",
+        help="'synthetic' (MuJoCo depth renders of the synthetic operator, default) or "
+        "'folder PATH' (labels.txt + intrinsics.yaml + 16-bit PNGs, see hand_pose_estimator.datasets)",
+    )
     p.add_argument("--samples", type=int, default=24000, help="synthetic training frames (default 24000)")
     p.add_argument("--val-samples", type=int, default=500, help="synthetic validation frames (another seed)")
-    p.add_argument("--test-samples", type=int, default=1000,
-                   help="synthetic held-out test frames (another seed: unseen hand shapes), evaluated end-to-end")
+    p.add_argument(
+        "--test-samples",
+        type=int,
+        default=1000,
+        help="synthetic held-out test frames (another seed: unseen hand shapes), evaluated end-to-end",
+    )
     p.add_argument("--frames-per-shape", type=int, default=40, help="synthetic frames rendered per random hand shape")
-    p.add_argument("--joint-order", choices=["mano", "bighand"], default="mano",
-                   help="joint order of a folder dataset's labels (bighand: reordered to MANO)")
+    p.add_argument(
+        "--joint-order",
+        choices=["mano", "bighand"],
+        default="mano",
+        help="joint order of a folder dataset's labels (bighand: reordered to MANO)",
+    )
     p.add_argument("--flip-y", action="store_true", help="folder labels have y up: flip to the optical frame's y down")
     p.add_argument("--val-fraction", type=float, default=0.1, help="held-out fraction of a folder dataset")
     p.add_argument("--epochs", type=int, default=12, help="training epochs")
@@ -53,22 +68,43 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--weight-decay", type=float, default=1e-5, help="Adam weight decay")
     p.add_argument("--seed", type=int, default=0, help="seeds the data, the initialisation and the batch order")
     p.add_argument("--device", choices=["cpu", "cuda"], default="cpu", help="training device")
-    p.add_argument("--threads", type=int, default=2,
-                   help="torch CPU threads (and the data workers' default); on a machine busy with other jobs "
-                        "1 can be several times faster than 2 (a preempted OpenMP thread stalls the other)")
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=2,
+        help="torch CPU threads (and the data workers' default); on a machine busy with other jobs "
+        "1 can be several times faster than 2 (a preempted OpenMP thread stalls the other)",
+    )
     p.add_argument("--workers", type=int, default=None, help="data generation processes (default --threads)")
     p.add_argument("--size", type=int, default=96, help="crop size in pixels (multiple of 16)")
     p.add_argument("--cube-mm", type=float, default=250.0, help="edge of the metric crop cube (mm)")
-    p.add_argument("--refine-prob", type=float, default=0.5,
-                   help="fraction of training crops centred like the estimator's second pass (0 = no second pass)")
+    p.add_argument(
+        "--refine-prob",
+        type=float,
+        default=0.5,
+        help="fraction of training crops centred like the estimator's second pass (0 = no second pass)",
+    )
     p.add_argument("--out", default="hpe.pt", help="checkpoint to write (the JSON report goes beside it)")
-    p.add_argument("--cache", default=None, metavar="DIR",
-                   help="cache the preprocessed crops here (reused when the data settings match)")
+    p.add_argument(
+        "--cache",
+        default=None,
+        metavar="DIR",
+        help="cache the preprocessed crops here (reused when the data settings match)",
+    )
     p.add_argument("--val-every", type=int, default=1, help="validate (and save) every N epochs")
-    p.add_argument("--resume", default=None, metavar="CKPT",
-                   help="start from this checkpoint's weights (fine-tune); its crop size and cube are kept")
-    p.add_argument("--time-limit", type=float, default=None, metavar="MIN",
-                   help="stop training after this many minutes (the LR schedule anneals within it)")
+    p.add_argument(
+        "--resume",
+        default=None,
+        metavar="CKPT",
+        help="start from this checkpoint's weights (fine-tune); its crop size and cube are kept",
+    )
+    p.add_argument(
+        "--time-limit",
+        type=float,
+        default=None,
+        metavar="MIN",
+        help="stop training after this many minutes (the LR schedule anneals within it)",
+    )
     p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
 
 
@@ -77,8 +113,9 @@ def evaluate(estimator, source, progress: bool = True, desc: str = "test") -> tu
     """End-to-end accuracy (``summarize``) and timing of ``estimator`` on a frame source."""
     errs, pre, net, tot = [], [], [], []
     n = 0
-    for _, fr in tqdm(source.iter_frames(), total=len(source), desc=desc, disable=not progress, unit="frame",
-                      dynamic_ncols=True):
+    for _, fr in tqdm(
+        source.iter_frames(), total=len(source), desc=desc, disable=not progress, unit="frame", dynamic_ncols=True
+    ):
         n += 1
         t = time.perf_counter()
         p = estimator.predict_full(fr.depth_mm, fr.intrinsics)
@@ -88,10 +125,12 @@ def evaluate(estimator, source, progress: bool = True, desc: str = "test") -> tu
         pre.append(p.preprocess_ms)
         net.append(p.network_ms)
         errs.append(joint_errors(p.joints, fr.joints))
-    timing = {"total_ms_mean": float(np.mean(tot)) if tot else float("nan"),
-              "total_ms_p95": float(np.percentile(tot, 95)) if tot else float("nan"),
-              "preprocess_ms_mean": float(np.mean(pre)) if pre else float("nan"),
-              "network_ms_mean": float(np.mean(net)) if net else float("nan")}
+    timing = {
+        "total_ms_mean": float(np.mean(tot)) if tot else float("nan"),
+        "total_ms_p95": float(np.percentile(tot, 95)) if tot else float("nan"),
+        "preprocess_ms_mean": float(np.mean(pre)) if pre else float("nan"),
+        "network_ms_mean": float(np.mean(net)) if net else float("nan"),
+    }
     return summarize(np.array(errs).reshape(-1, 21), n), timing
 
 
@@ -100,16 +139,30 @@ def _key(d: dict) -> str:
 
 
 def _crops(source, a, name: str, refine_prob: float, seed: int):
-    desc = {"source": source.describe(), "cube_mm": a.cube_mm, "size": a.size, "refine_prob": refine_prob,
-            "seed": seed, "version": 1}
+    desc = {
+        "source": source.describe(),
+        "cube_mm": a.cube_mm,
+        "size": a.size,
+        "refine_prob": refine_prob,
+        "seed": seed,
+        "version": 1,
+    }
     path = Path(a.cache) / f"{name}_{_key(desc)}.npz" if a.cache else None
     if path is not None and path.is_file():
         cs = CropSet.load(path)
         log.info(f"{name}: {len(cs)} crops from the cache {path}")
         return cs, 0.0
     t = time.perf_counter()
-    cs = build_crops(source, a.cube_mm, a.size, workers=a.workers or a.threads, progress=not a.no_progress,
-                     desc=name, refine_prob=refine_prob, seed=seed)
+    cs = build_crops(
+        source,
+        a.cube_mm,
+        a.size,
+        workers=a.workers or a.threads,
+        progress=not a.no_progress,
+        desc=name,
+        refine_prob=refine_prob,
+        seed=seed,
+    )
     dt = time.perf_counter() - t
     log.info(f"{name}: {len(cs)} crops of {len(source)} frames ({cs.meta['detected']} detected) in {dt:.0f} s")
     if path is not None:
@@ -179,8 +232,10 @@ def run(a: argparse.Namespace) -> int:
     if init is None:
         model.init_prior(train.targets)
     model.to(device)
-    log.info(f"HandPoseNet: {count_parameters(model) / 1e6:.2f} M parameters, input {a.size}x{a.size}, "
-             f"{len(train)} training crops, {len(val)} validation crops")
+    log.info(
+        f"HandPoseNet: {count_parameters(model) / 1e6:.2f} M parameters, input {a.size}x{a.size}, "
+        f"{len(train)} training crops, {len(val)} validation crops"
+    )
     opt = torch.optim.Adam(model.parameters(), lr=a.lr, weight_decay=a.weight_decay)
     loss_fn = torch.nn.SmoothL1Loss(beta=0.02)
     x_all = torch.from_numpy(np.ascontiguousarray(train.images))
@@ -189,8 +244,7 @@ def run(a: argparse.Namespace) -> int:
     steps_per_epoch = math.ceil(len(train) / a.batch)
     total = steps_per_epoch * a.epochs
     limit_s = a.time_limit * 60.0 if a.time_limit else None
-    pre = {"cube_mm": a.cube_mm, "size": a.size, "detector": DetectorConfig().to_dict(),
-           "refine": a.refine_prob > 0}
+    pre = {"cube_mm": a.cube_mm, "size": a.size, "detector": DetectorConfig().to_dict(), "refine": a.refine_prob > 0}
     history = []
     out = Path(a.out)
     t_train = time.perf_counter()
@@ -201,7 +255,7 @@ def run(a: argparse.Namespace) -> int:
         preds = []
         with torch.inference_mode():
             for i in range(0, len(val), 256):
-                xb = torch.from_numpy(val.images[i:i + 256].astype(np.float32))[:, None].to(device)
+                xb = torch.from_numpy(val.images[i : i + 256].astype(np.float32))[:, None].to(device)
                 preds.append(model(xb).cpu().numpy())
         model.train()
         if not preds:
@@ -218,11 +272,16 @@ def run(a: argparse.Namespace) -> int:
     model.train()
     for epoch in range(1, a.epochs + 1):
         perm = torch.randperm(len(train), generator=gen)
-        bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch}/{a.epochs}", disable=a.no_progress,
-                   dynamic_ncols=True, leave=False)
+        bar = tqdm(
+            range(steps_per_epoch),
+            desc=f"epoch {epoch}/{a.epochs}",
+            disable=a.no_progress,
+            dynamic_ncols=True,
+            leave=False,
+        )
         run_loss = 0.0
         for b in bar:
-            idx = perm[b * a.batch:(b + 1) * a.batch]
+            idx = perm[b * a.batch : (b + 1) * a.batch]
             xb = x_all[idx].float()[:, None].to(device, non_blocking=True)
             yb = y_all[idx].to(device, non_blocking=True)
             lr = a.lr * (0.01 + 0.99 * 0.5 * (1 + math.cos(math.pi * progress_frac())))
@@ -242,10 +301,19 @@ def run(a: argparse.Namespace) -> int:
         bar.close()
         if epoch % a.val_every == 0 or epoch == a.epochs or stopped:
             err = validate()
-            history.append({"epoch": epoch, "step": step, "val_mean_mm": err, "loss": run_loss,
-                            "elapsed_s": time.perf_counter() - t_train})
-            log.info(f"epoch {epoch}: loss {run_loss:.4f}, validation mean joint error {err:.2f} mm "
-                     f"({time.perf_counter() - t_train:.0f} s)")
+            history.append(
+                {
+                    "epoch": epoch,
+                    "step": step,
+                    "val_mean_mm": err,
+                    "loss": run_loss,
+                    "elapsed_s": time.perf_counter() - t_train,
+                }
+            )
+            log.info(
+                f"epoch {epoch}: loss {run_loss:.4f}, validation mean joint error {err:.2f} mm "
+                f"({time.perf_counter() - t_train:.0f} s)"
+            )
             save_checkpoint(out, model.cpu(), pre, {"epoch": epoch, "seed": a.seed})
             model.to(device)
         if stopped:
@@ -253,18 +321,41 @@ def run(a: argparse.Namespace) -> int:
             break
     train_s = time.perf_counter() - t_train
 
-    info = {"command": command, "seed": a.seed, "data": {
-        "source": train_src.describe(), "train_frames": len(train_src), "train_crops": len(train),
-        "val_frames": len(val_src), "val_crops": len(val), "test_frames": len(test_src),
-        "refine_prob": a.refine_prob, "crop_size": a.size, "cube_mm": a.cube_mm},
-        "model": {"class": "HandPoseNet", "parameters": count_parameters(model), "config": model.config,
-                  "resumed_from": a.resume},
-        "training": {"epochs_run": history[-1]["epoch"] if history else 0, "steps": step, "batch": a.batch,
-                     "lr": a.lr, "device": a.device, "threads": a.threads, "stopped_by_time_limit": stopped,
-                     "history": history},
-        "wall_time_s": {"data": data_s, "train": train_s}}
-    save_checkpoint(out, model.cpu(), pre, {"epoch": info["training"]["epochs_run"], "seed": a.seed,
-                                            "command": command})
+    info = {
+        "command": command,
+        "seed": a.seed,
+        "data": {
+            "source": train_src.describe(),
+            "train_frames": len(train_src),
+            "train_crops": len(train),
+            "val_frames": len(val_src),
+            "val_crops": len(val),
+            "test_frames": len(test_src),
+            "refine_prob": a.refine_prob,
+            "crop_size": a.size,
+            "cube_mm": a.cube_mm,
+        },
+        "model": {
+            "class": "HandPoseNet",
+            "parameters": count_parameters(model),
+            "config": model.config,
+            "resumed_from": a.resume,
+        },
+        "training": {
+            "epochs_run": history[-1]["epoch"] if history else 0,
+            "steps": step,
+            "batch": a.batch,
+            "lr": a.lr,
+            "device": a.device,
+            "threads": a.threads,
+            "stopped_by_time_limit": stopped,
+            "history": history,
+        },
+        "wall_time_s": {"data": data_s, "train": train_s},
+    }
+    save_checkpoint(
+        out, model.cpu(), pre, {"epoch": info["training"]["epochs_run"], "seed": a.seed, "command": command}
+    )
     est = HandPoseEstimator(out, threads=a.threads)
     t = time.perf_counter()
     acc, timing = evaluate(est, test_src, progress=not a.no_progress)
@@ -276,9 +367,11 @@ def run(a: argparse.Namespace) -> int:
     js = out.with_suffix(".json")
     js.write_text(json.dumps(info, indent=1) + "\n")
     log.info(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB) and {js}")
-    print(f"held-out test: mean {acc.get('mean_mm', float('nan')):.2f} mm, max<20 mm "
-          f"{acc.get('frac_max_below_20mm', 0):.3f}, max<40 mm {acc.get('frac_max_below_40mm', 0):.3f}, "
-          f"detected {acc['detected']}/{acc['frames']} | training {train_s / 60:.1f} min, data {data_s / 60:.1f} min")
+    print(
+        f"held-out test: mean {acc.get('mean_mm', float('nan')):.2f} mm, max<20 mm "
+        f"{acc.get('frac_max_below_20mm', 0):.3f}, max<40 mm {acc.get('frac_max_below_40mm', 0):.3f}, "
+        f"detected {acc['detected']}/{acc['frames']} | training {train_s / 60:.1f} min, data {data_s / 60:.1f} min"
+    )
     return 0
 
 

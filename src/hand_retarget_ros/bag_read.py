@@ -63,12 +63,12 @@ from .bag_types import MAX_ABS_COORD_M, NUM_JOINTS, POSE_ARRAY, POSE_STAMPED, TY
 from .mcap_stream import is_mcap, stream_records
 
 __all__ = [
-    'BagSummary',
-    'SkeletonBag',
-    'SkeletonFrame',
-    'describe_bag',
-    'read_skeleton_bag',
-    'read_topic_arrays',
+    "BagSummary",
+    "SkeletonBag",
+    "SkeletonFrame",
+    "describe_bag",
+    "read_skeleton_bag",
+    "read_topic_arrays",
 ]
 
 #: Frame rate assumed when a bag has fewer than two skeleton frames.
@@ -149,7 +149,7 @@ def _read_with_rosbags(path: Path, wanted: Collection[str] | None, raw: _RawBag)
             raw.topics.setdefault(conn.topic, conn.msgtype)
             raw.counts[conn.topic] = raw.counts.get(conn.topic, 0) + conn.msgcount
             if conn.msgdef.data and conn.msgtype not in raw.msgdefs:
-                fmt = 'idl' if conn.msgdef.format.name == 'IDL' else 'msg'
+                fmt = "idl" if conn.msgdef.format.name == "IDL" else "msg"
                 raw.msgdefs[conn.msgtype] = (conn.msgdef.data, fmt)
         if reader.message_count:
             raw.note_time(reader.start_time)
@@ -177,13 +177,13 @@ def _stream_mcap(path: Path, wanted: Collection[str] | None, raw: _RawBag) -> st
             schemas[record.id] = record
         elif isinstance(record, Channel):
             schema = schemas.get(record.schema_id)
-            msgtype = schema.name if schema else ''
+            msgtype = schema.name if schema else ""
             channels[record.id] = (record.topic, msgtype)
             if schema and schema.data and msgtype not in raw.msgdefs:
-                fmt = 'idl' if schema.encoding == 'ros2idl' else 'msg'
-                raw.msgdefs[msgtype] = (schema.data.decode('utf-8', 'replace'), fmt)
+                fmt = "idl" if schema.encoding == "ros2idl" else "msg"
+                raw.msgdefs[msgtype] = (schema.data.decode("utf-8", "replace"), fmt)
         elif isinstance(record, Message):
-            topic, msgtype = channels.get(record.channel_id, ('', ''))
+            topic, msgtype = channels.get(record.channel_id, ("", ""))
             if not topic:
                 return
             seen_counts[topic] = seen_counts.get(topic, 0) + 1
@@ -205,7 +205,7 @@ def _stream_mcap(path: Path, wanted: Collection[str] | None, raw: _RawBag) -> st
 
 def _read_mcap_file(path: Path, wanted: Collection[str] | None, raw: _RawBag) -> None:
     """Read one MCAP file: indexed with rosbags when it is complete, else by streaming."""
-    if path.suffix == '.mcap':
+    if path.suffix == ".mcap":
         part = _RawBag()
         try:
             _read_with_rosbags(path, wanted, part)
@@ -216,7 +216,7 @@ def _read_mcap_file(path: Path, wanted: Collection[str] | None, raw: _RawBag) ->
             return
     problem = _stream_mcap(path, wanted, raw)
     if problem is not None:
-        raw.problems.append(f'{path.name}: {problem}')
+        raw.problems.append(f"{path.name}: {problem}")
 
 
 def _merge(into: _RawBag, part: _RawBag) -> None:
@@ -236,58 +236,56 @@ def _read_raw(path: str | Path, wanted: Collection[str] | None) -> _RawBag:
     """Load the messages of ``wanted`` topics (all when ``None``) from any supported bag form."""
     p = Path(path)
     if not p.exists():
-        raise BagError(f'{p}: no such file or directory')
+        raise BagError(f"{p}: no such file or directory")
     raw = _RawBag()
     try:
         if p.is_dir():
-            mcaps = sorted(x for x in p.glob('*.mcap') if x.is_file())
-            if (p / 'metadata.yaml').exists():
+            mcaps = sorted(x for x in p.glob("*.mcap") if x.is_file())
+            if (p / "metadata.yaml").exists():
                 try:
                     _read_with_rosbags(p, wanted, raw)
                 except Exception as err:
                     if not mcaps:
-                        raise BagError(f'{p}: cannot read rosbag2 directory: {err}') from err
-                    raw = _RawBag(problems=[f'rosbags cannot open the directory ({err})'])
+                        raise BagError(f"{p}: cannot read rosbag2 directory: {err}") from err
+                    raw = _RawBag(problems=[f"rosbags cannot open the directory ({err})"])
                     for mcap in mcaps:
                         _read_mcap_file(mcap, wanted, raw)
             elif mcaps:
-                raw.problems.append('metadata.yaml is missing (recording not closed?)')
+                raw.problems.append("metadata.yaml is missing (recording not closed?)")
                 for mcap in mcaps:
                     _read_mcap_file(mcap, wanted, raw)
             else:
-                db3s = sorted(p.glob('*.db3'))
+                db3s = sorted(p.glob("*.db3"))
                 if len(db3s) == 1:
                     _read_with_rosbags(db3s[0], wanted, raw)
                 else:
                     content = sorted(x.name for x in p.iterdir())[:10]
                     raise BagError(
-                        f'{p}: not a rosbag2 directory: no metadata.yaml and no .mcap file'
-                        f' (contains: {", ".join(content) or "nothing"})'
+                        f"{p}: not a rosbag2 directory: no metadata.yaml and no .mcap file"
+                        f" (contains: {', '.join(content) or 'nothing'})"
                     )
-        elif p.suffix == '.db3':
+        elif p.suffix == ".db3":
             _read_with_rosbags(p, wanted, raw)
-        elif p.suffix == '.mcap' or is_mcap(p):
+        elif p.suffix == ".mcap" or is_mcap(p):
             _read_mcap_file(p, wanted, raw)
         else:
             raise BagError(
-                f'{p}: not a rosbag2 bag: expected a bag directory with metadata.yaml,'
-                ' an .mcap file or a .db3 file'
+                f"{p}: not a rosbag2 bag: expected a bag directory with metadata.yaml, an .mcap file or a .db3 file"
             )
     except BagError:
         raise
     except Exception as err:
-        raise BagError(f'{p}: cannot read bag: {type(err).__name__}: {err}') from err
+        raise BagError(f"{p}: cannot read bag: {type(err).__name__}: {err}") from err
 
     if raw.problems:
         if not raw.topics and not raw.messages:
             raise BagError(
-                f'{p}: corrupt or truncated bag, no complete message could be recovered'
-                f' ({"; ".join(raw.problems)})'
+                f"{p}: corrupt or truncated bag, no complete message could be recovered ({'; '.join(raw.problems)})"
             )
         total = sum(raw.counts.values())
         warnings.warn(
-            f'{p}: unfinished or corrupt bag ({"; ".join(raw.problems)}); recovered'
-            f' {raw.recovered} messages of the requested topics ({total} in all)',
+            f"{p}: unfinished or corrupt bag ({'; '.join(raw.problems)}); recovered"
+            f" {raw.recovered} messages of the requested topics ({total} in all)",
             stacklevel=3,
         )
     raw.messages.sort(key=lambda m: m[2])  # stable: file order for equal stamps
@@ -300,7 +298,7 @@ def _ensure_type(msgtype: str, raw: _RawBag) -> None:
         return
     text, fmt = raw.msgdefs[msgtype]
     try:
-        types = get_types_from_idl(text) if fmt == 'idl' else get_types_from_msg(text, msgtype)
+        types = get_types_from_idl(text) if fmt == "idl" else get_types_from_msg(text, msgtype)
         TYPESTORE.register(types)
     except Exception:  # noqa: BLE001 - decoding then fails with a clear message
         pass
@@ -313,8 +311,8 @@ def _decode(raw: _RawBag, msgtype: str, data: bytes) -> Any:
 
 def _require_topic(p: Path, raw: _RawBag, topic: str) -> str:
     if topic not in raw.topics:
-        listing = ', '.join(f'{t} [{m}]' for t, m in sorted(raw.topics.items())) or 'none'
-        raise BagError(f'{p}: topic {topic!r} not in bag; topics: {listing}')
+        listing = ", ".join(f"{t} [{m}]" for t, m in sorted(raw.topics.items())) or "none"
+        raise BagError(f"{p}: topic {topic!r} not in bag; topics: {listing}")
     return raw.topics[topic]
 
 
@@ -329,18 +327,20 @@ def _skeleton_frame(msg: Any, log_ns: int) -> SkeletonFrame:
     if count == 0:
         return SkeletonFrame(stamp, None, frame_id, None)
     if count != NUM_JOINTS:
-        return SkeletonFrame(stamp, None, frame_id, f'expected {NUM_JOINTS} joints, got {count}')
+        return SkeletonFrame(stamp, None, frame_id, f"expected {NUM_JOINTS} joints, got {count}")
     pts = np.array([(q.position.x, q.position.y, q.position.z) for q in msg.poses], dtype=np.float64)
     finite = np.isfinite(pts).all(axis=1)
     if not finite.all():
         bad = np.flatnonzero(~finite).tolist()
-        return SkeletonFrame(stamp, None, frame_id, f'non-finite coordinates in joints {bad}')
+        return SkeletonFrame(stamp, None, frame_id, f"non-finite coordinates in joints {bad}")
     worst = float(np.abs(pts).max())
     if worst > MAX_ABS_COORD_M:
         bad = np.flatnonzero((np.abs(pts) > MAX_ABS_COORD_M).any(axis=1)).tolist()
         return SkeletonFrame(
-            stamp, None, frame_id,
-            f'absurd coordinates (|{worst:.3g}| m > {MAX_ABS_COORD_M:g} m) in joints {bad}',
+            stamp,
+            None,
+            frame_id,
+            f"absurd coordinates (|{worst:.3g}| m > {MAX_ABS_COORD_M:g} m) in joints {bad}",
         )
     return SkeletonFrame(stamp, pts, frame_id, None)
 
@@ -357,8 +357,8 @@ def _median_rate(stamps: Sequence[int]) -> float:
 
 def read_skeleton_bag(
     path: str | Path,
-    topic: str = '/hand_pose/skeleton',
-    object_topic: str = '/object/pose',
+    topic: str = "/hand_pose/skeleton",
+    object_topic: str = "/object/pose",
 ) -> SkeletonBag:
     """Read the skeleton stream (``PoseArray``, 21 joints) and the first object pose of a bag.
 
@@ -379,12 +379,10 @@ def read_skeleton_bag(
     raw = _read_raw(p, {topic, object_topic})
     msgtype = _require_topic(p, raw, topic)
     if msgtype != POSE_ARRAY:
-        raise BagError(f'{p}: topic {topic!r} has type {msgtype!r}, expected {POSE_ARRAY!r}')
+        raise BagError(f"{p}: topic {topic!r} has type {msgtype!r}, expected {POSE_ARRAY!r}")
     obj_type = raw.topics.get(object_topic)
     if obj_type is not None and obj_type != POSE_STAMPED:
-        raise BagError(
-            f'{p}: topic {object_topic!r} has type {obj_type!r}, expected {POSE_STAMPED!r}'
-        )
+        raise BagError(f"{p}: topic {object_topic!r} has type {obj_type!r}, expected {POSE_STAMPED!r}")
 
     frames: list[SkeletonFrame] = []
     object_pose: tuple[np.ndarray, np.ndarray] | None = None
@@ -393,12 +391,12 @@ def read_skeleton_bag(
             try:
                 frames.append(_skeleton_frame(_decode(raw, msg_type, data), log_ns))
             except Exception as err:  # noqa: BLE001 - keep the frame, flag it
-                frames.append(SkeletonFrame(log_ns, None, '', f'undecodable message: {err}'))
+                frames.append(SkeletonFrame(log_ns, None, "", f"undecodable message: {err}"))
         elif msg_topic == object_topic and msg_type == POSE_STAMPED and object_pose is None:
             try:
                 pose = _decode(raw, msg_type, data).pose
             except Exception as err:
-                raise BagError(f'{p}: undecodable message on {object_topic!r}: {err}') from err
+                raise BagError(f"{p}: undecodable message on {object_topic!r}: {err}") from err
             object_pose = (
                 np.array([pose.position.x, pose.position.y, pose.position.z], dtype=np.float64),
                 np.array(
@@ -432,9 +430,7 @@ def read_topic_arrays(path: str | Path, topic: str) -> list[tuple[int, Any]]:
         try:
             out.append((log_ns, _decode(raw, msgtype, data)))
         except Exception as err:
-            raise BagError(
-                f'{p}: undecodable {msgtype!r} message on {topic!r} at {log_ns} ns: {err}'
-            ) from err
+            raise BagError(f"{p}: undecodable {msgtype!r} message on {topic!r} at {log_ns} ns: {err}") from err
     return out
 
 

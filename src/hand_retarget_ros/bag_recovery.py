@@ -32,7 +32,7 @@ from .episode_metadata import (
 from .episode_writer import EpisodeWriter, RecordingError
 from .mcap_stream import is_complete_mcap, stream_records
 
-__all__ = ['RecoveryReport', 'recover_bag']
+__all__ = ["RecoveryReport", "recover_bag"]
 
 
 @dataclass
@@ -54,18 +54,19 @@ class RecoveryReport:
 def _inputs(src: Path) -> tuple[list[Path], bool]:
     """(mcap files, whether the bag is complete) of a bag directory or bare file."""
     if src.is_dir():
-        mcaps = sorted(p for p in src.glob('*.mcap') if p.is_file())
+        mcaps = sorted(p for p in src.glob("*.mcap") if p.is_file())
         if not mcaps:
-            raise RecordingError(f'{src}: no .mcap file in the directory (only MCAP bags can be recovered)')
-        complete = (src / 'metadata.yaml').exists() and all(is_complete_mcap(p) for p in mcaps)
+            raise RecordingError(f"{src}: no .mcap file in the directory (only MCAP bags can be recovered)")
+        complete = (src / "metadata.yaml").exists() and all(is_complete_mcap(p) for p in mcaps)
         return mcaps, complete
     if src.is_file():
         return [src], is_complete_mcap(src)
-    raise RecordingError(f'{src}: no such file or directory')
+    raise RecordingError(f"{src}: no such file or directory")
 
 
-def recover_bag(path: str | Path, out: str | Path | None = None, *, force: bool = False,
-                flush_interval_s: float = 5.0) -> RecoveryReport:
+def recover_bag(
+    path: str | Path, out: str | Path | None = None, *, force: bool = False, flush_interval_s: float = 5.0
+) -> RecoveryReport:
     """Rebuild a complete rosbag2 (MCAP) bag from an unfinished or damaged recording.
 
     Args:
@@ -90,27 +91,28 @@ def recover_bag(path: str | Path, out: str | Path | None = None, *, force: bool 
 
     in_place = out is None
     if in_place:
-        bag_dir = src if src.is_dir() else src.parent / f'.{src.name}.recover'
-        work = bag_dir / '.recover' if src.is_dir() else bag_dir
+        bag_dir = src if src.is_dir() else src.parent / f".{src.name}.recover"
+        work = bag_dir / ".recover" if src.is_dir() else bag_dir
         if work.exists():
             shutil.rmtree(work)
-        storage_name = f'{src.name}.mcap' if src.is_dir() else src.name
+        storage_name = f"{src.name}.mcap" if src.is_dir() else src.name
         final = src
     else:
         final = Path(out)
         if final.exists():
-            raise RecordingError(f'{final}: already exists')
-        if final.suffix == '.mcap':
-            work = final.parent / f'.{final.name}.recover'
+            raise RecordingError(f"{final}: already exists")
+        if final.suffix == ".mcap":
+            work = final.parent / f".{final.name}.recover"
             if work.exists():
                 shutil.rmtree(work)
             storage_name = final.name
         else:
             work = final
-            storage_name = f'{final.name}.mcap'
+            storage_name = f"{final.name}.mcap"
 
-    writer = EpisodeWriter(work, flush_interval_s=flush_interval_s, storage_name=storage_name,
-                           library='hand_retarget_ros bag recover')
+    writer = EpisodeWriter(
+        work, flush_interval_s=flush_interval_s, storage_name=storage_name, library="hand_retarget_ros bag recover"
+    )
     stats = EpisodeStats()
     last_meta: dict[str, Any] | None = None
     problems: list[str] = []
@@ -131,17 +133,19 @@ def recover_bag(path: str | Path, out: str | Path | None = None, *, force: bool 
                     channels[rec.id] = (rec.topic, msgtype)
                     if not writer.has_topic(rec.topic):
                         qos: list[dict[str, Any]] = []
-                        raw_qos = rec.metadata.get('offered_qos_profiles', '')
+                        raw_qos = rec.metadata.get("offered_qos_profiles", "")
                         if raw_qos:
                             try:
                                 qos = list(yaml.safe_load(raw_qos) or [])
                             except yaml.YAMLError:
                                 qos = []
                         writer.add_topic(
-                            rec.topic, msgtype, qos,
-                            msgdef=(schema.data.decode('utf-8', 'replace'), schema.encoding or 'ros2msg'),
-                            rihs01=rec.metadata.get('topic_type_hash') or None,
-                            serialization_format=rec.message_encoding or 'cdr',
+                            rec.topic,
+                            msgtype,
+                            qos,
+                            msgdef=(schema.data.decode("utf-8", "replace"), schema.encoding or "ros2msg"),
+                            rihs01=rec.metadata.get("topic_type_hash") or None,
+                            serialization_format=rec.message_encoding or "cdr",
                         )
                 elif isinstance(rec, Message):
                     known = channels.get(rec.channel_id)
@@ -158,16 +162,23 @@ def recover_bag(path: str | Path, out: str | Path | None = None, *, force: bool 
 
             problem = stream_records(f, on_record)
             if problem is not None:
-                problems.append(f'{f.name}: {problem}')
+                problems.append(f"{f.name}: {problem}")
         if writer.message_count == 0:
-            raise RecordingError(f'{src}: no complete message could be recovered ({"; ".join(problems) or "empty"})')
+            raise RecordingError(f"{src}: no complete message could be recovered ({'; '.join(problems) or 'empty'})")
         meta = dict(last_meta) if isinstance(last_meta, dict) else {}
         recovered_count, recovered_counts = writer.message_count, writer.counts
-        appended = meta.get('phase') not in ('stop', 'recovered')
+        appended = meta.get("phase") not in ("stop", "recovered")
         if appended:
             m = stats.metrics()
-            meta.update({'phase': 'recovered', 'success': m['success'], 'metrics': m,
-                         'counts': writer.counts, 'stop_reason': 'recovered after an unclean end'})
+            meta.update(
+                {
+                    "phase": "recovered",
+                    "success": m["success"],
+                    "metrics": m,
+                    "counts": writer.counts,
+                    "stop_reason": "recovered after an unclean end",
+                }
+            )
             writer.write_string(EPISODE_METADATA_TOPIC, episode_metadata_json(**meta), writer.end_ns or 0)
         for key, value in custom_data_from_metadata(meta).items():
             writer.set_custom_data(key, value)
@@ -177,16 +188,25 @@ def recover_bag(path: str | Path, out: str | Path | None = None, *, force: bool 
         shutil.rmtree(work, ignore_errors=True)
         raise
 
-    report = RecoveryReport(src, final, recovered=True, messages=recovered_count, counts=recovered_counts,
-                            start_ns=writer.start_ns, end_ns=writer.end_ns, problems=problems, metadata=meta,
-                            appended_metadata=appended)
+    report = RecoveryReport(
+        src,
+        final,
+        recovered=True,
+        messages=recovered_count,
+        counts=recovered_counts,
+        start_ns=writer.start_ns,
+        end_ns=writer.end_ns,
+        problems=problems,
+        metadata=meta,
+        appended_metadata=appended,
+    )
     # put the result in place
     if in_place and src.is_dir():
         (work / storage_name).replace(src / storage_name)
         for f in files:
             if f.name != storage_name and f.exists():
                 f.unlink()
-        (work / 'metadata.yaml').replace(src / 'metadata.yaml')
+        (work / "metadata.yaml").replace(src / "metadata.yaml")
         shutil.rmtree(work, ignore_errors=True)
     elif work != final:  # a bare .mcap: in place, or an output name ending in .mcap
         (work / storage_name).replace(final)

@@ -11,16 +11,16 @@ from typing import Any
 from rosbags.typesys import Stores, get_typestore
 
 __all__ = [
-    'BagError',
-    'FLOAT64_MULTI_ARRAY',
-    'JOINT_STATE',
-    'MAX_ABS_COORD_M',
-    'NUM_JOINTS',
-    'POSE_ARRAY',
-    'POSE_STAMPED',
-    'STRING_TYPE',
-    'TYPESTORE',
-    'msg_class',
+    "BagError",
+    "FLOAT64_MULTI_ARRAY",
+    "JOINT_STATE",
+    "MAX_ABS_COORD_M",
+    "NUM_JOINTS",
+    "POSE_ARRAY",
+    "POSE_STAMPED",
+    "STRING_TYPE",
+    "TYPESTORE",
+    "msg_class",
 ]
 
 #: Joints per skeleton (MANO / MediaPipe order, docs/live_graph.md).
@@ -28,11 +28,11 @@ NUM_JOINTS = 21
 #: A joint coordinate beyond this magnitude (metres) is taken as garbage, not a hand.
 MAX_ABS_COORD_M = 10.0
 
-POSE_ARRAY = 'geometry_msgs/msg/PoseArray'
-POSE_STAMPED = 'geometry_msgs/msg/PoseStamped'
-JOINT_STATE = 'sensor_msgs/msg/JointState'
-FLOAT64_MULTI_ARRAY = 'std_msgs/msg/Float64MultiArray'
-STRING_TYPE = 'std_msgs/msg/String'
+POSE_ARRAY = "geometry_msgs/msg/PoseArray"
+POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
+JOINT_STATE = "sensor_msgs/msg/JointState"
+FLOAT64_MULTI_ARRAY = "std_msgs/msg/Float64MultiArray"
+STRING_TYPE = "std_msgs/msg/String"
 
 #: The ROS 2 Jazzy message types used for every (de)serialisation of the bag modules. Build message
 #: objects for ``BagWriter.write`` from it, e.g. ``msg_class('std_msgs/msg/String')(data='x')``.
@@ -48,4 +48,4 @@ def msg_class(msgtype: str) -> Any:
     try:
         return TYPESTORE.types[msgtype]
     except KeyError:
-        raise BagError(f'unknown message type {msgtype!r} (not in the ROS 2 Jazzy typestore)') from None
+        raise BagError(f"unknown message type {msgtype!r} (not in the ROS 2 Jazzy typestore)") from None

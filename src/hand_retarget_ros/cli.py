@@ -1,5 +1,6 @@
 """`hand-retarget`: command-line entry point (synth, replay, info, bag recover, play, teleop,
 train-hpe)."""
+
 from __future__ import annotations
 
 import argparse
@@ -31,10 +32,14 @@ RETARGET_DEFAULTS = RetargetConfig()  # argparse defaults of `replay` (each defa
 
 
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--hand", default=DEFAULT_HAND,
-                   help=f"hand-mapping YAML (path, or relative to config/; default {DEFAULT_HAND})")
-    p.add_argument("--scene", default=DEFAULT_SCENE,
-                   help=f"scene YAML with the object, table and camera->world transform (default config/{DEFAULT_SCENE})")
+    p.add_argument(
+        "--hand", default=DEFAULT_HAND, help=f"hand-mapping YAML (path, or relative to config/; default {DEFAULT_HAND})"
+    )
+    p.add_argument(
+        "--scene",
+        default=DEFAULT_SCENE,
+        help=f"scene YAML with the object, table and camera->world transform (default config/{DEFAULT_SCENE})",
+    )
     p.add_argument("-v", "--verbose", action="store_true", help="log every skipped frame and debug details")
 
 
@@ -51,8 +56,10 @@ def cmd_synth(a: argparse.Namespace) -> int:
         hpe = ""
     write_synth_bag(a.out_bag, res, camera, frame_id, overwrite=a.overwrite)
     n = len(res.demo.stamps_ns)
-    print(f"wrote {a.out_bag}: {n} skeleton frames at {a.rate:g} Hz ({n / a.rate:.1f} s), object {a.object}, "
-          f"noise {a.noise}, {int(res.dropped.sum())} dropped frames{hpe}")
+    print(
+        f"wrote {a.out_bag}: {n} skeleton frames at {a.rate:g} Hz ({n / a.rate:.1f} s), object {a.object}, "
+        f"noise {a.noise}, {int(res.dropped.sum())} dropped frames{hpe}"
+    )
     return 0
 
 
@@ -62,18 +69,33 @@ def cmd_replay(a: argparse.Namespace) -> int:
     if a.object is not None:
         scene = scene_for_object(scene, a.object)
     w_pose = 1.0 - a.w_task if a.w_pose is None else a.w_pose
-    rc = RetargetConfig(method=a.method, eval_mode=a.eval, horizon=a.horizon, threads=a.threads,
-                        pso=PSOConfig(swarm=a.swarm, iterations=a.iters, seed=a.seed, gating=not a.no_gating),
-                        weights=EnergyWeights(w_task=a.w_task, w_pose=w_pose, w_smooth=a.w_smooth),
-                        grip_offset=a.grip_offset)
-    opts = ReplayOptions(hand=a.hand, scene=scene, camera=camera, retarget=rc, skeleton_topic=a.topic,
-                         object_topic=a.object_topic, progress=not a.no_progress, video=a.video)
+    rc = RetargetConfig(
+        method=a.method,
+        eval_mode=a.eval,
+        horizon=a.horizon,
+        threads=a.threads,
+        pso=PSOConfig(swarm=a.swarm, iterations=a.iters, seed=a.seed, gating=not a.no_gating),
+        weights=EnergyWeights(w_task=a.w_task, w_pose=w_pose, w_smooth=a.w_smooth),
+        grip_offset=a.grip_offset,
+    )
+    opts = ReplayOptions(
+        hand=a.hand,
+        scene=scene,
+        camera=camera,
+        retarget=rc,
+        skeleton_topic=a.topic,
+        object_topic=a.object_topic,
+        progress=not a.no_progress,
+        video=a.video,
+    )
     res = replay_bag(a.in_bag, a.out_bag, opts, overwrite=a.overwrite)
     m = res.metrics
-    print(f"{m['frames']} frames, {m['skipped_frames']} skipped, {m['empty_frames']} without hand | "
-          f"{m['method']}/{m['eval']} | lifting ratio {m['lifting_ratio']:.3f} "
-          f"({m['lifting_frames']}/{m['interest_frames']} frames of interest) | success {m['success']} | "
-          f"max lift {m['max_lift'] * 100:.1f} cm | {m['fps']:.1f} frames/s")
+    print(
+        f"{m['frames']} frames, {m['skipped_frames']} skipped, {m['empty_frames']} without hand | "
+        f"{m['method']}/{m['eval']} | lifting ratio {m['lifting_ratio']:.3f} "
+        f"({m['lifting_frames']}/{m['interest_frames']} frames of interest) | success {m['success']} | "
+        f"max lift {m['max_lift'] * 100:.1f} cm | {m['fps']:.1f} frames/s"
+    )
     if a.out_bag:
         print(f"wrote {a.out_bag}")
     if a.json:
@@ -110,8 +132,10 @@ def cmd_bag_recover(a: argparse.Namespace) -> int:
         print(f"hand-retarget bag recover: error: {e}", file=sys.stderr)
         return 2
     if not rep.recovered:
-        print(f"{rep.source}: complete already (metadata.yaml and indexed MCAP); nothing to do "
-              f"(--force or -o OUT to rewrite)")
+        print(
+            f"{rep.source}: complete already (metadata.yaml and indexed MCAP); nothing to do "
+            f"(--force or -o OUT to rewrite)"
+        )
         return 0
     span = (rep.end_ns - rep.start_ns) * 1e-9 if rep.start_ns is not None and rep.end_ns is not None else 0.0
     print(f"recovered {rep.messages} messages ({span:.2f} s) into {rep.output}")
@@ -127,8 +151,16 @@ def cmd_bag_recover(a: argparse.Namespace) -> int:
 
 
 def cmd_play(a: argparse.Namespace) -> int:
-    return play_main(overrides={"bag": a.bag, "topic": a.topic, "rate_scale": a.rate_scale, "loop": a.loop,
-                                "restamp": a.restamp, "start_delay_s": a.start_delay})
+    return play_main(
+        overrides={
+            "bag": a.bag,
+            "topic": a.topic,
+            "rate_scale": a.rate_scale,
+            "loop": a.loop,
+            "restamp": a.restamp,
+            "start_delay_s": a.start_delay,
+        }
+    )
 
 
 def cmd_teleop(a: argparse.Namespace) -> int:
@@ -137,23 +169,29 @@ def cmd_teleop(a: argparse.Namespace) -> int:
 
 def cmd_train_hpe(a: argparse.Namespace) -> int:
     words = getattr(a, "command_line", [])
-    a.argv = words[words.index("train-hpe") + 1:] if "train-hpe" in words else None
+    a.argv = words[words.index("train-hpe") + 1 :] if "train-hpe" in words else None
     return run_train_hpe(a)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="hand-retarget", description="Task-oriented hand motion retargeting "
-                                "(IK + Hybrid PSO) onto a simulated MuJoCo hand.")
+    p = argparse.ArgumentParser(
+        prog="hand-retarget",
+        description="Task-oriented hand motion retargeting (IK + Hybrid PSO) onto a simulated MuJoCo hand.",
+    )
     sub = p.add_subparsers(dest="cmd", required=True)
 
     s = sub.add_parser("synth", help="write a synthetic operator's grasp-and-lift demonstration as a rosbag2 (mcap)")
     s.add_argument("out_bag", help="output bag: a .mcap file or a rosbag2 directory")
     s.add_argument("--seed", type=int, default=0, help="randomises object placement, approach, timing, hand shape")
     s.add_argument("--object", choices=["sphere", "cylinder", "box"], default="sphere", help="object to grasp")
-    s.add_argument("--noise", choices=["none", "hpe", "depth-hpe"], default="hpe",
-                   help="'hpe': depth-HPE-like jitter, drifting bias, fingertip outliers, dropped frames on the "
-                        "ground truth; 'depth-hpe': the real front end -- every frame rendered by the synthetic depth "
-                        "camera (sensor noise on) and estimated by the shipped HPE network (~30 ms/frame on CPU)")
+    s.add_argument(
+        "--noise",
+        choices=["none", "hpe", "depth-hpe"],
+        default="hpe",
+        help="'hpe': depth-HPE-like jitter, drifting bias, fingertip outliers, dropped frames on the "
+        "ground truth; 'depth-hpe': the real front end -- every frame rendered by the synthetic depth "
+        "camera (sensor noise on) and estimated by the shipped HPE network (~30 ms/frame on CPU)",
+    )
     s.add_argument("--rate", type=float, default=60.0, help="skeleton rate in Hz (default 60, the paper's)")
     s.add_argument("--overwrite", action="store_true", help="replace OUT_BAG if it exists")
     _common(s)
@@ -162,36 +200,77 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("replay", help="retarget a bag's skeleton stream through the simulator; write a bag + metrics")
     r.add_argument("in_bag", help="input bag with a geometry_msgs/PoseArray skeleton topic (21 joints, MANO order)")
     r.add_argument("out_bag", nargs="?", default=None, help="output bag (omit to only print metrics)")
-    r.add_argument("--method", choices=METHODS, default=RETARGET_DEFAULTS.method,
-                   help="ik: IK baseline; pso: PSO around the previous solution, no IK; hybrid: Algorithm 1")
-    r.add_argument("--eval", choices=MODES, default=RETARGET_DEFAULTS.eval_mode,
-                   help="particle evaluation: physics = simulate --horizon s per particle (paper-faithful); "
-                        "kinematic = forward kinematics only (fast, ignores dynamics and contact forces)")
+    r.add_argument(
+        "--method",
+        choices=METHODS,
+        default=RETARGET_DEFAULTS.method,
+        help="ik: IK baseline; pso: PSO around the previous solution, no IK; hybrid: Algorithm 1",
+    )
+    r.add_argument(
+        "--eval",
+        choices=MODES,
+        default=RETARGET_DEFAULTS.eval_mode,
+        help="particle evaluation: physics = simulate --horizon s per particle (paper-faithful); "
+        "kinematic = forward kinematics only (fast, ignores dynamics and contact forces)",
+    )
     r.add_argument("--swarm", type=int, default=RETARGET_DEFAULTS.pso.swarm, help="PSO swarm size")
-    r.add_argument("--iters", type=int, default=RETARGET_DEFAULTS.pso.iterations,
-                   help="PSO iterations (upper bound; stops on a 1e-4 stall)")
-    r.add_argument("--w-task", type=float, default=RETARGET_DEFAULTS.weights.w_task,
-                   help="ω_task (eq. 3); ω_pose defaults to 1 - ω_task")
+    r.add_argument(
+        "--iters",
+        type=int,
+        default=RETARGET_DEFAULTS.pso.iterations,
+        help="PSO iterations (upper bound; stops on a 1e-4 stall)",
+    )
+    r.add_argument(
+        "--w-task",
+        type=float,
+        default=RETARGET_DEFAULTS.weights.w_task,
+        help="ω_task (eq. 3); ω_pose defaults to 1 - ω_task",
+    )
     r.add_argument("--w-pose", type=float, default=None, help="ω_pose (eq. 3); default 1 - ω_task")
-    r.add_argument("--w-smooth", type=float, default=RETARGET_DEFAULTS.weights.w_smooth,
-                   help="weight of a temporal smoothness term (not in the paper; 0 = paper-faithful)")
-    r.add_argument("--grip-offset", type=float, default=None,
-                   help=f"E_task optimum penetration in m (default {RETARGET_DEFAULTS.grip_offset:g}, the authors')")
-    r.add_argument("--horizon", type=float, default=RETARGET_DEFAULTS.horizon,
-                   help="seconds simulated per particle in physics mode")
-    r.add_argument("--threads", type=int, default=RETARGET_DEFAULTS.threads,
-                   help="native rollout threads in physics mode")
-    r.add_argument("--no-gating", action="store_true",
-                   help="always run the full swarm (default: 2 particles x 3 iterations unless > 2 tips near)")
-    r.add_argument("--seed", type=int, default=RETARGET_DEFAULTS.pso.seed,
-                   help="PSO random seed (results are deterministic per seed)")
+    r.add_argument(
+        "--w-smooth",
+        type=float,
+        default=RETARGET_DEFAULTS.weights.w_smooth,
+        help="weight of a temporal smoothness term (not in the paper; 0 = paper-faithful)",
+    )
+    r.add_argument(
+        "--grip-offset",
+        type=float,
+        default=None,
+        help=f"E_task optimum penetration in m (default {RETARGET_DEFAULTS.grip_offset:g}, the authors')",
+    )
+    r.add_argument(
+        "--horizon",
+        type=float,
+        default=RETARGET_DEFAULTS.horizon,
+        help="seconds simulated per particle in physics mode",
+    )
+    r.add_argument(
+        "--threads", type=int, default=RETARGET_DEFAULTS.threads, help="native rollout threads in physics mode"
+    )
+    r.add_argument(
+        "--no-gating",
+        action="store_true",
+        help="always run the full swarm (default: 2 particles x 3 iterations unless > 2 tips near)",
+    )
+    r.add_argument(
+        "--seed",
+        type=int,
+        default=RETARGET_DEFAULTS.pso.seed,
+        help="PSO random seed (results are deterministic per seed)",
+    )
     r.add_argument("--topic", default="/hand_pose/skeleton", help="skeleton topic in IN_BAG")
     r.add_argument("--object-topic", default="/object/pose", help="object pose topic (optional in IN_BAG)")
-    r.add_argument("--object", choices=["sphere", "cylinder", "box"], default=None,
-                   help="object shape (default: the scene YAML's)")
+    r.add_argument(
+        "--object", choices=["sphere", "cylinder", "box"], default=None, help="object shape (default: the scene YAML's)"
+    )
     r.add_argument("--json", action="store_true", help="print the metrics as one JSON object on the last line")
-    r.add_argument("--video", default=None, metavar="MP4",
-                   help="also render the simulated episode offscreen (MUJOCO_GL=egl) to this mp4 at 30 fps")
+    r.add_argument(
+        "--video",
+        default=None,
+        metavar="MP4",
+        help="also render the simulated episode offscreen (MUJOCO_GL=egl) to this mp4 at 30 fps",
+    )
     r.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     r.add_argument("--overwrite", action="store_true", help="replace OUT_BAG if it exists")
     _common(r)
@@ -204,33 +283,52 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("bag", help="bag maintenance (recover an unfinished recording)")
     bsub = b.add_subparsers(dest="bag_cmd", required=True)
-    br = bsub.add_parser("recover", help="rebuild a complete rosbag2 (MCAP + metadata.yaml) from an unfinished or "
-                         "damaged recording, e.g. of a killed recorder_node")
+    br = bsub.add_parser(
+        "recover",
+        help="rebuild a complete rosbag2 (MCAP + metadata.yaml) from an unfinished or "
+        "damaged recording, e.g. of a killed recorder_node",
+    )
     br.add_argument("path", help="bag directory (metadata.yaml may be missing) or bare .mcap file")
-    br.add_argument("-o", "--out", default=None,
-                    help="write the recovered bag here (directory, or a .mcap file) and leave PATH alone; "
-                         "default: in place")
+    br.add_argument(
+        "-o",
+        "--out",
+        default=None,
+        help="write the recovered bag here (directory, or a .mcap file) and leave PATH alone; default: in place",
+    )
     br.add_argument("--force", action="store_true", help="rewrite even if the bag is complete")
     br.set_defaults(func=cmd_bag_recover)
 
-    pl = sub.add_parser("play", help="publish a bag's skeleton stream at its recorded timing (the skeleton_player "
-                        "node; needs the rclpy environment)")
+    pl = sub.add_parser(
+        "play",
+        help="publish a bag's skeleton stream at its recorded timing (the skeleton_player "
+        "node; needs the rclpy environment)",
+    )
     pl.add_argument("bag", help="bag with a geometry_msgs/PoseArray skeleton topic")
     pl.add_argument("--rate-scale", type=float, default=1.0, help="playback speed factor (2 = twice as fast)")
     pl.add_argument("--loop", action="store_true", help="start over at the end instead of exiting")
-    pl.add_argument("--restamp", action=argparse.BooleanOptionalAction, default=True,
-                    help="header.stamp = now at publish (default; --no-restamp keeps the bag's stamps)")
+    pl.add_argument(
+        "--restamp",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="header.stamp = now at publish (default; --no-restamp keeps the bag's stamps)",
+    )
     pl.add_argument("--topic", default="/hand_pose/skeleton", help="skeleton topic in the bag and published")
     pl.add_argument("--start-delay", type=float, default=1.0, help="seconds to wait before the first frame")
     pl.set_defaults(func=cmd_play)
 
-    t = sub.add_parser("teleop", help="run the live graph (depth camera -> HPE, or a skeleton player; retarget, "
-                       "sim, optional recorder) as separate processes with a live status line")
+    t = sub.add_parser(
+        "teleop",
+        help="run the live graph (depth camera -> HPE, or a skeleton player; retarget, "
+        "sim, optional recorder) as separate processes with a live status line",
+    )
     add_teleop_arguments(t)
     t.set_defaults(func=cmd_teleop)
 
-    th = sub.add_parser("train-hpe", help="train the depth hand pose network on synthetic renders or a real "
-                        "dataset folder; writes a checkpoint + JSON report (hand_pose_estimator.train)")
+    th = sub.add_parser(
+        "train-hpe",
+        help="train the depth hand pose network on synthetic renders or a real "
+        "dataset folder; writes a checkpoint + JSON report (hand_pose_estimator.train)",
+    )
     add_train_hpe_arguments(th)
     th.set_defaults(func=cmd_train_hpe)
     return p

@@ -11,6 +11,7 @@ children in order -- player, retarget, recorder, sim -- with SIGINT, then SIGTER
 timeout. At the end it prints the recorded bags and their metrics (from the recorder's stop
 metadata, and with ``--replay`` from replaying the bag offline through IK + Hybrid PSO).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -21,150 +22,257 @@ from typing import Any
 
 import yaml
 
-from .launcher import (CLEAN_EXIT, GRAPH, GT_TOPIC, SOURCES, Teleop, TeleopError, TeleopOptions, analyse_bag,
-                       live_retarget_config)
+from .launcher import (
+    CLEAN_EXIT,
+    GRAPH,
+    GT_TOPIC,
+    SOURCES,
+    Teleop,
+    TeleopError,
+    TeleopOptions,
+    analyse_bag,
+    live_retarget_config,
+)
 
 
 def parse_param(text: str) -> tuple[str, str, Any]:
     """``NODE:NAME:=VALUE`` (VALUE as YAML) -> (node, name, value)."""
     try:
-        target, value = text.split(':=', 1)
-        node, name = target.split(':', 1)
+        target, value = text.split(":=", 1)
+        node, name = target.split(":", 1)
     except ValueError:
-        raise argparse.ArgumentTypeError(f'expected NODE:NAME:=VALUE, got {text!r}') from None
+        raise argparse.ArgumentTypeError(f"expected NODE:NAME:=VALUE, got {text!r}") from None
     if node not in GRAPH:
-        raise argparse.ArgumentTypeError(f'unknown node {node!r} (one of {", ".join(GRAPH.names)})')
-    return node, name, yaml.safe_load(value) if value else ''
+        raise argparse.ArgumentTypeError(f"unknown node {node!r} (one of {', '.join(GRAPH.names)})")
+    return node, name, yaml.safe_load(value) if value else ""
 
 
 def add_teleop_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument('--source', choices=SOURCES, default=None,
-                   help='what feeds the graph: synthetic = camera_node rendering the synthetic operator as a depth '
-                        'camera sees it, then hpe_node (the default; the camera also publishes the ground truth and '
-                        'the HPE error is reported); file = camera_node playing --input, then hpe_node; realsense = '
-                        'a RealSense, then hpe_node; skeleton = skeleton_player playing --bag or a synthesised '
-                        'skeleton bag (no camera, no HPE; implied by --bag)')
-    p.add_argument('--bag', default=None, help='skeleton bag to play (source skeleton; default: synthesise an '
-                   'operator with the --noise model into a temporary directory)')
-    p.add_argument('--input', default=None, metavar='PATH',
-                   help='source file: a folder of 16-bit PNG depth frames (+ intrinsics.yaml) or a bag with '
-                        '/camera/depth/image_raw')
-    p.add_argument('--duration', type=float, default=None,
-                   help='stop S seconds after the first skeleton frame (default: at the end of the bag, or Ctrl-C)')
-    p.add_argument('--record', action='store_true', help='run recorder_node: one bag per episode under --output-dir')
-    p.add_argument('--record-depth', action='store_true',
-                   help='the recorder also records /camera/depth/image_raw and camera_info (large bags)')
-    p.add_argument('--method', choices=['ik', 'pso', 'hybrid'], default=None,
-                   help="retarget method (default: config/retarget_node.yaml's)")
-    p.add_argument('--eval', choices=['kinematic', 'physics'], default=None, dest='eval_mode',
-                   help="PSO particle evaluation (default: config/retarget_node.yaml's)")
-    p.add_argument('--param', action='append', type=parse_param, default=[], metavar='NODE:NAME:=VALUE',
-                   help='a parameter override, e.g. retarget_node:swarm:=10 (repeatable)')
-    p.add_argument('--seed', type=int, default=0,
-                   help='synthetic operator seed: object placement, motion and (source synthetic) hand shape')
-    p.add_argument('--object', choices=['sphere', 'cylinder', 'box'], default=None,
-                   help="object (synthetic operator and sim; default: the scene's)")
-    p.add_argument('--noise', choices=['none', 'hpe'], default='hpe',
-                   help='source skeleton: noise on the synthetic skeleton (hpe: ~17 mm, docs/contracts.md §4); source '
-                        'synthetic: none = a clean depth image, hpe = the depth sensor noise model')
-    p.add_argument('--rate', type=float, default=None,
-                   help="stream rate in Hz (default: 60 for the skeleton source, camera_node.yaml's 30 for a camera)")
-    p.add_argument('--output-dir', default='bags', help='where the recorder writes its bags (default bags/)')
-    p.add_argument('--replay', action='store_true',
-                   help='at the end, also replay each recorded bag offline and print its metrics')
-    p.add_argument('--domain-id', type=int, default=None, help='ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID or random)')
-    p.add_argument('--log-dir', default=None, help="the nodes' logs (default: a temporary directory, kept on error)")
-    p.add_argument('--status', choices=['auto', 'line', 'lines', 'off'], default='auto',
-                   help='live status: line = one carriage-return-updated line, lines = a line every 2 s '
-                        '(auto: line on a terminal)')
-    p.add_argument('--startup-timeout', type=float, default=60.0, help='s to wait for the nodes to connect')
-    p.add_argument('--json', action='store_true', help='print the summary as one JSON object on the last line')
+    p.add_argument(
+        "--source",
+        choices=SOURCES,
+        default=None,
+        help="what feeds the graph: synthetic = camera_node rendering the synthetic operator as a depth "
+        "camera sees it, then hpe_node (the default; the camera also publishes the ground truth and "
+        "the HPE error is reported); file = camera_node playing --input, then hpe_node; realsense = "
+        "a RealSense, then hpe_node; skeleton = skeleton_player playing --bag or a synthesised "
+        "skeleton bag (no camera, no HPE; implied by --bag)",
+    )
+    p.add_argument(
+        "--bag",
+        default=None,
+        help="skeleton bag to play (source skeleton; default: synthesise an "
+        "operator with the --noise model into a temporary directory)",
+    )
+    p.add_argument(
+        "--input",
+        default=None,
+        metavar="PATH",
+        help="source file: a folder of 16-bit PNG depth frames (+ intrinsics.yaml) or a bag with "
+        "/camera/depth/image_raw",
+    )
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="stop S seconds after the first skeleton frame (default: at the end of the bag, or Ctrl-C)",
+    )
+    p.add_argument("--record", action="store_true", help="run recorder_node: one bag per episode under --output-dir")
+    p.add_argument(
+        "--record-depth",
+        action="store_true",
+        help="the recorder also records /camera/depth/image_raw and camera_info (large bags)",
+    )
+    p.add_argument(
+        "--method",
+        choices=["ik", "pso", "hybrid"],
+        default=None,
+        help="retarget method (default: config/retarget_node.yaml's)",
+    )
+    p.add_argument(
+        "--eval",
+        choices=["kinematic", "physics"],
+        default=None,
+        dest="eval_mode",
+        help="PSO particle evaluation (default: config/retarget_node.yaml's)",
+    )
+    p.add_argument(
+        "--param",
+        action="append",
+        type=parse_param,
+        default=[],
+        metavar="NODE:NAME:=VALUE",
+        help="a parameter override, e.g. retarget_node:swarm:=10 (repeatable)",
+    )
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="synthetic operator seed: object placement, motion and (source synthetic) hand shape",
+    )
+    p.add_argument(
+        "--object",
+        choices=["sphere", "cylinder", "box"],
+        default=None,
+        help="object (synthetic operator and sim; default: the scene's)",
+    )
+    p.add_argument(
+        "--noise",
+        choices=["none", "hpe"],
+        default="hpe",
+        help="source skeleton: noise on the synthetic skeleton (hpe: ~17 mm, docs/contracts.md §4); source "
+        "synthetic: none = a clean depth image, hpe = the depth sensor noise model",
+    )
+    p.add_argument(
+        "--rate",
+        type=float,
+        default=None,
+        help="stream rate in Hz (default: 60 for the skeleton source, camera_node.yaml's 30 for a camera)",
+    )
+    p.add_argument("--output-dir", default="bags", help="where the recorder writes its bags (default bags/)")
+    p.add_argument(
+        "--replay", action="store_true", help="at the end, also replay each recorded bag offline and print its metrics"
+    )
+    p.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID or random)")
+    p.add_argument("--log-dir", default=None, help="the nodes' logs (default: a temporary directory, kept on error)")
+    p.add_argument(
+        "--status",
+        choices=["auto", "line", "lines", "off"],
+        default="auto",
+        help="live status: line = one carriage-return-updated line, lines = a line every 2 s "
+        "(auto: line on a terminal)",
+    )
+    p.add_argument("--startup-timeout", type=float, default=60.0, help="s to wait for the nodes to connect")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object on the last line")
 
 
 def hpe_line(h: dict[str, Any], ms: float | None = None) -> str:
     """One line of an HPE accuracy summary (hand_pose_estimator.accuracy.summarize)."""
-    if not h.get('detected'):
-        return f'no hand found in {h["frames"]} frames'
-    fingers = ', '.join(f'{k} {v:.1f}' for k, v in h['per_finger_mm'].items())
-    skipped = (f' ({h["unanswered"]} of {h["camera_frames"]} camera frames dropped while the HPE was busy)'
-               if h.get('unanswered') else '')
-    return (f'mean joint error {h["mean_mm"]:.1f} mm (median {h["median_mm"]:.1f}; {fingers}), hand found in '
-            f'{h["detected"]}/{h["frames"]} frames{skipped}; max error < 20 mm in {100 * h["frac_max_below_20mm"]:.0f} %, '
-            f'< 40 mm in {100 * h["frac_max_below_40mm"]:.0f} %' + (f'; {ms:.1f} ms/frame' if ms else ''))
+    if not h.get("detected"):
+        return f"no hand found in {h['frames']} frames"
+    fingers = ", ".join(f"{k} {v:.1f}" for k, v in h["per_finger_mm"].items())
+    skipped = (
+        f" ({h['unanswered']} of {h['camera_frames']} camera frames dropped while the HPE was busy)"
+        if h.get("unanswered")
+        else ""
+    )
+    return (
+        f"mean joint error {h['mean_mm']:.1f} mm (median {h['median_mm']:.1f}; {fingers}), hand found in "
+        f"{h['detected']}/{h['frames']} frames{skipped}; max error < 20 mm in {100 * h['frac_max_below_20mm']:.0f} %, "
+        f"< 40 mm in {100 * h['frac_max_below_40mm']:.0f} %" + (f"; {ms:.1f} ms/frame" if ms else "")
+    )
 
 
 def run_teleop(a: argparse.Namespace) -> int:
     params: dict[str, dict[str, Any]] = {}
     for node, name, value in a.param:
         params.setdefault(node, {})[name] = value
-    opts = TeleopOptions(source=a.source, bag=a.bag, input=a.input, record_depth=a.record_depth, duration=a.duration,
-                         record=a.record, method=a.method, eval_mode=a.eval_mode, params=params, seed=a.seed, object=a.object, noise=a.noise, rate=a.rate,
-                         output_dir=a.output_dir, domain_id=a.domain_id, log_dir=a.log_dir, status=a.status,
-                         startup_timeout=a.startup_timeout)
+    opts = TeleopOptions(
+        source=a.source,
+        bag=a.bag,
+        input=a.input,
+        record_depth=a.record_depth,
+        duration=a.duration,
+        record=a.record,
+        method=a.method,
+        eval_mode=a.eval_mode,
+        params=params,
+        seed=a.seed,
+        object=a.object,
+        noise=a.noise,
+        rate=a.rate,
+        output_dir=a.output_dir,
+        domain_id=a.domain_id,
+        log_dir=a.log_dir,
+        status=a.status,
+        startup_timeout=a.startup_timeout,
+    )
     try:
         tele = Teleop(opts)
     except TeleopError as e:
-        print(f'hand-retarget teleop: error: {e}', file=sys.stderr)
+        print(f"hand-retarget teleop: error: {e}", file=sys.stderr)
         return 2
-    previous = {sig: signal.signal(sig, lambda *_, why=why: tele.request_stop(why))
-                for sig, why in ((signal.SIGINT, 'Ctrl-C'), (signal.SIGTERM, 'SIGTERM'))}
+    previous = {
+        sig: signal.signal(sig, lambda *_, why=why: tele.request_stop(why))
+        for sig, why in ((signal.SIGINT, "Ctrl-C"), (signal.SIGTERM, "SIGTERM"))
+    }
     summary: dict[str, Any] = {}
-    print(f'teleop: source {tele.source}, ROS_DOMAIN_ID={tele.domain_id}, config {tele.cfg}, logs {tele.log_dir}'
-          f'{", recording into " + str(tele.output_dir) if opts.record else ""}', flush=True)
+    print(
+        f"teleop: source {tele.source}, ROS_DOMAIN_ID={tele.domain_id}, config {tele.cfg}, logs {tele.log_dir}"
+        f"{', recording into ' + str(tele.output_dir) if opts.record else ''}",
+        flush=True,
+    )
     try:
         summary = tele.run()
         for s, h in previous.items():
             signal.signal(s, h)
-        codes = summary['exit_codes']
-        print(f'stopped ({summary["stop_reason"] or "error"}) after {summary["wall_s"]:.1f} s; exit codes '
-              + ', '.join(f'{k} {v}' for k, v in codes.items()))
-        live = summary['live']
-        if live.get('hpe'):
-            print('HPE (live, vs ' + GT_TOPIC + '): ' + hpe_line(live['hpe'], live.get('hpe_ms_mean')))
-            if live.get('camera_rate_hz'):
-                print(f'camera {live["hpe"]["camera_frames"]} frames at {live["camera_rate_hz"]:.1f} Hz, HPE answered '
-                      f'{live["hpe"]["frames"]} at {live["hpe_rate_hz"]:.1f} Hz')
+        codes = summary["exit_codes"]
+        print(
+            f"stopped ({summary['stop_reason'] or 'error'}) after {summary['wall_s']:.1f} s; exit codes "
+            + ", ".join(f"{k} {v}" for k, v in codes.items())
+        )
+        live = summary["live"]
+        if live.get("hpe"):
+            print("HPE (live, vs " + GT_TOPIC + "): " + hpe_line(live["hpe"], live.get("hpe_ms_mean")))
+            if live.get("camera_rate_hz"):
+                print(
+                    f"camera {live['hpe']['camera_frames']} frames at {live['camera_rate_hz']:.1f} Hz, HPE answered "
+                    f"{live['hpe']['frames']} at {live['hpe_rate_hz']:.1f} Hz"
+                )
         if live:
-            lat = live.get('latency_p50_ms')
-            print(f'live: {live["actions"]} actions ({live["action_names"]} names) at {live["actions_rate_hz"]:.1f} Hz'
-                  + (f', latency of a frame\'s first actions p50 {live["frame_latency_p50_ms"]:.1f} ms / p95 '
-                     f'{live["frame_latency_p95_ms"]:.1f} ms (all actions, repeats between frames included: p50 '
-                     f'{lat:.1f} / p95 {live["latency_p95_ms"]:.1f} ms)' if lat is not None and
-                     live.get('frame_latency_p50_ms') is not None else '')
-                  + (f', PSO loop {live["pso_loop_hz_median"]:.1f} Hz' if live.get('pso_loop_hz_median') else '')
-                  + (f', lifting ratio {live["lifting_ratio"]:.3f}, success {live["success"]}, max lift '
-                     f'{100 * live["max_lift"]:.1f} cm' if 'lifting_ratio' in live else ''))
-        summary['recorded'] = []
-        if opts.record and not summary['bags']:
-            print('no bag was recorded (see the recorder log)')
+            lat = live.get("latency_p50_ms")
+            print(
+                f"live: {live['actions']} actions ({live['action_names']} names) at {live['actions_rate_hz']:.1f} Hz"
+                + (
+                    f", latency of a frame's first actions p50 {live['frame_latency_p50_ms']:.1f} ms / p95 "
+                    f"{live['frame_latency_p95_ms']:.1f} ms (all actions, repeats between frames included: p50 "
+                    f"{lat:.1f} / p95 {live['latency_p95_ms']:.1f} ms)"
+                    if lat is not None and live.get("frame_latency_p50_ms") is not None
+                    else ""
+                )
+                + (f", PSO loop {live['pso_loop_hz_median']:.1f} Hz" if live.get("pso_loop_hz_median") else "")
+                + (
+                    f", lifting ratio {live['lifting_ratio']:.3f}, success {live['success']}, max lift "
+                    f"{100 * live['max_lift']:.1f} cm"
+                    if "lifting_ratio" in live
+                    else ""
+                )
+            )
+        summary["recorded"] = []
+        if opts.record and not summary["bags"]:
+            print("no bag was recorded (see the recorder log)")
         rc = None
-        if a.replay and summary['bags']:
-            over = dict(params.get('retarget_node', {}))
-            over.update({k: v for k, v in (('method', a.method), ('eval_mode', a.eval_mode)) if v})
+        if a.replay and summary["bags"]:
+            over = dict(params.get("retarget_node", {}))
+            over.update({k: v for k, v in (("method", a.method), ("eval_mode", a.eval_mode)) if v})
             rc = live_retarget_config(over, tele.cfg)
-        for bag in summary['bags']:
+        for bag in summary["bags"]:
             res = analyse_bag(bag, replay=a.replay, retarget=rc, scene_yaml=tele.scene_yaml)
-            summary['recorded'].append(res)
-            counts = ', '.join(f'{k} {v}' for k, v in sorted(res['counts'].items()))
-            print(f'bag {bag} ({res["duration_s"]:.1f} s): {counts}')
-            if res.get('hpe'):
-                print(f'  HPE in the bag (vs {GT_TOPIC}): {hpe_line(res["hpe"])}')
-            if res['live']:
-                m = res['live']
-                print(f'  recorded episode {res["episode"]}: lifting ratio {m["lifting_ratio"]:.3f} '
-                      f'({m["lifting_frames"]}/{m["interest_frames"]}), success {m["success"]}, max lift '
-                      f'{100 * m["max_lift"]:.1f} cm')
-            if 'replay' in res:
-                m = res['replay']
-                print(f'  offline replay ({m["method"]}/{m["eval"]}, the live node\'s parameters, {m["frames"]} frames): '
-                      f'lifting ratio {m["lifting_ratio"]:.3f}, success {m["success"]}, max lift '
-                      f'{100 * m["max_lift"]:.1f} cm')
-        if summary['error']:
-            print(f'hand-retarget teleop: error: {summary["error"]}', file=sys.stderr)
+            summary["recorded"].append(res)
+            counts = ", ".join(f"{k} {v}" for k, v in sorted(res["counts"].items()))
+            print(f"bag {bag} ({res['duration_s']:.1f} s): {counts}")
+            if res.get("hpe"):
+                print(f"  HPE in the bag (vs {GT_TOPIC}): {hpe_line(res['hpe'])}")
+            if res["live"]:
+                m = res["live"]
+                print(
+                    f"  recorded episode {res['episode']}: lifting ratio {m['lifting_ratio']:.3f} "
+                    f"({m['lifting_frames']}/{m['interest_frames']}), success {m['success']}, max lift "
+                    f"{100 * m['max_lift']:.1f} cm"
+                )
+            if "replay" in res:
+                m = res["replay"]
+                print(
+                    f"  offline replay ({m['method']}/{m['eval']}, the live node's parameters, {m['frames']} frames): "
+                    f"lifting ratio {m['lifting_ratio']:.3f}, success {m['success']}, max lift "
+                    f"{100 * m['max_lift']:.1f} cm"
+                )
+        if summary["error"]:
+            print(f"hand-retarget teleop: error: {summary['error']}", file=sys.stderr)
         if a.json:
             print(json.dumps(summary, default=str))
-        bad = summary['error'] or any(v not in CLEAN_EXIT for v in codes.values())
+        bad = summary["error"] or any(v not in CLEAN_EXIT for v in codes.values())
         return 1 if bad else 0
     finally:
-        if a.log_dir is None and not summary.get('error'):
+        if a.log_dir is None and not summary.get("error"):
             tele.close()  # the temporary bag and logs; kept (and named above) when something failed

@@ -3,6 +3,7 @@ strict YAML -> dataclass loading whose mistakes raise :class:`ConfigError` namin
 
 The scene YAML (config/scene.yaml) is read here only: :func:`load_scene` returns a :class:`SceneSetup`.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -82,13 +83,15 @@ def join_key(prefix: str, name: str | int) -> str:
     return f"{prefix}.{name}" if prefix else name
 
 
-def check_keys(data: Any, valid: typing.Iterable[str], path: Path | None, key: str = "",
-               required: typing.Iterable[str] = ()) -> dict[str, Any]:
+def check_keys(
+    data: Any, valid: typing.Iterable[str], path: Path | None, key: str = "", required: typing.Iterable[str] = ()
+) -> dict[str, Any]:
     """``data`` as a dict, after checking it is a mapping with only ``valid`` keys and all ``required`` ones."""
     valid = list(valid)
     if not isinstance(data, Mapping):
-        raise ConfigError(f"expected a mapping with keys {', '.join(valid)}; got {type(data).__name__} {data!r}",
-                          path, key)
+        raise ConfigError(
+            f"expected a mapping with keys {', '.join(valid)}; got {type(data).__name__} {data!r}", path, key
+        )
     for k in data:
         if k not in valid:
             raise ConfigError(f"unknown key; valid keys: {', '.join(valid)}", path, join_key(key, str(k)))
@@ -175,8 +178,10 @@ def convert(hint: Any, value: Any, path: Path | None, key: str) -> Any:
             raise bad
         if not args:
             return dict(value)
-        return {convert(args[0], k, path, join_key(key, str(k))): convert(args[1], v, path, join_key(key, str(k)))
-                for k, v in value.items()}
+        return {
+            convert(args[0], k, path, join_key(key, str(k))): convert(args[1], v, path, join_key(key, str(k)))
+            for k, v in value.items()
+        }
     return value
 
 
@@ -189,8 +194,7 @@ def build(cls: type, data: Any, path: Path | None, key: str = "") -> Any:
     """
     fields = [f for f in dataclasses.fields(cls) if f.init]
     names = [f.name for f in fields]
-    required = [f.name for f in fields
-                if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+    required = [f.name for f in fields if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
     data = check_keys(data, names, path, key, required)
     hints = typing.get_type_hints(cls)
     kwargs = {k: convert(hints.get(k, Any), v, path, join_key(key, k)) for k, v in data.items()}

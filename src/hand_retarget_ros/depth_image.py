@@ -2,6 +2,7 @@
 imports). Camera bag sources, hpe_node and the tests use it on rclpy and rosbags messages alike; the units and
 encodings are those of docs/contracts.md §2 (``16UC1`` millimetres, 0 = invalid, REP 118; ``32FC1`` metres).
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -42,7 +43,7 @@ def depth_image_to_mm(msg: Any) -> np.ndarray:
     if buf.size < h * step:
         raise ValueError(f"inconsistent image: truncated buffer, {buf.size} bytes for {h} rows of step {step}")
     order = ">" if msg.is_bigendian else "<"
-    a = buf[:h * step].reshape(h, step)[:, :w * item].copy().view(np.dtype(dtype).newbyteorder(order))
+    a = buf[: h * step].reshape(h, step)[:, : w * item].copy().view(np.dtype(dtype).newbyteorder(order))
     if dtype is np.float32:
         a = a.astype(np.float32)
         ok = np.isfinite(a) & (a > 0)

@@ -2,6 +2,7 @@
 
 E = ω_pose·E_pose + ω_task·E_task,  E_pose = ω_p·E_p + ω_a·E_a  (eq. 3, 4).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field

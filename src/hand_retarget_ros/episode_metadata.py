@@ -20,21 +20,21 @@ from .bag_types import TYPESTORE, BagError
 from .metrics import SCORE_TAIL_S, MetricsConfig, episode_metrics, scored_frames
 
 __all__ = [
-    'CONTACT_TOPIC',
-    'EPISODE_METADATA_TOPIC',
-    'EpisodeStats',
-    'OBJECT_TOPIC',
-    'SKELETON_TOPIC',
-    'custom_data_from_metadata',
-    'episode_metadata_json',
-    'read_episode_metadata',
+    "CONTACT_TOPIC",
+    "EPISODE_METADATA_TOPIC",
+    "EpisodeStats",
+    "OBJECT_TOPIC",
+    "SKELETON_TOPIC",
+    "custom_data_from_metadata",
+    "episode_metadata_json",
+    "read_episode_metadata",
 ]
 
 #: Topic of the per-episode metadata (``std_msgs/msg/String`` holding one JSON object).
-EPISODE_METADATA_TOPIC = '/episode/metadata'
-OBJECT_TOPIC = '/object/pose'
-SKELETON_TOPIC = '/hand_pose/skeleton'
-CONTACT_TOPIC = '/hand_model/contact_distances'
+EPISODE_METADATA_TOPIC = "/episode/metadata"
+OBJECT_TOPIC = "/object/pose"
+SKELETON_TOPIC = "/hand_pose/skeleton"
+CONTACT_TOPIC = "/hand_model/contact_distances"
 
 
 class EpisodeStats:
@@ -51,9 +51,15 @@ class EpisodeStats:
     and the sim's watchdog then relaxes the hand, which would otherwise count as dropping the object.
     """
 
-    def __init__(self, object_topic: str = OBJECT_TOPIC, contact_topic: str = CONTACT_TOPIC,
-                 rest_z: float | None = None, config: MetricsConfig | None = None,
-                 activity_topic: str = SKELETON_TOPIC, tail_s: float = SCORE_TAIL_S) -> None:
+    def __init__(
+        self,
+        object_topic: str = OBJECT_TOPIC,
+        contact_topic: str = CONTACT_TOPIC,
+        rest_z: float | None = None,
+        config: MetricsConfig | None = None,
+        activity_topic: str = SKELETON_TOPIC,
+        tail_s: float = SCORE_TAIL_S,
+    ) -> None:
         self.object_topic = object_topic
         self.contact_topic = contact_topic
         self.activity_topic, self.tail_ns = activity_topic, int(tail_s * 1e9)
@@ -72,12 +78,12 @@ class EpisodeStats:
             self.last_activity_ns = max(log_ns, self.last_activity_ns or log_ns)
             return
         try:
-            if topic == self.object_topic and msgtype == 'geometry_msgs/msg/PoseStamped':
+            if topic == self.object_topic and msgtype == "geometry_msgs/msg/PoseStamped":
                 z = float(TYPESTORE.deserialize_cdr(bytes(data), msgtype).pose.position.z)
                 self._z = z
                 if self._first_z is None:
                     self._first_z = z
-            elif topic == self.contact_topic and msgtype == 'std_msgs/msg/Float64MultiArray':
+            elif topic == self.contact_topic and msgtype == "std_msgs/msg/Float64MultiArray":
                 values = np.asarray(TYPESTORE.deserialize_cdr(bytes(data), msgtype).data, dtype=np.float64)
                 if self._z is not None and values.size == 6:
                     self.object_z.append(self._z)
@@ -95,8 +101,8 @@ class EpisodeStats:
             m = episode_metrics(np.empty(0), 0.0, np.empty((0, 6)), self.config)
         else:
             m = episode_metrics(np.asarray(self.object_z[:n]), rest, np.vstack(self.contact[:n]), self.config)
-        m['rest_z'] = rest
-        m['unscored_tail_frames'] = len(self.contact) - n
+        m["rest_z"] = rest
+        m["unscored_tail_frames"] = len(self.contact) - n
         return m
 
 
@@ -108,7 +114,7 @@ def episode_metadata_json(phase: str, **fields: Any) -> str:
     the recorder's ``episode_info`` parameter), and at stop ``success``, ``metrics``, ``counts``,
     ``stop_reason``. Values that JSON cannot hold are written with ``str``.
     """
-    return json.dumps({'phase': phase, **fields}, default=_json_default, sort_keys=False)
+    return json.dumps({"phase": phase, **fields}, default=_json_default, sort_keys=False)
 
 
 def _json_default(x: Any) -> Any:
@@ -121,8 +127,8 @@ def _json_default(x: Any) -> Any:
 
 def custom_data_from_metadata(meta: Mapping[str, Any]) -> dict[str, str]:
     """``custom_data`` entries (strings) for ``metadata.yaml`` from an episode metadata dict."""
-    out = {'episode_metadata': json.dumps(meta, default=_json_default)}
-    for key in ('object', 'method', 'eval', 'episode', 'success', 'phase'):
+    out = {"episode_metadata": json.dumps(meta, default=_json_default)}
+    for key in ("object", "method", "eval", "episode", "success", "phase"):
         if meta.get(key) is not None:
             value = meta[key]
             out[key] = json.dumps(value) if not isinstance(value, str) else value

@@ -8,6 +8,7 @@ old bag, which closes once every subscription delivered a message received after
 holds nothing older) or after ``split_grace_s``. The node (``nodes/recorder_node.py``) feeds it serialised
 messages with their receipt times and supplies the episode description and a logger.
 """
+
 from __future__ import annotations
 
 import datetime as _dt
@@ -21,23 +22,23 @@ from typing import Any
 from .episode_metadata import EPISODE_METADATA_TOPIC, EpisodeStats, custom_data_from_metadata, episode_metadata_json
 from .episode_writer import EpisodeWriter, RecordingError
 
-__all__ = ['Episode', 'EpisodeRecorder', 'RecorderConfig']
+__all__ = ["Episode", "EpisodeRecorder", "RecorderConfig"]
 
 
 @dataclass
 class RecorderConfig:
     """How episodes are recorded (the recorder node's parameters of the same names)."""
 
-    output_dir: Path = Path('bags')
-    bag_prefix: str = 'teleop'  # bag names: <prefix>_<YYYYmmdd-HHMMSS>_ep<episode>
+    output_dir: Path = Path("bags")
+    bag_prefix: str = "teleop"  # bag names: <prefix>_<YYYYmmdd-HHMMSS>_ep<episode>
     split_on_episode: bool = True
     flush_interval_s: float = 0.25
     discard_idle_episodes: bool = True
-    activity_topics: tuple[str, ...] = ('/hand_pose/skeleton', '/hand_model/actions')
+    activity_topics: tuple[str, ...] = ("/hand_pose/skeleton", "/hand_model/actions")
     split_grace_s: float = 1.0
     metadata_topic: str = EPISODE_METADATA_TOPIC
     object_rest_z: float | None = None
-    library: str = 'hand_retarget_ros recorder_node'
+    library: str = "hand_retarget_ros recorder_node"
 
 
 @dataclass
@@ -50,7 +51,7 @@ class Episode:
     started_ns: int
     split_ns: int = 0  # set when split off: DDS receipt time of the /sim/episode change
     deadline: float = 0.0
-    reason: str = ''
+    reason: str = ""
     caught_up: set[str] = field(default_factory=set)  # topics that delivered a message received after split_ns
 
 
@@ -62,9 +63,14 @@ class EpisodeRecorder:
     thread-safe (one executor thread calls it).
     """
 
-    def __init__(self, config: RecorderConfig, describe: Callable[[], Mapping[str, Any]],
-                 log: Callable[[str], None], warn: Callable[[str], None] | None = None,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        config: RecorderConfig,
+        describe: Callable[[], Mapping[str, Any]],
+        log: Callable[[str], None],
+        warn: Callable[[str], None] | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self.config = config
         self.describe = describe
         self.log = log
@@ -86,8 +92,16 @@ class EpisodeRecorder:
 
     # -- messages ----------------------------------------------------------------------------
 
-    def record(self, topic: str, msgtype: str, data: bytes, log_ns: int, pub_ns: int,
-               offered_qos: Callable[[], Sequence[Mapping[str, Any]]], subscribed: Collection[str]) -> None:
+    def record(
+        self,
+        topic: str,
+        msgtype: str,
+        data: bytes,
+        log_ns: int,
+        pub_ns: int,
+        offered_qos: Callable[[], Sequence[Mapping[str, Any]]],
+        subscribed: Collection[str],
+    ) -> None:
         """Write one received message into the episode it belongs to (the old one after a split when it was
         received before the change). ``offered_qos()`` gives the topic's QoS profiles when its channel is
         added; ``subscribed`` are the recorded topics (for closing split-off episodes).
@@ -133,18 +147,24 @@ class EpisodeRecorder:
 
     def bag_path(self, episode: int | None, stamp: str | None = None) -> Path:
         """``<output_dir>/<prefix>_<stamp>_ep<episode>``, with a ``_<n>`` suffix when that exists."""
-        stamp = stamp or _dt.datetime.now().strftime('%Y%m%d-%H%M%S')
-        ep = f'ep{episode:03d}' if episode is not None else 'ep-'
-        base = self.config.output_dir / f'{self.config.bag_prefix}_{stamp}_{ep}'
+        stamp = stamp or _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+        ep = f"ep{episode:03d}" if episode is not None else "ep-"
+        base = self.config.output_dir / f"{self.config.bag_prefix}_{stamp}_{ep}"
         path, i = base, 1
         while path.exists():
-            path = base.with_name(f'{base.name}_{i}')
+            path = base.with_name(f"{base.name}_{i}")
             i += 1
         return path
 
     def _write_metadata(self, ep: Episode, phase: str, stamp_ns: int, **extra: Any) -> dict[str, Any]:
-        meta = {'phase': phase, 'episode': ep.episode, 'bag': ep.writer.path.name, 'started_ns': ep.started_ns,
-                **self.describe(), **extra}
+        meta = {
+            "phase": phase,
+            "episode": ep.episode,
+            "bag": ep.writer.path.name,
+            "started_ns": ep.started_ns,
+            **self.describe(),
+            **extra,
+        }
         ep.writer.write_string(self.config.metadata_topic, episode_metadata_json(**meta), stamp_ns)
         ep.writer.flush()
         return meta
@@ -152,23 +172,23 @@ class EpisodeRecorder:
     def start(self, stamp_ns: int | None = None) -> Path:
         """Open a new episode bag (error if one is open)."""
         if self.current is not None:
-            raise RecordingError(f'already recording {self.current.writer.path}')
+            raise RecordingError(f"already recording {self.current.writer.path}")
         self.config.output_dir.mkdir(parents=True, exist_ok=True)
         path = self.bag_path(self.episode)
         writer = EpisodeWriter(path, flush_interval_s=self.config.flush_interval_s, library=self.config.library)
         stamp = stamp_ns or time.time_ns()
         self.current = Episode(writer, EpisodeStats(rest_z=self.config.object_rest_z), self.episode, stamp)
-        self._write_metadata(self.current, 'start', stamp)
-        self.log(f'recording episode {self.episode if self.episode is not None else "?"} into {path}')
+        self._write_metadata(self.current, "start", stamp)
+        self.log(f"recording episode {self.episode if self.episode is not None else '?'} into {path}")
         return path
 
-    def stop(self, reason: str = 'stop service', discard_idle: bool = False) -> tuple[Path, dict[str, Any]]:
+    def stop(self, reason: str = "stop service", discard_idle: bool = False) -> tuple[Path, dict[str, Any]]:
         """Close the open bag with its stop metadata; (bag, metadata). With ``discard_idle`` (automatic
         splits and shutdown) a bag without activity is deleted (``discard_idle_episodes``)."""
         self.finish_closing()
         ep, self.current = self.current, None
         if ep is None:
-            raise RecordingError('not recording')
+            raise RecordingError("not recording")
         return self._finish(ep, reason, discard_idle)
 
     def finish_closing(self) -> None:
@@ -177,13 +197,15 @@ class EpisodeRecorder:
             self.closing.remove(old)
             self._finish(old, old.reason, discard_idle=True)
 
-    def _finish(self, ep: Episode, reason: str, discard_idle: bool,
-                stamp_ns: int | None = None) -> tuple[Path, dict[str, Any]]:
+    def _finish(
+        self, ep: Episode, reason: str, discard_idle: bool, stamp_ns: int | None = None
+    ) -> tuple[Path, dict[str, Any]]:
         w = ep.writer
         m = ep.stats.metrics()
         stamp = max(stamp_ns or time.time_ns(), w.end_ns or 0)
-        meta = self._write_metadata(ep, 'stop', stamp, stopped_ns=stamp, stop_reason=reason, success=m['success'],
-                                    metrics=m, counts=w.counts)
+        meta = self._write_metadata(
+            ep, "stop", stamp, stopped_ns=stamp, stop_reason=reason, success=m["success"], metrics=m, counts=w.counts
+        )
         for key, value in custom_data_from_metadata(meta).items():
             w.set_custom_data(key, value)
         path = w.close()
@@ -191,13 +213,14 @@ class EpisodeRecorder:
         activity = self.config.activity_topics
         if discard_idle and self.config.discard_idle_episodes and not any(counts.get(t, 0) for t in activity):
             shutil.rmtree(path, ignore_errors=True)
-            self.log(f'discarded {path}: no message on {", ".join(activity)} ({reason})')
-            return path, {**meta, 'discarded': True}
+            self.log(f"discarded {path}: no message on {', '.join(activity)} ({reason})")
+            return path, {**meta, "discarded": True}
         self.bags.append(path)
         self.log(
-            f'closed {path}: {w.message_count} messages, success {m["success"]}, lifting ratio '
-            f'{m["lifting_ratio"]:.3f} ({m["lifting_frames"]}/{m["interest_frames"]}), '
-            f'max lift {100 * m["max_lift"]:.1f} cm ({reason})')
+            f"closed {path}: {w.message_count} messages, success {m['success']}, lifting ratio "
+            f"{m['lifting_ratio']:.3f} ({m['lifting_frames']}/{m['interest_frames']}), "
+            f"max lift {100 * m['max_lift']:.1f} cm ({reason})"
+        )
         return path, meta
 
     def on_episode(self, value: int, split_ns: int) -> bool:
@@ -209,15 +232,15 @@ class EpisodeRecorder:
         if ep.episode is None:
             ep.episode = value  # first value since the start: this bag's episode
             try:
-                ep.writer.rename(self.bag_path(value, ep.writer.path.name.split('_')[-2]))
+                ep.writer.rename(self.bag_path(value, ep.writer.path.name.split("_")[-2]))
             except (RecordingError, OSError, IndexError) as e:
-                self.warn(f'cannot rename {ep.writer.path}: {e}')
+                self.warn(f"cannot rename {ep.writer.path}: {e}")
             return False
         if self.config.split_on_episode and value != ep.episode:
             # messages received before the change still go to the old bag: it closes once every queue has
             # moved past the change (or after split_grace_s)
             ep.split_ns, ep.deadline = split_ns, self.clock() + self.config.split_grace_s
-            ep.reason = f'episode {ep.episode} -> {value}'
+            ep.reason = f"episode {ep.episode} -> {value}"
             self.closing.append(ep)
             self.current = None
             self.start(stamp_ns=split_ns)
@@ -227,6 +250,6 @@ class EpisodeRecorder:
     def shutdown(self) -> None:
         """Close what is open (idle bags discarded), as at node shutdown."""
         if self.current is not None:
-            self.stop(reason='shutdown', discard_idle=True)
+            self.stop(reason="shutdown", discard_idle=True)
         else:
             self.finish_closing()

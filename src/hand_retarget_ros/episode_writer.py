@@ -35,17 +35,17 @@ from mcap.writer import CompressionType, Writer
 from .bag_types import STRING_TYPE, TYPESTORE, msg_class
 
 __all__ = [
-    'DEFAULT_FLUSH_INTERVAL_S',
-    'EpisodeWriter',
-    'RecordingError',
-    'qos_profile_dict',
+    "DEFAULT_FLUSH_INTERVAL_S",
+    "EpisodeWriter",
+    "RecordingError",
+    "qos_profile_dict",
 ]
 
 #: Upper bound on the age of the oldest message not yet handed to the OS.
 DEFAULT_FLUSH_INTERVAL_S = 0.25
 
 _CHUNK_SIZE = 768 * 1024  # rosbag2's default mcap chunk size; time-based flushes usually come first
-_INFINITE = {'sec': 9223372036, 'nsec': 854775807}  # how rosbag2 writes an infinite QoS duration
+_INFINITE = {"sec": 9223372036, "nsec": 854775807}  # how rosbag2 writes an infinite QoS duration
 
 
 class RecordingError(Exception):
@@ -53,13 +53,13 @@ class RecordingError(Exception):
 
 
 def qos_profile_dict(
-    reliability: str = 'reliable',
-    durability: str = 'volatile',
-    history: str = 'keep_last',
+    reliability: str = "reliable",
+    durability: str = "volatile",
+    history: str = "keep_last",
     depth: int = 10,
     deadline_ns: int | None = None,
     lifespan_ns: int | None = None,
-    liveliness: str = 'automatic',
+    liveliness: str = "automatic",
     liveliness_lease_ns: int | None = None,
 ) -> dict[str, Any]:
     """One offered QoS profile in rosbag2 v9 ``metadata.yaml`` form (policy names lower case).
@@ -68,21 +68,21 @@ def qos_profile_dict(
     """
 
     def dur(ns: int | None) -> dict[str, int]:
-        if ns is None or ns <= 0 or ns >= _INFINITE['sec'] * 10**9:
+        if ns is None or ns <= 0 or ns >= _INFINITE["sec"] * 10**9:
             return dict(_INFINITE)
         sec, nsec = divmod(int(ns), 10**9)
-        return {'sec': sec, 'nsec': nsec}
+        return {"sec": sec, "nsec": nsec}
 
     return {
-        'history': history.lower(),
-        'depth': int(depth),
-        'reliability': reliability.lower(),
-        'durability': durability.lower(),
-        'deadline': dur(deadline_ns),
-        'lifespan': dur(lifespan_ns),
-        'liveliness': liveliness.lower(),
-        'liveliness_lease_duration': dur(liveliness_lease_ns),
-        'avoid_ros_namespace_conventions': False,
+        "history": history.lower(),
+        "depth": int(depth),
+        "reliability": reliability.lower(),
+        "durability": durability.lower(),
+        "deadline": dur(deadline_ns),
+        "lifespan": dur(lifespan_ns),
+        "liveliness": liveliness.lower(),
+        "liveliness_lease_duration": dur(liveliness_lease_ns),
+        "avoid_ros_namespace_conventions": False,
     }
 
 
@@ -92,12 +92,15 @@ def _msgdef(msgtype: str) -> tuple[str, str]:
         text, _ = TYPESTORE.generate_msgdef(msgtype, ros_version=2)
         return text, TYPESTORE.hash_rihs01(msgtype)
     except Exception as err:  # noqa: BLE001 - the typestore raises several kinds
-        raise RecordingError(f'unknown message type {msgtype!r} (not in the ROS 2 Jazzy typestore): {err}') from None
+        raise RecordingError(f"unknown message type {msgtype!r} (not in the ROS 2 Jazzy typestore): {err}") from None
 
 
 def _dump_qos(profiles: Sequence[Mapping[str, Any]]) -> str:
-    return yaml.safe_dump([dict(p) for p in profiles], default_flow_style=False, sort_keys=False).strip() \
-        if profiles else ''
+    return (
+        yaml.safe_dump([dict(p) for p in profiles], default_flow_style=False, sort_keys=False).strip()
+        if profiles
+        else ""
+    )
 
 
 @dataclass
@@ -107,7 +110,7 @@ class _Topic:
     channel_id: int
     rihs01: str
     qos: list[dict[str, Any]]
-    serialization_format: str = 'cdr'
+    serialization_format: str = "cdr"
     count: int = 0
 
 
@@ -129,17 +132,17 @@ class EpisodeWriter:
         storage_name: str | None = None,
         overwrite: bool = False,
         clock: Callable[[], float] = time.monotonic,
-        library: str = 'hand_retarget_ros recording',
+        library: str = "hand_retarget_ros recording",
     ) -> None:
         self.path = Path(path)
         if self.path.exists():
             if not overwrite:
-                raise RecordingError(f'{self.path}: already exists')
+                raise RecordingError(f"{self.path}: already exists")
             if self.path.is_dir():
                 shutil.rmtree(self.path)
             else:
                 self.path.unlink()
-        self.storage_path = self.path / (storage_name or f'{self.path.name}.mcap')
+        self.storage_path = self.path / (storage_name or f"{self.path.name}.mcap")
         self.flush_interval_s = float(flush_interval_s)
         self.custom_data: dict[str, str] = {}
         self._clock = clock
@@ -152,11 +155,11 @@ class EpisodeWriter:
         self._last_flush = clock()
         try:
             self.path.mkdir(parents=True)
-            self._stream = self.storage_path.open('xb')
+            self._stream = self.storage_path.open("xb")
         except OSError as err:
-            raise RecordingError(f'{self.path}: cannot create bag: {err}') from err
+            raise RecordingError(f"{self.path}: cannot create bag: {err}") from err
         self._mcap = Writer(self._stream, chunk_size=_CHUNK_SIZE, compression=CompressionType.NONE)
-        self._mcap.start(profile='ros2', library=library)
+        self._mcap.start(profile="ros2", library=library)
         self._stream.flush()
         self._closed = False
 
@@ -186,7 +189,7 @@ class EpisodeWriter:
         *,
         msgdef: tuple[str, str] | None = None,
         rihs01: str | None = None,
-        serialization_format: str = 'cdr',
+        serialization_format: str = "cdr",
     ) -> None:
         """Add a channel for ``topic`` (``msgtype`` like ``'sensor_msgs/msg/JointState'``).
 
@@ -198,25 +201,27 @@ class EpisodeWriter:
         known = self._topics.get(topic)
         if known is not None:
             if known.msgtype != msgtype:
-                raise RecordingError(f'{self.path}: topic {topic!r} already has type {known.msgtype!r}, not {msgtype!r}')
+                raise RecordingError(
+                    f"{self.path}: topic {topic!r} already has type {known.msgtype!r}, not {msgtype!r}"
+                )
             return
         if msgdef is None:
             text, digest = _msgdef(msgtype)
-            msgdef = (text, 'ros2msg')
+            msgdef = (text, "ros2msg")
             rihs01 = rihs01 or digest
         elif rihs01 is None:
             try:
                 rihs01 = TYPESTORE.hash_rihs01(msgtype)
             except Exception:  # noqa: BLE001 - a type this typestore lacks keeps an empty hash
-                rihs01 = ''
+                rihs01 = ""
         schema_id = self._schemas.get(msgtype)
         if schema_id is None:
             schema_id = self._mcap.register_schema(msgtype, msgdef[1], msgdef[0].encode())
             self._schemas[msgtype] = schema_id
         qos = [dict(p) for p in offered_qos]
-        meta = {'offered_qos_profiles': _dump_qos(qos), 'topic_type_hash': rihs01 or ''}
+        meta = {"offered_qos_profiles": _dump_qos(qos), "topic_type_hash": rihs01 or ""}
         cid = self._mcap.register_channel(topic, serialization_format, schema_id, meta)
-        self._topics[topic] = _Topic(topic, msgtype, cid, rihs01 or '', qos, serialization_format)
+        self._topics[topic] = _Topic(topic, msgtype, cid, rihs01 or "", qos, serialization_format)
 
     def rename(self, path: str | Path) -> None:
         """Move the open bag to the directory ``path`` (storage file renamed to ``<name>.mcap`` too,
@@ -224,13 +229,13 @@ class EpisodeWriter:
         self._check_open()
         new = Path(path)
         if new.exists():
-            raise RecordingError(f'{new}: already exists')
-        default_name = self.storage_path.name == f'{self.path.name}.mcap'
+            raise RecordingError(f"{new}: already exists")
+        default_name = self.storage_path.name == f"{self.path.name}.mcap"
         self.path.rename(new)
         self.storage_path = new / self.storage_path.name
         self.path = new
         if default_name:
-            target = new / f'{new.name}.mcap'
+            target = new / f"{new.name}.mcap"
             self.storage_path.rename(target)
             self.storage_path = target
 
@@ -238,18 +243,25 @@ class EpisodeWriter:
 
     def _check_open(self) -> None:
         if self._closed:
-            raise RecordingError(f'{self.path}: bag is closed')
+            raise RecordingError(f"{self.path}: bag is closed")
 
-    def write(self, topic: str, data: bytes | memoryview, log_time_ns: int, publish_time_ns: int | None = None,
-              sequence: int = 0) -> None:
+    def write(
+        self,
+        topic: str,
+        data: bytes | memoryview,
+        log_time_ns: int,
+        publish_time_ns: int | None = None,
+        sequence: int = 0,
+    ) -> None:
         """Write one serialised message of an added topic; flushes when the interval has passed."""
         self._check_open()
         t = self._topics.get(topic)
         if t is None:
-            raise RecordingError(f'{self.path}: topic {topic!r} was not added')
+            raise RecordingError(f"{self.path}: topic {topic!r} was not added")
         log = int(log_time_ns)
-        self._mcap.add_message(t.channel_id, log, bytes(data), int(publish_time_ns if publish_time_ns else log),
-                               sequence)
+        self._mcap.add_message(
+            t.channel_id, log, bytes(data), int(publish_time_ns if publish_time_ns else log), sequence
+        )
         t.count += 1
         self.message_count += 1
         self._pending += 1
@@ -285,7 +297,7 @@ class EpisodeWriter:
     def set_custom_data(self, key: str, value: str) -> None:
         """A ``custom_data`` entry of ``metadata.yaml`` (strings only, as rosbag2 requires)."""
         if not isinstance(value, str):
-            raise RecordingError(f'custom_data values must be strings, got {type(value).__name__} for {key!r}')
+            raise RecordingError(f"custom_data values must be strings, got {type(value).__name__} for {key!r}")
         self.custom_data[str(key)] = value
 
     # -- closing -----------------------------------------------------------------------------
@@ -295,35 +307,37 @@ class EpisodeWriter:
         start = self.start_ns or 0
         duration = (self.end_ns - start) if self.end_ns is not None else 0
         return {
-            'version': 9,
-            'storage_identifier': 'mcap',
-            'relative_file_paths': [self.storage_path.name],
-            'duration': {'nanoseconds': duration},
-            'starting_time': {'nanoseconds_since_epoch': start},
-            'message_count': self.message_count,
-            'topics_with_message_count': [
+            "version": 9,
+            "storage_identifier": "mcap",
+            "relative_file_paths": [self.storage_path.name],
+            "duration": {"nanoseconds": duration},
+            "starting_time": {"nanoseconds_since_epoch": start},
+            "message_count": self.message_count,
+            "topics_with_message_count": [
                 {
-                    'topic_metadata': {
-                        'name': t.topic,
-                        'type': t.msgtype,
-                        'serialization_format': t.serialization_format,
-                        'offered_qos_profiles': t.qos,
-                        'type_description_hash': t.rihs01,
+                    "topic_metadata": {
+                        "name": t.topic,
+                        "type": t.msgtype,
+                        "serialization_format": t.serialization_format,
+                        "offered_qos_profiles": t.qos,
+                        "type_description_hash": t.rihs01,
                     },
-                    'message_count': t.count,
+                    "message_count": t.count,
                 }
                 for t in self._topics.values()
             ],
-            'compression_format': '',
-            'compression_mode': '',
-            'files': [{
-                'path': self.storage_path.name,
-                'starting_time': {'nanoseconds_since_epoch': start},
-                'duration': {'nanoseconds': duration},
-                'message_count': self.message_count,
-            }],
-            'custom_data': dict(self.custom_data) or None,
-            'ros_distro': 'jazzy',
+            "compression_format": "",
+            "compression_mode": "",
+            "files": [
+                {
+                    "path": self.storage_path.name,
+                    "starting_time": {"nanoseconds_since_epoch": start},
+                    "duration": {"nanoseconds": duration},
+                    "message_count": self.message_count,
+                }
+            ],
+            "custom_data": dict(self.custom_data) or None,
+            "ros_distro": "jazzy",
         }
 
     def close(self) -> Path:
@@ -335,20 +349,25 @@ class EpisodeWriter:
             return self.path
         info = self.metadata()
         try:
-            self._mcap.add_metadata('rosbag2', {
-                'serialized_metadata': yaml.safe_dump(info, default_flow_style=False, sort_keys=False),
-                'ROS_DISTRO': 'jazzy',
-            })
+            self._mcap.add_metadata(
+                "rosbag2",
+                {
+                    "serialized_metadata": yaml.safe_dump(info, default_flow_style=False, sort_keys=False),
+                    "ROS_DISTRO": "jazzy",
+                },
+            )
             self._mcap.finish()
             self._stream.flush()
             os.fsync(self._stream.fileno())
             self._stream.close()
-            tmp = self.path / 'metadata.yaml.tmp'
-            tmp.write_text(yaml.safe_dump({'rosbag2_bagfile_information': info}, default_flow_style=False,
-                                          sort_keys=False), encoding='utf-8')
-            tmp.replace(self.path / 'metadata.yaml')
+            tmp = self.path / "metadata.yaml.tmp"
+            tmp.write_text(
+                yaml.safe_dump({"rosbag2_bagfile_information": info}, default_flow_style=False, sort_keys=False),
+                encoding="utf-8",
+            )
+            tmp.replace(self.path / "metadata.yaml")
         except OSError as err:
-            raise RecordingError(f'{self.path}: cannot finish bag: {err}') from err
+            raise RecordingError(f"{self.path}: cannot finish bag: {err}") from err
         finally:
             self._closed = True
         return self.path

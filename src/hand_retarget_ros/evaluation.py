@@ -8,6 +8,7 @@ targets for ``horizon`` seconds with ``mujoco.rollout`` on native threads, then 
 distances from the final state.  Captures collisions, object motion and actuator dynamics; ignores
 nothing the simulator models, at ``horizon/dt`` steps per particle.
 """
+
 from __future__ import annotations
 
 from typing import Protocol
@@ -56,8 +57,8 @@ class KinematicEvaluator:
         h = self.hand
         a = h.object_qposadr
         self._q0 = self.data.qpos.copy()
-        self.obj_pos = self._q0[a:a + 3].copy()
-        self.obj_rot = quat_to_mat(self._q0[a + 3:a + 7])
+        self.obj_pos = self._q0[a : a + 3].copy()
+        self.obj_rot = quat_to_mat(self._q0[a + 3 : a + 7])
 
     def _points(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Keypoints (N, 21, 3) and task points (N, 6, 3) for N full qpos vectors (fresh arrays)."""
@@ -140,8 +141,17 @@ class PhysicsEvaluator(KinematicEvaluator):
         control[:] = self.data.ctrl  # controls the particles do not set: the frame's
         control[:, :, self.hand.act_ids] = np.asarray(actions, float)[:, None, :]  # held for every step
         states = self._states[:n]
-        self.pool.rollout(self._models[:n], self.datas, self._init[:n], control, control_spec=self._ctrl_spec,
-                          skip_checks=True, nstep=self.nstep, state=states, sensordata=self._sensordata[:n])
+        self.pool.rollout(
+            self._models[:n],
+            self.datas,
+            self._init[:n],
+            control,
+            control_spec=self._ctrl_spec,
+            skip_checks=True,
+            nstep=self.nstep,
+            state=states,
+            sensordata=self._sensordata[:n],
+        )
         return states[:, -1, :]
 
     def raw_rollout(self, actions: np.ndarray) -> np.ndarray:
@@ -151,10 +161,10 @@ class PhysicsEvaluator(KinematicEvaluator):
     def evaluate(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         h = self.hand
         final = self._rollout(actions)
-        qpos = final[:, 1:1 + self.nq]  # FULLPHYSICS layout: time, qpos, qvel, ...
+        qpos = final[:, 1 : 1 + self.nq]  # FULLPHYSICS layout: time, qpos, qvel, ...
         kp, tp = self._points(qpos)
         a = h.object_qposadr
-        sd = signed_distance(tp, h.object_shape, h.object_size, qpos[:, a:a + 3], quat_to_mat(qpos[:, a + 3:a + 7]))
+        sd = signed_distance(tp, h.object_shape, h.object_size, qpos[:, a : a + 3], quat_to_mat(qpos[:, a + 3 : a + 7]))
         return kp, sd
 
     def close(self) -> None:

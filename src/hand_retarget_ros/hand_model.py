@@ -1,5 +1,6 @@
 """Config-driven hand: a hand-mapping YAML names the MJCF, keypoint sites, actuator order, E_task
 points and neutral pose, so another MJCF hand needs a YAML only (dex-retargeting style)."""
+
 from __future__ import annotations
 
 import contextlib
@@ -22,7 +23,7 @@ BASE_JOINTS = ("base_x", "base_y", "base_z", "base_rz", "base_ry", "base_rx")  #
 def resolve_pkg_path(uri: str) -> Path:
     """``pkg://PACKAGE/rel/path`` -> the file inside the installed Python package PACKAGE
     (e.g. ``pkg://gymnasium_robotics/envs/assets/hand/reach.xml``), found via importlib."""
-    rest = uri[len("pkg://"):]
+    rest = uri[len("pkg://") :]
     pkg, _, rel = rest.partition("/")
     spec = importlib.util.find_spec(pkg)
     if spec is None:
@@ -68,8 +69,9 @@ class HandMapping:
         path, d = read_yaml(path)
         raw = d.get("mjcf")
         if not isinstance(raw, str):
-            raise ConfigError("missing required key" if raw is None else f"expected a string, got {raw!r}",
-                              path, "mjcf")
+            raise ConfigError(
+                "missing required key" if raw is None else f"expected a string, got {raw!r}", path, "mjcf"
+            )
         try:
             mjcf = resolve_pkg_path(raw) if raw.startswith("pkg://") else Path(raw).expanduser()
         except FileNotFoundError as e:
@@ -79,11 +81,11 @@ class HandMapping:
             mjcf = next((c for c in cand if c.is_file()), cand[0])
         mapping = build(cls, {**d, "mjcf": mjcf.resolve()}, path)
         if len(mapping.keypoints) != sk.N_JOINTS:
-            raise ConfigError(f"must list {sk.N_JOINTS} entries in MANO order, got {len(mapping.keypoints)}",
-                              path, "keypoints")
+            raise ConfigError(
+                f"must list {sk.N_JOINTS} entries in MANO order, got {len(mapping.keypoints)}", path, "keypoints"
+            )
         if len(mapping.tip_points) != 5:
-            raise ConfigError(f"must list 5 entries (thumb..pinky), got {len(mapping.tip_points)}", path,
-                              "tip_points")
+            raise ConfigError(f"must list 5 entries (thumb..pinky), got {len(mapping.tip_points)}", path, "tip_points")
         return mapping
 
 
@@ -220,16 +222,29 @@ class HandModel:
             root.quat = [1.0, 0.0, 0.0, 0.0]
         base = spec.worldbody.add_body(name="hr_base", pos=mp.base_pos)
         chain = base
-        for jn, (jt, axis, rng) in zip(BASE_JOINTS, [
-            ("slide", [1, 0, 0], [-0.3, 0.3]), ("slide", [0, 1, 0], [-0.3, 0.3]), ("slide", [0, 0, 1], [-0.3, 0.3]),
-            ("hinge", [0, 0, 1], [-np.pi, np.pi]), ("hinge", [0, 1, 0], [-1.5, 1.5]), ("hinge", [1, 0, 0], [-np.pi, np.pi]),
-        ]):
+        for jn, (jt, axis, rng) in zip(
+            BASE_JOINTS,
+            [
+                ("slide", [1, 0, 0], [-0.3, 0.3]),
+                ("slide", [0, 1, 0], [-0.3, 0.3]),
+                ("slide", [0, 0, 1], [-0.3, 0.3]),
+                ("hinge", [0, 0, 1], [-np.pi, np.pi]),
+                ("hinge", [0, 1, 0], [-1.5, 1.5]),
+                ("hinge", [1, 0, 0], [-np.pi, np.pi]),
+            ],
+        ):
             if jn != "base_x":
                 chain = chain.add_body(name=f"hr_{jn}")
             chain.mass, chain.inertia = 0.05, [1e-5, 1e-5, 1e-5]
             chain.explicitinertial = True
-            chain.add_joint(name=jn, type=getattr(mujoco.mjtJoint, f"mjJNT_{jt.upper()}"), axis=axis, range=rng,
-                            damping=5.0 if jt == "slide" else 1.0, limited=mujoco.mjtLimited.mjLIMITED_TRUE)
+            chain.add_joint(
+                name=jn,
+                type=getattr(mujoco.mjtJoint, f"mjJNT_{jt.upper()}"),
+                axis=axis,
+                range=rng,
+                damping=5.0 if jt == "slide" else 1.0,
+                limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+            )
         frame = chain.add_frame(quat=mp.base_quat)
         with _quiet_empty_prefix():  # names are kept on purpose
             frame.attach_body(root, "", "")
@@ -326,7 +341,7 @@ class HandModel:
 
     def object_pose(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         a = self.object_qposadr
-        return data.qpos[a:a + 3].copy(), data.qpos[a + 3:a + 7].copy()
+        return data.qpos[a : a + 3].copy(), data.qpos[a + 3 : a + 7].copy()
 
     def describe(self) -> dict:
         m = self.model
@@ -340,8 +355,13 @@ class HandModel:
             "keypoints": {sk.JOINT_NAMES[i]: n for i, n in enumerate(self.kp_site_names)},
             "task_points": [self.palm_site_name] + list(self.tip_site_names),
             "objects": [
-                {"name": m.body(m.geom_bodyid[g]).name, "geom": m.geom(g).name,
-                 "type": mujoco.mjtGeom(m.geom_type[g]).name[7:].lower(), "size": m.geom_size[g].tolist()}
-                for g in range(m.ngeom) if m.geom_bodyid[g] == self.object_body or m.geom(g).name == "table"
+                {
+                    "name": m.body(m.geom_bodyid[g]).name,
+                    "geom": m.geom(g).name,
+                    "type": mujoco.mjtGeom(m.geom_type[g]).name[7:].lower(),
+                    "size": m.geom_size[g].tolist(),
+                }
+                for g in range(m.ngeom)
+                if m.geom_bodyid[g] == self.object_body or m.geom(g).name == "table"
             ],
         }

@@ -5,6 +5,7 @@ keypoints (weighted as in E_p, eq. 5), warm-started from the previous frame, cla
 limits.  Jacobians are assembled analytically from MuJoCo's joint axes and anchors (one numpy call
 for all sites) instead of one ``mj_jacSite`` call per keypoint.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -179,7 +180,7 @@ class IKSolver:
         w2 = np.tile(self.w**2, 3)  # rows ordered (xyz, keypoint)
         diag = np.diag_indices(hand.n_act)
         it = 0
-        for it in range(1, n_it + 1):
+        for it in range(1, n_it + 1):  # noqa: B007 - it is the iteration count used after the loop
             p = self._fk(q)
             e = (xp - p).T.reshape(-1)
             J = self._jacobian(p)
@@ -202,11 +203,13 @@ def euler_zyx_to_matrix(a: np.ndarray) -> np.ndarray:
     """R = Rz(a0)·Ry(a1)·Rx(a2): the base hinges z, y, x in chain order (scipy's 'ZYX', 20x faster here)."""
     cz, cy, cx = np.cos(a)
     sz, sy, sx = np.sin(a)
-    return np.array([
-        [cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx],
-        [sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx],
-        [-sy, cy * sx, cy * cx],
-    ])
+    return np.array(
+        [
+            [cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx],
+            [sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx],
+            [-sy, cy * sx, cy * cx],
+        ]
+    )
 
 
 def matrix_to_euler_zyx(r: np.ndarray) -> np.ndarray:

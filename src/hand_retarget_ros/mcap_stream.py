@@ -16,17 +16,17 @@ from mcap.exceptions import EndOfFile
 from mcap.records import Footer
 from mcap.stream_reader import StreamReader
 
-__all__ = ['MCAP_MAGIC', 'is_complete_mcap', 'is_mcap', 'stream_records']
+__all__ = ["MCAP_MAGIC", "is_complete_mcap", "is_mcap", "stream_records"]
 
 #: The 8 bytes an MCAP file starts and ends with.
-MCAP_MAGIC = b'\x89MCAP0\r\n'
+MCAP_MAGIC = b"\x89MCAP0\r\n"
 _FOOTER_AND_MAGIC = 37  # footer record (opcode, length, 3 fields) + closing magic
 
 
 def is_mcap(path: Path) -> bool:
     """True when the file starts with the MCAP magic."""
     try:
-        with path.open('rb') as stream:
+        with path.open("rb") as stream:
             return stream.read(len(MCAP_MAGIC)) == MCAP_MAGIC
     except OSError:
         return False
@@ -38,12 +38,12 @@ def is_complete_mcap(path: Path) -> bool:
         size = path.stat().st_size
         if size < len(MCAP_MAGIC) + _FOOTER_AND_MAGIC:
             return False
-        with path.open('rb') as f:
+        with path.open("rb") as f:
             if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
                 return False
             f.seek(-_FOOTER_AND_MAGIC, 2)
             tail = f.read(_FOOTER_AND_MAGIC)
-        return tail[-len(MCAP_MAGIC):] == MCAP_MAGIC and tail[0] == 0x02
+        return tail[-len(MCAP_MAGIC) :] == MCAP_MAGIC and tail[0] == 0x02
     except OSError:
         return False
 
@@ -56,13 +56,13 @@ def stream_records(path: Path, on_record: Callable[[Any], None]) -> str | None:
     """
     footer = False
     try:
-        with path.open('rb') as stream:
+        with path.open("rb") as stream:
             for record in StreamReader(stream, validate_crcs=True, record_size_limit=1 << 31).records:
                 if isinstance(record, Footer):
                     footer = True
                 on_record(record)
     except (EndOfFile, EOFError, struct.error):
-        return 'file ends mid-record (truncated)'
+        return "file ends mid-record (truncated)"
     except Exception as err:  # noqa: BLE001 - corrupt data ends the stream at that point
-        return f'{type(err).__name__}: {err}' if str(err) else type(err).__name__
-    return None if footer else 'no footer (recording not closed)'
+        return f"{type(err).__name__}: {err}" if str(err) else type(err).__name__
+    return None if footer else "no footer (recording not closed)"

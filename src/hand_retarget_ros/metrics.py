@@ -1,5 +1,6 @@
 """Grasp metrics of the paper's §6.2 (docs/contracts.md §7): lifting frames, sequence of interest, lifting
 ratio, trajectory success."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -31,8 +32,7 @@ def scored_frames(frame_t: np.ndarray, last_skeleton_t: float | None, tail: floa
     return int(np.searchsorted(np.asarray(frame_t, float), last_skeleton_t + tail, side="right"))
 
 
-def episode_metrics(object_z: np.ndarray, rest_z: float, contact: np.ndarray, cfg: MetricsConfig | None = None
-                    ) -> dict:
+def episode_metrics(object_z: np.ndarray, rest_z: float, contact: np.ndarray, cfg: MetricsConfig | None = None) -> dict:
     """Metrics of one trajectory: object_z (T,) object centre height; contact (T, 6) distances of
     palm + 5 tips to the object surface (palm first)."""
     cfg = cfg or MetricsConfig()
@@ -40,8 +40,15 @@ def episode_metrics(object_z: np.ndarray, rest_z: float, contact: np.ndarray, cf
     contact = np.asarray(contact, float)
     t_len = len(object_z)
     if t_len == 0:
-        return {"frames": 0, "interest_frames": 0, "lifting_frames": 0, "lifting_ratio": 0.0, "success": False,
-                "max_lift": 0.0, "interest_start": None}
+        return {
+            "frames": 0,
+            "interest_frames": 0,
+            "lifting_frames": 0,
+            "lifting_ratio": 0.0,
+            "success": False,
+            "max_lift": 0.0,
+            "interest_start": None,
+        }
     height = object_z - rest_z
     touching = contact < cfg.touch
     above = height > cfg.lifted

@@ -3,6 +3,7 @@
 Closed-form per primitive instead of ``mj_geomDistance``: one numpy call covers every particle's six
 points, where MuJoCo would need one Python call per point pair.
 """
+
 from __future__ import annotations
 
 import numpy as np

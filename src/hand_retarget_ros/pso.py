@@ -4,6 +4,7 @@ The paper's eq. 2 prints p·v; the update is p + v.  Settings follow the authors
 φp 0.3, φg 0.7, particles in a box of ±20 % of each actuator's range around the IK solution,
 clamped there, stop when the best fitness improves by less than 1e-4.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -36,8 +37,14 @@ class PSOConfig:
     seed: int | None = 0
 
     def __post_init__(self):
-        for name, low in (("swarm", 1), ("iterations", 0), ("patience", 1), ("gate_tips", 0), ("gated_swarm", 1),
-                          ("gated_iterations", 0)):
+        for name, low in (
+            ("swarm", 1),
+            ("iterations", 0),
+            ("patience", 1),
+            ("gate_tips", 0),
+            ("gated_swarm", 1),
+            ("gated_iterations", 0),
+        ):
             v = getattr(self, name)
             if not v >= low:
                 raise ValueError(f"{name} must be >= {low}, got {v}")
@@ -99,7 +106,7 @@ def pso_minimize(
     gbest_aux = None if aux is None else aux[g].copy()
     history = [gbest_f]
     stall, t = 0, 0
-    for t in range(1, iters + 1):
+    for t in range(1, iters + 1):  # noqa: B007 - t is the iteration count returned below
         rp, rg = rng.random(p.shape), rng.random(p.shape)
         v = cfg.inertia * v + cfg.phi_p * rp * (pbest - p) + cfg.phi_g * rg * (gbest - p)  # eq. 1
         p = np.clip(p + v, lower, upper)  # eq. 2 (p + v), clamped to the box
@@ -172,8 +179,13 @@ class HybridPSO:
     State kept between frames: the random generator and ``previous`` (the last best, seeded into the swarm).
     """
 
-    def __init__(self, hand: HandModel, evaluator: Evaluator, weights: EnergyWeights | None = None,
-                 config: PSOConfig | None = None):
+    def __init__(
+        self,
+        hand: HandModel,
+        evaluator: Evaluator,
+        weights: EnergyWeights | None = None,
+        config: PSOConfig | None = None,
+    ):
         self.hand = hand
         self.evaluator = evaluator
         self.w = weights or EnergyWeights()
@@ -188,8 +200,14 @@ class HybridPSO:
         """E (eq. 3) for this frame's rescaled skeleton; ``weights`` default to this optimiser's."""
         return Objective(self.hand, self.evaluator, x_prime, weights or self.w, self.previous)
 
-    def refine(self, x_prime: np.ndarray, center: np.ndarray, state: np.ndarray,
-               weights: EnergyWeights | None = None, half: np.ndarray | None = None) -> HybridResult:
+    def refine(
+        self,
+        x_prime: np.ndarray,
+        center: np.ndarray,
+        state: np.ndarray,
+        weights: EnergyWeights | None = None,
+        half: np.ndarray | None = None,
+    ) -> HybridResult:
         """Optimise around ``center`` (the IK actions) from sim ``state``; x_prime is the rescaled skeleton.
 
         ``weights`` and ``half`` (the box half-width per actuator) override this optimiser's for this call
@@ -211,5 +229,13 @@ class HybridPSO:
             init = np.stack([center, np.clip(self.previous, lo, hi)])
         res = pso_minimize(f.evaluate, lo, hi, cfg, self.rng, init=init, swarm=swarm, iterations=iters)
         self.previous = res.best.copy()
-        return HybridResult(res.best, res.best_fitness, float(at_center.fitness[0]), res.iterations,
-                            1 + res.evaluations, gated, res.best_aux, sd.copy())
+        return HybridResult(
+            res.best,
+            res.best_fitness,
+            float(at_center.fitness[0]),
+            res.iterations,
+            1 + res.evaluations,
+            gated,
+            res.best_aux,
+            sd.copy(),
+        )

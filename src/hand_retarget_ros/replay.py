@@ -1,5 +1,6 @@
 """Offline replay: a bag's skeleton stream -> IK / PSO / Hybrid PSO -> simulated hand -> output bag
 + grasp metrics.  The simulator steps at the bag's rate (stamp differences)."""
+
 from __future__ import annotations
 
 import logging
@@ -14,6 +15,7 @@ from . import skeleton as sk
 from .bag_read import SkeletonBag, read_skeleton_bag
 from .bag_types import BagError
 from .bag_write import BagWriter
+from .config import DEFAULT_HAND
 from .hand_model import HandModel
 from .metrics import MetricsConfig, episode_metrics
 from .retarget import RetargetConfig, Retargeter
@@ -27,7 +29,7 @@ log = logging.getLogger("hand_retarget_ros.replay")
 
 @dataclass
 class ReplayOptions:
-    hand: str = "hands/mpl_right.yaml"
+    hand: str = DEFAULT_HAND
     scene: SceneConfig = field(default_factory=SceneConfig)
     camera: sk.CameraExtrinsics = field(default_factory=sk.CameraExtrinsics)
     retarget: RetargetConfig = field(default_factory=RetargetConfig)
@@ -99,36 +101,42 @@ def replay_frames(bag: SkeletonBag, opts: ReplayOptions, writer: BagWriter | Non
         obj_z[k] = obj_pos_now[2]
         contact[k] = sim.contact_distances()
         if video is not None:
-            video.add(sim.data, f"{opts.retarget.method}  t={k / bag.rate_hz:4.2f}s  lift={100 * (obj_z[k] - sim.object_rest_z):+.1f}cm")
+            lift_cm = 100 * (obj_z[k] - sim.object_rest_z)
+            video.add(sim.data, f"{opts.retarget.method}  t={k / bag.rate_hz:4.2f}s  lift={lift_cm:+.1f}cm")
         if writer is not None:
             q, qd = sim.joint_state()
             writer.write_joint_state("/hand_model/actions", fr.stamp_ns, hand.actuator_names, actions)
             writer.write_joint_state("/hand_model/joint_states", fr.stamp_ns, hand.actuator_names, q, qd)
             writer.write_pose_array("/hand_model/keypoints", fr.stamp_ns, sim.keypoints(), "world")
             writer.write_pose_stamped("/object/pose", fr.stamp_ns, obj_pos_now, obj_quat_now, "world")
-            writer.write_float_array("/hand_model/contact_distances", fr.stamp_ns, contact[k], label="palm,thumb,index,middle,ring,pinky")
+            writer.write_float_array(
+                "/hand_model/contact_distances", fr.stamp_ns, contact[k], label="palm,thumb,index,middle,ring,pinky"
+            )
     wall = time.perf_counter() - t0
     rt.close()
     if video is not None:
         video.close()
         log.info("wrote %s (%d frames)", opts.video, video.frames)
     m = episode_metrics(obj_z, sim.object_rest_z, contact, opts.metrics)
-    m.update({
-        "fps": n / wall if wall > 0 else float("inf"),
-        "skipped_frames": skipped,
-        "empty_frames": empty,
-        "method": opts.retarget.method,
-        "eval": opts.retarget.eval_mode,
-        "mean_pso_iterations": iters / max(1, n - skipped - empty),
-        "evaluations": evals,
-        "gated_frames": int(gated),
-        "sim_resets": sim.resets,
-    })
+    m.update(
+        {
+            "fps": n / wall if wall > 0 else float("inf"),
+            "skipped_frames": skipped,
+            "empty_frames": empty,
+            "method": opts.retarget.method,
+            "eval": opts.retarget.eval_mode,
+            "mean_pso_iterations": iters / max(1, n - skipped - empty),
+            "evaluations": evals,
+            "gated_frames": int(gated),
+            "sim_resets": sim.resets,
+        }
+    )
     return ReplayResult(m, obj_z, contact, acts)
 
 
-def replay_bag(in_bag: str | Path, out_bag: str | Path | None, opts: ReplayOptions, overwrite: bool = False
-               ) -> ReplayResult:
+def replay_bag(
+    in_bag: str | Path, out_bag: str | Path | None, opts: ReplayOptions, overwrite: bool = False
+) -> ReplayResult:
     bag = read_skeleton_bag(in_bag, opts.skeleton_topic, opts.object_topic)
     if not bag.frames:
         raise BagError(f"{in_bag}: topic {opts.skeleton_topic} has no messages")

@@ -1,5 +1,6 @@
 """One retargeting path, shared by the replay CLI and the live retarget node: IK, then (optionally)
 Hybrid PSO (Algorithm 1) or plain PSO around the previous solution (``Retargeter``)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace

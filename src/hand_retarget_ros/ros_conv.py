@@ -3,6 +3,7 @@
 Only message packages are imported here, never rclpy: the helpers are plain functions that the
 nodes and the tests share. Stamps are integer nanoseconds since the epoch throughout the package.
 """
+
 from __future__ import annotations
 
 from collections.abc import Sequence
@@ -55,8 +56,9 @@ def pose_array_to_points(msg: PoseArray) -> np.ndarray:
     return out
 
 
-def joint_state(names: Sequence[str], position: np.ndarray, stamp_ns: int, velocity: np.ndarray | None = None,
-                frame_id: str = "") -> JointState:
+def joint_state(
+    names: Sequence[str], position: np.ndarray, stamp_ns: int, velocity: np.ndarray | None = None, frame_id: str = ""
+) -> JointState:
     msg = JointState(header=header(stamp_ns, frame_id))
     msg.name = list(names)
     msg.position = np.asarray(position, dtype=np.float64).tolist()
@@ -113,4 +115,4 @@ def image_to_numpy(msg: Image, dtype: np.dtype | type = np.uint8, channels: int 
     a = np.frombuffer(msg.data, dtype=dtype)
     shape = (msg.height, msg.step // (np.dtype(dtype).itemsize * channels))
     a = a.reshape(shape + ((channels,) if channels > 1 else ()))
-    return a[:, :msg.width]
+    return a[:, : msg.width]

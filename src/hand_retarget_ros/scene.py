@@ -1,4 +1,5 @@
 """Task scene: table and object, configurable from YAML, added to a hand's MjSpec."""
+
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
@@ -83,21 +84,46 @@ def add_scene(spec: mujoco.MjSpec, cfg: SceneConfig) -> None:
     wb = spec.worldbody
     hs = cfg.table_half_size
     wb.add_geom(
-        name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=hs, pos=[0, 0, cfg.table_height - hs[2]],
-        friction=cfg.table_friction, contype=1, conaffinity=1, rgba=[0.45, 0.35, 0.25, 1],
-        solref=[0.004, 1], solimp=[0.95, 0.99, 0.001, 0.5, 2],
+        name="table",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=hs,
+        pos=[0, 0, cfg.table_height - hs[2]],
+        friction=cfg.table_friction,
+        contype=1,
+        conaffinity=1,
+        rgba=[0.45, 0.35, 0.25, 1],
+        solref=[0.004, 1],
+        solimp=[0.95, 0.99, 0.001, 0.5, 2],
     )
-    wb.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[2, 2, 0.1], pos=[0, 0, cfg.table_height - 0.75],
-                contype=1, conaffinity=1, rgba=[0.3, 0.3, 0.3, 1])
+    wb.add_geom(
+        name="floor",
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[2, 2, 0.1],
+        pos=[0, 0, cfg.table_height - 0.75],
+        contype=1,
+        conaffinity=1,
+        rgba=[0.3, 0.3, 0.3, 1],
+    )
     o = cfg.object
     body = wb.add_body(name="object", pos=cfg.object_pos(), quat=o.quat)
     body.add_freejoint(name="object_free")
-    gtype = {"sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
-             "box": mujoco.mjtGeom.mjGEOM_BOX}[o.shape]
+    gtype = {
+        "sphere": mujoco.mjtGeom.mjGEOM_SPHERE,
+        "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
+        "box": mujoco.mjtGeom.mjGEOM_BOX,
+    }[o.shape]
     size = list(o.size) + [0.0] * (3 - len(o.size))
     body.add_geom(
-        name="object_geom", type=gtype, size=size, mass=o.mass, friction=o.friction,
-        contype=1, conaffinity=3, condim=6, rgba=[0.2, 0.5, 0.9, 1],  # 6: rolling friction stops a rolling ball
-        solref=[0.004, 1], solimp=[0.95, 0.99, 0.001, 0.5, 2],
+        name="object_geom",
+        type=gtype,
+        size=size,
+        mass=o.mass,
+        friction=o.friction,
+        contype=1,
+        conaffinity=3,
+        condim=6,
+        rgba=[0.2, 0.5, 0.9, 1],  # 6: rolling friction stops a rolling ball
+        solref=[0.004, 1],
+        solimp=[0.95, 0.99, 0.001, 0.5, 2],
     )
     wb.add_camera(name="overview", pos=[0.0, 0.55, 0.5], xyaxes=[-1, 0, 0, 0, -0.6, 0.8])

@@ -1,4 +1,5 @@
 """MuJoCo scene wrapper shared by the replay CLI, the sim node and the evaluators."""
+
 from __future__ import annotations
 
 import mujoco
@@ -14,11 +15,14 @@ FULL_STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
 def quat_to_mat(q: np.ndarray) -> np.ndarray:
     """Rotation matrices (..., 3, 3) of unit quaternions (..., 4) in MuJoCo's (w, x, y, z) order."""
     w, x, y, z = np.moveaxis(np.asarray(q, float), -1, 0)
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-    ], -2)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        -2,
+    )
 
 
 class Simulator:
@@ -47,9 +51,9 @@ class Simulator:
         d.ctrl[self.hand.act_ids] = a
         adr = self.hand.object_qposadr
         if object_pos is not None:
-            d.qpos[adr:adr + 3] = object_pos
+            d.qpos[adr : adr + 3] = object_pos
         if object_quat is not None:
-            d.qpos[adr + 3:adr + 7] = np.asarray(object_quat) / np.linalg.norm(object_quat)
+            d.qpos[adr + 3 : adr + 7] = np.asarray(object_quat) / np.linalg.norm(object_quat)
         mujoco.mj_forward(m, d)
         self.object_rest_z = float(d.qpos[adr + 2])
 
@@ -62,8 +66,14 @@ class Simulator:
         for _ in range(n):
             mujoco.mj_step(self.model, self.data)
         w = self.data.warning
-        bad = any(w[k].number > 0 for k in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
-                                               mujoco.mjtWarning.mjWARN_BADQVEL))  # MuJoCo auto-resets on these
+        bad = any(
+            w[k].number > 0
+            for k in (
+                mujoco.mjtWarning.mjWARN_BADQACC,
+                mujoco.mjtWarning.mjWARN_BADQPOS,
+                mujoco.mjtWarning.mjWARN_BADQVEL,
+            )
+        )  # MuJoCo auto-resets on these
         if bad or not np.isfinite(self.data.qpos).all():
             ctrl = self.data.ctrl.copy()
             self.reset()
@@ -91,8 +101,9 @@ class Simulator:
     def signed_distances(self) -> np.ndarray:
         """Signed distance of palm centre + 5 fingertips to the object surface (6,)."""
         pos, quat = self.object_pose()
-        return signed_distance(self.hand.task_points(self.data), self.hand.object_shape, self.hand.object_size,
-                               pos, quat_to_mat(quat))
+        return signed_distance(
+            self.hand.task_points(self.data), self.hand.object_shape, self.hand.object_size, pos, quat_to_mat(quat)
+        )
 
     def contact_distances(self) -> np.ndarray:
         """/hand_model/contact_distances: signed distance, ω_cost·d_max when beyond d_max (docs/contracts.md §2)."""

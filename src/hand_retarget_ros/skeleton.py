@@ -3,6 +3,7 @@
 Joint order is MANO / MediaPipe (21 joints): 0 wrist; thumb 1 CMC, 2 MCP, 3 IP, 4 tip; index 5-8;
 middle 9-12; ring 13-16; pinky 17-20.  All functions accept leading batch dimensions.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -17,11 +18,26 @@ N_ANGLES = 15
 
 JOINT_NAMES: tuple[str, ...] = (
     "wrist",
-    "thumb_cmc", "thumb_mcp", "thumb_ip", "thumb_tip",
-    "index_mcp", "index_pip", "index_dip", "index_tip",
-    "middle_mcp", "middle_pip", "middle_dip", "middle_tip",
-    "ring_mcp", "ring_pip", "ring_dip", "ring_tip",
-    "pinky_mcp", "pinky_pip", "pinky_dip", "pinky_tip",
+    "thumb_cmc",
+    "thumb_mcp",
+    "thumb_ip",
+    "thumb_tip",
+    "index_mcp",
+    "index_pip",
+    "index_dip",
+    "index_tip",
+    "middle_mcp",
+    "middle_pip",
+    "middle_dip",
+    "middle_tip",
+    "ring_mcp",
+    "ring_pip",
+    "ring_dip",
+    "ring_tip",
+    "pinky_mcp",
+    "pinky_pip",
+    "pinky_dip",
+    "pinky_tip",
 )
 FINGERS: tuple[str, ...] = ("thumb", "index", "middle", "ring", "pinky")
 FINGER_JOINTS = np.array([[1, 2, 3, 4], [5, 6, 7, 8], [9, 10, 11, 12], [13, 14, 15, 16], [17, 18, 19, 20]])
@@ -88,9 +104,14 @@ def joint_angles(joints: np.ndarray) -> np.ndarray:
     joints = np.asarray(joints)
     a = joints[..., ANGLE_TRIPLETS[:, 1], :] - joints[..., ANGLE_TRIPLETS[:, 0], :]
     b = joints[..., ANGLE_TRIPLETS[:, 2], :] - joints[..., ANGLE_TRIPLETS[:, 1], :]
-    c = np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-                  a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-                  a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], -1)
+    c = np.stack(
+        [
+            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
+        ],
+        -1,
+    )
     # atan2(|a×b|, a·b): exact near 0 and π, where arccos of a normalised dot product is not
     return np.arctan2(np.sqrt(np.einsum("...k,...k->...", c, c)), np.einsum("...k,...k->...", a, b))
 

@@ -1,4 +1,5 @@
 """Offscreen MuJoCo video of a simulated episode (MUJOCO_GL=egl), written as mp4 with OpenCV."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -11,8 +12,9 @@ import numpy as np
 class EpisodeVideo:
     """Renders the scene every ``every``-th call from a camera orbiting-free view of the object."""
 
-    def __init__(self, path: str | Path, model: mujoco.MjModel, fps: float, every: int = 1,
-                 size: tuple[int, int] = (640, 480)):
+    def __init__(
+        self, path: str | Path, model: mujoco.MjModel, fps: float, every: int = 1, size: tuple[int, int] = (640, 480)
+    ):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.renderer = mujoco.Renderer(model, size[1], size[0])

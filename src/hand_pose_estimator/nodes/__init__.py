@@ -4,6 +4,7 @@ They follow the live graph's node conventions (docs/live_graph.md) and reuse its
 parameter declared with a description, one ``cannot start: <reason>`` line and an exit code instead of
 a traceback, rate-limited logs for bad input.
 """
+
 from __future__ import annotations
 
 from rclpy.qos import qos_profile_sensor_data

@@ -10,7 +10,8 @@ Publishes ``sensor_msgs/Image`` (``16UC1``, millimetres, 0 = invalid; REP 118) o
   its random human hand shape and a random skin thickness) rendered by
   :class:`~hand_pose_estimator.depth_render.DepthRenderer` with the
   :class:`~hand_pose_estimator.depth_noise.DepthNoise` sensor model, in real time (the frame shown is the
-  one due at the wall-clock time: frames are skipped, not slowed, when rendering lags). The object rests on the table until the grasp and then moves with the hand.
+  one due at the wall-clock time: frames are skipped, not slowed, when rendering lags). The object rests on the
+  table until the grasp and then moves with the hand.
   Also publishes the ground truth on ``/hand_pose/skeleton_gt`` (PoseArray, optical frame, the image's
   stamp) and, before each pass, the object's start pose on ``/object/initial_pose`` (transient local; the
   sim resets the scene there). ``loop``: start again, with seed ``seed + pass * loop_seed_step``.
@@ -30,6 +31,7 @@ Bad frames (unreadable PNG, not 16-bit, wrong size, all zeros, an undecodable ba
 with code 2 and a ``cannot start: <reason>`` line, as do bad parameters and config files. Without ``loop``
 the node exits 0 at the end of a finite source.
 """
+
 from __future__ import annotations
 
 import sys
@@ -38,16 +40,15 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import hand_retarget_ros  # noqa: F401  (MUJOCO_GL=egl before mujoco)
 import numpy as np
 from geometry_msgs.msg import PoseArray, PoseStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 
+import hand_retarget_ros  # noqa: F401  (MUJOCO_GL=egl before mujoco)
 from hand_retarget_ros import ros_conv as rc
-from hand_retarget_ros.config import (DEFAULT_CAMERA_FRAME, DEFAULT_HAND, DEFAULT_INTRINSICS, DEFAULT_SCENE,
-                                      find_config)
+from hand_retarget_ros.config import DEFAULT_CAMERA_FRAME, DEFAULT_HAND, DEFAULT_INTRINSICS, DEFAULT_SCENE, find_config
 
 from ..frame_sources import (
     BagCameraSource,
@@ -85,32 +86,53 @@ class CameraNode(Node):
         super().__init__("camera_node", **node_kwargs)
         source = declare(self, "source", "synthetic", "synthetic | file | realsense", True)
         self.rate_hz = declare(self, "rate_hz", 30.0, "frame rate (wall clock); realsense: the stream's fps", True)
-        intr_yaml = declare(self, "intrinsics_yaml", "",
-                            "intrinsics YAML (ROS camera_calibration layout or flat fx, fy, cx, cy, width, height); "
-                            "'' = <folder>/intrinsics.yaml for a PNG folder if present, else "
-                            f"config/{DEFAULT_INTRINSICS} (realsense: the device's)", True)
+        intr_yaml = declare(
+            self,
+            "intrinsics_yaml",
+            "",
+            "intrinsics YAML (ROS camera_calibration layout or flat fx, fy, cx, cy, width, height); "
+            "'' = <folder>/intrinsics.yaml for a PNG folder if present, else "
+            f"config/{DEFAULT_INTRINSICS} (realsense: the device's)",
+            True,
+        )
         width = declare(self, "width", 0, "image width; 0 = the intrinsics' (realsense: 848)", True)
         height = declare(self, "height", 0, "image height; 0 = the intrinsics' (realsense: 480)", True)
         self.frame_id = declare(self, "frame_id", DEFAULT_CAMERA_FRAME, "frame of image and camera_info", True)
         self.loop = declare(self, "loop", False, "start again at the end of a finite source instead of exiting", True)
-        self.start_delay = declare(self, "start_delay_s", 1.0,
-                                   "wait after the initial object pose before the first frame (s)", True)
-        self.min_subscribers = declare(self, "wait_for_subscribers", 0,
-                                       "after start_delay_s, also wait until the image topic has this many "
-                                       "subscribers", True)
+        self.start_delay = declare(
+            self, "start_delay_s", 1.0, "wait after the initial object pose before the first frame (s)", True
+        )
+        self.min_subscribers = declare(
+            self,
+            "wait_for_subscribers",
+            0,
+            "after start_delay_s, also wait until the image topic has this many subscribers",
+            True,
+        )
         hand_yaml = declare(self, "hand_yaml", DEFAULT_HAND, "synthetic: hand mapping (actions, keypoints)", True)
         scene_yaml = declare(self, "scene_yaml", DEFAULT_SCENE, "synthetic: scene (object, table, camera pose)", True)
         seed = declare(self, "seed", 0, "synthetic: operator seed (object placement, motion, hand shape)", True)
         seed_step = declare(self, "loop_seed_step", 1, "synthetic: seed increment per loop pass (0 = replay)", True)
         noise_scale = declare(self, "noise_scale", 1.0, "synthetic: depth sensor noise strength; 0 = clean", True)
         max_range = declare(self, "max_range_m", 1.5, "synthetic: depth beyond this is invalid (m)", True)
-        self.publish_gt = declare(self, "publish_ground_truth", True,
-                                  "synthetic: publish /hand_pose/skeleton_gt and /object/initial_pose", True)
-        path = declare(self, "input_path", "", "file: folder of 16-bit PNGs, or a rosbag2 directory / .mcap / .db3",
-                       True)
+        self.publish_gt = declare(
+            self,
+            "publish_ground_truth",
+            True,
+            "synthetic: publish /hand_pose/skeleton_gt and /object/initial_pose",
+            True,
+        )
+        path = declare(
+            self, "input_path", "", "file: folder of 16-bit PNGs, or a rosbag2 directory / .mcap / .db3", True
+        )
         bag_topic = declare(self, "bag_topic", "/camera/depth/image_raw", "file (bag): image topic", True)
-        bag_info = declare(self, "bag_camera_info_topic", "/camera/depth/camera_info",
-                           "file (bag): CameraInfo topic for the intrinsics ('' = YAML)", True)
+        bag_info = declare(
+            self,
+            "bag_camera_info_topic",
+            "/camera/depth/camera_info",
+            "file (bag): CameraInfo topic for the intrinsics ('' = YAML)",
+            True,
+        )
         serial = declare(self, "serial", "", "realsense: device serial number ('' = the first one)", True)
 
         if source not in SOURCES:
@@ -127,26 +149,60 @@ class CameraNode(Node):
             raise ConfigError(f"max_range_m must be > 0, got {max_range}")
         self.log = LogLimiter(self.get_logger())
         self.source_name = source
-        self.source = self._open(source, intr_yaml, width, height, hand_yaml, scene_yaml, seed, seed_step,
-                                 noise_scale, max_range, path, bag_topic, bag_info, serial)
+        self.source = self._open(
+            source,
+            intr_yaml,
+            width,
+            height,
+            hand_yaml,
+            scene_yaml,
+            seed,
+            seed_step,
+            noise_scale,
+            max_range,
+            path,
+            bag_topic,
+            bag_info,
+            serial,
+        )
         self.intrinsics = self.source.intrinsics
         self.pub_img = self.create_publisher(Image, "/camera/depth/image_raw", SENSOR_QOS)
         self.pub_info = self.create_publisher(CameraInfo, "/camera/depth/camera_info", SENSOR_QOS)
         self.info = camera_info_msg(self.intrinsics, self.frame_id)
         synthetic = isinstance(self.source, SyntheticCameraSource)
-        self.pub_gt = self.create_publisher(PoseArray, "/hand_pose/skeleton_gt", 10) if synthetic and self.publish_gt \
+        self.pub_gt = (
+            self.create_publisher(PoseArray, "/hand_pose/skeleton_gt", 10) if synthetic and self.publish_gt else None
+        )
+        self.pub_init = (
+            self.create_publisher(PoseStamped, "/object/initial_pose", LATCHED_QOS)
+            if synthetic and self.publish_gt
             else None
-        self.pub_init = self.create_publisher(PoseStamped, "/object/initial_pose", LATCHED_QOS) \
-            if synthetic and self.publish_gt else None
+        )
         k = self.intrinsics
-        self.get_logger().info(f"{source}: {self.source.describe()}; {k.width}x{k.height} fx {k.fx:g} fy {k.fy:g} "
-                               f"cx {k.cx:g} cy {k.cy:g}, {self.rate_hz:g} Hz, frame {self.frame_id}")
+        self.get_logger().info(
+            f"{source}: {self.source.describe()}; {k.width}x{k.height} fx {k.fx:g} fy {k.fy:g} "
+            f"cx {k.cx:g} cy {k.cy:g}, {self.rate_hz:g} Hz, frame {self.frame_id}"
+        )
         self.published = self.skipped = self.late = 0
         self._busy_s: list[float] = []
 
-    def _open(self, source: str, intr_yaml: str, width: int, height: int, hand_yaml: str, scene_yaml: str,
-              seed: int, seed_step: int, noise_scale: float, max_range: float, path: str, bag_topic: str,
-              bag_info: str, serial: str) -> CameraSource:
+    def _open(
+        self,
+        source: str,
+        intr_yaml: str,
+        width: int,
+        height: int,
+        hand_yaml: str,
+        scene_yaml: str,
+        seed: int,
+        seed_step: int,
+        noise_scale: float,
+        max_range: float,
+        path: str,
+        bag_topic: str,
+        bag_info: str,
+        serial: str,
+    ) -> CameraSource:
         def intrinsics(default: Path | None = None) -> Intrinsics:
             p = Path(intr_yaml) if intr_yaml else default
             p = p if p is not None and p.is_file() else find_config(intr_yaml or DEFAULT_INTRINSICS)
@@ -157,15 +213,20 @@ class CameraNode(Node):
             w, h = (width, height) if width else REALSENSE_SIZE
             return RealSenseCameraSource(w, h, int(round(self.rate_hz)), serial)
         if source == "synthetic":
-            return SyntheticCameraSource(intrinsics(), hand_yaml, scene_yaml, seed, self.rate_hz, noise_scale,
-                                         seed_step, max_range)
+            return SyntheticCameraSource(
+                intrinsics(), hand_yaml, scene_yaml, seed, self.rate_hz, noise_scale, seed_step, max_range
+            )
         if not path:
             raise ConfigError("source 'file' needs parameter 'input_path' (a PNG folder or a bag)")
         p = Path(path).expanduser()
         if not p.exists():
             raise SourceError(f"{p}: no such file or folder")
-        if p.is_dir() and not (p / "metadata.yaml").is_file() and not any(p.glob("*.mcap")) \
-                and not any(p.glob("*.db3")):
+        if (
+            p.is_dir()
+            and not (p / "metadata.yaml").is_file()
+            and not any(p.glob("*.mcap"))
+            and not any(p.glob("*.db3"))
+        ):
             return FolderCameraSource(p, intrinsics(p / "intrinsics.yaml"))
         return BagCameraSource(p, bag_topic, bag_info, intrinsics())
 
@@ -210,16 +271,20 @@ class CameraNode(Node):
             t_wait = time.monotonic()
             while self.pub_img.get_subscription_count() < self.min_subscribers:
                 if time.monotonic() - t_wait > 5.0:
-                    self.get_logger().info(f"waiting for {self.min_subscribers} subscribers of the depth image "
-                                           f"({self.pub_img.get_subscription_count()} now)")
+                    self.get_logger().info(
+                        f"waiting for {self.min_subscribers} subscribers of the depth image "
+                        f"({self.pub_img.get_subscription_count()} now)"
+                    )
                     t_wait = time.monotonic()
                 ex.spin_once(timeout_sec=0.02)
             while True:
                 self._play_pass(n, period, wait_until, ex)
                 length = self.source.length
                 late = f", {self.late} skipped to keep real time" if self.late else ""
-                self.get_logger().info(f"pass {n + 1}: published {self.published} frames, skipped "
-                                       f"{self.skipped} bad ones" + (f" of {length}" if length else "") + late)
+                self.get_logger().info(
+                    f"pass {n + 1}: published {self.published} frames, skipped "
+                    f"{self.skipped} bad ones" + (f" of {length}" if length else "") + late
+                )
                 if length is None or not self.loop:
                     break
                 n += 1

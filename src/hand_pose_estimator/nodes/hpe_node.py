@@ -17,6 +17,7 @@ camera_info, a truncated buffer, all zeros, or no camera_info yet — are logged
 reason) and skipped: nothing is published for them. A missing or broken checkpoint stops the node at
 start (``cannot start: ...``, exit code 2).
 """
+
 from __future__ import annotations
 
 import sys
@@ -43,8 +44,12 @@ from ..intrinsics import Intrinsics
 from . import SENSOR_QOS, ConfigError, LogLimiter, declare, run_node
 
 #: sensor-data QoS (best effort, volatile) keeping only the newest depth frame
-NEWEST_SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
-                               durability=DurabilityPolicy.VOLATILE)
+NEWEST_SENSOR_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
 
 
 def depth_from_image(msg: Image, info: Intrinsics | None) -> tuple[np.ndarray | None, str | None]:
@@ -77,15 +82,27 @@ class HPENode(Node):
     def __init__(self, **node_kwargs: Any) -> None:
         """``node_kwargs`` go to ``rclpy.node.Node`` (context, parameter_overrides, ...)."""
         super().__init__("hpe_node", **node_kwargs)
-        ck = declare(self, "checkpoint", "", f"HandPoseNet checkpoint (train-hpe); '' = the shipped "
-                     f"{DEFAULT_CHECKPOINT.name}", True)
+        ck = declare(
+            self,
+            "checkpoint",
+            "",
+            f"HandPoseNet checkpoint (train-hpe); '' = the shipped {DEFAULT_CHECKPOINT.name}",
+            True,
+        )
         device = declare(self, "device", "cpu", "torch device: cpu | cuda", True)
         threads = declare(self, "threads", 1, "torch intra-op threads (1: ~the 10 ms/frame budget on one core)", True)
-        refine = declare(self, "refine", True, "second pass around the first estimate (DeepPrior++-style "
-                         "centre refinement: -0.4 mm error for +2.6 ms; bench_hpe)", True)
+        refine = declare(
+            self,
+            "refine",
+            True,
+            "second pass around the first estimate (DeepPrior++-style "
+            "centre refinement: -0.4 mm error for +2.6 ms; bench_hpe)",
+            True,
+        )
         rate = declare(self, "diagnostics_rate_hz", 1.0, "/diagnostics rate")
-        self.marker_radius = declare(self, "marker_radius", 0.007,
-                                     "radius of the joint spheres in /hand_pose/markers (m)")
+        self.marker_radius = declare(
+            self, "marker_radius", 0.007, "radius of the joint spheres in /hand_pose/markers (m)"
+        )
         self.publish_markers = declare(self, "publish_markers", True, "publish /hand_pose/markers")
         if device not in ("cpu", "cuda"):
             raise ConfigError(f"device must be cpu or cuda, got {device!r}")
@@ -112,9 +129,11 @@ class HPENode(Node):
         self.create_subscription(CameraInfo, "/camera/depth/camera_info", self._on_info, SENSOR_QOS)
         self.create_subscription(Image, "/camera/depth/image_raw", self._on_image, NEWEST_SENSOR_QOS)
         self.create_timer(1.0 / rate, self._publish_diagnostics)
-        self.get_logger().info(f"HandPoseNet {self.est.path.name} ({self.est.size} px crops, cube "
-                               f"{self.est.cube_mm:g} mm, refine {self.est.refine}) on {device} x{threads}; "
-                               f"waiting for /camera/depth/image_raw")
+        self.get_logger().info(
+            f"HandPoseNet {self.est.path.name} ({self.est.size} px crops, cube "
+            f"{self.est.cube_mm:g} mm, refine {self.est.refine}) on {device} x{threads}; "
+            f"waiting for /camera/depth/image_raw"
+        )
 
     def _on_info(self, msg: CameraInfo) -> None:
         k, err = intrinsics_from_camera_info(msg)
@@ -146,8 +165,15 @@ class HPENode(Node):
         total = (time.perf_counter() - t0) * 1e3
         self.last_total_ms = total
         self.last_hand = p is not None
-        self.frames.append((time.monotonic(), total, p.preprocess_ms if p else float("nan"),
-                            p.network_ms if p else float("nan"), p is not None))
+        self.frames.append(
+            (
+                time.monotonic(),
+                total,
+                p.preprocess_ms if p else float("nan"),
+                p.network_ms if p else float("nan"),
+                p is not None,
+            )
+        )
 
     def _markers(self, pts: np.ndarray, header) -> MarkerArray:
         arr = MarkerArray()
@@ -176,9 +202,11 @@ class HPENode(Node):
         while self.frames and now - self.frames[0][0] > period:
             self.frames.popleft()
         f = np.array([x[1:] for x in self.frames], float).reshape(-1, 4)
+
         def mean(c: int) -> float:
             ok = f[:, c][np.isfinite(f[:, c])]
             return float(ok.mean()) if ok.size else float("nan")
+
         if self.info is None:
             state, level = "waiting for camera_info", DiagnosticStatus.WARN
         elif not len(f):
@@ -188,12 +216,19 @@ class HPENode(Node):
         else:
             state, level = "no hand", DiagnosticStatus.OK
         st = DiagnosticStatus(name="hpe_node", hardware_id=self.est.path.name, level=level, message=state)
-        st.values = [KeyValue(key=k, value=v) for k, v in (
-            ("frame_rate_hz", f"{len(f) / period:.1f}"), ("total_ms", f"{mean(0):.3f}"),
-            ("preprocess_ms", f"{mean(1):.3f}"), ("network_ms", f"{mean(2):.3f}"),
-            ("last_total_ms", f"{self.last_total_ms:.3f}"),
-            ("hand_rate", f"{float(f[:, 3].mean()) if len(f) else float('nan'):.3f}"),
-            ("skipped_frames", str(self.skipped)), ("checkpoint", str(self.est.path)))]
+        st.values = [
+            KeyValue(key=k, value=v)
+            for k, v in (
+                ("frame_rate_hz", f"{len(f) / period:.1f}"),
+                ("total_ms", f"{mean(0):.3f}"),
+                ("preprocess_ms", f"{mean(1):.3f}"),
+                ("network_ms", f"{mean(2):.3f}"),
+                ("last_total_ms", f"{self.last_total_ms:.3f}"),
+                ("hand_rate", f"{float(f[:, 3].mean()) if len(f) else float('nan'):.3f}"),
+                ("skipped_frames", str(self.skipped)),
+                ("checkpoint", str(self.est.path)),
+            )
+        ]
         arr = DiagnosticArray(header=rc.header(self.get_clock().now().nanoseconds))
         arr.status = [st]
         self.pub_diag.publish(arr)

@@ -9,12 +9,28 @@ pip-only world (no ``ros2 launch``; ``launch/teleop.launch.py`` starts the same 
 
 Argument parsing and printing are the CLI's (``hand_retarget_ros.cli_teleop``); benches import from here.
 """
+
 from .analysis import analyse_bag, live_retarget_config
 from .graph import GRAPH, GT_TOPIC, Graph, NodeSpec, RunInputs
 from .options import SOURCES, TeleopError, TeleopOptions
 from .processes import CLEAN_EXIT, config_dir, node_command, ros_env
 from .session import Teleop, run_live
 
-__all__ = ['CLEAN_EXIT', 'GRAPH', 'GT_TOPIC', 'Graph', 'NodeSpec', 'RunInputs', 'SOURCES', 'Teleop', 'TeleopError',
-           'TeleopOptions', 'analyse_bag', 'config_dir', 'live_retarget_config', 'node_command', 'ros_env',
-           'run_live']
+__all__ = [
+    "CLEAN_EXIT",
+    "GRAPH",
+    "GT_TOPIC",
+    "Graph",
+    "NodeSpec",
+    "RunInputs",
+    "SOURCES",
+    "Teleop",
+    "TeleopError",
+    "TeleopOptions",
+    "analyse_bag",
+    "config_dir",
+    "live_retarget_config",
+    "node_command",
+    "ros_env",
+    "run_live",
+]

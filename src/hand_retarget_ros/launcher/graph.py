@@ -5,6 +5,7 @@ Everything else in the launcher (process supervision, readiness checks, the reco
 ``--param NODE:...`` check) reads :data:`GRAPH`; ``launch/teleop.launch.py`` and setup.py's console_scripts
 are tested against it (test/test_packaging.py).
 """
+
 from __future__ import annotations
 
 import json
@@ -15,10 +16,10 @@ from typing import Any
 
 from .options import CAMERA_SOURCES, SOURCES, TeleopOptions
 
-GT_TOPIC = '/hand_pose/skeleton_gt'
-SKELETON_TOPIC = '/hand_pose/skeleton'
-ACTIONS_TOPIC = '/hand_model/actions'
-DEPTH_TOPIC = '/camera/depth/image_raw'
+GT_TOPIC = "/hand_pose/skeleton_gt"
+SKELETON_TOPIC = "/hand_pose/skeleton"
+ACTIONS_TOPIC = "/hand_model/actions"
+DEPTH_TOPIC = "/camera/depth/image_raw"
 
 
 @dataclass(frozen=True)
@@ -54,7 +55,7 @@ class NodeSpec:
     @property
     def params_file(self) -> str:
         """Its parameters file, under the package's config/."""
-        return f'{self.name}.yaml'
+        return f"{self.name}.yaml"
 
     def runs(self, source: str, record: bool) -> bool:
         return source in self.sources and (record or not self.with_record)
@@ -92,56 +93,67 @@ class Graph:
     def recorded_topics(self, source: str) -> tuple[str, ...]:
         """What the recorder of a run with ``source`` records (stop order; the ground truth only where the
         synthetic camera publishes it)."""
-        topics = [t for name in self.stop_order() for t in self[name].recorded
-                  if self[name].runs(source, True) and (t != GT_TOPIC or source == 'synthetic')]
+        topics = [
+            t
+            for name in self.stop_order()
+            for t in self[name].recorded
+            if self[name].runs(source, True) and (t != GT_TOPIC or source == "synthetic")
+        ]
         return tuple(dict.fromkeys(topics))
 
 
 def _scene_params(r: RunInputs) -> dict[str, Any]:
-    return {'scene_yaml': r.scene_yaml} if r.scene_yaml else {}
+    return {"scene_yaml": r.scene_yaml} if r.scene_yaml else {}
 
 
 def _retarget_params(r: RunInputs) -> dict[str, Any]:
     p = _scene_params(r)
     if r.opts.method:
-        p['method'] = r.opts.method
+        p["method"] = r.opts.method
     if r.opts.eval_mode:
-        p['eval_mode'] = r.opts.eval_mode
+        p["eval_mode"] = r.opts.eval_mode
     return p
 
 
 def _recorder_params(r: RunInputs) -> dict[str, Any]:
     o = r.opts
-    rate = f'{o.rate:g} Hz' if o.rate else 'default rate'
-    info = {'source': r.source,
-            'operator': f'bag {o.bag}' if o.bag else f'input {o.input}' if o.input
-            else 'realsense' if r.source == 'realsense' else f'synthetic seed {o.seed} noise {o.noise} {rate}'}
+    rate = f"{o.rate:g} Hz" if o.rate else "default rate"
+    info = {
+        "source": r.source,
+        "operator": f"bag {o.bag}"
+        if o.bag
+        else f"input {o.input}"
+        if o.input
+        else "realsense"
+        if r.source == "realsense"
+        else f"synthetic seed {o.seed} noise {o.noise} {rate}",
+    }
     if o.object:
-        info['object'] = o.object
-    p: dict[str, Any] = {'output_dir': str(r.output_dir), 'episode_info': json.dumps(info)}
-    if r.source == 'synthetic':  # config/recorder_node.yaml's topics plus the camera's ground truth
-        p['topics'] = list(GRAPH.recorded_topics(r.source))
+        info["object"] = o.object
+    p: dict[str, Any] = {"output_dir": str(r.output_dir), "episode_info": json.dumps(info)}
+    if r.source == "synthetic":  # config/recorder_node.yaml's topics plus the camera's ground truth
+        p["topics"] = list(GRAPH.recorded_topics(r.source))
     if o.record_depth:
-        p['record_depth'] = True
+        p["record_depth"] = True
     return p
 
 
 def _player_params(r: RunInputs) -> dict[str, Any]:
-    return {'bag': str(r.bag)}
+    return {"bag": str(r.bag)}
 
 
 def _camera_params(r: RunInputs) -> dict[str, Any]:
     o = r.opts
     p = _scene_params(r)
-    p['source'] = r.source
+    p["source"] = r.source
     if o.rate:
-        p['rate_hz'] = float(o.rate)
-    if r.source == 'synthetic':
-        p['seed'] = int(o.seed)
-        if o.noise == 'none':
-            p['noise_scale'] = 0.0
-    if r.source == 'file' and o.input:
-        p['input_path'] = str(Path(o.input).resolve())  # the nodes run in the log directory
+        p["rate_hz"] = float(o.rate)
+    if r.source == "synthetic":
+        p["seed"] = int(o.seed)
+        if o.noise == "none":
+            p["noise_scale"] = 0.0
+    if r.source == "file" and o.input:
+        p["input_path"] = str(Path(o.input).resolve())  # the nodes run in the log directory
     return p
 
 
@@ -149,20 +161,69 @@ def _no_params(r: RunInputs) -> dict[str, Any]:
     return {}
 
 
-GRAPH = Graph((
-    NodeSpec('sim_node', 'hand_retarget_ros.nodes.sim_node', _scene_params, start=0, stop=5,
-             inputs=(ACTIONS_TOPIC,),
-             recorded=('/hand_model/joint_states', '/hand_model/keypoints', '/object/pose',
-                       '/hand_model/contact_distances')),
-    NodeSpec('retarget_node', 'hand_retarget_ros.nodes.retarget_node', _retarget_params, start=2, stop=3,
-             inputs=(SKELETON_TOPIC,), recorded=(ACTIONS_TOPIC,)),
-    # inputs: its recorded topics, GRAPH.recorded_topics (they depend on the source)
-    NodeSpec('recorder_node', 'hand_retarget_ros.nodes.recorder_node', _recorder_params, start=1, stop=4,
-             with_record=True),
-    NodeSpec('skeleton_player', 'hand_retarget_ros.nodes.skeleton_player', _player_params, start=4, stop=0,
-             sources=frozenset({'skeleton'}), stream=True, recorded=(SKELETON_TOPIC,)),
-    NodeSpec('camera_node', 'hand_pose_estimator.nodes.camera_node', _camera_params, start=4, stop=1,
-             sources=CAMERA_SOURCES, stream=True, recorded=(GT_TOPIC,)),
-    NodeSpec('hpe_node', 'hand_pose_estimator.nodes.hpe_node', _no_params, start=3, stop=2,
-             sources=CAMERA_SOURCES, inputs=(DEPTH_TOPIC,), recorded=(SKELETON_TOPIC,)),
-))
+GRAPH = Graph(
+    (
+        NodeSpec(
+            "sim_node",
+            "hand_retarget_ros.nodes.sim_node",
+            _scene_params,
+            start=0,
+            stop=5,
+            inputs=(ACTIONS_TOPIC,),
+            recorded=(
+                "/hand_model/joint_states",
+                "/hand_model/keypoints",
+                "/object/pose",
+                "/hand_model/contact_distances",
+            ),
+        ),
+        NodeSpec(
+            "retarget_node",
+            "hand_retarget_ros.nodes.retarget_node",
+            _retarget_params,
+            start=2,
+            stop=3,
+            inputs=(SKELETON_TOPIC,),
+            recorded=(ACTIONS_TOPIC,),
+        ),
+        # inputs: its recorded topics, GRAPH.recorded_topics (they depend on the source)
+        NodeSpec(
+            "recorder_node",
+            "hand_retarget_ros.nodes.recorder_node",
+            _recorder_params,
+            start=1,
+            stop=4,
+            with_record=True,
+        ),
+        NodeSpec(
+            "skeleton_player",
+            "hand_retarget_ros.nodes.skeleton_player",
+            _player_params,
+            start=4,
+            stop=0,
+            sources=frozenset({"skeleton"}),
+            stream=True,
+            recorded=(SKELETON_TOPIC,),
+        ),
+        NodeSpec(
+            "camera_node",
+            "hand_pose_estimator.nodes.camera_node",
+            _camera_params,
+            start=4,
+            stop=1,
+            sources=CAMERA_SOURCES,
+            stream=True,
+            recorded=(GT_TOPIC,),
+        ),
+        NodeSpec(
+            "hpe_node",
+            "hand_pose_estimator.nodes.hpe_node",
+            _no_params,
+            start=3,
+            stop=2,
+            sources=CAMERA_SOURCES,
+            inputs=(DEPTH_TOPIC,),
+            recorded=(SKELETON_TOPIC,),
+        ),
+    )
+)

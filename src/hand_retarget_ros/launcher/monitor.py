@@ -1,5 +1,6 @@
 """The launcher's monitor: its own rclpy node in the launcher process, for the start-up graph checks, the live
 status line and the run's live metrics (:class:`LiveStats`). The launcher's only rclpy code."""
+
 from __future__ import annotations
 
 import threading
@@ -63,21 +64,21 @@ class Monitor:
     def __init__(self, domain_id: int) -> None:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = Node('teleop_monitor', context=self.context)
+        self.node = Node("teleop_monitor", context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.lock = threading.Lock()
         self.stats = LiveStats()
         self._action_times: deque[float] = deque()
         self._recent_latency: deque[tuple[float, float]] = deque()
-        self.loop_rate = float('nan')
-        self.rtf = float('nan')
+        self.loop_rate = float("nan")
+        self.rtf = float("nan")
         self.recorder: dict[str, str] | None = None  # the recorder's latest /diagnostics values
         self._z: float | None = None
         self._last_stamp = -1
         self._gt: dict[int, np.ndarray] = {}  # unmatched ground truth by stamp (insertion order = age)
         self._est: dict[int, np.ndarray] = {}  # unmatched HPE skeletons by stamp
-        self.hpe_ms = float('nan')
+        self.hpe_ms = float("nan")
         self._need_rest = True
         self._thread: threading.Thread | None = None
         self._subscribe()
@@ -85,10 +86,10 @@ class Monitor:
     def _subscribe(self) -> None:
         n = self.node
         n.create_subscription(JointState, ACTIONS_TOPIC, self._on_actions, 50)
-        n.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 20)
-        n.create_subscription(PoseStamped, '/object/pose', self._on_pose, 20)
-        n.create_subscription(Float64MultiArray, '/hand_model/contact_distances', self._on_contact, 20)
-        n.create_subscription(Int32, '/sim/episode', self._on_episode, LATCHED_QOS)
+        n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 20)
+        n.create_subscription(PoseStamped, "/object/pose", self._on_pose, 20)
+        n.create_subscription(Float64MultiArray, "/hand_model/contact_distances", self._on_contact, 20)
+        n.create_subscription(Int32, "/sim/episode", self._on_episode, LATCHED_QOS)
         n.create_subscription(PoseArray, SKELETON_TOPIC, self._on_skeleton, 50)
         n.create_subscription(PoseArray, GT_TOPIC, self._on_gt, 50)
 
@@ -151,21 +152,21 @@ class Monitor:
         for st in msg.status:
             values = {kv.key: kv.value for kv in st.values}
             try:
-                if st.name == 'retarget_node' and 'loop_rate_hz' in values:
-                    rate = float(values['loop_rate_hz'])
+                if st.name == "retarget_node" and "loop_rate_hz" in values:
+                    rate = float(values["loop_rate_hz"])
                     with self.lock:
                         self.loop_rate = rate
                         if self.stats.actions:
                             self.stats.loop_rates.append(rate)
-                elif st.name == 'hpe_node' and 'total_ms' in values:
-                    ms = float(values['total_ms'])
+                elif st.name == "hpe_node" and "total_ms" in values:
+                    ms = float(values["total_ms"])
                     with self.lock:
                         self.hpe_ms = ms
                         if np.isfinite(ms):
                             self.stats.hpe_ms.append(ms)
-                elif st.name == 'sim_node' and 'rtf' in values:
-                    self.rtf = float(values['rtf'])
-                elif st.name == 'recorder_node':
+                elif st.name == "sim_node" and "rtf" in values:
+                    self.rtf = float(values["rtf"])
+                elif st.name == "recorder_node":
                     with self.lock:
                         self.recorder = values
             except ValueError:
@@ -215,7 +216,7 @@ class Monitor:
             except Exception:  # noqa: BLE001 - shutdown
                 pass
 
-        self._thread = threading.Thread(target=spin, name='teleop-monitor', daemon=True)
+        self._thread = threading.Thread(target=spin, name="teleop-monitor", daemon=True)
         self._thread.start()
 
     def close(self) -> None:
@@ -238,9 +239,9 @@ class Monitor:
             while self._recent_latency and now - self._recent_latency[0][0] > 2.0:
                 self._recent_latency.popleft()
             rate = len(self._action_times)
-            lat = float(np.median([x for _, x in self._recent_latency])) if self._recent_latency else float('nan')
+            lat = float(np.median([x for _, x in self._recent_latency])) if self._recent_latency else float("nan")
             s = self.stats
-            dz = (s.object_z[-1] - s.rest_z) if s.object_z and s.rest_z is not None else float('nan')
+            dz = (s.object_z[-1] - s.rest_z) if s.object_z and s.rest_z is not None else float("nan")
             c = s.contact[-1] if s.contact else None
             loop, names, ep = self.loop_rate, s.action_names, s.episode
             rec = self.recorder
@@ -248,25 +249,27 @@ class Monitor:
             hpe_err = float(np.mean(recent)) if recent else None
             hpe_ms = self.hpe_ms
         if c is None or not np.isfinite(dz):
-            state = '-'
+            state = "-"
         else:
             touching = int((c < cfg.touch).sum())
             if dz > cfg.lifted and c[0] < cfg.palm_max and touching:
-                state = 'LIFTING'
+                state = "LIFTING"
             elif touching >= cfg.interest_points:
-                state = 'grasp'
+                state = "grasp"
             elif touching:
-                state = 'touch'
+                state = "touch"
             else:
-                state = 'free'
-        line = f'[{elapsed:5.1f} s] '
+                state = "free"
+        line = f"[{elapsed:5.1f} s] "
         if np.isfinite(hpe_ms):
-            line += f'HPE {hpe_ms:4.1f} ms' + (f' err {hpe_err:5.1f} mm' if hpe_err is not None else '') + ' | '
-        line += (f'actions {rate:3d} Hz ({names} names) | PSO loop {loop:5.1f} Hz | '
-                 f'latency p50 {lat:6.1f} ms | object {dz * 100:+6.1f} cm {state:<7s} | episode {ep}')
+            line += f"HPE {hpe_ms:4.1f} ms" + (f" err {hpe_err:5.1f} mm" if hpe_err is not None else "") + " | "
+        line += (
+            f"actions {rate:3d} Hz ({names} names) | PSO loop {loop:5.1f} Hz | "
+            f"latency p50 {lat:6.1f} ms | object {dz * 100:+6.1f} cm {state:<7s} | episode {ep}"
+        )
         if rec is not None:
-            line += (f" | rec {rec.get('messages', '?')} msgs" if rec.get('recording') == 'true' else ' | rec off')
-            if float(rec.get('max_lag_ms', 0) or 0) > 250:
+            line += f" | rec {rec.get('messages', '?')} msgs" if rec.get("recording") == "true" else " | rec off"
+            if float(rec.get("max_lag_ms", 0) or 0) > 250:
                 line += f" (lag {float(rec['max_lag_ms']):.0f} ms)"
         return line
 
@@ -278,41 +281,43 @@ class Monitor:
             steady = lat[np.asarray(s.latency_t) >= s.latency_t[0] + 1.0] if lat.size else lat
             span = (s.last_action_t - s.first_action_t) if s.actions > 1 else 0.0
             out: dict[str, Any] = {
-                'actions': s.actions,
-                'action_names': s.action_names,
-                'actions_rate_hz': (s.actions - 1) / span if span > 0 else 0.0,
-                'latency_p50_ms': float(np.percentile(lat, 50)) if lat.size else None,
-                'latency_p95_ms': float(np.percentile(lat, 95)) if lat.size else None,
-                'steady_latency_p50_ms': float(np.percentile(steady, 50)) if steady.size else None,
-                'steady_latency_p95_ms': float(np.percentile(steady, 95)) if steady.size else None,
+                "actions": s.actions,
+                "action_names": s.action_names,
+                "actions_rate_hz": (s.actions - 1) / span if span > 0 else 0.0,
+                "latency_p50_ms": float(np.percentile(lat, 50)) if lat.size else None,
+                "latency_p95_ms": float(np.percentile(lat, 95)) if lat.size else None,
+                "steady_latency_p50_ms": float(np.percentile(steady, 50)) if steady.size else None,
+                "steady_latency_p95_ms": float(np.percentile(steady, 95)) if steady.size else None,
                 # a new skeleton frame -> its first actions (the PSO timer republishes the latest target
                 # between frames, so the all-actions numbers include the age of the frame)
-                'frame_latency_p50_ms': float(np.percentile(s.frame_latencies_ms, 50)) if s.frame_latencies_ms
+                "frame_latency_p50_ms": float(np.percentile(s.frame_latencies_ms, 50))
+                if s.frame_latencies_ms
                 else None,
-                'frame_latency_p95_ms': float(np.percentile(s.frame_latencies_ms, 95)) if s.frame_latencies_ms
+                "frame_latency_p95_ms": float(np.percentile(s.frame_latencies_ms, 95))
+                if s.frame_latencies_ms
                 else None,
-                'frames_with_actions': len(s.frame_latencies_ms),
-                'pso_loop_hz_median': float(np.median(s.loop_rates)) if s.loop_rates else None,
-                'episode': s.episode,
-                'skeletons': s.skeletons,
+                "frames_with_actions": len(s.frame_latencies_ms),
+                "pso_loop_hz_median": float(np.median(s.loop_rates)) if s.loop_rates else None,
+                "episode": s.episode,
+                "skeletons": s.skeletons,
             }
             if s.gt_frames:
                 # the HPE against the camera's ground truth, by image stamp, over the frames it answered (a
                 # "no hand" answer counts as undetected); "unanswered" frames were dropped by its
                 # newest-image-only queue while it was busy
                 err = np.asarray(s.hpe_errors_mm).reshape(-1, 21)
-                out['hpe'] = summarize(err, len(err) + s.no_hand)
-                out['hpe'].update(camera_frames=s.gt_frames, unanswered=s.gt_frames - len(err) - s.no_hand)
+                out["hpe"] = summarize(err, len(err) + s.no_hand)
+                out["hpe"].update(camera_frames=s.gt_frames, unanswered=s.gt_frames - len(err) - s.no_hand)
                 span = s.last_gt_t - s.first_gt_t
                 if span > 0:
-                    out['camera_rate_hz'] = (s.gt_frames - 1) / span
-                    out['hpe_rate_hz'] = (len(err) + s.no_hand - 1) / span
+                    out["camera_rate_hz"] = (s.gt_frames - 1) / span
+                    out["hpe_rate_hz"] = (len(err) + s.no_hand - 1) / span
             if s.hpe_ms:
-                out['hpe_ms_mean'] = float(np.mean(s.hpe_ms))
+                out["hpe_ms_mean"] = float(np.mean(s.hpe_ms))
             # scored like the recorder's episodes: not the hand relaxing once the stream has stopped
             n = scored_frames(s.contact_t, s.last_skeleton_t)
             if n and s.rest_z is not None:
                 m = episode_metrics(np.asarray(s.object_z[:n]), s.rest_z, np.vstack(s.contact[:n]))
-                out.update({k: m[k] for k in ('lifting_ratio', 'success', 'max_lift', 'interest_frames')})
-                out['unscored_tail_frames'] = len(s.contact) - n
+                out.update({k: m[k] for k in ("lifting_ratio", "success", "max_lift", "interest_frames")})
+                out["unscored_tail_frames"] = len(s.contact) - n
         return out

@@ -1,14 +1,15 @@
 """What a launcher run is asked to do: :class:`TeleopOptions` (the ``hand-retarget teleop`` flags as data),
 the front ends it knows, and the one error type of the launcher."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from typing import Any
 
 #: --source: camera_node's sources, and the skeleton player
-SOURCES = ('synthetic', 'file', 'realsense', 'skeleton')
+SOURCES = ("synthetic", "file", "realsense", "skeleton")
 #: the sources whose stream is camera_node (-> hpe_node); 'skeleton' is the skeleton player's
-CAMERA_SOURCES = frozenset(s for s in SOURCES if s != 'skeleton')
+CAMERA_SOURCES = frozenset(s for s in SOURCES if s != "skeleton")
 
 
 class TeleopError(Exception):
@@ -28,15 +29,15 @@ class TeleopOptions:
     params: dict[str, dict[str, Any]] = field(default_factory=dict)  # node -> overrides
     seed: int = 0
     object: str | None = None  # synth / scene object shape; None = the scene's
-    noise: str = 'hpe'  # skeleton: the skeleton noise model; synthetic: 'none' = a clean depth image
+    noise: str = "hpe"  # skeleton: the skeleton noise model; synthetic: 'none' = a clean depth image
     rate: float | None = None  # stream rate in Hz; None = 60 (skeleton) or camera_node.yaml's (camera)
-    output_dir: str = 'bags'
+    output_dir: str = "bags"
     domain_id: int | None = None
     log_dir: str | None = None
-    status: str = 'auto'  # auto | line | lines | off
+    status: str = "auto"  # auto | line | lines | off
     startup_timeout: float = 60.0
     grace_s: float = 1.0  # after the player ends, before stopping
 
     def resolved_source(self) -> str:
         """``source``, or its default: 'skeleton' with a bag, else 'synthetic'."""
-        return self.source or ('skeleton' if self.bag else 'synthetic')
+        return self.source or ("skeleton" if self.bag else "synthetic")

@@ -5,6 +5,7 @@ session, with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, a ``ROS_DOMAIN_ID``,
 ``FASTRTPS_DEFAULT_PROFILES_FILE=<config>/fastdds_profile.xml`` and ``AMENT_PREFIX_PATH``. A node also gets
 SIGTERM when the launcher dies (``PR_SET_PDEATHSIG``), so nothing is left behind.
 """
+
 from __future__ import annotations
 
 import json
@@ -47,37 +48,38 @@ CHILD_STUB = (
 def config_dir() -> Path:
     """The package's config/: the ament share (installed or linked by the Makefile), else the source tree."""
     try:
-        d = Path(get_package_share_directory('hand_retarget_ros')) / 'config'
-        if (d / 'sim_node.yaml').is_file():
+        d = Path(get_package_share_directory("hand_retarget_ros")) / "config"
+        if (d / "sim_node.yaml").is_file():
             return d
     except Exception:  # noqa: BLE001 - no ament index: fall back to the checkout
         pass
-    return Path(__file__).resolve().parents[3] / 'config'
+    return Path(__file__).resolve().parents[3] / "config"
 
 
-def ros_env(domain_id: int | None = None, cfg: Path | None = None, base: dict[str, str] | None = None
-            ) -> dict[str, str]:
+def ros_env(
+    domain_id: int | None = None, cfg: Path | None = None, base: dict[str, str] | None = None
+) -> dict[str, str]:
     """Environment of the children: loopback discovery, a domain id, the Fast DDS profile, the ament prefix."""
     env = dict(os.environ if base is None else base)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     if domain_id is not None:
-        env['ROS_DOMAIN_ID'] = str(domain_id)
+        env["ROS_DOMAIN_ID"] = str(domain_id)
     cfg = cfg or config_dir()
-    profile = cfg / 'fastdds_profile.xml'
-    if profile.is_file() and not env.get('FASTRTPS_DEFAULT_PROFILES_FILE'):
-        env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(profile)
-    prefixes = [p for p in env.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
+    profile = cfg / "fastdds_profile.xml"
+    if profile.is_file() and not env.get("FASTRTPS_DEFAULT_PROFILES_FILE"):
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
+    prefixes = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
     if sys.prefix not in prefixes:
         prefixes.append(sys.prefix)
-    env['AMENT_PREFIX_PATH'] = os.pathsep.join(prefixes)
-    env['PYTHONUNBUFFERED'] = '1'
-    env.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
+    env["AMENT_PREFIX_PATH"] = os.pathsep.join(prefixes)
+    env["PYTHONUNBUFFERED"] = "1"
+    env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
     return env
 
 
 def pick_domain_id() -> int:
     """``$ROS_DOMAIN_ID`` if set, else a random id in [10, 100] (so parallel runs do not meet)."""
-    env = os.environ.get('ROS_DOMAIN_ID', '').strip()
+    env = os.environ.get("ROS_DOMAIN_ID", "").strip()
     if env:
         return int(env)
     return random.randint(10, 100)
@@ -87,15 +89,15 @@ def param_arg(name: str, value: Any) -> list[str]:
     """``-p name:=value`` with the value as a YAML (JSON) scalar or list: a string is always quoted, so
     a JSON text or a number-like name stays a string."""
     if isinstance(value, float) and not np.isfinite(value):
-        text = '.nan' if np.isnan(value) else ('.inf' if value > 0 else '-.inf')
+        text = ".nan" if np.isnan(value) else (".inf" if value > 0 else "-.inf")
     else:
         text = json.dumps(value)
-    return ['-p', f'{name}:={text}']
+    return ["-p", f"{name}:={text}"]
 
 
 def node_command(node: NodeSpec, cfg: Path, params: dict[str, Any] | None = None) -> list[str]:
     """``python -m <module> --ros-args --params-file <cfg>/<node>.yaml -p k:=v ...``."""
-    cmd = [sys.executable, '-m', node.module, '--ros-args', '--params-file', str(cfg / node.params_file)]
+    cmd = [sys.executable, "-m", node.module, "--ros-args", "--params-file", str(cfg / node.params_file)]
     for k, v in (params or {}).items():
         cmd += param_arg(k, v)
     return cmd
@@ -114,10 +116,10 @@ class Child:
 
     def tail(self, n: int = 15) -> str:
         try:
-            lines = self.log.read_text(errors='replace').splitlines()
+            lines = self.log.read_text(errors="replace").splitlines()
         except OSError:
-            return ''
-        return '\n'.join(f'    {line}' for line in lines[-n:])
+            return ""
+        return "\n".join(f"    {line}" for line in lines[-n:])
 
 
 class Processes:
@@ -129,12 +131,19 @@ class Processes:
 
     def start(self, node: NodeSpec, params: dict[str, Any] | None = None) -> Child:
         cmd = node_command(node, self.cfg, params)
-        wrapped = [cmd[0], '-c', CHILD_STUB, str(os.getpid()), cmd[2], *cmd[3:]]
-        log = self.log_dir / f'{node.name}.log'
-        with log.open('w') as f:
+        wrapped = [cmd[0], "-c", CHILD_STUB, str(os.getpid()), cmd[2], *cmd[3:]]
+        log = self.log_dir / f"{node.name}.log"
+        with log.open("w") as f:
             # own session: a terminal's Ctrl-C reaches the launcher only; cwd = the log dir (MUJOCO_LOG.TXT)
-            proc = subprocess.Popen(wrapped, env=self.env, stdin=subprocess.DEVNULL, stdout=f, stderr=subprocess.STDOUT,
-                                    start_new_session=True, cwd=self.log_dir)
+            proc = subprocess.Popen(
+                wrapped,
+                env=self.env,
+                stdin=subprocess.DEVNULL,
+                stdout=f,
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+                cwd=self.log_dir,
+            )
         child = Child(node, proc, log, time.monotonic())
         self.children[node.name] = child
         return child

@@ -3,6 +3,7 @@
 Scene files are read by the configuration layer (``hand_retarget_ros.config``); this module only picks the
 file of a run and writes the ``--object`` variant.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -43,7 +44,7 @@ def write_object_scene(shape: str | None, directory: Path) -> str | None:
     if setup.scene.object.shape == shape:
         return None
     _, d = read_yaml(setup.path)  # the other sections (camera) are written back as they are
-    d['scene'] = scene_for_object(setup.scene, shape).to_dict()
+    d["scene"] = scene_for_object(setup.scene, shape).to_dict()
     path = directory / DEFAULT_SCENE
     path.write_text(yaml.safe_dump(d, sort_keys=False))
     return str(path)

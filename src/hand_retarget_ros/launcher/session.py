@@ -16,6 +16,7 @@ The sources:
 Ctrl-C (:meth:`Teleop.request_stop`), ``duration`` or the end of the stream stops the children in the
 graph's stop order -- stream, HPE, retarget, recorder, sim.
 """
+
 from __future__ import annotations
 
 import os
@@ -44,26 +45,29 @@ class Teleop:
         self.opts = opts
         self.source = opts.resolved_source()
         if self.source not in SOURCES:
-            raise TeleopError(f'source must be one of {", ".join(SOURCES)}, got {self.source!r}')
-        if opts.bag and self.source != 'skeleton':
-            raise TeleopError(f'--bag plays a skeleton bag (source skeleton), not with source {self.source}')
-        if (self.source == 'file') != bool(opts.input):
-            raise TeleopError('source file needs --input (a PNG folder or a bag of depth images)'
-                              if self.source == 'file' else '--input is for source file')
+            raise TeleopError(f"source must be one of {', '.join(SOURCES)}, got {self.source!r}")
+        if opts.bag and self.source != "skeleton":
+            raise TeleopError(f"--bag plays a skeleton bag (source skeleton), not with source {self.source}")
+        if (self.source == "file") != bool(opts.input):
+            raise TeleopError(
+                "source file needs --input (a PNG folder or a bag of depth images)"
+                if self.source == "file"
+                else "--input is for source file"
+            )
         #: the nodes of this run, in start order; the one that feeds the graph
         self.nodes = GRAPH.for_run(self.source, opts.record)
         self.stream = next(n.name for n in self.nodes if n.stream)
         self.cfg = config_dir()
         self.domain_id = opts.domain_id if opts.domain_id is not None else pick_domain_id()
-        self._tmp = tempfile.TemporaryDirectory(prefix='hand_retarget_teleop_')
+        self._tmp = tempfile.TemporaryDirectory(prefix="hand_retarget_teleop_")
         self.tmp = Path(self._tmp.name)
-        self.log_dir = Path(opts.log_dir) if opts.log_dir else self.tmp / 'logs'
+        self.log_dir = Path(opts.log_dir) if opts.log_dir else self.tmp / "logs"
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.output_dir = Path(opts.output_dir).resolve()
         self.env = ros_env(self.domain_id, self.cfg)
         # the monitor runs in this process: same discovery range and (read once per process) DDS profile
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-        for key in ('FASTRTPS_DEFAULT_PROFILES_FILE', 'AMENT_PREFIX_PATH'):
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        for key in ("FASTRTPS_DEFAULT_PROFILES_FILE", "AMENT_PREFIX_PATH"):
             if key in self.env:
                 os.environ.setdefault(key, self.env[key])
         self.procs = Processes(self.cfg, self.env, self.log_dir)
@@ -71,11 +75,11 @@ class Teleop:
         self.scene_yaml: str | None = None
         self.bag: str | None = opts.bag
         self._stop = threading.Event()
-        self.stop_reason = ''
+        self.stop_reason = ""
         self.exit_codes: dict[str, int | None] = {}
         self._line_len = 0
 
-    def request_stop(self, reason: str = 'Ctrl-C') -> None:
+    def request_stop(self, reason: str = "Ctrl-C") -> None:
         self.stop_reason = self.stop_reason or reason
         self._stop.set()
 
@@ -85,9 +89,14 @@ class Teleop:
         """The synthetic operator's bag (``hand-retarget synth`` with the chosen noise model)."""
         s = load_scene(self.scene_yaml)
         scene = s.scene if self.opts.object is None else scene_for_object(s.scene, self.opts.object)
-        res = synthesize(s.hand, scene, OperatorConfig(seed=self.opts.seed, rate_hz=self.opts.rate or 60.0),
-                         HPENoise.preset(self.opts.noise), s.camera)
-        path = self.tmp / f'operator_seed{self.opts.seed}.mcap'
+        res = synthesize(
+            s.hand,
+            scene,
+            OperatorConfig(seed=self.opts.seed, rate_hz=self.opts.rate or 60.0),
+            HPENoise.preset(self.opts.noise),
+            s.camera,
+        )
+        path = self.tmp / f"operator_seed{self.opts.seed}.mcap"
         write_synth_bag(path, res, s.camera, s.camera_frame_id)
         self.bag = str(path)
 
@@ -103,8 +112,11 @@ class Teleop:
         t0 = time.monotonic()
         waiting = [n for n in self.nodes if not n.stream]
         want_nodes = {n.name for n in waiting}
-        wiring = [(t, n.name) for n in waiting
-                  for t in (GRAPH.recorded_topics(self.source) if n.name == 'recorder_node' else n.inputs)]
+        wiring = [
+            (t, n.name)
+            for n in waiting
+            for t in (GRAPH.recorded_topics(self.source) if n.name == "recorder_node" else n.inputs)
+        ]
         while True:
             self._check_children()
             if self._stop.is_set():
@@ -114,15 +126,17 @@ class Teleop:
                 return
             if time.monotonic() - t0 > self.opts.startup_timeout:
                 missing = sorted(want_nodes - m.node_names())
-                raise TeleopError(f'the graph did not come up within {self.opts.startup_timeout:g} s'
-                                  + (f' (missing nodes: {", ".join(missing)})' if missing else ' (not connected)')
-                                  + f'; logs in {self.log_dir}')
+                raise TeleopError(
+                    f"the graph did not come up within {self.opts.startup_timeout:g} s"
+                    + (f" (missing nodes: {', '.join(missing)})" if missing else " (not connected)")
+                    + f"; logs in {self.log_dir}"
+                )
             m.spin_for(0.1)
 
     def _check_children(self) -> None:
         c = self.procs.failed()
         if c is not None:
-            raise TeleopError(f'{c.name} exited with code {c.proc.returncode}; the end of {c.log}:\n{c.tail()}')
+            raise TeleopError(f"{c.name} exited with code {c.proc.returncode}; the end of {c.log}:\n{c.tail()}")
 
     # -- run ---------------------------------------------------------------------------------
 
@@ -133,13 +147,13 @@ class Teleop:
         error: str | None = None
         try:
             self.scene_yaml = write_object_scene(o.object, self.tmp)
-            if self.source != 'skeleton':
-                if self.source == 'file' and (o.input is None or not Path(o.input).exists()):
-                    raise TeleopError(f'{o.input}: no such file or folder')
+            if self.source != "skeleton":
+                if self.source == "file" and (o.input is None or not Path(o.input).exists()):
+                    raise TeleopError(f"{o.input}: no such file or folder")
             elif self.bag is None:
                 self._synth()
             elif not Path(self.bag).exists():
-                raise TeleopError(f'{self.bag}: no such bag')
+                raise TeleopError(f"{self.bag}: no such bag")
             else:
                 self.bag = str(Path(self.bag).resolve())  # the nodes run in the log directory
             self.monitor = Monitor(self.domain_id)
@@ -151,7 +165,7 @@ class Teleop:
             self.monitor.start_thread()
             self._stream()
         except KeyboardInterrupt:
-            self.stop_reason = self.stop_reason or 'Ctrl-C'
+            self.stop_reason = self.stop_reason or "Ctrl-C"
         except TeleopError as e:
             error = str(e)
         finally:
@@ -163,25 +177,25 @@ class Teleop:
         after = set(self.output_dir.iterdir()) if self.output_dir.is_dir() else set()
         bags = sorted(p for p in after - before if p.is_dir())
         return {
-            'error': error,
-            'stop_reason': self.stop_reason,
-            'domain_id': self.domain_id,
-            'source': self.source,
-            'input_bag': self.bag if o.bag else None,
-            'input': o.input,
-            'synthetic': self.source in ('synthetic', 'skeleton') and o.bag is None,
-            'wall_s': time.monotonic() - t_start,
-            'exit_codes': self.exit_codes,
-            'logs': str(self.log_dir),
-            'live': live,
-            'bags': [str(b) for b in bags],
+            "error": error,
+            "stop_reason": self.stop_reason,
+            "domain_id": self.domain_id,
+            "source": self.source,
+            "input_bag": self.bag if o.bag else None,
+            "input": o.input,
+            "synthetic": self.source in ("synthetic", "skeleton") and o.bag is None,
+            "wall_s": time.monotonic() - t_start,
+            "exit_codes": self.exit_codes,
+            "logs": str(self.log_dir),
+            "live": live,
+            "bags": [str(b) for b in bags],
         }
 
     def _stream(self) -> None:
         assert self.monitor is not None
         o = self.opts
         tty = sys.stdout.isatty()
-        mode = o.status if o.status != 'auto' else ('line' if tty else 'lines')
+        mode = o.status if o.status != "auto" else ("line" if tty else "lines")
         t0 = time.monotonic()
         last_line = 0.0
         player_done: float | None = None
@@ -193,30 +207,30 @@ class Teleop:
             if player.poll() is not None and player_done is None:
                 player_done = now
             if player_done is not None and now - player_done >= o.grace_s:
-                self.stop_reason = 'end of the bag' if self.stream == 'skeleton_player' else 'end of the camera stream'
+                self.stop_reason = "end of the bag" if self.stream == "skeleton_player" else "end of the camera stream"
                 break
             if o.duration is not None:
                 with self.monitor.lock:
                     first = self.monitor.stats.first_skeleton_t
                 # the duration counts from the first skeleton (the player's start-up is not part of it)
                 if (first is not None and now - first >= o.duration) or now - t0 >= o.duration + 20.0:
-                    self.stop_reason = f'--duration {o.duration:g} s'
+                    self.stop_reason = f"--duration {o.duration:g} s"
                     break
-            if mode == 'line' and now - last_line >= 0.25:
+            if mode == "line" and now - last_line >= 0.25:
                 text = self.monitor.status_line(now - t0)
-                sys.stdout.write('\r' + text.ljust(self._line_len))
+                sys.stdout.write("\r" + text.ljust(self._line_len))
                 sys.stdout.flush()
                 self._line_len = len(text)
                 last_line = now
-            elif mode == 'lines' and now - last_line >= 2.0:
+            elif mode == "lines" and now - last_line >= 2.0:
                 print(self.monitor.status_line(now - t0), flush=True)
                 last_line = now
         if self._stop.is_set():
-            self.stop_reason = self.stop_reason or 'Ctrl-C'
+            self.stop_reason = self.stop_reason or "Ctrl-C"
 
     def _end_status(self) -> None:
         if self._line_len:
-            sys.stdout.write('\n')
+            sys.stdout.write("\n")
             sys.stdout.flush()
             self._line_len = 0
 
@@ -233,6 +247,6 @@ def run_live(opts: TeleopOptions) -> dict[str, Any]:
         summary = tele.run()
     finally:
         tele.close()
-    if summary['error']:
-        raise TeleopError(summary['error'])
-    return {**summary['live'], 'load': os.getloadavg()[0]}
+    if summary["error"]:
+        raise TeleopError(summary["error"])
+    return {**summary["live"], "load": os.getloadavg()[0]}

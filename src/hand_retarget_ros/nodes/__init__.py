@@ -2,6 +2,7 @@
 
 Each node is a thin shell: messages -> numpy (``hand_retarget_ros.ros_conv``) -> core -> messages.
 """
+
 from __future__ import annotations
 
 import time
@@ -58,9 +59,13 @@ class LogLimiter:
             self.logger.error(text)
 
 
-def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = None,
-             spin: Callable[[Node], int | None] | None = None,
-             fatal: dict[type[BaseException], int] | None = None) -> int:
+def run_node(
+    factory: Callable[[], Node],
+    name: str,
+    args: list[str] | None = None,
+    spin: Callable[[Node], int | None] | None = None,
+    fatal: dict[type[BaseException], int] | None = None,
+) -> int:
     """init, build the node, spin it until shutdown; returns the process exit code.
 
     A ``ConfigError`` (a bad parameter, or a config file's mistake naming file and key), a parameter of
@@ -68,9 +73,13 @@ def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = No
     ``CONFIG_ERROR_EXIT`` (2, no traceback); ``fatal`` maps further exception types to exit codes.
     ``spin`` replaces ``rclpy.spin`` and may return the exit code.
     """
-    codes: dict[type[BaseException], int] = {**(fatal or {}), ConfigError: CONFIG_ERROR_EXIT,
-                                             ParameterException: CONFIG_ERROR_EXIT,
-                                             FileNotFoundError: CONFIG_ERROR_EXIT, ValueError: CONFIG_ERROR_EXIT}
+    codes: dict[type[BaseException], int] = {
+        **(fatal or {}),
+        ConfigError: CONFIG_ERROR_EXIT,
+        ParameterException: CONFIG_ERROR_EXIT,
+        FileNotFoundError: CONFIG_ERROR_EXIT,
+        ValueError: CONFIG_ERROR_EXIT,
+    }
     rclpy.init(args=args)
     node = None
     try:

@@ -17,6 +17,7 @@ A thin shell around :mod:`hand_retarget_ros.episode_writer` and :mod:`hand_retar
 * crash-safe: what was received is handed to the OS at least every ``flush_interval_s``; after a
   SIGKILL ``hand-retarget bag recover BAG`` rebuilds a complete bag.
 """
+
 from __future__ import annotations
 
 import importlib
@@ -43,21 +44,21 @@ from hand_retarget_ros.episode_writer import EpisodeWriter, RecordingError, qos_
 
 from . import LATCHED_QOS, ConfigError, declare, run_node
 
-NODE_NAME = 'recorder_node'
+NODE_NAME = "recorder_node"
 DEFAULT_TOPICS = [
-    '/hand_pose/skeleton',
-    '/hand_model/actions',
-    '/hand_model/joint_states',
-    '/hand_model/keypoints',
-    '/object/pose',
-    '/hand_model/contact_distances',
+    "/hand_pose/skeleton",
+    "/hand_model/actions",
+    "/hand_model/joint_states",
+    "/hand_model/keypoints",
+    "/object/pose",
+    "/hand_model/contact_distances",
 ]
-DEPTH_TOPICS = ['/camera/depth/image_raw', '/camera/depth/camera_info']
+DEPTH_TOPICS = ["/camera/depth/image_raw", "/camera/depth/camera_info"]
 
 
 def _msg_class(msgtype: str) -> Any:
-    pkg, kind, name = msgtype.split('/')
-    return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
+    pkg, kind, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
 
 
 def _param_value(v: Any) -> Any:
@@ -94,65 +95,120 @@ def _scene_object(scene_yaml: str) -> str | None:
 
 def _qos_dict(qos: QoSProfile) -> dict[str, Any]:
     return qos_profile_dict(
-        reliability=qos.reliability.name, durability=qos.durability.name, history=qos.history.name,
-        depth=int(qos.depth), deadline_ns=qos.deadline.nanoseconds, lifespan_ns=qos.lifespan.nanoseconds,
-        liveliness=qos.liveliness.name, liveliness_lease_ns=qos.liveliness_lease_duration.nanoseconds)
+        reliability=qos.reliability.name,
+        durability=qos.durability.name,
+        history=qos.history.name,
+        depth=int(qos.depth),
+        deadline_ns=qos.deadline.nanoseconds,
+        lifespan_ns=qos.lifespan.nanoseconds,
+        liveliness=qos.liveliness.name,
+        liveliness_lease_ns=qos.liveliness_lease_duration.nanoseconds,
+    )
 
 
 class RecorderNode(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        topics = list(declare(self, 'topics', DEFAULT_TOPICS, 'topics to record (absolute names)'))
-        record_depth = declare(self, 'record_depth', False,
-                               'also record /camera/depth/image_raw and /camera/depth/camera_info')
-        self.output_dir = Path(declare(self, 'output_dir', 'bags', 'directory that receives one bag per episode'))
-        self.prefix = declare(self, 'bag_prefix', 'teleop', 'bag names: <prefix>_<YYYYmmdd-HHMMSS>_ep<episode>')
-        autostart = declare(self, 'autostart', True, 'start recording an episode at once')
-        self.split = declare(self, 'split_on_episode', True, 'start a new bag when /sim/episode changes')
-        episode_topic = declare(self, 'episode_topic', '/sim/episode', 'std_msgs/Int32 episode counter (latched)')
-        self.flush_interval = declare(self, 'flush_interval_s', 0.25,
-                                      'hand recorded data to the OS at least this often (s; bounds the loss '
-                                      'on a crash)')
-        self.depth = declare(self, 'queue_depth', 1000, 'subscription queue depth of every recorded topic (a '
-                             'starved recorder catches up instead of dropping)')
-        discovery = declare(self, 'discovery_period_s', 0.25, 'how often to look for recorded topics in the graph')
-        info = declare(self, 'episode_info', '', 'JSON object copied into every episode\'s metadata '
-                                                 '(e.g. {"object": "sphere", "method": "hybrid"})')
-        self.param_nodes = [n for n in declare(self, 'parameter_nodes', ['retarget_node', 'sim_node'],
-                                               'nodes whose parameters go into the episode metadata') if n]
-        rest_z = declare(self, 'object_rest_z', float('nan'),
-                         'object rest height for the success metric (NaN: first recorded /object/pose z)')
-        self.discard_idle = declare(self, 'discard_idle_episodes', True,
-                                    'delete a bag ended by an episode change or shutdown that holds no message '
-                                    'of activity_topics (e.g. the idle moment before the operator starts)')
-        self.activity_topics = list(declare(self, 'activity_topics', ['/hand_pose/skeleton', '/hand_model/actions'],
-                                            'topics that make an episode worth keeping'))
-        self.split_grace = declare(self, 'split_grace_s', 1.0,
-                                   'after an episode change, keep the old bag open this long at most for '
-                                   'messages received before the change that are still queued')
-        self.metadata_topic = declare(self, 'metadata_topic', EPISODE_METADATA_TOPIC,
-                                      'std_msgs/String JSON episode metadata topic (in the bag)')
+        topics = list(declare(self, "topics", DEFAULT_TOPICS, "topics to record (absolute names)"))
+        record_depth = declare(
+            self, "record_depth", False, "also record /camera/depth/image_raw and /camera/depth/camera_info"
+        )
+        self.output_dir = Path(declare(self, "output_dir", "bags", "directory that receives one bag per episode"))
+        self.prefix = declare(self, "bag_prefix", "teleop", "bag names: <prefix>_<YYYYmmdd-HHMMSS>_ep<episode>")
+        autostart = declare(self, "autostart", True, "start recording an episode at once")
+        self.split = declare(self, "split_on_episode", True, "start a new bag when /sim/episode changes")
+        episode_topic = declare(self, "episode_topic", "/sim/episode", "std_msgs/Int32 episode counter (latched)")
+        self.flush_interval = declare(
+            self,
+            "flush_interval_s",
+            0.25,
+            "hand recorded data to the OS at least this often (s; bounds the loss on a crash)",
+        )
+        self.depth = declare(
+            self,
+            "queue_depth",
+            1000,
+            "subscription queue depth of every recorded topic (a starved recorder catches up instead of dropping)",
+        )
+        discovery = declare(self, "discovery_period_s", 0.25, "how often to look for recorded topics in the graph")
+        info = declare(
+            self,
+            "episode_info",
+            "",
+            'JSON object copied into every episode\'s metadata (e.g. {"object": "sphere", "method": "hybrid"})',
+        )
+        self.param_nodes = [
+            n
+            for n in declare(
+                self,
+                "parameter_nodes",
+                ["retarget_node", "sim_node"],
+                "nodes whose parameters go into the episode metadata",
+            )
+            if n
+        ]
+        rest_z = declare(
+            self,
+            "object_rest_z",
+            float("nan"),
+            "object rest height for the success metric (NaN: first recorded /object/pose z)",
+        )
+        self.discard_idle = declare(
+            self,
+            "discard_idle_episodes",
+            True,
+            "delete a bag ended by an episode change or shutdown that holds no message "
+            "of activity_topics (e.g. the idle moment before the operator starts)",
+        )
+        self.activity_topics = list(
+            declare(
+                self,
+                "activity_topics",
+                ["/hand_pose/skeleton", "/hand_model/actions"],
+                "topics that make an episode worth keeping",
+            )
+        )
+        self.split_grace = declare(
+            self,
+            "split_grace_s",
+            1.0,
+            "after an episode change, keep the old bag open this long at most for "
+            "messages received before the change that are still queued",
+        )
+        self.metadata_topic = declare(
+            self, "metadata_topic", EPISODE_METADATA_TOPIC, "std_msgs/String JSON episode metadata topic (in the bag)"
+        )
         if record_depth:
             topics += [t for t in DEPTH_TOPICS if t not in topics]
         self.topics = list(dict.fromkeys(t for t in topics if t))
         if not self.topics:
-            raise ConfigError('topics is empty: nothing to record')
+            raise ConfigError("topics is empty: nothing to record")
         if not 0.0 < self.flush_interval <= 1.0:
-            raise ConfigError(f'flush_interval_s must be in (0, 1] s, got {self.flush_interval}')
+            raise ConfigError(f"flush_interval_s must be in (0, 1] s, got {self.flush_interval}")
         try:
             self.info = json.loads(info) if info.strip() else {}
         except ValueError as e:
-            raise ConfigError(f'episode_info is not JSON: {e}') from None
+            raise ConfigError(f"episode_info is not JSON: {e}") from None
         if not isinstance(self.info, dict):
-            raise ConfigError('episode_info must be a JSON object')
+            raise ConfigError("episode_info must be a JSON object")
         self.rest_z = None if math.isnan(rest_z) else float(rest_z)
         self.rec = EpisodeRecorder(
-            RecorderConfig(output_dir=self.output_dir, bag_prefix=self.prefix, split_on_episode=self.split,
-                           flush_interval_s=self.flush_interval, discard_idle_episodes=self.discard_idle,
-                           activity_topics=tuple(self.activity_topics), split_grace_s=self.split_grace,
-                           metadata_topic=self.metadata_topic, object_rest_z=self.rest_z,
-                           library='hand_retarget_ros recorder_node'),
-            describe=self._describe, log=self._info, warn=lambda text: self.get_logger().warning(text))
+            RecorderConfig(
+                output_dir=self.output_dir,
+                bag_prefix=self.prefix,
+                split_on_episode=self.split,
+                flush_interval_s=self.flush_interval,
+                discard_idle_episodes=self.discard_idle,
+                activity_topics=tuple(self.activity_topics),
+                split_grace_s=self.split_grace,
+                metadata_topic=self.metadata_topic,
+                object_rest_z=self.rest_z,
+                library="hand_retarget_ros recorder_node",
+            ),
+            describe=self._describe,
+            log=self._info,
+            warn=lambda text: self.get_logger().warning(text),
+        )
 
         self._subs: dict[str, Any] = {}
         self._types: dict[str, str] = {}
@@ -167,17 +223,19 @@ class RecorderNode(Node):
 
         self._episode_topic = episode_topic
         self.create_subscription(Int32, episode_topic, self._on_episode, LATCHED_QOS)  # (msg, info) callback
-        self.create_service(Trigger, 'recorder/start', self._srv_start)
-        self.create_service(Trigger, 'recorder/stop', self._srv_stop)
+        self.create_service(Trigger, "recorder/start", self._srv_start)
+        self.create_service(Trigger, "recorder/stop", self._srv_stop)
         self.create_timer(max(0.05, float(discovery)), self._discover)
         self.create_timer(0.1, self._flush_tick)
-        self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self._window = {'messages': 0, 'max_lag_ms': 0.0}
+        self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._window = {"messages": 0, "max_lag_ms": 0.0}
         self.create_timer(1.0, self._publish_diagnostics)
         self.create_timer(0.25, self._poll_params)
         self._discover()
-        self.get_logger().info(f'recording {", ".join(self.topics)} into {self.output_dir}/ '
-                               f'(autostart {autostart}, split on {episode_topic} {self.split})')
+        self.get_logger().info(
+            f"recording {', '.join(self.topics)} into {self.output_dir}/ "
+            f"(autostart {autostart}, split on {episode_topic} {self.split})"
+        )
         if autostart:
             self.start()
 
@@ -196,11 +254,11 @@ class RecorderNode(Node):
             types = graph[topic]
             msgtype = types[0]
             if len(types) > 1:
-                self.get_logger().warning(f'{topic} has several types {types}; recording {msgtype}')
+                self.get_logger().warning(f"{topic} has several types {types}; recording {msgtype}")
             try:
                 self._classes[topic] = _msg_class(msgtype)
             except (ImportError, AttributeError, ValueError) as e:
-                self.get_logger().error(f'cannot record {topic}: message type {msgtype} unavailable ({e})')
+                self.get_logger().error(f"cannot record {topic}: message type {msgtype} unavailable ({e})")
                 self._skipped.add(topic)
                 continue
             self._types[topic] = msgtype
@@ -223,14 +281,19 @@ class RecorderNode(Node):
 
     def _subscribe(self, topic: str, best_effort: bool, latched: bool) -> None:
         qos = QoSProfile(
-            history=HistoryPolicy.KEEP_LAST, depth=int(self.depth),
+            history=HistoryPolicy.KEEP_LAST,
+            depth=int(self.depth),
             reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
-        self._subs[topic] = self.create_subscription(self._classes[topic], topic, partial(self._on_message, topic),
-                                                     qos, raw=True)
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+        )
+        self._subs[topic] = self.create_subscription(
+            self._classes[topic], topic, partial(self._on_message, topic), qos, raw=True
+        )
         self._sub_qos[topic] = (best_effort, latched)
-        self.get_logger().info(f'subscribed {topic} [{self._types[topic]}]'
-                               f'{" best effort" if best_effort else ""}{" transient local" if latched else ""}')
+        self.get_logger().info(
+            f"subscribed {topic} [{self._types[topic]}]"
+            f"{' best effort' if best_effort else ''}{' transient local' if latched else ''}"
+        )
 
     @property
     def subscribed(self) -> dict[str, str]:
@@ -253,16 +316,17 @@ class RecorderNode(Node):
         now = time.time_ns()
         log_ns = pub_ns = now
         if isinstance(info, dict):
-            log_ns = int(info.get('received_timestamp') or now)
-            pub_ns = int(info.get('source_timestamp') or log_ns)
+            log_ns = int(info.get("received_timestamp") or now)
+            pub_ns = int(info.get("source_timestamp") or log_ns)
         win = self._window
-        win['messages'] += 1
-        win['max_lag_ms'] = max(win['max_lag_ms'], (now - log_ns) * 1e-6)  # DDS receipt -> this callback
+        win["messages"] += 1
+        win["max_lag_ms"] = max(win["max_lag_ms"], (now - log_ns) * 1e-6)  # DDS receipt -> this callback
         try:
-            self.rec.record(topic, self._types[topic], data, log_ns, pub_ns, partial(self._offered_qos, topic),
-                            self._subs)
+            self.rec.record(
+                topic, self._types[topic], data, log_ns, pub_ns, partial(self._offered_qos, topic), self._subs
+            )
         except RecordingError as e:
-            self.get_logger().error(f'cannot record {topic}: {e}; topic dropped')
+            self.get_logger().error(f"cannot record {topic}: {e}; topic dropped")
             self._skipped.add(topic)
             sub = self._subs.pop(topic, None)
             if sub is not None:
@@ -278,8 +342,8 @@ class RecorderNode(Node):
 
     def _describe(self) -> dict[str, Any]:
         """object / method / eval / parameters / info for the metadata (what is known now)."""
-        sim = self.node_params.get('sim_node', {})
-        ret = self.node_params.get('retarget_node', {})
+        sim = self.node_params.get("sim_node", {})
+        ret = self.node_params.get("retarget_node", {})
 
         def pick(key: str, *cands: tuple[dict[str, Any], str]) -> Any:
             if key in self.info:
@@ -289,15 +353,15 @@ class RecorderNode(Node):
                     return params[name]
             return None
 
-        obj = pick('object', (sim, 'object'), (sim, 'object_shape'), (ret, 'object'))
-        if obj is None and sim.get('scene_yaml'):
-            obj = _scene_object(str(sim['scene_yaml']))
+        obj = pick("object", (sim, "object"), (sim, "object_shape"), (ret, "object"))
+        if obj is None and sim.get("scene_yaml"):
+            obj = _scene_object(str(sim["scene_yaml"]))
         return {
-            'object': obj,
-            'method': pick('method', (ret, 'method')),
-            'eval': pick('eval', (ret, 'eval'), (ret, 'eval_mode')),
-            'parameters': dict(self.node_params),
-            'info': dict(self.info),
+            "object": obj,
+            "method": pick("method", (ret, "method")),
+            "eval": pick("eval", (ret, "eval"), (ret, "eval_mode")),
+            "parameters": dict(self.node_params),
+            "info": dict(self.info),
         }
 
     def start(self, stamp_ns: int | None = None) -> Path:
@@ -306,18 +370,18 @@ class RecorderNode(Node):
         self._fetch_params()
         return path
 
-    def stop(self, reason: str = 'stop service', discard_idle: bool = False) -> tuple[Path, dict[str, Any]]:
+    def stop(self, reason: str = "stop service", discard_idle: bool = False) -> tuple[Path, dict[str, Any]]:
         """Close the open bag with its stop metadata; (bag, metadata)."""
         return self.rec.stop(reason, discard_idle)
 
     def _on_episode(self, msg: Int32, info: Any) -> None:
         value = int(msg.data)
-        split_ns = int(info.get('received_timestamp') or 0) if isinstance(info, dict) else 0
+        split_ns = int(info.get("received_timestamp") or 0) if isinstance(info, dict) else 0
         first = self.rec.current is not None and self.rec.current.episode is None
         if self.rec.on_episode(value, split_ns or time.time_ns()):
             self._fetch_params()
         elif first:
-            self._info(f'episode {value} (from {self._episode_topic}): recording into {self.rec.writer.path}')
+            self._info(f"episode {value} (from {self._episode_topic}): recording into {self.rec.writer.path}")
 
     def _srv_start(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         try:
@@ -331,7 +395,7 @@ class RecorderNode(Node):
         try:
             path, meta = self.stop()
             resp.success = True
-            resp.message = json.dumps({'bag': str(path), 'success': meta['success'], 'metrics': meta['metrics']})
+            resp.message = json.dumps({"bag": str(path), "success": meta["success"], "metrics": meta["metrics"]})
         except (RecordingError, OSError) as e:
             resp.success, resp.message = False, str(e)
         return resp
@@ -346,14 +410,15 @@ class RecorderNode(Node):
                 continue
             clients = self._param_clients.get(name)
             if clients is None:
-                base = name if name.startswith('/') else f'/{name}'
-                clients = (self.create_client(ListParameters, f'{base}/list_parameters'),
-                           self.create_client(GetParameters, f'{base}/get_parameters'))
+                base = name if name.startswith("/") else f"/{name}"
+                clients = (
+                    self.create_client(ListParameters, f"{base}/list_parameters"),
+                    self.create_client(GetParameters, f"{base}/get_parameters"),
+                )
                 self._param_clients[name] = clients
             if not clients[0].service_is_ready():
                 continue
-            self._param_pending[name] = ('list', clients[0].call_async(ListParameters.Request()), [],
-                                         time.monotonic())
+            self._param_pending[name] = ("list", clients[0].call_async(ListParameters.Request()), [], time.monotonic())
 
     def _poll_params(self) -> None:
         now = time.monotonic()
@@ -367,10 +432,10 @@ class RecorderNode(Node):
                 res = fut.result()
             except Exception:  # noqa: BLE001 - the node went away
                 continue
-            if stage == 'list':
-                names = [n for n in res.result.names if n != 'use_sim_time']
+            if stage == "list":
+                names = [n for n in res.result.names if n != "use_sim_time"]
                 req = GetParameters.Request(names=names)
-                self._param_pending[name] = ('get', self._param_clients[name][1].call_async(req), names, now)
+                self._param_pending[name] = ("get", self._param_clients[name][1].call_async(req), names, now)
             else:
                 self.node_params[name] = {n: _param_value(v) for n, v in zip(names, res.values)}
         if not self._param_pending and not all(n in self.node_params for n in self.param_nodes):
@@ -380,32 +445,32 @@ class RecorderNode(Node):
 
     def _publish_diagnostics(self) -> None:
         w, win = self.writer, self._window
-        st = DiagnosticStatus(name=NODE_NAME, hardware_id='rosbag2_mcap')
+        st = DiagnosticStatus(name=NODE_NAME, hardware_id="rosbag2_mcap")
         st.level = DiagnosticStatus.OK if w is not None else DiagnosticStatus.WARN
-        st.message = f'recording {w.path.name}' if w is not None else 'not recording'
+        st.message = f"recording {w.path.name}" if w is not None else "not recording"
         values = {
-            'recording': str(w is not None).lower(),
-            'bag': str(w.path) if w is not None else '',
-            'episode': str(self.rec.bag_episode if w is not None else self.rec.episode),
-            'messages': str(w.message_count if w is not None else 0),
-            'rate_hz': f"{win['messages']:.0f}",
-            'max_lag_ms': f"{win['max_lag_ms']:.1f}",
-            'topics': str(len(self._subs)),
-            'bags_closed': str(len(self.bags)),
+            "recording": str(w is not None).lower(),
+            "bag": str(w.path) if w is not None else "",
+            "episode": str(self.rec.bag_episode if w is not None else self.rec.episode),
+            "messages": str(w.message_count if w is not None else 0),
+            "rate_hz": f"{win['messages']:.0f}",
+            "max_lag_ms": f"{win['max_lag_ms']:.1f}",
+            "topics": str(len(self._subs)),
+            "bags_closed": str(len(self.bags)),
         }
         st.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [st]
         self._pub_diag.publish(arr)
-        self._window = {'messages': 0, 'max_lag_ms': 0.0}
+        self._window = {"messages": 0, "max_lag_ms": 0.0}
 
     def _info(self, text: str) -> None:
         """Log; after the context is shut down (Ctrl-C), to stderr (rosout is gone by then)."""
         if self.context.ok():
             self.get_logger().info(text)
         else:
-            print(f'[INFO] [{NODE_NAME}]: {text}', file=sys.stderr, flush=True)
+            print(f"[INFO] [{NODE_NAME}]: {text}", file=sys.stderr, flush=True)
 
     # -- shutdown ----------------------------------------------------------------------------
 
@@ -413,7 +478,7 @@ class RecorderNode(Node):
         try:
             self.rec.shutdown()
         except Exception as e:  # noqa: BLE001 - leave the flushed data recoverable
-            print(f'[ERROR] [{NODE_NAME}]: cannot close the bag: {e}', file=sys.stderr, flush=True)
+            print(f"[ERROR] [{NODE_NAME}]: cannot close the bag: {e}", file=sys.stderr, flush=True)
         super().destroy_node()
 
 
@@ -421,5 +486,5 @@ def main(args: list[str] | None = None) -> int:
     return run_node(RecorderNode, NODE_NAME, args, fatal={RecordingError: 1})
 
 
-if __name__ == '__main__':
+if __name__ == "__main__":
     raise SystemExit(main())

@@ -7,6 +7,7 @@ refines the latest prepared skeleton with ``Retargeter.refine`` (Hybrid PSO) aga
 skeleton's stamp. With ``sync: true`` the callback refines at once instead (once per skeleton, as replay
 does) and the timer is idle. All retargeting is the Retargeter's; this node only schedules it.
 """
+
 from __future__ import annotations
 
 import sys
@@ -38,11 +39,42 @@ from . import LATEST_QOS, ConfigError, LogLimiter, declare, run_node
 EMPTY_BEHAVIORS = ("task_only", "hold")
 DEFAULTS = RetargetConfig()  # the parameters' defaults (written once, in the core's dataclasses)
 # parameters whose change rebuilds the optimiser (everything else is read on use)
-REBUILD = {"method", "eval_mode", "swarm", "iterations", "w_task", "w_pose", "horizon", "threads", "gating",
-           "grip_offset", "w_smooth", "seed"}
-PARAMETERS = ("method", "eval_mode", "pso_rate_hz", "swarm", "iterations", "w_task", "w_pose", "horizon", "threads",
-              "gating", "grip_offset", "w_smooth", "seed", "empty_behavior", "skeleton_timeout_s",
-              "diagnostics_rate_hz", "camera_frame_id", "camera_position", "camera_quat_wxyz", "sync")
+REBUILD = {
+    "method",
+    "eval_mode",
+    "swarm",
+    "iterations",
+    "w_task",
+    "w_pose",
+    "horizon",
+    "threads",
+    "gating",
+    "grip_offset",
+    "w_smooth",
+    "seed",
+}
+PARAMETERS = (
+    "method",
+    "eval_mode",
+    "pso_rate_hz",
+    "swarm",
+    "iterations",
+    "w_task",
+    "w_pose",
+    "horizon",
+    "threads",
+    "gating",
+    "grip_offset",
+    "w_smooth",
+    "seed",
+    "empty_behavior",
+    "skeleton_timeout_s",
+    "diagnostics_rate_hz",
+    "camera_frame_id",
+    "camera_position",
+    "camera_quat_wxyz",
+    "sync",
+)
 
 
 def check_parameters(p: dict) -> str | None:
@@ -68,8 +100,15 @@ def retarget_config(p: dict) -> RetargetConfig:
     pso = PSOConfig(swarm=p["swarm"], iterations=p["iterations"], gating=p["gating"], seed=p["seed"])
     w = EnergyWeights(w_pose=p["w_pose"], w_task=p["w_task"], w_smooth=p["w_smooth"])
     grip = None if p["grip_offset"] < 0 else p["grip_offset"]  # None: RetargetConfig's default (NaN: rejected)
-    return RetargetConfig(method=p["method"], eval_mode=p["eval_mode"], horizon=p["horizon"], threads=p["threads"],
-                          pso=pso, weights=w, grip_offset=grip)
+    return RetargetConfig(
+        method=p["method"],
+        eval_mode=p["eval_mode"],
+        horizon=p["horizon"],
+        threads=p["threads"],
+        pso=pso,
+        weights=w,
+        grip_offset=grip,
+    )
 
 
 class RetargetNode(Node):
@@ -77,8 +116,9 @@ class RetargetNode(Node):
         """``node_kwargs`` go to ``rclpy.node.Node`` (context, parameter_overrides, ...)."""
         super().__init__("retarget_node", **node_kwargs)
         hand_yaml = declare(self, "hand_yaml", DEFAULT_HAND, "hand-mapping YAML (path or relative to config/)", True)
-        scene_yaml = declare(self, "scene_yaml", DEFAULT_SCENE,
-                             "scene YAML: object, table, timestep, camera->world transform", True)
+        scene_yaml = declare(
+            self, "scene_yaml", DEFAULT_SCENE, "scene YAML: object, table, timestep, camera->world transform", True
+        )
         setup = load_scene(scene_yaml)
         scene, camera, cam_frame = setup.scene, setup.camera, setup.camera_frame_id
         d = DEFAULTS
@@ -92,22 +132,40 @@ class RetargetNode(Node):
         declare(self, "horizon", d.horizon, "s simulated per particle in physics mode")
         declare(self, "threads", d.threads, "native rollout threads in physics mode")
         declare(self, "gating", d.pso.gating, "full swarm only when > 2 fingertips are near the object")
-        declare(self, "grip_offset", -1.0, "E_task optimum penetration (m); < 0: the core's default for "
-                "eval_mode (RetargetConfig: the authors' 0.004)")
+        declare(
+            self,
+            "grip_offset",
+            -1.0,
+            "E_task optimum penetration (m); < 0: the core's default for "
+            "eval_mode (RetargetConfig: the authors' 0.004)",
+        )
         declare(self, "w_smooth", d.weights.w_smooth, "temporal smoothness weight (not in the paper; 0 = off)")
         declare(self, "seed", d.pso.seed, "PSO random seed")
-        declare(self, "empty_behavior", "task_only",
-                "on 'no hand' (empty skeleton): task_only = E_task-only PSO around the last actions, "
-                "base held; hold = publish nothing")
+        declare(
+            self,
+            "empty_behavior",
+            "task_only",
+            "on 'no hand' (empty skeleton): task_only = E_task-only PSO around the last actions, "
+            "base held; hold = publish nothing",
+        )
         declare(self, "skeleton_timeout_s", 0.5, "stop publishing when no skeleton arrived for this long (s)")
         declare(self, "diagnostics_rate_hz", 1.0, "/diagnostics rate")
-        declare(self, "sync", False, "refine once per skeleton in its callback (as replay does) instead of "
-                "on the PSO timer")
+        declare(
+            self, "sync", False, "refine once per skeleton in its callback (as replay does) instead of on the PSO timer"
+        )
         declare(self, "camera_frame_id", cam_frame, "skeleton frame the camera->world transform applies to", True)
-        declare(self, "camera_position", camera.position.tolist(), "camera optical frame origin in the world (m); "
-                "default from scene_yaml")
-        declare(self, "camera_quat_wxyz", camera.quat_wxyz.tolist(), "camera optical frame orientation in the "
-                "world (w, x, y, z); default from scene_yaml")
+        declare(
+            self,
+            "camera_position",
+            camera.position.tolist(),
+            "camera optical frame origin in the world (m); default from scene_yaml",
+        )
+        declare(
+            self,
+            "camera_quat_wxyz",
+            camera.quat_wxyz.tolist(),
+            "camera optical frame orientation in the world (w, x, y, z); default from scene_yaml",
+        )
         p = self._params()
         err = check_parameters(p)
         if err is not None:
@@ -126,8 +184,14 @@ class RetargetNode(Node):
         self.last_stamp = 0
         self.last_actions: np.ndarray | None = None
         self.state: np.ndarray | None = None
-        self.stats = {"ik_ms": float("nan"), "pso_ms": float("nan"),
-                      "pso_iterations": 0, "best_fitness": float("nan"), "evaluations": 0, "gated": False}
+        self.stats = {
+            "ik_ms": float("nan"),
+            "pso_ms": float("nan"),
+            "pso_iterations": 0,
+            "best_fitness": float("nan"),
+            "evaluations": 0,
+            "gated": False,
+        }
         self.pub_times: deque[float] = deque()
         self.latencies: deque[tuple[float, float]] = deque()  # (monotonic, ms)
         self.last_published_stamp: int | None = None
@@ -142,8 +206,10 @@ class RetargetNode(Node):
         self.create_timer(1.0 / p["diagnostics_rate_hz"], self._publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
-        self.get_logger().info(f"{self.hand.mapping.name}: method {p['method']}, eval {p['eval_mode']}, "
-                               f"swarm {p['swarm']}x{p['iterations']}, PSO at {p['pso_rate_hz']:g} Hz")
+        self.get_logger().info(
+            f"{self.hand.mapping.name}: method {p['method']}, eval {p['eval_mode']}, "
+            f"swarm {p['swarm']}x{p['iterations']}, PSO at {p['pso_rate_hz']:g} Hz"
+        )
 
     # --- parameters -------------------------------------------------------------------------------
     def _params(self, updates: list[Parameter] | None = None) -> dict:
@@ -154,9 +220,10 @@ class RetargetNode(Node):
 
     def _apply(self, p: dict, changed: set[str]) -> None:
         self.p = p
-        self.camera = sk.CameraExtrinsics(np.asarray(p["camera_position"], float),
-                                          np.asarray(p["camera_quat_wxyz"], float) / np.linalg.norm(
-                                              p["camera_quat_wxyz"]))
+        self.camera = sk.CameraExtrinsics(
+            np.asarray(p["camera_position"], float),
+            np.asarray(p["camera_quat_wxyz"], float) / np.linalg.norm(p["camera_quat_wxyz"]),
+        )
         if changed & REBUILD:
             cfg = retarget_config(p)
             self.rt = Retargeter(self.hand, cfg) if self.rt is None else self.rt.rebuild(cfg)
@@ -177,13 +244,16 @@ class RetargetNode(Node):
     def _on_state(self, msg: Float64MultiArray) -> None:
         s = rc.float_array_to_numpy(msg)
         if s.size != self.nstate + self.hand.n_act:
-            self.errors("state_size", f"ignoring /sim/state of {s.size} values: expected {self.nstate} state + "
-                        f"{self.hand.n_act} ctrl (does the sim run the same hand and scene?)")
+            self.errors(
+                "state_size",
+                f"ignoring /sim/state of {s.size} values: expected {self.nstate} state + "
+                f"{self.hand.n_act} ctrl (does the sim run the same hand and scene?)",
+            )
             return
         if not np.isfinite(s).all():
             self.errors("state_nan", "ignoring /sim/state with non-finite values")
             return
-        self.state = s[:self.nstate]
+        self.state = s[: self.nstate]
 
     def _on_skeleton(self, msg: PoseArray) -> None:
         now = time.monotonic()
@@ -204,9 +274,12 @@ class RetargetNode(Node):
         self.skel_times.append(now)
         frame = msg.header.frame_id
         if frame not in WORLD_FRAMES and frame != self.p["camera_frame_id"]:
-            self.errors(f"frame {frame}", f"/hand_pose/skeleton in frame {frame!r}: neither a world frame nor "
-                        f"camera_frame_id {self.p['camera_frame_id']!r}; applying the camera->world transform",
-                        "warning")
+            self.errors(
+                f"frame {frame}",
+                f"/hand_pose/skeleton in frame {frame!r}: neither a world frame nor "
+                f"camera_frame_id {self.p['camera_frame_id']!r}; applying the camera->world transform",
+                "warning",
+            )
         x = pts if frame in WORLD_FRAMES else self.camera.to_world(pts)
         t0 = time.perf_counter()
         try:
@@ -234,16 +307,25 @@ class RetargetNode(Node):
 
     def _task_only_ready(self) -> bool:
         """On 'no hand': refine E_task-only around the last actions (needs a state, actions and a skeleton)."""
-        return (self.p["empty_behavior"] == "task_only" and self.state is not None
-                and self.last_actions is not None and self.target is not None)
+        return (
+            self.p["empty_behavior"] == "task_only"
+            and self.state is not None
+            and self.last_actions is not None
+            and self.target is not None
+        )
 
     def _refine(self, stamp: int, task_only: bool = False) -> None:
         """Refine the latest target against the latest state (without a state: its centre) and publish."""
         t0 = time.perf_counter()
         r = self.rt.refine(self.target, self.state, task_only)
         if r.evaluations:
-            self.stats.update(pso_ms=(time.perf_counter() - t0) * 1e3, pso_iterations=r.iterations,
-                              best_fitness=r.fitness, evaluations=r.evaluations, gated=r.gated)
+            self.stats.update(
+                pso_ms=(time.perf_counter() - t0) * 1e3,
+                pso_iterations=r.iterations,
+                best_fitness=r.fitness,
+                evaluations=r.evaluations,
+                gated=r.gated,
+            )
         self._publish_actions(r.actions, stamp)
 
     def _publish_actions(self, actions: np.ndarray, stamp: int) -> None:
@@ -274,11 +356,21 @@ class RetargetNode(Node):
         st.level = DiagnosticStatus.OK if state == "tracking" else DiagnosticStatus.WARN
         st.message = f"{state}; state from sim: {'yes' if self.state is not None else 'no'}"
         s = self.stats
-        st.values = [KeyValue(key=k, value=v) for k, v in (
-            ("loop_rate_hz", f"{len(self.pub_times):.1f}"), ("skeleton_rate_hz", f"{len(self.skel_times):.1f}"),
-            ("pso_iterations", str(s["pso_iterations"])), ("best_fitness", f"{s['best_fitness']:.6g}"),
-            ("ik_ms", f"{s['ik_ms']:.3f}"), ("pso_ms", f"{s['pso_ms']:.3f}"), ("latency_ms", f"{latency:.3f}"),
-            ("evaluations", str(s["evaluations"])), ("gated", str(s["gated"])), ("method", self.p["method"]))]
+        st.values = [
+            KeyValue(key=k, value=v)
+            for k, v in (
+                ("loop_rate_hz", f"{len(self.pub_times):.1f}"),
+                ("skeleton_rate_hz", f"{len(self.skel_times):.1f}"),
+                ("pso_iterations", str(s["pso_iterations"])),
+                ("best_fitness", f"{s['best_fitness']:.6g}"),
+                ("ik_ms", f"{s['ik_ms']:.3f}"),
+                ("pso_ms", f"{s['pso_ms']:.3f}"),
+                ("latency_ms", f"{latency:.3f}"),
+                ("evaluations", str(s["evaluations"])),
+                ("gated", str(s["gated"])),
+                ("method", self.p["method"]),
+            )
+        ]
         arr = DiagnosticArray(header=rc.header(self.get_clock().now().nanoseconds))
         arr.status = [st]
         self.pub_diag.publish(arr)

@@ -5,6 +5,7 @@ A wall-clock timer at ``publish_rate_hz`` advances the physics by the elapsed ti
 the full state. The last command is held; when actions stop for ``watchdog_timeout_s`` the fingers
 relax to the neutral pose with the base held where it is. An unstable step resets the scene.
 """
+
 from __future__ import annotations
 
 import os
@@ -47,8 +48,11 @@ from . import LATCHED_QOS, LATEST_QOS, ConfigError, LogLimiter, declare, run_nod
 
 CONTACT_LABEL = "palm,thumb,index,middle,ring,pinky"
 MAX_CATCH_UP_S = 0.1  # physics skipped rather than run faster than real time after a stall
-BAD_STATE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
-                      mujoco.mjtWarning.mjWARN_BADQACC)
+BAD_STATE_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQACC,
+)
 
 
 class SimNode(Node):
@@ -59,10 +63,15 @@ class SimNode(Node):
         scene_yaml = declare(self, "scene_yaml", DEFAULT_SCENE, "scene YAML: object, table, timestep", True)
         physics_dt = declare(self, "physics_dt", 0.0, "MuJoCo timestep in s; 0 = the scene YAML's", True)
         rate = declare(self, "publish_rate_hz", 60.0, "physics catch-up + publishing rate (wall clock)", True)
-        self.watchdog_s = declare(self, "watchdog_timeout_s", 0.5,
-                                  "relax the fingers when no action arrived for this long (s)")
-        self.snap = declare(self, "snap_first_command", True,
-                            "after a reset, place the hand at the first command instead of driving it there")
+        self.watchdog_s = declare(
+            self, "watchdog_timeout_s", 0.5, "relax the fingers when no action arrived for this long (s)"
+        )
+        self.snap = declare(
+            self,
+            "snap_first_command",
+            True,
+            "after a reset, place the hand at the first command instead of driving it there",
+        )
         self.frame_id = declare(self, "frame_id", "world", "frame of keypoints and object pose", True)
         render_hz = declare(self, "render_rate_hz", 0.0, "offscreen camera image rate; 0 = off", True)
         width = declare(self, "render_width", 320, "offscreen image width (px)", True)
@@ -72,8 +81,11 @@ class SimNode(Node):
         for name, v in (("publish_rate_hz", rate), ("diagnostics_rate_hz", diag_hz)):
             if not v > 0:
                 raise ConfigError(f"{name} must be > 0, got {v}")
-        for name, v in (("physics_dt", physics_dt), ("render_rate_hz", render_hz),
-                        ("watchdog_timeout_s", self.watchdog_s)):
+        for name, v in (
+            ("physics_dt", physics_dt),
+            ("render_rate_hz", render_hz),
+            ("watchdog_timeout_s", self.watchdog_s),
+        ):
             if not v >= 0:
                 raise ConfigError(f"{name} must be >= 0, got {v}")
         if render_hz > 0 and (width < 1 or height < 1):
@@ -118,7 +130,8 @@ class SimNode(Node):
             self._start_renderer(width, height, render_hz)
         self.get_logger().info(
             f"{self.hand.mapping.name}: {self.hand.n_act} actuators, dt {self.sim.dt * 1e3:g} ms, "
-            f"publishing at {rate:g} Hz, watchdog {self.watchdog_s:g} s")
+            f"publishing at {rate:g} Hz, watchdog {self.watchdog_s:g} s"
+        )
 
     # --- commands ---------------------------------------------------------------------------------
     def _reset_state(self) -> None:
@@ -171,8 +184,9 @@ class SimNode(Node):
         self.cmd = np.where(h.is_base, q, h.neutral_actions)
         self.sim.apply(self.cmd)
         self.relaxed = True
-        self.get_logger().warning(f"no /hand_model/actions for {self.watchdog_s:g} s: fingers relaxed to the "
-                                  "neutral pose, base held")
+        self.get_logger().warning(
+            f"no /hand_model/actions for {self.watchdog_s:g} s: fingers relaxed to the neutral pose, base held"
+        )
 
     def _on_initial_pose(self, msg: PoseStamped) -> None:
         pos, quat = rc.pose_stamped_to_numpy(msg)
@@ -218,16 +232,21 @@ class SimNode(Node):
             # MuJoCo resets the data itself on a NaN / huge qpos or qvel (Simulator.step then sees a
             # finite state): its warning counters tell
             if not ok or self._bad_state_warnings() > warned:
-                self.get_logger().error("simulation became unstable (NaN, huge position / velocity or bad "
-                                        "acceleration); resetting")
+                self.get_logger().error(
+                    "simulation became unstable (NaN, huge position / velocity or bad acceleration); resetting"
+                )
                 self.instabilities += 1
                 self._reset("instability")
             self.sim_time += n * dt
         self.rtf_window.append((now, n * dt))
         while self.rtf_window and now - self.rtf_window[0][0] > 1.0:
             self.rtf_window.popleft()
-        if (self.watchdog_s > 0 and self.last_action_t is not None and not self.relaxed
-                and now - self.last_action_t > self.watchdog_s):
+        if (
+            self.watchdog_s > 0
+            and self.last_action_t is not None
+            and not self.relaxed
+            and now - self.last_action_t > self.watchdog_s
+        ):
             self._relax()
         self._publish()
 
@@ -243,8 +262,11 @@ class SimNode(Node):
         self.pub_kp.publish(rc.points_to_pose_array(sim.keypoints(), stamp, self.frame_id))
         self.pub_obj.publish(rc.pose_stamped(*sim.object_pose(), stamp, self.frame_id))
         self.pub_contact.publish(rc.float_array(sim.contact_distances(), CONTACT_LABEL))
-        self.pub_state.publish(rc.float_array(np.concatenate([sim.get_state(), sim.data.ctrl[h.act_ids]]),
-                                              f"state({sim.nstate}),ctrl({h.n_act})"))
+        self.pub_state.publish(
+            rc.float_array(
+                np.concatenate([sim.get_state(), sim.data.ctrl[h.act_ids]]), f"state({sim.nstate}),ctrl({h.n_act})"
+            )
+        )
 
     def _rtf(self) -> float:
         w = self.rtf_window
@@ -259,10 +281,17 @@ class SimNode(Node):
         st = DiagnosticStatus(name="sim_node", hardware_id="mujoco")
         st.level = DiagnosticStatus.WARN if self.relaxed or rtf < 0.9 else DiagnosticStatus.OK
         st.message = f"rtf {rtf:.2f}, watchdog {watchdog}"
-        st.values = [KeyValue(key=k, value=str(v)) for k, v in (
-            ("rtf", f"{rtf:.3f}"), ("resets", self.instabilities), ("episode", self.episode),
-            ("sim_time", f"{self.sim_time:.3f}"), ("watchdog", watchdog),
-            ("rendering", self.renderer is not None))]
+        st.values = [
+            KeyValue(key=k, value=str(v))
+            for k, v in (
+                ("rtf", f"{rtf:.3f}"),
+                ("resets", self.instabilities),
+                ("episode", self.episode),
+                ("sim_time", f"{self.sim_time:.3f}"),
+                ("watchdog", watchdog),
+                ("rendering", self.renderer is not None),
+            )
+        ]
         arr = DiagnosticArray(header=rc.header(self.get_clock().now().nanoseconds))
         arr.status = [st]
         self.pub_diag.publish(arr)
@@ -298,8 +327,15 @@ class RenderWorker(threading.Thread):
     """Renders snapshots of the sim in its own thread (the GL context lives there), so that a slow
     (software) renderer does not hold up the physics; a frame is skipped while the last one renders."""
 
-    def __init__(self, model: mujoco.MjModel, width: int, height: int, camera: str,
-                 publish: Callable[[np.ndarray], None], logger: object):
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        width: int,
+        height: int,
+        camera: str,
+        publish: Callable[[np.ndarray], None],
+        logger: object,
+    ):
         super().__init__(daemon=True, name="sim_render")
         self.model, self.size, self.camera = model, (height, width), camera
         self.publish, self.logger = publish, logger

@@ -5,6 +5,7 @@ places the object where the demonstration had it. Malformed frames are skipped w
 empty ones ("no hand") are published as they are. The node exits when the bag is done, unless
 ``loop`` (each pass republishes the initial pose, which resets the sim).
 """
+
 from __future__ import annotations
 
 import sys
@@ -26,20 +27,29 @@ from . import LATCHED_QOS, ConfigError, LogLimiter, declare, run_node
 class SkeletonPlayer(Node):
     def __init__(self, overrides: dict | None = None, **node_kwargs: Any) -> None:
         """``overrides``: parameter name -> value (over the params file); ``node_kwargs`` go to ``Node``."""
-        super().__init__("skeleton_player", parameter_overrides=[Parameter(k, value=v) for k, v in
-                                                                 (overrides or {}).items()], **node_kwargs)
+        super().__init__(
+            "skeleton_player",
+            parameter_overrides=[Parameter(k, value=v) for k, v in (overrides or {}).items()],
+            **node_kwargs,
+        )
         self.bag_path = declare(self, "bag", "", "rosbag2 directory or .mcap/.db3 file to play", True)
         self.topic = declare(self, "topic", "/hand_pose/skeleton", "skeleton topic (in the bag and published)", True)
         self.object_topic = declare(self, "object_topic", "/object/pose", "object pose topic in the bag", True)
         self.rate_scale = declare(self, "rate_scale", 1.0, "playback speed factor (2 = twice as fast)", True)
         self.loop = declare(self, "loop", False, "start over at the end instead of exiting", True)
-        self.restamp = declare(self, "restamp", True,
-                               "header.stamp = now at publish (latency tracing); false keeps the bag's stamps", True)
-        self.start_delay = declare(self, "start_delay_s", 1.0, "wait before the first frame (subscribers connect)",
-                                   True)
-        self.min_subscribers = declare(self, "wait_for_subscribers", 0,
-                                       "after start_delay_s, also wait until the skeleton topic has this many "
-                                       "subscribers", True)
+        self.restamp = declare(
+            self, "restamp", True, "header.stamp = now at publish (latency tracing); false keeps the bag's stamps", True
+        )
+        self.start_delay = declare(
+            self, "start_delay_s", 1.0, "wait before the first frame (subscribers connect)", True
+        )
+        self.min_subscribers = declare(
+            self,
+            "wait_for_subscribers",
+            0,
+            "after start_delay_s, also wait until the skeleton topic has this many subscribers",
+            True,
+        )
         if not self.bag_path:
             raise ConfigError("parameter 'bag' is required")
         if not (np.isfinite(self.rate_scale) and self.rate_scale > 0):
@@ -54,8 +64,10 @@ class SkeletonPlayer(Node):
         self.pub = self.create_publisher(PoseArray, self.topic, 10)
         self.pub_init = self.create_publisher(PoseStamped, "/object/initial_pose", LATCHED_QOS)
         self.warn = LogLimiter(self.get_logger())
-        self.get_logger().info(f"{self.bag_path}: {len(self.bag.frames)} frames at {self.bag.rate_hz:.1f} Hz "
-                               f"({self.offsets[-1]:.2f} s at x{self.rate_scale:g})")
+        self.get_logger().info(
+            f"{self.bag_path}: {len(self.bag.frames)} frames at {self.bag.rate_hz:.1f} Hz "
+            f"({self.offsets[-1]:.2f} s at x{self.rate_scale:g})"
+        )
 
     def _publish_initial_pose(self) -> None:
         if self.bag.object_pose is not None:
@@ -76,8 +88,10 @@ class SkeletonPlayer(Node):
         t_wait = time.monotonic()
         while self.pub.get_subscription_count() < self.min_subscribers:
             if time.monotonic() - t_wait > 5.0:
-                self.get_logger().info(f"waiting for {self.min_subscribers} subscribers on {self.topic} "
-                                       f"({self.pub.get_subscription_count()} now)")
+                self.get_logger().info(
+                    f"waiting for {self.min_subscribers} subscribers on {self.topic} "
+                    f"({self.pub.get_subscription_count()} now)"
+                )
                 t_wait = time.monotonic()
             ex.spin_once(timeout_sec=0.02)
         passes = 0
@@ -97,8 +111,9 @@ class SkeletonPlayer(Node):
                 self.pub.publish(rc.points_to_pose_array(pts, stamp, fr.frame_id))
                 sent += 1
             passes += 1
-            self.get_logger().info(f"pass {passes}: published {sent} frames, skipped {skipped} malformed, "
-                                   f"in {time.monotonic() - t0:.2f} s")
+            self.get_logger().info(
+                f"pass {passes}: published {sent} frames, skipped {skipped} malformed, in {time.monotonic() - t0:.2f} s"
+            )
             if not self.loop:
                 break
         wait_until(time.monotonic() + 0.2)  # let reliable writers deliver the last frames
@@ -108,8 +123,9 @@ class SkeletonPlayer(Node):
 
 def main(args: list[str] | None = None, overrides: dict | None = None) -> int:
     """Entry point; ``overrides`` (parameter name -> value) is how ``hand-retarget play`` configures it."""
-    return run_node(lambda: SkeletonPlayer(overrides), "skeleton_player", args,
-                    spin=lambda node: node.play(), fatal={BagError: 2})
+    return run_node(
+        lambda: SkeletonPlayer(overrides), "skeleton_player", args, spin=lambda node: node.play(), fatal={BagError: 2}
+    )
 
 
 if __name__ == "__main__":
