@@ -185,6 +185,8 @@ def convert(hint: Any, value: Any, path: Path | None, key: str) -> Any:
     return value
 
 
+# Not dacite / pydantic: the configs stay plain dataclasses validated by their own __post_init__, and the one
+# extra thing needed (file + key path in a one-line error) is ~100 lines, less than a dependency in the ROS env.
 def build(cls: type, data: Any, path: Path | None, key: str = "") -> Any:
     """Strictly build the dataclass ``cls`` from the mapping ``data`` read from ``path`` at ``key``.
 
