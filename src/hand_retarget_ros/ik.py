@@ -27,6 +27,8 @@ class IKConfig:
     jump_threshold: float = 0.05  # m of wrist motion that triggers a cold start
     restarts: int = 4  # on a cold start with error above restart_error: random restarts of the fingers
     restart_error: float = 0.002  # m
+    bone_weight: float = 2.0  # weight of the bone-direction residuals relative to E_p's unit joint weight
+    angle_weight: float = 20.0  # weight of the flexion-angle residuals (E_a-like, eq. 9)
     seed: int = 0
 
     def __post_init__(self):
@@ -34,7 +36,7 @@ class IKConfig:
             v = getattr(self, name)
             if not v >= 0:
                 raise ValueError(f"{name} must be >= 0, got {v}")
-        for name in ("damping", "tolerance", "restart_error"):
+        for name in ("damping", "tolerance", "restart_error", "bone_weight", "angle_weight"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be finite and >= 0, got {v}")
@@ -91,6 +93,9 @@ class IKSolver:
         self.prev_wrist: np.ndarray | None = None
         self.rng = np.random.default_rng(self.cfg.seed)
         self.keep = hand.is_base | (reg > 0)  # restarts re-seed the fingers only
+        self.bone_w2 = np.tile(self.cfg.bone_weight * hand.bone_mask.astype(float), 3)  # rows (xyz, bone)
+        self.angle_len = float(hand.bone_lengths[hand.bone_mask].mean())  # turns angle residuals into metres
+        self.angle_w2 = self.cfg.angle_weight * hand.angle_mask
 
     def reset(self) -> None:
         self._palm = None
@@ -178,6 +183,15 @@ class IKSolver:
             q = self._init_base(q, xp)
         q_ref = hand.neutral_actions
         w2 = np.tile(self.w**2, 3)  # rows ordered (xyz, keypoint)
+        child, parent = sk.BONE_CHILD, sk.PARENT[sk.BONE_CHILD]
+        use_bones = self.cfg.bone_weight > 0
+        if use_bones:
+            tb = xp[child] - xp[parent]
+            tb *= (hand.bone_lengths / np.maximum(np.linalg.norm(tb, axis=-1), 1e-9))[:, None]
+        use_angles = self.cfg.angle_weight > 0
+        if use_angles:
+            tri = sk.ANGLE_TRIPLETS
+            f_in = self.angle_len * _chord(xp[tri[:, 1]] - xp[tri[:, 0]], xp[tri[:, 2]] - xp[tri[:, 1]])[0]
         diag = np.diag_indices(hand.n_act)
         it = 0
         for it in range(1, n_it + 1):  # noqa: B007 - it is the iteration count used after the loop
@@ -187,6 +201,24 @@ class IKSolver:
             Jt = J.T * w2
             H = Jt @ J
             g = Jt @ e - self.reg * (q - q_ref)
+            if use_bones:
+                J3 = J.reshape(3, sk.N_JOINTS, -1)
+                Jb = (J3[:, child] - J3[:, parent]).reshape(3 * len(child), -1)
+                eb = (tb - (p[child] - p[parent])).T.reshape(-1)
+                Jbt = Jb.T * self.bone_w2
+                H += Jbt @ Jb
+                g += Jbt @ eb
+            if use_angles:
+                J3 = J.reshape(3, sk.N_JOINTS, -1)
+                a, b = p[tri[:, 1]] - p[tri[:, 0]], p[tri[:, 2]] - p[tri[:, 1]]
+                f, ga, gb = _chord(a, b)
+                Ja = J3[:, tri[:, 1]] - J3[:, tri[:, 0]]  # (3, 15, n)
+                Jb_ = J3[:, tri[:, 2]] - J3[:, tri[:, 1]]
+                Jang = self.angle_len * (np.einsum("ak,kan->an", ga, Ja) + np.einsum("ak,kan->an", gb, Jb_))
+                ea = f_in - self.angle_len * f
+                Jat = Jang.T * self.angle_w2
+                H += Jat @ Jang
+                g += Jat @ ea
             H[diag] += cfg.damping + self.reg
             dq = lapack.dposv(H, g)[1]  # H is SPD (damped normal equations)
             q = hand.clip(q + dq)
@@ -197,6 +229,19 @@ class IKSolver:
             self._palm = self._palm_local(q)
         err = float(np.sqrt(((xp - p) ** 2).sum(-1) @ hand.joint_weights / hand.joint_weights.sum()))
         return q, p, err, it
+
+
+def _chord(a: np.ndarray, b: np.ndarray, eps: float = 0.05) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Smoothed chord f = sqrt(|b^ - a^|² + eps²) ≈ 2 sin(θ/2) of the angle θ between bones a and b (..., 3),
+    and its gradients with respect to a and b (eps keeps it differentiable at θ = 0)."""
+    la, lb = np.linalg.norm(a, axis=-1, keepdims=True), np.linalg.norm(b, axis=-1, keepdims=True)
+    ua, ub = a / la, b / lb
+    u = ub - ua
+    f = np.sqrt((u * u).sum(-1) + eps * eps)
+    v = u / f[..., None]
+    gb = (v - (v * ub).sum(-1, keepdims=True) * ub) / lb
+    ga = -(v - (v * ua).sum(-1, keepdims=True) * ua) / la
+    return f, ga, gb
 
 
 def euler_zyx_to_matrix(a: np.ndarray) -> np.ndarray:
