@@ -10,7 +10,8 @@ ratio this / base (< 1 is faster for times, > 1 is faster for rates).
 Each tree runs with its own ``src/`` first on ``PYTHONPATH`` and its own ``config/``, so the base runs
 its own code even where the venv's editable install points at this checkout.
 
-``experiment`` (a short bench_experiment.py run: seeded, deterministic) runs once per tree; its lifting ratios
+``experiment`` (a short bench_experiment.py run) and ``closed_loop`` (a short bench_closed_loop.py run), both
+seeded and deterministic, run once per tree; its lifting ratios
 come with their standard error over trajectories x PSO seeds, the error bar to compare the two trees by.
 
 Usage: .venv/bin/python bench/bench_before_after.py --base HEAD~5 [--benches ik pso experiment] [--repeats 2]
@@ -66,7 +67,7 @@ BENCH_ARGS = {
     ],
 }
 #: benches whose numbers are deterministic (fixed seeds): run once per tree, whatever --repeats says
-DETERMINISTIC = {"experiment"}
+DETERMINISTIC = {"experiment", "closed_loop"}
 
 
 def metrics_ik(d: dict) -> dict[str, float]:
@@ -99,7 +100,22 @@ def metrics_experiment(d: dict) -> dict[str, float]:
     return out
 
 
-READERS = {"ik": metrics_ik, "pso": metrics_pso, "experiment": metrics_experiment}
+def metrics_closed_loop(d: dict) -> dict[str, float]:
+    out = {}
+    for key, runs in d["replay"].items():  # "stream | method" -> one dict per (seed, PSO seed)
+        lr = [r["lifting_ratio"] for r in runs]
+        out[f"{key}: lifting ratio"] = float(np.mean(lr))
+        out[f"{key}: lifting ratio s.e.m."] = float(np.std(lr) / np.sqrt(len(lr)))
+        out[f"{key}: success"] = float(np.mean([bool(r["success"]) for r in runs]))
+    return out
+
+
+READERS = {
+    "ik": metrics_ik,
+    "pso": metrics_pso,
+    "experiment": metrics_experiment,
+    "closed_loop": metrics_closed_loop,
+}
 
 
 def tree_args(bench: str) -> list[str]:
@@ -115,7 +131,7 @@ def run_one(tree: Path, bench: str, extra: list[str], out: Path) -> dict[str, fl
     p = subprocess.run(cmd, env=env, cwd=tree, capture_output=True, text=True)
     if p.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)} failed ({p.returncode}):\n{p.stdout[-2000:]}\n{p.stderr[-4000:]}")
-    result = out / "results.json" if out.is_dir() else out  # bench_experiment's --out is a folder
+    result = out / "results.json" if out.is_dir() else out  # bench_experiment's / bench_closed_loop's --out: a folder
     return READERS[bench](json.loads(result.read_text()))
 
 
