@@ -27,7 +27,7 @@ class IKConfig:
     jump_threshold: float = 0.05  # m of wrist motion that triggers a cold start
     restarts: int = 4  # on a cold start with error above restart_error: random restarts of the fingers
     restart_error: float = 0.002  # m
-    bone_weight: float = 2.0  # weight of the bone-direction residuals relative to E_p's unit joint weight
+    bone_weight: float = 5.0  # weight of the bone-direction residuals relative to E_p's unit joint weight
     angle_weight: float = 20.0  # weight of the flexion-angle residuals (E_a-like, eq. 9)
     seed: int = 0
 
@@ -93,9 +93,17 @@ class IKSolver:
         self.prev_wrist: np.ndarray | None = None
         self.rng = np.random.default_rng(self.cfg.seed)
         self.keep = hand.is_base | (reg > 0)  # restarts re-seed the fingers only
-        self.bone_w2 = np.tile(self.cfg.bone_weight * hand.bone_mask.astype(float), 3)  # rows (xyz, bone)
-        self.angle_len = float(hand.bone_lengths[hand.bone_mask].mean())  # turns angle residuals into metres
-        self.angle_w2 = self.cfg.angle_weight * hand.angle_mask
+        # E_p (eq. 5) and the bone-direction term are quadratic in the keypoints with a constant metric:
+        # sum_k w_k |x'_k - y_k|^2 + bone_weight * sum_b |L_b x^_b - (y_child - y_parent)|^2; C1 is its 21 x 21
+        # Hessian in the keypoints (the same for x, y and z)
+        inc = np.zeros((sk.N_JOINTS - 1, sk.N_JOINTS))
+        inc[np.arange(sk.N_JOINTS - 1), sk.BONE_CHILD] = 1.0
+        inc[np.arange(sk.N_JOINTS - 1), sk.PARENT[sk.BONE_CHILD]] = -1.0
+        self._bone_inc_w = self.cfg.bone_weight * hand.bone_mask[:, None] * inc  # (20, 21), weighted
+        self._metric = np.diag(self.w**2) + inc.T @ self._bone_inc_w
+        self._angle_len = float(hand.bone_lengths[hand.bone_mask].mean())  # turns angle residuals into metres
+        self._angle_w2 = self.cfg.angle_weight * hand.angle_mask
+        self._angle_coef = np.zeros((sk.N_ANGLES, 3, sk.N_JOINTS))
 
     def reset(self) -> None:
         self._palm = None
@@ -177,48 +185,43 @@ class IKSolver:
         return IKResult(q, s, xp, p, err, it)
 
     def _descend(self, q: np.ndarray, xp: np.ndarray, n_it: int) -> tuple[np.ndarray, np.ndarray, float, int]:
-        """Kabsch base alignment, then ``n_it`` damped Gauss-Newton steps."""
+        """Kabsch base alignment, then ``n_it`` damped Gauss-Newton steps on E_p (eq. 5) + the bone-direction
+        and flexion-angle terms (``IKConfig.bone_weight``, ``angle_weight``)."""
         hand, cfg = self.hand, self.cfg
         if self.has_base:
             q = self._init_base(q, xp)
         q_ref = hand.neutral_actions
-        w2 = np.tile(self.w**2, 3)  # rows ordered (xyz, keypoint)
+        w2 = self.w**2
         child, parent = sk.BONE_CHILD, sk.PARENT[sk.BONE_CHILD]
-        use_bones = self.cfg.bone_weight > 0
-        if use_bones:
-            tb = xp[child] - xp[parent]
-            tb *= (hand.bone_lengths / np.maximum(np.linalg.norm(tb, axis=-1), 1e-9))[:, None]
-        use_angles = self.cfg.angle_weight > 0
+        # target bones: the input's directions at the model's lengths (scale-free, eq. 7 not needed)
+        tb = xp[child] - xp[parent]
+        tb *= (hand.bone_lengths / np.maximum(np.sqrt((tb * tb).sum(-1)), 1e-9))[:, None]
+        use_angles = cfg.angle_weight > 0
         if use_angles:
             tri = sk.ANGLE_TRIPLETS
-            f_in = self.angle_len * _chord(xp[tri[:, 1]] - xp[tri[:, 0]], xp[tri[:, 2]] - xp[tri[:, 1]])[0]
+            rows = np.arange(sk.N_ANGLES)[:, None]
+            f_in = _chord(xp[tri[:, 1]] - xp[tri[:, 0]], xp[tri[:, 2]] - xp[tri[:, 1]])[0]
         diag = np.diag_indices(hand.n_act)
         it = 0
         for it in range(1, n_it + 1):  # noqa: B007 - it is the iteration count used after the loop
             p = self._fk(q)
-            e = (xp - p).T.reshape(-1)
             J = self._jacobian(p)
-            Jt = J.T * w2
-            H = Jt @ J
-            g = Jt @ e - self.reg * (q - q_ref)
-            if use_bones:
-                J3 = J.reshape(3, sk.N_JOINTS, -1)
-                Jb = (J3[:, child] - J3[:, parent]).reshape(3 * len(child), -1)
-                eb = (tb - (p[child] - p[parent])).T.reshape(-1)
-                Jbt = Jb.T * self.bone_w2
-                H += Jbt @ Jb
-                g += Jbt @ eb
+            # gradient of the quadratic terms in the keypoints, rows ordered (xyz, keypoint) like J
+            r = w2[:, None] * (xp - p) + self._bone_inc_w.T @ (tb - (p[child] - p[parent]))
+            CJ = np.matmul(self._metric, J.reshape(3, sk.N_JOINTS, -1)).reshape(3 * sk.N_JOINTS, -1)
+            H = J.T @ CJ
+            g = J.T @ r.T.reshape(-1) - self.reg * (q - q_ref)
             if use_angles:
-                J3 = J.reshape(3, sk.N_JOINTS, -1)
-                a, b = p[tri[:, 1]] - p[tri[:, 0]], p[tri[:, 2]] - p[tri[:, 1]]
-                f, ga, gb = _chord(a, b)
-                Ja = J3[:, tri[:, 1]] - J3[:, tri[:, 0]]  # (3, 15, n)
-                Jb_ = J3[:, tri[:, 2]] - J3[:, tri[:, 1]]
-                Jang = self.angle_len * (np.einsum("ak,kan->an", ga, Ja) + np.einsum("ak,kan->an", gb, Jb_))
-                ea = f_in - self.angle_len * f
-                Jat = Jang.T * self.angle_w2
-                H += Jat @ Jang
-                g += Jat @ ea
+                f, ga, gb = _chord(p[tri[:, 1]] - p[tri[:, 0]], p[tri[:, 2]] - p[tri[:, 1]])
+                A = self._angle_coef  # d f / d keypoints, (15, xyz, 21)
+                axes = np.arange(3)[None, :]
+                A[rows, axes, tri[:, :1]] = -ga
+                A[rows, axes, tri[:, 1:2]] = ga - gb
+                A[rows, axes, tri[:, 2:]] = gb
+                Ja = self._angle_len * (A.reshape(sk.N_ANGLES, -1) @ J)
+                Jat = Ja.T * self._angle_w2
+                H += Jat @ Ja
+                g += Jat @ (self._angle_len * (f_in - f))
             H[diag] += cfg.damping + self.reg
             dq = lapack.dposv(H, g)[1]  # H is SPD (damped normal equations)
             q = hand.clip(q + dq)
@@ -232,15 +235,17 @@ class IKSolver:
 
 
 def _chord(a: np.ndarray, b: np.ndarray, eps: float = 0.05) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Smoothed chord f = sqrt(|b^ - a^|² + eps²) ≈ 2 sin(θ/2) of the angle θ between bones a and b (..., 3),
-    and its gradients with respect to a and b (eps keeps it differentiable at θ = 0)."""
-    la, lb = np.linalg.norm(a, axis=-1, keepdims=True), np.linalg.norm(b, axis=-1, keepdims=True)
+    """Smoothed chord f = sqrt(|b^ - a^|² + eps²) ≈ 2 sin(θ/2) of the angle θ between bones a and b (K, 3), a
+    flexion-angle measure that is smooth at θ = 0 where θ itself is not, and its gradients d f / d a, d f / d b."""
+    # a missing keypoint repeats the wrist: a zero bone, whose angle the caller weights 0; keep it finite
+    la = np.maximum(np.sqrt((a * a).sum(-1, keepdims=True)), 1e-9)
+    lb = np.maximum(np.sqrt((b * b).sum(-1, keepdims=True)), 1e-9)
     ua, ub = a / la, b / lb
     u = ub - ua
     f = np.sqrt((u * u).sum(-1) + eps * eps)
-    v = u / f[..., None]
+    v = u / f[:, None]
+    ga = ((v * ua).sum(-1, keepdims=True) * ua - v) / la
     gb = (v - (v * ub).sum(-1, keepdims=True) * ub) / lb
-    ga = -(v - (v * ua).sum(-1, keepdims=True) * ua) / la
     return f, ga, gb
 
 

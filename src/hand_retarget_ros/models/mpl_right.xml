@@ -83,7 +83,7 @@
                 <body name="index_prox" pos="0 0.027 0.095" gravcomp="1">
                   <site name="kp_index_mcp" pos="0 0 0"/>
                   <joint name="index_ABD" class="finger" axis="-1 0 0" range="0 0.34"/>
-                  <joint name="index_MCP" class="finger" axis="0 1 0" range="0 1.6"/>
+                  <joint name="index_MCP" class="finger" axis="0 1 0" range="-0.35 1.6"/>
                   <geom type="capsule" fromto="0 0 0 0 0 0.045" size="0.0095" mass="0.03"/>
                   <body name="index_mid" pos="0 0 0.045" gravcomp="1">
                     <site name="kp_index_pip" pos="0 0 0"/>
@@ -100,7 +100,7 @@
                 <body name="middle_prox" pos="0 0.008 0.098" gravcomp="1">
                   <site name="kp_middle_mcp" pos="0 0 0"/>
                   <joint name="middle_ABD" class="finger" axis="-1 0 0" range="-0.17 0.17"/>
-                  <joint name="middle_MCP" class="finger" axis="0 1 0" range="0 1.6"/>
+                  <joint name="middle_MCP" class="finger" axis="0 1 0" range="-0.35 1.6"/>
                   <geom type="capsule" fromto="0 0 0 0 0 0.048" size="0.0095" mass="0.032"/>
                   <body name="middle_mid" pos="0 0 0.048" gravcomp="1">
                     <site name="kp_middle_pip" pos="0 0 0"/>
@@ -117,7 +117,7 @@
                 <body name="ring_prox" pos="0 -0.011 0.094" gravcomp="1">
                   <site name="kp_ring_mcp" pos="0 0 0"/>
                   <joint name="ring_ABD" class="finger" axis="1 0 0" range="0 0.34"/>
-                  <joint name="ring_MCP" class="finger" axis="0 1 0" range="0 1.6"/>
+                  <joint name="ring_MCP" class="finger" axis="0 1 0" range="-0.35 1.6"/>
                   <geom type="capsule" fromto="0 0 0 0 0 0.045" size="0.009" mass="0.028"/>
                   <body name="ring_mid" pos="0 0 0.045" gravcomp="1">
                     <site name="kp_ring_pip" pos="0 0 0"/>
@@ -134,7 +134,7 @@
                 <body name="pinky_prox" pos="0 -0.029 0.087" gravcomp="1">
                   <site name="kp_pinky_mcp" pos="0 0 0"/>
                   <joint name="pinky_ABD" class="finger" axis="1 0 0" range="0 0.34"/>
-                  <joint name="pinky_MCP" class="finger" axis="0 1 0" range="0 1.6"/>
+                  <joint name="pinky_MCP" class="finger" axis="0 1 0" range="-0.35 1.6"/>
                   <geom type="capsule" fromto="0 0 0 0 0 0.036" size="0.0085" mass="0.022"/>
                   <body name="pinky_mid" pos="0 0 0.036" gravcomp="1">
                     <site name="kp_pinky_pip" pos="0 0 0"/>
@@ -171,19 +171,19 @@
     <position name="thumb_PIP" class="hand" joint="thumb_PIP" ctrlrange="0 1.6"/>
     <position name="thumb_DIP" class="hand" joint="thumb_DIP" ctrlrange="-0.82 1.6"/>
     <position name="index_ABD" class="hand" joint="index_ABD" ctrlrange="0 0.34"/>
-    <position name="index_MCP" class="hand" joint="index_MCP" ctrlrange="0 1.6"/>
+    <position name="index_MCP" class="hand" joint="index_MCP" ctrlrange="-0.35 1.6"/>
     <position name="index_PIP" class="hand" joint="index_PIP" ctrlrange="0 1.6"/>
     <position name="index_DIP" class="hand" joint="index_DIP" ctrlrange="0 1.6"/>
     <position name="middle_ABD" class="hand" joint="middle_ABD" ctrlrange="-0.17 0.17"/>
-    <position name="middle_MCP" class="hand" joint="middle_MCP" ctrlrange="0 1.6"/>
+    <position name="middle_MCP" class="hand" joint="middle_MCP" ctrlrange="-0.35 1.6"/>
     <position name="middle_PIP" class="hand" joint="middle_PIP" ctrlrange="0 1.6"/>
     <position name="middle_DIP" class="hand" joint="middle_DIP" ctrlrange="0 1.6"/>
     <position name="ring_ABD" class="hand" joint="ring_ABD" ctrlrange="0 0.34"/>
-    <position name="ring_MCP" class="hand" joint="ring_MCP" ctrlrange="0 1.6"/>
+    <position name="ring_MCP" class="hand" joint="ring_MCP" ctrlrange="-0.35 1.6"/>
     <position name="ring_PIP" class="hand" joint="ring_PIP" ctrlrange="0 1.6"/>
     <position name="ring_DIP" class="hand" joint="ring_DIP" ctrlrange="0 1.6"/>
     <position name="pinky_ABD" class="hand" joint="pinky_ABD" ctrlrange="0 0.34"/>
-    <position name="pinky_MCP" class="hand" joint="pinky_MCP" ctrlrange="0 1.6"/>
+    <position name="pinky_MCP" class="hand" joint="pinky_MCP" ctrlrange="-0.35 1.6"/>
     <position name="pinky_PIP" class="hand" joint="pinky_PIP" ctrlrange="0 1.6"/>
     <position name="pinky_DIP" class="hand" joint="pinky_DIP" ctrlrange="0 1.6"/>
   </actuator>
