@@ -17,9 +17,9 @@ reset_root_pose: true    # ignore reach.xml's mount pose; base_pos/base_quat pla
 base_pos: [0.0, -0.39, 0.19]
 base_quat: [0.0, 0.0, 0.70710678, 0.70710678]
 gravcomp: true           # held by the base like our MPL hand (5.3 kg with the 4 kg forearm)
-# base gains default to 200 x (kp, kv): in the scene the hand holds its pose (< 1 mm drift in 0.5 s)
+# base gains (slides, hinges) given: in the scene the hand holds its pose (< 1 mm drift in 0.5 s)
 # and follows a 2 cm base step by 19 mm in 0.2 s
-add_actuators: {kp: 2.0, kv: 0.04}
+add_actuators: {kp: 2.0, kv: 0.04, base_kp: [400.0, 400.0], base_kv: [8.0, 8.0]}
 replace_actuators: true  # the file's actuators skip J0: one joint actuator per hinge instead
 keypoints:
   - {body: "robot0:palm"}                       # wrist: WRJ0 centre, base of the palm

@@ -17,6 +17,7 @@ from .config import PACKAGE_DIR, ConfigError, build, read_yaml
 from .energies import default_joint_weights
 from .scene import SceneConfig, add_scene
 
+POINT_SITE_RADIUS = 0.004  # m, the keypoint / palm / tip sites the loader adds
 BASE_JOINTS = ("base_x", "base_y", "base_z", "base_rz", "base_ry", "base_rx")  # slides, then hinges z-y-x
 
 
@@ -53,15 +54,25 @@ class HandMapping:
     reset_root_pose: bool = False  # with add_base: zero the root body's own pose (base_pos/quat place it)
     strip_world: bool = False  # drop the file's other world content (floor, lights, target markers)
     gravcomp: bool = False  # gravity-compensate the hand's bodies (a floating hand held by its base)
-    compiler: dict | None = None  # MjSpec compiler overrides, e.g. {balanceinertia: true, fusestatic: false}
-    # {kp, kv[, base_kp: [slide, hinge], base_kv: [slide, hinge]]}: position actuators for unactuated
-    # joints (the added base's default to 200 x kp, kv)
+    # MjSpec compiler / option overrides, any attribute MuJoCo has: e.g. {autolimits: false, fusestatic: false},
+    # {timestep: 0.002, integrator: implicitfast}; enum values by name (integrator, cone, jacobian, solver)
+    compiler: dict | None = None
+    option: dict | None = None
+    # the file's own joints that move the whole hand (e.g. Adroit's ARTx..ARRz); add_base implies BASE_JOINTS
+    base_joints: list[str] | None = None
+    joint_ranges: dict[str, list[float]] = field(default_factory=dict)  # joint -> [lower, upper] replacing the file's
+    # {kp, kv[, base_kp: [slide, hinge], base_kv: [slide, hinge], base_hz]}: position actuators for unactuated
+    # joints. The base's gains default to critical damping at base_hz (default 2 Hz) for the mass each base
+    # joint moves, capped so that the timestep resolves it (see base_gains)
     add_actuators: dict | None = None
     replace_actuators: bool = False  # with add_actuators: delete the file's actuators, one per joint instead
     neutral: dict[str, float] = field(default_factory=dict)
     ik_regularize: dict[str, float] = field(default_factory=dict)  # joint -> pull towards neutral
     pso_box: dict[str, float] = field(default_factory=dict)  # actuator -> absolute PSO box half-width
     joint_weights: list[float] | None = None
+    # the synthetic operator's grasp pre-shape (actuator -> target), start and prior of its grasp search;
+    # default: derived from the kinematic tree (synthetic_operator.GraspPlanner)
+    grasp_preshape: dict[str, float] = field(default_factory=dict)
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> "HandMapping":
@@ -86,7 +97,38 @@ class HandMapping:
             )
         if len(mapping.tip_points) != 5:
             raise ConfigError(f"must list 5 entries (thumb..pinky), got {len(mapping.tip_points)}", path, "tip_points")
+        probe = mujoco.MjSpec()
+        for group in ("compiler", "option"):
+            for k, v in (getattr(mapping, group) or {}).items():
+                spec_setting(getattr(probe, group), group, k, v, path)
         return mapping
+
+
+# option attributes MuJoCo stores as enums: a YAML may name the value (integrator: implicitfast)
+ENUM_SETTINGS = {
+    "integrator": (mujoco.mjtIntegrator, "mjINT_"),
+    "cone": (mujoco.mjtCone, "mjCONE_"),
+    "jacobian": (mujoco.mjtJacobian, "mjJAC_"),
+    "solver": (mujoco.mjtSolver, "mjSOL_"),
+}
+
+
+def spec_setting(target, group: str, key: str, value, path: Path | None = None) -> None:
+    """Set ``target.key = value`` on an MjSpec's ``compiler`` or ``option`` (``group``): an unknown name or a
+    value MuJoCo refuses -> ConfigError naming ``group.key`` (and listing the valid names)."""
+    valid = sorted(a for a in dir(target) if not a.startswith("_"))
+    if key not in valid:
+        raise ConfigError(f"unknown {group} option; valid names: {', '.join(valid)}", path, f"{group}.{key}")
+    if key in ENUM_SETTINGS and isinstance(value, str):
+        enum, prefix = ENUM_SETTINGS[key]
+        names = [n[len(prefix) :].lower() for n in enum.__members__]
+        if value.lower() not in names:
+            raise ConfigError(f"expected one of {', '.join(names)}, got {value!r}", path, f"{group}.{key}")
+        value = int(getattr(enum, prefix + value.upper()))
+    try:
+        setattr(target, key, value)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"MuJoCo refuses {value!r}: {e}", path, f"{group}.{key}") from None
 
 
 @contextlib.contextmanager
@@ -120,7 +162,14 @@ def _add_point_site(spec: mujoco.MjSpec, entry, name: str) -> str | None:
     body = spec.body(entry["body"])
     if body is None:
         raise ValueError(f"hand mapping names body {entry['body']!r} which the MJCF lacks")
-    body.add_site(name=name, pos=entry.get("pos", [0, 0, 0]), size=[0.004, 0, 0], group=4)
+    site = body.add_site(name=name, pos=entry.get("pos", [0, 0, 0]))
+    # explicit, whatever defaults the body's childclass (or the file's main class) sets for sites
+    site.type = mujoco.mjtGeom.mjGEOM_SPHERE
+    site.size = [POINT_SITE_RADIUS, 0, 0]
+    site.group = 4
+    site.rgba = [1.0, 0.3, 0.1, 0.5]
+    site.material = ""
+    site.quat = [1.0, 0.0, 0.0, 0.0]
     return name
 
 
@@ -135,6 +184,7 @@ class HandModel:
         with _quiet_empty_prefix():
             self.model = spec.compile()
         self._index()
+        self._base_gains()
 
     # --- construction -------------------------------------------------------------------------
     def _build_spec(self) -> mujoco.MjSpec:
@@ -142,34 +192,48 @@ class HandModel:
         if not Path(mp.mjcf).is_file():
             raise FileNotFoundError(f"hand mapping {mp.name}: model file {mp.mjcf} not found")
         spec = mujoco.MjSpec.from_file(str(mp.mjcf))  # .xml (MJCF) or .urdf
-        for k, v in (mp.compiler or {}).items():
-            if not hasattr(spec.compiler, k):
-                raise ValueError(f"hand mapping {mp.name}: unknown compiler option {k!r}")
-            setattr(spec.compiler, k, v)
+        for group in ("compiler", "option"):
+            for k, v in (getattr(mp, group) or {}).items():
+                spec_setting(getattr(spec, group), group, k, v, f"hand mapping {mp.name}")
         root_name = mp.root_body or spec.worldbody.first_body().name
+        self.base_joint_names = (list(BASE_JOINTS) if mp.add_base else []) + list(mp.base_joints or [])
+        self.auto_gain_actuators: list[str] = []
         if mp.strip_world:
             self._strip_world(spec, root_name)
+        for jn, rng in mp.joint_ranges.items():
+            j = spec.joint(jn)
+            if j is None or len(rng) != 2 or not rng[0] < rng[1]:
+                raise ConfigError(f"needs a joint of the model and [lower < upper], got {rng!r}", None, f"joint_ranges.{jn}")
+            j.range = [float(v) for v in rng]
+            j.limited = mujoco.mjtLimited.mjLIMITED_TRUE
         if mp.add_base:
             self._add_base(spec, root_name)
         if mp.replace_actuators:
             if mp.add_actuators is None:
                 raise ValueError(f"hand mapping {mp.name}: replace_actuators needs add_actuators")
+            gone = {a.name for a in spec.actuators}
             for a in list(spec.actuators):
                 spec.delete(a)
+            for sen in list(spec.sensors):  # e.g. actuatorfrc sensors of the deleted actuators
+                if sen.objtype == mujoco.mjtObj.mjOBJ_ACTUATOR and sen.objname in gone:
+                    spec.delete(sen)
         self.kp_site_names = [_add_point_site(spec, e, f"hr_kp_{i}") for i, e in enumerate(mp.keypoints)]
         self.palm_site_name = _add_point_site(spec, mp.palm_point, "hr_palm")
         self.tip_site_names = [_add_point_site(spec, e, f"hr_tip_{i}") for i, e in enumerate(mp.tip_points)]
         if mp.add_actuators is not None:
             kp = float(mp.add_actuators.get("kp", 5.0))
             kv = float(mp.add_actuators.get("kv", 0.1 * kp))
-            base_kp = [float(v) for v in mp.add_actuators.get("base_kp", [200 * kp] * 2)]
-            base_kv = [float(v) for v in mp.add_actuators.get("base_kv", [200 * kv] * 2)]
+            auto = "base_kp" not in mp.add_actuators  # base gains from the model's mass (base_gains)
+            base_kp = [float(v) for v in mp.add_actuators.get("base_kp", [1.0, 1.0])]
+            base_kv = [float(v) for v in mp.add_actuators.get("base_kv", [0.0, 0.0])]
             actuated = {a.target for a in spec.actuators}
             for j in spec.joints:
                 if j.type in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE) and j.name not in actuated:
-                    if j.name in BASE_JOINTS:
+                    if j.name in self.base_joint_names:
                         k = int(j.type == mujoco.mjtJoint.mjJNT_HINGE)
                         jkp, jkv = base_kp[k], base_kv[k]
+                        if auto:
+                            self.auto_gain_actuators.append(j.name)
                     else:
                         jkp, jkv = kp, kv
                     a = spec.add_actuator(name=j.name, target=j.name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
@@ -216,6 +280,9 @@ class HandModel:
         for k in list(spec.keys):  # keyframes no longer match nq
             spec.delete(k)
         root = src.body(root_name)
+        for j in list(root.joints):  # a floating hand's free joint: the added base replaces it
+            if j.type == mujoco.mjtJoint.mjJNT_FREE:
+                src.delete(j)
         if mp.reset_root_pose:
             root.pos = [0.0, 0.0, 0.0]
             root.alt.type = mujoco.mjtOrientation.mjORIENTATION_QUAT
@@ -276,8 +343,12 @@ class HandModel:
         lo = np.where(lim, lo, np.where(jl, jlo, -np.pi))
         hi = np.where(lim, hi, np.where(jl, jhi, np.pi))
         self.lower, self.upper = lo, hi
-        self.is_base = np.array([m.joint(j).name in BASE_JOINTS for j in jnt])
-        self.base_idx = {m.joint(j).name: k for k, j in enumerate(jnt) if m.joint(j).name in BASE_JOINTS}
+        base = set(BASE_JOINTS) | set(self.base_joint_names)
+        for n in self.base_joint_names:
+            if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) < 0:
+                raise ValueError(f"hand mapping {mp.name}: base joint {n!r} not in the model")
+        self.is_base = np.array([m.joint(j).name in base for j in jnt])
+        self.base_idx = {m.joint(j).name: k for k, j in enumerate(jnt) if m.joint(j).name in base}
 
         def sid(name):
             if name is None:
@@ -314,6 +385,52 @@ class HandModel:
             self.object_geom = g
             self.object_shape = self.scene.object.shape
             self.object_size = np.array(self.scene.object.size)
+
+    def base_masses(self) -> dict[str, float]:
+        """Base actuator -> the mass (slide, kg) or inertia (hinge, kg m^2) its joint moves at the neutral pose:
+        the joint's diagonal entry of the joint-space inertia matrix (armature included)."""
+        m = self.model
+        d = mujoco.MjData(m)
+        self.set_actions_qpos(d.qpos, self.neutral_actions)
+        mujoco.mj_forward(m, d)
+        full = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, full)
+        return {
+            self.actuator_names[k]: float(full[self.act_dofadr[k], self.act_dofadr[k]])
+            for k in np.flatnonzero(self.is_base)
+        }
+
+    def _base_gains(self) -> None:
+        """Gains of the base's position actuators: automatic ones (add_actuators without base_kp) become
+        kp = M w^2, kv = 2 M w (critically damped at w = 2 pi base_hz for the mass M the joint moves, w capped
+        at 0.2 / timestep so that the integrator resolves it); given ones are checked (kp dt^2 / M <= 1)."""
+        m, mp = self.model, self.mapping
+        if not self.is_base.any():
+            return
+        dt = float(m.opt.timestep)
+        masses = self.base_masses()
+        hz = float((mp.add_actuators or {}).get("base_hz", 2.0))
+        w = min(2 * np.pi * hz, 0.2 / dt)
+        euler = m.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
+        for k in np.flatnonzero(self.is_base):
+            name, a = self.actuator_names[k], self.act_ids[k]
+            mass = masses[name]
+            if name in self.auto_gain_actuators:
+                kp, kv = mass * w * w, 2.0 * mass * w
+                m.actuator_gainprm[a, 0] = kp
+                m.actuator_biasprm[a, 1:3] = [-kp, -kv]
+                act = self.spec.actuator(name)  # the spec too, should anyone compile it again
+                act.set_to_position(kp=kp, kv=kv)
+                continue
+            kp, kv = float(m.actuator_gainprm[a, 0]), -float(m.actuator_biasprm[a, 2])
+            if kp * dt * dt / mass > 1.0 or (euler and kv * dt / mass > 2.0):  # w dt > 1; explicit damping
+                raise ConfigError(
+                    f"hand mapping {mp.name}: base actuator {name!r} (kp {kp:g}, kv {kv:g}) is unstable at timestep "
+                    f"{dt:g} s for the {mass:.3g} it moves (need kp dt^2/M <= 1 and, with the Euler integrator, kv dt/M <= 2); lower add_actuators.base_kp/"
+                    f"base_kv, drop them for automatic gains, or set option.timestep",
+                    None,
+                    "add_actuators.base_kp",
+                )
 
     def _neutral(self) -> np.ndarray:
         a = np.clip(np.zeros(self.n_act), self.lower, self.upper)
