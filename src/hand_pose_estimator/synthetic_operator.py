@@ -89,58 +89,205 @@ def human_hand_spec(mjcf: str, shape: HumanHandShape) -> mujoco.MjSpec:
     return spec
 
 
+def rescaled_hand_spec(hand: HandModel, shape: HumanHandShape) -> mujoco.MjSpec:
+    """Any hand's spec (a copy of ``hand.spec``) with human bone lengths: along each finger's keypoint chain
+    the body offsets (and the keypoint sites' offsets) of segment k scale by ``scale * finger[k]``; the
+    bodies between the wrist keypoint and a finger's first keypoint by ``scale`` times the palm factors'
+    mean. Only kinematics: geoms keep their size."""
+    m = hand.model
+    spec = hand.spec.copy()
+    s = shape.scale
+    palm_f = s * 0.5 * (shape.palm_length + shape.palm_width)
+    names = ["thumb", "index", "middle", "ring", "pinky"]
+
+    def chain(body: int) -> list[int]:
+        out = []
+        while body > 0:
+            out.append(int(body))
+            body = m.body_parentid[body]
+        return out
+
+    wrist_body = m.site_bodyid[hand.kp_site_ids[0]]
+    factor: dict[int, float] = {}
+    site_factor: dict[int, float] = {}
+    for f in range(5):
+        ids = [1 + 4 * f + k for k in range(4)]
+        if not hand.kp_mask[ids].all():
+            continue
+        bodies = [int(m.site_bodyid[hand.kp_site_ids[i]]) for i in ids]
+        for seg in range(4):  # bodies above keypoint seg, below keypoint seg-1 (the wrist for seg 0)
+            upper = wrist_body if seg == 0 else bodies[seg - 1]
+            fac = palm_f if seg == 0 else s * shape.finger[names[f]][seg - 1]
+            for b in chain(bodies[seg]):
+                if b == upper or upper not in chain(b):
+                    break
+                factor.setdefault(b, fac)
+            site_factor[hand.kp_site_ids[ids[seg]]] = palm_f if seg == 0 else s * shape.finger[names[f]][seg - 1]
+        # the tip site's offset in its body belongs to the last segment
+        site_factor[hand.kp_site_ids[ids[3]]] = s * shape.finger[names[f]][2]
+    for b, fac in factor.items():
+        body = spec.body(m.body(b).name)
+        body.pos = list(np.array(body.pos) * fac)
+    for sid, fac in site_factor.items():
+        site = spec.site(m.site(sid).name)
+        site.pos = list(np.array(site.pos) * fac)
+    return spec
+
+
+# The MPL hand's pre-shape, kept here until config/hands/mpl_right.yaml carries it as grasp_preshape.
+MPL_PRESHAPE = {
+    "thumb_ABD": 1.3, "thumb_MCP": 0.3, "thumb_PIP": 0.4, "thumb_DIP": 0.3,
+    **{
+        f"{f}_{j}": v
+        for f in ("index", "middle", "ring", "pinky")
+        for j, v in zip(("ABD", "MCP", "PIP", "DIP"), (0.05, 0.8, 0.9, 0.6))
+    },
+    "middle_ABD": 0.0,
+}  # fmt: skip
+
+
+@dataclass
+class HandRoles:
+    """What the synthetic operator needs to know about a hand, derived from its mapping and kinematic tree."""
+
+    finger: np.ndarray  # (n_act,) int: 0..4 thumb..little for a joint that moves one finger's keypoints only, else -1
+    flex_sign: np.ndarray  # (n_act,) +1 / -1: the direction that curls the finger towards the palm (+1 if not flexion)
+    is_flexion: np.ndarray  # (n_act,) bool: the joint moves its fingertip mostly along the palm normal
+    slides: np.ndarray  # base slide actuator indices
+    slide_axes: np.ndarray  # (3, len(slides)) their world axes at neutral
+    yaw: int  # the base hinge closest to the world vertical (-1: none)
+    yaw_sign: float
+    opposition: int  # the thumb's most proximal actuated joint (kept at its grasp value while the hand opens)
+
+    @property
+    def fingers(self) -> list[int]:
+        return [int(i) for i in np.flatnonzero(self.finger >= 0)]
+
+    def base_shift(self, world: np.ndarray) -> np.ndarray:
+        """Slide actuator increments that move the hand by ``world`` (3,) (least squares over the slides)."""
+        return np.linalg.lstsq(self.slide_axes, np.asarray(world, float), rcond=None)[0]
+
+
+def hand_roles(hand: HandModel) -> HandRoles:
+    """Actuator roles from the kinematic tree at the neutral pose: which finger's keypoints (MANO chains) each
+    actuated joint moves, whether it flexes (fingertip velocity along the palm normal, wrist x index-MCP x
+    little-MCP of a right hand), the base slides' world axes, the base hinge about the vertical."""
+    m = hand.model
+    d = mujoco.MjData(m)
+    hand.set_actions_qpos(d.qpos, hand.neutral_actions)
+    mujoco.mj_kinematics(m, d)
+    jb = m.jnt_bodyid[hand.act_joint_ids]
+
+    def ancestors(body: int) -> set[int]:
+        out = set()
+        while body > 0:
+            out.add(int(body))
+            body = m.body_parentid[body]
+        return out
+
+    kp_anc = [ancestors(m.site_bodyid[s]) if s >= 0 else set() for s in hand.kp_site_ids]
+    moves = np.array([[int(b) in a for a in kp_anc] for b in jb])  # (n_act, 21)
+    finger = np.full(hand.n_act, -1)
+    for k in range(hand.n_act):
+        if hand.is_base[k] or moves[k, 0]:
+            continue
+        per = [moves[k, 1 + 4 * f : 5 + 4 * f].any() for f in range(5)]
+        if sum(per) == 1:
+            finger[k] = per.index(True)
+    kp = hand.keypoints(d)
+    normal = np.cross(kp[5] - kp[0], kp[17] - kp[0])
+    normal /= np.linalg.norm(normal) + 1e-12
+    flex_sign = np.ones(hand.n_act)
+    is_flex = np.zeros(hand.n_act, bool)
+    opposition, depth = -1, 10**9
+    for k in np.flatnonzero(finger >= 0):
+        j = hand.act_joint_ids[k]
+        tip = kp[4 + 4 * finger[k]]
+        v = np.cross(d.xaxis[j], tip - d.xanchor[j])
+        along = float(v @ normal)
+        if abs(along) > 0.5 * np.linalg.norm(v):
+            is_flex[k], flex_sign[k] = True, np.sign(along)
+        if finger[k] == 0 and len(ancestors(jb[k])) < depth:
+            opposition, depth = int(k), len(ancestors(jb[k]))
+    jt = m.jnt_type[hand.act_joint_ids]
+    base = np.flatnonzero(hand.is_base)
+    slides = base[jt[base] == mujoco.mjtJoint.mjJNT_SLIDE]
+    hinges = base[jt[base] == mujoco.mjtJoint.mjJNT_HINGE]
+    axes = d.xaxis[hand.act_joint_ids[slides]].T if len(slides) else np.zeros((3, 0))
+    yaw, yaw_sign = -1, 1.0
+    if len(hinges):
+        up = d.xaxis[hand.act_joint_ids[hinges], 2]
+        yaw = int(hinges[np.argmax(np.abs(up))])
+        yaw_sign = float(np.sign(up[np.argmax(np.abs(up))]))
+    return HandRoles(finger, flex_sign, is_flex, slides, axes, yaw, yaw_sign, opposition)
+
+
 class GraspPlanner:
-    """Finds the model's grasp of the object: fingertips on the surface, palm just above it."""
+    """Finds the model's grasp of the object: fingertips on the surface, palm just above it.
+
+    The search starts from a pre-shape (the mapping's ``grasp_preshape``; else half of each flexion joint's
+    range in its curling direction, other finger joints at neutral) and is weakly pulled towards it."""
 
     def __init__(self, hand: HandModel):
         self.hand = hand
         self.data = mujoco.MjData(hand.model)
+        self.roles = hand_roles(hand)
+        if len(self.roles.slides) < 3:
+            raise ValueError(
+                f"hand {hand.mapping.name}: the synthetic operator needs 3 base slides (add_base or base_joints)"
+            )
         n = hand.actuator_names
-        self.base = [n.index(k) for k in ("base_x", "base_y", "base_z")]
-        self.fingers = [i for i, k in enumerate(n) if k.split("_")[0] in FINGER_BODIES]
-        m = hand.model
-        self.mid_sites = [hand.kp_site_ids[i] for i in (2, 3, 6, 7, 10, 11, 14, 15, 18, 19)]
+        self.base = [int(i) for i in self.roles.slides]
+        self.fingers = self.roles.fingers
+        self.mid_sites = [hand.kp_site_ids[i] for i in (2, 3, 6, 7, 10, 11, 14, 15, 18, 19) if hand.kp_mask[i]]
         self.nominal = hand.neutral_actions.copy()
-        for k, v in dict(thumb_ABD=1.3, thumb_MCP=0.3, thumb_PIP=0.4, thumb_DIP=0.3).items():
-            self.nominal[n.index(k)] = v
-        for f in ("index", "middle", "ring", "pinky"):
-            for j, v in zip(("ABD", "MCP", "PIP", "DIP"), (0.05, 0.8, 0.9, 0.6)):
-                self.nominal[n.index(f"{f}_{j}")] = v
-        self.nominal[n.index("middle_ABD")] = 0.0
-        del m
+        preshape = dict(hand.mapping.grasp_preshape)
+        if not preshape and set(MPL_PRESHAPE) <= set(n):
+            preshape = MPL_PRESHAPE
+        if preshape:
+            for k, v in preshape.items():
+                self.nominal[n.index(k)] = v
+        else:
+            r = self.roles
+            for k in np.flatnonzero(r.is_flexion):
+                self.nominal[k] = hand.neutral_actions[k] + r.flex_sign[k] * 0.5 * (hand.upper[k] - hand.lower[k])
+            self.nominal = hand.clip(self.nominal)
 
     def plan(self, obj_pos: np.ndarray, obj_quat: np.ndarray, yaw: float, press: float = 0.004) -> np.ndarray:
-        h, d = self.hand, self.data
-        n = h.actuator_names
+        h, d, r = self.hand, self.data, self.roles
         a0 = self.nominal.copy()
-        a0[n.index("base_rz")] = yaw
+        if r.yaw >= 0:
+            a0[r.yaw] = h.neutral_actions[r.yaw] + r.yaw_sign * yaw
         rot = quat_to_mat(obj_quat)
         r_obj = h.object_size[0]
         # start with the palm centre above the object
         h.set_actions_qpos(d.qpos, a0)
         mujoco.mj_kinematics(h.model, d)
         palm = d.site_xpos[h.task_site_ids[0]]
-        a0[self.base] += obj_pos + [0, 0, r_obj + 0.01] - palm
+        a0[self.base] += r.base_shift(obj_pos + [0, 0, r_obj + 0.01] - palm)
         idx = np.array(self.base + self.fingers)
+        nb = len(self.base)
+        tmask = h.task_mask[1:] > 0
 
         def resid(z):
             a = a0.copy()
             a[idx] = z
             h.set_actions_qpos(d.qpos, a)
             mujoco.mj_kinematics(h.model, d)
-            tp = d.site_xpos[h.task_site_ids]
+            tp = d.site_xpos[h.task_site_ids_filled]
             sd = signed_distance(tp, h.object_shape, h.object_size, obj_pos, rot)
             mid = signed_distance(d.site_xpos[self.mid_sites], h.object_shape, h.object_size, obj_pos, rot)
             normals = tp - obj_pos
             normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-            balance = (normals * [[3.0], [2.0], [1], [1], [1], [1]]).sum(0)  # contact normals cancel: a squeeze
+            weights = np.array([[3.0], [2.0], [1], [1], [1], [1]]) * h.task_mask[:, None]
+            balance = (normals * weights).sum(0)  # contact normals cancel: a squeeze
             return np.concatenate(
                 [
-                    (sd[1:] + press) * 10.0,
+                    (sd[1:] + press) * 10.0 * tmask,
                     balance * 0.05,
                     [(sd[0] - 0.004) * 10.0],
                     np.minimum(mid - 0.010, 0.0) * 20.0,
-                    (z[3:] - self.nominal[self.fingers]) * 0.05,
+                    (z[nb:] - self.nominal[self.fingers]) * 0.05,
                 ]
             )
 
@@ -197,43 +344,48 @@ class SyntheticOperator:
         self.planner = GraspPlanner(hand)
 
     def human_model(self, shape: HumanHandShape) -> tuple[mujoco.MjModel, np.ndarray, np.ndarray]:
-        spec = human_hand_spec(str(self.hand.mapping.mjcf), shape)
-        m = spec.compile()
-        names = self.hand.actuator_names
-        qadr = np.array([m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in names])
-        sites = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, s) for s in self.hand.kp_site_names])
-        return m, qadr, sites
+        """The human hand (model, qpos addresses of the actions, keypoint site ids): for the MPL topology the
+        hand the depth renderer draws (:func:`human_hand_spec`), else the hand's own kinematics rescaled
+        (:func:`rescaled_hand_spec`)."""
+        h = self.hand
+        if all(mujoco.mj_name2id(h.model, mujoco.mjtObj.mjOBJ_BODY, b) >= 0 for b in MCP_BODIES.values()):
+            m = human_hand_spec(str(h.mapping.mjcf), shape).compile()
+            names = [h.model.joint(j).name for j in h.act_joint_ids]
+            qadr = np.array([m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in names])
+            sites = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, s) for s in h.kp_site_names])
+            return m, qadr, sites
+        m = rescaled_hand_spec(h, shape).compile()
+        return m, h.act_qposadr.copy(), h.kp_site_ids_filled.copy()
 
     def generate(self, cfg: OperatorConfig) -> Demonstration:
         h = self.hand
         rng = np.random.default_rng(cfg.seed)
-        n = h.actuator_names
         scene = h.scene
         obj_pos = scene.object_pos().copy()
         obj_pos[:2] += rng.uniform(-cfg.object_jitter, cfg.object_jitter, 2)
         obj_quat = np.asarray(scene.object.quat, float)
         yaw = float(rng.uniform(-cfg.yaw_jitter, cfg.yaw_jitter))
         grasp = self.planner.plan(obj_pos, obj_quat, yaw)
-        ib = n.index("base_z")
+        roles = self.planner.roles
+        base = self.planner.base
         opened = grasp.copy()
         fingers = self.planner.fingers
         opened[fingers] = h.neutral_actions[fingers]
-        opened[n.index("thumb_ABD")] = grasp[n.index("thumb_ABD")]
+        if roles.opposition >= 0:
+            opened[roles.opposition] = grasp[roles.opposition]
         pre = opened.copy()
-        pre[ib] += 0.06
+        pre[base] += roles.base_shift([0, 0, 0.06])
         start = h.neutral_actions.copy()
-        start[[n.index("base_x"), n.index("base_y"), ib]] = pre[[n.index("base_x"), n.index("base_y"), ib]] + [
-            rng.uniform(-0.05, 0.05),
-            -0.1,
-            0.08,
-        ]
-        start[n.index("base_rz")] = yaw * 0.5
-        closing = grasp[fingers] > opened[fingers]
+        start[base] = pre[base] + roles.base_shift([rng.uniform(-0.05, 0.05), -0.1, 0.08])
+        if roles.yaw >= 0:
+            start[roles.yaw] = h.neutral_actions[roles.yaw] + roles.yaw_sign * yaw * 0.5
+        sign = roles.flex_sign[fingers]
+        closing = (grasp[fingers] - opened[fingers]) * sign > 0
         squeezed = grasp.copy()
-        squeezed[np.array(fingers)[closing]] += cfg.squeeze
+        squeezed[np.array(fingers)[closing]] += cfg.squeeze * sign[closing]
         squeezed = h.clip(squeezed)
         lifted = squeezed.copy()
-        lifted[ib] += cfg.lift_height
+        lifted[base] += roles.base_shift([0, 0, cfg.lift_height])
         tscale = rng.uniform(0.85, 1.15) if cfg.random_shape else 1.0
         seg = lambda s: max(2, int(round(s * tscale * cfg.rate_hz)))  # noqa: E731
         path = np.concatenate(

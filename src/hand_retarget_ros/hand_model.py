@@ -203,7 +203,9 @@ class HandModel:
         for jn, rng in mp.joint_ranges.items():
             j = spec.joint(jn)
             if j is None or len(rng) != 2 or not rng[0] < rng[1]:
-                raise ConfigError(f"needs a joint of the model and [lower < upper], got {rng!r}", None, f"joint_ranges.{jn}")
+                raise ConfigError(
+                    f"needs a joint of the model and [lower < upper], got {rng!r}", None, f"joint_ranges.{jn}"
+                )
             j.range = [float(v) for v in rng]
             j.limited = mujoco.mjtLimited.mjLIMITED_TRUE
         if mp.add_base:
@@ -426,8 +428,9 @@ class HandModel:
             if kp * dt * dt / mass > 1.0 or (euler and kv * dt / mass > 2.0):  # w dt > 1; explicit damping
                 raise ConfigError(
                     f"hand mapping {mp.name}: base actuator {name!r} (kp {kp:g}, kv {kv:g}) is unstable at timestep "
-                    f"{dt:g} s for the {mass:.3g} it moves (need kp dt^2/M <= 1 and, with the Euler integrator, kv dt/M <= 2); lower add_actuators.base_kp/"
-                    f"base_kv, drop them for automatic gains, or set option.timestep",
+                    f"{dt:g} s for the {mass:.3g} it moves (need kp dt^2/M <= 1 and, with the Euler integrator, "
+                    f"kv dt/M <= 2); lower add_actuators.base_kp/base_kv, drop them for automatic gains, "
+                    "or set option.timestep",
                     None,
                     "add_actuators.base_kp",
                 )

@@ -1,0 +1,82 @@
+"""The Adroit hand that gymnasium-robotics ships (DAPG relocate scene), by config/hands/adroit_right.yaml alone:
+its own global joints ARTx..ARRz as the base, file actuators replaced, sites the loader adds are spheres."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+mujoco = pytest.importorskip("mujoco")
+pytest.importorskip("gymnasium_robotics")
+
+from hand_pose_estimator.synthetic_operator import hand_roles  # noqa: E402
+from hand_retarget_ros import skeleton as sk  # noqa: E402
+from hand_retarget_ros.config import ConfigError  # noqa: E402
+from hand_retarget_ros.hand_model import POINT_SITE_RADIUS, HandMapping, HandModel  # noqa: E402
+from hand_retarget_ros.ik import IKSolver  # noqa: E402
+from hand_retarget_ros.scene import SceneConfig  # noqa: E402
+from hand_retarget_ros.sim import Simulator  # noqa: E402
+
+ADROIT = "hands/adroit_right.yaml"
+
+
+@pytest.fixture(scope="module")
+def adroit() -> HandModel:
+    return HandModel(ADROIT)
+
+
+def test_adroit_structure(adroit):
+    m = adroit.model
+    assert adroit.n_act == 30 and m.nq == 30 and m.nu == 30  # relocate's ball and mocap stripped
+    assert adroit.is_base[:6].all() and not adroit.is_base[6:].any()
+    assert adroit.kp_mask.all() and adroit.task_mask.all()
+    sites = [s for s in adroit.kp_site_ids if m.site(s).name.startswith("hr_")]
+    assert sites and all(m.site_type[s] == mujoco.mjtGeom.mjGEOM_SPHERE for s in sites)
+    assert np.allclose(m.site_size[sites, 0], POINT_SITE_RADIUS)
+    d = mujoco.MjData(m)
+    adroit.set_actions_qpos(d.qpos, adroit.neutral_actions)
+    mujoco.mj_kinematics(m, d)
+    k = adroit.keypoints(d)
+    np.testing.assert_allclose(k[0], [0.0, -0.1, 0.2], atol=0.01)  # where our MPL hand's wrist is
+    assert k[12, 1] - k[0, 1] > 0.15 and (adroit.bone_lengths > 0.02).all()
+    roles = hand_roles(adroit)
+    assert roles.finger[8:].tolist() == [1] * 4 + [2] * 4 + [3] * 4 + [4] * 5 + [0] * 5
+    assert adroit.actuator_names[roles.opposition] == "THJ4"
+
+
+def test_adroit_ik_follows_its_own_fk(adroit):
+    d = mujoco.MjData(adroit.model)
+    rng = np.random.default_rng(0)
+    lo, hi = adroit.lower, adroit.upper
+    a = adroit.neutral_actions.copy()
+    a[8:] = rng.uniform(lo[8:] + 0.2 * (hi[8:] - lo[8:]), hi[8:] - 0.2 * (hi[8:] - lo[8:]))
+    ik = IKSolver(adroit)
+    errs = []
+    for k in range(6):
+        b = adroit.clip(a + 0.03 * np.sin(np.arange(adroit.n_act) + k) * ~adroit.is_base)
+        adroit.set_actions_qpos(d.qpos, b)
+        mujoco.mj_kinematics(adroit.model, d)
+        x = adroit.keypoints(d)
+        r = ik.solve(x)
+        errs.append(np.linalg.norm(r.keypoints[sk.TIPS] - x[sk.TIPS], axis=1).mean())
+    assert np.mean(errs[2:]) < 5e-3, errs
+
+
+def test_adroit_in_the_scene_is_stable():
+    sim = Simulator(HandModel(ADROIT, scene=SceneConfig()))
+    k0 = sim.keypoints().copy()
+    assert sim.step(0.3) and sim.resets == 0
+    assert np.linalg.norm(sim.keypoints() - k0, axis=1).max() < 5e-3
+
+
+def test_bad_option_names_and_unstable_gains(tmp_path):
+    base = HandMapping.from_yaml(ADROIT).__dict__
+    with pytest.raises(ConfigError, match="valid names: .*timestep"):
+        HandModel(HandMapping(**{**base, "option": {"no_such": 1}}))
+    with pytest.raises(ConfigError, match="integrator"):
+        HandModel(HandMapping(**{**base, "option": {"integrator": "nope"}}))
+    h = HandModel(HandMapping(**{**base, "option": {"integrator": "implicitfast", "timestep": 0.004}}))
+    assert h.model.opt.timestep == 0.004 and h.model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    unstable = {**base["add_actuators"], "base_kp": [1e7, 1e7], "base_kv": [1.0, 1.0]}
+    with pytest.raises(ConfigError, match="base_kp"):
+        HandModel(HandMapping(**{**base, "add_actuators": unstable}))
