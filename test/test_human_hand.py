@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -14,7 +17,10 @@ from hand_pose_estimator.free_motion import (
     relaxed,
 )
 from hand_retarget_ros import skeleton as sk
-from hand_retarget_ros.fidelity import flexion_angles
+from hand_retarget_ros.bag_read import read_skeleton_bag
+from hand_retarget_ros.fidelity import fidelity, flexion_angles
+from hand_retarget_ros.replay import ReplayOptions, replay_bag
+from hand_retarget_ros.retarget import RetargetConfig
 
 
 @pytest.fixture(scope="module")
@@ -89,3 +95,59 @@ def test_subjects_differ_and_are_seeded():
     c = free_motion_sequences(30.0, seed=1, names=("free",))
     assert np.array_equal(a[0].keypoints, b[0].keypoints)
     assert a[0].shape.scale != c[0].shape.scale
+
+
+def test_synth_free_motion_bag_replays_through_ik(tmp_path):
+    """`hand-retarget synth --motion free` (a real process) writes the ground truth and the noisy skeleton; the
+    noise-free skeleton equals the ground truth and the IK replay follows the fingers."""
+    clean, noisy = tmp_path / "clean.mcap", tmp_path / "noisy.mcap"
+    for bag, noise in ((clean, "none"), (noisy, "hpe")):
+        r = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "hand_retarget_ros.cli",
+                "synth",
+                str(bag),
+                "--motion",
+                "free",
+                "--rate",
+                "15",
+                "--sequences",
+                "finger_flexion",
+                "--noise",
+                noise,
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert r.returncode == 0, r.stderr
+    a, g = read_skeleton_bag(clean), read_skeleton_bag(clean, "/hand_pose/skeleton_gt")
+    assert len(a.frames) == len(g.frames) > 30
+    assert all(np.array_equal(x.joints, y.joints) for x, y in zip(a.frames, g.frames, strict=True))
+    n = read_skeleton_bag(noisy)
+    moved = [np.abs(x.joints - y.joints).max() for x, y in zip(n.frames, g.frames, strict=True) if x.joints is not None]
+    assert 0.001 < np.median(moved) < 0.1  # noisy, but a hand
+    out = tmp_path / "ik.mcap"
+    replay_bag(clean, out, ReplayOptions(retarget=RetargetConfig(method="ik"), progress=False))
+    model = read_skeleton_bag(out, "/hand_model/keypoints")  # world frame; flexion angles are frame-free
+    rep = fidelity(np.array([f.joints for f in g.frames]), np.array([f.joints for f in model.frames]))
+    assert rep.mean_error_deg < 15 and rep.finger_corr[1] > 0.8  # the index curl is followed
+    bad = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "hand_retarget_ros.cli",
+            "synth",
+            str(tmp_path / "x.mcap"),
+            "--motion",
+            "free",
+            "--sequences",
+            "juggling",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert bad.returncode == 2 and "unknown juggling" in bad.stderr and "Traceback" not in bad.stderr

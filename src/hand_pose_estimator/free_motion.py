@@ -27,6 +27,7 @@ from .human_hand import (
     HumanHand,
     clip_to_rom,
 )
+from .noise import HPENoise
 
 SEQUENCE_NAMES = ("finger_flexion", "opposition", "fist_open", "spread_close", "wrist", "free")
 OPPOSITION_GAP = 0.008  # m between the thumb tip and the fingertip keypoints when the pads touch
@@ -179,6 +180,21 @@ def free_motion_sequences(
     return out
 
 
+def concatenate(seqs: list[MotionSequence], name: str = "all") -> MotionSequence:
+    """Several sequences of one subject, one after the other (their rates must agree)."""
+    rates = {s.rate_hz for s in seqs}
+    if len(rates) != 1:
+        raise ValueError(f"sequences at different rates {sorted(rates)}")
+    return MotionSequence(
+        name,
+        np.concatenate([s.keypoints for s in seqs]),
+        np.concatenate([s.joints for s in seqs]),
+        np.concatenate([s.wrist_rotvec for s in seqs]),
+        seqs[0].rate_hz,
+        seqs[0].shape,
+    )
+
+
 def write_motion_bag(
     path: str | Path,
     seq: MotionSequence,
@@ -186,12 +202,19 @@ def write_motion_bag(
     frame_id: str,
     overwrite: bool = False,
     t0_ns: int = 1_700_000_000_000_000_000,
-) -> None:
-    """``seq`` as a skeleton bag like hand_pose_estimator.synth_bag's: /hand_pose/skeleton (and, identical, the
-    ground truth /hand_pose/skeleton_gt) PoseArrays in the camera optical frame ``frame_id``."""
-    cam = camera.to_camera(seq.keypoints)
+    noise: HPENoise | None = None,
+    seed: int = 0,
+) -> int:
+    """``seq`` as a skeleton bag like hand_pose_estimator.synth_bag's: /hand_pose/skeleton PoseArrays in the camera
+    optical frame ``frame_id`` (with ``noise``: the HPE noise model applied, dropped frames empty) and the ground
+    truth on /hand_pose/skeleton_gt. Returns the number of dropped frames."""
+    gt = camera.to_camera(seq.keypoints)
+    cam, dropped = gt, np.zeros(len(gt), bool)
+    if noise is not None:
+        cam, dropped = noise.apply(gt, seq.rate_hz, np.random.default_rng(seed + 7919))
     with BagWriter(path, overwrite=overwrite) as w:
         for k in range(len(cam)):
             stamp = int(t0_ns + round(k * 1e9 / seq.rate_hz))
-            w.write_pose_array("/hand_pose/skeleton", stamp, cam[k], frame_id)
-            w.write_pose_array("/hand_pose/skeleton_gt", stamp, cam[k], frame_id)
+            w.write_pose_array("/hand_pose/skeleton", stamp, cam[k][:0] if dropped[k] else cam[k], frame_id)
+            w.write_pose_array("/hand_pose/skeleton_gt", stamp, gt[k], frame_id)
+    return int(dropped.sum())

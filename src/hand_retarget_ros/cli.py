@@ -9,6 +9,7 @@ import logging
 import sys
 
 from hand_pose_estimator.accuracy import joint_errors
+from hand_pose_estimator.free_motion import SEQUENCE_NAMES, concatenate, free_motion_sequences, write_motion_bag
 from hand_pose_estimator.noise import HPENoise
 from hand_pose_estimator.synth_bag import scene_for_object, synthesize, synthesize_depth_hpe, write_synth_bag
 from hand_pose_estimator.synthetic_operator import OperatorConfig
@@ -43,7 +44,31 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("-v", "--verbose", action="store_true", help="log every skipped frame and debug details")
 
 
+def synth_free_motion(a: argparse.Namespace) -> int:
+    """``synth --motion free``: the free-motion sequences of one subject (independent human hand), no object task."""
+    if a.noise == "depth-hpe":
+        raise ValueError("--motion free takes --noise none or hpe (depth-hpe renders the grasp demonstration only)")
+    setup = load_scene(a.scene)
+    names = tuple(a.sequences.split(",")) if a.sequences else SEQUENCE_NAMES
+    unknown = sorted(set(names) - set(SEQUENCE_NAMES))
+    if unknown:
+        raise ValueError(f"--sequences: unknown {', '.join(unknown)}; choose from {', '.join(SEQUENCE_NAMES)}")
+    seq = concatenate(free_motion_sequences(a.rate, a.seed, names=names))
+    noise = HPENoise.preset(a.noise) if a.noise != "none" else None
+    dropped = write_motion_bag(
+        a.out_bag, seq, setup.camera, setup.camera_frame_id, overwrite=a.overwrite, noise=noise, seed=a.seed
+    )
+    n = len(seq.keypoints)
+    print(
+        f"wrote {a.out_bag}: {n} skeleton frames at {a.rate:g} Hz ({n / a.rate:.1f} s), free motion "
+        f"({', '.join(names)}), noise {a.noise}, {dropped} dropped frames"
+    )
+    return 0
+
+
 def cmd_synth(a: argparse.Namespace) -> int:
+    if a.motion == "free":
+        return synth_free_motion(a)
     setup = load_scene(a.scene)
     scene, camera, frame_id = scene_for_object(setup.scene, a.object), setup.camera, setup.camera_frame_id
     op = OperatorConfig(seed=a.seed, rate_hz=a.rate)
@@ -193,6 +218,19 @@ def build_parser() -> argparse.ArgumentParser:
         "camera (sensor noise on) and estimated by the shipped HPE network (~30 ms/frame on CPU)",
     )
     s.add_argument("--rate", type=float, default=60.0, help="skeleton rate in Hz (default 60, the paper's)")
+    s.add_argument(
+        "--motion",
+        choices=["grasp", "free"],
+        default="grasp",
+        help="grasp: reach, grasp and lift the object (the default); free: an independent human hand moving through "
+        "its range of motion (finger by finger, thumb opposition, fist, spread, wrist, a random mix), no object, "
+        "for fidelity checks (`replay --method ik` and bench/bench_fidelity.py)",
+    )
+    s.add_argument(
+        "--sequences",
+        default="",
+        help=f"--motion free: comma-separated subset of {','.join(SEQUENCE_NAMES)} (default: all, in that order)",
+    )
     s.add_argument("--overwrite", action="store_true", help="replace OUT_BAG if it exists")
     _common(s)
     s.set_defaults(func=cmd_synth)
