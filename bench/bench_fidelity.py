@@ -38,6 +38,7 @@ from tqdm import tqdm  # noqa: E402
 import bench_common  # noqa: E402
 from hand_pose_estimator.free_motion import SEQUENCE_NAMES, free_motion_sequences  # noqa: E402
 from hand_pose_estimator.human_hand import ROM_LOWER, ROM_UPPER, HandPose, HumanHand  # noqa: E402
+from hand_pose_estimator.noise import HPENoise  # noqa: E402
 from hand_retarget_ros import skeleton as sk  # noqa: E402
 from hand_retarget_ros.fidelity import fidelity  # noqa: E402
 from hand_retarget_ros.hand_model import HandModel  # noqa: E402
@@ -47,15 +48,29 @@ REPO = Path(__file__).resolve().parents[1]
 FINGER_COLS = ("thumb", "index", "middle", "ring", "little")
 
 
-def retarget_sequence(rt: Retargeter, hand: HandModel, kp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """IK frame by frame with warm start (reset first): model keypoints (T, 21, 3) and ms per frame (T,)."""
+def noisy_input(kp: np.ndarray, noise: HPENoise | None, camera, rate_hz: float, seed: int):
+    """What IK is given: the skeleton as is, or with the HPE noise model applied in the camera frame (jitter, a
+    drifting bias, fingertip outliers, dropped frames); (T, 21, 3) world and the (T,) dropped mask."""
+    if noise is None:
+        return kp, np.zeros(len(kp), bool)
+    cam, dropped = noise.apply(camera.to_camera(kp), rate_hz, np.random.default_rng(seed))
+    return camera.to_world(cam), dropped
+
+
+def retarget_sequence(
+    rt: Retargeter, hand: HandModel, kp: np.ndarray, dropped: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """IK frame by frame with warm start (reset first): model keypoints (T, 21, 3) and ms per frame (T,); a
+    dropped frame holds the last actions (ms NaN)."""
     rt.reset()
     d = mujoco.MjData(hand.model)
-    out, ms = np.empty_like(kp), np.empty(len(kp))
+    out, ms = np.empty_like(kp), np.full(len(kp), np.nan)
+    a = hand.neutral_actions
     for i, x in enumerate(kp):
-        t0 = time.perf_counter()
-        a = rt.step(x, None).actions
-        ms[i] = (time.perf_counter() - t0) * 1e3
+        if dropped is None or not dropped[i]:
+            t0 = time.perf_counter()
+            a = rt.step(x, None).actions
+            ms[i] = (time.perf_counter() - t0) * 1e3
         hand.set_actions_qpos(d.qpos, a)
         mujoco.mj_kinematics(hand.model, d)
         out[i] = hand.keypoints(d)
@@ -110,6 +125,35 @@ def human_workspace(n: int, rng: np.random.Generator) -> dict:
     )
 
 
+def fidelity_rows(hand: HandModel, name: str, noise: str, per_seq: dict, ms: np.ndarray) -> list[dict]:
+    """Table rows per sequence kind and for all together (per sequence, then frame-weighted means; the hold-still
+    baseline holds each sequence's first pose)."""
+    groups = {k: v for k, v in per_seq.items() if v[0]}
+    groups["all"] = tuple(sum((v[i] for v in groups.values()), []) for i in range(3))
+    rows = []
+    for gname, (xs, ys, ts) in groups.items():
+        reps = [fidelity(x, y, hand.kp_mask) for x, y in zip(xs, ys, strict=True)]
+        truth = [fidelity(t, y, hand.kp_mask) for t, y in zip(ts, ys, strict=True)]
+        w = np.array([r.n_frames for r in reps], float)
+        corr = fidelity(np.concatenate(xs), np.concatenate(ys), hand.kp_mask).finger_corr
+        corr_t = fidelity(np.concatenate(ts), np.concatenate(ys), hand.kp_mask).finger_corr
+        rows.append(
+            {
+                "hand": name,
+                "sequences": gname,
+                "noise": noise,
+                "frames": int(w.sum()),
+                "mean_error_deg": float(np.average([r.mean_error_deg for r in reps], weights=w)),
+                "hold_still_deg": float(np.average([r.hold_still_deg for r in reps], weights=w)),
+                "finger_corr": [None if not np.isfinite(c) else float(c) for c in corr],
+                "truth_error_deg": float(np.average([r.mean_error_deg for r in truth], weights=w)),
+                "truth_finger_corr": [None if not np.isfinite(c) else float(c) for c in corr_t],
+                "ik_ms_median": float(np.nanmedian(ms)),
+            }
+        )
+    return rows
+
+
 def fmt_corr(c) -> str:
     return "/".join("-" if v is None or not np.isfinite(v) else f"{v:.2f}" for v in c)
 
@@ -120,58 +164,66 @@ def main() -> int:
     p.add_argument("--subjects", type=int, default=2, help="random human subjects (seeds 0..N-1)")
     p.add_argument("--rate", type=float, default=30.0)
     p.add_argument("--workspace-samples", type=int, default=3000)
+    p.add_argument(
+        "--noise",
+        nargs="+",
+        choices=["none", "hpe"],
+        default=["none", "hpe"],
+        help="what IK is given: the clean skeleton and/or the HPE noise model on it (jitter, drifting bias, "
+        "outliers, dropped frames); errors are measured against that input, as for a real recording (default both)",
+    )
     p.add_argument("--json", default=None, help="write all numbers to this file")
     args = p.parse_args()
     hands = args.hands or sorted(str(x) for x in (REPO / "config" / "hands").glob("*.yaml"))
-    scene = bench_common.load_scene().scene
+    setup = bench_common.load_scene()
+    scene, camera = setup.scene, setup.camera
     subjects = [free_motion_sequences(args.rate, seed) for seed in range(args.subjects)]
     rows, ws = [], {"human": human_workspace(args.workspace_samples, np.random.default_rng(0))}
     for path in hands:
         hand = HandModel(path, scene)
         name = hand.mapping.name
         rt = Retargeter(hand, RetargetConfig(method="ik"))
-        per_seq = {s: ([], []) for s in SEQUENCE_NAMES}
-        all_ms = []
-        n_seq = sum(len(s) for s in subjects)
-        with tqdm(total=n_seq, desc=name, unit="seq") as bar:
-            for seqs in subjects:
-                for seq in seqs:
-                    y, ms = retarget_sequence(rt, hand, seq.keypoints)
-                    per_seq[seq.name][0].append(seq.keypoints)
-                    per_seq[seq.name][1].append(y)
-                    all_ms.append(ms)
-                    bar.update()
-        ms = np.concatenate(all_ms)
-        groups = {k: v for k, v in per_seq.items() if v[0]}
-        groups["all"] = (sum((v[0] for v in groups.values()), []), sum((v[1] for v in groups.values()), []))
-        for gname, (xs, ys) in groups.items():
-            # per sequence, then frame-weighted means (the hold-still baseline holds each sequence's first pose)
-            reps = [fidelity(x, y, hand.kp_mask) for x, y in zip(xs, ys, strict=True)]
-            w = np.array([r.n_frames for r in reps], float)
-            corr = fidelity(np.concatenate(xs), np.concatenate(ys), hand.kp_mask).finger_corr
-            rows.append(
-                {
-                    "hand": name,
-                    "sequences": gname,
-                    "frames": int(w.sum()),
-                    "mean_error_deg": float(np.average([r.mean_error_deg for r in reps], weights=w)),
-                    "hold_still_deg": float(np.average([r.hold_still_deg for r in reps], weights=w)),
-                    "finger_corr": [None if not np.isfinite(c) else float(c) for c in corr],
-                    "ik_ms_median": float(np.median(ms)),
-                }
-            )
+        for noise_name in args.noise:
+            noise = HPENoise.preset(noise_name) if noise_name != "none" else None
+            per_seq = {s: ([], [], []) for s in SEQUENCE_NAMES}  # IK inputs, model keypoints, clean truth
+            all_ms = []
+            n_seq = sum(len(s) for s in subjects)
+            with tqdm(total=n_seq, desc=f"{name}, noise {noise_name}", unit="seq") as bar:
+                for k, seqs in enumerate(subjects):
+                    for j, seq in enumerate(seqs):
+                        x, dropped = noisy_input(seq.keypoints, noise, camera, seq.rate_hz, 1000 * k + j)
+                        y, ms = retarget_sequence(rt, hand, x, dropped)
+                        per_seq[seq.name][0].append(x[~dropped])
+                        per_seq[seq.name][1].append(y[~dropped])
+                        per_seq[seq.name][2].append(seq.keypoints[~dropped])
+                        all_ms.append(ms)
+                        bar.update()
+            ms = np.concatenate(all_ms)
+            rows += fidelity_rows(hand, name, noise_name, per_seq, ms)
         ws[name] = model_workspace(hand, args.workspace_samples, np.random.default_rng(0))
         rt.close()
 
     print(
         bench_common.table_header(
-            ["hand", "sequences", "frames", "flexion err (deg)", "hold-still (deg)", "corr T/I/M/R/L", "IK ms/frame"]
+            [
+                "hand",
+                "noise",
+                "sequences",
+                "frames",
+                "flexion err (deg)",
+                "hold-still (deg)",
+                "corr T/I/M/R/L",
+                "vs truth: err (deg)",
+                "vs truth: corr T/I/M/R/L",
+                "IK ms/frame",
+            ]
         )
     )
     for r in rows:
         print(
-            f"| {r['hand']} | {r['sequences']} | {r['frames']} | {r['mean_error_deg']:.1f} | "
-            f"{r['hold_still_deg']:.1f} | {fmt_corr(r['finger_corr'])} | {r['ik_ms_median']:.3f} |"
+            f"| {r['hand']} | {r['noise']} | {r['sequences']} | {r['frames']} | {r['mean_error_deg']:.1f} | "
+            f"{r['hold_still_deg']:.1f} | {fmt_corr(r['finger_corr'])} | "
+            f"{r['truth_error_deg']:.1f} | {fmt_corr(r['truth_finger_corr'])} | {r['ik_ms_median']:.3f} |"
         )
     print("\nFingertip workspace (joint box, base fixed; lengths / wrist->middle-MCP distance L):")
     print(bench_common.table_header(["hand", "tip hull volume / L^3 T/I/M/R/L", "min thumb-tip distance / L I/M/R/L"]))
@@ -181,7 +233,9 @@ def main() -> int:
         print(f"| {name} | {vol} | {dmin} |")
     print(
         f"\n{args.subjects} subjects x {len(SEQUENCE_NAMES)} sequences at {args.rate:g} Hz; corr = Pearson r over "
-        "time of the flexion angles, mean over each finger's 3 angles, on all sequences of the row concatenated."
+        "time of the flexion angles, mean over each finger's 3 angles, on all sequences of the row concatenated; "
+        "err / corr against what IK was given (the noisy input, as for a recording), 'vs truth' against the clean "
+        "human motion (the same without noise)."
     )
     if args.json:
         Path(args.json).write_text(json.dumps({"rows": rows, "workspace": ws}, indent=1))
