@@ -3,7 +3,8 @@
 
 (a) Our IK (hand_retarget_ros.ik) on our MPL hand, on a smooth keypoint trajectory generated from the
     MPL model's own FK at time-varying joint angles (60 fps, base moving too): ms/frame and tip error.
-    The same for the Shadow hand (config/hands/shadow_right.yaml) as a second embodiment.
+    The same for the Shadow hand (config/hands/shadow_right.yaml) and the Adroit hand
+    (config/hands/adroit_right.yaml, its own global joints as the base) as other embodiments.
 (b) Side by side with dex-retargeting 0.5 on the right Allegro hand (URDF from ../shared/peers):
     one keypoint stream, from the Allegro's own FK at smoothly varying joint angles, in dex-retargeting's
     operator frame (= the Allegro base_link frame: x palm normal, y pinky->thumb, z wrist->fingers) and
@@ -68,10 +69,10 @@ def smooth_actions(
     wave = 0.7 * np.sin(2 * np.pi * f1 * t + p1) + 0.3 * np.sin(2 * np.pi * f2 * t + p2)  # in [-1, 1]
     lo, hi = hand.lower, hand.upper
     a = (lo + hi) / 2 + frac * (hi - lo) * wave
-    names = hand.actuator_names
-    for j, nm in enumerate(names):
-        if nm in hand.base_idx:
-            amp = base_amp[0] if nm in ("base_x", "base_y", "base_z") else base_amp[1]
+    jtype = hand.model.jnt_type[hand.act_joint_ids]
+    for j, nm in enumerate(hand.actuator_names):
+        if hand.is_base[j]:  # slides move by base_amp[0] m, hinges by base_amp[1] rad
+            amp = base_amp[0] if jtype[j] == mujoco.mjtJoint.mjJNT_SLIDE else base_amp[1]
             a[:, j] = hand.neutral_actions[j] + amp * wave[:, j]
         elif hand.mapping.ik_regularize.get(nm):  # wrist joints: small motions around neutral
             a[:, j] = hand.neutral_actions[j] + wrist_amp * wave[:, j]
@@ -303,6 +304,17 @@ def main(argv=None) -> int:
         )
     except Exception as e:  # gymnasium-robotics missing
         print(f"(a) Shadow row skipped: {type(e).__name__}: {e}")
+    try:
+        rows_a.append(
+            self_fk_row(
+                "ours IK, Adroit hand (self FK, 21 kp, own 6 global joints)",
+                HandModel("hands/adroit_right.yaml"),
+                args.frames,
+                args.seed,
+            )
+        )
+    except Exception as e:  # gymnasium-robotics missing
+        print(f"(a) Adroit row skipped: {type(e).__name__}: {e}")
     print_table("(a) our IK, own-FK trajectories (ms/frame: median of one IKSolver.solve)", rows_a)
 
     rows_b, notes = [], []

@@ -9,11 +9,12 @@ import pytest
 mujoco = pytest.importorskip("mujoco")
 pytest.importorskip("gymnasium_robotics")
 
-from hand_pose_estimator.synthetic_operator import hand_roles  # noqa: E402
+from hand_pose_estimator.synthetic_operator import OperatorConfig, SyntheticOperator, hand_roles  # noqa: E402
 from hand_retarget_ros import skeleton as sk  # noqa: E402
 from hand_retarget_ros.config import ConfigError  # noqa: E402
 from hand_retarget_ros.hand_model import POINT_SITE_RADIUS, HandMapping, HandModel  # noqa: E402
 from hand_retarget_ros.ik import IKSolver  # noqa: E402
+from hand_retarget_ros.metrics import episode_metrics  # noqa: E402
 from hand_retarget_ros.scene import SceneConfig  # noqa: E402
 from hand_retarget_ros.sim import Simulator  # noqa: E402
 
@@ -80,3 +81,41 @@ def test_bad_option_names_and_unstable_gains(tmp_path):
     unstable = {**base["add_actuators"], "base_kp": [1e7, 1e7], "base_kv": [1.0, 1.0]}
     with pytest.raises(ConfigError, match="base_kp"):
         HandModel(HandMapping(**{**base, "add_actuators": unstable}))
+
+
+def _played_intent_lift(hand_yaml: str, seed: int) -> dict:
+    """The planned intent of a clean synthetic demonstration played straight into the sim (no IK)."""
+    hand = HandModel(hand_yaml, scene=SceneConfig())
+    demo = SyntheticOperator(hand).generate(OperatorConfig(seed=seed))
+    sim = Simulator(hand)
+    sim.reset(object_pos=demo.object_pos, object_quat=demo.object_quat, actions=demo.intent[0])
+    z, contact = [], []
+    for a in demo.intent:
+        sim.apply(a)
+        sim.step(1.0 / 60.0)
+        z.append(sim.object_pose()[0][2])
+        contact.append(sim.contact_distances())
+    return episode_metrics(np.array(z), sim.object_rest_z, np.array(contact))
+
+
+@pytest.mark.parametrize("hand_yaml", [ADROIT, "hands/mpl_right.yaml"])
+def test_planned_grasp_lifts(hand_yaml):
+    m = _played_intent_lift(hand_yaml, seed=0)
+    assert m["success"] and m["max_lift"] > 0.15 and m["lifting_ratio"] > 0.5, m
+
+
+def test_planned_grasp_thumb_opposes_the_fingers(adroit):
+    """The grasp the planner finds for a hand without a hand-tuned pre-shape: the thumb on the far side of
+    the object from the index and middle fingertips, every fingertip touching at or below the equator."""
+    hand = HandModel(ADROIT, scene=SceneConfig())
+    planner = SyntheticOperator(hand).planner
+    obj = hand.scene.object_pos()
+    a = planner.plan(obj, np.asarray(hand.scene.object.quat, float), 0.0)
+    d = mujoco.MjData(hand.model)
+    hand.set_actions_qpos(d.qpos, a)
+    mujoco.mj_kinematics(hand.model, d)
+    n = d.site_xpos[hand.task_site_ids[1:]] - obj
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    fm = n[1] + n[2]
+    assert n[0] @ fm / np.linalg.norm(fm) < -0.5
+    assert (n[:, 2] < 0.1).all()
