@@ -251,6 +251,9 @@ class GraspPlanner:
         self.synergy = [np.flatnonzero(r.is_flexion & (r.finger == f)) for f in range(1, 5)]
         self.synergy = [g for g in self.synergy if len(g) > 1]
         self.thumb = np.flatnonzero(r.finger == 0)
+        # a hand-tuned pre-shape (the MPL hand's) keeps the planner's earlier objective and grip, so its
+        # demonstrations stay as they were; the generic terms are for hands without one
+        self.generic = not preshape
         if preshape:
             for k, v in preshape.items():
                 self.nominal[n.index(k)] = v
@@ -354,14 +357,14 @@ class GraspPlanner:
             balance = (normals * weights).sum(0)  # contact normals cancel: a squeeze
             # the thumb presses against the index and middle fingers, across the object
             opposition = np.zeros(3)
-            if h.task_mask[[1, 2, 3]].all():
+            if self.generic and h.task_mask[[1, 2, 3]].all():
                 fm = normals[2] + normals[3]
                 opposition = (normals[1] + fm / (np.linalg.norm(fm) + 1e-12)) * 0.3
             # fingertips at or below the object's equator: they lift it, not push it down and out
             below = np.maximum(normals[1:, 2] + 0.2, 0.0) * tmask * 1.0
             # fingertips at or below the object's equator: they lift it, not push it down and out
-            below = np.maximum(normals[1:, 2] + 0.2, 0.0) * tmask
-            synergy = [(c - c.mean()) * 0.3 for c in (self.curl(a, g) for g in self.synergy)]
+            below = np.maximum(normals[1:, 2] + 0.2, 0.0) * tmask * self.generic
+            synergy = [(c - c.mean()) * 0.3 for c in (self.curl(a, g) for g in self.synergy) if self.generic]
             synergy = np.concatenate(synergy) if synergy else np.zeros(0)
             return np.concatenate(
                 [
@@ -464,7 +467,14 @@ class SyntheticOperator:
         start[base] = pre[base] + roles.base_shift([rng.uniform(-0.05, 0.05), -0.1, 0.08])
         if roles.yaw >= 0:
             start[roles.yaw] = h.neutral_actions[roles.yaw] + roles.yaw_sign * yaw * 0.5
-        squeezed = self.planner.squeeze(grasp, obj_pos, cfg.squeeze)
+        if self.planner.generic:
+            squeezed = self.planner.squeeze(grasp, obj_pos, cfg.squeeze)
+        else:  # the flexion joints that closed from the open hand close further
+            sign = roles.flex_sign[fingers]
+            closing = (grasp[fingers] - opened[fingers]) * sign > 0
+            squeezed = grasp.copy()
+            squeezed[np.array(fingers)[closing]] += cfg.squeeze * sign[closing]
+            squeezed = h.clip(squeezed)
         lifted = squeezed.copy()
         lifted[base] += roles.base_shift([0, 0, cfg.lift_height])
         tscale = rng.uniform(0.85, 1.15) if cfg.random_shape else 1.0
