@@ -98,7 +98,7 @@ def _played_intent_lift(hand_yaml: str, seed: int) -> dict:
     return episode_metrics(np.array(z), sim.object_rest_z, np.array(contact))
 
 
-@pytest.mark.parametrize("hand_yaml", [ADROIT, "hands/mpl_right.yaml"])
+@pytest.mark.parametrize("hand_yaml", [ADROIT, "hands/mpl_right.yaml", "hands/shadow_right.yaml"])
 def test_planned_grasp_lifts(hand_yaml):
     m = _played_intent_lift(hand_yaml, seed=0)
     assert m["success"] and m["max_lift"] > 0.15 and m["lifting_ratio"] > 0.5, m

@@ -222,6 +222,36 @@ def hand_roles(hand: HandModel) -> HandRoles:
     return HandRoles(finger, flex_sign, is_flex, slides, axes, yaw, yaw_sign, opposition)
 
 
+def pad_depths(hand: HandModel) -> np.ndarray:
+    """How far (m) each fingertip task site (thumb..little) lies inside its body's collision geometry: a sphere's
+    or capsule's radius less the site's distance from its centre / axis, the deepest over the body's colliding
+    spheres and capsules (0 for a site outside them or a hand whose pads are other shapes, e.g. meshes)."""
+    m = hand.model
+    d = mujoco.MjData(m)
+    hand.set_actions_qpos(d.qpos, hand.neutral_actions)
+    mujoco.mj_kinematics(m, d)
+    out = np.zeros(len(hand.task_site_ids_filled) - 1)
+    for i, sid in enumerate(hand.task_site_ids_filled[1:]):
+        if not hand.task_mask[1 + i]:
+            continue
+        p = d.site_xpos[sid]
+        body = m.site_bodyid[sid]
+        for g in np.flatnonzero(m.geom_bodyid == body):
+            if m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0:
+                continue
+            c, radius = d.geom_xpos[g], m.geom_size[g, 0]
+            if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE:
+                dist = np.linalg.norm(p - c)
+            elif m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE:
+                axis = d.geom_xmat[g].reshape(3, 3)[:, 2]
+                s = np.clip((p - c) @ axis, -m.geom_size[g, 1], m.geom_size[g, 1])
+                dist = np.linalg.norm(p - c - s * axis)
+            else:
+                continue
+            out[i] = max(out[i], radius - dist)
+    return out
+
+
 class GraspPlanner:
     """Finds the model's grasp of the object: fingertips on the surface at or below its equator, palm just above
     it, the thumb opposing the index and middle fingers across it, each finger's flexion joints curled alike.
@@ -262,6 +292,8 @@ class GraspPlanner:
                 self.nominal[k] = hand.neutral_actions[k] + r.flex_sign[k] * 0.5 * (hand.upper[k] - hand.lower[k])
             self.nominal = hand.clip(self.nominal)
             self.nominal = self.opposition_preshape(self.nominal)
+        # how deep each tip site sits inside its finger's pad: the press is planned at the pad's surface
+        self.pad_depth = pad_depths(hand) if self.generic else np.zeros(len(hand.task_site_ids_filled) - 1)
 
     def curl(self, a: np.ndarray, joints: np.ndarray) -> np.ndarray:
         """How far each of ``joints`` is curled, as a fraction of its range (0 = fully open, 1 = fully curled)."""
@@ -327,8 +359,15 @@ class GraspPlanner:
                 out[k] += amount * np.sign(c)
         return h.clip(out)
 
-    def plan(self, obj_pos: np.ndarray, obj_quat: np.ndarray, yaw: float, press: float = 0.004) -> np.ndarray:
+    def plan(self, obj_pos: np.ndarray, obj_quat: np.ndarray, yaw: float, press: float | None = None) -> np.ndarray:
+        """The grasp for the object at ``obj_pos``: each tip ``press`` m inside the object, measured from the finger
+        pad's surface (:func:`pad_depths`) for hands without a hand-tuned pre-shape (default 0: the pad touches,
+        the squeeze grips), from the tip site itself for the MPL hand (default 4 mm)."""
         h, d, r = self.hand, self.data, self.roles
+        if press is None:
+            press = 0.0 if self.generic else 0.004
+        # tip-site target depth; the MPL hand's expression is kept as it was (bit-identical demonstrations)
+        press_at = press - self.pad_depth if self.generic else press
         a0 = self.nominal.copy()
         if r.yaw >= 0:
             a0[r.yaw] = h.neutral_actions[r.yaw] + r.yaw_sign * yaw
@@ -368,7 +407,7 @@ class GraspPlanner:
             synergy = np.concatenate(synergy) if synergy else np.zeros(0)
             return np.concatenate(
                 [
-                    (sd[1:] + press) * 10.0 * tmask,
+                    (sd[1:] + press_at) * 10.0 * tmask,
                     balance * 0.05,
                     [(sd[0] - 0.004) * 10.0],
                     np.minimum(mid - 0.010, 0.0) * 20.0,
