@@ -231,7 +231,15 @@ def test_teleop_sources_and_their_parameters(tmp_path: Path) -> None:
         assert (t.source, t.stream) == ("skeleton", "skeleton_player")
     finally:
         t.close()
+    t = Teleop(TeleopOptions(source="skeleton", hand="hands/adroit_right.yaml", domain_id=0))
+    try:  # --hand: the sim and the retarget node model it; the renderer's operator is not asked to
+        assert t.node_params("sim_node")["hand_yaml"] == "hands/adroit_right.yaml"
+        assert t.node_params("retarget_node")["hand_yaml"] == "hands/adroit_right.yaml"
+        assert "hand_yaml" not in t.node_params("skeleton_player")
+    finally:
+        t.close()
     for bad, why in (
+        (TeleopOptions(hand="hands/no_such_hand.yaml"), "--hand: config file"),
         (TeleopOptions(source="file"), "needs --input"),
         (TeleopOptions(source="synthetic", input="x"), "for source file"),
         (TeleopOptions(source="synthetic", bag="x.mcap"), "plays a skeleton bag"),
@@ -251,3 +259,27 @@ def test_teleop_realsense_without_a_device_fails_clearly(tmp_path: Path) -> None
     assert "camera_node exited with code 2" in summary["error"] and "cannot start" in summary["error"], summary["error"]
     assert "realsense" in summary["error"].lower()
     assert all(code in CLEAN_EXIT for n, code in summary["exit_codes"].items() if n != "camera_node"), summary
+
+
+def test_teleop_with_a_third_party_hand(tmp_path: Path) -> None:
+    """--hand: the Adroit hand of gymnasium-robotics (mapped by YAML only) retargets and lifts live."""
+    pytest.importorskip("gymnasium_robotics")
+    adroit = HandModel("hands/adroit_right.yaml", SceneConfig())
+    proc = teleop(
+        tmp_path,
+        ros_env(),
+        "--source",
+        "skeleton",
+        "--hand",
+        "hands/adroit_right.yaml",
+        "--noise",
+        "none",
+        "--duration",
+        "8",
+    )
+    code, out, summary = finish(proc, 120)
+    assert code == 0, out
+    assert summary["error"] is None and all(c in CLEAN_EXIT for c in summary["exit_codes"].values()), out
+    live = summary["live"]
+    assert live["action_names"] == adroit.n_act == 30 and live["actions"] > 100, live
+    assert live["max_lift"] > 0.03, live  # the clean synthetic grasp lifts the ball with the Adroit hand

@@ -22,6 +22,7 @@ from typing import Any
 
 import yaml
 
+from .config import DEFAULT_HAND
 from .launcher import (
     CLEAN_EXIT,
     GRAPH,
@@ -117,6 +118,13 @@ def add_teleop_arguments(p: argparse.ArgumentParser) -> None:
         help="object (synthetic operator and sim; default: the scene's)",
     )
     p.add_argument(
+        "--hand",
+        default=None,
+        help="hand-mapping YAML of the simulated hand (path, or relative to config/; default "
+        f"{DEFAULT_HAND}): sim_node and retarget_node model it, the skeleton source's synthetic operator "
+        "grasps with it; the synthetic depth camera still renders the default hand's human operator",
+    )
+    p.add_argument(
         "--noise",
         choices=["none", "hpe"],
         default="hpe",
@@ -179,6 +187,7 @@ def run_teleop(a: argparse.Namespace) -> int:
         params=params,
         seed=a.seed,
         object=a.object,
+        hand=a.hand,
         noise=a.noise,
         rate=a.rate,
         output_dir=a.output_dir,
@@ -247,7 +256,7 @@ def run_teleop(a: argparse.Namespace) -> int:
             over.update({k: v for k, v in (("method", a.method), ("eval_mode", a.eval_mode)) if v})
             rc = live_retarget_config(over, tele.cfg)
         for bag in summary["bags"]:
-            res = analyse_bag(bag, replay=a.replay, retarget=rc, scene_yaml=tele.scene_yaml)
+            res = analyse_bag(bag, replay=a.replay, retarget=rc, scene_yaml=tele.scene_yaml, hand=a.hand)
             summary["recorded"].append(res)
             counts = ", ".join(f"{k} {v}" for k, v in sorted(res["counts"].items()))
             print(f"bag {bag} ({res['duration_s']:.1f} s): {counts}")

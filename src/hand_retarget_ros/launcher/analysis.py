@@ -35,11 +35,15 @@ def live_retarget_config(overrides: dict[str, Any] | None = None, cfg: Path | No
 
 
 def analyse_bag(
-    bag: str | Path, replay: bool = False, retarget: RetargetConfig | None = None, scene_yaml: str | None = None
+    bag: str | Path,
+    replay: bool = False,
+    retarget: RetargetConfig | None = None,
+    scene_yaml: str | None = None,
+    hand: str | None = None,
 ) -> dict[str, Any]:
     """Counts and the recorder's stop metadata of a recorded bag; with ``replay``, the offline replay's
     metrics of its skeleton stream (``hand-retarget replay``: the same bag through IK + Hybrid PSO, with
-    ``retarget`` (default: :func:`live_retarget_config`))."""
+    ``retarget`` (default: :func:`live_retarget_config`)) on ``hand`` (default: the scene file's operator hand))."""
     summary = describe_bag(bag)
     metas = read_episode_metadata(bag)
     stop = next((m for m in reversed(metas) if m.get("phase") in ("stop", "recovered")), None)
@@ -61,7 +65,11 @@ def analyse_bag(
     if replay and summary.counts.get(SKELETON_TOPIC):
         s = load_scene(scene_yaml)
         opts = ReplayOptions(
-            scene=s.scene, camera=s.camera, retarget=retarget or live_retarget_config(), progress=False
+            hand=hand or s.hand,
+            scene=s.scene,
+            camera=s.camera,
+            retarget=retarget or live_retarget_config(),
+            progress=False,
         )
         m = replay_bag(bag, None, opts).metrics
         out["replay"] = {k: m[k] for k in REPLAY_KEYS}

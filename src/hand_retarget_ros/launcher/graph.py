@@ -106,8 +106,13 @@ def _scene_params(r: RunInputs) -> dict[str, Any]:
     return {"scene_yaml": r.scene_yaml} if r.scene_yaml else {}
 
 
+def _model_params(r: RunInputs) -> dict[str, Any]:
+    """The scene, and the hand the sim and the retarget node model (``--hand``)."""
+    return {**_scene_params(r), **({"hand_yaml": r.opts.hand} if r.opts.hand else {})}
+
+
 def _retarget_params(r: RunInputs) -> dict[str, Any]:
-    p = _scene_params(r)
+    p = _model_params(r)
     if r.opts.method:
         p["method"] = r.opts.method
     if r.opts.eval_mode:
@@ -166,7 +171,7 @@ GRAPH = Graph(
         NodeSpec(
             "sim_node",
             "hand_retarget_ros.nodes.sim_node",
-            _scene_params,
+            _model_params,
             start=0,
             stop=5,
             inputs=(ACTIONS_TOPIC,),

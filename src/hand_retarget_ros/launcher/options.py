@@ -29,6 +29,8 @@ class TeleopOptions:
     params: dict[str, dict[str, Any]] = field(default_factory=dict)  # node -> overrides
     seed: int = 0
     object: str | None = None  # synth / scene object shape; None = the scene's
+    hand: str | None = None  # hand-mapping YAML of the sim, retarget and recorder (and the skeleton operator); None =
+    # config.DEFAULT_HAND. The synthetic depth camera always renders the default hand's human operator.
     noise: str = "hpe"  # skeleton: the skeleton noise model; synthetic: 'none' = a clean depth image
     rate: float | None = None  # stream rate in Hz; None = 60 (skeleton) or camera_node.yaml's (camera)
     output_dir: str = "bags"

@@ -24,6 +24,7 @@ import sys
 import tempfile
 import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +32,8 @@ from hand_pose_estimator.noise import HPENoise
 from hand_pose_estimator.synth_bag import scene_for_object, synthesize, write_synth_bag
 from hand_pose_estimator.synthetic_operator import OperatorConfig
 
+from ..config import ConfigError, find_config
+from ..hand_model import HandMapping
 from .graph import GRAPH, RunInputs
 from .monitor import Monitor
 from .options import SOURCES, TeleopError, TeleopOptions
@@ -54,6 +57,13 @@ class Teleop:
                 if self.source == "file"
                 else "--input is for source file"
             )
+        if opts.hand:
+            try:
+                HandMapping.from_yaml(find_config(opts.hand))
+            except (FileNotFoundError, ConfigError) as e:
+                raise TeleopError(f"--hand: {e}") from None
+            if Path(opts.hand).is_file():  # the nodes run in the log directory
+                self.opts = opts = replace(opts, hand=str(Path(opts.hand).resolve()))
         #: the nodes of this run, in start order; the one that feeds the graph
         self.nodes = GRAPH.for_run(self.source, opts.record)
         self.stream = next(n.name for n in self.nodes if n.stream)
@@ -90,7 +100,7 @@ class Teleop:
         s = load_scene(self.scene_yaml)
         scene = s.scene if self.opts.object is None else scene_for_object(s.scene, self.opts.object)
         res = synthesize(
-            s.hand,
+            self.opts.hand or s.hand,
             scene,
             OperatorConfig(seed=self.opts.seed, rate_hz=self.opts.rate or 60.0),
             HPENoise.preset(self.opts.noise),
