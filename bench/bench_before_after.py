@@ -65,6 +65,8 @@ BENCH_ARGS = {
         "--jobs",
         "2",
     ],
+    # the first 3 operators through the depth camera + HPE and with the noise model, replayed offline
+    "closed_loop": ["--seeds", "3", "--pso-seeds", "1", "--jobs", "2"],
 }
 #: benches whose numbers are deterministic (fixed seeds): run once per tree, whatever --repeats says
 DETERMINISTIC = {"experiment", "closed_loop"}
