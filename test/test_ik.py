@@ -129,11 +129,11 @@ def test_euler_zyx_round_trip():
 
 
 def test_round_trip_straight_adducted_flexed_thumb(hand, fk):
-    """Thumb straight (PIP = DIP = 0), adducted (ABD 0) and flexed at the MCP (0.5 rad), everything
-    else neutral.  From the neutral start (thumb_ABD 0.4) DLS crosses the fold of the (ABD, MCP) ->
-    thumb-direction map onto the mirror branch, which runs into thumb_MCP's lower limit 0 and stalls at
-    ABD 0.9 with ~10 mm keypoint error.  Cold starts restart the fingers from other seeds and find it;
-    warm-started tracking stays on the branch it is on (a known limit of local IK), until a reset."""
+    """Thumb straight (PIP = DIP = 0), ABD 0 and moved towards the index at the CMC (thumb_MCP 0.5), everything
+    else neutral.  With thumb_MCP's old axis (in the plane of the ABD axis and the metacarpal) the MCP = 0
+    edge was a fold of the (ABD, MCP) -> thumb-direction map: warm-started DLS from the neutral pose crossed it
+    onto the mirror branch and stalled there with ~10 mm error.  Both CMC axes are now perpendicular to the
+    metacarpal, so a cold start and smooth warm-started tracking both reach it."""
     q = hand.neutral_actions.copy()
     q[hand.actuator_names.index("thumb_ABD")] = 0.0
     q[hand.actuator_names.index("thumb_MCP")] = 0.5
@@ -142,6 +142,4 @@ def test_round_trip_straight_adducted_flexed_thumb(hand, fk):
     ik = IKSolver(hand)
     for k in range(21):  # smooth approach from neutral
         r = ik.solve(fk(hand.neutral_actions + (q - hand.neutral_actions) * k / 20)[0])
-    assert max_err(r.keypoints, x) > TOL, "warm tracking is expected to stay on the mirror branch"
-    ik.reset()
-    assert max_err(ik.solve(x).keypoints, x) < TOL, "a cold re-solve recovers"
+        assert max_err(r.keypoints, r.x_prime) < TOL, f"warm tracking, frame {k}"

@@ -115,20 +115,10 @@ def branch_hand(request) -> HandModel:
     [("thumb", np.array([0, 1, 2])), ("pinky", np.array([12, 13, 14]))],
     ids=["thumb_opposition_flexion", "little_finger_curls"],
 )
-def test_no_branch_flips(branch_hand, motion, idx, request):
+def test_no_branch_flips(branch_hand, motion, idx):
     hand = branch_hand
     if motion == "thumb" and hand.mapping.name == "shadow_right":
         pytest.skip("the Shadow thumb's MCP (THJ2/THJ1, ±12° / ±30°) cannot reach a human's 55° MCP flexion")
-    if motion == "thumb" and hand.mapping.name == "mpl_right":
-        request.applymarker(
-            pytest.mark.xfail(
-                strict=True,
-                reason="MPL thumb: thumb_MCP's axis lies in the plane of thumb_ABD's axis and the metacarpal, "
-                "so its lower limit 0 is a fold and thumb directions within 40° of the fingers are out of reach; "
-                "IK over-bends the CMC and IP (ratio ~3) there (docs/retargeting.md 'Hand model'; the axis fix "
-                "is on branch ik-thumb)",
-            )
-        )
     ik = IKSolver(hand)
     checked = 0
     for k, x in enumerate(_path(THUMB_KEYS if motion == "thumb" else PINKY_KEYS)):

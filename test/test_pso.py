@@ -140,9 +140,9 @@ def test_config_validation():
 
 # --- Hybrid PSO ----------------------------------------------------------------------------------
 
-GRASP = dict(
-    thumb_ABD=1.0,
-    thumb_MCP=0.5,
+GRASP = dict(  # the thumb as before thumb_MCP's axis change: (ABD 1.0, old MCP 0.5) is (1.75, 0.0) now
+    thumb_ABD=1.75,
+    thumb_MCP=0.0,
     index_MCP=0.6,
     middle_MCP=0.6,
     ring_MCP=0.6,

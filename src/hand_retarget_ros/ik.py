@@ -27,8 +27,8 @@ class IKConfig:
     jump_threshold: float = 0.05  # m of wrist motion that triggers a cold start
     restarts: int = 4  # on a cold start with error above restart_error: random restarts of the fingers
     restart_error: float = 0.002  # m
-    bone_weight: float = 2.0  # weight of the bone-direction residuals relative to E_p's unit joint weight
-    angle_weight: float = 0.0  # weight of the flexion-angle residuals (E_a-like, eq. 9)
+    bone_weight: float = 5.0  # weight of the bone-direction residuals relative to E_p's unit joint weight
+    angle_weight: float = 20.0  # weight of the flexion-angle residuals (E_a-like, eq. 9)
     seed: int = 0
 
     def __post_init__(self):

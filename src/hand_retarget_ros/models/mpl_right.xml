@@ -58,11 +58,15 @@
                 <geom name="palm" type="box" pos="0 -0.001 0.052" size="0.013 0.041 0.044" mass="0.35"/>
                 <geom name="palm_heel" type="capsule" fromto="0.004 -0.02 0.012 0.004 0.02 0.012" size="0.014" mass="0.05"/>
                 <site name="palm_center" pos="0.014 -0.002 0.055"/>
-                <!-- thumb: ABD swings the metacarpal from the palm plane to opposition -->
+                <!-- thumb: ABD swings the metacarpal from the palm plane to opposition; MCP (the CMC's second
+                     axis, about the palmar normal) moves it in the palm plane, towards (+) or away from (-) the
+                     index. Both axes are perpendicular to the metacarpal, so the pair is singular only with the
+                     thumb parallel to the fingers (MCP ≈ 0.7), outside the range; an MCP axis in the plane of the
+                     ABD axis and the metacarpal made the whole MCP = 0 edge a fold (docs/retargeting.md). -->
                 <body name="thumb_meta" pos="0.008 0.024 0.022" gravcomp="1">
                   <site name="kp_thumb_cmc" pos="0 0 0"/>
                   <joint name="thumb_ABD" class="finger" axis="-0.15 0 -1" range="0 2.07"/>
-                  <joint name="thumb_MCP" class="finger" axis="0 0.7660 -0.6428" range="0 1.6"/>
+                  <joint name="thumb_MCP" class="finger" axis="1 0 0" range="-0.7 0.6"/>
                   <geom type="capsule" fromto="0 0 0 0 0.0289 0.0345" size="0.011" mass="0.04"/>
                   <body name="thumb_prox" pos="0 0.0289 0.0345" gravcomp="1">
                     <site name="kp_thumb_mcp" pos="0 0 0"/>
@@ -163,7 +167,7 @@
     <position name="wrist_UDEV" class="wrist" joint="wrist_UDEV" ctrlrange="-0.26 0.79"/>
     <position name="wrist_FLEX" class="wrist" joint="wrist_FLEX" ctrlrange="-1.0 1.0"/>
     <position name="thumb_ABD" class="hand" joint="thumb_ABD" ctrlrange="0 2.07"/>
-    <position name="thumb_MCP" class="hand" joint="thumb_MCP" ctrlrange="0 1.6"/>
+    <position name="thumb_MCP" class="hand" joint="thumb_MCP" ctrlrange="-0.7 0.6"/>
     <position name="thumb_PIP" class="hand" joint="thumb_PIP" ctrlrange="0 1.6"/>
     <position name="thumb_DIP" class="hand" joint="thumb_DIP" ctrlrange="-0.82 1.6"/>
     <position name="index_ABD" class="hand" joint="index_ABD" ctrlrange="0 0.34"/>
