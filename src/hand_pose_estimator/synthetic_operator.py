@@ -134,9 +134,11 @@ def rescaled_hand_spec(hand: HandModel, shape: HumanHandShape) -> mujoco.MjSpec:
     return spec
 
 
-# The MPL hand's pre-shape, kept here until config/hands/mpl_right.yaml carries it as grasp_preshape.
+# The MPL hand's pre-shape, kept here until config/hands/mpl_right.yaml carries it as grasp_preshape. The thumb is
+# the grasp the planner found with the MPL's original thumb_MCP axis, refitted to the palmar-normal axis
+# (docs/retargeting.md "Hand model").
 MPL_PRESHAPE = {
-    "thumb_ABD": 1.3, "thumb_MCP": 0.3, "thumb_PIP": 0.4, "thumb_DIP": 0.3,
+    "thumb_ABD": 0.85, "thumb_MCP": -0.05, "thumb_PIP": 0.97, "thumb_DIP": 1.25,
     **{
         f"{f}_{j}": v
         for f in ("index", "middle", "ring", "pinky")

@@ -27,8 +27,8 @@ class IKConfig:
     jump_threshold: float = 0.05  # m of wrist motion that triggers a cold start
     restarts: int = 4  # on a cold start with error above restart_error: random restarts of the fingers
     restart_error: float = 0.002  # m
-    bone_weight: float = 5.0  # weight of the bone-direction residuals relative to E_p's unit joint weight
-    angle_weight: float = 20.0  # weight of the flexion-angle residuals (E_a-like, eq. 9)
+    bone_weight: float = 2.0  # weight of the bone-direction residuals relative to E_p's unit joint weight
+    angle_weight: float = 1.0  # weight of the flexion-angle residuals (E_a-like, eq. 9); docs/retargeting.md
     seed: int = 0
 
     def __post_init__(self):
@@ -103,7 +103,12 @@ class IKSolver:
         self._metric = np.diag(self.w**2) + inc.T @ self._bone_inc_w
         self._angle_len = float(hand.bone_lengths[hand.bone_mask].mean())  # turns angle residuals into metres
         self._angle_w2 = self.cfg.angle_weight * hand.angle_mask
-        self._angle_coef = np.zeros((sk.N_ANGLES, 3, sk.N_JOINTS))
+        # d f / d keypoints as a (15, xyz · 21) matrix, filled through one flat index per iteration: angle k's
+        # coefficients on its keypoints t0, t1, t2 (ANGLE_TRIPLETS), each for x, y, z
+        tri = sk.ANGLE_TRIPLETS
+        k, c = np.arange(sk.N_ANGLES)[:, None, None], np.arange(3)[None, None, :]
+        self._angle_idx = (k * 3 * sk.N_JOINTS + c * sk.N_JOINTS + tri[:, :, None]).reshape(-1)
+        self._angle_coef = np.zeros(sk.N_ANGLES * 3 * sk.N_JOINTS)
 
     def reset(self) -> None:
         self._palm = None
@@ -198,9 +203,7 @@ class IKSolver:
         tb *= (hand.bone_lengths / np.maximum(np.sqrt((tb * tb).sum(-1)), 1e-9))[:, None]
         use_angles = cfg.angle_weight > 0
         if use_angles:
-            tri = sk.ANGLE_TRIPLETS
-            rows = np.arange(sk.N_ANGLES)[:, None]
-            f_in = _chord(xp[tri[:, 1]] - xp[tri[:, 0]], xp[tri[:, 2]] - xp[tri[:, 1]])[0]
+            f_in = _chords(xp)[0]
         diag = np.diag_indices(hand.n_act)
         it = 0
         for it in range(1, n_it + 1):  # noqa: B007 - it is the iteration count used after the loop
@@ -212,12 +215,9 @@ class IKSolver:
             H = J.T @ CJ
             g = J.T @ r.T.reshape(-1) - self.reg * (q - q_ref)
             if use_angles:
-                f, ga, gb = _chord(p[tri[:, 1]] - p[tri[:, 0]], p[tri[:, 2]] - p[tri[:, 1]])
-                A = self._angle_coef  # d f / d keypoints, (15, xyz, 21)
-                axes = np.arange(3)[None, :]
-                A[rows, axes, tri[:, :1]] = -ga
-                A[rows, axes, tri[:, 1:2]] = ga - gb
-                A[rows, axes, tri[:, 2:]] = gb
+                f, G = _chords(p)
+                A = self._angle_coef  # d f / d keypoints
+                A[self._angle_idx] = (_BONES_TO_KEYPOINTS @ G).reshape(-1)
                 Ja = self._angle_len * (A.reshape(sk.N_ANGLES, -1) @ J)
                 Jat = Ja.T * self._angle_w2
                 H += Jat @ Ja
@@ -234,19 +234,26 @@ class IKSolver:
         return q, p, err, it
 
 
-def _chord(a: np.ndarray, b: np.ndarray, eps: float = 0.05) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Smoothed chord f = sqrt(|b^ - a^|² + eps²) ≈ 2 sin(θ/2) of the angle θ between bones a and b (K, 3), a
-    flexion-angle measure that is smooth at θ = 0 where θ itself is not, and its gradients d f / d a, d f / d b."""
+#: the angle's keypoints t0, t1, t2 from its bones a = t1 - t0 and b = t2 - t1: d/dt = M @ (d/da, d/db)
+_BONES_TO_KEYPOINTS = np.array([[-1.0, 0.0], [1.0, -1.0], [0.0, 1.0]])
+
+
+def _chords(p: np.ndarray, eps: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+    """Smoothed chords f = sqrt(|b^ - a^|² + eps²) ≈ 2 sin(θ/2) of the 15 flexion angles θ between bones a and b
+    of keypoints ``p`` (21, 3) (``ANGLE_TRIPLETS``), a measure that is smooth at θ = 0 where θ itself is not; and
+    their gradients (15, 2, 3): d f / d a, d f / d b."""
+    tri = sk.ANGLE_TRIPLETS
+    d = p[tri[:, 1:]] - p[tri[:, :2]]  # (15, 2, 3): bones a and b
     # a missing keypoint repeats the wrist: a zero bone, whose angle the caller weights 0; keep it finite
-    la = np.maximum(np.sqrt((a * a).sum(-1, keepdims=True)), 1e-9)
-    lb = np.maximum(np.sqrt((b * b).sum(-1, keepdims=True)), 1e-9)
-    ua, ub = a / la, b / lb
-    u = ub - ua
-    f = np.sqrt((u * u).sum(-1) + eps * eps)
-    v = u / f[:, None]
-    ga = ((v * ua).sum(-1, keepdims=True) * ua - v) / la
-    gb = (v - (v * ub).sum(-1, keepdims=True) * ub) / lb
-    return f, ga, gb
+    length = np.maximum(np.sqrt((d * d).sum(-1)), 1e-9)[..., None]
+    u = d / length
+    diff = u[:, 1] - u[:, 0]
+    f = np.sqrt((diff * diff).sum(-1) + eps * eps)
+    v = diff / f[:, None]
+    # d f / d a = -(v - (v·â) â) / |a|, d f / d b = (v - (v·b̂) b̂) / |b|
+    g = (v[:, None, :] - (u @ v[:, :, None]) * u) / length
+    g[:, 0] *= -1.0
+    return f, g
 
 
 def euler_zyx_to_matrix(a: np.ndarray) -> np.ndarray:
