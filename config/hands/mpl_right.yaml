@@ -18,6 +18,14 @@ actuators: [base_x, base_y, base_z, base_rz, base_ry, base_rx,
             ring_ABD, ring_MCP, ring_PIP, ring_DIP,
             pinky_ABD, pinky_MCP, pinky_PIP, pinky_DIP]
 neutral: {thumb_ABD: 0.4, index_MCP: 0.15, middle_MCP: 0.15, ring_MCP: 0.15, pinky_MCP: 0.15}
+# the synthetic operator's pre-shape (hand_pose_estimator.synthetic_operator.GraspPlanner): fingers half curled;
+# the thumb is the grasp the planner found with the MPL's original thumb_MCP axis, refitted to the palmar-normal
+# axis (docs/retargeting.md "Hand model")
+grasp_preshape: {thumb_ABD: 0.85, thumb_MCP: -0.05, thumb_PIP: 0.97, thumb_DIP: 1.25,
+                 index_ABD: 0.05, index_MCP: 0.8, index_PIP: 0.9, index_DIP: 0.6,
+                 middle_ABD: 0.0, middle_MCP: 0.8, middle_PIP: 0.9, middle_DIP: 0.6,
+                 ring_ABD: 0.05, ring_MCP: 0.8, ring_PIP: 0.9, ring_DIP: 0.6,
+                 pinky_ABD: 0.05, pinky_MCP: 0.8, pinky_PIP: 0.9, pinky_DIP: 0.6}
 # the wrist joints duplicate the global rotation: IK keeps them near neutral
 ik_regularize: {wrist_PRO: 0.05, wrist_UDEV: 0.05, wrist_FLEX: 0.05}
 # PSO search box half-widths that replace the ±20 %-of-range default: the global DoFs' ranges are

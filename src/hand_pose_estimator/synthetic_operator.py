@@ -134,20 +134,6 @@ def rescaled_hand_spec(hand: HandModel, shape: HumanHandShape) -> mujoco.MjSpec:
     return spec
 
 
-# The MPL hand's pre-shape, kept here until config/hands/mpl_right.yaml carries it as grasp_preshape. The thumb is
-# the grasp the planner found with the MPL's original thumb_MCP axis, refitted to the palmar-normal axis
-# (docs/retargeting.md "Hand model").
-MPL_PRESHAPE = {
-    "thumb_ABD": 0.85, "thumb_MCP": -0.05, "thumb_PIP": 0.97, "thumb_DIP": 1.25,
-    **{
-        f"{f}_{j}": v
-        for f in ("index", "middle", "ring", "pinky")
-        for j, v in zip(("ABD", "MCP", "PIP", "DIP"), (0.05, 0.8, 0.9, 0.6))
-    },
-    "middle_ABD": 0.0,
-}  # fmt: skip
-
-
 @dataclass
 class HandRoles:
     """What the synthetic operator needs to know about a hand, derived from its mapping and kinematic tree."""
@@ -276,8 +262,6 @@ class GraspPlanner:
         self.mid_sites = [hand.kp_site_ids[i] for i in (2, 3, 6, 7, 10, 11, 14, 15, 18, 19) if hand.kp_mask[i]]
         self.nominal = hand.neutral_actions.copy()
         preshape = dict(hand.mapping.grasp_preshape)
-        if not preshape and set(MPL_PRESHAPE) <= set(n):
-            preshape = MPL_PRESHAPE
         r = self.roles
         # flexion joints of each long finger (index..little): they close together (one synergy per finger)
         self.synergy = [np.flatnonzero(r.is_flexion & (r.finger == f)) for f in range(1, 5)]
