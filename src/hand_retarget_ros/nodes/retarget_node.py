@@ -38,21 +38,6 @@ from . import LATEST_QOS, ConfigError, LogLimiter, declare, run_node
 
 EMPTY_BEHAVIORS = ("task_only", "hold")
 DEFAULTS = RetargetConfig()  # the parameters' defaults (written once, in the core's dataclasses)
-# parameters whose change rebuilds the optimiser (everything else is read on use)
-REBUILD = {
-    "method",
-    "eval_mode",
-    "swarm",
-    "iterations",
-    "w_task",
-    "w_pose",
-    "horizon",
-    "threads",
-    "gating",
-    "grip_offset",
-    "w_smooth",
-    "seed",
-}
 PARAMETERS = (
     "method",
     "eval_mode",
@@ -75,6 +60,11 @@ PARAMETERS = (
     "camera_quat_wxyz",
     "sync",
 )
+# parameters whose change rebuilds the optimiser; the node's own ones are read on use
+REBUILD = frozenset(PARAMETERS) - {
+    "pso_rate_hz", "empty_behavior", "skeleton_timeout_s", "diagnostics_rate_hz",
+    "camera_frame_id", "camera_position", "camera_quat_wxyz", "sync",
+}  # fmt: skip
 
 
 def check_parameters(p: dict) -> str | None:
