@@ -39,6 +39,7 @@ import bench_common  # noqa: E402
 from bench_common import mean_sem, table_header  # noqa: E402
 from hand_pose_estimator.accuracy import joint_errors  # noqa: E402
 from hand_pose_estimator.synth_bag import SynthResult  # noqa: E402
+from hand_retarget_ros.config import load_scene  # noqa: E402
 from hand_retarget_ros.launcher import TeleopOptions, live_retarget_config, run_live  # noqa: E402
 from hand_retarget_ros.replay import ReplayOptions, replay_bag  # noqa: E402
 
@@ -53,7 +54,7 @@ def make_bag(job: tuple[str, int, Path]) -> tuple[str, int, str, dict]:
     meta = path.with_suffix(".json")
     if path.exists() and meta.exists():
         return stream, seed, str(path), json.loads(meta.read_text())
-    camera = bench_common.load_scene().camera
+    camera = load_scene().camera
     t0 = time.perf_counter()
     info: dict = {}
 
@@ -89,7 +90,7 @@ def methods(pso_seeds: int) -> dict[str, list]:
 
 def replay_job(job: tuple) -> tuple:
     stream, seed, method, k, bag, rc = job
-    setup = bench_common.load_scene()
+    setup = load_scene()
     scene, camera = setup.scene, setup.camera
     m = replay_bag(bag, None, ReplayOptions(scene=scene, camera=camera, retarget=rc, progress=False)).metrics
     return stream, seed, method, k, {key: m[key] for key in ("lifting_ratio", "success", "max_lift", "fps")}

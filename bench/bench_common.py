@@ -14,17 +14,10 @@ import numpy as np
 from hand_pose_estimator.noise import HPENoise
 from hand_pose_estimator.synth_bag import SynthResult, synthesize, synthesize_depth_hpe, write_synth_bag
 from hand_pose_estimator.synthetic_operator import OperatorConfig
-from hand_retarget_ros.config import DEFAULT_HAND, DEFAULT_SCENE, SceneSetup
-from hand_retarget_ros.config import load_scene as load_scene_file
+from hand_retarget_ros.config import DEFAULT_HAND, load_scene
 
 #: the hand every benchmark's synthetic operator and replay use (the CLI's default)
 HAND = DEFAULT_HAND
-
-
-def load_scene(path: str = DEFAULT_SCENE) -> SceneSetup:
-    """The scene, depth camera extrinsics and camera frame id of ``path`` (config/scene.yaml by default), as the
-    nodes and the CLI read them."""
-    return load_scene_file(path)
 
 
 def synth_operator(seed: int, rate_hz: float = 60.0, *, depth_hpe: bool = False) -> SynthResult:

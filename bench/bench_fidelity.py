@@ -40,6 +40,7 @@ from hand_pose_estimator.free_motion import SEQUENCE_NAMES, free_motion_sequence
 from hand_pose_estimator.human_hand import ROM_LOWER, ROM_UPPER, HandPose, HumanHand  # noqa: E402
 from hand_pose_estimator.noise import HPENoise  # noqa: E402
 from hand_retarget_ros import skeleton as sk  # noqa: E402
+from hand_retarget_ros.config import load_scene  # noqa: E402
 from hand_retarget_ros.fidelity import fidelity  # noqa: E402
 from hand_retarget_ros.hand_model import HandModel  # noqa: E402
 from hand_retarget_ros.retarget import RetargetConfig, Retargeter  # noqa: E402
@@ -175,7 +176,7 @@ def main() -> int:
     p.add_argument("--json", default=None, help="write all numbers to this file")
     args = p.parse_args()
     hands = args.hands or sorted(str(x) for x in (REPO / "config" / "hands").glob("*.yaml"))
-    setup = bench_common.load_scene()
+    setup = load_scene()
     scene, camera = setup.scene, setup.camera
     subjects = [free_motion_sequences(args.rate, seed) for seed in range(args.subjects)]
     rows, ws = [], {"human": human_workspace(args.workspace_samples, np.random.default_rng(0))}

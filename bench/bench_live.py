@@ -34,6 +34,7 @@ os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
 
 import bench_common  # noqa: E402
 from bench_common import fmt, table_header  # noqa: E402
+from hand_retarget_ros.config import load_scene  # noqa: E402
 from hand_retarget_ros.launcher import TeleopOptions, live_retarget_config, run_live  # noqa: E402
 from hand_retarget_ros.replay import ReplayOptions, replay_bag  # noqa: E402
 
@@ -58,7 +59,7 @@ def live_run(bag: Path, eval_mode: str = "kinematic", params: dict | None = None
 def offline(bag: Path) -> dict:
     """``hand-retarget replay`` of the bag with exactly the live node's optimiser settings
     (config/retarget_node.yaml through the node's own retarget_config)."""
-    setup = bench_common.load_scene()
+    setup = load_scene()
     scene, camera = setup.scene, setup.camera
     opts = ReplayOptions(scene=scene, camera=camera, retarget=live_retarget_config(), progress=False)
     m = replay_bag(bag, None, opts).metrics

@@ -12,13 +12,13 @@ import yaml
 from hand_pose_estimator.accuracy import match_by_stamp, summarize
 
 from ..bag_read import describe_bag, read_skeleton_bag
+from ..config import DEFAULT_HAND, DEFAULT_SCENE, load_scene
 from ..episode_metadata import read_episode_metadata
 from ..nodes.retarget_node import retarget_config
 from ..replay import ReplayOptions, replay_bag
 from ..retarget import RetargetConfig
 from .graph import GRAPH, GT_TOPIC, SKELETON_TOPIC
 from .processes import config_dir
-from .scene_files import load_scene
 
 #: the offline replay's metrics kept in :func:`analyse_bag`'s ``replay``
 REPLAY_KEYS = ("frames", "lifting_ratio", "success", "max_lift", "interest_frames", "fps", "method", "eval")
@@ -63,9 +63,9 @@ def analyse_bag(
         out["hpe"] = summarize(err, answered)
         out["hpe"].update(camera_frames=len(gt), unanswered=len(gt) - answered)
     if replay and summary.counts.get(SKELETON_TOPIC):
-        s = load_scene(scene_yaml)
+        s = load_scene(scene_yaml or DEFAULT_SCENE)
         opts = ReplayOptions(
-            hand=hand or s.hand,
+            hand=hand or DEFAULT_HAND,
             scene=s.scene,
             camera=s.camera,
             retarget=retarget or live_retarget_config(),

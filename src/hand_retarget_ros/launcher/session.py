@@ -32,13 +32,13 @@ from hand_pose_estimator.noise import HPENoise
 from hand_pose_estimator.synth_bag import scene_for_object, synthesize, write_synth_bag
 from hand_pose_estimator.synthetic_operator import OperatorConfig
 
-from ..config import ConfigError, find_config
+from ..config import DEFAULT_HAND, DEFAULT_SCENE, ConfigError, find_config, load_scene
 from ..hand_model import HandMapping
 from .graph import GRAPH, RunInputs
 from .monitor import Monitor
 from .options import SOURCES, TeleopError, TeleopOptions
 from .processes import Processes, config_dir, pick_domain_id, ros_env
-from .scene_files import load_scene, write_object_scene
+from .scene_files import write_object_scene
 
 
 class Teleop:
@@ -97,10 +97,10 @@ class Teleop:
 
     def _synth(self) -> None:
         """The synthetic operator's bag (``hand-retarget synth`` with the chosen noise model)."""
-        s = load_scene(self.scene_yaml)
+        s = load_scene(self.scene_yaml or DEFAULT_SCENE)
         scene = s.scene if self.opts.object is None else scene_for_object(s.scene, self.opts.object)
         res = synthesize(
-            self.opts.hand or s.hand,
+            self.opts.hand or DEFAULT_HAND,
             scene,
             OperatorConfig(seed=self.opts.seed, rate_hz=self.opts.rate or 60.0),
             HPENoise.preset(self.opts.noise),
