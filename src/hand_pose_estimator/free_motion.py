@@ -28,6 +28,7 @@ from .human_hand import (
     clip_to_rom,
 )
 from .noise import HPENoise
+from .synth_bag import write_skeleton_stream
 
 SEQUENCE_NAMES = ("finger_flexion", "opposition", "fist_open", "spread_close", "wrist", "free")
 OPPOSITION_GAP = 0.008  # m between the thumb tip and the fingertip keypoints when the pads touch
@@ -212,9 +213,7 @@ def write_motion_bag(
     cam, dropped = gt, np.zeros(len(gt), bool)
     if noise is not None:
         cam, dropped = noise.apply(gt, seq.rate_hz, np.random.default_rng(seed + 7919))
+    stamps = t0_ns + np.round(np.arange(len(gt)) * 1e9 / seq.rate_hz).astype(np.int64)
     with BagWriter(path, overwrite=overwrite) as w:
-        for k in range(len(cam)):
-            stamp = int(t0_ns + round(k * 1e9 / seq.rate_hz))
-            w.write_pose_array("/hand_pose/skeleton", stamp, cam[k][:0] if dropped[k] else cam[k], frame_id)
-            w.write_pose_array("/hand_pose/skeleton_gt", stamp, gt[k], frame_id)
+        write_skeleton_stream(w, stamps, cam, dropped, gt, frame_id)
     return int(dropped.sum())

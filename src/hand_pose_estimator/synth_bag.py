@@ -104,6 +104,22 @@ def synthesize_depth_hpe(
     return SynthResult(demo, out, dropped, ms)
 
 
+def write_skeleton_stream(
+    w: BagWriter,
+    stamps_ns: np.ndarray,
+    skel_cam: np.ndarray,
+    dropped: np.ndarray,
+    gt_cam: np.ndarray,
+    frame_id: str,
+) -> None:
+    """One frame per stamp: /hand_pose/skeleton (``skel_cam``, empty where ``dropped``: "no hand") and the ground
+    truth /hand_pose/skeleton_gt (``gt_cam``), PoseArrays in the camera optical frame ``frame_id``."""
+    for k, stamp in enumerate(stamps_ns):
+        pts = np.empty((0, 3)) if dropped[k] else skel_cam[k]
+        w.write_pose_array("/hand_pose/skeleton", int(stamp), pts, frame_id)
+        w.write_pose_array("/hand_pose/skeleton_gt", int(stamp), gt_cam[k], frame_id)
+
+
 def write_synth_bag(
     path: str | Path,
     res: SynthResult,
@@ -116,8 +132,4 @@ def write_synth_bag(
     gt_cam = camera.to_camera(demo.skeleton_world)
     with BagWriter(path, overwrite=overwrite) as w:
         w.write_pose_stamped("/object/pose", t0_ns, demo.object_pos, demo.object_quat, "world")
-        for k, st in enumerate(demo.stamps_ns):
-            stamp = int(t0_ns + st)
-            pts = np.empty((0, 3)) if res.dropped[k] else res.noisy_cam[k]
-            w.write_pose_array("/hand_pose/skeleton", stamp, pts, frame_id)
-            w.write_pose_array("/hand_pose/skeleton_gt", stamp, gt_cam[k], frame_id)
+        write_skeleton_stream(w, t0_ns + demo.stamps_ns, res.noisy_cam, res.dropped, gt_cam, frame_id)
