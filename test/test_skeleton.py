@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from hand_retarget_ros import skeleton as sk
+from hand_retarget_ros.config import CameraSection
 from hand_retarget_ros.skeleton import CameraExtrinsics, look_at_quat
 
 FINGER_DIRS = np.array([[1.0, 1.0, 0.0], [0.2, 1.0, 0.0], [0.0, 1.0, 0.0], [-0.2, 1.0, 0.0], [-0.4, 1.0, 0.0]])
@@ -244,7 +245,7 @@ def test_camera_round_trip_and_rotation():
     ],
 )
 def test_camera_looks_at_target(eye, target):
-    cam = CameraExtrinsics.from_dict({"position": eye, "look_at": target})
+    cam = CameraSection(position=eye, look_at=target).extrinsics()  # the scene YAML's camera: section
     dist = np.linalg.norm(np.subtract(target, eye))
     np.testing.assert_allclose(cam.to_camera(np.array(target)), [0.0, 0.0, dist], atol=1e-12)
     r = cam.rotation
@@ -259,10 +260,10 @@ def test_camera_looks_at_target(eye, target):
 def test_camera_default_and_quat_dict():
     cam = CameraExtrinsics()
     np.testing.assert_allclose(cam.to_camera(np.array([0.0, -0.05, 0.08]))[:2], 0.0, atol=1e-12)
-    again = CameraExtrinsics.from_dict({"position": cam.position.tolist(), "quat_wxyz": cam.quat_wxyz.tolist()})
+    again = CameraSection(position=cam.position.tolist(), quat_wxyz=cam.quat_wxyz.tolist()).extrinsics()
     np.testing.assert_allclose(again.rotation, cam.rotation, atol=1e-12)
     # identity quaternion: camera axes = world axes
-    ident = CameraExtrinsics.from_dict({"position": [1.0, 2.0, 3.0], "quat_wxyz": [1.0, 0.0, 0.0, 0.0]})
+    ident = CameraSection(position=[1.0, 2.0, 3.0], quat_wxyz=[1.0, 0.0, 0.0, 0.0]).extrinsics()
     np.testing.assert_allclose(ident.to_world(np.array([0.1, 0.2, 0.3])), [1.1, 2.2, 3.3])
 
 

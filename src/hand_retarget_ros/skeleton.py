@@ -151,12 +151,6 @@ class CameraExtrinsics:
         if self.quat_wxyz.shape != (4,) or not np.isfinite(self.quat_wxyz).all() or not np.any(self.quat_wxyz):
             raise ValueError(f"quat_wxyz must be 4 finite values, not all 0, got {self.quat_wxyz.tolist()}")
 
-    @classmethod
-    def from_dict(cls, d: dict) -> "CameraExtrinsics":
-        if "look_at" in d:
-            return cls(np.asarray(d["position"], float), look_at_quat(d["position"], d["look_at"]))
-        return cls(np.asarray(d["position"], float), np.asarray(d["quat_wxyz"], float))
-
     @property
     def rotation(self) -> np.ndarray:
         w, x, y, z = self.quat_wxyz
