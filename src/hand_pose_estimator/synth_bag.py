@@ -9,7 +9,7 @@ the HPE network, frame-synchronously -- the live closed loop's camera -> HPE, wi
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -39,11 +39,10 @@ class SynthResult:
 
 
 def scene_for_object(scene: SceneConfig, shape: str) -> SceneConfig:
+    """``scene`` with the object ``shape`` of its default size, resting on the table (``scene`` if it has it)."""
     if shape == scene.object.shape:
         return scene
-    d = scene.to_dict()
-    d["object"].update(shape=shape, size=OBJECT_DEFAULTS[shape], pos=None)
-    return SceneConfig.from_dict(d)
+    return replace(scene, object=replace(scene.object, shape=shape, size=OBJECT_DEFAULTS[shape], pos=None))
 
 
 def synthesize(

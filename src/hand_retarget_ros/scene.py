@@ -59,16 +59,6 @@ class SceneConfig:
         if not (np.isfinite(self.timestep) and self.timestep > 0):
             raise ValueError(f"timestep must be > 0, got {self.timestep}")
 
-    @classmethod
-    def from_dict(cls, d: dict | None) -> "SceneConfig":
-        """From :meth:`to_dict`'s layout (trusted input; YAML goes through ``config.load_scene``)."""
-        d = dict(d or {})
-        obj = ObjectConfig(**d.pop("object", {}))
-        unknown = set(d) - set(cls.__dataclass_fields__)
-        if unknown:
-            raise ValueError(f"unknown scene keys: {sorted(unknown)}")
-        return cls(object=obj, **d)
-
     def object_pos(self) -> np.ndarray:
         if self.object.pos is not None:
             return np.asarray(self.object.pos, float)
