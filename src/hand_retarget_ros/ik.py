@@ -2,8 +2,7 @@
 
 Global pose from the wrist and palm (Kabsch on wrist + MCPs), then damped least squares on all
 keypoints (weighted as in E_p, eq. 5), warm-started from the previous frame, clamped to the joint
-limits.  Jacobians are assembled analytically from MuJoCo's joint axes and anchors (one numpy call
-for all sites) instead of one ``mj_jacSite`` call per keypoint.
+limits.  Jacobians: :class:`~hand_retarget_ros.site_jacobian.SiteJacobian`.
 """
 
 from __future__ import annotations
@@ -16,6 +15,7 @@ from scipy.linalg import lapack
 
 from . import skeleton as sk
 from .hand_model import BASE_JOINTS, HandModel
+from .site_jacobian import SiteJacobian
 
 
 @dataclass
@@ -63,21 +63,7 @@ class IKSolver:
         m = hand.model
         self.data = mujoco.MjData(m)
         self.data.qpos[:] = m.qpos0
-        # which actuated joints move each keypoint site: ancestors of the site's body
-        jb = m.jnt_bodyid[hand.act_joint_ids]
-        self.depends = np.zeros((sk.N_JOINTS, hand.n_act), bool)
-        for i, s in enumerate(hand.kp_site_ids_filled):
-            b = m.site_bodyid[s]
-            chain = set()
-            while b > 0:
-                chain.add(b)
-                b = m.body_parentid[b]
-            self.depends[i] = [x in chain for x in jb]
-        jtype = m.jnt_type[hand.act_joint_ids]
-        if not np.isin(jtype, [mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE]).all():
-            raise ValueError("IK supports hinge and slide joints only")
-        self.slide_cols = np.flatnonzero(jtype == mujoco.mjtJoint.mjJNT_SLIDE)
-        self._J = np.empty((3, sk.N_JOINTS, hand.n_act))
+        self._jac = SiteJacobian(hand, hand.kp_site_ids_filled)
         self.w = np.sqrt(hand.joint_weights)  # per-keypoint residual weights
         reg = np.zeros(hand.n_act)
         for n, v in hand.mapping.ik_regularize.items():
@@ -122,18 +108,7 @@ class IKSolver:
 
     def _jacobian(self, p: np.ndarray) -> np.ndarray:
         """(3·21, n_act) positional Jacobian of the keypoints, rows ordered (xyz, keypoint)."""
-        d = self.data
-        jid = self.hand.act_joint_ids
-        ax = d.xaxis[jid].T[:, None, :]  # (3, 1, n)
-        lever = p.T[:, :, None] - d.xanchor[jid].T[:, None, :]  # (3, 21, n)
-        J = self._J
-        J[0] = ax[1] * lever[2] - ax[2] * lever[1]
-        J[1] = ax[2] * lever[0] - ax[0] * lever[2]
-        J[2] = ax[0] * lever[1] - ax[1] * lever[0]
-        if self.slide_cols.size:
-            J[:, :, self.slide_cols] = ax[:, :, self.slide_cols]
-        J *= self.depends
-        return J.reshape(3 * sk.N_JOINTS, -1)
+        return self._jac(self.data, p).reshape(3 * sk.N_JOINTS, -1)
 
     def _palm_local(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Palm points (wrist + MCPs) relative to the base hinge anchor, base unrotated, from the FK
