@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hand_pose_estimator.noise import HPENoise
+from hand_pose_estimator.noise_registry import make_noise
 from hand_pose_estimator.synth_bag import SynthResult, synthesize, synthesize_depth_hpe, write_synth_bag
 from hand_pose_estimator.synthetic_operator import OperatorConfig
 from hand_retarget_ros.config import DEFAULT_HAND, load_scene
@@ -20,15 +20,16 @@ from hand_retarget_ros.config import DEFAULT_HAND, load_scene
 HAND = DEFAULT_HAND
 
 
-def synth_operator(seed: int, rate_hz: float = 60.0, *, depth_hpe: bool = False) -> SynthResult:
-    """A seeded synthetic operator in the default scene: the ground truth with the ``hpe`` noise model, or with
-    ``depth_hpe`` every frame rendered by the synthetic depth camera and estimated by the shipped network."""
+def synth_operator(seed: int, rate_hz: float = 60.0, *, depth_hpe: bool = False, noise: str = "hpe") -> SynthResult:
+    """A seeded synthetic operator in the default scene: the ground truth with the ``noise`` model (a
+    ``--noise`` spec, docs/noise_models.md; default ``hpe``), or with ``depth_hpe`` every frame rendered by the
+    synthetic depth camera and estimated by the shipped network."""
     setup = load_scene()
     scene, camera = setup.scene, setup.camera
     op = OperatorConfig(seed=seed, rate_hz=rate_hz)
     if depth_hpe:
         return synthesize_depth_hpe(HAND, scene, op, camera)
-    return synthesize(HAND, scene, op, HPENoise.preset("hpe"), camera)
+    return synthesize(HAND, scene, op, make_noise(noise), camera)
 
 
 def make_bag(
@@ -37,6 +38,7 @@ def make_bag(
     rate_hz: float = 60.0,
     *,
     depth_hpe: bool = False,
+    noise: str = "hpe",
     overwrite: bool = False,
     on_write: Callable[[SynthResult], None] | None = None,
 ) -> Path:
@@ -46,7 +48,7 @@ def make_bag(
         return path
     path.parent.mkdir(parents=True, exist_ok=True)
     setup = load_scene()
-    res = synth_operator(seed, rate_hz, depth_hpe=depth_hpe)
+    res = synth_operator(seed, rate_hz, depth_hpe=depth_hpe, noise=noise)
     write_synth_bag(path, res, setup.camera, setup.camera_frame_id, overwrite=overwrite)
     if on_write is not None:
         on_write(res)

@@ -1,4 +1,5 @@
-"""The paper's experiment (§6.2, Fig. 5) on seeded synthetic operators with the `hpe` noise model.
+"""The paper's experiment (§6.2, Fig. 5) on seeded synthetic operators with a skeleton noise model (`--noise`,
+default `hpe`; docs/noise_models.md).
 
 Left: lifting ratio of IK vs Hybrid PSO at swarm x iterations in {5x5, 25x25, 25x50, 100x100}.
 Right: trajectory success vs ω_task in {0, 0.2, 0.5, 0.8, 1} (ω_pose = 1 - ω_task) at 25x50.
@@ -12,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -24,14 +26,20 @@ from tqdm import tqdm  # noqa: E402
 
 import bench_common  # noqa: E402
 from bench_common import HAND, table_header  # noqa: E402
+from hand_pose_estimator.noise_registry import NOISE_NAMES, noise_arg  # noqa: E402
 from hand_retarget_ros.energies import EnergyWeights  # noqa: E402
 from hand_retarget_ros.pso import PSOConfig  # noqa: E402
 from hand_retarget_ros.replay import ReplayOptions, replay_bag  # noqa: E402
 from hand_retarget_ros.retarget import RetargetConfig  # noqa: E402
 
 
-def make_bag(seed: int, out: Path) -> Path:
-    return bench_common.make_bag(out / "bags" / f"hpe_seed{seed}.mcap", seed)
+def bag_path(out: Path, noise: str, seed: int) -> Path:
+    """The cached operator bag of ``seed`` with the ``noise`` spec (``hpe`` -> bags/hpe_seed{seed}.mcap)."""
+    return out / "bags" / f"{re.sub(r'[^A-Za-z0-9.-]+', '_', noise)}_seed{seed}.mcap"
+
+
+def make_bag(seed: int, out: Path, noise: str = "hpe") -> Path:
+    return bench_common.make_bag(bag_path(out, noise, seed), seed, noise=noise)
 
 
 def run_one(job: tuple) -> tuple:
@@ -103,6 +111,13 @@ def main() -> None:
         help="with --eval kinematic, also run Hybrid 25x50 in physics mode with this horizon (s) on the "
         "same trajectories, one PSO seed (0 = skip; physics is ~20x slower)",
     )
+    ap.add_argument(
+        "--noise",
+        type=noise_arg,
+        default="hpe",
+        help=f"skeleton noise model of the operators, NAME or NAME:key=value,... ({', '.join(NOISE_NAMES)}; "
+        "docs/noise_models.md; default hpe)",
+    )
     ap.add_argument("--jobs", type=int, default=2, help="worker processes")
     ap.add_argument("--out", default="bench/out/experiment", help="output folder for bags, JSON and plots")
     a = ap.parse_args()
@@ -117,7 +132,7 @@ def main() -> None:
         scan = range(a.trajectories) if a.all_seeds else range(a.max_seed)
         bar = tqdm(total=a.trajectories, desc="selecting trajectories", unit="traj")
         for chunk in np.array_split(np.array(list(scan)), max(1, len(scan) // (2 * a.jobs))):
-            bags = list(pool.map(make_bag, [int(s) for s in chunk], [out] * len(chunk)))
+            bags = list(pool.map(make_bag, [int(s) for s in chunk], [out] * len(chunk), [a.noise] * len(chunk)))
             jobs = [(int(s), b, "ik", 1, 0, 0.8, "kinematic", a.horizon, {}) for s, b in zip(chunk, bags)]
             for s, m in pool.map(run_one, jobs):
                 if len(seeds) < a.trajectories and (a.all_seeds or not m["success"]):
@@ -127,7 +142,7 @@ def main() -> None:
             if len(seeds) >= a.trajectories:
                 break
         bar.close()
-        bags = {s: out / "bags" / f"hpe_seed{s}.mcap" for s in seeds}
+        bags = {s: bag_path(out, a.noise, s) for s in seeds}
         # 2. hybrid runs, each trajectory with --pso-seeds PSO seeds
         jobs = []
         runs = [(s, r) for s in seeds for r in range(a.pso_seeds)]
@@ -164,7 +179,8 @@ def main() -> None:
     ik_ratio = rows[0][1]["lifting_ratio"]
     sel = "first seeds where IK fails" if not a.all_seeds else "seeds 0..N-1"
     print(
-        f"\nFig. 5 left: {len(seeds)} trajectories ({sel}: {seeds}) x {a.pso_seeds} PSO seeds, eval={a.eval}, hpe noise"
+        f"\nFig. 5 left: {len(seeds)} trajectories ({sel}: {seeds}) x {a.pso_seeds} PSO seeds, eval={a.eval}, "
+        f"noise {a.noise}"
     )
     print(
         table_header(
@@ -213,7 +229,7 @@ def main() -> None:
         color=["gray"] + ["tab:blue"] * (len(rows) - 1),
     )
     ax[0].set_ylabel("lifting frames in sequence of interest (%, ± s.e.m.)")
-    ax[0].set_title(f"Lifting ratio, {len(seeds)} hpe trajectories ({a.eval})")
+    ax[0].set_title(f"Lifting ratio, {len(seeds)} {a.noise} trajectories ({a.eval})")
     ax[0].tick_params(axis="x", rotation=30)
     ax[1].bar([f"{w:g}" for w, _ in wrows], [r["success"] * 100 for _, r in wrows], color="tab:green")
     ax[1].axhline(rows[0][1]["success"] * 100, color="gray", ls="--", label="IK")
@@ -228,6 +244,7 @@ def main() -> None:
             {
                 "seeds": seeds,
                 "eval": a.eval,
+                "noise": a.noise,
                 "ik": {str(s): ik[s] for s in seeds},
                 "rows": {n: r for n, r in rows},
                 "w_task": {str(w): r for w, r in wrows},

@@ -38,7 +38,8 @@ from tqdm import tqdm  # noqa: E402
 import bench_common  # noqa: E402
 from hand_pose_estimator.free_motion import SEQUENCE_NAMES, free_motion_sequences  # noqa: E402
 from hand_pose_estimator.human_hand import ROM_LOWER, ROM_UPPER, HandPose, HumanHand  # noqa: E402
-from hand_pose_estimator.noise import HPENoise  # noqa: E402
+from hand_pose_estimator.noise import SkeletonNoise  # noqa: E402
+from hand_pose_estimator.noise_registry import NOISE_NAMES, make_noise, noise_arg  # noqa: E402
 from hand_retarget_ros import skeleton as sk  # noqa: E402
 from hand_retarget_ros.config import load_scene  # noqa: E402
 from hand_retarget_ros.fidelity import fidelity  # noqa: E402
@@ -49,9 +50,9 @@ REPO = Path(__file__).resolve().parents[1]
 FINGER_COLS = ("thumb", "index", "middle", "ring", "little")
 
 
-def noisy_input(kp: np.ndarray, noise: HPENoise | None, camera, rate_hz: float, seed: int):
-    """What IK is given: the skeleton as is, or with the HPE noise model applied in the camera frame (jitter, a
-    drifting bias, fingertip outliers, dropped frames); (T, 21, 3) world and the (T,) dropped mask."""
+def noisy_input(kp: np.ndarray, noise: SkeletonNoise | None, camera, rate_hz: float, seed: int):
+    """What IK is given: the skeleton as is, or with a skeleton noise model applied in the camera frame
+    (docs/noise_models.md); (T, 21, 3) world and the (T,) dropped mask."""
     if noise is None:
         return kp, np.zeros(len(kp), bool)
     cam, dropped = noise.apply(camera.to_camera(kp), rate_hz, np.random.default_rng(seed))
@@ -168,10 +169,11 @@ def main() -> int:
     p.add_argument(
         "--noise",
         nargs="+",
-        choices=["none", "hpe"],
+        type=noise_arg,
         default=["none", "hpe"],
-        help="what IK is given: the clean skeleton and/or the HPE noise model on it (jitter, drifting bias, "
-        "outliers, dropped frames); errors are measured against that input, as for a real recording (default both)",
+        help="what IK is given: the clean skeleton and/or skeleton noise models on it, each NAME or "
+        f"NAME:key=value,... ({', '.join(NOISE_NAMES)}; docs/noise_models.md); errors are measured against that "
+        "input, as for a real recording (default: none hpe)",
     )
     p.add_argument("--json", default=None, help="write all numbers to this file")
     args = p.parse_args()
@@ -185,7 +187,7 @@ def main() -> int:
         name = hand.mapping.name
         rt = Retargeter(hand, RetargetConfig(method="ik"))
         for noise_name in args.noise:
-            noise = HPENoise.preset(noise_name) if noise_name != "none" else None
+            noise = make_noise(noise_name)
             per_seq = {s: ([], [], []) for s in SEQUENCE_NAMES}  # IK inputs, model keypoints, clean truth
             all_ms = []
             n_seq = sum(len(s) for s in subjects)

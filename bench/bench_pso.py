@@ -74,6 +74,7 @@ from mujoco import rollout  # noqa: E402
 
 import bench_common  # noqa: E402
 from bench_common import HAND  # noqa: E402
+from hand_pose_estimator.noise_registry import NOISE_NAMES, noise_arg  # noqa: E402
 from hand_retarget_ros.evaluation import KinematicEvaluator, make_evaluator  # noqa: E402
 from hand_retarget_ros.hand_model import HandModel  # noqa: E402
 from hand_retarget_ros.ik import IKSolver  # noqa: E402
@@ -96,11 +97,12 @@ class Frame:
 
 
 def scenario(seed: int, noise: str):
-    """Synthetic demonstration, then a closed-loop IK-driven simulation of it; every frame's state."""
+    """Synthetic demonstration, then a closed-loop IK-driven simulation of it; every frame's state. ``noise``: the
+    skeleton noise spec of the skeletons fed to IK/PSO (``none``: the clean demonstration)."""
     scene = SceneConfig()
-    res = bench_common.synth_operator(seed)
+    res = bench_common.synth_operator(seed, noise=noise)
     demo = res.demo
-    if noise == "hpe":
+    if noise != "none":
         cam = CameraExtrinsics()
         skel = [None if res.dropped[k] else cam.to_world(res.noisy_cam[k]) for k in range(len(res.dropped))]
     else:
@@ -477,9 +479,10 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0, help="synthetic operator seed (default 0)")
     ap.add_argument(
         "--noise",
-        choices=["none", "hpe"],
+        type=noise_arg,
         default="none",
-        help="skeletons fed to IK/PSO: the clean demonstration or with the 'hpe' noise preset (default none)",
+        help="skeletons fed to IK/PSO: the clean demonstration (default none) or with a skeleton noise model, "
+        f"NAME or NAME:key=value,... ({', '.join(NOISE_NAMES)}; docs/noise_models.md)",
     )
     ap.add_argument(
         "--gated-modes",

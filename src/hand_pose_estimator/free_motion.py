@@ -27,7 +27,7 @@ from .human_hand import (
     HumanHand,
     clip_to_rom,
 )
-from .noise import HPENoise
+from .noise import SkeletonNoise
 from .synth_bag import write_skeleton_stream
 
 SEQUENCE_NAMES = ("finger_flexion", "opposition", "fist_open", "spread_close", "wrist", "free")
@@ -203,7 +203,7 @@ def write_motion_bag(
     frame_id: str,
     overwrite: bool = False,
     t0_ns: int = 1_700_000_000_000_000_000,
-    noise: HPENoise | None = None,
+    noise: SkeletonNoise | None = None,
     seed: int = 0,
 ) -> int:
     """``seq`` as a skeleton bag like hand_pose_estimator.synth_bag's: /hand_pose/skeleton PoseArrays in the camera

@@ -2,7 +2,7 @@
 PoseArray skeletons in the camera optical frame at the operator's rate, the ground truth
 (``/hand_pose/skeleton_gt``), plus the object's pose.
 
-The skeleton is the ground truth with a skeleton noise model (:class:`~hand_pose_estimator.noise.HPENoise`),
+The skeleton is the ground truth with a skeleton noise model (:class:`~hand_pose_estimator.noise.SkeletonNoise`),
 or (:func:`synthesize_depth_hpe`) what the real front end makes of it: each frame rendered as the depth
 camera sees it (:class:`~hand_pose_estimator.depth_render.OperatorCamera`, sensor noise on) and estimated by
 the HPE network, frame-synchronously -- the live closed loop's camera -> HPE, without its dropped frames."""
@@ -23,7 +23,7 @@ from hand_retarget_ros.skeleton import CameraExtrinsics
 
 from .depth_noise import DepthNoise
 from .intrinsics import Intrinsics
-from .noise import HPENoise
+from .noise import SkeletonNoise
 from .operator_camera import OperatorCamera
 from .synthetic_operator import Demonstration, OperatorConfig, SyntheticOperator
 
@@ -46,7 +46,7 @@ def scene_for_object(scene: SceneConfig, shape: str) -> SceneConfig:
 
 
 def synthesize(
-    hand_yaml: str, scene: SceneConfig, op: OperatorConfig, noise: HPENoise | None, camera: CameraExtrinsics
+    hand_yaml: str, scene: SceneConfig, op: OperatorConfig, noise: SkeletonNoise | None, camera: CameraExtrinsics
 ) -> SynthResult:
     hand = HandModel(hand_yaml, scene)
     demo = SyntheticOperator(hand).generate(op)

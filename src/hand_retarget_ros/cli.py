@@ -10,7 +10,7 @@ import sys
 
 from hand_pose_estimator.accuracy import joint_errors
 from hand_pose_estimator.free_motion import SEQUENCE_NAMES, concatenate, free_motion_sequences, write_motion_bag
-from hand_pose_estimator.noise import HPENoise
+from hand_pose_estimator.noise_registry import NOISE_NAMES, make_noise, noise_arg
 from hand_pose_estimator.synth_bag import scene_for_object, synthesize, synthesize_depth_hpe, write_synth_bag
 from hand_pose_estimator.synthetic_operator import OperatorConfig
 from hand_pose_estimator.train import add_arguments as add_train_hpe_arguments
@@ -47,14 +47,14 @@ def _common(p: argparse.ArgumentParser) -> None:
 def synth_free_motion(a: argparse.Namespace) -> int:
     """``synth --motion free``: the free-motion sequences of one subject (independent human hand), no object task."""
     if a.noise == "depth-hpe":
-        raise ValueError("--motion free takes --noise none or hpe (depth-hpe renders the grasp demonstration only)")
+        raise ValueError("--motion free takes a skeleton noise model (depth-hpe renders the grasp demonstration only)")
     setup = load_scene(a.scene)
     names = tuple(a.sequences.split(",")) if a.sequences else SEQUENCE_NAMES
     unknown = sorted(set(names) - set(SEQUENCE_NAMES))
     if unknown:
         raise ValueError(f"--sequences: unknown {', '.join(unknown)}; choose from {', '.join(SEQUENCE_NAMES)}")
     seq = concatenate(free_motion_sequences(a.rate, a.seed, names=names))
-    noise = HPENoise.preset(a.noise) if a.noise != "none" else None
+    noise = make_noise(a.noise)
     dropped = write_motion_bag(
         a.out_bag, seq, setup.camera, setup.camera_frame_id, overwrite=a.overwrite, noise=noise, seed=a.seed
     )
@@ -77,7 +77,7 @@ def cmd_synth(a: argparse.Namespace) -> int:
         err = joint_errors(res.noisy_cam[~res.dropped], camera.to_camera(res.demo.skeleton_world)[~res.dropped])
         hpe = f" (HPE mean joint error {err.mean():.1f} mm)" if err.size else ""
     else:
-        res = synthesize(a.hand, scene, op, HPENoise.preset(a.noise), camera)
+        res = synthesize(a.hand, scene, op, make_noise(a.noise), camera)
         hpe = ""
     write_synth_bag(a.out_bag, res, camera, frame_id, overwrite=a.overwrite)
     n = len(res.demo.stamps_ns)
@@ -198,6 +198,17 @@ def cmd_train_hpe(a: argparse.Namespace) -> int:
     return run_train_hpe(a)
 
 
+def synth_noise_arg(spec: str) -> str:
+    """``synth --noise``: 'depth-hpe' or a skeleton noise spec (:func:`noise_arg`)."""
+    if spec == "depth-hpe":
+        return spec
+    try:
+        return noise_arg(spec)
+    except argparse.ArgumentTypeError as e:
+        unknown_model = spec.partition(":")[0] not in NOISE_NAMES
+        raise argparse.ArgumentTypeError(f"{e}, or depth-hpe" if unknown_model else str(e)) from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="hand-retarget",
@@ -211,11 +222,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--object", choices=["sphere", "cylinder", "box"], default="sphere", help="object to grasp")
     s.add_argument(
         "--noise",
-        choices=["none", "hpe", "depth-hpe"],
+        type=synth_noise_arg,
         default="hpe",
-        help="'hpe': depth-HPE-like jitter, drifting bias, fingertip outliers, dropped frames on the "
-        "ground truth; 'depth-hpe': the real front end -- every frame rendered by the synthetic depth "
-        "camera (sensor noise on) and estimated by the shipped HPE network (~30 ms/frame on CPU)",
+        help="a skeleton noise model on the ground truth, NAME or NAME:key=value,... or A+B "
+        f"({', '.join(NOISE_NAMES)}; docs/noise_models.md); 'hpe' (default): depth-HPE-like jitter, drifting "
+        "bias, fingertip outliers, dropped frames; 'depth-hpe': the real front end -- every frame rendered by the "
+        "synthetic depth camera (sensor noise on) and estimated by the shipped HPE network (~30 ms/frame on CPU)",
     )
     s.add_argument("--rate", type=float, default=60.0, help="skeleton rate in Hz (default 60, the paper's)")
     s.add_argument(

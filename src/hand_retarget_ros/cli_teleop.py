@@ -22,6 +22,8 @@ from typing import Any
 
 import yaml
 
+from hand_pose_estimator.noise_registry import NOISE_NAMES, noise_arg
+
 from .config import DEFAULT_HAND
 from .launcher import (
     CLEAN_EXIT,
@@ -126,10 +128,11 @@ def add_teleop_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--noise",
-        choices=["none", "hpe"],
+        type=noise_arg,
         default="hpe",
-        help="source skeleton: noise on the synthetic skeleton (hpe: ~17 mm, docs/contracts.md §4); source "
-        "synthetic: none = a clean depth image, hpe = the depth sensor noise model",
+        help="source skeleton: the noise model on the synthetic skeleton, NAME or NAME:key=value,... "
+        f"({', '.join(NOISE_NAMES)}; hpe: ~17 mm; docs/noise_models.md); source synthetic: none = a clean depth "
+        "image, any other = the depth sensor noise model",
     )
     p.add_argument(
         "--rate",

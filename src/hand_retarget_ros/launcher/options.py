@@ -31,7 +31,8 @@ class TeleopOptions:
     object: str | None = None  # synth / scene object shape; None = the scene's
     hand: str | None = None  # hand-mapping YAML of the sim, retarget and recorder (and the skeleton operator); None =
     # config.DEFAULT_HAND. The synthetic depth camera always renders the default hand's human operator.
-    noise: str = "hpe"  # skeleton: the skeleton noise model; synthetic: 'none' = a clean depth image
+    noise: str = "hpe"  # skeleton: the skeleton noise spec (noise_registry.make_noise); synthetic: 'none' = a clean
+    # depth image, any other = the depth sensor noise model
     rate: float | None = None  # stream rate in Hz; None = 60 (skeleton) or camera_node.yaml's (camera)
     output_dir: str = "bags"
     domain_id: int | None = None

@@ -28,7 +28,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from hand_pose_estimator.noise import HPENoise
+from hand_pose_estimator.noise_registry import make_noise
 from hand_pose_estimator.synth_bag import scene_for_object, synthesize, write_synth_bag
 from hand_pose_estimator.synthetic_operator import OperatorConfig
 
@@ -57,6 +57,10 @@ class Teleop:
                 if self.source == "file"
                 else "--input is for source file"
             )
+        try:
+            make_noise(opts.noise)
+        except ValueError as e:
+            raise TeleopError(f"--noise: {e}") from None
         if opts.hand:
             try:
                 HandMapping.from_yaml(find_config(opts.hand))
@@ -103,7 +107,7 @@ class Teleop:
             self.opts.hand or DEFAULT_HAND,
             scene,
             OperatorConfig(seed=self.opts.seed, rate_hz=self.opts.rate or 60.0),
-            HPENoise.preset(self.opts.noise),
+            make_noise(self.opts.noise),
             s.camera,
         )
         path = self.tmp / f"operator_seed{self.opts.seed}.mcap"
