@@ -18,6 +18,7 @@ import numpy as np
 from mujoco import rollout
 
 from .hand_model import HandModel
+from .held_object import ContactGroups, carried_pose, is_held, relative_pose
 from .object_distance import signed_distance
 from .sim import FULL_STATE, quat_to_mat
 
@@ -27,6 +28,8 @@ MODES = ("kinematic", "physics")
 class Evaluator(Protocol):
     def set_state(self, state: np.ndarray) -> None: ...
     def evaluate(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+    def object_pose(self) -> tuple[np.ndarray, np.ndarray]: ...
+    def task_points(self) -> np.ndarray: ...
 
 
 class KinematicEvaluator:
@@ -41,10 +44,15 @@ class KinematicEvaluator:
     into a reused (N, nsite, 3) buffer, and the keypoint / task-site selection done once, vectorised.
     """
 
-    def __init__(self, hand: HandModel):
+    def __init__(self, hand: HandModel, carry_held: bool = False):
         self.hand = hand
         self.model = hand.model
         self.data = mujoco.MjData(self.model)
+        self.carry_held = carry_held
+        self.groups = ContactGroups(hand)
+        self.held = False
+        self._rel = (np.zeros(3), np.eye(3))
+        self._palm_buf = np.empty((0, 12))
         self.nq = self.model.nq
         self._qpos = self.data.qpos  # views into the MjData's buffers, valid for its lifetime
         self._site_xpos = self.data.site_xpos
@@ -59,6 +67,14 @@ class KinematicEvaluator:
         self._q0 = self.data.qpos.copy()
         self.obj_pos = self._q0[a : a + 3].copy()
         self.obj_rot = quat_to_mat(self._q0[a + 3 : a + 7])
+        self.held = False
+        if self.carry_held and h.object_body >= 0:
+            m, d = self.model, self.data
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_collision(m, d)
+            self.held = is_held(self.groups.in_contact(d))
+            pb = self.groups.palm_body
+            self._rel = relative_pose(d.xpos[pb], d.xmat[pb].reshape(3, 3), self.obj_pos, self.obj_rot)
 
     def _points(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Keypoints (N, 21, 3) and task points (N, 6, 3) for N full qpos vectors (fresh arrays)."""
@@ -68,13 +84,27 @@ class KinematicEvaluator:
             self._sbuf = np.empty((n, m.nsite, 3))
         sites = self._sbuf[:n]
         q, xs, kin, copyto = self._qpos, self._site_xpos, mujoco.mj_kinematics, np.copyto
-        for row, out in zip(qpos, sites):  # mj_kinematics is 2 us: the loop is the batched form at swarm sizes
-            copyto(q, row)
-            kin(m, d)
-            copyto(out, xs)
+        if self.held:  # the palm body's pose per particle too: the held object is carried with it
+            if self._palm_buf.shape[0] < n:
+                self._palm_buf = np.empty((n, 12))
+            palm = self._palm_buf[:n]
+            pb = self.groups.palm_body
+            xpos, xmat = d.xpos[pb], d.xmat[pb]
+            for row, out, po in zip(qpos, sites, palm):
+                copyto(q, row)
+                kin(m, d)
+                copyto(out, xs)
+                po[:3], po[3:] = xpos, xmat
+            self._palm_pose = carried_pose(palm[:, :3], palm[:, 3:].reshape(n, 3, 3), *self._rel)
+        else:
+            for row, out in zip(qpos, sites):  # mj_kinematics is 2 us: the loop is the batched form at swarm sizes
+                copyto(q, row)
+                kin(m, d)
+                copyto(out, xs)
         # np.take, not sites[:, ids]: a C-contiguous copy (the fancy-indexed result is a transposed layout,
         # and numpy's reductions downstream would then round differently from the per-particle original)
-        return np.take(sites, h.kp_site_ids_filled, axis=1), np.take(sites, h.task_site_ids_filled, axis=1)
+        self._tp = np.take(sites, h.task_site_ids_filled, axis=1)
+        return np.take(sites, h.kp_site_ids_filled, axis=1), self._tp
 
     def _particle_qpos(self, actions: np.ndarray) -> np.ndarray:
         """(N, nq): the frame's qpos with each particle's actions written in (a reused buffer)."""
@@ -89,8 +119,17 @@ class KinematicEvaluator:
     def evaluate(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         h = self.hand
         kp, tp = self._points(self._particle_qpos(actions))
-        sd = signed_distance(tp, h.object_shape, h.object_size, self.obj_pos, self.obj_rot)
+        sd = signed_distance(tp, h.object_shape, h.object_size, *self.object_pose())
         return kp, sd
+
+    def task_points(self) -> np.ndarray:
+        """(N, 6, 3) palm and fingertip task points of the last ``evaluate``."""
+        return self._tp
+
+    def object_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """The object's position and rotation matrix the last ``evaluate`` measured against: the frame's, or
+        while held (``carry_held``) per particle (N, 3), (N, 3, 3), carried with the palm."""
+        return self._palm_pose if self.held else (self.obj_pos, self.obj_rot)
 
 
 class PhysicsEvaluator(KinematicEvaluator):
@@ -104,7 +143,7 @@ class PhysicsEvaluator(KinematicEvaluator):
     """
 
     def __init__(self, hand: HandModel, horizon: float = 0.1, nthread: int = 1):
-        super().__init__(hand)
+        super().__init__(hand)  # the simulation moves a held object itself: no carrying
         self.nstep = max(1, int(round(horizon / self.model.opt.timestep)))
         self.nthread = max(1, int(nthread))
         self.pool = rollout.Rollout(nthread=self.nthread if self.nthread > 1 else 0)
@@ -164,18 +203,26 @@ class PhysicsEvaluator(KinematicEvaluator):
         qpos = final[:, 1 : 1 + self.nq]  # FULLPHYSICS layout: time, qpos, qvel, ...
         kp, tp = self._points(qpos)
         a = h.object_qposadr
-        sd = signed_distance(tp, h.object_shape, h.object_size, qpos[:, a : a + 3], quat_to_mat(qpos[:, a + 3 : a + 7]))
+        self._obj = qpos[:, a : a + 3].copy(), quat_to_mat(qpos[:, a + 3 : a + 7])
+        sd = signed_distance(tp, h.object_shape, h.object_size, *self._obj)
         return kp, sd
+
+    def object_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each particle's final object position (N, 3) and rotation (N, 3, 3) of the last ``evaluate``."""
+        return self._obj
 
     def close(self) -> None:
         self.pool.close() if hasattr(self.pool, "close") else None
 
 
-def make_evaluator(mode: str, hand: HandModel, horizon: float = 0.1, nthread: int = 1) -> Evaluator:
+def make_evaluator(
+    mode: str, hand: HandModel, horizon: float = 0.1, nthread: int = 1, carry_held: bool = False
+) -> Evaluator:
     """``nthread`` applies to physics (rollout threads); kinematic mode is single-threaded, see
-    KinematicEvaluator for why threads do not help it."""
+    KinematicEvaluator for why threads do not help it.  ``carry_held``: kinematic mode carries a held object
+    with the palm (held_object.py)."""
     if mode == "kinematic":
-        return KinematicEvaluator(hand)
+        return KinematicEvaluator(hand, carry_held)
     if mode == "physics":
         return PhysicsEvaluator(hand, horizon=horizon, nthread=nthread)
     raise ValueError(f"unknown evaluation mode {mode!r}; expected one of {MODES}")

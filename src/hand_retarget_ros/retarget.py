@@ -8,6 +8,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import skeleton as sk
+from .contact_refine import ContactRefiner, GNConfig
 from .energies import EnergyWeights
 from .evaluation import MODES, make_evaluator
 from .hand_model import HandModel
@@ -15,6 +16,9 @@ from .ik import IKConfig, IKSolver
 from .pso import HybridPSO, PSOConfig
 
 METHODS = ("ik", "pso", "hybrid")
+#: how Hybrid refines the IK solution: the paper's swarm, deterministic Levenberg-Marquardt on the same E
+#: (contact_refine.py), or the swarm started from the latter
+OPTIMIZERS = ("pso", "gn", "gn+pso")
 
 
 @dataclass
@@ -26,6 +30,10 @@ class RetargetConfig:
     pso: PSOConfig = field(default_factory=PSOConfig)
     weights: EnergyWeights = field(default_factory=EnergyWeights)
     ik: IKConfig = field(default_factory=IKConfig)
+    optimizer: str = "pso"
+    # kinematic evaluation: a held object moves with the palm (held_object.py; not in the paper)
+    carry_held: bool = False
+    gn: GNConfig = field(default_factory=GNConfig)
     # E_task's penetration optimum; None = the authors' 4 mm in both modes.  (A deeper 12 mm kinematic
     # target, meant to squeeze harder under position control, measured no better: bench_experiment.py.)
     grip_offset: float | None = None
@@ -33,6 +41,8 @@ class RetargetConfig:
     def __post_init__(self):
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {'|'.join(METHODS)}, got {self.method!r}")
+        if self.optimizer not in OPTIMIZERS:
+            raise ValueError(f"optimizer must be one of {'|'.join(OPTIMIZERS)}, got {self.optimizer!r}")
         if self.eval_mode not in MODES:
             raise ValueError(f"eval_mode must be one of {'|'.join(MODES)}, got {self.eval_mode!r}")
         if not (np.isfinite(self.horizon) and self.horizon > 0):
@@ -86,8 +96,9 @@ class Retargeter:
         self.ik = IKSolver(hand, self.cfg.ik)
         self.pso = None
         if self.cfg.method != "ik":
-            ev = make_evaluator(self.cfg.eval_mode, hand, self.cfg.horizon, self.cfg.threads)
+            ev = make_evaluator(self.cfg.eval_mode, hand, self.cfg.horizon, self.cfg.threads, self.cfg.carry_held)
             self.pso = HybridPSO(hand, ev, self.cfg.weights, self.cfg.pso)
+        self.gn = ContactRefiner(hand, self.cfg.gn) if self.cfg.optimizer != "pso" and self.pso else None
         self.last: np.ndarray | None = None
 
     def reset(self) -> None:
@@ -120,11 +131,45 @@ class Retargeter:
             if task_only:
                 weights = replace(self.pso.w, w_pose=0.0)
                 half = np.where(self.hand.is_base, 0.0, self.pso.half)
-            r = self.pso.refine(target.x_prime, center, state, weights, half)
-            res.actions, res.fitness, res.fitness_ik, res.signed = r.actions, r.fitness, r.fitness_ik, r.signed
-            res.iterations, res.evaluations, res.gated = r.iterations, r.evaluations, r.gated
+            if self.gn is None:
+                r = self.pso.refine(target.x_prime, center, state, weights, half)
+                res.actions, res.fitness, res.fitness_ik, res.signed = r.actions, r.fitness, r.fitness_ik, r.signed
+                res.iterations, res.evaluations, res.gated = r.iterations, r.evaluations, r.gated
+            else:
+                self._refine_gn(res, target, center, state, weights, half)
         self.last = res.actions.copy()
         return res
+
+    def _refine_gn(self, res: StepResult, target: Target, center, state, weights, half) -> None:
+        """Optimizer gn: Levenberg-Marquardt on E in the swarm's box, from the IK actions or the previous
+        result, whichever has the lower E; gn+pso: then the swarm around that (its E can only go down)."""
+        h, pso = self.hand, self.pso
+        w = weights or pso.w
+        half = pso.half if half is None else half
+        c = h.clip(center)
+        lo, hi = np.maximum(c - half, h.lower), np.minimum(c + half, h.upper)
+        self.gn.set_state(state)
+        alts = (pso.previous,) if pso.cfg.seed_previous and pso.previous is not None else ()
+        gate = None
+        if pso.cfg.gating:  # the paper's gate: E_task only once > gate_tips fingertips are within d_max of the IK
+            sd = self.gn.signed_at(c)
+            gate = int((sd[1:][h.task_mask[1:] > 0] < w.d_max).sum()) <= pso.cfg.gate_tips
+            res.gated = gate
+        if gate:
+            lo = hi = c
+            alts = ()
+        g = self.gn.refine(target.x_prime, c, lo, hi, w, pso.previous, alts)
+        res.actions, res.fitness, res.fitness_ik, res.signed = g.actions, g.fitness, g.fitness_start, g.signed
+        res.iterations, res.evaluations = g.iterations, g.evaluations
+        pso.previous = g.actions.copy()
+        if self.cfg.optimizer == "gn+pso":
+            r = pso.refine(target.x_prime, g.actions, state, weights, half)
+            if r.fitness < g.fitness:
+                res.actions, res.fitness, res.signed = r.actions, r.fitness, r.signed
+            res.iterations += r.iterations
+            res.evaluations += r.evaluations
+            res.gated = r.gated
+            pso.previous = res.actions.copy()
 
     def step(self, x_world: np.ndarray, state: np.ndarray | None) -> StepResult:
         """Retarget one valid skeleton (21, 3), world frame; ``state`` is the sim's full state now."""
