@@ -73,3 +73,32 @@ def relative_pose(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The object's pose in the palm's frame."""
     return palm_mat.T @ (obj_pos - palm_pos), palm_mat.T @ obj_mat
+
+
+class GraspLatch:
+    """Hysteresis on the gate of Algorithm 1: while the object is held, the optimiser keeps running and keeps
+    the fingers where they grip, whatever a few noisy skeletons say; the grip is let go only when the
+    operator's hand (the IK solution) has stayed open, every fingertip beyond ``release_distance`` of the
+    object, for ``release_frames`` consecutive frames (a deliberate release, not an estimator glitch)."""
+
+    def __init__(self, release_distance: float = 0.06, release_frames: int = 10):
+        self.release_distance = release_distance
+        self.release_frames = release_frames
+        self.open_frames = 0
+        self.latched = False
+
+    def reset(self) -> None:
+        self.open_frames = 0
+        self.latched = False
+
+    def update(self, touching: np.ndarray, ik_signed: np.ndarray, tip_mask: np.ndarray) -> bool:
+        """Whether to hold this frame: ``touching`` (6,) from the state, ``ik_signed`` (6,) at the IK solution."""
+        opened = bool((ik_signed[1:][tip_mask > 0] > self.release_distance).all())
+        self.open_frames = self.open_frames + 1 if opened else 0
+        if self.open_frames >= self.release_frames:
+            self.latched = False
+        elif is_held(touching):
+            self.latched = True
+        elif not touching.any():
+            self.latched = False
+        return self.latched

@@ -216,11 +216,13 @@ class HybridPSO:
         state: np.ndarray,
         weights: EnergyWeights | None = None,
         half: np.ndarray | None = None,
+        hold: bool = False,
     ) -> HybridResult:
         """Optimise around ``center`` (the IK actions) from sim ``state``; x_prime is the rescaled skeleton.
 
         ``weights`` and ``half`` (the box half-width per actuator) override this optimiser's for this call
-        only (the retargeter's E_task-only mode); nothing shared is changed.
+        only (the retargeter's E_task-only mode); nothing shared is changed.  ``hold`` (a grip to keep,
+        held_object.GraspLatch): no gating, and the finger joints' box is centred on the previous best.
         """
         h, cfg = self.hand, self.cfg
         half = self.half if half is None else half
@@ -230,7 +232,9 @@ class HybridPSO:
         at_center = f.evaluate(center[None])
         sd = at_center.aux[0]
         near_tips = int((sd[1:][h.task_mask[1:] > 0] < f.weights.d_max).sum())
-        gated = cfg.gating and near_tips <= cfg.gate_tips
+        gated = cfg.gating and near_tips <= cfg.gate_tips and not hold
+        if hold and self.previous is not None:
+            center = np.where(h.is_base, center, self.previous)
         swarm, iters = (cfg.gated_swarm, cfg.gated_iterations) if gated else (cfg.swarm, cfg.iterations)
         lo, hi = np.maximum(center - half, h.lower), np.minimum(center + half, h.upper)
         init = center[None]

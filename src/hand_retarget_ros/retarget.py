@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
+import mujoco
 import numpy as np
 
 from . import skeleton as sk
@@ -12,8 +13,10 @@ from .contact_refine import ContactRefiner, GNConfig
 from .energies import EnergyWeights
 from .evaluation import MODES, make_evaluator
 from .hand_model import HandModel
+from .held_object import ContactGroups, GraspLatch
 from .ik import IKConfig, IKSolver
-from .pso import HybridPSO, PSOConfig
+from .pso import HybridPSO, Objective, PSOConfig
+from .sim import FULL_STATE
 
 METHODS = ("ik", "pso", "hybrid")
 #: how Hybrid refines the IK solution: the paper's swarm, deterministic Levenberg-Marquardt on the same E
@@ -33,6 +36,14 @@ class RetargetConfig:
     optimizer: str = "pso"
     # kinematic evaluation: a held object moves with the palm (held_object.py; not in the paper)
     carry_held: bool = False
+    # hysteresis on the gate while the object is held (held_object.GraspLatch; not in the paper)
+    hold: bool = False
+    release_distance: float = 0.06  # m, every IK fingertip this far from the object ...
+    release_frames: int = 10  # ... for this many frames lets the grip go
+    # physics check of the kinematic optimiser's answer (not in the paper): the IK actions, the previous
+    # answer and this frame's optimum are each simulated for verify_horizon s from the frame's state and the
+    # one with the lowest E after it is returned; 0 = off
+    verify_horizon: float = 0.0
     gn: GNConfig = field(default_factory=GNConfig)
     # E_task's penetration optimum; None = the authors' 4 mm in both modes.  (A deeper 12 mm kinematic
     # target, meant to squeeze harder under position control, measured no better: bench_experiment.py.)
@@ -99,12 +110,29 @@ class Retargeter:
             ev = make_evaluator(self.cfg.eval_mode, hand, self.cfg.horizon, self.cfg.threads, self.cfg.carry_held)
             self.pso = HybridPSO(hand, ev, self.cfg.weights, self.cfg.pso)
         self.gn = ContactRefiner(hand, self.cfg.gn) if self.cfg.optimizer != "pso" and self.pso else None
+        self.verifier = None
+        if self.pso is not None and self.cfg.verify_horizon > 0:
+            self.verifier = make_evaluator("physics", hand, self.cfg.verify_horizon, self.cfg.threads)
+        self._prev_answer: np.ndarray | None = None
         self.last: np.ndarray | None = None
+        self.latch = GraspLatch(self.cfg.release_distance, self.cfg.release_frames)
+        self._groups = ContactGroups(hand) if self.cfg.hold else None
+        self._contact_data = mujoco.MjData(hand.model) if self.cfg.hold else None
+        self.holding = False
+
+    def _touching(self, state: np.ndarray) -> np.ndarray:
+        """(6,) palm, thumb..little touching the object in the sim ``state``."""
+        m, d = self.hand.model, self._contact_data
+        mujoco.mj_setState(m, d, np.asarray(state, float), FULL_STATE)
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_collision(m, d)
+        return self._groups.in_contact(d)
 
     def reset(self) -> None:
         """Forget the warm start (a new episode)."""
         self.ik.reset()
         self.last = None
+        self.latch.reset()
         if self.pso is not None:
             self.pso.previous = None
 
@@ -131,12 +159,20 @@ class Retargeter:
             if task_only:
                 weights = replace(self.pso.w, w_pose=0.0)
                 half = np.where(self.hand.is_base, 0.0, self.pso.half)
+            hold = False
+            if self.cfg.hold and not task_only:
+                self.pso.evaluator.set_state(state)
+                ik_sd = self.pso.objective(target.x_prime).evaluate(self.hand.clip(target.center)[None]).aux[0]
+                hold = self.latch.update(self._touching(state), ik_sd, self.hand.task_mask[1:])
+            self.holding = hold
             if self.gn is None:
-                r = self.pso.refine(target.x_prime, center, state, weights, half)
+                r = self.pso.refine(target.x_prime, center, state, weights, half, hold)
                 res.actions, res.fitness, res.fitness_ik, res.signed = r.actions, r.fitness, r.fitness_ik, r.signed
                 res.iterations, res.evaluations, res.gated = r.iterations, r.evaluations, r.gated
             else:
                 self._refine_gn(res, target, center, state, weights, half)
+            if self.verifier is not None and not task_only and not res.gated:
+                self._verify(res, target, state, weights)
         self.last = res.actions.copy()
         return res
 
@@ -171,6 +207,20 @@ class Retargeter:
             res.gated = r.gated
             pso.previous = res.actions.copy()
 
+    def _verify(self, res: StepResult, target: Target, state: np.ndarray, weights) -> None:
+        """The candidate (IK, the previous answer, this optimum) with the lowest E after a physics rollout."""
+        h = self.hand
+        cands = [h.clip(target.center), res.actions]
+        if self.last is not None:
+            cands.append(self.last)
+        self.verifier.set_state(state)
+        f = Objective(h, self.verifier, target.x_prime, weights or self.pso.w, self.pso.previous)
+        ev = f.evaluate(np.stack(cands))
+        k = int(np.argmin(ev.fitness))
+        res.actions, res.signed = cands[k].copy(), ev.aux[k]
+        res.evaluations += len(cands)
+        self.pso.previous = res.actions.copy()
+
     def step(self, x_world: np.ndarray, state: np.ndarray | None) -> StepResult:
         """Retarget one valid skeleton (21, 3), world frame; ``state`` is the sim's full state now."""
         return self.refine(self.prepare(x_world), state)
@@ -189,6 +239,7 @@ class Retargeter:
 
     def close(self) -> None:
         """Release the evaluator's resources (physics mode: the rollout thread pool)."""
-        close = getattr(self.pso.evaluator, "close", None) if self.pso is not None else None
-        if close is not None:
-            close()
+        for ev in (self.pso.evaluator if self.pso is not None else None, self.verifier):
+            close = getattr(ev, "close", None)
+            if close is not None:
+                close()
