@@ -6,8 +6,8 @@ retarget_node:
     method: hybrid                    # ik | pso | hybrid
     eval_mode: kinematic              # kinematic (FK only, real time) | physics (rollouts, ~9 Hz at 25x50)
     pso_rate_hz: 60.0
-    swarm: 25
-    iterations: 50
+    swarm: 15                         # the paper's 25 x 50 measured no better with the physics check on
+    iterations: 20
     w_task: 0.8
     w_pose: 0.2
     horizon: 0.1                      # s per particle, physics mode
@@ -16,6 +16,11 @@ retarget_node:
     grip_offset: -1.0                 # m; < 0 = RetargetConfig's default (the authors' 0.004)
     w_smooth: 0.0
     seed: 0
+    carry_held: true                  # a held object moves with the palm in the kinematic evaluation
+    verify_horizon: 0.1               # s; physics check of IK / previous / PSO optimum; 0 = the paper's Hybrid
+    hold: false                       # grasp latch (measured no better; docs/retargeting.md)
+    release_distance: 0.06            # m, grasp latch: every IK fingertip this far ...
+    release_frames: 10                # ... for this many frames lets the grip go
     empty_behavior: task_only         # on an empty skeleton: task_only | hold
     skeleton_timeout_s: 0.5           # no skeleton for this long: stop publishing (the sim's watchdog takes over)
     diagnostics_rate_hz: 1.0

@@ -102,6 +102,9 @@ def cmd_replay(a: argparse.Namespace) -> int:
         pso=PSOConfig(swarm=a.swarm, iterations=a.iters, seed=a.seed, gating=not a.no_gating),
         weights=EnergyWeights(w_task=a.w_task, w_pose=w_pose, w_smooth=a.w_smooth),
         grip_offset=a.grip_offset,
+        carry_held=a.carry_held,
+        verify_horizon=a.verify_horizon,
+        hold=a.hold,
     )
     opts = ReplayOptions(
         hand=a.hand,
@@ -308,6 +311,27 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         default=RETARGET_DEFAULTS.pso.seed,
         help="PSO random seed (results are deterministic per seed)",
+    )
+    r.add_argument(
+        "--carry-held",
+        action=argparse.BooleanOptionalAction,
+        default=RETARGET_DEFAULTS.carry_held,
+        help="kinematic evaluation: a held object moves with the palm, so E_task does not hold the hand back "
+        "while lifting (not in the paper; default %(default)s)",
+    )
+    r.add_argument(
+        "--verify-horizon",
+        type=float,
+        default=RETARGET_DEFAULTS.verify_horizon,
+        help="physics check in s: IK, the previous answer and the PSO optimum are simulated this long from the "
+        "frame's state and the lowest E after it wins; 0 = off (not in the paper; default %(default)s)",
+    )
+    r.add_argument(
+        "--hold",
+        action=argparse.BooleanOptionalAction,
+        default=RETARGET_DEFAULTS.hold,
+        help="grasp latch: while the object is held, no gating and the fingers' box centred on the grip "
+        "(not in the paper; default %(default)s)",
     )
     r.add_argument("--topic", default="/hand_pose/skeleton", help="skeleton topic in IN_BAG")
     r.add_argument("--object-topic", default="/object/pose", help="object pose topic (optional in IN_BAG)")

@@ -37,19 +37,10 @@ class EnergyWeights:
     # Not in the paper: ω_smooth·mean(((a - a_prev) / range)²) keeps consecutive frames' solutions
     # together; 0 disables it (paper-faithful).
     w_smooth: float = 0.0
-    # Not in the paper: ω_pen·E_pen (penetration_energy) keeps the phalanges outside the object, which the
-    # kinematic evaluation would let them pass through; 0 disables it (paper-faithful).
-    w_pen: float = 0.0
-    # Not in the paper: a one-sided d_i (eq. 9), 0 once a point is deeper than grip_offset: a finger that the
-    # object will stop anyway is not pulled back out (docs/retargeting.md "One-sided contact")
-    one_sided: bool = False
-    # Not in the paper: ω_bal·E_bal (balance_energy), the horizontal net push of the points pressed into the
-    # object, which a squeeze that does not cancel turns into the object squirting out of the hand
-    w_bal: float = 0.0
 
     def __post_init__(self):
         self.joint = np.asarray(self.joint, dtype=float)
-        for name in ("w_pose", "w_task", "w_p", "w_a", "w_palm", "w_ee", "w_smooth", "w_pen", "w_bal"):
+        for name in ("w_pose", "w_task", "w_p", "w_a", "w_palm", "w_ee", "w_smooth"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be a finite weight >= 0, got {v}")
@@ -86,8 +77,7 @@ def angle_energy(theta_x: np.ndarray, theta_y: np.ndarray, mask: np.ndarray | No
 
 def contact_distances(signed: np.ndarray, w: EnergyWeights) -> np.ndarray:
     """d_i of eq. 9 from signed surface distances (N, 6): |sd + offset| when sd < d_max, else ω_cost·d_max."""
-    inside = np.maximum(signed + w.grip_offset, 0.0) if w.one_sided else np.abs(signed + w.grip_offset)
-    return np.where(signed < w.d_max, inside, w.w_cost * w.d_max)
+    return np.where(signed < w.d_max, np.abs(signed + w.grip_offset), w.w_cost * w.d_max)
 
 
 def task_energy(signed: np.ndarray, w: EnergyWeights, point_mask: np.ndarray | None = None) -> np.ndarray:
@@ -99,29 +89,6 @@ def task_energy(signed: np.ndarray, w: EnergyWeights, point_mask: np.ndarray | N
     return (d**2) @ pw / pw.sum()
 
 
-def penetration_energy(signed: np.ndarray, clearance: np.ndarray, w: EnergyWeights) -> np.ndarray:
-    """E_pen (not in the paper): mean squared depth, in E_task's units (eq. 8), by which the finger points of
-    penetration.py come closer to the object's surface than their link's radius.  signed (N, P) -> (N,)."""
-    depth = np.maximum(clearance - signed, 0.0) / (w.w_cost * w.d_max)
-    return (depth**2).mean(axis=-1)
-
-
-def net_push(signed: np.ndarray, normals: np.ndarray, point_mask: np.ndarray | None = None) -> np.ndarray:
-    """Σ_i depth_i·(−n_i) (N, 3): the force, up to a common stiffness, that the points pressed into the object
-    (depth = max(−sd, 0) of the (N, 6) signed distances, ``normals`` (N, 6, 3) outward) exert on it."""
-    depth = np.maximum(-signed, 0.0)
-    if point_mask is not None:
-        depth = depth * point_mask
-    return -(depth[..., None] * normals).sum(axis=-2)
-
-
-def balance_energy(signed: np.ndarray, normals: np.ndarray, w: EnergyWeights, point_mask=None) -> np.ndarray:
-    """E_bal (not in the paper): |horizontal net push|² in E_task's units (eq. 8); the table takes the vertical
-    part.  (N,)"""
-    f = net_push(signed, normals, point_mask)[..., :2] / (w.w_cost * w.d_max)
-    return (f * f).sum(axis=-1)
-
-
 def fitness(
     x_prime: np.ndarray,
     theta_x: np.ndarray,
@@ -131,19 +98,10 @@ def fitness(
     joint_w: np.ndarray | None = None,
     angle_mask: np.ndarray | None = None,
     point_mask: np.ndarray | None = None,
-    signed_pen: np.ndarray | None = None,
-    clearance: np.ndarray | None = None,
-    normals: np.ndarray | None = None,
 ) -> np.ndarray:
-    """E (eq. 3) of N particles: y (N, 21, 3) keypoints and (N, 6) signed contact distances; plus ω_pen·E_pen
-    when ``signed_pen`` (N, P) of the penetration points and their ``clearance`` (P,) are given."""
+    """E (eq. 3) of N particles: y (N, 21, 3) keypoints and (N, 6) signed contact distances."""
     jw = w.joint if joint_w is None else joint_w
     e_pose = w.w_p * position_energy(x_prime, y, jw) + w.w_a * angle_energy(theta_x, sk.joint_angles(y), angle_mask)
-    e = w.w_pose * e_pose
-    if w.w_task != 0.0:
-        e = e + w.w_task * task_energy(signed, w, point_mask)
-    if w.w_pen > 0 and signed_pen is not None:
-        e = e + w.w_pen * penetration_energy(signed_pen, clearance, w)
-    if w.w_bal > 0 and normals is not None:
-        e = e + w.w_bal * balance_energy(signed, normals, w, point_mask)
-    return e
+    if w.w_task == 0.0:
+        return w.w_pose * e_pose
+    return w.w_pose * e_pose + w.w_task * task_energy(signed, w, point_mask)

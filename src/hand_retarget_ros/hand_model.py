@@ -15,7 +15,6 @@ import numpy as np
 from . import skeleton as sk
 from .config import PACKAGE_DIR, ConfigError, build, read_yaml
 from .energies import default_joint_weights
-from .penetration import PenetrationPoints
 from .scene import SceneConfig, add_scene
 
 POINT_SITE_RADIUS = 0.004  # m, the keypoint / palm / tip sites the loader adds
@@ -373,7 +372,6 @@ class HandModel:
         self.angle_mask = self.kp_mask[sk.ANGLE_TRIPLETS].all(axis=1).astype(float)
         jw = np.asarray(mp.joint_weights, float) if mp.joint_weights else None
         self.joint_weights = (jw if jw is not None else default_joint_weights()) * self.kp_mask
-        self.penetration = PenetrationPoints(m, self.kp_site_ids_filled, self.kp_mask)
         self.neutral_actions = self._neutral()
         # the model's bone lengths are constant for rigid links: read them once at the neutral pose
         d = mujoco.MjData(m)

@@ -42,19 +42,3 @@ def signed_distance(points: np.ndarray, shape: str, size: np.ndarray, pos: np.nd
         return np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0)
     raise ValueError(f"unknown object shape {shape!r}; expected one of {SHAPES}")
 
-
-#: probe offsets of :func:`surface_normal`'s central differences, (6, 3) unit rows
-_PROBES = np.concatenate([np.eye(3), -np.eye(3)])
-
-
-def surface_normal(
-    points: np.ndarray, shape: str, size: np.ndarray, pos: np.ndarray, rot: np.ndarray, h: float = 1e-4
-) -> np.ndarray:
-    """∇ of :func:`signed_distance` at ``points`` (..., K, 3) (the outward normal of the nearest surface), by
-    central differences: one expression for every shape, where the analytic gradients differ per shape and
-    per region of a box or cylinder.  ``pos`` / ``rot`` broadcast as in :func:`signed_distance`."""
-    p = np.asarray(points, dtype=float)
-    probes = p[..., :, None, :] + (0.5 * h) * _PROBES  # (..., K, 6, 3)
-    flat = probes.reshape(*p.shape[:-2], -1, 3)
-    s = signed_distance(flat, shape, size, pos, rot).reshape(*p.shape[:-1], 6)
-    return (s[..., :3] - s[..., 3:]) / h

@@ -16,7 +16,6 @@ from . import skeleton as sk
 from .energies import EnergyWeights, fitness
 from .evaluation import Evaluator
 from .hand_model import HandModel
-from .object_distance import signed_distance, surface_normal
 
 
 @dataclass
@@ -165,15 +164,7 @@ class Objective:
     def evaluate(self, actions: np.ndarray) -> Evaluation:
         h, w = self.hand, self.weights
         y, sd = self.evaluator.evaluate(actions)
-        pen = normals = None
-        if w.w_pen > 0:
-            pen = signed_distance(h.penetration.points(y), h.object_shape, h.object_size, *self.evaluator.object_pose())
-        if w.w_bal > 0:
-            normals = surface_normal(self.evaluator.task_points(), h.object_shape, h.object_size, *self.evaluator.object_pose())
-        e = fitness(
-            self.x_prime, self.theta_x, y, sd, w, h.joint_weights, h.angle_mask, h.task_mask, pen,
-            h.penetration.clearance, normals,
-        )
+        e = fitness(self.x_prime, self.theta_x, y, sd, w, h.joint_weights, h.angle_mask, h.task_mask)
         if w.w_smooth > 0 and self.previous is not None:
             e = e + w.w_smooth * np.mean(((actions - self.previous) * (1.0 / (h.upper - h.lower))) ** 2, axis=-1)
         return Evaluation(e, sd)

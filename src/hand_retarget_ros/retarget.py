@@ -9,7 +9,6 @@ import mujoco
 import numpy as np
 
 from . import skeleton as sk
-from .contact_refine import ContactRefiner, GNConfig
 from .energies import EnergyWeights
 from .evaluation import MODES, make_evaluator
 from .hand_model import HandModel
@@ -19,9 +18,6 @@ from .pso import HybridPSO, Objective, PSOConfig
 from .sim import FULL_STATE
 
 METHODS = ("ik", "pso", "hybrid")
-#: how Hybrid refines the IK solution: the paper's swarm, deterministic Levenberg-Marquardt on the same E
-#: (contact_refine.py), or the swarm started from the latter
-OPTIMIZERS = ("pso", "gn", "gn+pso")
 
 
 @dataclass
@@ -30,12 +26,13 @@ class RetargetConfig:
     eval_mode: str = "kinematic"  # kinematic | physics (see evaluation.py for what each ignores)
     horizon: float = 0.1  # s simulated per particle in physics mode (the authors' 0.1 s)
     threads: int = 1  # rollout threads in physics mode
-    pso: PSOConfig = field(default_factory=PSOConfig)
+    # the swarm smaller than the paper's 25 x 50 (PSOConfig's defaults): the physics check below picks the
+    # answer, and 15 x 20 measured as well at a third of the cost (docs/retargeting.md "Grasps under noise")
+    pso: PSOConfig = field(default_factory=lambda: PSOConfig(swarm=15, iterations=20))
     weights: EnergyWeights = field(default_factory=EnergyWeights)
     ik: IKConfig = field(default_factory=IKConfig)
-    optimizer: str = "pso"
     # kinematic evaluation: a held object moves with the palm (held_object.py; not in the paper)
-    carry_held: bool = False
+    carry_held: bool = True
     # hysteresis on the gate while the object is held (held_object.GraspLatch; not in the paper)
     hold: bool = False
     release_distance: float = 0.06  # m, every IK fingertip this far from the object ...
@@ -43,8 +40,7 @@ class RetargetConfig:
     # physics check of the kinematic optimiser's answer (not in the paper): the IK actions, the previous
     # answer and this frame's optimum are each simulated for verify_horizon s from the frame's state and the
     # one with the lowest E after it is returned; 0 = off
-    verify_horizon: float = 0.0
-    gn: GNConfig = field(default_factory=GNConfig)
+    verify_horizon: float = 0.1
     # E_task's penetration optimum; None = the authors' 4 mm in both modes.  (A deeper 12 mm kinematic
     # target, meant to squeeze harder under position control, measured no better: bench_experiment.py.)
     grip_offset: float | None = None
@@ -52,12 +48,16 @@ class RetargetConfig:
     def __post_init__(self):
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {'|'.join(METHODS)}, got {self.method!r}")
-        if self.optimizer not in OPTIMIZERS:
-            raise ValueError(f"optimizer must be one of {'|'.join(OPTIMIZERS)}, got {self.optimizer!r}")
         if self.eval_mode not in MODES:
             raise ValueError(f"eval_mode must be one of {'|'.join(MODES)}, got {self.eval_mode!r}")
         if not (np.isfinite(self.horizon) and self.horizon > 0):
             raise ValueError(f"horizon must be > 0, got {self.horizon}")
+        if not (np.isfinite(self.verify_horizon) and self.verify_horizon >= 0):
+            raise ValueError(f"verify_horizon must be >= 0 (0 = off), got {self.verify_horizon}")
+        if not (np.isfinite(self.release_distance) and self.release_distance > 0):
+            raise ValueError(f"release_distance must be > 0, got {self.release_distance}")
+        if not self.release_frames >= 1:
+            raise ValueError(f"release_frames must be >= 1, got {self.release_frames}")
         if not self.threads >= 1:
             raise ValueError(f"threads must be >= 1, got {self.threads}")
         if self.grip_offset is not None and not np.isfinite(self.grip_offset):
@@ -109,15 +109,14 @@ class Retargeter:
         if self.cfg.method != "ik":
             ev = make_evaluator(self.cfg.eval_mode, hand, self.cfg.horizon, self.cfg.threads, self.cfg.carry_held)
             self.pso = HybridPSO(hand, ev, self.cfg.weights, self.cfg.pso)
-        self.gn = ContactRefiner(hand, self.cfg.gn) if self.cfg.optimizer != "pso" and self.pso else None
         self.verifier = None
         if self.pso is not None and self.cfg.verify_horizon > 0:
             self.verifier = make_evaluator("physics", hand, self.cfg.verify_horizon, self.cfg.threads)
         self._prev_answer: np.ndarray | None = None
         self.last: np.ndarray | None = None
         self.latch = GraspLatch(self.cfg.release_distance, self.cfg.release_frames)
-        self._groups = ContactGroups(hand) if self.cfg.hold else None
-        self._contact_data = mujoco.MjData(hand.model) if self.cfg.hold else None
+        self._groups = ContactGroups(hand)
+        self._contact_data = mujoco.MjData(hand.model)
         self.holding = False
 
     def _touching(self, state: np.ndarray) -> np.ndarray:
@@ -165,59 +164,34 @@ class Retargeter:
                 ik_sd = self.pso.objective(target.x_prime).evaluate(self.hand.clip(target.center)[None]).aux[0]
                 hold = self.latch.update(self._touching(state), ik_sd, self.hand.task_mask[1:])
             self.holding = hold
-            if self.gn is None:
-                r = self.pso.refine(target.x_prime, center, state, weights, half, hold)
-                res.actions, res.fitness, res.fitness_ik, res.signed = r.actions, r.fitness, r.fitness_ik, r.signed
-                res.iterations, res.evaluations, res.gated = r.iterations, r.evaluations, r.gated
-            else:
-                self._refine_gn(res, target, center, state, weights, half)
-            if self.verifier is not None and not task_only and not res.gated:
+            r = self.pso.refine(target.x_prime, center, state, weights, half, hold)
+            res.actions, res.fitness, res.fitness_ik, res.signed = r.actions, r.fitness, r.fitness_ik, r.signed
+            res.iterations, res.evaluations, res.gated = r.iterations, r.evaluations, r.gated
+            if self.verifier is not None and not task_only:
                 self._verify(res, target, state, weights)
         self.last = res.actions.copy()
         return res
 
-    def _refine_gn(self, res: StepResult, target: Target, center, state, weights, half) -> None:
-        """Optimizer gn: Levenberg-Marquardt on E in the swarm's box, from the IK actions or the previous
-        result, whichever has the lower E; gn+pso: then the swarm around that (its E can only go down)."""
-        h, pso = self.hand, self.pso
-        w = weights or pso.w
-        half = pso.half if half is None else half
-        c = h.clip(center)
-        lo, hi = np.maximum(c - half, h.lower), np.minimum(c + half, h.upper)
-        self.gn.set_state(state)
-        alts = (pso.previous,) if pso.cfg.seed_previous and pso.previous is not None else ()
-        gate = None
-        if pso.cfg.gating:  # the paper's gate: E_task only once > gate_tips fingertips are within d_max of the IK
-            sd = self.gn.signed_at(c)
-            gate = int((sd[1:][h.task_mask[1:] > 0] < w.d_max).sum()) <= pso.cfg.gate_tips
-            res.gated = gate
-        if gate:
-            lo = hi = c
-            alts = ()
-        g = self.gn.refine(target.x_prime, c, lo, hi, w, pso.previous, alts)
-        res.actions, res.fitness, res.fitness_ik, res.signed = g.actions, g.fitness, g.fitness_start, g.signed
-        res.iterations, res.evaluations = g.iterations, g.evaluations
-        pso.previous = g.actions.copy()
-        if self.cfg.optimizer == "gn+pso":
-            r = pso.refine(target.x_prime, g.actions, state, weights, half)
-            if r.fitness < g.fitness:
-                res.actions, res.fitness, res.signed = r.actions, r.fitness, r.signed
-            res.iterations += r.iterations
-            res.evaluations += r.evaluations
-            res.gated = r.gated
-            pso.previous = res.actions.copy()
+    def verify_scores(
+        self, target: Target, state: np.ndarray, candidates: np.ndarray, weights: EnergyWeights | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """What the physics check ranks candidates (N, n_act) by: E (eq. 3) after ``verify_horizon`` s of
+        simulation from ``state``; and the signed distances (N, 6) after the rollout."""
+        self.verifier.set_state(state)
+        e = Objective(self.hand, self.verifier, target.x_prime, weights or self.pso.w, self.pso.previous)
+        ev = e.evaluate(candidates)
+        return ev.fitness, ev.aux
 
     def _verify(self, res: StepResult, target: Target, state: np.ndarray, weights) -> None:
-        """The candidate (IK, the previous answer, this optimum) with the lowest E after a physics rollout."""
+        """The candidate (IK, the previous answer, this optimum) that scores lowest after a physics rollout."""
         h = self.hand
-        cands = [h.clip(target.center), res.actions]
+        ik = h.clip(target.center)
+        cands = [ik, res.actions]
         if self.last is not None:
             cands.append(self.last)
-        self.verifier.set_state(state)
-        f = Objective(h, self.verifier, target.x_prime, weights or self.pso.w, self.pso.previous)
-        ev = f.evaluate(np.stack(cands))
-        k = int(np.argmin(ev.fitness))
-        res.actions, res.signed = cands[k].copy(), ev.aux[k]
+        score, signed = self.verify_scores(target, state, np.stack(cands), weights)
+        k = int(np.argmin(score))
+        res.actions, res.signed = cands[k].copy(), signed[k]
         res.evaluations += len(cands)
         self.pso.previous = res.actions.copy()
 

@@ -52,6 +52,11 @@ PARAMETERS = (
     "grip_offset",
     "w_smooth",
     "seed",
+    "carry_held",
+    "verify_horizon",
+    "hold",
+    "release_distance",
+    "release_frames",
     "empty_behavior",
     "skeleton_timeout_s",
     "diagnostics_rate_hz",
@@ -98,6 +103,11 @@ def retarget_config(p: dict) -> RetargetConfig:
         pso=pso,
         weights=w,
         grip_offset=grip,
+        carry_held=p["carry_held"],
+        verify_horizon=p["verify_horizon"],
+        hold=p["hold"],
+        release_distance=p["release_distance"],
+        release_frames=p["release_frames"],
     )
 
 
@@ -131,6 +141,29 @@ class RetargetNode(Node):
         )
         declare(self, "w_smooth", d.weights.w_smooth, "temporal smoothness weight (not in the paper; 0 = off)")
         declare(self, "seed", d.pso.seed, "PSO random seed")
+        declare(
+            self,
+            "carry_held",
+            d.carry_held,
+            "kinematic evaluation: an object the hand holds (thumb + another digit or the palm touching) moves "
+            "with the palm, so E_task does not hold the hand back while the operator lifts (not in the paper)",
+        )
+        declare(
+            self,
+            "verify_horizon",
+            d.verify_horizon,
+            "physics check (s): the IK actions, the previous answer and the PSO's optimum are simulated this long "
+            "from the sim's state and the lowest E after it is published; 0 = off (not in the paper)",
+        )
+        declare(
+            self,
+            "hold",
+            d.hold,
+            "grasp latch: while the object is held, no gating and the fingers' PSO box centred on the grip "
+            "(not in the paper)",
+        )
+        declare(self, "release_distance", d.release_distance, "grasp latch: an open hand has every IK tip this far (m)")
+        declare(self, "release_frames", d.release_frames, "grasp latch: open for this many frames lets the grip go")
         declare(
             self,
             "empty_behavior",

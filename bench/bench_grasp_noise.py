@@ -1,0 +1,160 @@
+"""Grasp success under every skeleton noise model: IK vs Hybrid PSO (the paper's settings) vs Hybrid with
+this project's defaults, offline (``hand-retarget replay``'s core), on unselected synthetic operators.
+
+Rows: the clean skeleton (``none``), each ``--noise`` model of docs/noise_models.md at its defaults, and
+optionally ``depth+HPE`` (every frame rendered by the synthetic depth camera and estimated by the shipped
+network).  Columns: lifting ratio mean ± s.e.m. over seeds × PSO seeds, and success.  Then the spread across PSO
+seeds on one trajectory (the std of the lifting ratio over PSO seeds, averaged over trajectories) and the ratio of
+each Hybrid to IK.  Writes JSON under --out; bags are cached there.
+
+The paper's settings (``paper``): Algorithm 1 with the paper's 25 x 50 swarm and the additions of
+docs/retargeting.md "Grasps under noise" switched off (no held-object carrying, no physics check); the
+default until issue 10.  ``defaults``: RetargetConfig() as shipped
+(what config/retarget_node.yaml and ``replay`` use).
+
+Usage: .venv/bin/python bench/bench_grasp_noise.py [--seeds 10] [--pso-seeds 2] [--noises none hpe ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, replace
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+from tqdm import tqdm  # noqa: E402
+
+import bench_common  # noqa: E402
+from bench_common import HAND, mean_sem, table_header  # noqa: E402
+from hand_pose_estimator.noise_registry import NOISE_NAMES, noise_arg  # noqa: E402
+from hand_retarget_ros.config import load_scene  # noqa: E402
+from hand_retarget_ros.pso import PSOConfig  # noqa: E402
+from hand_retarget_ros.replay import ReplayOptions, replay_bag  # noqa: E402
+from hand_retarget_ros.retarget import RetargetConfig  # noqa: E402
+
+DEPTH = "depth+HPE"
+
+
+def configs() -> dict[str, RetargetConfig]:
+    """The compared methods (PSO seed set per run)."""
+    new = RetargetConfig()
+    paper = RetargetConfig(carry_held=False, verify_horizon=0.0, pso=PSOConfig())  # Algorithm 1, 25 x 50
+    return {"IK": RetargetConfig(method="ik"), "Hybrid, paper": paper, "Hybrid, defaults": new}
+
+
+def bag_path(out: Path, kind: str, seed: int) -> Path:
+    return out / "bags" / f"{re.sub(r'[^A-Za-z0-9.-]+', '_', kind)}_seed{seed}.mcap"
+
+
+def make_bag(job: tuple) -> Path:
+    out, kind, seed, rate = job
+    path = bag_path(out, kind, seed)
+    if kind == DEPTH:
+        return bench_common.make_bag(path, seed, rate, depth_hpe=True)
+    return bench_common.make_bag(path, seed, rate, noise=kind)
+
+
+def run_one(job: tuple) -> tuple:
+    key, bag, cfg = job
+    setup = load_scene()
+    t0 = time.perf_counter()
+    opts = ReplayOptions(hand=HAND, scene=setup.scene, camera=setup.camera, retarget=cfg, progress=False)
+    m = replay_bag(bag, None, opts).metrics
+    m["wall_s"] = time.perf_counter() - t0
+    return key, m
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seeds", type=int, default=10, help="operator seeds 0..N-1, unselected (default 10)")
+    ap.add_argument("--pso-seeds", type=int, default=2, help="PSO seeds per Hybrid run (default 2)")
+    ap.add_argument(
+        "--noises",
+        nargs="+",
+        type=noise_arg,
+        default=list(NOISE_NAMES),
+        help=f"noise specs, each a row (default every model: {' '.join(NOISE_NAMES)})",
+    )
+    ap.add_argument("--depth-hpe", action="store_true", help="add the depth camera + shipped HPE row (~4 s/seed)")
+    ap.add_argument("--rate", type=float, default=60.0, help="skeleton rate in Hz (default 60, the live skeleton's)")
+    ap.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    ap.add_argument("--out", type=Path, default=Path("bench/out/grasp_noise"), help="bags and results.json go here")
+    a = ap.parse_args()
+    kinds = [str(n) for n in a.noises] + ([DEPTH] if a.depth_hpe else [])
+    seeds = list(range(a.seeds))
+    cfgs = configs()
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(a.jobs) as pool:
+        bag_jobs = [(a.out, k, s, a.rate) for k in kinds for s in seeds]
+        bags = dict(zip([(k, s) for _, k, s, _ in bag_jobs], tqdm(pool.map(make_bag, bag_jobs), total=len(bag_jobs), desc="bags")))
+        jobs = []
+        for k in kinds:
+            for s in seeds:
+                for name, cfg in cfgs.items():
+                    for p in range(1 if cfg.method == "ik" else a.pso_seeds):
+                        c = replace(cfg, pso=replace(cfg.pso, seed=p))
+                        jobs.append(((k, name, s, p), bags[k, s], c))
+        res: dict[tuple, dict] = {}
+        for key, m in tqdm(pool.map(run_one, jobs), total=len(jobs), desc="replays"):
+            res[key] = m
+    wall = time.perf_counter() - t0
+    names = list(cfgs)
+    print(
+        f"\n## Grasps under skeleton noise: seeds 0..{a.seeds - 1}, {a.pso_seeds} PSO seeds, {a.rate:g} Hz, "
+        f"offline ({wall:.0f} s)\n"
+    )
+    print(table_header(["input"] + [f"{n}: lifting ratio" for n in names] + [f"{n}: success" for n in names]))
+    summary: dict = {}
+    for k in kinds:
+        cells_lr, cells_sc = [], []
+        for n in names:
+            ms = [m for (kk, nn, _, _), m in res.items() if kk == k and nn == n]
+            lr = [m["lifting_ratio"] for m in ms]
+            sc = float(np.mean([m["success"] for m in ms]))
+            # spread across PSO seeds on one trajectory, averaged over trajectories
+            per_traj = [[m["lifting_ratio"] for (kk, nn, s, _), m in res.items() if kk == k and nn == n and s == t] for t in seeds]
+            spread = float(np.mean([np.std(x) for x in per_traj])) if a.pso_seeds > 1 else 0.0
+            summary[f"{k} | {n}"] = {
+                "lifting_ratio": float(np.mean(lr)),
+                "sem": float(np.std(lr) / np.sqrt(len(lr))),
+                "success": sc,
+                "seed_spread": spread,
+                "runs": len(ms),
+                "fps": float(np.mean([m["fps"] for m in ms])),
+            }
+            cells_lr.append(mean_sem(lr))
+            cells_sc.append(f"{100 * sc:.0f} %")
+        print(f"| {k} | " + " | ".join(cells_lr + cells_sc) + " |")
+    print("\n" + table_header(["input", "paper ÷ IK", "defaults ÷ IK", "PSO-seed spread: paper", "defaults", "fps: paper", "defaults"]))
+    for k in kinds:
+        ik = summary[f"{k} | IK"]["lifting_ratio"]
+        p, d = summary[f"{k} | Hybrid, paper"], summary[f"{k} | Hybrid, defaults"]
+        ratio = lambda x: "-" if ik == 0 else f"{x / ik:.2f}"  # noqa: E731
+        print(
+            f"| {k} | {ratio(p['lifting_ratio'])} | {ratio(d['lifting_ratio'])} | {p['seed_spread']:.3f} | "
+            f"{d['seed_spread']:.3f} | {p['fps']:.0f} | {d['fps']:.0f} |"
+        )
+    a.out.mkdir(parents=True, exist_ok=True)
+    out = {
+        "summary": summary,
+        "runs": [{"input": k, "method": n, "seed": s, "pso_seed": p, **m} for (k, n, s, p), m in res.items()],
+        "configs": {n: asdict(c) for n, c in cfgs.items()},
+        "seeds": a.seeds,
+        "pso_seeds": a.pso_seeds,
+        "rate_hz": a.rate,
+    }
+    (a.out / "results.json").write_text(json.dumps(out, indent=1, default=lambda x: np.asarray(x).tolist()))
+    print(f"\nresults: {a.out / 'results.json'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,127 @@
+"""The grasp assists of issue 10 (docs/retargeting.md "Grasps under noise"): contact groups and the held
+test, the held object carried with the palm in the kinematic evaluation, the grasp latch, the physics check,
+and the end-to-end promise on synthetic operators: a right grasp stays right, a noisy one is rescued."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from hand_pose_estimator.noise_registry import make_noise
+from hand_pose_estimator.synth_bag import synthesize, write_synth_bag
+from hand_pose_estimator.synthetic_operator import GraspPlanner, OperatorConfig
+from hand_retarget_ros.config import DEFAULT_HAND, load_scene
+from hand_retarget_ros.evaluation import KinematicEvaluator
+from hand_retarget_ros.hand_model import HandModel
+from hand_retarget_ros.held_object import ContactGroups, GraspLatch, is_held
+from hand_retarget_ros.replay import ReplayOptions, replay_bag
+from hand_retarget_ros.retarget import RetargetConfig, Retargeter
+from hand_retarget_ros.sim import Simulator
+
+SETUP = load_scene()
+
+
+@pytest.fixture(scope="module")
+def hand() -> HandModel:
+    return HandModel(DEFAULT_HAND, SETUP.scene)
+
+
+@pytest.fixture
+def grip(hand):
+    """A full state with the hand closed on the object at its planned grasp (kinematically placed)."""
+    sim = Simulator(hand, RetargetConfig().weights)
+    pos = SETUP.scene.object_pos().copy()
+    quat = np.asarray(SETUP.scene.object.quat, float)
+    grasp = GraspPlanner(hand).plan(pos, quat, 0.0)
+    sim.reset(pos, quat, actions=grasp)
+    return sim, grasp
+
+
+def test_contact_groups_see_a_grip_and_an_open_hand(hand, grip):
+    sim, grasp = grip
+    groups = ContactGroups(hand)
+    d = sim.data
+    mujoco.mj_forward(hand.model, d)
+    touching = groups.in_contact(d)
+    assert touching[1] and touching[2:].any(), touching  # thumb and a finger: opposition
+    assert is_held(touching)
+    lifted = grasp.copy()
+    lifted[hand.base_idx["base_z"]] += 0.15
+    hand.set_actions_qpos(d.qpos, lifted)
+    mujoco.mj_forward(hand.model, d)
+    assert not groups.in_contact(d).any()
+    assert not is_held(np.array([False, True, False, False, False, False]))  # the thumb alone is no grip
+
+
+def test_held_object_moves_with_the_palm_in_the_kinematic_evaluation(hand, grip):
+    sim, grasp = grip
+    state = sim.get_state()
+    up = np.stack([grasp, grasp])
+    up[1, hand.base_idx["base_z"]] += 0.05
+    carried = KinematicEvaluator(hand, carry_held=True)
+    carried.set_state(state)
+    assert carried.held
+    _, sd = carried.evaluate(up)
+    np.testing.assert_allclose(sd[1], sd[0], atol=1e-9)  # lifting the hand keeps the grip's distances
+    plain = KinematicEvaluator(hand, carry_held=False)
+    plain.set_state(state)
+    _, sd_plain = plain.evaluate(up)
+    np.testing.assert_allclose(sd_plain[0], sd[0], atol=1e-9)
+    assert sd_plain[1, 0] - sd_plain[0, 0] > 0.04  # the resting object stays behind: the palm leaves it
+
+
+def test_grasp_latch_holds_through_glitches_and_lets_go_on_a_deliberate_release():
+    latch = GraspLatch(release_distance=0.06, release_frames=3)
+    grip = np.array([True, True, True, False, False, False])
+    none = np.zeros(6, bool)
+    near, far = np.full(6, 0.01), np.full(6, 0.2)
+    mask = np.ones(5)
+    assert not latch.update(none, near, mask)
+    assert latch.update(grip, near, mask)
+    assert latch.update(grip, far, mask)  # two frames of an open skeleton: a glitch, keep the grip
+    assert latch.update(grip, far, mask)
+    assert not latch.update(grip, far, mask)  # the third: released
+    assert latch.update(grip, near, mask)  # closing again re-latches
+    assert not latch.update(none, near, mask)  # nothing touches: the object is gone
+
+
+def test_physics_check_returns_a_candidate_no_worse_than_ik_after_the_rollout(hand, grip):
+    sim, grasp = grip
+    cfg = RetargetConfig(verify_horizon=0.05)
+    rt = Retargeter(hand, cfg)
+    x = hand.keypoints(sim.data)  # the model's own keypoints: IK lands on the grasp
+    target = rt.prepare(x)
+    res = rt.refine(target, sim.get_state())
+    e, _ = rt.verify_scores(target, sim.get_state(), np.stack([hand.clip(target.center), res.actions]))
+    assert e[1] <= e[0] + 1e-12
+    rt.close()
+
+
+def _bag(tmp_path, seed: int, noise: str, rate: float = 30.0):
+    res = synthesize(DEFAULT_HAND, SETUP.scene, OperatorConfig(seed=seed, rate_hz=rate), make_noise(noise), SETUP.camera)
+    path = tmp_path / f"{noise}_{seed}.mcap"
+    write_synth_bag(path, res, SETUP.camera, SETUP.camera_frame_id)
+    return path
+
+
+def _lift(path, cfg: RetargetConfig) -> float:
+    opts = ReplayOptions(scene=SETUP.scene, camera=SETUP.camera, retarget=cfg, progress=False)
+    return replay_bag(path, None, opts).metrics["lifting_ratio"]
+
+
+def test_a_right_grasp_stays_right(tmp_path):
+    """Clean skeleton: the shipped Hybrid lifts at least 0.97x what IK lifts (issue 10's "never worse")."""
+    path = _bag(tmp_path, 1, "none")
+    ik = _lift(path, RetargetConfig(method="ik"))
+    hybrid = _lift(path, RetargetConfig())
+    assert ik > 0.5
+    assert hybrid >= 0.97 * ik, (hybrid, ik)
+
+
+def test_a_noisy_grasp_that_ik_drops_is_lifted(tmp_path):
+    """HPE noise, an operator on which IK does not lift: the shipped Hybrid does."""
+    path = _bag(tmp_path, 0, "hpe", rate=60.0)
+    ik = _lift(path, RetargetConfig(method="ik"))
+    hybrid = _lift(path, RetargetConfig())
+    assert hybrid > ik + 0.3, (hybrid, ik)
