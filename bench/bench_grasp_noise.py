@@ -73,6 +73,10 @@ def run_one(job: tuple) -> tuple:
     return key, m
 
 
+def ratio(x: float, base: float) -> str:
+    return "-" if base == 0 else f"{x / base:.2f}"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=10, help="operator seeds 0..N-1, unselected (default 10)")
@@ -95,7 +99,12 @@ def main() -> None:
     t0 = time.perf_counter()
     with ProcessPoolExecutor(a.jobs) as pool:
         bag_jobs = [(a.out, k, s, a.rate) for k in kinds for s in seeds]
-        bags = dict(zip([(k, s) for _, k, s, _ in bag_jobs], tqdm(pool.map(make_bag, bag_jobs), total=len(bag_jobs), desc="bags")))
+        bags = dict(
+            zip(
+                [(k, s) for _, k, s, _ in bag_jobs],
+                tqdm(pool.map(make_bag, bag_jobs), total=len(bag_jobs), desc="bags"),
+            )
+        )
         jobs = []
         for k in kinds:
             for s in seeds:
@@ -121,7 +130,10 @@ def main() -> None:
             lr = [m["lifting_ratio"] for m in ms]
             sc = float(np.mean([m["success"] for m in ms]))
             # spread across PSO seeds on one trajectory, averaged over trajectories
-            per_traj = [[m["lifting_ratio"] for (kk, nn, s, _), m in res.items() if kk == k and nn == n and s == t] for t in seeds]
+            per_traj = [
+                [m["lifting_ratio"] for (kk, nn, s, _), m in res.items() if kk == k and nn == n and s == t]
+                for t in seeds
+            ]
             spread = float(np.mean([np.std(x) for x in per_traj])) if a.pso_seeds > 1 else 0.0
             summary[f"{k} | {n}"] = {
                 "lifting_ratio": float(np.mean(lr)),
@@ -134,13 +146,17 @@ def main() -> None:
             cells_lr.append(mean_sem(lr))
             cells_sc.append(f"{100 * sc:.0f} %")
         print(f"| {k} | " + " | ".join(cells_lr + cells_sc) + " |")
-    print("\n" + table_header(["input", "paper ÷ IK", "defaults ÷ IK", "PSO-seed spread: paper", "defaults", "fps: paper", "defaults"]))
+    print(
+        "\n"
+        + table_header(
+            ["input", "paper ÷ IK", "defaults ÷ IK", "PSO-seed spread: paper", "defaults", "fps: paper", "defaults"]
+        )
+    )
     for k in kinds:
         ik = summary[f"{k} | IK"]["lifting_ratio"]
         p, d = summary[f"{k} | Hybrid, paper"], summary[f"{k} | Hybrid, defaults"]
-        ratio = lambda x: "-" if ik == 0 else f"{x / ik:.2f}"  # noqa: E731
         print(
-            f"| {k} | {ratio(p['lifting_ratio'])} | {ratio(d['lifting_ratio'])} | {p['seed_spread']:.3f} | "
+            f"| {k} | {ratio(p['lifting_ratio'], ik)} | {ratio(d['lifting_ratio'], ik)} | {p['seed_spread']:.3f} | "
             f"{d['seed_spread']:.3f} | {p['fps']:.0f} | {d['fps']:.0f} |"
         )
     a.out.mkdir(parents=True, exist_ok=True)

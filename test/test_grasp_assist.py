@@ -99,7 +99,9 @@ def test_physics_check_returns_a_candidate_no_worse_than_ik_after_the_rollout(ha
 
 
 def _bag(tmp_path, seed: int, noise: str, rate: float = 30.0):
-    res = synthesize(DEFAULT_HAND, SETUP.scene, OperatorConfig(seed=seed, rate_hz=rate), make_noise(noise), SETUP.camera)
+    res = synthesize(
+        DEFAULT_HAND, SETUP.scene, OperatorConfig(seed=seed, rate_hz=rate), make_noise(noise), SETUP.camera
+    )
     path = tmp_path / f"{noise}_{seed}.mcap"
     write_synth_bag(path, res, SETUP.camera, SETUP.camera_frame_id)
     return path

@@ -24,6 +24,7 @@ from sensor_msgs.msg import JointState  # noqa: E402
 
 from hand_retarget_ros.hand_model import HandModel  # noqa: E402
 from hand_retarget_ros.launcher import CLEAN_EXIT, Teleop, TeleopError, TeleopOptions  # noqa: E402
+from hand_retarget_ros.retarget import RetargetConfig  # noqa: E402
 from hand_retarget_ros.scene import SceneConfig  # noqa: E402
 from ros_helpers import CONFIG, GraphProbe, ros_env, wait_until  # noqa: E402
 from test_recorder import bag_mcap, read_with_mcap_ros2, read_with_rosbags  # noqa: E402
@@ -121,7 +122,7 @@ def test_teleop_records_the_live_graph(tmp_path: Path) -> None:
     assert all(len(m.poses) in (0, 21) for _, m in rb["/hand_pose/skeleton"])
     stop = json.loads(rb["/episode/metadata"][-1][1].data)
     assert stop["episode"] == 1 and stop["method"] == "hybrid" and stop["eval"] == "kinematic"
-    assert stop["object"] == "sphere" and stop["parameters"]["retarget_node"]["swarm"] == 25
+    assert stop["object"] == "sphere" and stop["parameters"]["retarget_node"]["swarm"] == RetargetConfig().pso.swarm
     # a frame = a contact message with an object pose before it
     assert stop["stop_reason"] == "shutdown"
     # (frames after the last skeleton + 0.5 s, the stop sequence, are recorded but not scored)

@@ -11,6 +11,7 @@ nothing the simulator models, at ``horizon/dt`` steps per particle.
 
 from __future__ import annotations
 
+import copy
 from typing import Protocol
 
 import mujoco
@@ -142,8 +143,14 @@ class PhysicsEvaluator(KinematicEvaluator):
     on the calling thread) for one thread, else ``nthread`` workers with one MjData each.
     """
 
-    def __init__(self, hand: HandModel, horizon: float = 0.1, nthread: int = 1):
+    def __init__(self, hand: HandModel, horizon: float = 0.1, nthread: int = 1, timestep: float | None = None):
+        """``timestep``: simulate the rollouts with this step instead of the model's (a copy of the model)."""
         super().__init__(hand)  # the simulation moves a held object itself: no carrying
+        if timestep is not None and timestep != self.model.opt.timestep:
+            self.model = copy.deepcopy(hand.model)
+            self.model.opt.timestep = timestep
+            self.data = mujoco.MjData(self.model)
+            self._qpos, self._site_xpos = self.data.qpos, self.data.site_xpos
         self.nstep = max(1, int(round(horizon / self.model.opt.timestep)))
         self.nthread = max(1, int(nthread))
         self.pool = rollout.Rollout(nthread=self.nthread if self.nthread > 1 else 0)

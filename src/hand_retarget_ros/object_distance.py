@@ -41,4 +41,3 @@ def signed_distance(points: np.ndarray, shape: str, size: np.ndarray, pos: np.nd
         q = np.abs(local) - np.asarray(size[:3])
         return np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0)
     raise ValueError(f"unknown object shape {shape!r}; expected one of {SHAPES}")
-

@@ -10,7 +10,7 @@ import numpy as np
 
 from . import skeleton as sk
 from .energies import EnergyWeights
-from .evaluation import MODES, make_evaluator
+from .evaluation import MODES, PhysicsEvaluator, make_evaluator
 from .hand_model import HandModel
 from .held_object import ContactGroups, GraspLatch
 from .ik import IKConfig, IKSolver
@@ -41,6 +41,8 @@ class RetargetConfig:
     # answer and this frame's optimum are each simulated for verify_horizon s from the frame's state and the
     # one with the lowest E after it is returned; 0 = off
     verify_horizon: float = 0.1
+    # s, the check's simulation step (None = the scene's): 4 ms ranked as the scene's 2 ms did at 40 % of the cost
+    verify_timestep: float | None = 0.004
     # E_task's penetration optimum; None = the authors' 4 mm in both modes.  (A deeper 12 mm kinematic
     # target, meant to squeeze harder under position control, measured no better: bench_experiment.py.)
     grip_offset: float | None = None
@@ -54,6 +56,8 @@ class RetargetConfig:
             raise ValueError(f"horizon must be > 0, got {self.horizon}")
         if not (np.isfinite(self.verify_horizon) and self.verify_horizon >= 0):
             raise ValueError(f"verify_horizon must be >= 0 (0 = off), got {self.verify_horizon}")
+        if self.verify_timestep is not None and not (np.isfinite(self.verify_timestep) and self.verify_timestep > 0):
+            raise ValueError(f"verify_timestep must be > 0, got {self.verify_timestep}")
         if not (np.isfinite(self.release_distance) and self.release_distance > 0):
             raise ValueError(f"release_distance must be > 0, got {self.release_distance}")
         if not self.release_frames >= 1:
@@ -111,7 +115,7 @@ class Retargeter:
             self.pso = HybridPSO(hand, ev, self.cfg.weights, self.cfg.pso)
         self.verifier = None
         if self.pso is not None and self.cfg.verify_horizon > 0:
-            self.verifier = make_evaluator("physics", hand, self.cfg.verify_horizon, self.cfg.threads)
+            self.verifier = PhysicsEvaluator(hand, self.cfg.verify_horizon, self.cfg.threads, self.cfg.verify_timestep)
         self._prev_answer: np.ndarray | None = None
         self.last: np.ndarray | None = None
         self.latch = GraspLatch(self.cfg.release_distance, self.cfg.release_frames)

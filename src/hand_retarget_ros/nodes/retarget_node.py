@@ -54,6 +54,7 @@ PARAMETERS = (
     "seed",
     "carry_held",
     "verify_horizon",
+    "verify_timestep",
     "hold",
     "release_distance",
     "release_frames",
@@ -105,6 +106,7 @@ def retarget_config(p: dict) -> RetargetConfig:
         grip_offset=grip,
         carry_held=p["carry_held"],
         verify_horizon=p["verify_horizon"],
+        verify_timestep=None if p["verify_timestep"] <= 0 else p["verify_timestep"],
         hold=p["hold"],
         release_distance=p["release_distance"],
         release_frames=p["release_frames"],
@@ -154,6 +156,12 @@ class RetargetNode(Node):
             d.verify_horizon,
             "physics check (s): the IK actions, the previous answer and the PSO's optimum are simulated this long "
             "from the sim's state and the lowest E after it is published; 0 = off (not in the paper)",
+        )
+        declare(
+            self,
+            "verify_timestep",
+            d.verify_timestep or 0.0,
+            "physics check's simulation step (s); 0 = the scene's timestep",
         )
         declare(
             self,
