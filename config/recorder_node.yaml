@@ -9,6 +9,7 @@ recorder_node:
       - /hand_model/keypoints
       - /object/pose
       - /hand_model/contact_distances
+      - /sim/state                # full state + ctrl: the episode start state (docs/imitation.md)
     record_depth: false          # adds /camera/depth/image_raw and /camera/depth/camera_info
     output_dir: bags             # one bag directory per episode: <bag_prefix>_<YYYYmmdd-HHMMSS>_ep<NNN>
     bag_prefix: teleop

@@ -14,6 +14,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -22,6 +23,9 @@ pytest.importorskip("rclpy")
 from geometry_msgs.msg import PoseArray  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
+from gail_policy.demos import read_demo  # noqa: E402
+from gail_policy.env import ActionCodec  # noqa: E402
+from gail_policy.observation import Observer  # noqa: E402
 from hand_retarget_ros.hand_model import HandModel  # noqa: E402
 from hand_retarget_ros.launcher import CLEAN_EXIT, Teleop, TeleopError, TeleopOptions  # noqa: E402
 from hand_retarget_ros.scene import SceneConfig  # noqa: E402
@@ -35,6 +39,7 @@ RECORDED = [
     "/hand_model/keypoints",
     "/object/pose",
     "/hand_model/contact_distances",
+    "/sim/state",
 ]
 PSO_RATE = yaml.safe_load((CONFIG / "retarget_node.yaml").read_text())["retarget_node"]["ros__parameters"][
     "pso_rate_hz"
@@ -133,6 +138,11 @@ def test_teleop_records_the_live_graph(tmp_path: Path) -> None:
     assert custom["method"] == "hybrid" and custom["success"] in ("true", "false")
     rec_log = (tmp_path / "logs" / "recorder_node.log").read_text()
     assert "Traceback" not in rec_log and "discarded" in rec_log, rec_log  # the idle episode 0 bag
+    # a live recording is a demonstration like a collected one: its start state is its first /sim/state
+    hand = HandModel("hands/mpl_right.yaml", SceneConfig())
+    demo = read_demo(bag, hand, Observer(hand), ActionCodec(hand))
+    assert demo.observations.shape == (counts["/hand_model/actions"] + 1, 63)
+    assert np.isfinite(demo.observations).all() and np.abs(demo.actions).max() <= 1.0
 
 
 def test_teleop_forwards_ctrl_c_and_leaves_nothing_behind(tmp_path: Path) -> None:

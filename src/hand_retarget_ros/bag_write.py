@@ -167,6 +167,14 @@ class BagWriter:
             except Exception:  # noqa: BLE001
                 pass
 
+    def set_custom_data(self, key: str, value: str) -> None:
+        """A ``custom_data`` entry of ``metadata.yaml`` (strings only, as rosbag2 requires)."""
+        if self._writer is None:
+            raise BagError(f"{self.path}: bag is closed")
+        if not isinstance(value, str):
+            raise BagError(f"custom_data values must be strings, got {type(value).__name__} for {key!r}")
+        self._writer.set_custom_data(str(key), value)
+
     # -- writing -----------------------------------------------------------------------------
 
     def _connection(self, topic: str, msgtype: str) -> Any:

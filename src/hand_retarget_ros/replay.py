@@ -38,6 +38,10 @@ class ReplayOptions:
     object_topic: str = "/object/pose"
     progress: bool = True
     video: str | None = None  # mp4 path: offscreen render of the episode (MUJOCO_GL=egl)
+    # also write /sim/state (full physics state + ctrl after each step, docs/contracts.md) and /sim/initial_state
+    # (the same layout, once: the state the first step starts from) into the output bag: what an episode needs
+    # to be reproduced (gail_policy.demos)
+    record_state: bool = False
 
 
 @dataclass
@@ -46,6 +50,17 @@ class ReplayResult:
     object_z: np.ndarray
     contact: np.ndarray
     actions: np.ndarray
+    initial_state: np.ndarray | None = None  # /sim/state layout (state + ctrl) before the first step
+
+
+def sim_state_vector(sim: Simulator) -> np.ndarray:
+    """The /sim/state vector: ``mj_getState(mjSTATE_FULLPHYSICS)`` followed by the hand's ctrl (docs/contracts.md)."""
+    return np.concatenate([sim.get_state(), sim.data.ctrl[sim.hand.act_ids]])
+
+
+def state_label(sim: Simulator) -> str:
+    """The /sim/state layout label, as sim_node writes it."""
+    return f"state({sim.nstate}),ctrl({sim.hand.n_act})"
 
 
 def replay_frames(bag: SkeletonBag, opts: ReplayOptions, writer: BagWriter | None = None) -> ReplayResult:
@@ -63,6 +78,7 @@ def replay_frames(bag: SkeletonBag, opts: ReplayOptions, writer: BagWriter | Non
     skipped = empty = 0
     iters = evals = gated = 0
     video = None
+    initial_state = None
     if opts.video:
         every = max(1, int(round(bag.rate_hz / 30)))
         video = EpisodeVideo(opts.video, hand.model, fps=bag.rate_hz / every, every=every)
@@ -93,6 +109,10 @@ def replay_frames(bag: SkeletonBag, opts: ReplayOptions, writer: BagWriter | Non
             iters += res.iterations
             evals += res.evaluations
             gated += res.gated
+        if initial_state is None:
+            initial_state = sim_state_vector(sim)
+            if writer is not None and opts.record_state:
+                writer.write_float_array("/sim/initial_state", fr.stamp_ns, initial_state, label=state_label(sim))
         sim.apply(actions)
         if not sim.step(dt):
             log.error("frame %d: simulation became unstable; scene reset", k)
@@ -112,6 +132,8 @@ def replay_frames(bag: SkeletonBag, opts: ReplayOptions, writer: BagWriter | Non
             writer.write_float_array(
                 "/hand_model/contact_distances", fr.stamp_ns, contact[k], label="palm,thumb,index,middle,ring,pinky"
             )
+            if opts.record_state:
+                writer.write_float_array("/sim/state", fr.stamp_ns, sim_state_vector(sim), label=state_label(sim))
     wall = time.perf_counter() - t0
     rt.close()
     if video is not None:
@@ -131,7 +153,7 @@ def replay_frames(bag: SkeletonBag, opts: ReplayOptions, writer: BagWriter | Non
             "sim_resets": sim.resets,
         }
     )
-    return ReplayResult(m, obj_z, contact, acts)
+    return ReplayResult(m, obj_z, contact, acts, initial_state)
 
 
 def replay_bag(

@@ -180,6 +180,7 @@ GRAPH = Graph(
                 "/hand_model/keypoints",
                 "/object/pose",
                 "/hand_model/contact_distances",
+                "/sim/state",  # the episode's start state (gail_policy.demos reproduces episodes from it)
             ),
         ),
         NodeSpec(

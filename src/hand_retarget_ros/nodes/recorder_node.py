@@ -52,6 +52,7 @@ DEFAULT_TOPICS = [
     "/hand_model/keypoints",
     "/object/pose",
     "/hand_model/contact_distances",
+    "/sim/state",  # full state + ctrl: the episode's start state, to reproduce it (gail_policy.demos)
 ]
 DEPTH_TOPICS = ["/camera/depth/image_raw", "/camera/depth/camera_info"]
 
