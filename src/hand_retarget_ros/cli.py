@@ -1,4 +1,4 @@
-"""`hand-retarget`: command-line entry point (synth, replay, info, bag recover, play, teleop,
+"""`hand-retarget`: command-line entry point (synth, replay, info, bag recover, demos, play, teleop,
 train-hpe)."""
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from hand_pose_estimator.train import run as run_train_hpe
 
 from .bag_recovery import recover_bag
 from .bag_types import BagError
+from .cli_demos import add_demos_arguments
 from .cli_teleop import add_teleop_arguments, run_teleop
 from .config import DEFAULT_HAND, DEFAULT_SCENE, ConfigError, load_scene
 from .energies import EnergyWeights
@@ -371,6 +372,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     br.add_argument("--force", action="store_true", help="rewrite even if the bag is complete")
     br.set_defaults(func=cmd_bag_recover)
+
+    dm = sub.add_parser("demos", help="demonstration bags (collect) and the imitation dataset built from them (build)")
+    add_demos_arguments(dm)
 
     pl = sub.add_parser(
         "play",
