@@ -1,5 +1,5 @@
 """`hand-retarget`: command-line entry point (synth, replay, info, bag recover, play, teleop,
-train-hpe)."""
+train-hpe, train-policy, policy eval)."""
 
 from __future__ import annotations
 
@@ -8,6 +8,10 @@ import json
 import logging
 import sys
 
+from gail_policy.cli_policy import add_eval_arguments as add_policy_eval_arguments
+from gail_policy.cli_policy import add_train_arguments as add_train_policy_arguments
+from gail_policy.cli_policy import run_eval as run_policy_eval
+from gail_policy.cli_policy import run_train as run_train_policy
 from hand_pose_estimator.accuracy import joint_errors
 from hand_pose_estimator.free_motion import SEQUENCE_NAMES, concatenate, free_motion_sequences, write_motion_bag
 from hand_pose_estimator.noise_registry import NOISE_NAMES, make_noise, noise_arg
@@ -405,6 +409,20 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_train_hpe_arguments(th)
     th.set_defaults(func=cmd_train_hpe)
+
+    # imitation learning (gail_policy): BC + GAIL training and policy evaluation
+    tp = sub.add_parser(
+        "train-policy",
+        help="train the grasp policy on a Minari demonstration dataset: BC, then GAIL with TRPO; writes the "
+        "checkpoint, <out>.json and CSV + PNG curves (gail_policy.cli_policy)",
+    )
+    add_train_policy_arguments(tp)
+    tp.set_defaults(func=run_train_policy)
+    po = sub.add_parser("policy", help="grasp policy tools (evaluate a checkpoint in HandRetarget/Grasp-v0)")
+    posub = po.add_subparsers(dest="policy_cmd", required=True)
+    pe = posub.add_parser("eval", help="roll the policy out from held-out initial conditions; print the success rate")
+    add_policy_eval_arguments(pe)
+    pe.set_defaults(func=run_policy_eval)
     return p
 
 

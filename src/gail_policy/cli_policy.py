@@ -1,0 +1,72 @@
+"""``hand-retarget train-policy`` and ``hand-retarget policy eval``: argument parsers (torch-free) and entry points.
+
+The work is in :mod:`gail_policy.training` (imported when a command runs, so other ``hand-retarget`` commands
+start without torch / stable-baselines3).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from .train_config import GRASP_ENV_ID, BCConfig, GailConfig
+
+DEFAULT_CHECKPOINT = "models/grasp_policy.pt"
+BC_DEFAULTS = BCConfig()
+GAIL_DEFAULTS = GailConfig()
+
+
+def add_train_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--demos", required=True, help="Minari dataset (its directory, or an id under MINARI_DATASETS_PATH)")
+    p.add_argument(
+        "--out", default=DEFAULT_CHECKPOINT, help=f"policy checkpoint to write (default {DEFAULT_CHECKPOINT})"
+    )
+    p.add_argument("--bc-epochs", type=int, default=BC_DEFAULTS.epochs, help="BC epochs (upper bound: early stopping)")
+    p.add_argument("--bc-patience", type=int, default=BC_DEFAULTS.patience, help="BC epochs without a better val loss")
+    p.add_argument("--bc-batch", type=int, default=BC_DEFAULTS.batch, help="BC batch size")
+    p.add_argument("--bc-lr", type=float, default=BC_DEFAULTS.lr, help="BC Adam learning rate")
+    p.add_argument("--gail-iters", type=int, default=GAIL_DEFAULTS.iterations, help="GAIL iterations (0 = BC only)")
+    p.add_argument("--n-steps", type=int, default=GAIL_DEFAULTS.n_steps, help="TRPO steps per env per iteration")
+    p.add_argument("--disc-steps", type=int, default=GAIL_DEFAULTS.disc_steps, help="discriminator updates/iteration")
+    p.add_argument("--n-envs", type=int, default=GAIL_DEFAULTS.n_envs, help="parallel environments")
+    p.add_argument(
+        "--vec", choices=["dummy", "subproc"], default=GAIL_DEFAULTS.vec, help="VecEnv: in-process or one process each"
+    )
+    p.add_argument(
+        "--eps",
+        type=float,
+        default=GAIL_DEFAULTS.eps,
+        help="probability of a randomised instead of a demonstrated initial state (env reset option)",
+    )
+    p.add_argument("--sigma", type=float, default=GAIL_DEFAULTS.sigma, help="initial-state noise during training")
+    p.add_argument("--env", default=GRASP_ENV_ID, help=f"gymnasium id (default {GRASP_ENV_ID})")
+    p.add_argument("--max-episode-steps", type=int, default=None, help="episode length cap (default: the env's)")
+    p.add_argument("--seed", type=int, default=0, help="seeds BC, the discriminator, TRPO and the environments")
+    p.add_argument("--resume", action="store_true", help="continue from <out>.train.pt (skips BC) up to --gail-iters")
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+
+
+def add_eval_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--checkpoint", default=DEFAULT_CHECKPOINT, help=f"policy checkpoint (default {DEFAULT_CHECKPOINT})")
+    p.add_argument("--bc", action="store_true", help="evaluate the checkpoint's BC network instead of its policy")
+    p.add_argument("--episodes", type=int, default=20, help="episodes (default 20)")
+    p.add_argument("--sigma", type=float, default=0.0, help="initial-state noise std (m / rad), the paper's σ")
+    p.add_argument("--eps", type=float, default=0.0, help="probability of a randomised initial state (default 0)")
+    p.add_argument("--seed", type=int, default=0, help="episode seeds are seed + 1000003 + k (apart from training's)")
+    p.add_argument("--env", default=None, help="gymnasium id (default: the checkpoint's)")
+    p.add_argument("--max-episode-steps", type=int, default=None, help="episode length cap (default: the env's)")
+    p.add_argument("--video", default=None, metavar="OUT.mp4", help="render the episodes to this mp4 (MUJOCO_GL=egl)")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object on the last line")
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+
+
+def run_train(a: argparse.Namespace) -> int:
+    from .training import train_policy  # torch, stable-baselines3: only when the command runs
+
+    return train_policy(a)
+
+
+def run_eval(a: argparse.Namespace) -> int:
+    from .training import eval_policy  # torch, stable-baselines3: only when the command runs
+
+    return eval_policy(a)

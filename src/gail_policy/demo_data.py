@@ -1,0 +1,69 @@
+"""Read a Minari demonstration dataset into (observation, action, episode) arrays for BC and GAIL."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class DemoArrays:
+    """Transitions of the demonstrations: ``obs[i]`` is the observation at which ``act[i]`` was taken."""
+
+    obs: np.ndarray  # (N, obs_dim) float32
+    act: np.ndarray  # (N, act_dim) float32
+    episode: np.ndarray  # (N,) int: index of the transition's episode
+    source: str  # the dataset path or id as given
+    sha256: str  # hash of the dataset's files (order-independent of the directory listing)
+
+    @property
+    def episodes(self) -> int:
+        return int(np.unique(self.episode).size)
+
+
+def dataset_dir(spec: str | Path) -> Path:
+    """The Minari ``data`` directory for a dataset directory, its ``data`` folder, or a dataset id."""
+    p = Path(spec)
+    for cand in (p / "data", p):
+        if (cand / "metadata.json").is_file():
+            return cand
+    import minari  # heavy optional dependency: only to resolve a dataset id under MINARI_DATASETS_PATH
+
+    root = Path(minari.storage.get_dataset_path(str(spec))) / "data"
+    if (root / "metadata.json").is_file():
+        return root
+    raise FileNotFoundError(f"{spec}: not a Minari dataset (no metadata.json in it, its data/ folder or {root})")
+
+
+def hash_dir(path: Path) -> str:
+    h = hashlib.sha256()
+    for f in sorted(q for q in path.rglob("*") if q.is_file()):
+        h.update(os.fsencode(f.relative_to(path)))
+        with f.open("rb") as fh:
+            for chunk in iter(lambda: fh.read(1 << 20), b""):
+                h.update(chunk)
+    return h.hexdigest()
+
+
+def load_demos(spec: str | Path) -> DemoArrays:
+    """All episodes of a Minari dataset; each episode's final observation (after its last action) is dropped."""
+    from minari import MinariDataset  # heavy optional dependency (h5py, the dataset backend)
+
+    data = dataset_dir(spec)
+    ds = MinariDataset(data)
+    obs, act, ep = [], [], []
+    for i, e in enumerate(ds.iterate_episodes()):
+        o = np.asarray(e.observations, dtype=np.float32)
+        a = np.asarray(e.actions, dtype=np.float32)
+        if o.ndim != 2 or a.ndim != 2:
+            raise ValueError(f"{spec}: episode {e.id} has non-flat observations {o.shape} or actions {a.shape}")
+        obs.append(o[: len(a)])
+        act.append(a)
+        ep.append(np.full(len(a), i, dtype=np.int64))
+    if not obs:
+        raise ValueError(f"{spec}: the dataset has no episodes")
+    return DemoArrays(np.concatenate(obs), np.concatenate(act), np.concatenate(ep), str(spec), hash_dir(data))

@@ -1,0 +1,310 @@
+"""GAIL (Ho & Ermon 2016) with the BC-initialised generator updated by TRPO from sb3-contrib.
+
+Per iteration: one TRPO ``learn`` chunk of ``n_steps`` x ``n_envs`` transitions whose reward is the
+discriminator's ``-log(1 - D(s, a))`` (:class:`DiscriminatorReward`, a VecEnv wrapper), then ``disc_steps``
+discriminator updates on (expert batch, that chunk's transitions) with the logistic loss. Episodes start through
+the environment's reset options (``eps``: probability of a randomised instead of a demonstrated initial state;
+``sigma``: initial-state noise), injected into every reset including the VecEnv's automatic ones
+(:class:`ResetOptions`). The discriminator is our own torch module (:mod:`gail_policy.networks`): the
+``imitation`` package pins gymnasium 0.29 / stable-baselines3 2.2, so it cannot share this venv (1.4 / 2.9).
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from sb3_contrib import TRPO
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecEnvWrapper
+from torch import nn
+from tqdm import tqdm
+
+from .networks import Discriminator, ObsNorm, PolicyNet
+from .train_config import GRASP_ENV_ID, GailConfig
+
+GRASP_ENV_MODULE = "gail_policy.env"  # registers GRASP_ENV_ID on import
+SUCCESS_KEYS = ("success", "is_success")  # the grasp env's final-step info key, then sb3's convention
+
+
+def make_env(
+    env_id: str, options: dict[str, float], norm: ObsNorm | None, max_episode_steps: int | None, **kwargs: Any
+) -> gym.Env:
+    """One environment: reset options on every reset, observations standardised with ``norm``."""
+    if env_id == GRASP_ENV_ID:
+        importlib.import_module(GRASP_ENV_MODULE)  # MuJoCo scene: loaded only when the grasp env is asked for
+    env = gym.make(env_id, max_episode_steps=max_episode_steps, **kwargs)
+    env = ResetOptions(env, options)
+    return Standardise(env, norm) if norm is not None else env
+
+
+class ResetOptions(gym.Wrapper):
+    """Merge fixed reset options (e.g. ``eps``, ``sigma``) into every ``reset``; explicit options win."""
+
+    def __init__(self, env: gym.Env, options: dict[str, float]):
+        super().__init__(env)
+        self.options = dict(options)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        return self.env.reset(seed=seed, options={**self.options, **(options or {})})
+
+
+class Standardise(gym.ObservationWrapper):
+    """``(obs - mean) / std`` with the demonstrations' statistics (the networks see standardised inputs)."""
+
+    def __init__(self, env: gym.Env, norm: ObsNorm):
+        super().__init__(env)
+        self.norm = norm
+        shape = env.observation_space.shape
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=shape, dtype=np.float32)
+
+    def observation(self, obs: np.ndarray) -> np.ndarray:
+        return self.norm.apply(obs)
+
+
+def success_of(info: dict) -> float | None:
+    for k in SUCCESS_KEYS:
+        if k in info:
+            return float(bool(info[k]))
+    return None
+
+
+class DiscriminatorReward(VecEnvWrapper):
+    """Replace the environment reward by the discriminator's; keep the chunk's (obs, action) pairs and outcomes."""
+
+    def __init__(self, venv: VecEnv, disc: Discriminator):
+        super().__init__(venv)
+        self.disc = disc
+        self.last_obs: np.ndarray | None = None
+        self.actions: np.ndarray | None = None
+        self.clear()
+
+    def clear(self) -> None:
+        self.obs_buf: list[np.ndarray] = []
+        self.act_buf: list[np.ndarray] = []
+        self.successes: list[float] = []
+        self.episodes = 0
+
+    def reset(self) -> np.ndarray:
+        self.last_obs = self.venv.reset()
+        return self.last_obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self.actions = np.asarray(actions, dtype=np.float32)
+        self.venv.step_async(actions)
+
+    def step_wait(self):
+        obs, _task_reward, dones, infos = self.venv.step_wait()  # the task reward is for evaluation only
+        assert self.last_obs is not None and self.actions is not None
+        self.obs_buf.append(np.asarray(self.last_obs, np.float32))
+        self.act_buf.append(self.actions)
+        reward = self.disc.reward(self.last_obs, self.actions)
+        for done, info in zip(dones, infos, strict=True):
+            if done:
+                self.episodes += 1
+                s = success_of(info)
+                if s is not None:
+                    self.successes.append(s)
+        self.last_obs = obs
+        return obs, reward, dones, infos
+
+    def transitions(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.concatenate(self.obs_buf), np.concatenate(self.act_buf)
+
+
+@dataclass
+class GailHistory:
+    disc_loss: list[float] = field(default_factory=list)
+    disc_acc: list[float] = field(default_factory=list)
+    disc_reward: list[float] = field(default_factory=list)  # mean -log(1 - D) of the chunk
+    success: list[float] = field(default_factory=list)  # NaN: no finished episode with a success flag
+    episodes: list[int] = field(default_factory=list)
+    seconds: list[float] = field(default_factory=list)
+
+    def as_dict(self) -> dict[str, list]:
+        return {k: list(v) for k, v in self.__dict__.items()}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, list]) -> GailHistory:
+        return cls(**{k: list(d.get(k, [])) for k in cls().__dict__})
+
+
+def make_vec(cfg: GailConfig, norm: ObsNorm) -> VecEnv:
+    options = {"eps": cfg.eps, "sigma": cfg.sigma}
+    fns = [functools.partial(make_env, cfg.env_id, options, norm, cfg.max_episode_steps) for _ in range(cfg.n_envs)]
+    venv = SubprocVecEnv(fns) if cfg.vec == "subproc" else DummyVecEnv(fns)
+    venv.seed(cfg.seed)
+    return venv
+
+
+def make_trpo(cfg: GailConfig, venv: VecEnv) -> TRPO:
+    kwargs = dict(
+        net_arch=dict(pi=list(cfg.hidden), vf=list(cfg.vf_hidden)), activation_fn=nn.Tanh, log_std_init=cfg.log_std_init
+    )
+    return TRPO(
+        "MlpPolicy",
+        venv,
+        n_steps=cfg.n_steps,
+        batch_size=min(cfg.trpo_batch, cfg.n_steps * cfg.n_envs),
+        gamma=cfg.gamma,
+        gae_lambda=cfg.gae_lambda,
+        target_kl=cfg.target_kl,
+        n_critic_updates=cfg.n_critic_updates,
+        policy_kwargs=kwargs,
+        seed=cfg.seed,
+        device="cpu",
+        verbose=0,
+    )
+
+
+def actor_layers(model: TRPO) -> list[nn.Linear]:
+    """The TRPO actor's linear layers in order (hidden layers of the policy MLP, then the action head)."""
+    hidden = [m for m in model.policy.mlp_extractor.policy_net if isinstance(m, nn.Linear)]
+    return [*hidden, model.policy.action_net]
+
+
+def copy_policy_into_trpo(policy: PolicyNet, model: TRPO) -> None:
+    """BC weights -> the TRPO Gaussian's mean network (same layout: Linear-tanh-Linear-tanh-Linear)."""
+    src = [m for m in policy.net if isinstance(m, nn.Linear)]
+    dst = actor_layers(model)
+    if [tuple(m.weight.shape) for m in src] != [tuple(m.weight.shape) for m in dst]:
+        raise ValueError("BC policy and TRPO actor have different layer shapes")
+    with torch.no_grad():
+        for s, d in zip(src, dst, strict=True):
+            d.weight.copy_(s.weight)
+            d.bias.copy_(s.bias)
+
+
+def policy_from_trpo(model: TRPO, hidden: tuple[int, ...]) -> PolicyNet:
+    obs_dim = model.observation_space.shape[0]
+    act_dim = model.action_space.shape[0]
+    net = PolicyNet(obs_dim, act_dim, hidden)
+    with torch.no_grad():
+        for d, s in zip([m for m in net.net if isinstance(m, nn.Linear)], actor_layers(model), strict=True):
+            d.weight.copy_(s.weight)
+            d.bias.copy_(s.bias)
+    return net.eval()
+
+
+def discriminator_step(
+    disc: Discriminator,
+    opt: torch.optim.Optimizer,
+    expert: tuple[torch.Tensor, torch.Tensor],
+    agent: tuple[torch.Tensor, torch.Tensor],
+) -> tuple[float, float]:
+    """One logistic-regression step (expert = 1, policy = 0); returns (loss, accuracy on the batch)."""
+    le = disc(*expert)
+    la = disc(*agent)
+    bce = nn.functional.binary_cross_entropy_with_logits
+    loss = bce(le, torch.ones_like(le)) + bce(la, torch.zeros_like(la))
+    opt.zero_grad()
+    loss.backward()
+    opt.step()
+    acc = 0.5 * (float((le > 0).float().mean()) + float((la < 0).float().mean()))
+    return float(loss), acc
+
+
+@dataclass
+class GailRun:
+    """Everything a GAIL run needs and produces; :meth:`state` / :meth:`load_state` make it resumable."""
+
+    cfg: GailConfig
+    norm: ObsNorm
+    model: TRPO
+    venv: DiscriminatorReward
+    disc: Discriminator
+    disc_opt: torch.optim.Optimizer
+    expert_obs: torch.Tensor  # standardised
+    expert_act: torch.Tensor
+    history: GailHistory = field(default_factory=GailHistory)
+    iteration: int = 0
+
+    @classmethod
+    def create(
+        cls, cfg: GailConfig, norm: ObsNorm, expert_obs: np.ndarray, expert_act: np.ndarray, bc: PolicyNet | None
+    ) -> GailRun:
+        torch.manual_seed(cfg.seed)
+        disc = Discriminator(expert_obs.shape[1], expert_act.shape[1], cfg.hidden)
+        venv = DiscriminatorReward(make_vec(cfg, norm), disc)
+        model = make_trpo(cfg, venv)
+        if bc is not None:
+            copy_policy_into_trpo(bc, model)
+        opt = torch.optim.Adam(disc.parameters(), lr=cfg.disc_lr)
+        xo = torch.as_tensor(norm.apply(expert_obs))
+        xa = torch.as_tensor(np.asarray(expert_act, np.float32))
+        return cls(cfg, norm, model, venv, disc, opt, xo, xa)
+
+    def step(self) -> None:
+        """One GAIL iteration: a TRPO chunk on the discriminator's reward, then ``disc_steps`` D updates."""
+        t0 = time.perf_counter()
+        cfg = self.cfg
+        self.venv.clear()
+        chunk = cfg.n_steps * cfg.n_envs
+        self.model.learn(total_timesteps=chunk, reset_num_timesteps=self.model.num_timesteps == 0)
+        obs, act = self.venv.transitions()
+        rew = float(self.disc.reward(obs, act).mean())
+        gen = torch.Generator().manual_seed(cfg.seed * 100_003 + self.iteration)
+        ao, aa = torch.as_tensor(obs), torch.as_tensor(act)
+        losses, accs = [], []
+        for _ in range(cfg.disc_steps):
+            ie = torch.randint(len(self.expert_obs), (cfg.disc_batch,), generator=gen)
+            ia = torch.randint(len(ao), (cfg.disc_batch,), generator=gen)
+            loss, acc = discriminator_step(
+                self.disc, self.disc_opt, (self.expert_obs[ie], self.expert_act[ie]), (ao[ia], aa[ia])
+            )
+            losses.append(loss)
+            accs.append(acc)
+        h = self.history
+        h.disc_loss.append(float(np.mean(losses)) if losses else math.nan)
+        h.disc_acc.append(float(np.mean(accs)) if accs else math.nan)
+        h.disc_reward.append(rew)
+        h.success.append(float(np.mean(self.venv.successes)) if self.venv.successes else math.nan)
+        h.episodes.append(self.venv.episodes)
+        h.seconds.append(time.perf_counter() - t0)
+        self.iteration += 1
+
+    def train(self, iterations: int, progress: bool = False) -> GailHistory:
+        """Run until ``iterations`` in total (a resumed run continues from :attr:`iteration`)."""
+        bar = tqdm(total=iterations, initial=self.iteration, desc="GAIL", unit="iter", disable=not progress)
+        while self.iteration < iterations:
+            self.step()
+            h = self.history
+            bar.update(1)
+            bar.set_postfix(d_acc=f"{h.disc_acc[-1]:.2f}", success=f"{h.success[-1]:.2f}")
+        bar.close()
+        return self.history
+
+    def policy(self) -> PolicyNet:
+        return policy_from_trpo(self.model, self.cfg.hidden)
+
+    def state(self) -> dict[str, Any]:
+        """Tensors and plain values only (loadable with ``torch.load(weights_only=True)``)."""
+        return {
+            "iteration": self.iteration,
+            "num_timesteps": int(self.model.num_timesteps),
+            "trpo_policy": self.model.policy.state_dict(),
+            "trpo_value_optimizer": self.model.policy.optimizer.state_dict(),
+            "discriminator": self.disc.state_dict(),
+            "disc_optimizer": self.disc_opt.state_dict(),
+            "history": self.history.as_dict(),
+            "torch_rng": torch.get_rng_state(),
+        }
+
+    def load_state(self, st: dict[str, Any]) -> None:
+        self.iteration = int(st["iteration"])
+        self.model.num_timesteps = int(st["num_timesteps"])
+        self.model.policy.load_state_dict(st["trpo_policy"])
+        self.model.policy.optimizer.load_state_dict(st["trpo_value_optimizer"])
+        self.disc.load_state_dict(st["discriminator"])
+        self.disc_opt.load_state_dict(st["disc_optimizer"])
+        self.history = GailHistory.from_dict(st["history"])
+        torch.set_rng_state(st["torch_rng"])
+
+    def close(self) -> None:
+        self.venv.close()

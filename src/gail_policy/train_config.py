@@ -1,0 +1,44 @@
+"""Training configurations of the grasp policy (torch-free, so the CLI builds its parser without importing torch)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+HIDDEN = (1024, 512)  # the paper's generator and discriminator widths
+GRASP_ENV_ID = "HandRetarget/Grasp-v0"
+
+
+@dataclass(frozen=True)
+class BCConfig:
+    epochs: int = 200
+    batch: int = 256
+    lr: float = 1e-3
+    weight_decay: float = 0.0
+    val_fraction: float = 0.15  # of the episodes (at least one episode each side when there are >= 2)
+    patience: int = 20  # epochs without a better validation loss before stopping
+    seed: int = 0
+    hidden: tuple[int, ...] = HIDDEN
+
+
+@dataclass(frozen=True)
+class GailConfig:
+    env_id: str = GRASP_ENV_ID
+    iterations: int = 300  # the paper's GAIL iterations
+    n_envs: int = 2
+    vec: str = "dummy"  # "dummy" or "subproc": measured in gail_policy.gail's docstring
+    n_steps: int = 512  # per env per iteration
+    disc_steps: int = 5
+    disc_batch: int = 256
+    disc_lr: float = 3e-4
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    target_kl: float = 0.01
+    trpo_batch: int = 128
+    n_critic_updates: int = 10
+    log_std_init: float = -1.5  # exploration noise of the BC-initialised Gaussian (std ~0.22 of the [-1, 1] range)
+    vf_hidden: tuple[int, ...] = (256, 256)
+    hidden: tuple[int, ...] = HIDDEN
+    eps: float = 0.1
+    sigma: float = 0.0
+    max_episode_steps: int | None = None
+    seed: int = 0

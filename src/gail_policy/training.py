@@ -1,0 +1,202 @@
+"""Training and evaluation behind ``hand-retarget train-policy`` / ``policy eval`` (:mod:`gail_policy.cli_policy`).
+
+Training writes ``--out`` (the shipped policy, :mod:`gail_policy.checkpoint`), ``<out>.train.pt`` (the resumable
+state: TRPO, discriminator, optimisers, BC weights, histories), ``<out>.json`` (command, dataset hash, stage times,
+results) and the curves ``<out stem>_bc.csv|png`` and ``<out stem>_gail.csv|png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .bc import train_bc, write_bc_curves
+from .checkpoint import PolicyMeta, load_policy, read_checkpoint, save_policy, train_state_path, versions
+from .curves import plot_png, write_csv
+from .demo_data import load_demos
+from .evaluate import evaluate
+from .gail import GailHistory, GailRun, make_env
+from .networks import ObsNorm, PolicyNet
+from .train_config import GRASP_ENV_ID, BCConfig, GailConfig
+
+
+def env_meta(env_id: str, max_episode_steps: int | None) -> tuple[int, int, str, str]:
+    """(obs_dim, act_dim, hand, action_convention) of the environment."""
+    env = make_env(env_id, {}, None, max_episode_steps)
+    try:
+        u = env.unwrapped
+        return (
+            int(env.observation_space.shape[0]),
+            int(env.action_space.shape[0]),
+            str(getattr(u, "hand_name", "")),
+            str(getattr(u, "action_convention", "")),
+        )
+    finally:
+        env.close()
+
+
+def gail_curves(h: GailHistory, stem: Path) -> tuple[Path, Path]:
+    it = list(range(1, len(h.disc_acc) + 1))
+    cols = ["disc_loss", "disc_acc", "disc_reward", "success", "episodes", "seconds"]
+    rows = [[i, *(getattr(h, c)[i - 1] for c in cols)] for i in it]
+    csv_path = write_csv(stem.with_name(stem.name + "_gail.csv"), ["iteration", *cols], rows)
+    png = plot_png(
+        stem.with_name(stem.name + "_gail.png"),
+        "GAIL iteration",
+        it,
+        {"D accuracy": h.disc_acc, "D loss": h.disc_loss, "success (train)": h.success},
+        "GAIL (TRPO generator)",
+    )
+    return csv_path, png
+
+
+def finite(x: float) -> float | None:
+    return None if x is None or (isinstance(x, float) and math.isnan(x)) else x
+
+
+def train_policy(a: argparse.Namespace) -> int:
+    torch.set_num_threads(a.threads)
+    words = getattr(a, "command_line", None)
+    command = "hand-retarget " + shlex.join(words) if words else shlex.join(sys.argv)
+    out = Path(a.out)
+    stem = out.with_suffix("")
+    times: dict[str, float] = {}
+    t0 = time.perf_counter()
+    demos = load_demos(a.demos)
+    times["load_demos_s"] = time.perf_counter() - t0
+    obs_dim, act_dim, hand, convention = env_meta(a.env, a.max_episode_steps)
+    if demos.obs.shape[1] != obs_dim or demos.act.shape[1] != act_dim:
+        raise ValueError(
+            f"{a.demos}: observations/actions of size {demos.obs.shape[1]}/{demos.act.shape[1]}, "
+            f"environment {a.env}: {obs_dim}/{act_dim}"
+        )
+    bc_cfg = BCConfig(epochs=a.bc_epochs, batch=a.bc_batch, lr=a.bc_lr, patience=a.bc_patience, seed=a.seed)
+    gail_cfg = GailConfig(
+        env_id=a.env,
+        iterations=a.gail_iters,
+        n_envs=a.n_envs,
+        vec=a.vec,
+        n_steps=a.n_steps,
+        disc_steps=a.disc_steps,
+        eps=a.eps,
+        sigma=a.sigma,
+        max_episode_steps=a.max_episode_steps,
+        seed=a.seed,
+    )
+    state_path = train_state_path(out)
+    resumed = a.resume and state_path.is_file()
+    if a.resume and not resumed:
+        print(f"train-policy: no {state_path} to resume from; starting afresh", file=sys.stderr)
+    bc_summary: dict = {}
+    if resumed:
+        st = torch.load(state_path, map_location="cpu", weights_only=True)
+        norm = ObsNorm(np.asarray(st["obs_mean"], np.float32), np.asarray(st["obs_std"], np.float32))
+        bc_net = PolicyNet(obs_dim, act_dim, bc_cfg.hidden)
+        bc_net.load_state_dict(st["bc_policy"])
+        bc_summary = dict(st["bc_summary"])
+    else:
+        st = None
+        res = train_bc(demos.obs, demos.act, demos.episode, bc_cfg, progress=not a.no_progress)
+        times["bc_s"] = res.seconds
+        norm, bc_net = res.norm, res.policy
+        bc_csv, bc_png = write_bc_curves(res, stem)
+        bc_summary = {
+            "epochs_run": len(res.train_loss),
+            "best_epoch": res.best_epoch,
+            "best_val_mse": min(res.val_loss),
+            "first_train_mse": res.train_loss[0],
+            "last_train_mse": res.train_loss[-1],
+            "train_episodes": res.train_episodes,
+            "val_episodes": res.val_episodes,
+            "csv": str(bc_csv),
+            "png": str(bc_png),
+        }
+    meta = PolicyMeta(obs_dim, act_dim, bc_cfg.hidden, hand, convention, a.env, "bc", versions())
+    policy, history, gail_files = bc_net, GailHistory(), {}
+    if a.gail_iters > 0:
+        t1 = time.perf_counter()
+        run = GailRun.create(gail_cfg, norm, demos.obs, demos.act, bc_net)
+        try:
+            if st is not None and "gail" in st:
+                run.load_state(st["gail"])
+            history = run.train(a.gail_iters, progress=not a.no_progress)
+            policy = run.policy()
+            gail_state = run.state()
+        finally:
+            run.close()
+        times["gail_s"] = time.perf_counter() - t1
+        meta = dataclasses.replace(meta, stage="bc+gail")
+        c, p = gail_curves(history, stem)
+        gail_files = {"csv": str(c), "png": str(p)}
+    else:
+        gail_state = None
+    save_policy(out, meta, norm, policy, bc_net)
+    state = {
+        "obs_mean": torch.as_tensor(norm.mean),
+        "obs_std": torch.as_tensor(norm.std),
+        "bc_policy": bc_net.state_dict(),
+        "bc_summary": bc_summary,
+    }
+    if gail_state is not None:
+        state["gail"] = gail_state
+    torch.save(state, state_path)
+    times["total_s"] = time.perf_counter() - t0
+    report = {
+        "command": command,
+        "resumed": resumed,
+        "dataset": {
+            "source": demos.source,
+            "sha256": demos.sha256,
+            "episodes": demos.episodes,
+            "transitions": int(len(demos.obs)),
+        },
+        "obs_dim": obs_dim,
+        "act_dim": act_dim,
+        "hand": hand,
+        "action_convention": convention,
+        "bc_config": dataclasses.asdict(bc_cfg),
+        "gail_config": dataclasses.asdict(gail_cfg),
+        "times": times,
+        "bc": bc_summary,
+        "gail": {
+            "iterations": len(history.disc_acc),
+            "final_disc_acc": finite(history.disc_acc[-1]) if history.disc_acc else None,
+            "final_train_success": finite(history.success[-1]) if history.success else None,
+            **gail_files,
+        },
+        "checkpoint": str(out),
+        "checkpoint_bytes": out.stat().st_size,
+        "train_state": str(state_path),
+        "versions": meta.versions,
+    }
+    json_path = out.with_suffix(".json")
+    json_path.write_text(json.dumps(report, indent=2) + "\n")
+    print(f"train-policy: wrote {out} ({meta.stage}), {json_path}; times {json.dumps(times)}")
+    return 0
+
+
+def eval_policy(a: argparse.Namespace) -> int:
+    torch.set_num_threads(a.threads)
+    env_id = a.env or str(read_checkpoint(a.checkpoint).get("env_id") or GRASP_ENV_ID)
+    obs_dim, act_dim, _, _ = env_meta(env_id, a.max_episode_steps)
+    pol = load_policy(a.checkpoint, obs_dim, act_dim, which="bc_policy" if a.bc else "policy")
+    r = evaluate(pol, env_id, a.episodes, a.sigma, a.eps, a.seed, a.max_episode_steps, a.video)
+    print(
+        f"policy eval: {pol.meta.stage} policy {a.checkpoint} on {env_id}: success {r.success_rate:.3f} over "
+        f"{r.episodes} episodes (σ={r.sigma:g}, ε={r.eps:g}), mean lift {r.mean_lift:.4f} m, "
+        f"mean return {r.mean_return:.3f}"
+    )
+    if a.json:
+        d = {k: finite(v) if isinstance(v, float) else v for k, v in dataclasses.asdict(r).items()}
+        d.update(checkpoint=str(a.checkpoint), stage=pol.meta.stage, env_id=env_id, video=a.video)
+        print(json.dumps(d))
+    return 0
