@@ -17,7 +17,7 @@ from minari.data_collector import EpisodeBuffer
 
 from gail_policy.bc import train_bc
 from gail_policy.checkpoint import CheckpointError, PolicyMeta, load_policy, save_policy
-from gail_policy.demo_data import load_demos
+from gail_policy.demo_data import load_transitions
 from gail_policy.gail import GailRun, copy_policy_into_trpo, make_trpo, make_vec
 from gail_policy.networks import ObsNorm, PolicyNet
 from gail_policy.train_config import BCConfig, GailConfig
@@ -61,7 +61,7 @@ def dataset(tmp_path_factory):
 
 
 def test_bc_loss_decreases_and_is_deterministic(dataset):
-    d = load_demos(dataset)
+    d = load_transitions(dataset)
     assert d.episodes == 6 and d.obs.shape == (6 * STEPS, 3) and d.act.shape == (6 * STEPS, 1)
     cfg = BCConfig(epochs=30, batch=32, patience=30, seed=3, hidden=SMALL)
     r = train_bc(d.obs, d.act, d.episode, cfg)
@@ -90,7 +90,7 @@ def test_bc_weights_copied_into_trpo_give_the_same_mean_action():
 
 
 def test_one_gail_iteration_updates_discriminator_and_policy(dataset):
-    d = load_demos(dataset)
+    d = load_transitions(dataset)
     norm = ObsNorm.fit(d.obs)
     cfg = GailConfig(
         env_id=ENV, iterations=1, n_envs=2, n_steps=16, disc_steps=2, disc_batch=32, trpo_batch=16,

@@ -3,8 +3,9 @@
 Layout (format ``FORMAT``, version ``FORMAT_VERSION``): ``policy`` (the shipped generator's state dict, BC + GAIL
 or BC only, see ``stage``), ``bc_policy`` (the BC network, for comparisons), ``obs_mean`` / ``obs_std`` (the
 standardisation the networks expect), ``obs_dim``, ``act_dim``, ``hidden``, ``activation``, ``hand``,
-``action_convention``, ``env_id``, ``versions``. The resumable training state lives in a separate file
-(:func:`train_state_path`) so the shipped file stays small.
+``action_convention``, ``env_id``, ``env_kwargs``, ``versions`` and, when the dataset stores reset states,
+``heldout_initial_states`` (those of the validation episodes: `policy eval` starts from them). The resumable
+training state lives in a separate file (:func:`train_state_path`) so the shipped file stays small.
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ class PolicyMeta:
     env_id: str = ""
     stage: str = "bc"  # "bc" or "bc+gail": which network ``policy`` holds
     versions: dict[str, str] = field(default_factory=dict)
+    env_kwargs: dict[str, Any] = field(default_factory=dict)  # gym.make kwargs of the training environment
 
 
 @dataclass
@@ -49,6 +51,7 @@ class LoadedPolicy:
     norm: ObsNorm
     meta: PolicyMeta
     path: Path
+    heldout_initial_states: np.ndarray | None = None  # reset states of demonstrations not trained on
 
     @torch.no_grad()
     def act(self, obs: np.ndarray) -> np.ndarray:
@@ -76,7 +79,12 @@ def train_state_path(path: str | Path) -> Path:
 
 
 def save_policy(
-    path: str | Path, meta: PolicyMeta, norm: ObsNorm, policy: PolicyNet, bc_policy: PolicyNet | None = None
+    path: str | Path,
+    meta: PolicyMeta,
+    norm: ObsNorm,
+    policy: PolicyNet,
+    bc_policy: PolicyNet | None = None,
+    heldout_initial_states: np.ndarray | None = None,
 ) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -92,12 +100,15 @@ def save_policy(
         "env_id": meta.env_id,
         "stage": meta.stage,
         "versions": dict(meta.versions),
+        "env_kwargs": dict(meta.env_kwargs),
         "obs_mean": torch.as_tensor(norm.mean),
         "obs_std": torch.as_tensor(norm.std),
         "policy": policy.state_dict(),
     }
     if bc_policy is not None:
         ck["bc_policy"] = bc_policy.state_dict()
+    if heldout_initial_states is not None and len(heldout_initial_states):
+        ck["heldout_initial_states"] = torch.as_tensor(np.asarray(heldout_initial_states, dtype=np.float64))
     tmp = path.with_name(path.name + ".tmp")
     torch.save(ck, tmp)
     tmp.replace(path)
@@ -151,6 +162,7 @@ def load_policy(
         env_id=str(ck.get("env_id", "")),
         stage=str(ck.get("stage", "")) if which == "policy" else "bc",
         versions={str(k): str(v) for k, v in dict(ck.get("versions", {})).items()},
+        env_kwargs=dict(ck.get("env_kwargs", {})),
     )
     net = PolicyNet(meta.obs_dim, meta.act_dim, meta.hidden)
     try:
@@ -166,4 +178,6 @@ def load_policy(
         raise CheckpointError(
             f"policy checkpoint {path}: observation statistics of shape {mean.shape}, not ({meta.obs_dim},)"
         )
-    return LoadedPolicy(net.eval(), ObsNorm(mean, std), meta, path)
+    held = ck.get("heldout_initial_states")
+    held = None if held is None else np.asarray(held, dtype=np.float64)
+    return LoadedPolicy(net.eval(), ObsNorm(mean, std), meta, path, held)

@@ -1,13 +1,23 @@
-"""Read a Minari demonstration dataset into (observation, action, episode) arrays for BC and GAIL."""
+"""Read a Minari demonstration dataset into (observation, action, episode) arrays for BC and GAIL.
+
+Accepts the folder ``hand-retarget demos build --out DIR`` writes (``DIR/demos.json`` naming the dataset id and
+the environment's kwargs, ``DIR/<id>/data`` the Minari data, ``DIR/initial_states.npy`` one reset state per
+episode), a bare Minari dataset directory, or a dataset id under ``MINARI_DATASETS_PATH``.
+"""
 
 from __future__ import annotations
 
 import hashlib
+import json
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+
+BUILD_INDEX = "demos.json"  # written by `demos build` (gail_policy.demos): dataset_id, env_kwargs
+INITIAL_STATES = "initial_states.npy"  # written by `demos build`: GraspEnv(initial_states=...), one per episode
 
 
 @dataclass(frozen=True)
@@ -19,6 +29,8 @@ class DemoArrays:
     episode: np.ndarray  # (N,) int: index of the transition's episode
     source: str  # the dataset path or id as given
     sha256: str  # hash of the dataset's files (order-independent of the directory listing)
+    initial_states: np.ndarray | None = None  # (episodes, state size): each episode's reset state, if stored
+    env_kwargs: dict[str, Any] = field(default_factory=dict)  # gym.make kwargs the demonstrations were built for
 
     @property
     def episodes(self) -> int:
@@ -26,8 +38,10 @@ class DemoArrays:
 
 
 def dataset_dir(spec: str | Path) -> Path:
-    """The Minari ``data`` directory for a dataset directory, its ``data`` folder, or a dataset id."""
+    """The Minari ``data`` directory for a `demos build` folder, a dataset directory, its ``data`` folder or an id."""
     p = Path(spec)
+    if (p / BUILD_INDEX).is_file():
+        p = p / json.loads((p / BUILD_INDEX).read_text())["dataset_id"]
     for cand in (p / "data", p):
         if (cand / "metadata.json").is_file():
             return cand
@@ -49,7 +63,7 @@ def hash_dir(path: Path) -> str:
     return h.hexdigest()
 
 
-def load_demos(spec: str | Path) -> DemoArrays:
+def load_transitions(spec: str | Path) -> DemoArrays:
     """All episodes of a Minari dataset; each episode's final observation (after its last action) is dropped."""
     from minari import MinariDataset  # heavy optional dependency (h5py, the dataset backend)
 
@@ -66,4 +80,17 @@ def load_demos(spec: str | Path) -> DemoArrays:
         ep.append(np.full(len(a), i, dtype=np.int64))
     if not obs:
         raise ValueError(f"{spec}: the dataset has no episodes")
-    return DemoArrays(np.concatenate(obs), np.concatenate(act), np.concatenate(ep), str(spec), hash_dir(data))
+    digest = hash_dir(data)
+    root, states, kwargs = Path(spec), None, {}
+    if (root / BUILD_INDEX).is_file():
+        kwargs = dict(json.loads((root / BUILD_INDEX).read_text()).get("env_kwargs", {}))
+    if (root / INITIAL_STATES).is_file():
+        states = np.load(root / INITIAL_STATES)
+        if len(states) != len(obs):
+            raise ValueError(f"{root / INITIAL_STATES}: {len(states)} initial states for {len(obs)} episodes")
+        digest = hashlib.sha256((digest + hash_dir_file(root / INITIAL_STATES)).encode()).hexdigest()
+    return DemoArrays(np.concatenate(obs), np.concatenate(act), np.concatenate(ep), str(spec), digest, states, kwargs)
+
+
+def hash_dir_file(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()

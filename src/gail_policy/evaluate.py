@@ -36,8 +36,15 @@ def evaluate(
     video: str | Path | None = None,
     fps: float = 30.0,
 ) -> EvalResult:
-    """``episodes`` closed-loop rollouts with the deterministic (mean) action; ``video``: mp4 of all of them."""
-    kwargs = {"render_mode": "rgb_array"} if video else {}
+    """``episodes`` closed-loop rollouts with the deterministic (mean) action; ``video``: mp4 of all of them.
+
+    The environment is built with the checkpoint's ``env_kwargs``; where the checkpoint holds held-out reset
+    states (validation demonstrations), episodes start from those (with ``eps`` / ``sigma`` as reset options)."""
+    kwargs = dict(policy.meta.env_kwargs)
+    if policy.heldout_initial_states is not None:
+        kwargs["initial_states"] = policy.heldout_initial_states
+    if video:
+        kwargs["render_mode"] = "rgb_array"
     env = make_env(env_id, {"eps": eps, "sigma": sigma}, None, max_episode_steps, **kwargs)
     writer = None
     successes, returns, lifts, lengths = [], [], [], []

@@ -135,9 +135,13 @@ class GailHistory:
         return cls(**{k: list(d.get(k, [])) for k in cls().__dict__})
 
 
-def make_vec(cfg: GailConfig, norm: ObsNorm) -> VecEnv:
+def make_vec(cfg: GailConfig, norm: ObsNorm, env_kwargs: dict[str, Any] | None = None) -> VecEnv:
+    """``cfg.n_envs`` environments; ``env_kwargs`` go to ``gym.make`` (e.g. the grasp env's ``initial_states``)."""
     options = {"eps": cfg.eps, "sigma": cfg.sigma}
-    fns = [functools.partial(make_env, cfg.env_id, options, norm, cfg.max_episode_steps) for _ in range(cfg.n_envs)]
+    kw = env_kwargs or {}
+    fns = [
+        functools.partial(make_env, cfg.env_id, options, norm, cfg.max_episode_steps, **kw) for _ in range(cfg.n_envs)
+    ]
     venv = SubprocVecEnv(fns) if cfg.vec == "subproc" else DummyVecEnv(fns)
     venv.seed(cfg.seed)
     return venv
@@ -227,11 +231,17 @@ class GailRun:
 
     @classmethod
     def create(
-        cls, cfg: GailConfig, norm: ObsNorm, expert_obs: np.ndarray, expert_act: np.ndarray, bc: PolicyNet | None
+        cls,
+        cfg: GailConfig,
+        norm: ObsNorm,
+        expert_obs: np.ndarray,
+        expert_act: np.ndarray,
+        bc: PolicyNet | None,
+        env_kwargs: dict[str, Any] | None = None,
     ) -> GailRun:
         torch.manual_seed(cfg.seed)
         disc = Discriminator(expert_obs.shape[1], expert_act.shape[1], cfg.hidden)
-        venv = DiscriminatorReward(make_vec(cfg, norm), disc)
+        venv = DiscriminatorReward(make_vec(cfg, norm, env_kwargs), disc)
         model = make_trpo(cfg, venv)
         if bc is not None:
             copy_policy_into_trpo(bc, model)

@@ -19,26 +19,26 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .bc import train_bc, write_bc_curves
+from .bc import split_episodes, train_bc, write_bc_curves
 from .checkpoint import PolicyMeta, load_policy, read_checkpoint, save_policy, train_state_path, versions
 from .curves import plot_png, write_csv
-from .demo_data import load_demos
+from .demo_data import load_transitions
 from .evaluate import evaluate
 from .gail import GailHistory, GailRun, make_env
 from .networks import ObsNorm, PolicyNet
 from .train_config import GRASP_ENV_ID, BCConfig, GailConfig
 
 
-def env_meta(env_id: str, max_episode_steps: int | None) -> tuple[int, int, str, str]:
-    """(obs_dim, act_dim, hand, action_convention) of the environment."""
-    env = make_env(env_id, {}, None, max_episode_steps)
+def env_meta(env_id: str, max_episode_steps: int | None, env_kwargs: dict) -> tuple[int, int, str, str]:
+    """(obs_dim, act_dim, hand YAML, global-action convention) of the environment (the last two: grasp env only)."""
+    env = make_env(env_id, {}, None, max_episode_steps, **env_kwargs)
     try:
-        u = env.unwrapped
+        cfg = getattr(env.unwrapped, "config", None)  # GraspEnvConfig
         return (
             int(env.observation_space.shape[0]),
             int(env.action_space.shape[0]),
-            str(getattr(u, "hand_name", "")),
-            str(getattr(u, "action_convention", "")),
+            str(getattr(cfg, "hand", "")),
+            str(getattr(cfg, "global_action", "")),
         )
     finally:
         env.close()
@@ -71,9 +71,9 @@ def train_policy(a: argparse.Namespace) -> int:
     stem = out.with_suffix("")
     times: dict[str, float] = {}
     t0 = time.perf_counter()
-    demos = load_demos(a.demos)
+    demos = load_transitions(a.demos)
     times["load_demos_s"] = time.perf_counter() - t0
-    obs_dim, act_dim, hand, convention = env_meta(a.env, a.max_episode_steps)
+    obs_dim, act_dim, hand, convention = env_meta(a.env, a.max_episode_steps, demos.env_kwargs)
     if demos.obs.shape[1] != obs_dim or demos.act.shape[1] != act_dim:
         raise ValueError(
             f"{a.demos}: observations/actions of size {demos.obs.shape[1]}/{demos.act.shape[1]}, "
@@ -120,11 +120,20 @@ def train_policy(a: argparse.Namespace) -> int:
             "csv": str(bc_csv),
             "png": str(bc_png),
         }
-    meta = PolicyMeta(obs_dim, act_dim, bc_cfg.hidden, hand, convention, a.env, "bc", versions())
+    meta = PolicyMeta(obs_dim, act_dim, bc_cfg.hidden, hand, convention, a.env, "bc", versions(), demos.env_kwargs)
+    # GAIL's expert data and start states: BC's training episodes; the validation ones are held out for eval
+    train_m, _ = split_episodes(demos.episode, bc_cfg.val_fraction, bc_cfg.seed)
+    train_eps = np.unique(demos.episode[train_m])
+    held_eps = np.setdiff1d(np.unique(demos.episode), train_eps)
+    env_kwargs = dict(demos.env_kwargs)
+    held = None
+    if demos.initial_states is not None:
+        env_kwargs["initial_states"] = demos.initial_states[train_eps]
+        held = demos.initial_states[held_eps]
     policy, history, gail_files = bc_net, GailHistory(), {}
     if a.gail_iters > 0:
         t1 = time.perf_counter()
-        run = GailRun.create(gail_cfg, norm, demos.obs, demos.act, bc_net)
+        run = GailRun.create(gail_cfg, norm, demos.obs[train_m], demos.act[train_m], bc_net, env_kwargs)
         try:
             if st is not None and "gail" in st:
                 run.load_state(st["gail"])
@@ -139,7 +148,7 @@ def train_policy(a: argparse.Namespace) -> int:
         gail_files = {"csv": str(c), "png": str(p)}
     else:
         gail_state = None
-    save_policy(out, meta, norm, policy, bc_net)
+    save_policy(out, meta, norm, policy, bc_net, held)
     state = {
         "obs_mean": torch.as_tensor(norm.mean),
         "obs_std": torch.as_tensor(norm.std),
@@ -158,6 +167,7 @@ def train_policy(a: argparse.Namespace) -> int:
             "sha256": demos.sha256,
             "episodes": demos.episodes,
             "transitions": int(len(demos.obs)),
+            "heldout_episodes": [int(e) for e in held_eps],
         },
         "obs_dim": obs_dim,
         "act_dim": act_dim,
@@ -187,7 +197,8 @@ def train_policy(a: argparse.Namespace) -> int:
 def eval_policy(a: argparse.Namespace) -> int:
     torch.set_num_threads(a.threads)
     env_id = a.env or str(read_checkpoint(a.checkpoint).get("env_id") or GRASP_ENV_ID)
-    obs_dim, act_dim, _, _ = env_meta(env_id, a.max_episode_steps)
+    kwargs = dict(read_checkpoint(a.checkpoint).get("env_kwargs", {}))
+    obs_dim, act_dim, _, _ = env_meta(env_id, a.max_episode_steps, kwargs)
     pol = load_policy(a.checkpoint, obs_dim, act_dim, which="bc_policy" if a.bc else "policy")
     r = evaluate(pol, env_id, a.episodes, a.sigma, a.eps, a.seed, a.max_episode_steps, a.video)
     print(
