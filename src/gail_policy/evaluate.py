@@ -7,8 +7,11 @@ from pathlib import Path
 
 import numpy as np
 
+from hand_retarget_ros.video import EpisodeVideo
+
 from .checkpoint import LoadedPolicy
 from .gail import make_env, success_of
+from .train_config import GRASP_ENV_ID
 
 EVAL_SEED_OFFSET = 1_000_003  # evaluation episodes are seeded apart from training's (seed, seed + 1, ...)
 
@@ -43,10 +46,10 @@ def evaluate(
     kwargs = dict(policy.meta.env_kwargs)
     if policy.heldout_initial_states is not None:
         kwargs["initial_states"] = policy.heldout_initial_states
-    if video:
-        kwargs["render_mode"] = "rgb_array"
+    if video and env_id != GRASP_ENV_ID:
+        kwargs["render_mode"] = "rgb_array"  # other envs: gymnasium's renderer; the grasp env: EpisodeVideo
     env = make_env(env_id, {"eps": eps, "sigma": sigma}, None, max_episode_steps, **kwargs)
-    writer = None
+    recorder = Recorder(Path(video), env, fps) if video else None
     successes, returns, lifts, lengths = [], [], [], []
     try:
         for k in range(episodes):
@@ -55,8 +58,8 @@ def evaluate(
             while not done:
                 obs, r, term, trunc, info = env.step(policy.act(obs).astype(env.action_space.dtype))
                 ret, n, done = ret + float(r), n + 1, term or trunc
-                if video:
-                    writer = write_frame(writer, env.render(), Path(video), fps)
+                if recorder is not None:
+                    recorder.add(f"episode {k + 1}/{episodes}  step {n}")
             s = success_of(info)
             if s is not None:
                 successes.append(s)
@@ -66,8 +69,8 @@ def evaluate(
             lengths.append(n)
     finally:
         env.close()
-        if writer is not None:
-            writer.release()
+        if recorder is not None:
+            recorder.close()
     nan = float("nan")
     return EvalResult(
         success_rate=float(np.mean(successes)) if successes else nan,
@@ -81,16 +84,35 @@ def evaluate(
     )
 
 
-def write_frame(writer, frame: np.ndarray | None, path: Path, fps: float):
-    import cv2  # heavy optional dependency: only with --video
+class Recorder:
+    """mp4 of the rollouts: the project's MuJoCo :class:`EpisodeVideo` where the env has a ``sim`` (the grasp
+    env), else gymnasium's ``rgb_array`` frames."""
 
-    if frame is None:
-        return writer
-    if writer is None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        h, w = frame.shape[:2]
-        writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
-        if not writer.isOpened():
-            raise OSError(f"cannot open video file {path} for writing")
-    writer.write(np.ascontiguousarray(frame[:, :, ::-1]))
-    return writer
+    def __init__(self, path: Path, env, fps: float):
+        self.path, self.env, self.fps = path, env, fps
+        self.sim = getattr(env.unwrapped, "sim", None)
+        self.writer = None
+        self.video = EpisodeVideo(path, self.sim.model, fps) if self.sim is not None else None
+
+    def add(self, text: str) -> None:
+        if self.video is not None:
+            self.video.add(self.sim.data, text)
+            return
+        import cv2  # heavy optional dependency: only with --video
+
+        frame = self.env.render()
+        if frame is None:
+            return
+        if self.writer is None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            h, w = frame.shape[:2]
+            self.writer = cv2.VideoWriter(str(self.path), cv2.VideoWriter_fourcc(*"mp4v"), self.fps, (w, h))
+            if not self.writer.isOpened():
+                raise OSError(f"cannot open video file {self.path} for writing")
+        self.writer.write(np.ascontiguousarray(frame[:, :, ::-1]))
+
+    def close(self) -> None:
+        if self.video is not None:
+            self.video.close()
+        if self.writer is not None:
+            self.writer.release()

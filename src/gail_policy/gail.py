@@ -7,6 +7,10 @@ the environment's reset options (``eps``: probability of a randomised instead of
 ``sigma``: initial-state noise), injected into every reset including the VecEnv's automatic ones
 (:class:`ResetOptions`). The discriminator is our own torch module (:mod:`gail_policy.networks`): the
 ``imitation`` package pins gymnasium 0.29 / stable-baselines3 2.2, so it cannot share this venv (1.4 / 2.9).
+
+VecEnv: ``DummyVecEnv`` (default) beat ``SubprocVecEnv`` with n_envs=2 on the 2-core machine: one iteration of
+2 x 512 steps with the paper's networks took 8.2 s vs 11.3 s on the grasp env (1.6 ms a step; TRPO's update
+dominates and the second process only competes with it), 1.8 vs 2.2 s on Pendulum-v1 (2 x 256 steps).
 """
 
 from __future__ import annotations
@@ -39,6 +43,8 @@ def make_env(
     """One environment: reset options on every reset, observations standardised with ``norm``."""
     if env_id == GRASP_ENV_ID:
         importlib.import_module(GRASP_ENV_MODULE)  # MuJoCo scene: loaded only when the grasp env is asked for
+        if max_episode_steps is not None:  # its own episode end judges success (a TimeLimit cut would not)
+            kwargs, max_episode_steps = {**kwargs, "max_steps": max_episode_steps}, None
     env = gym.make(env_id, max_episode_steps=max_episode_steps, **kwargs)
     env = ResetOptions(env, options)
     return Standardise(env, norm) if norm is not None else env
@@ -211,7 +217,7 @@ def discriminator_step(
     loss.backward()
     opt.step()
     acc = 0.5 * (float((le > 0).float().mean()) + float((la < 0).float().mean()))
-    return float(loss), acc
+    return float(loss.detach()), acc
 
 
 @dataclass
