@@ -1,0 +1,118 @@
+"""Roll a policy out in the grasp environment and count successes (the paper's Fig. 6 protocol per σ)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hand_retarget_ros.video import EpisodeVideo
+
+from .checkpoint import LoadedPolicy
+from .gail import make_env, success_of
+from .train_config import GRASP_ENV_ID
+
+EVAL_SEED_OFFSET = 1_000_003  # evaluation episodes are seeded apart from training's (seed, seed + 1, ...)
+
+
+@dataclass(frozen=True)
+class EvalResult:
+    success_rate: float  # NaN if the environment reports no success flag
+    episodes: int
+    sigma: float
+    eps: float
+    mean_return: float  # the task reward (evaluation only)
+    mean_lift: float  # m; NaN if the environment reports no "lift" in the final info
+    mean_length: float
+    seed: int
+
+
+def evaluate(
+    policy: LoadedPolicy,
+    env_id: str,
+    episodes: int,
+    sigma: float = 0.0,
+    eps: float = 0.0,
+    seed: int = 0,
+    max_episode_steps: int | None = None,
+    video: str | Path | None = None,
+    fps: float = 30.0,
+) -> EvalResult:
+    """``episodes`` closed-loop rollouts with the deterministic (mean) action; ``video``: mp4 of all of them.
+
+    The environment is built with the checkpoint's ``env_kwargs``; where the checkpoint holds held-out reset
+    states (validation demonstrations), episodes start from those (with ``eps`` / ``sigma`` as reset options)."""
+    kwargs = dict(policy.meta.env_kwargs)
+    if policy.heldout_initial_states is not None:
+        kwargs["initial_states"] = policy.heldout_initial_states
+    if video and env_id != GRASP_ENV_ID:
+        kwargs["render_mode"] = "rgb_array"  # other envs: gymnasium's renderer; the grasp env: EpisodeVideo
+    env = make_env(env_id, {"eps": eps, "sigma": sigma}, None, max_episode_steps, **kwargs)
+    recorder = Recorder(Path(video), env, fps) if video else None
+    successes, returns, lifts, lengths = [], [], [], []
+    try:
+        for k in range(episodes):
+            obs, _ = env.reset(seed=seed + EVAL_SEED_OFFSET + k)
+            done, ret, n, info = False, 0.0, 0, {}
+            while not done:
+                obs, r, term, trunc, info = env.step(policy.act(obs).astype(env.action_space.dtype))
+                ret, n, done = ret + float(r), n + 1, term or trunc
+                if recorder is not None:
+                    recorder.add(f"episode {k + 1}/{episodes}  step {n}")
+            s = success_of(info)
+            if s is not None:
+                successes.append(s)
+            if "lift" in info:
+                lifts.append(float(info["lift"]))
+            returns.append(ret)
+            lengths.append(n)
+    finally:
+        env.close()
+        if recorder is not None:
+            recorder.close()
+    nan = float("nan")
+    return EvalResult(
+        success_rate=float(np.mean(successes)) if successes else nan,
+        episodes=episodes,
+        sigma=sigma,
+        eps=eps,
+        mean_return=float(np.mean(returns)) if returns else nan,
+        mean_lift=float(np.mean(lifts)) if lifts else nan,
+        mean_length=float(np.mean(lengths)) if lengths else nan,
+        seed=seed,
+    )
+
+
+class Recorder:
+    """mp4 of the rollouts: the project's MuJoCo :class:`EpisodeVideo` where the env has a ``sim`` (the grasp
+    env), else gymnasium's ``rgb_array`` frames."""
+
+    def __init__(self, path: Path, env, fps: float):
+        self.path, self.env, self.fps = path, env, fps
+        self.sim = getattr(env.unwrapped, "sim", None)
+        self.writer = None
+        self.video = EpisodeVideo(path, self.sim.model, fps) if self.sim is not None else None
+
+    def add(self, text: str) -> None:
+        if self.video is not None:
+            self.video.add(self.sim.data, text)
+            return
+        import cv2  # heavy optional dependency: only with --video
+
+        frame = self.env.render()
+        if frame is None:
+            return
+        if self.writer is None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            h, w = frame.shape[:2]
+            self.writer = cv2.VideoWriter(str(self.path), cv2.VideoWriter_fourcc(*"mp4v"), self.fps, (w, h))
+            if not self.writer.isOpened():
+                raise OSError(f"cannot open video file {self.path} for writing")
+        self.writer.write(np.ascontiguousarray(frame[:, :, ::-1]))
+
+    def close(self) -> None:
+        if self.video is not None:
+            self.video.close()
+        if self.writer is not None:
+            self.writer.release()
