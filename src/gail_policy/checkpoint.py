@@ -13,6 +13,7 @@ from __future__ import annotations
 import pickle
 import zipfile
 from dataclasses import dataclass, field
+from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -60,15 +61,14 @@ class LoadedPolicy:
 
 
 def versions() -> dict[str, str]:
-    import gymnasium  # heavy optional dependencies: only for the trainer's metadata, not to load a policy
-    import sb3_contrib
-    import stable_baselines3
-
-    return {
-        "torch": str(torch.__version__),
-        "stable_baselines3": str(stable_baselines3.__version__),
-        "sb3_contrib": str(sb3_contrib.__version__),
-        "gymnasium": str(gymnasium.__version__),
+    """The trainer's library versions, from the installed distributions (no import of the libraries)."""
+    return {"torch": str(torch.__version__)} | {
+        name: metadata.version(dist)
+        for name, dist in (
+            ("stable_baselines3", "stable-baselines3"),
+            ("sb3_contrib", "sb3-contrib"),
+            ("gymnasium", "gymnasium"),
+        )
     }
 
 

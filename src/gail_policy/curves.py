@@ -22,10 +22,10 @@ def plot_png(
     path: str | Path, x_label: str, x: Sequence[float], series: dict[str, Sequence[float]], title: str
 ) -> Path:
     """One panel per series (NaN points, e.g. no finished episode in an iteration, are left out)."""
-    import matplotlib  # heavy optional dependency: only when a curve is written
+    import matplotlib  # heavy optional: matplotlib, only when a curve is written
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # heavy optional: matplotlib
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

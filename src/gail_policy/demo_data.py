@@ -14,7 +14,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import minari
 import numpy as np
+from minari import MinariDataset
 
 BUILD_INDEX = "demos.json"  # written by `demos build` (gail_policy.demos): dataset_id, env_kwargs
 INITIAL_STATES = "initial_states.npy"  # written by `demos build`: GraspEnv(initial_states=...), one per episode
@@ -45,8 +47,6 @@ def dataset_dir(spec: str | Path) -> Path:
     for cand in (p / "data", p):
         if (cand / "metadata.json").is_file():
             return cand
-    import minari  # heavy optional dependency: only to resolve a dataset id under MINARI_DATASETS_PATH
-
     root = Path(minari.storage.get_dataset_path(str(spec))) / "data"
     if (root / "metadata.json").is_file():
         return root
@@ -65,8 +65,6 @@ def hash_dir(path: Path) -> str:
 
 def load_transitions(spec: str | Path) -> DemoArrays:
     """All episodes of a Minari dataset; each episode's final observation (after its last action) is dropped."""
-    from minari import MinariDataset  # heavy optional dependency (h5py, the dataset backend)
-
     data = dataset_dir(spec)
     ds = MinariDataset(data)
     obs, act, ep = [], [], []

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from hand_retarget_ros.video import EpisodeVideo
@@ -98,8 +99,6 @@ class Recorder:
         if self.video is not None:
             self.video.add(self.sim.data, text)
             return
-        import cv2  # heavy optional dependency: only with --video
-
         frame = self.env.render()
         if frame is None:
             return
