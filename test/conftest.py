@@ -1,12 +1,17 @@
 """Shared fixtures of the retargeting-core tests: one compiled hand + scene per session, forward
-kinematics on our own MjData, and a settled simulator state."""
+kinematics on our own MjData, and a settled simulator state; one tiny demonstration dataset for the
+gail_policy tests."""
 
 from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
 
+from hand_retarget_ros.cli import main
 from hand_retarget_ros.hand_model import HandModel
 from hand_retarget_ros.scene import SceneConfig
 from hand_retarget_ros.sim import Simulator
@@ -16,6 +21,24 @@ from hand_retarget_ros.sim import Simulator
 def hand() -> HandModel:
     """Our MPL-like right hand with the default scene (table + 3.5 cm sphere at the origin)."""
     return HandModel("hands/mpl_right.yaml", SceneConfig())
+
+
+@dataclass(frozen=True)
+class GraspDemo:
+    bag: Path  # the one kept demonstration bag
+    dataset: Path  # `demos build --out` folder of that bag (1 episode, ~145 steps)
+
+
+@pytest.fixture(scope="session")
+def grasp_demo(tmp_path_factory) -> GraspDemo:
+    """One clean synthetic operator (seed 3) collected and built through the CLI (~4 s)."""
+    root = tmp_path_factory.mktemp("demos")
+    bags, ds = root / "bags", root / "dataset"
+    assert main(["demos", "collect", "--episodes", "1", "--out", str(bags), "--noise", "none", "--seed", "3"]) == 0
+    kept = sorted(bags.iterdir())
+    assert len(kept) == 1, "the clean operator of seed 3 grasps and lifts (yield 1/1)"
+    assert main(["demos", "build", str(bags), "--out", str(ds)]) == 0
+    return GraspDemo(kept[0], ds)
 
 
 @pytest.fixture(scope="session")

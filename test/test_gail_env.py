@@ -10,11 +10,11 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from gail_policy import ENV_ID
-from gail_policy.demos import INITIAL_STATE_TOPIC, STATE_TOPIC, bag_success, load_demos, read_demo
+from gail_policy.demo_data import BUILD_INDEX, load_demos
+from gail_policy.demos import INITIAL_STATE_TOPIC, STATE_TOPIC, bag_success, read_demo
 from gail_policy.env import GraspEnv
 from hand_retarget_ros.bag_read import describe_bag
 from hand_retarget_ros.bag_write import BagWriter
-from hand_retarget_ros.cli import main
 from hand_retarget_ros.config import ConfigError
 
 # replaying a demonstration's actions from its recorded start state, measured: joints within 2e-7 rad (seed 3;
@@ -22,18 +22,6 @@ from hand_retarget_ros.config import ConfigError
 # a target) is all that differs; a finger held against its joint limit amplifies it
 REPLAY_TOL_Q = 1e-5  # rad or m, every actuated joint, every step
 REPLAY_TOL_Z = 1e-6  # m, object height
-
-
-@pytest.fixture(scope="module")
-def demo(tmp_path_factory):
-    """One clean synthetic operator collected and built through the CLI: (bag, dataset dir)."""
-    root = tmp_path_factory.mktemp("demos")
-    bags, ds = root / "bags", root / "dataset"
-    assert main(["demos", "collect", "--episodes", "1", "--out", str(bags), "--noise", "none", "--seed", "3"]) == 0
-    kept = sorted(bags.iterdir())
-    assert len(kept) == 1, "the clean operator of seed 3 grasps and lifts (yield 1/1)"
-    assert main(["demos", "build", str(bags), "--out", str(ds)]) == 0
-    return kept[0], ds
 
 
 @pytest.fixture(scope="module")
@@ -51,8 +39,8 @@ def test_registered_and_check_env(env):
     assert not any(n.endswith(":base_x") for n in names)
 
 
-def test_demo_bag_in_recorder_format(demo):
-    bag, _ = demo
+def test_demo_bag_in_recorder_format(grasp_demo):
+    bag = grasp_demo.bag
     topics = describe_bag(bag).topics
     for t in ("/hand_pose/skeleton", "/hand_model/actions", "/hand_model/joint_states", "/object/pose",
               "/hand_model/contact_distances", "/episode/metadata", STATE_TOPIC, INITIAL_STATE_TOPIC):  # fmt: skip
@@ -62,19 +50,19 @@ def test_demo_bag_in_recorder_format(demo):
     assert "episode_metadata" in meta and "success" in meta
 
 
-def test_dataset_round_trip(demo):
-    bag, ds = demo
+def test_dataset_round_trip(grasp_demo):
+    bag, ds = grasp_demo.bag, grasp_demo.dataset
     d = load_demos(ds)
     assert d.dataset.total_episodes == 1
     ep = next(d.dataset.iterate_episodes())
     assert ep.observations.shape == (len(ep.actions) + 1, 63)
     assert len(ep.actions) >= 100 and np.abs(ep.actions).max() <= 1.0
     assert d.initial_states.shape == (1, 72 + 29)
-    assert json.loads((ds / "demos.json").read_text())["bags"] == [str(bag)]
+    assert json.loads((ds / BUILD_INDEX).read_text())["bags"] == [str(bag)]
 
 
-def test_replaying_a_demo_reproduces_it(demo, env):
-    bag, ds = demo
+def test_replaying_a_demo_reproduces_it(grasp_demo):
+    bag, ds = grasp_demo.bag, grasp_demo.dataset
     d = load_demos(ds)
     ep = next(d.dataset.iterate_episodes())
     e = GraspEnv(initial_states=d.initial_states, control_hz=d.env_kwargs["control_hz"], max_steps=len(ep.actions))
@@ -117,9 +105,8 @@ def test_observation_identical_from_bag(env, tmp_path):
     np.testing.assert_array_equal(rec.observations, np.array(seen))
 
 
-def test_sigma_noise_magnitude(demo):
-    _, ds = demo
-    d = load_demos(ds)
+def test_sigma_noise_magnitude(grasp_demo):
+    d = load_demos(grasp_demo.dataset)
     e = GraspEnv(initial_states=d.initial_states, max_steps=5)
     h, base = e.hand, d.initial_states[0]
     qa = 1 + h.act_qposadr

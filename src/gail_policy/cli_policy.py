@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import argparse
 
-from .train_config import GRASP_ENV_ID, BCConfig, GailConfig
+from . import ENV_ID
+from .train_config import BCConfig, GailConfig
 
 DEFAULT_CHECKPOINT = "models/grasp_policy.pt"
 BC_DEFAULTS = BCConfig()
@@ -38,7 +39,7 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
         help="probability of a randomised instead of a demonstrated initial state (env reset option)",
     )
     p.add_argument("--sigma", type=float, default=GAIL_DEFAULTS.sigma, help="initial-state noise during training")
-    p.add_argument("--env", default=GRASP_ENV_ID, help=f"gymnasium id (default {GRASP_ENV_ID})")
+    p.add_argument("--env", default=ENV_ID, help=f"gymnasium id (default {ENV_ID})")
     p.add_argument("--max-episode-steps", type=int, default=None, help="episode length cap (default: the env's)")
     p.add_argument("--seed", type=int, default=0, help="seeds BC, the discriminator, TRPO and the environments")
     p.add_argument("--resume", action="store_true", help="continue from <out>.train.pt (skips BC) up to --gail-iters")

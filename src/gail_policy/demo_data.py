@@ -1,8 +1,9 @@
-"""Read a Minari demonstration dataset into (observation, action, episode) arrays for BC and GAIL.
+"""The one reader of a demonstration dataset: Minari episodes, reset states and env kwargs; flat arrays for BC/GAIL.
 
 Accepts the folder ``hand-retarget demos build --out DIR`` writes (``DIR/demos.json`` naming the dataset id and
 the environment's kwargs, ``DIR/<id>/data`` the Minari data, ``DIR/initial_states.npy`` one reset state per
-episode), a bare Minari dataset directory, or a dataset id under ``MINARI_DATASETS_PATH``.
+episode; :func:`gail_policy.demos.build_dataset` writes them under the names defined here), a bare Minari dataset
+directory, or a dataset id under ``MINARI_DATASETS_PATH``.
 """
 
 from __future__ import annotations
@@ -18,8 +19,20 @@ import minari
 import numpy as np
 from minari import MinariDataset
 
-BUILD_INDEX = "demos.json"  # written by `demos build` (gail_policy.demos): dataset_id, env_kwargs
-INITIAL_STATES = "initial_states.npy"  # written by `demos build`: GraspEnv(initial_states=...), one per episode
+DATASET_ID = "handretarget/grasp-v0"  # the Minari id `demos build` writes by default
+BUILD_INDEX = "demos.json"  # written by `demos build`: dataset_id, bags, steps, env_kwargs, skipped
+INITIAL_STATES_FILE = "initial_states.npy"  # written by `demos build`: GraspEnv(initial_states=...), one per episode
+
+
+@dataclass
+class DemoDataset:
+    """A demonstration dataset as stored: the Minari dataset plus what `demos build` keeps beside it."""
+
+    dataset: MinariDataset
+    data_dir: Path  # the Minari ``data`` directory
+    source: str  # the dataset path or id as given
+    initial_states: np.ndarray | None = None  # (episodes, nstate + n_act): GraspEnv(initial_states=...), if stored
+    env_kwargs: dict[str, Any] = field(default_factory=dict)  # gym.make kwargs the demonstrations were built for
 
 
 @dataclass(frozen=True)
@@ -63,12 +76,32 @@ def hash_dir(path: Path) -> str:
     return h.hexdigest()
 
 
-def load_transitions(spec: str | Path) -> DemoArrays:
-    """All episodes of a Minari dataset; each episode's final observation (after its last action) is dropped."""
+def hash_file(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def load_demos(spec: str | Path) -> DemoDataset:
+    """The dataset at ``spec`` with, for a `demos build` folder, its initial states and env kwargs."""
     data = dataset_dir(spec)
     ds = MinariDataset(data)
+    root, states, kwargs = Path(spec), None, {}
+    if (root / BUILD_INDEX).is_file():
+        kwargs = dict(json.loads((root / BUILD_INDEX).read_text()).get("env_kwargs", {}))
+    if (root / INITIAL_STATES_FILE).is_file():
+        states = np.load(root / INITIAL_STATES_FILE)
+        if len(states) != ds.total_episodes:
+            raise ValueError(
+                f"{root / INITIAL_STATES_FILE}: {len(states)} initial states for {ds.total_episodes} episodes"
+            )
+    return DemoDataset(ds, data, str(spec), states, kwargs)
+
+
+def load_transitions(spec: str | Path) -> DemoArrays:
+    """All episodes of :func:`load_demos`'s dataset; each episode's final observation (after its last action) is
+    dropped."""
+    d = load_demos(spec)
     obs, act, ep = [], [], []
-    for i, e in enumerate(ds.iterate_episodes()):
+    for i, e in enumerate(d.dataset.iterate_episodes()):
         o = np.asarray(e.observations, dtype=np.float32)
         a = np.asarray(e.actions, dtype=np.float32)
         if o.ndim != 2 or a.ndim != 2:
@@ -78,17 +111,9 @@ def load_transitions(spec: str | Path) -> DemoArrays:
         ep.append(np.full(len(a), i, dtype=np.int64))
     if not obs:
         raise ValueError(f"{spec}: the dataset has no episodes")
-    digest = hash_dir(data)
-    root, states, kwargs = Path(spec), None, {}
-    if (root / BUILD_INDEX).is_file():
-        kwargs = dict(json.loads((root / BUILD_INDEX).read_text()).get("env_kwargs", {}))
-    if (root / INITIAL_STATES).is_file():
-        states = np.load(root / INITIAL_STATES)
-        if len(states) != len(obs):
-            raise ValueError(f"{root / INITIAL_STATES}: {len(states)} initial states for {len(obs)} episodes")
-        digest = hashlib.sha256((digest + hash_dir_file(root / INITIAL_STATES)).encode()).hexdigest()
-    return DemoArrays(np.concatenate(obs), np.concatenate(act), np.concatenate(ep), str(spec), digest, states, kwargs)
-
-
-def hash_dir_file(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
+    digest = hash_dir(d.data_dir)
+    if d.initial_states is not None:
+        digest = hashlib.sha256((digest + hash_file(Path(spec) / INITIAL_STATES_FILE)).encode()).hexdigest()
+    return DemoArrays(
+        np.concatenate(obs), np.concatenate(act), np.concatenate(ep), d.source, digest, d.initial_states, d.env_kwargs
+    )

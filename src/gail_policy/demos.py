@@ -8,7 +8,8 @@
   the /sim/state layout (full physics state, then ctrl; docs/contracts.md).
 * :func:`build_dataset` (``hand-retarget demos build``): bags -> (observation, action) per control step with the
   environment's :class:`~gail_policy.observation.Observer` and :class:`~gail_policy.env.ActionCodec`, stored as a
-  Minari dataset plus ``initial_states.npy`` (the env's reset states).
+  Minari dataset plus ``initial_states.npy`` (the env's reset states); read back by
+  :func:`gail_policy.demo_data.load_demos`.
 """
 
 from __future__ import annotations
@@ -48,16 +49,15 @@ from hand_retarget_ros.retarget import RetargetConfig
 from hand_retarget_ros.sim import FULL_STATE
 
 from . import ENV_ID
+from .demo_data import BUILD_INDEX, DATASET_ID, INITIAL_STATES_FILE
 from .env import ActionCodec, GraspEnv, GraspEnvConfig
 from .observation import Observer
 
-DATASET_ID = "handretarget/grasp-v0"
 STATE_TOPIC = "/sim/state"
 INITIAL_STATE_TOPIC = "/sim/initial_state"
 ACTIONS_TOPIC = "/hand_model/actions"
 JOINTS_TOPIC = "/hand_model/joint_states"
 OBJECT_TOPIC = "/object/pose"
-INITIAL_STATES_FILE = "initial_states.npy"
 T0_NS = 1_700_000_000_000_000_000
 
 
@@ -369,7 +369,7 @@ def build_dataset(
             "gail_policy.env.ActionCodec (docs/imitation.md)",
         )
     np.save(out / INITIAL_STATES_FILE, np.stack([e.initial_state for e in episodes]))
-    (out / "demos.json").write_text(
+    (out / BUILD_INDEX).write_text(
         json.dumps(
             {
                 "dataset_id": dataset_id,
@@ -397,19 +397,3 @@ def minari_root(out: Path):
             os.environ.pop("MINARI_DATASETS_PATH", None)
         else:
             os.environ["MINARI_DATASETS_PATH"] = prev
-
-
-@dataclass
-class DemoDataset:
-    dataset: minari.MinariDataset
-    initial_states: np.ndarray  # (N, nstate + n_act): GraspEnv(initial_states=...)
-    env_kwargs: dict
-
-
-def load_demos(out: str | Path, dataset_id: str = DATASET_ID) -> DemoDataset:
-    """The dataset :func:`build_dataset` wrote under ``out``."""
-    out = Path(out)
-    with minari_root(out):
-        ds = minari.load_dataset(dataset_id)
-    info = json.loads((out / "demos.json").read_text())
-    return DemoDataset(ds, np.load(out / INITIAL_STATES_FILE), info["env_kwargs"])

@@ -2,17 +2,19 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
+import gymnasium as gym
 import numpy as np
 
 from hand_retarget_ros.video import EpisodeVideo
 
+from . import ENV_ID
 from .checkpoint import LoadedPolicy
 from .gail import make_env, success_of
-from .train_config import GRASP_ENV_ID
 
 EVAL_SEED_OFFSET = 1_000_003  # evaluation episodes are seeded apart from training's (seed, seed + 1, ...)
 
@@ -27,6 +29,48 @@ class EvalResult:
     mean_lift: float  # m; NaN if the environment reports no "lift" in the final info
     mean_length: float
     seed: int
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """One episode's outcome."""
+
+    success: float | None  # 1.0 / 0.0; None if the environment reports no success flag
+    lift: float | None  # m, the final step's ``info["lift"]``; None if absent
+    ret: float  # the task reward's sum (evaluation only)
+    length: int
+
+
+def rollout(
+    env: gym.Env,
+    act: Callable[[np.ndarray], np.ndarray],
+    seed: int,
+    options: dict | None = None,
+    recorder: Recorder | None = None,
+    label: str = "",
+) -> Rollout:
+    """One episode from ``env.reset(seed=seed, options=options)`` with ``act(obs)`` until it ends."""
+    obs, _ = env.reset(seed=seed, options=options)
+    done, ret, n, info = False, 0.0, 0, {}
+    while not done:
+        obs, r, term, trunc, info = env.step(np.asarray(act(obs)).astype(env.action_space.dtype))
+        ret, n, done = ret + float(r), n + 1, term or trunc
+        if recorder is not None:
+            recorder.add(f"{label}  step {n}")
+    return Rollout(success_of(info), float(info["lift"]) if "lift" in info else None, ret, n)
+
+
+def open_loop(env: gym.Env, actions: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+    """An actor for one :func:`rollout` that ignores the observation and plays ``actions`` (a demonstration's, in
+    the env's convention) in order; past their end it holds the current targets (:class:`GraspEnv`'s codec)."""
+    grasp = env.unwrapped
+    step = iter(np.asarray(actions))
+
+    def act(_obs: np.ndarray) -> np.ndarray:
+        a = next(step, None)
+        return grasp.codec.encode(grasp.target, grasp.target) if a is None else a
+
+    return act
 
 
 def evaluate(
@@ -47,27 +91,20 @@ def evaluate(
     kwargs = dict(policy.meta.env_kwargs)
     if policy.heldout_initial_states is not None:
         kwargs["initial_states"] = policy.heldout_initial_states
-    if video and env_id != GRASP_ENV_ID:
+    if video and env_id != ENV_ID:
         kwargs["render_mode"] = "rgb_array"  # other envs: gymnasium's renderer; the grasp env: EpisodeVideo
     env = make_env(env_id, {"eps": eps, "sigma": sigma}, None, max_episode_steps, **kwargs)
     recorder = Recorder(Path(video), env, fps) if video else None
     successes, returns, lifts, lengths = [], [], [], []
     try:
         for k in range(episodes):
-            obs, _ = env.reset(seed=seed + EVAL_SEED_OFFSET + k)
-            done, ret, n, info = False, 0.0, 0, {}
-            while not done:
-                obs, r, term, trunc, info = env.step(policy.act(obs).astype(env.action_space.dtype))
-                ret, n, done = ret + float(r), n + 1, term or trunc
-                if recorder is not None:
-                    recorder.add(f"episode {k + 1}/{episodes}  step {n}")
-            s = success_of(info)
-            if s is not None:
-                successes.append(s)
-            if "lift" in info:
-                lifts.append(float(info["lift"]))
-            returns.append(ret)
-            lengths.append(n)
+            r = rollout(env, policy.act, seed + EVAL_SEED_OFFSET + k, None, recorder, f"episode {k + 1}/{episodes}")
+            if r.success is not None:
+                successes.append(r.success)
+            if r.lift is not None:
+                lifts.append(r.lift)
+            returns.append(r.ret)
+            lengths.append(r.length)
     finally:
         env.close()
         if recorder is not None:

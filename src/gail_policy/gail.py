@@ -16,7 +16,6 @@ dominates and the second process only competes with it), 1.8 vs 2.2 s on Pendulu
 from __future__ import annotations
 
 import functools
-import importlib
 import math
 import time
 from dataclasses import dataclass, field
@@ -30,10 +29,10 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv,
 from torch import nn
 from tqdm import tqdm
 
+from . import ENV_ID
 from .networks import Discriminator, ObsNorm, PolicyNet
-from .train_config import GRASP_ENV_ID, GailConfig
+from .train_config import GailConfig
 
-GRASP_ENV_MODULE = "gail_policy.env"  # registers GRASP_ENV_ID on import
 SUCCESS_KEYS = ("success", "is_success")  # the grasp env's final-step info key, then sb3's convention
 
 
@@ -41,10 +40,8 @@ def make_env(
     env_id: str, options: dict[str, float], norm: ObsNorm | None, max_episode_steps: int | None, **kwargs: Any
 ) -> gym.Env:
     """One environment: reset options on every reset, observations standardised with ``norm``."""
-    if env_id == GRASP_ENV_ID:
-        importlib.import_module(GRASP_ENV_MODULE)  # MuJoCo scene: loaded only when the grasp env is asked for
-        if max_episode_steps is not None:  # its own episode end judges success (a TimeLimit cut would not)
-            kwargs, max_episode_steps = {**kwargs, "max_steps": max_episode_steps}, None
+    if env_id == ENV_ID and max_episode_steps is not None:  # its own episode end judges success (TimeLimit's not)
+        kwargs, max_episode_steps = {**kwargs, "max_steps": max_episode_steps}, None
     env = gym.make(env_id, max_episode_steps=max_episode_steps, **kwargs)
     env = ResetOptions(env, options)
     return Standardise(env, norm) if norm is not None else env

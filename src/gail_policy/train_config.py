@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from . import ENV_ID
+
 HIDDEN = (1024, 512)  # the paper's generator and discriminator widths
-GRASP_ENV_ID = "HandRetarget/Grasp-v0"
 
 
 @dataclass(frozen=True)
@@ -22,7 +23,7 @@ class BCConfig:
 
 @dataclass(frozen=True)
 class GailConfig:
-    env_id: str = GRASP_ENV_ID
+    env_id: str = ENV_ID
     iterations: int = 300  # the paper's GAIL iterations
     n_envs: int = 2
     vec: str = "dummy"  # "dummy" or "subproc": measured in gail_policy.gail's docstring

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from . import ENV_ID
 from .bc import split_episodes, train_bc, write_bc_curves
 from .checkpoint import PolicyMeta, load_policy, read_checkpoint, save_policy, train_state_path, versions
 from .curves import plot_png, write_csv
@@ -26,7 +27,7 @@ from .demo_data import load_transitions
 from .evaluate import evaluate
 from .gail import GailHistory, GailRun, make_env
 from .networks import ObsNorm, PolicyNet
-from .train_config import GRASP_ENV_ID, BCConfig, GailConfig
+from .train_config import BCConfig, GailConfig
 
 
 def env_meta(env_id: str, max_episode_steps: int | None, env_kwargs: dict) -> tuple[int, int, str, str]:
@@ -196,7 +197,7 @@ def train_policy(a: argparse.Namespace) -> int:
 
 def eval_policy(a: argparse.Namespace) -> int:
     torch.set_num_threads(a.threads)
-    env_id = a.env or str(read_checkpoint(a.checkpoint).get("env_id") or GRASP_ENV_ID)
+    env_id = a.env or str(read_checkpoint(a.checkpoint).get("env_id") or ENV_ID)
     kwargs = dict(read_checkpoint(a.checkpoint).get("env_kwargs", {}))
     obs_dim, act_dim, _, _ = env_meta(env_id, a.max_episode_steps, kwargs)
     pol = load_policy(a.checkpoint, obs_dim, act_dim, which="bc_policy" if a.bc else "policy")

@@ -6,7 +6,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from gail_policy.demos import DATASET_ID, CollectConfig, build_dataset, collect_demos
+from gail_policy.demo_data import DATASET_ID
+from gail_policy.demos import CollectConfig, build_dataset, collect_demos
 from gail_policy.env import GLOBAL_ACTIONS, GraspEnvConfig
 from hand_pose_estimator.noise_registry import NOISE_NAMES, noise_arg
 
