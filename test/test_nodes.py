@@ -26,9 +26,12 @@ from hand_retarget_ros.bag_write import BagWriter
 from hand_retarget_ros.hand_model import HandModel
 from hand_retarget_ros.nodes import LATCHED_QOS
 from hand_retarget_ros.nodes.sim_node import SimNode
+from hand_retarget_ros.retarget import RetargetConfig
 from hand_retarget_ros.scene import SceneConfig
 from hand_retarget_ros.skeleton import CameraExtrinsics
 from ros_helpers import GraphProbe, NodeProcess, random_domain_id, ros_env, wait_until, write_params
+
+DEFAULT_SWARM = RetargetConfig().pso.swarm  # the node default (config/retarget_node.yaml)
 
 HAND = "hands/mpl_right.yaml"
 FRAME = "camera_depth_optical_frame"
@@ -265,7 +268,7 @@ def test_runtime_parameters(graph) -> None:
     ):
         res = g.probe.set_parameters("retarget_node", **params)
         assert not res[0].successful and reason in res[0].reason, res[0].reason
-    assert g.probe.get_parameters("retarget_node", ["method", "swarm"]) == {"method": "hybrid", "swarm": 25}
+    assert g.probe.get_parameters("retarget_node", ["method", "swarm"]) == {"method": "hybrid", "swarm": DEFAULT_SWARM}
     timer = stream_still_hand(g)
     try:
         res = g.probe.set_parameters("retarget_node", pso_rate_hz=10.0, swarm=10)
@@ -285,7 +288,7 @@ def test_runtime_parameters(graph) -> None:
         assert 20 <= per_skeleton <= 33, per_skeleton  # the 30 Hz stream, not the 10 Hz timer
     finally:
         timer.cancel()
-        g.probe.set_parameters("retarget_node", pso_rate_hz=PSO_RATE, swarm=25, method="hybrid")
+        g.probe.set_parameters("retarget_node", pso_rate_hz=PSO_RATE, swarm=DEFAULT_SWARM, method="hybrid")
     assert g.rt.alive
 
 
