@@ -29,8 +29,6 @@ MODES = ("kinematic", "physics")
 class Evaluator(Protocol):
     def set_state(self, state: np.ndarray) -> None: ...
     def evaluate(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
-    def object_pose(self) -> tuple[np.ndarray, np.ndarray]: ...
-    def task_points(self) -> np.ndarray: ...
 
 
 class KinematicEvaluator:
@@ -96,7 +94,7 @@ class KinematicEvaluator:
                 kin(m, d)
                 copyto(out, xs)
                 po[:3], po[3:] = xpos, xmat
-            self._palm_pose = carried_pose(palm[:, :3], palm[:, 3:].reshape(n, 3, 3), *self._rel)
+            self._carried = carried_pose(palm[:, :3], palm[:, 3:].reshape(n, 3, 3), *self._rel)
         else:
             for row, out in zip(qpos, sites):  # mj_kinematics is 2 us: the loop is the batched form at swarm sizes
                 copyto(q, row)
@@ -104,8 +102,7 @@ class KinematicEvaluator:
                 copyto(out, xs)
         # np.take, not sites[:, ids]: a C-contiguous copy (the fancy-indexed result is a transposed layout,
         # and numpy's reductions downstream would then round differently from the per-particle original)
-        self._tp = np.take(sites, h.task_site_ids_filled, axis=1)
-        return np.take(sites, h.kp_site_ids_filled, axis=1), self._tp
+        return np.take(sites, h.kp_site_ids_filled, axis=1), np.take(sites, h.task_site_ids_filled, axis=1)
 
     def _particle_qpos(self, actions: np.ndarray) -> np.ndarray:
         """(N, nq): the frame's qpos with each particle's actions written in (a reused buffer)."""
@@ -120,17 +117,13 @@ class KinematicEvaluator:
     def evaluate(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         h = self.hand
         kp, tp = self._points(self._particle_qpos(actions))
-        sd = signed_distance(tp, h.object_shape, h.object_size, *self.object_pose())
+        sd = signed_distance(tp, h.object_shape, h.object_size, *self._object_pose())
         return kp, sd
 
-    def task_points(self) -> np.ndarray:
-        """(N, 6, 3) palm and fingertip task points of the last ``evaluate``."""
-        return self._tp
-
-    def object_pose(self) -> tuple[np.ndarray, np.ndarray]:
+    def _object_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """The object's position and rotation matrix the last ``evaluate`` measured against: the frame's, or
         while held (``carry_held``) per particle (N, 3), (N, 3, 3), carried with the palm."""
-        return self._palm_pose if self.held else (self.obj_pos, self.obj_rot)
+        return self._carried if self.held else (self.obj_pos, self.obj_rot)
 
 
 class PhysicsEvaluator(KinematicEvaluator):
@@ -210,13 +203,8 @@ class PhysicsEvaluator(KinematicEvaluator):
         qpos = final[:, 1 : 1 + self.nq]  # FULLPHYSICS layout: time, qpos, qvel, ...
         kp, tp = self._points(qpos)
         a = h.object_qposadr
-        self._obj = qpos[:, a : a + 3].copy(), quat_to_mat(qpos[:, a + 3 : a + 7])
-        sd = signed_distance(tp, h.object_shape, h.object_size, *self._obj)
+        sd = signed_distance(tp, h.object_shape, h.object_size, qpos[:, a : a + 3], quat_to_mat(qpos[:, a + 3 : a + 7]))
         return kp, sd
-
-    def object_pose(self) -> tuple[np.ndarray, np.ndarray]:
-        """Each particle's final object position (N, 3) and rotation (N, 3, 3) of the last ``evaluate``."""
-        return self._obj
 
     def close(self) -> None:
         self.pool.close() if hasattr(self.pool, "close") else None

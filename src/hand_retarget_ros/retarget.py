@@ -119,8 +119,8 @@ class Retargeter:
         self._prev_answer: np.ndarray | None = None
         self.last: np.ndarray | None = None
         self.latch = GraspLatch(self.cfg.release_distance, self.cfg.release_frames)
-        self._groups = ContactGroups(hand)
-        self._contact_data = mujoco.MjData(hand.model)
+        self._groups = ContactGroups(hand) if self.cfg.hold else None
+        self._contact_data = mujoco.MjData(hand.model) if self.cfg.hold else None
         self.holding = False
 
     def _touching(self, state: np.ndarray) -> np.ndarray:
