@@ -31,8 +31,9 @@ $(STAMP): requirements.txt requirements-test.txt setup.py setup.cfg package.xml 
 	mkdir -p $(VENV)/share/ament_index/resource_index/packages $(SHARE)
 	touch $(VENV)/share/ament_index/resource_index/packages/hand_retarget_ros
 	ln -sfn $(CURDIR)/package.xml $(SHARE)/package.xml
-	rm -rf $(SHARE)/config $(SHARE)/launch
+	rm -rf $(SHARE)/config $(SHARE)/launch $(SHARE)/urdf
 	ln -sfn $(CURDIR)/config $(SHARE)/config
+	ln -sfn $(CURDIR)/urdf $(SHARE)/urdf
 	if [ -d launch ]; then ln -sfn $(CURDIR)/launch $(SHARE)/launch; fi
 	touch $@
 

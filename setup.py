@@ -30,6 +30,7 @@ data_files = [
     ('share/ament_index/resource_index/packages', [os.path.join('resource', PACKAGE)]),
     (SHARE, ['package.xml']),
     *tree('config', os.path.join(SHARE, 'config')),
+    *tree('urdf', os.path.join(SHARE, 'urdf')),
 ]
 launch_files = sorted(glob(os.path.join('launch', '*.py')))
 if launch_files:

@@ -193,6 +193,7 @@ def test_colcon_build_installs_ros2_run_layout() -> None:
             "config/fastdds_profile.xml",
             "config/scene.yaml",
             "config/hands/mpl_right.yaml",
+            "urdf/mpl_right.urdf",
             *(f"config/{e}.yaml" for e in CONTRACT_EXECUTABLES),
         ):
             assert (share / rel).is_file(), f"{share / rel} not installed"

@@ -1,4 +1,4 @@
-"""`hand-retarget`: command-line entry point (synth, replay, info, bag recover, demos, play, teleop,
+"""`hand-retarget`: command-line entry point (synth, replay, info, export-urdf, bag recover, demos, play, teleop,
 train-hpe, train-policy, policy eval)."""
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ from .nodes.skeleton_player import main as play_main
 from .pso import PSOConfig
 from .replay import ReplayOptions, replay_bag
 from .retarget import METHODS, RetargetConfig
+from .urdf_export import hand_urdf, write_hand_urdf
 
 RETARGET_DEFAULTS = RetargetConfig()  # argparse defaults of `replay` (each default written once, in the dataclass)
 
@@ -155,6 +156,16 @@ def cmd_info(a: argparse.Namespace) -> int:
     for o in info["objects"]:
         print(f"  {o['name']}/{o['geom']}: {o['type']} size {o['size']}")
     print(f"camera {frame_id}: position {camera.position.tolist()}, quat wxyz {camera.quat_wxyz.round(4).tolist()}")
+    return 0
+
+
+def cmd_export_urdf(a: argparse.Namespace) -> int:
+    hand = HandModel(a.hand)
+    if a.out == "-":
+        sys.stdout.write(hand_urdf(hand))
+        return 0
+    path = write_hand_urdf(hand, a.out)
+    print(f"wrote {path}: URDF of {hand.mapping.name}, {hand.n_act} joints named as in /hand_model/joint_states")
     return 0
 
 
@@ -359,6 +370,17 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--json", action="store_true", help="print as JSON")
     _common(i)
     i.set_defaults(func=cmd_info)
+
+    u = sub.add_parser(
+        "export-urdf",
+        help="write the hand's URDF (joints named as in /hand_model/joint_states, the collision geoms as "
+        "primitives, keypoint sites as links) for robot_state_publisher (docs/urdf.md)",
+    )
+    u.add_argument("out", metavar="OUT.urdf", help="output file (parent folders are created; '-' = stdout)")
+    u.add_argument(
+        "--hand", default=DEFAULT_HAND, help=f"hand-mapping YAML (path, or relative to config/; default {DEFAULT_HAND})"
+    )
+    u.set_defaults(func=cmd_export_urdf)
 
     b = sub.add_parser("bag", help="bag maintenance (recover an unfinished recording)")
     bsub = b.add_subparsers(dest="bag_cmd", required=True)
