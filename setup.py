@@ -58,6 +58,7 @@ setup(
             'skeleton_player = hand_retarget_ros.nodes.skeleton_player:main',
             'camera_node = hand_pose_estimator.nodes.camera_node:main',
             'hpe_node = hand_pose_estimator.nodes.hpe_node:main',
+            'policy_node = gail_policy.nodes.policy_node:main',
         ],
     },
 )

@@ -22,6 +22,8 @@ import torch
 
 from .networks import ObsNorm, PolicyNet
 
+#: the shipped policy (train-policy's default output), in the checkout's models/ beside src/
+SHIPPED_CHECKPOINT = Path(__file__).resolve().parents[2] / "models" / "grasp_policy.pt"
 FORMAT = "hand_retarget_ros.grasp_policy"
 FORMAT_VERSION = 1
 REQUIRED = ("format", "format_version", "obs_dim", "act_dim", "hidden", "obs_mean", "obs_std", "policy")

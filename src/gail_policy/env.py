@@ -14,7 +14,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, replace
 
 import gymnasium as gym
-import mujoco
 import numpy as np
 
 from hand_retarget_ros.config import DEFAULT_HAND, DEFAULT_SCENE, load_scene
@@ -189,11 +188,7 @@ class GraspEnv(gym.Env):
 
     def set_full_state(self, state: np.ndarray) -> None:
         """Restore a /sim/state vector (physics state, then ctrl); the base's previous target is the ctrl."""
-        n = self.sim.nstate
-        mujoco.mj_resetData(self.sim.model, self.sim.data)  # what the state does not hold (warm start) as at a reset
-        self.sim.set_state(state[:n])
-        self.target = np.asarray(state[n:], float).copy()
-        self.sim.data.ctrl[self.hand.act_ids] = self.target
+        self.target = self.sim.set_full_state(state)
 
     def step(self, action):
         self.target = self.codec.decode(action, self.target)

@@ -91,6 +91,26 @@ class Simulator:
         mujoco.mj_setState(self.model, self.data, np.asarray(state, float), FULL_STATE)
         mujoco.mj_forward(self.model, self.data)
 
+    @property
+    def full_state_size(self) -> int:
+        """Length of a /sim/state vector: the physics state, then the hand's ctrl."""
+        return self.nstate + self.hand.n_act
+
+    def set_full_state(self, state: np.ndarray) -> np.ndarray:
+        """Restore a /sim/state vector (``mj_getState(mjSTATE_FULLPHYSICS)``, then the hand's ctrl; docs/contracts.md
+        §2) and return its ctrl; the one restore of the env, the policy node and sim_node's /sim/initial_state."""
+        state = np.asarray(state, float)
+        if state.shape != (self.full_state_size,):
+            raise ValueError(
+                f"a /sim/state vector has {self.full_state_size} values (state({self.nstate}),ctrl({self.hand.n_act})), "
+                f"got shape {state.shape}"
+            )
+        mujoco.mj_resetData(self.model, self.data)  # what the state does not hold (warm start) as at a reset
+        self.set_state(state[: self.nstate])
+        ctrl = state[self.nstate :].copy()
+        self.data.ctrl[self.hand.act_ids] = ctrl
+        return ctrl
+
     # --- observations ---------------------------------------------------------------------------
     def keypoints(self) -> np.ndarray:
         return self.hand.keypoints(self.data)

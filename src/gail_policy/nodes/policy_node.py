@@ -1,0 +1,232 @@
+"""policy_node: the trained grasp policy in the live graph (docs/imitation.md "The policy node").
+
+Each tick at ``rate_hz`` restores the newest ``/sim/state`` into the node's own copy of the grasp environment
+(:meth:`Simulator.set_full_state`, the environment's restore), observes it with the environment's
+:class:`~gail_policy.observation.Observer`, runs the policy (torch, one thread) and publishes the decoded joint targets
+(:class:`~gail_policy.env.ActionCodec`) on ``/hand_model/actions``, as retarget_node does for teleoperation. The
+relative base targets build on the node's previous targets; a new episode (``/sim/episode`` changes, which
+``/sim/reset`` and ``/sim/initial_state`` do) starts them again from the state's ctrl. A stale state stops the
+publishing, so that sim_node's watchdog relaxes the hand.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, Int32
+from std_srvs.srv import Trigger
+
+from hand_retarget_ros import ros_conv as rc
+
+from ..checkpoint import SHIPPED_CHECKPOINT, load_policy, read_checkpoint
+from ..env import GraspEnv
+from . import LATCHED_QOS, LATEST_QOS, ConfigError, LogLimiter, declare, run_node
+
+ACTIONS_TOPIC = "/hand_model/actions"
+STATE_TOPIC = "/sim/state"
+EPISODE_TOPIC = "/sim/episode"
+DEFAULT_SAMPLE_STD = 0.22  # the training's initial exploration std, exp(log_std_init = -1.5); checkpoints hold none
+
+
+class PolicyNode(Node):
+    def __init__(self, **node_kwargs: Any) -> None:
+        """``node_kwargs`` go to ``rclpy.node.Node`` (context, parameter_overrides, ...)."""
+        super().__init__("policy_node", **node_kwargs)
+        checkpoint = declare(
+            self, "checkpoint", "", f"policy checkpoint (train-policy); '' = the shipped {SHIPPED_CHECKPOINT.name}", True
+        )
+        hand_yaml = declare(self, "hand_yaml", "", "hand-mapping YAML; '' = the checkpoint's environment's", True)
+        scene_yaml = declare(self, "scene_yaml", "", "scene YAML; '' = the checkpoint's environment's", True)
+        rate = declare(self, "rate_hz", 0.0, "actions rate (wall clock); 0 = the checkpoint's control rate", True)
+        self.deterministic = declare(
+            self, "deterministic", True, "publish the policy's mean action; false: sample around it (sample_std)"
+        )
+        self.sample_std = declare(
+            self, "sample_std", DEFAULT_SAMPLE_STD, "std of the Gaussian around the mean action (normalised units)"
+        )
+        seed = declare(self, "seed", 0, "seed of the sampled actions", True)
+        self.stale_s = declare(self, "stale_after_s", 0.5, "stop publishing when /sim/state is older than this (s)")
+        self.running = declare(self, "autostart", True, "act from the start; false: wait for ~/start", True)
+        diag_hz = declare(self, "diagnostics_rate_hz", 1.0, "/diagnostics rate", True)
+        for name, v in (("diagnostics_rate_hz", diag_hz), ("stale_after_s", self.stale_s)):
+            if not v > 0:
+                raise ConfigError(f"{name} must be > 0, got {v}")
+        for name, v in (("rate_hz", rate), ("sample_std", self.sample_std)):
+            if not v >= 0:
+                raise ConfigError(f"{name} must be >= 0, got {v}")
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        torch.set_num_threads(1)
+        self.path = Path(checkpoint) if checkpoint else SHIPPED_CHECKPOINT
+        kwargs = dict(read_checkpoint(self.path).get("env_kwargs", {}))
+        kwargs.pop("max_steps", None)  # the episode length is the launcher's; the node acts until stopped
+        if hand_yaml:
+            kwargs["hand"] = hand_yaml
+        if scene_yaml:
+            kwargs["scene"] = scene_yaml
+        if "max_base_step" in kwargs:
+            kwargs["max_base_step"] = tuple(kwargs["max_base_step"])
+        self.env = GraspEnv(**kwargs)
+        self.hand = self.env.hand
+        self.policy = load_policy(self.path, self.env.observer.size, self.hand.n_act)
+        self.rate = rate if rate > 0 else float(self.env.config.control_hz)
+        self.rng = np.random.default_rng(seed)
+        self.errors = LogLimiter(self.get_logger())
+
+        self.state: np.ndarray | None = None
+        self.state_t = 0.0
+        self.stale = False
+        self.episode: int | None = None
+        self.target: np.ndarray | None = None  # previous targets: what the relative base builds on
+        self.steps = 0
+        self.infer_ms = float("nan")
+        self.step_ms = float("nan")
+        self.sent: deque[float] = deque()
+
+        self.pub_actions = self.create_publisher(JointState, ACTIONS_TOPIC, 10)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_subscription(Float64MultiArray, STATE_TOPIC, self._on_state, LATEST_QOS)
+        self.create_subscription(Int32, EPISODE_TOPIC, self._on_episode, LATCHED_QOS)
+        self.create_service(Trigger, "~/start", self._on_start)
+        self.create_service(Trigger, "~/stop", self._on_stop)
+        self.create_timer(1.0 / self.rate, self._tick)
+        self.create_timer(1.0 / diag_hz, self._publish_diagnostics)
+        self.get_logger().info(
+            f"{self.policy.meta.stage} policy {self.path.name} ({self.env.observer.size} observations, "
+            f"{self.hand.n_act} actions, {self.env.config.global_action} base) at {self.rate:g} Hz, "
+            f"{'deterministic' if self.deterministic else f'sampled (std {self.sample_std:g})'}"
+            f"{'' if self.running else ', waiting for ~/start'}"
+        )
+
+    # --- inputs -----------------------------------------------------------------------------------
+    def _on_state(self, msg: Float64MultiArray) -> None:
+        s = rc.float_array_to_numpy(msg)
+        n = self.env.sim.full_state_size
+        if s.shape != (n,):
+            self.errors("size", f"ignoring /sim/state: {s.size} values, expected {n} (another hand or scene?)")
+            return
+        if not np.isfinite(s).all():
+            self.errors("finite", "ignoring /sim/state: non-finite values")
+            return
+        self.state, self.state_t = s, time.monotonic()
+
+    def _on_episode(self, msg: Int32) -> None:
+        if msg.data != self.episode:
+            if self.episode is not None:
+                self.get_logger().info(f"episode {msg.data}: policy state reset")
+            self.episode = int(msg.data)
+            self._new_episode()
+
+    def _new_episode(self) -> None:
+        self.target, self.steps = None, 0
+        self.state = None  # the next state is the new episode's
+
+    def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        if not self.running:
+            self.target = None  # the sim may have relaxed the hand meanwhile: build on its current ctrl
+        self.running = True
+        response.success, response.message = True, f"acting (episode {self.episode})"
+        return response
+
+    def _on_stop(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        self.running = False
+        response.success, response.message = True, f"stopped after {self.steps} steps"
+        return response
+
+    def _on_set_parameters(self, params: list) -> SetParametersResult:
+        for p in params:
+            if p.name == "stale_after_s" and not p.value > 0:
+                return SetParametersResult(successful=False, reason="stale_after_s must be > 0")
+            if p.name == "sample_std" and not p.value >= 0:
+                return SetParametersResult(successful=False, reason="sample_std must be >= 0")
+        for p in params:
+            if p.name == "deterministic":
+                self.deterministic = bool(p.value)
+            elif p.name == "sample_std":
+                self.sample_std = float(p.value)
+            elif p.name == "stale_after_s":
+                self.stale_s = float(p.value)
+        return SetParametersResult(successful=True)
+
+    # --- acting -----------------------------------------------------------------------------------
+    def _state_ok(self, now: float) -> bool:
+        if self.state is None:
+            return False
+        age = now - self.state_t
+        if age > self.stale_s:
+            if not self.stale:
+                self.stale = True
+                self.get_logger().warning(f"/sim/state is {age:.2f} s old (stale_after_s {self.stale_s:g}): not acting")
+            return False
+        if self.stale:
+            self.stale = False
+            self.get_logger().info("/sim/state fresh again: acting")
+        return True
+
+    def act(self, state: np.ndarray) -> np.ndarray:
+        """The joint targets for one /sim/state vector (updates the previous targets)."""
+        t0 = time.perf_counter()
+        ctrl = self.env.sim.set_full_state(state)
+        obs = self.env.observer(self.env.sim.data)
+        t1 = time.perf_counter()
+        a = self.policy.act(obs)
+        self.infer_ms = (time.perf_counter() - t1) * 1e3
+        if not self.deterministic and self.sample_std > 0:
+            a = np.clip(a + self.rng.normal(0.0, self.sample_std, a.shape), -1.0, 1.0)
+        self.target = self.env.codec.decode(a.astype(np.float64), ctrl if self.target is None else self.target)
+        self.step_ms = (time.perf_counter() - t0) * 1e3
+        return self.target
+
+    def _tick(self) -> None:
+        now = time.monotonic()
+        if not self.running or not self._state_ok(now):
+            return
+        target = self.act(self.state)
+        self.pub_actions.publish(rc.joint_state(self.hand.actuator_names, target, self.get_clock().now().nanoseconds))
+        self.steps += 1
+        self.sent.append(now)
+        while self.sent and now - self.sent[0] > 1.0:
+            self.sent.popleft()
+
+    def _publish_diagnostics(self) -> None:
+        now = time.monotonic()
+        while self.sent and now - self.sent[0] > 1.0:
+            self.sent.popleft()
+        state = "waiting" if self.state is None and not self.stale else ("stale" if self.stale else "ok")
+        st = DiagnosticStatus(name="policy_node", hardware_id="policy")
+        st.level = DiagnosticStatus.WARN if self.stale else DiagnosticStatus.OK
+        st.message = f"state {state}, {'acting' if self.running else 'stopped'}, {len(self.sent)} Hz"
+        st.values = [
+            KeyValue(key=k, value=str(v))
+            for k, v in (
+                ("inference_ms", f"{self.infer_ms:.3f}"),
+                ("step_ms", f"{self.step_ms:.3f}"),
+                ("rate_hz", len(self.sent)),
+                ("episode", self.episode),
+                ("steps", self.steps),
+                ("checkpoint", self.path.name),
+                ("state", state),
+                ("running", self.running),
+            )
+        ]
+        arr = DiagnosticArray(header=rc.header(self.get_clock().now().nanoseconds))
+        arr.status = [st]
+        self.pub_diag.publish(arr)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(PolicyNode, "policy_node", args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
