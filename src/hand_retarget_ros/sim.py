@@ -102,7 +102,8 @@ class Simulator:
         state = np.asarray(state, float)
         if state.shape != (self.full_state_size,):
             raise ValueError(
-                f"a /sim/state vector has {self.full_state_size} values (state({self.nstate}),ctrl({self.hand.n_act})), "
+                f"a /sim/state vector has {self.full_state_size} values "
+                f"(state({self.nstate}),ctrl({self.hand.n_act})), "
                 f"got shape {state.shape}"
             )
         mujoco.mj_resetData(self.model, self.data)  # what the state does not hold (warm start) as at a reset

@@ -43,7 +43,11 @@ class PolicyNode(Node):
         """``node_kwargs`` go to ``rclpy.node.Node`` (context, parameter_overrides, ...)."""
         super().__init__("policy_node", **node_kwargs)
         checkpoint = declare(
-            self, "checkpoint", "", f"policy checkpoint (train-policy); '' = the shipped {SHIPPED_CHECKPOINT.name}", True
+            self,
+            "checkpoint",
+            "",
+            f"policy checkpoint (train-policy); '' = the shipped {SHIPPED_CHECKPOINT.name}",
+            True,
         )
         hand_yaml = declare(self, "hand_yaml", "", "hand-mapping YAML; '' = the checkpoint's environment's", True)
         scene_yaml = declare(self, "scene_yaml", "", "scene YAML; '' = the checkpoint's environment's", True)

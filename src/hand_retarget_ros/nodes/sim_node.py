@@ -116,6 +116,7 @@ class SimNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(JointState, "/hand_model/actions", self._on_actions, 10)
         self.create_subscription(PoseStamped, "/object/initial_pose", self._on_initial_pose, LATCHED_QOS)
+        self.create_subscription(Float64MultiArray, "/sim/initial_state", self._on_initial_state, LATCHED_QOS)
         self.create_service(Trigger, "/sim/reset", self._on_reset)
         self.pub_episode.publish(Int32(data=self.episode))
 
@@ -197,6 +198,21 @@ class SimNode(Node):
             self.get_logger().warning(f"/object/initial_pose in frame {msg.header.frame_id!r}: used as world")
         self.init_pos, self.init_quat = pos, quat / np.linalg.norm(quat)
         self._reset("new /object/initial_pose")
+
+    def _on_initial_state(self, msg: Float64MultiArray) -> None:
+        """A new episode from a full state in the /sim/state layout (a demonstration's ``/sim/initial_state``)."""
+        state = rc.float_array_to_numpy(msg)
+        if state.shape != (self.sim.full_state_size,) or not np.isfinite(state).all():
+            self.errors(
+                "initial_state",
+                f"ignoring /sim/initial_state: {state.size} values (finite: {bool(np.isfinite(state).all())}), "
+                f"expected {self.sim.full_state_size} finite",
+            )
+            return
+        self._reset("new /sim/initial_state")
+        self.cmd = self.sim.set_full_state(state)
+        self.init_pos, self.init_quat = self.sim.object_pose()  # a later /sim/reset restarts the object there
+        self.await_first = False  # the state holds the hand already: no snap to the first command
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         self._reset("/sim/reset")

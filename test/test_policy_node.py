@@ -1,0 +1,158 @@
+"""policy_node in real processes over loopback: sim_node + policy_node with the shipped checkpoint, real MuJoCo.
+
+The held-out initial state used for the live episode is ``heldout_initial_states[9]`` of models/grasp_policy.pt:
+offline (``GraspEnv`` with ``reset(options={"demo": 9})``, the deterministic policy, as ``hand-retarget policy eval``
+rolls out) it succeeds with lifting ratio 0.96 and the object 0.44 m up at the end, the largest margin of the 11
+offline successes among the 22 held-out states, so the wall-clock timing of the live graph does not decide it.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, Int32
+from std_srvs.srv import Trigger
+
+from gail_policy.checkpoint import PolicyMeta, load_policy, save_policy
+from gail_policy.networks import ObsNorm, PolicyNet
+from hand_retarget_ros import ros_conv as rc
+from hand_retarget_ros.hand_model import HandModel
+from hand_retarget_ros.metrics import episode_metrics
+from hand_retarget_ros.nodes import LATCHED_QOS, LATEST_QOS
+from hand_retarget_ros.scene import SceneConfig
+from ros_helpers import REPO, GraphProbe, NodeProcess, ros_env, run_node_process, wait_until, write_params
+
+POLICY = "gail_policy.nodes.policy_node"
+SIM = "hand_retarget_ros.nodes.sim_node"
+HELDOUT = 9
+EPISODE_S = 150 / 30  # GraspEnv's max_steps at the control rate
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    return load_policy(REPO / "models" / "grasp_policy.pt")
+
+
+def shipped_names() -> tuple[str, ...]:
+    return tuple(HandModel("hands/mpl_right.yaml", SceneConfig()).actuator_names)
+
+
+@pytest.fixture(scope="module")
+def graph(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("policy_graph")
+    env = ros_env()
+    sim_p = write_params(tmp / "sim.yaml", "sim_node")
+    pol_p = write_params(tmp / "policy.yaml", "policy_node", REPO / "config" / "policy_node.yaml")
+    with (
+        NodeProcess(SIM, env, tmp / "sim.log", sim_p) as sim,
+        NodeProcess(POLICY, env, tmp / "policy.log", pol_p) as policy,
+        GraphProbe(env) as probe,
+    ):
+        actions = probe.collect("/hand_model/actions", JointState)
+        episodes = probe.collect("/sim/episode", Int32, LATCHED_QOS)
+        poses = probe.collect("/object/pose", PoseStamped)
+        contact = probe.collect("/hand_model/contact_distances", Float64MultiArray)
+        diag = probe.collect("/diagnostics", DiagnosticArray)
+        policy.wait_for_output("grasp_policy.pt", timeout=30)
+        actions.wait_for(5, timeout=30)
+        yield dict(
+            sim=sim, policy=policy, probe=probe, actions=actions, episodes=episodes, poses=poses, contact=contact,
+            diag=diag,
+        )  # fmt: skip
+
+
+def test_actions_names_rate_and_stamp(graph, shipped):
+    a = graph["actions"]
+    t0 = time.monotonic()
+    time.sleep(2.0)
+    rate = a.rate(t0, time.monotonic())
+    msg = a.last()
+    assert len(msg.name) == 29 and len(msg.position) == 29
+    assert msg.name == list(shipped_names())
+    assert rc.stamp_to_ns(msg.header.stamp) > 0
+    assert 20.0 < rate < 36.0, f"actions at {rate:.1f} Hz, configured 30 Hz (the checkpoint's control rate)"
+    st = wait_until(
+        lambda: next((s for m in graph["diag"].since(t0) for s in m.status if s.name == "policy_node"), None),
+        5.0,
+        "policy_node diagnostics",
+    )
+    kv = {v.key: v.value for v in st.values}
+    assert kv["checkpoint"] == "grasp_policy.pt" and kv["state"] == "ok"
+    assert float(kv["inference_ms"]) > 0
+
+
+def test_heldout_episode_lifts_live(graph, shipped):
+    probe, episodes = graph["probe"], graph["episodes"]
+    before = episodes.last().data
+    pub = probe.publisher("/sim/initial_state", Float64MultiArray, LATCHED_QOS)
+    probe.wait_for_topic("/sim/initial_state", subscribers=1)
+    pub.publish(rc.float_array(shipped.heldout_initial_states[HELDOUT]))
+    wait_until(lambda: episodes.last().data > before, 5.0, "a new episode from /sim/initial_state")
+    t0 = time.monotonic()
+    graph["sim"].wait_for_output("new /sim/initial_state", timeout=5)
+    time.sleep(EPISODE_S)
+    z = np.array([m.pose.position.z for m in graph["poses"].since(t0)])
+    c = np.array([m.data for m in graph["contact"].since(t0)])
+    n = min(len(z), len(c))
+    assert n > 100, f"only {n} sim frames in {EPISODE_S} s"
+    m = episode_metrics(z[:n], float(z[0]), c[:n])
+    assert m["success"], f"held-out state {HELDOUT} lifts offline but not live: {m}"
+    assert m["max_lift"] > 0.1
+
+
+def test_start_stop(graph):
+    probe, a = graph["probe"], graph["actions"]
+    assert probe.call(Trigger, "/policy_node/stop", Trigger.Request()).success
+    time.sleep(0.3)  # what was in flight
+    t0 = time.monotonic()
+    time.sleep(1.0)
+    assert not a.since(t0), "actions after ~/stop"
+    assert probe.call(Trigger, "/policy_node/start", Trigger.Request()).success
+    t1 = time.monotonic()
+    a.wait_for(5, timeout=5, since=t1)
+    assert graph["policy"].alive and graph["sim"].alive
+
+
+def test_stale_and_malformed_state(tmp_path, shipped):
+    env = ros_env()
+    with (
+        NodeProcess(POLICY, env, tmp_path / "policy.log", None, ["-p", "stale_after_s:=0.3"]) as pol,
+        GraphProbe(env) as probe,
+    ):
+        pol.wait_for_output("grasp_policy.pt", timeout=30)
+        actions = probe.collect("/hand_model/actions", JointState)
+        state = probe.publisher("/sim/state", Float64MultiArray, LATEST_QOS)
+        probe.wait_for_topic("/sim/state", subscribers=1)
+        state.publish(rc.float_array(np.zeros(5)))
+        pol.wait_for_output(r"ignoring /sim/state: 5 values, expected 101", timeout=5)
+        good = rc.float_array(shipped.heldout_initial_states[0])
+        timer = probe.timer(1 / 60, lambda: state.publish(good))
+        actions.wait_for(5, timeout=10)
+        timer.cancel()
+        pol.wait_for_output(r"/sim/state is .* old .*not acting", timeout=5)
+        time.sleep(0.2)
+        t0 = time.monotonic()
+        time.sleep(0.6)
+        assert not actions.since(t0), "actions on a stale state"
+        assert pol.alive
+
+
+def test_bad_checkpoint_exit_2(tmp_path):
+    env = ros_env()
+    missing = tmp_path / "nope.pt"
+    code, out = run_node_process(POLICY, env, tmp_path / "a.log", None, ["-p", f"checkpoint:={missing}"])
+    assert code == 2 and f"policy checkpoint {missing}: no such file" in out and "Traceback" not in out
+    other = save_policy(
+        tmp_path / "other_hand.pt",
+        PolicyMeta(obs_dim=10, act_dim=29, hidden=(8,), env_kwargs={"control_hz": 30.0}),
+        ObsNorm.identity(10),
+        PolicyNet(10, 29, (8,)),
+    )
+    code, out = run_node_process(POLICY, env, tmp_path / "b.log", None, ["-p", f"checkpoint:={other}"])
+    assert code == 2 and "Traceback" not in out
+    assert f"policy checkpoint {other}: observation size 10 but the environment's is 63" in out
