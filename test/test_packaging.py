@@ -20,7 +20,15 @@ REPO = Path(__file__).resolve().parents[1]
 LAUNCH = REPO / "launch" / "teleop.launch.py"
 PACKAGE = "hand_retarget_ros"
 #: docs/live_graph.md: the node executables
-CONTRACT_EXECUTABLES = {"sim_node", "retarget_node", "recorder_node", "skeleton_player", "camera_node", "hpe_node"}
+CONTRACT_EXECUTABLES = {
+    "sim_node",
+    "retarget_node",
+    "recorder_node",
+    "skeleton_player",
+    "camera_node",
+    "hpe_node",
+    "policy_node",
+}
 COLCON_VENV = REPO / ".venv-colcon"
 COLCON_REQUIREMENTS = ["colcon-common-extensions", "setuptools<80"]
 

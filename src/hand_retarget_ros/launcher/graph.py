@@ -173,7 +173,7 @@ GRAPH = Graph(
             "hand_retarget_ros.nodes.sim_node",
             _model_params,
             start=0,
-            stop=5,
+            stop=6,
             inputs=(ACTIONS_TOPIC,),
             recorded=(
                 "/hand_model/joint_states",
@@ -188,7 +188,7 @@ GRAPH = Graph(
             "hand_retarget_ros.nodes.retarget_node",
             _retarget_params,
             start=2,
-            stop=3,
+            stop=4,
             inputs=(SKELETON_TOPIC,),
             recorded=(ACTIONS_TOPIC,),
         ),
@@ -198,7 +198,7 @@ GRAPH = Graph(
             "hand_retarget_ros.nodes.recorder_node",
             _recorder_params,
             start=1,
-            stop=4,
+            stop=5,
             with_record=True,
         ),
         NodeSpec(
@@ -226,10 +226,22 @@ GRAPH = Graph(
             "hand_pose_estimator.nodes.hpe_node",
             _no_params,
             start=3,
-            stop=2,
+            stop=3,
             sources=CAMERA_SOURCES,
             inputs=(DEPTH_TOPIC,),
             recorded=(SKELETON_TOPIC,),
+        ),
+        # the grasp policy in place of camera / HPE / retargeting (launch file policy:=true); the launcher's
+        # --source policy episodes are not wired yet (docs/imitation.md "The policy node")
+        NodeSpec(
+            "policy_node",
+            "gail_policy.nodes.policy_node",
+            _model_params,
+            start=5,
+            stop=2,
+            sources=frozenset({"policy"}),
+            inputs=("/sim/state",),
+            recorded=(ACTIONS_TOPIC,),
         ),
     )
 )
