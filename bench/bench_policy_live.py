@@ -185,6 +185,7 @@ def main() -> int:
                 p.wait(10)
             except subprocess.TimeoutExpired:
                 p.kill()
+        probe.ex.shutdown()  # stop the spin thread before the node goes
         probe.node.destroy_node()
         rclpy.try_shutdown()
 
