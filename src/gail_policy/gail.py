@@ -25,6 +25,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 from sb3_contrib import TRPO
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecEnvWrapper
 from torch import nn
 from tqdm import tqdm
@@ -154,7 +155,7 @@ def make_trpo(cfg: GailConfig, venv: VecEnv) -> TRPO:
     kwargs = dict(
         net_arch=dict(pi=list(cfg.hidden), vf=list(cfg.vf_hidden)), activation_fn=nn.Tanh, log_std_init=cfg.log_std_init
     )
-    return TRPO(
+    model = TRPO(
         "MlpPolicy",
         venv,
         n_steps=cfg.n_steps,
@@ -168,6 +169,9 @@ def make_trpo(cfg: GailConfig, venv: VecEnv) -> TRPO:
         device="cpu",
         verbose=0,
     )
+    # without a logger of its own, every learn() makes an empty /tmp/SB3-<date> folder for sb3's default one
+    model.set_logger(Logger(folder=None, output_formats=[]))
+    return model
 
 
 def actor_layers(model: TRPO) -> list[nn.Linear]:
