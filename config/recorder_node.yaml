@@ -11,6 +11,8 @@ recorder_node:
       - /hand_model/contact_distances
       - /sim/state                # full state + ctrl: the episode start state (docs/imitation.md)
     record_depth: false          # adds /camera/depth/image_raw and /camera/depth/camera_info
+    record_scene: true           # adds /sim/markers, /retarget/target_markers, /hand_pose/markers
+    record_tf: true              # /tf + /tf_static into every bag, from /sim/transforms(_static)
     output_dir: bags             # one bag directory per episode: <bag_prefix>_<YYYYmmdd-HHMMSS>_ep<NNN>
     bag_prefix: teleop
     autostart: true              # false: wait for /recorder/start

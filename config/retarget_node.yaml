@@ -26,4 +26,5 @@ retarget_node:
     skeleton_timeout_s: 0.5           # no skeleton for this long: stop publishing (the sim's watchdog takes over)
     diagnostics_rate_hz: 1.0
     sync: false                       # true: refine once per skeleton in its callback (as replay), timer idle
+    publish_target_markers: true      # /retarget/target_markers: the skeleton as retargeted, in world
     # camera_frame_id / camera_position / camera_quat_wxyz: default from scene_yaml

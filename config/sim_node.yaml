@@ -13,3 +13,5 @@ sim_node:
     render_height: 240
     render_camera: overview
     diagnostics_rate_hz: 1.0
+    marker_rate_hz: 15.0              # /sim/markers: collision geoms of hand, object, table in world; 0 = off
+    tf_rate_hz: 30.0                  # /sim/transforms (+ /tf with tf2_msgs): hand_base_link, object; 0 = off

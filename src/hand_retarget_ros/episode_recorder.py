@@ -80,6 +80,8 @@ class EpisodeRecorder:
         self.closing: list[Episode] = []  # split off, waiting for their last queued messages
         self.episode: int | None = None  # latest /sim/episode value
         self.bags: list[Path] = []  # closed bags, oldest first
+        # (topic, key) -> (msgtype, data, qos): written into the open bag and again at the head of every new one
+        self.latched: dict[tuple[str, str], tuple[str, bytes, list[dict[str, Any]]]] = {}
 
     @property
     def writer(self) -> EpisodeWriter | None:
@@ -124,6 +126,23 @@ class EpisodeRecorder:
         ep.stats.feed(topic, msgtype, data, log_ns)
         if self.closing:
             self.close_caught_up(subscribed)
+
+    def latch(
+        self, topic: str, key: str, msgtype: str, data: bytes, log_ns: int, qos: Sequence[Mapping[str, Any]] = ()
+    ) -> None:
+        """A message every episode bag must hold (e.g. a ``/tf_static`` transform, ``key`` = its child frame):
+        written into the open bag now and at the start of each later bag; a new one replaces the same key's."""
+        self.latched[(topic, key)] = (msgtype, bytes(data), [dict(p) for p in qos])
+        if self.current is not None:
+            self._write_latched(self.current, [(topic, key)], log_ns)
+
+    def _write_latched(self, ep: Episode, keys: Sequence[tuple[str, str]], log_ns: int) -> None:
+        w = ep.writer
+        for topic, key in keys:
+            msgtype, data, qos = self.latched[(topic, key)]
+            if not w.has_topic(topic):
+                w.add_topic(topic, msgtype, qos)
+            w.write(topic, data, log_ns, log_ns)
 
     def flush_tick(self, subscribed: Collection[str]) -> None:
         """Flush the open writers when their interval has passed; close caught-up split-off episodes."""
@@ -179,6 +198,7 @@ class EpisodeRecorder:
         stamp = stamp_ns or time.time_ns()
         self.current = Episode(writer, EpisodeStats(rest_z=self.config.object_rest_z), self.episode, stamp)
         self._write_metadata(self.current, "start", stamp)
+        self._write_latched(self.current, list(self.latched), stamp)
         self.log(f"recording episode {self.episode if self.episode is not None else '?'} into {path}")
         return path
 

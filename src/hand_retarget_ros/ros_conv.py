@@ -9,10 +9,15 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Pose, PoseArray, PoseStamped
+from builtin_interfaces.msg import Duration, Time
+from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, TransformStamped
 from sensor_msgs.msg import Image, JointState
-from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension
+from std_msgs.msg import ColorRGBA, Float64MultiArray, Header, MultiArrayDimension
+from visualization_msgs.msg import Marker, MarkerArray
+
+from .scene_frames import FrameTransform
+from .scene_markers import BOX, CYLINDER, SPHERE, MarkerPrimitives
+from .skeleton import PARENT
 
 NS = 1_000_000_000
 
@@ -116,3 +121,83 @@ def image_to_numpy(msg: Image, dtype: np.dtype | type = np.uint8, channels: int 
     shape = (msg.height, msg.step // (np.dtype(dtype).itemsize * channels))
     a = a.reshape(shape + ((channels,) if channels > 1 else ()))
     return a[:, : msg.width]
+
+
+_MARKER_TYPES = {SPHERE: Marker.SPHERE, BOX: Marker.CUBE, CYLINDER: Marker.CYLINDER}
+
+
+def marker_array(
+    prims: MarkerPrimitives,
+    stamp_ns: int,
+    frame_id: str = "world",
+    ns_prefix: str = "sim",
+    reuse: MarkerArray | None = None,
+) -> MarkerArray:
+    """One ADD marker per primitive: ns ``<ns_prefix>_<group>``, id = the primitive's index (stable per model).
+
+    ``reuse``: an array this function built before for the same layout; only its stamp and poses are rewritten
+    (a third of the time of building 50 markers anew).
+    """
+    if reuse is not None and len(reuse.markers) == len(prims):
+        stamp = ns_to_stamp(stamp_ns)
+        for m, p, q in zip(reuse.markers, prims.pos.tolist(), prims.quat_wxyz.tolist()):
+            m.header.stamp = stamp
+            pos, o = m.pose.position, m.pose.orientation
+            pos.x, pos.y, pos.z = p
+            o.w, o.x, o.y, o.z = q
+        return reuse
+    hdr = header(stamp_ns, frame_id)
+    markers = []
+    types = [_MARKER_TYPES[int(k)] for k in prims.kind]
+    for i, (p, q, s, c) in enumerate(
+        zip(prims.pos.tolist(), prims.quat_wxyz.tolist(), prims.scale.tolist(), prims.rgba.tolist())
+    ):
+        m = Marker(header=hdr, ns=f"{ns_prefix}_{prims.group[i]}", id=i, type=types[i], action=Marker.ADD)
+        pos, o, sc, col = m.pose.position, m.pose.orientation, m.scale, m.color
+        pos.x, pos.y, pos.z = p
+        o.w, o.x, o.y, o.z = q
+        sc.x, sc.y, sc.z = s
+        col.r, col.g, col.b, col.a = c
+        markers.append(m)
+    return MarkerArray(markers=markers)
+
+
+def skeleton_markers(
+    points: np.ndarray,
+    stamp_ns: int,
+    frame_id: str,
+    ns: str,
+    radius: float = 0.007,
+    rgba: Sequence[float] = (1.0, 0.6, 0.1, 1.0),
+    lifetime_s: float = 0.5,
+) -> MarkerArray:
+    """A 21-joint skeleton as a ``SPHERE_LIST`` (``<ns>_joints``, id 0) and its 20 bones as a ``LINE_LIST``
+    (``<ns>_bones``, id 1); an empty ``points`` gives a single ``DELETEALL`` (no hand)."""
+    hdr = header(stamp_ns, frame_id)
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(pts) == 0:
+        return MarkerArray(markers=[Marker(header=hdr, action=Marker.DELETEALL)])
+    life = Duration(sec=int(lifetime_s), nanosec=int(round((lifetime_s % 1.0) * NS)))
+    colour = ColorRGBA(r=float(rgba[0]), g=float(rgba[1]), b=float(rgba[2]), a=float(rgba[3]))
+    as_points = [Point(x=x, y=y, z=z) for x, y, z in pts.tolist()]
+    joints = Marker(header=hdr, ns=f"{ns}_joints", id=0, type=Marker.SPHERE_LIST, action=Marker.ADD, lifetime=life)
+    joints.pose.orientation.w = 1.0
+    joints.scale.x = joints.scale.y = joints.scale.z = 2 * radius
+    joints.color = colour
+    joints.points = as_points
+    bones = Marker(header=hdr, ns=f"{ns}_bones", id=1, type=Marker.LINE_LIST, action=Marker.ADD, lifetime=life)
+    bones.pose.orientation.w = 1.0
+    bones.scale.x = 0.6 * radius
+    bones.color = colour
+    bones.points = [as_points[j] for i in range(1, len(as_points)) for j in (int(PARENT[i]), i)]
+    return MarkerArray(markers=[joints, bones])
+
+
+def transform_stamped(t: FrameTransform, stamp_ns: int | None = None) -> TransformStamped:
+    """geometry_msgs/TransformStamped of a core :class:`~hand_retarget_ros.scene_frames.FrameTransform`."""
+    msg = TransformStamped(header=header(t.stamp_ns if stamp_ns is None else stamp_ns, t.parent))
+    msg.child_frame_id = t.child
+    tr, r = msg.transform.translation, msg.transform.rotation
+    tr.x, tr.y, tr.z = (float(v) for v in t.translation)
+    r.w, r.x, r.y, r.z = (float(v) for v in t.quat_wxyz)
+    return msg

@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import TransformStamped
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.node import Node
@@ -37,12 +38,14 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_msgs.msg import Int32
 from std_srvs.srv import Trigger
 
+from hand_retarget_ros.bag_types import TYPESTORE
 from hand_retarget_ros.config import load_scene
 from hand_retarget_ros.episode_metadata import EPISODE_METADATA_TOPIC
 from hand_retarget_ros.episode_recorder import EpisodeRecorder, RecorderConfig
 from hand_retarget_ros.episode_writer import EpisodeWriter, RecordingError, qos_profile_dict
+from hand_retarget_ros.scene_frames import TF_MESSAGE, TRANSFORM_STAMPED, transform_stamped_to_tf_cdr
 
-from . import LATCHED_QOS, ConfigError, declare, run_node
+from . import LATCHED_QOS, ConfigError, LogLimiter, declare, run_node
 
 NODE_NAME = "recorder_node"
 DEFAULT_TOPICS = [
@@ -55,6 +58,12 @@ DEFAULT_TOPICS = [
     "/sim/state",  # full state + ctrl: the episode's start state, to reproduce it (gail_policy.demos)
 ]
 DEPTH_TOPICS = ["/camera/depth/image_raw", "/camera/depth/camera_info"]
+#: the scene in `world` for Foxglove / RViz (docs/contracts.md §2): record_scene adds them to `topics`
+SCENE_TOPICS = ["/sim/markers", "/retarget/target_markers", "/hand_pose/markers"]
+#: sim_node's frames as geometry_msgs/TransformStamped (no tf2_msgs needed): record_tf writes them as /tf, /tf_static
+TRANSFORM_TOPICS = ("/sim/transforms", "/sim/transforms_static")
+TF_QOS = qos_profile_dict(depth=100)
+TF_STATIC_QOS = qos_profile_dict(durability="transient_local", depth=1)
 
 
 def _msg_class(msgtype: str) -> Any:
@@ -179,8 +188,20 @@ class RecorderNode(Node):
         self.metadata_topic = declare(
             self, "metadata_topic", EPISODE_METADATA_TOPIC, "std_msgs/String JSON episode metadata topic (in the bag)"
         )
+        record_scene = declare(
+            self, "record_scene", True, "also record /sim/markers, /retarget/target_markers and /hand_pose/markers"
+        )
+        record_tf = declare(
+            self,
+            "record_tf",
+            True,
+            "write /tf and /tf_static (tf2_msgs/TFMessage) into every bag, from sim_node's /sim/transforms "
+            "and /sim/transforms_static",
+        )
         if record_depth:
             topics += [t for t in DEPTH_TOPICS if t not in topics]
+        if record_scene:
+            topics += [t for t in SCENE_TOPICS if t not in topics]
         self.topics = list(dict.fromkeys(t for t in topics if t))
         if not self.topics:
             raise ConfigError("topics is empty: nothing to record")
@@ -232,9 +253,12 @@ class RecorderNode(Node):
         self._window = {"messages": 0, "max_lag_ms": 0.0}
         self.create_timer(1.0, self._publish_diagnostics)
         self.create_timer(0.25, self._poll_params)
+        self.errors = LogLimiter(self.get_logger())
+        if record_tf:
+            self._start_tf()
         self._discover()
         self.get_logger().info(
-            f"recording {', '.join(self.topics)} into {self.output_dir}/ "
+            f"recording {', '.join(self.topics)}{', /tf, /tf_static' if record_tf else ''} into {self.output_dir}/ "
             f"(autostart {autostart}, split on {episode_topic} {self.split})"
         )
         if autostart:
@@ -332,6 +356,42 @@ class RecorderNode(Node):
             sub = self._subs.pop(topic, None)
             if sub is not None:
                 self.destroy_subscription(sub)
+
+    # -- frames: /tf and /tf_static built from sim_node's TransformStamped topics ------------------------
+
+    def _start_tf(self) -> None:
+        depth = int(self.depth)
+        dynamic = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
+        static = QoSProfile(
+            depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+        )
+        self.create_subscription(TransformStamped, TRANSFORM_TOPICS[0], self._on_transform, dynamic, raw=True)
+        self.create_subscription(TransformStamped, TRANSFORM_TOPICS[1], self._on_static_transform, static, raw=True)
+
+    @staticmethod
+    def _times(info: Any) -> tuple[int, int]:
+        now = time.time_ns()
+        if not isinstance(info, dict):
+            return now, now
+        log_ns = int(info.get("received_timestamp") or now)
+        return log_ns, int(info.get("source_timestamp") or log_ns)
+
+    def _on_transform(self, data: bytes, info: Any) -> None:
+        log_ns, pub_ns = self._times(info)
+        try:
+            tf = transform_stamped_to_tf_cdr(data)
+            self.rec.record("/tf", TF_MESSAGE, tf, log_ns, pub_ns, lambda: [TF_QOS], self._subs)
+        except Exception as e:  # noqa: BLE001 - a bad message must not stop the recording
+            self.errors("tf", f"cannot record /tf: {e}")
+
+    def _on_static_transform(self, data: bytes, info: Any) -> None:
+        log_ns, _ = self._times(info)
+        try:
+            tf = transform_stamped_to_tf_cdr(data)
+            child = TYPESTORE.deserialize_cdr(bytes(data), TRANSFORM_STAMPED).child_frame_id
+            self.rec.latch("/tf_static", child, TF_MESSAGE, tf, log_ns, [TF_STATIC_QOS])
+        except Exception as e:  # noqa: BLE001 - a bad message must not stop the recording
+            self.errors("tf_static", f"cannot record /tf_static: {e}")
 
     def _offered_qos(self, topic: str) -> list[dict[str, Any]]:
         if topic not in self._qos:  # a message came before the discovery tick saw its publisher

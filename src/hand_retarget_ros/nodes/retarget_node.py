@@ -24,6 +24,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from visualization_msgs.msg import MarkerArray
 
 from .. import ros_conv as rc
 from .. import skeleton as sk
@@ -230,6 +231,7 @@ class RetargetNode(Node):
 
         self.pub = self.create_publisher(JointState, "/hand_model/actions", 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._start_target_markers()
         # depth 1: when the PSO keeps the node busy, IK the newest skeleton, not a queue of stale ones
         self.create_subscription(PoseArray, "/hand_pose/skeleton", self._on_skeleton, LATEST_QOS)
         self.create_subscription(Float64MultiArray, "/sim/state", self._on_state, LATEST_QOS)
@@ -301,17 +303,18 @@ class RetargetNode(Node):
         if err is not None:  # a malformed message does not keep the stream alive
             self.errors(err, f"skipping /hand_pose/skeleton (stamp {stamp}): {err}")
             return
-        self.last_msg_t = now
-        self.skel_times.append(now)
         frame = msg.header.frame_id
-        if frame not in WORLD_FRAMES and frame != self.p["camera_frame_id"]:
+        if frame not in WORLD_FRAMES and frame != self.p["camera_frame_id"]:  # not transformed: rejected
             self.errors(
                 f"frame {frame}",
-                f"/hand_pose/skeleton in frame {frame!r}: neither a world frame nor "
-                f"camera_frame_id {self.p['camera_frame_id']!r}; applying the camera->world transform",
-                "warning",
+                f"rejecting /hand_pose/skeleton (stamp {stamp}) in frame {frame!r}: neither a world frame "
+                f"{'/'.join(WORLD_FRAMES)} nor camera_frame_id {self.p['camera_frame_id']!r}",
             )
+            return
+        self.last_msg_t = now
+        self.skel_times.append(now)
         x = pts if frame in WORLD_FRAMES else self.camera.to_world(pts)
+        self._publish_target_markers(x, stamp)
         t0 = time.perf_counter()
         try:
             target = self.rt.prepare(x)
@@ -324,6 +327,21 @@ class RetargetNode(Node):
         self.last_stamp = stamp
         if self.p["method"] == "ik" or self.p["sync"]:
             self._refine(stamp)
+
+    # --- the target in the world (docs/contracts.md §2) ---------------------------------------------
+    def _start_target_markers(self) -> None:
+        on = declare(
+            self,
+            "publish_target_markers",
+            True,
+            "publish /retarget/target_markers: each skeleton as retargeted, in world (after camera->world)",
+            True,
+        )
+        self.pub_target = self.create_publisher(MarkerArray, "/retarget/target_markers", 10) if on else None
+
+    def _publish_target_markers(self, x: np.ndarray, stamp: int) -> None:
+        if self.pub_target is not None:
+            self.pub_target.publish(rc.skeleton_markers(x, stamp, "world", "target", rgba=(0.1, 0.8, 0.3, 1.0)))
 
     # --- PSO loop ---------------------------------------------------------------------------------
     def _pso_tick(self) -> None:

@@ -32,19 +32,35 @@ except Exception as _e:  # noqa: BLE001
 
 import numpy as np  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
-from geometry_msgs.msg import PoseArray, PoseStamped  # noqa: E402
+from geometry_msgs.msg import PoseArray, PoseStamped, TransformStamped  # noqa: E402
 from rcl_interfaces.msg import SetParametersResult  # noqa: E402
 from rclpy.node import Node  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import Image, JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray, Int32  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
+from visualization_msgs.msg import MarkerArray  # noqa: E402
+
+try:  # live /tf and /tf_static only where tf2_msgs is installed (any ROS install; not the pip-only venv)
+    from tf2_msgs.msg import TFMessage
+except ImportError:
+    TFMessage = None
 
 from .. import ros_conv as rc  # noqa: E402
 from ..config import DEFAULT_HAND, DEFAULT_SCENE, load_scene  # noqa: E402
 from ..hand_model import HandModel  # noqa: E402
+from ..scene_frames import camera_transform, hand_base_body, scene_transforms  # noqa: E402
+from ..scene_markers import SceneMarkers  # noqa: E402
 from ..sim import Simulator  # noqa: E402
 from ..skeleton import WORLD_FRAMES  # noqa: E402
 from . import LATCHED_QOS, LATEST_QOS, ConfigError, LogLimiter, declare, run_node  # noqa: E402
+
+#: /sim/transforms_static: every static transform reaches a late subscriber (a recorder started later)
+STATIC_TRANSFORMS_QOS = QoSProfile(
+    depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
+#: /tf as tf2_ros publishes it
+TF_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 
 CONTACT_LABEL = "palm,thumb,index,middle,ring,pinky"
 MAX_CATCH_UP_S = 0.1  # physics skipped rather than run faster than real time after a stall
@@ -78,6 +94,12 @@ class SimNode(Node):
         height = declare(self, "render_height", 240, "offscreen image height (px)", True)
         self.render_camera = declare(self, "render_camera", "overview", "MuJoCo camera to render", True)
         diag_hz = declare(self, "diagnostics_rate_hz", 1.0, "/diagnostics rate", True)
+        marker_hz = declare(
+            self, "marker_rate_hz", 15.0, "/sim/markers rate (collision geoms of hand, object, table); 0 = off", True
+        )
+        tf_hz = declare(
+            self, "tf_rate_hz", 30.0, "/sim/transforms (and /tf) rate: hand base and object frames; 0 = off", True
+        )
         for name, v in (("publish_rate_hz", rate), ("diagnostics_rate_hz", diag_hz)):
             if not v > 0:
                 raise ConfigError(f"{name} must be > 0, got {v}")
@@ -85,6 +107,8 @@ class SimNode(Node):
             ("physics_dt", physics_dt),
             ("render_rate_hz", render_hz),
             ("watchdog_timeout_s", self.watchdog_s),
+            ("marker_rate_hz", marker_hz),
+            ("tf_rate_hz", tf_hz),
         ):
             if not v >= 0:
                 raise ConfigError(f"{name} must be >= 0, got {v}")
@@ -125,6 +149,7 @@ class SimNode(Node):
         self.sim_time = 0.0
         self.create_timer(1.0 / rate, self._tick)
         self.create_timer(1.0 / diag_hz, self._publish_diagnostics)
+        self._start_scene_outputs(load_scene(scene_yaml), marker_hz, tf_hz)
         self.renderer = None
         if render_hz > 0:
             self._start_renderer(width, height, render_hz)
@@ -295,6 +320,46 @@ class SimNode(Node):
         arr = DiagnosticArray(header=rc.header(self.get_clock().now().nanoseconds))
         arr.status = [st]
         self.pub_diag.publish(arr)
+
+    # --- scene display: markers and frames (docs/contracts.md §2, §3) ---------------------------------
+    def _start_scene_outputs(self, setup: Any, marker_hz: float, tf_hz: float) -> None:
+        """/sim/markers, /sim/transforms(_static) and, with tf2_msgs, /tf and /tf_static."""
+        self.scene_markers = SceneMarkers(self.hand.model, self.hand.object_body)
+        self.base_body = hand_base_body(self.hand)
+        self.pub_tf = self.pub_tf_static = None
+        if TFMessage is not None:
+            self.pub_tf = self.create_publisher(TFMessage, "/tf", TF_QOS)
+            self.pub_tf_static = self.create_publisher(TFMessage, "/tf_static", LATCHED_QOS)
+        else:
+            self.get_logger().info(
+                "tf2_msgs not importable: no live /tf, /tf_static (frames on /sim/transforms, /sim/transforms_static)"
+            )
+        static = camera_transform(setup.camera, setup.camera_frame_id, self.get_clock().now().nanoseconds)
+        msg = rc.transform_stamped(static)
+        self.create_publisher(TransformStamped, "/sim/transforms_static", STATIC_TRANSFORMS_QOS).publish(msg)
+        if self.pub_tf_static is not None:
+            self.pub_tf_static.publish(TFMessage(transforms=[msg]))
+        self.marker_msg = None  # built once, then only stamps and poses change
+        if marker_hz > 0:
+            self.pub_markers = self.create_publisher(MarkerArray, "/sim/markers", 10)
+            self.create_timer(1.0 / marker_hz, self._publish_markers)
+        if tf_hz > 0:
+            self.pub_transforms = self.create_publisher(TransformStamped, "/sim/transforms", 20)
+            self.create_timer(1.0 / tf_hz, self._publish_transforms)
+
+    def _publish_markers(self) -> None:
+        prims = self.scene_markers.primitives(self.sim.data)
+        stamp = self.get_clock().now().nanoseconds
+        self.marker_msg = rc.marker_array(prims, stamp, self.frame_id, reuse=self.marker_msg)
+        self.pub_markers.publish(self.marker_msg)
+
+    def _publish_transforms(self) -> None:
+        stamp = self.get_clock().now().nanoseconds
+        msgs = [rc.transform_stamped(t) for t in scene_transforms(self.hand, self.sim.data, stamp, self.base_body)]
+        for m in msgs:
+            self.pub_transforms.publish(m)
+        if self.pub_tf is not None:
+            self.pub_tf.publish(TFMessage(transforms=msgs))
 
     # --- optional offscreen camera ----------------------------------------------------------------
     def _start_renderer(self, width: int, height: int, rate: float) -> None:
