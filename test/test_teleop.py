@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from scipy.spatial.transform import Rotation
 
 pytest.importorskip("rclpy")
 
@@ -42,6 +43,7 @@ RECORDED = [
     "/hand_model/contact_distances",
     "/sim/state",
 ]
+SCENE = {"/tf", "/tf_static", "/sim/markers", "/retarget/target_markers", "/hand_pose/markers"}
 PSO_RATE = yaml.safe_load((CONFIG / "retarget_node.yaml").read_text())["retarget_node"]["ros__parameters"][
     "pso_rate_hz"
 ]
@@ -113,7 +115,8 @@ def test_teleop_records_the_live_graph(tmp_path: Path) -> None:
     assert bag.name.endswith("_ep001") and (bag / "metadata.yaml").exists()
     rb, mc = read_with_rosbags(bag), read_with_mcap_ros2(bag_mcap(bag))
     for got in (rb, mc):
-        assert set(got) == set(RECORDED) | {"/episode/metadata"}, sorted(got)
+        # no HPE in the skeleton path: no /hand_pose/markers
+        assert set(got) == set(RECORDED) | SCENE - {"/hand_pose/markers"} | {"/episode/metadata"}, sorted(got)
         assert len(got["/hand_model/actions"]) == len(rb["/hand_model/actions"])
         assert [json.loads(m.data)["phase"] for _, m in got["/episode/metadata"]] == ["start", "stop"]
     counts = {t: len(v) for t, v in rb.items()}
@@ -208,7 +211,24 @@ def test_teleop_closed_loop_camera_hpe_retarget_sim(tmp_path: Path) -> None:
 
     (bag,) = [Path(b) for b in summary["bags"]]
     rb = read_with_rosbags(bag)
-    assert set(rb) == set(RECORDED) | {"/hand_pose/skeleton_gt", "/episode/metadata"}, sorted(rb)
+    assert set(rb) == set(RECORDED) | SCENE | {"/hand_pose/skeleton_gt", "/episode/metadata"}, sorted(rb)
+    # the bag carries its frames: the HPE skeleton (camera frame) moved into world by the bag's /tf_static lands
+    # on the simulated hand's keypoints (the retargeting's own fit + the HPE error + a frame of lag)
+    (cam,) = [t for _, m in rb["/tf_static"] for t in m.transforms]
+    assert (cam.header.frame_id, cam.child_frame_id) == ("world", "camera_depth_optical_frame")
+    assert {t.child_frame_id for _, m in rb["/tf"] for t in m.transforms} == {"hand_base_link", "object"}
+    q, tr = cam.transform.rotation, cam.transform.translation
+    rot = Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
+    kp_t = [t for t, _ in rb["/hand_model/keypoints"]]
+    errs = []
+    for t, m in rb["/hand_pose/skeleton"]:
+        if len(m.poses) == 21:
+            w = np.array([[p.position.x, p.position.y, p.position.z] for p in m.poses]) @ rot.T + [tr.x, tr.y, tr.z]
+            kp = rb["/hand_model/keypoints"][max(0, int(np.searchsorted(kp_t, t)) - 1)][1]
+            errs.append(np.linalg.norm(w - [[p.position.x, p.position.y, p.position.z] for p in kp.poses], axis=1))
+    err = np.median(np.concatenate(errs))
+    print(f"HPE skeleton through the bag's TF vs the sim's keypoints: median {1e3 * err:.1f} mm")
+    assert len(errs) >= 30 and err < 0.04, err
     gt = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in rb["/hand_pose/skeleton_gt"]}
     est = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in rb["/hand_pose/skeleton"]}
     assert len(est) >= 30 and len(est & gt) >= 0.9 * len(est)  # each HPE output carries its image's stamp
