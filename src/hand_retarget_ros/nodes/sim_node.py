@@ -47,7 +47,7 @@ except ImportError:
     TFMessage = None
 
 from .. import ros_conv as rc  # noqa: E402
-from ..config import DEFAULT_HAND, DEFAULT_SCENE, load_scene  # noqa: E402
+from ..config import DEFAULT_HAND, DEFAULT_SCENE, SceneSetup, load_scene  # noqa: E402
 from ..hand_model import HandModel  # noqa: E402
 from ..scene_frames import camera_transform, hand_base_body, scene_transforms  # noqa: E402
 from ..scene_markers import SceneMarkers  # noqa: E402
@@ -322,7 +322,7 @@ class SimNode(Node):
         self.pub_diag.publish(arr)
 
     # --- scene display: markers and frames (docs/contracts.md §2, §3) ---------------------------------
-    def _start_scene_outputs(self, setup: Any, marker_hz: float, tf_hz: float) -> None:
+    def _start_scene_outputs(self, setup: SceneSetup, marker_hz: float, tf_hz: float) -> None:
         """/sim/markers, /sim/transforms(_static) and, with tf2_msgs, /tf and /tf_static."""
         self.scene_markers = SceneMarkers(self.hand.model, self.hand.object_body)
         self.base_body = hand_base_body(self.hand)
