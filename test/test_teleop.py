@@ -213,22 +213,30 @@ def test_teleop_closed_loop_camera_hpe_retarget_sim(tmp_path: Path) -> None:
     rb = read_with_rosbags(bag)
     assert set(rb) == set(RECORDED) | SCENE | {"/hand_pose/skeleton_gt", "/episode/metadata"}, sorted(rb)
     # the bag carries its frames: the HPE skeleton (camera frame) moved into world by the bag's /tf_static lands
-    # on the simulated hand's keypoints (the retargeting's own fit + the HPE error + a frame of lag)
+    # on the simulated hand's keypoints a moment later (the retargeting's fit + the HPE error; the hand follows
+    # with the graph's latency, so each skeleton is compared with the best keypoints of the next 0.6 s). A wrong
+    # or missing transform is off by the camera's 0.6 m.
     (cam,) = [t for _, m in rb["/tf_static"] for t in m.transforms]
     assert (cam.header.frame_id, cam.child_frame_id) == ("world", "camera_depth_optical_frame")
     assert {t.child_frame_id for _, m in rb["/tf"] for t in m.transforms} == {"hand_base_link", "object"}
     q, tr = cam.transform.rotation, cam.transform.translation
     rot = Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
-    kp_t = [t for t, _ in rb["/hand_model/keypoints"]]
+    kp_t = np.array([t for t, _ in rb["/hand_model/keypoints"]])
+    kps = np.array(
+        [[[p.position.x, p.position.y, p.position.z] for p in m.poses] for _, m in rb["/hand_model/keypoints"]]
+    )
     errs = []
     for t, m in rb["/hand_pose/skeleton"]:
         if len(m.poses) == 21:
             w = np.array([[p.position.x, p.position.y, p.position.z] for p in m.poses]) @ rot.T + [tr.x, tr.y, tr.z]
-            kp = rb["/hand_model/keypoints"][max(0, int(np.searchsorted(kp_t, t)) - 1)][1]
-            errs.append(np.linalg.norm(w - [[p.position.x, p.position.y, p.position.z] for p in kp.poses], axis=1))
-    err = np.median(np.concatenate(errs))
-    print(f"HPE skeleton through the bag's TF vs the sim's keypoints: median {1e3 * err:.1f} mm")
-    assert len(errs) >= 30 and err < 0.04, err
+            near = kps[(kp_t >= t) & (kp_t <= t + 600_000_000)]
+            if len(near):
+                errs.append(np.linalg.norm(near - w, axis=2).mean(axis=1).min())
+    err = float(np.median(errs))
+    print(
+        f"HPE skeleton through the bag's TF vs the sim's keypoints (best of the next 0.6 s): median {1e3 * err:.1f} mm"
+    )
+    assert len(errs) >= 30 and err < 0.03, err
     gt = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in rb["/hand_pose/skeleton_gt"]}
     est = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in rb["/hand_pose/skeleton"]}
     assert len(est) >= 30 and len(est & gt) >= 0.9 * len(est)  # each HPE output carries its image's stamp
