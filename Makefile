@@ -10,7 +10,7 @@ SHARE := $(VENV)/share/hand_retarget_ros
 # (the ros-jazzy-* wheels and our own data_files install there); DDS discovery stays on loopback.
 RUN_ENV := AMENT_PREFIX_PATH=$(CURDIR)/$(VENV) ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 
-.PHONY: all venv demo lint test bench bench-deps clean distclean
+.PHONY: all venv lock demo lint test bench bench-deps clean distclean
 
 all: test
 
@@ -19,14 +19,19 @@ venv: $(STAMP)
 $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
 
-# torch goes first (a CPU build is pinned) so nothing later pulls in another build.
+# Installs are pinned by requirements.lock (a constraints file: the exact versions `make test` passed with;
+# `make lock` rewrites it from .venv). torch goes first so that nothing later pulls in another build (the
+# CPU build where the index has it). requirements-ros.txt holds the ros-jazzy-* wheels (no ROS install here).
 # An editable install (PEP 660) skips setup.py's data_files, so the ament index marker and the
 # share/ files are linked into the venv by hand, as `colcon build --symlink-install` would do:
 # get_package_share_directory('hand_retarget_ros') then sees the live config/ of this checkout.
-# The stamp makes this a no-op until a requirement, setup.py, setup.cfg or package.xml changes.
-$(STAMP): requirements.txt requirements-test.txt setup.py setup.cfg package.xml | $(VENV)/bin/python
-	$(PIP) install torch==2.13.0
-	$(PIP) install -r requirements.txt -r requirements-test.txt
+# The stamp makes this a no-op until a requirement, the lock, setup.py, setup.cfg or package.xml changes.
+REQUIREMENTS := requirements.txt requirements-ros.txt requirements-test.txt
+LOCK := requirements.lock
+
+$(STAMP): $(REQUIREMENTS) $(LOCK) setup.py setup.cfg package.xml | $(VENV)/bin/python
+	$(PIP) install -c $(LOCK) torch
+	$(PIP) install -c $(LOCK) $(addprefix -r ,$(REQUIREMENTS))
 	$(PIP) install -e . --no-deps
 	mkdir -p $(VENV)/share/ament_index/resource_index/packages $(SHARE)
 	touch $(VENV)/share/ament_index/resource_index/packages/hand_retarget_ros
@@ -35,6 +40,14 @@ $(STAMP): requirements.txt requirements-test.txt setup.py setup.cfg package.xml 
 	ln -sfn $(CURDIR)/config $(SHARE)/config
 	if [ -d launch ]; then ln -sfn $(CURDIR)/launch $(SHARE)/launch; fi
 	touch $@
+
+# Rewrites requirements.lock from what .venv has installed now: the closure of the requirement files, read from
+# the installed metadata (no network; requirements-bench.txt's only where `make bench-deps` installed them).
+# To move to newer versions: upgrade them in .venv (e.g. `.venv/bin/pip install -U -r requirements.txt`),
+# run `make test`, then `make lock`, and commit the lock.
+lock: | $(VENV)/bin/python
+	$(VENV)/bin/python scripts/lock.py -o $(LOCK) $(REQUIREMENTS) --optional requirements-bench.txt
+	if [ -f $(STAMP) ]; then touch $(STAMP); fi
 
 demo: venv
 	$(RUN_ENV) scripts/demo.sh
@@ -49,9 +62,10 @@ lint: venv
 test: venv lint
 	$(RUN_ENV) MUJOCO_GL=egl $(VENV)/bin/python -m pytest -q test
 
-# benchmark-only extras (dex-retargeting for bench/bench_ik.py); the torch pin in the file keeps the CPU build
+# benchmark-only extras (dex-retargeting for bench/bench_ik.py); the torch pin in the file keeps the CPU build,
+# the lock the versions the benchmarks ran with
 bench-deps: venv
-	$(PIP) install -r requirements-bench.txt
+	$(PIP) install -c $(LOCK) -r requirements-bench.txt
 	$(PIP) check
 
 bench: venv bench-deps
