@@ -42,11 +42,16 @@ $(STAMP): $(REQUIREMENTS) $(LOCK) setup.py setup.cfg package.xml | $(VENV)/bin/p
 	touch $@
 
 # Rewrites requirements.lock from what .venv has installed now: the closure of the requirement files, read from
-# the installed metadata (no network; requirements-bench.txt's only where `make bench-deps` installed them).
+# the installed metadata. The benchmark extras are installed first (as `make bench-deps` does, from pip's usual
+# index; nothing else is fetched) so that they are pinned too. Not through the stamp: a requirement file changed
+# on purpose is locked as installed.
 # To move to newer versions: upgrade them in .venv (e.g. `.venv/bin/pip install -U -r requirements.txt`),
 # run `make test`, then `make lock`, and commit the lock.
+LOCKED := $(REQUIREMENTS) requirements-bench.txt
+
 lock: | $(VENV)/bin/python
-	$(VENV)/bin/python scripts/lock.py -o $(LOCK) $(REQUIREMENTS) --optional requirements-bench.txt
+	$(PIP) install -r requirements-bench.txt
+	$(VENV)/bin/python scripts/lock.py -o $(LOCK) $(LOCKED)
 	if [ -f $(STAMP) ]; then touch $(STAMP); fi
 
 demo: venv

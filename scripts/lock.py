@@ -2,8 +2,7 @@
 
 Run with the interpreter of the environment the tests passed in (``make lock`` uses ``.venv/bin/python``)::
 
-    python scripts/lock.py -o requirements.lock requirements.txt requirements-ros.txt requirements-test.txt \
-        --optional requirements-bench.txt
+    python scripts/lock.py -o requirements.lock requirements.txt requirements-ros.txt requirements-test.txt ...
 
 The closure is walked over the installed distributions' metadata (``Requires-Dist``, with the requested extras
 and this interpreter's environment markers), so nothing is downloaded and the result is what is installed now,
@@ -40,15 +39,6 @@ def read_requirements(path: Path) -> list[Requirement]:
     return reqs
 
 
-def installed(req: Requirement) -> bool:
-    """Whether a distribution of that name is installed."""
-    try:
-        distribution(req.name)
-    except PackageNotFoundError:
-        return False
-    return True
-
-
 def closure(roots: list[Requirement]) -> dict[str, str]:
     """canonical name -> installed version (local label dropped) of the roots and everything they require."""
     pins: dict[str, str] = {}
@@ -82,32 +72,17 @@ def main(argv: list[str] | None = None) -> int:
     """Parse the arguments, walk the closure, write the lock file."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("requirements", nargs="+", type=Path, help="requirement files whose closure is pinned")
-    parser.add_argument(
-        "--optional",
-        action="append",
-        type=Path,
-        default=[],
-        help="a requirement file whose requirements are pinned only where installed (e.g. requirements-bench.txt)",
-    )
     parser.add_argument("-o", "--output", type=Path, required=True, help="the constraints file to write")
     args = parser.parse_args(argv)
-    for path in args.requirements + args.optional:
+    for path in args.requirements:
         if not path.is_file():
             parser.error(f"no such requirements file: {path}")
     roots = [r for path in args.requirements for r in read_requirements(path)]
-    for path in args.optional:
-        for req in read_requirements(path):
-            if installed(req):
-                roots.append(req)
-            else:
-                print(f"note: {req.name} ({path}) is not installed: not pinned", file=sys.stderr)
     pins = closure(roots)
     py = platform.python_version()
     header = [
         "# Exact versions the test suite passed with: a pip constraints file, written by `make lock`",
-        "# (scripts/lock.py) from the installed closure of "
-        + ", ".join(p.name for p in args.requirements + args.optional)
-        + ".",
+        "# (scripts/lock.py) from the installed closure of " + ", ".join(p.name for p in args.requirements) + ".",
         f"# Python {py} on {platform.system()} {platform.machine()}; environment markers were evaluated there.",
         "# Used as `pip install -c requirements.lock -r requirements.txt ...` by `make venv` (demo, test).",
     ]

@@ -1,11 +1,13 @@
 """Packaging for real ROS 2 installs: the launch file against setup.py and config/ (parsed with ast: the
 launch packages have no wheel here), and a real `colcon build` of the package (colcon in its own cached
 venv, .venv-colcon, with setuptools<80 as docs/contracts.md §6 says) whose install tree `ros2 run` and
-ament_index resolve."""
+ament_index resolve. package.xml against the imports and the requirement files (what `rosdep install` reads),
+and requirements.lock against the requirement files and the environment the tests run in."""
 
 from __future__ import annotations
 
 import ast
+import importlib.metadata as importlib_metadata
 import os
 import subprocess
 import sys
@@ -13,8 +15,13 @@ import tempfile
 from pathlib import Path
 
 import yaml
+from catkin_pkg.package import parse_package
+from packaging.requirements import Requirement
+from packaging.utils import canonicalize_name
+from packaging.version import Version
 
 from hand_retarget_ros.launcher import GRAPH, GT_TOPIC, SOURCES
+from test_layering import ROS_PACKAGES, ROS_SUFFIXES
 
 REPO = Path(__file__).resolve().parents[1]
 LAUNCH = REPO / "launch" / "teleop.launch.py"
@@ -23,6 +30,36 @@ PACKAGE = "hand_retarget_ros"
 CONTRACT_EXECUTABLES = {"sim_node", "retarget_node", "recorder_node", "skeleton_player", "camera_node", "hpe_node"}
 COLCON_VENV = REPO / ".venv-colcon"
 COLCON_REQUIREMENTS = ["colcon-common-extensions", "setuptools<80"]
+LOCK = REPO / "requirements.lock"
+#: the requirement files the lock pins (requirements-realsense.txt is hardware-only and stays unpinned)
+LOCKED_REQUIREMENTS = ("requirements.txt", "requirements-ros.txt", "requirements-test.txt", "requirements-bench.txt")
+#: PyPI name -> its key in ros/rosdistro rosdep/python.yaml (exec_depend for requirements.txt, test_depend for
+#: requirements-test.txt)
+ROSDEP_KEYS = {
+    "numpy": "python3-numpy",
+    "scipy": "python3-scipy",
+    "pyyaml": "python3-yaml",
+    "opencv-python-headless": "python3-opencv",
+    "matplotlib": "python3-matplotlib",
+    "tqdm": "python3-tqdm",
+    "stable-baselines3": "python3-stable-baselines3-pip",
+    "pytest": "python3-pytest",
+    "catkin-pkg": "python3-catkin-pkg",
+}
+#: requirements without a rosdep key (README "Using from ROS 2": pip installs them into the venv)
+NO_ROSDEP_KEY = {
+    "torch": "python.yaml has only python3-pytorch-pip, an end-of-life alias scheduled for removal",
+    "mujoco": "no key",
+    "rosbags": "no key",
+    "mcap": "no key",
+    "mcap-ros2-support": "no key",
+    "gymnasium": "no key (ros-gazebo-gym ships its own python3-gymnasium-pip rule)",
+    "minari": "no key",
+    "sb3-contrib": "no key",
+    "gymnasium-robotics": "no key",
+    "ruff": "no key (a lint tool, not a runtime dependency)",
+    "yourdfpy": "no key (python.yaml has python3-urdfpy-pip, another library)",
+}
 
 
 def console_scripts() -> dict[str, str]:
@@ -210,3 +247,113 @@ def test_colcon_build_installs_ros2_run_layout() -> None:
         )
         assert r.returncode == 0, r.stderr
         assert r.stdout.split() == [str(share), str(prefix)]
+
+
+def requirements(name: str) -> list[Requirement]:
+    """The requirements of one requirement file of the repository (comments and blank lines skipped)."""
+    lines = ((REPO / name).read_text().splitlines()) if (REPO / name).is_file() else []
+    return [Requirement(line.split(" #")[0].strip()) for line in lines if line.strip() and not line.startswith("#")]
+
+
+def ros_imports() -> dict[str, list[str]]:
+    """Top-level ROS package -> the files of src/ and launch/ that import it (module or function level)."""
+    found: dict[str, list[str]] = {}
+    for path in sorted([*(REPO / "src").rglob("*.py"), *(REPO / "launch").glob("*.py")]):
+        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names = [node.module]
+            else:
+                continue
+            for top in {n.split(".")[0] for n in names}:
+                if top in ROS_PACKAGES or top.endswith(ROS_SUFFIXES):
+                    found.setdefault(top, []).append(str(path.relative_to(REPO)))
+    return found
+
+
+def test_package_xml_is_valid_format_3() -> None:
+    """catkin_pkg parses package.xml as format 3 without warnings and validates it; name, version and
+    build type agree with setup.py."""
+    warnings: list[str] = []
+    pkg = parse_package(str(REPO / "package.xml"), warnings=warnings)
+    assert pkg.package_format == 3 and not warnings, warnings
+    pkg.validate()
+    assert pkg.name == PACKAGE and pkg.get_build_type() == "ament_python"
+    setup_kw = {
+        k.arg: k.value.value
+        for n in ast.walk(ast.parse((REPO / "setup.py").read_text()))
+        if isinstance(n, ast.Call) and getattr(n.func, "id", None) == "setup"
+        for k in n.keywords
+        if isinstance(k.value, ast.Constant)
+    }
+    assert pkg.version == setup_kw["version"] and pkg.licenses == [setup_kw["license"]]
+    names = [d.name for d in pkg.exec_depends + pkg.test_depends]
+    assert len(names) == len(set(names)), "a dependency is declared twice"
+
+
+def test_every_imported_ros_package_is_an_exec_depend() -> None:
+    imported = ros_imports()
+    assert {"rclpy", "launch", "launch_ros", "sensor_msgs"} <= set(imported), imported  # the scan finds them
+    declared = {d.name for d in parse_package(str(REPO / "package.xml")).exec_depends}
+    missing = {k: v[:3] for k, v in imported.items() if k not in declared}
+    assert not missing, f"imported but not an <exec_depend> of package.xml: {missing}"
+
+
+def test_every_python_requirement_has_its_rosdep_key_or_an_exception() -> None:
+    """requirements.txt -> <exec_depend>, requirements-test.txt -> <test_depend> by their rosdep keys, or the
+    requirement is in NO_ROSDEP_KEY; and package.xml declares no python3-* key that no requirement explains."""
+    pkg = parse_package(str(REPO / "package.xml"))
+    declared = {
+        "requirements.txt": {d.name for d in pkg.exec_depends},
+        "requirements-test.txt": {d.name for d in pkg.test_depends},
+    }
+    wanted: set[str] = set()
+    named: set[str] = set()
+    for name, deps in declared.items():
+        for req in requirements(name):
+            key = canonicalize_name(req.name)
+            named.add(key)
+            assert key in ROSDEP_KEYS or key in NO_ROSDEP_KEY, f"{name}: {req.name} has no rosdep key or exception"
+            if key in ROSDEP_KEYS:
+                wanted.add(ROSDEP_KEYS[key])
+                assert ROSDEP_KEYS[key] in deps, f"{name}: {req.name} -> {ROSDEP_KEYS[key]} not in package.xml"
+    assert not (set(ROSDEP_KEYS) | set(NO_ROSDEP_KEY)) - named, "a key or exception for a requirement that is gone"
+    python_keys = {d for deps in declared.values() for d in deps if d.startswith("python3-")}
+    assert python_keys == wanted, python_keys ^ wanted
+    for req in requirements("requirements-ros.txt"):  # the wheels of what package.xml's ROS names are
+        assert req.name.startswith("ros-jazzy-"), f"requirements-ros.txt holds ros-jazzy-* wheels only: {req}"
+    assert not [r for r in requirements("requirements.txt") if r.name.startswith("ros-")], "ROS wheels belong in -ros"
+
+
+def test_lock_pins_every_requirement() -> None:
+    """requirements.lock pins (==, no extras) every package the requirement files name, within their
+    specifiers; what the tests run with here is what it pins; the Makefile installs through it."""
+    pins: dict[str, Version] = {}
+    for line in LOCK.read_text().splitlines():
+        if not line.strip() or line.startswith("#"):
+            continue
+        req = Requirement(line)
+        specs = list(req.specifier)
+        assert not req.extras and not req.marker and len(specs) == 1 and specs[0].operator == "==", line
+        assert canonicalize_name(req.name) == req.name and req.name not in pins, f"not canonical or twice: {line}"
+        pins[req.name] = Version(specs[0].version)
+    assert len(pins) > 50, "the lock holds the whole closure, not just the direct requirements"
+    for name in LOCKED_REQUIREMENTS:
+        reqs = requirements(name)
+        assert reqs, name
+        for req in reqs:
+            key = canonicalize_name(req.name)
+            assert key in pins, f"{name}: {req.name} is not pinned in requirements.lock (run `make lock`)"
+            assert req.specifier.contains(pins[key], prereleases=True), f"{name}: {req} vs lock {pins[key]}"
+    for req in requirements("requirements.txt") + requirements("requirements-test.txt"):
+        key = canonicalize_name(req.name)
+        installed = Version(importlib_metadata.version(req.name)).public
+        assert installed == str(pins[key]), f"{req.name} {installed} installed, {pins[key]} locked (`make lock`?)"
+    makefile = (REPO / "Makefile").read_text()
+    assert "LOCK := requirements.lock" in makefile
+    for target in ("$(STAMP):", "bench-deps:"):  # the venv's installs and the benchmark extras go through the lock
+        rule = makefile[makefile.index("\n" + target) + 1 :].split("\n\n")[0].splitlines()
+        assert target != "$(STAMP):" or "$(LOCK)" in rule[0], f"the lock is not a stamp dependency: {rule[0]}"
+        installs = [line.strip() for line in rule[1:] if "$(PIP) install" in line and "-e ." not in line]
+        assert installs and all("-c $(LOCK)" in line for line in installs), (target, installs)
