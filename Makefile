@@ -58,7 +58,7 @@ demo: venv
 	$(RUN_ENV) scripts/demo.sh
 
 # ruff's settings are in pyproject.toml (line length 120, rules E W F I B, double quotes)
-LINT_PATHS := src test bench
+LINT_PATHS := src test bench scripts
 
 lint: venv
 	$(VENV)/bin/ruff check $(LINT_PATHS)
