@@ -24,6 +24,7 @@ retarget_node:
     release_frames: 10                # ... for this many frames lets the grip go
     empty_behavior: task_only         # on an empty skeleton: task_only | hold
     skeleton_timeout_s: 0.5           # no skeleton for this long: stop publishing (the sim's watchdog takes over)
+    state_timeout_s: 0.5              # /sim/state older than this is stale: warned once, diagnostics say so
     diagnostics_rate_hz: 1.0
     sync: false                       # true: refine once per skeleton in its callback (as replay), timer idle
     # camera_frame_id / camera_position / camera_quat_wxyz: default from scene_yaml

@@ -239,9 +239,9 @@ def test_bad_parameters_at_startup(graph, tmp_path) -> None:
     env = ros_env()
     cases = [
         (RETARGET, {"method": "bogus"}, 2, "method must be one of ik|pso|hybrid"),
-        (RETARGET, {"swarm": 0}, 2, "swarm must be >= 1"),
-        (RETARGET, {"pso_rate_hz": -5.0}, 2, "pso_rate_hz must be > 0"),
-        (SIM, {"publish_rate_hz": -1.0}, 2, "publish_rate_hz must be > 0"),
+        (RETARGET, {"swarm": 0}, 2, "swarm out of range. Min: 1"),
+        (RETARGET, {"pso_rate_hz": -5.0}, 2, "pso_rate_hz out of range Min: 0.1"),
+        (SIM, {"publish_rate_hz": -1.0}, 2, "publish_rate_hz out of range Min: 0.1"),
         (PLAYER, {"bag": str(tmp_path / "missing.mcap")}, 2, "missing.mcap"),
     ]
     procs = []
@@ -262,8 +262,8 @@ def test_runtime_parameters(graph) -> None:
     g = graph
     for params, reason in (
         ({"method": "bogus"}, "method must be one of"),
-        ({"swarm": 0}, "swarm must be >= 1"),
-        ({"pso_rate_hz": -1.0}, "pso_rate_hz must be > 0"),
+        ({"swarm": 0}, "swarm out of range. Min: 1"),
+        ({"pso_rate_hz": -1.0}, "pso_rate_hz out of range Min: 0.1"),
         ({"hand_yaml": "x.yaml"}, "read-only"),
     ):
         res = g.probe.set_parameters("retarget_node", **params)

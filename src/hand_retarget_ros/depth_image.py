@@ -9,6 +9,8 @@ from typing import Any
 
 import numpy as np
 
+from .validation import image_layout_error
+
 #: Depth encodings :func:`depth_image_to_mm` accepts (lower case; matched case-insensitively) and their pixel type.
 DEPTH_ENCODINGS = {"16uc1": np.uint16, "mono16": np.uint16, "32fc1": np.float32}
 
@@ -23,8 +25,9 @@ def depth_image_to_mm(msg: Any) -> np.ndarray:
     dropped. The result is a copy, independent of the message.
 
     Raises:
-        ValueError: another encoding; an empty image; ``step`` shorter than a row; fewer bytes than
-            ``height * step``.
+        ValueError: another encoding, or a layout :func:`~hand_retarget_ros.validation.image_layout_error`
+            refuses: an empty or absurdly large image, ``step`` shorter than a row (or padding it by more than
+            4 KiB), a data length other than ``height * step`` (longer data is refused, not cut).
     """
     enc = str(msg.encoding).lower()
     dtype = DEPTH_ENCODINGS.get(enc)
@@ -36,12 +39,9 @@ def depth_image_to_mm(msg: Any) -> np.ndarray:
         buf = np.frombuffer(msg.data, np.uint8)
     except (TypeError, ValueError):
         buf = np.asarray(msg.data, np.uint8).reshape(-1)
-    if h < 1 or w < 1:
-        raise ValueError(f"inconsistent image: empty ({w}x{h})")
-    if step < w * item:
-        raise ValueError(f"inconsistent image: step {step} < {w} x {item} bytes per row")
-    if buf.size < h * step:
-        raise ValueError(f"inconsistent image: truncated buffer, {buf.size} bytes for {h} rows of step {step}")
+    err = image_layout_error(w, h, step, buf.size, item)
+    if err is not None:
+        raise ValueError(err)
     order = ">" if msg.is_bigendian else "<"
     a = buf[: h * step].reshape(h, step)[:, : w * item].copy().view(np.dtype(dtype).newbyteorder(order))
     if dtype is np.float32:

@@ -8,6 +8,7 @@ import mujoco
 import numpy as np
 
 from .object_distance import SHAPES
+from .validation import object_pose_error, timestep_error
 
 
 @dataclass
@@ -56,8 +57,13 @@ class SceneConfig:
             raise ValueError(f"table_half_size must be 3 positive values, got {self.table_half_size}")
         if len(self.table_friction) != 3 or not all(np.isfinite(v) and v >= 0 for v in self.table_friction):
             raise ValueError(f"table_friction must be 3 values >= 0, got {self.table_friction}")
-        if not (np.isfinite(self.timestep) and self.timestep > 0):
-            raise ValueError(f"timestep must be > 0, got {self.timestep}")
+        err = timestep_error(self.timestep)
+        if err is not None:
+            raise ValueError(err)
+        if self.object.pos is not None:  # where the sim would place it: not 1 km away, not inside the table
+            err = object_pose_error(self.object.pos, self.object.quat, self.table_height, self.object.rest_height)
+            if err is not None:
+                raise ValueError(f"object {err}")
 
     def object_pos(self) -> np.ndarray:
         if self.object.pos is not None:

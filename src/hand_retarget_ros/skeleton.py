@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from .validation import skeleton_shape_error
+
 N_JOINTS = 21
 #: Frame ids whose points are already in the world frame: no camera extrinsics are applied to them.
 WORLD_FRAMES = ("world", "map", "odom")
@@ -123,7 +125,8 @@ def hand_extent(joints: np.ndarray) -> np.ndarray:
 
 
 def validate(joints: np.ndarray, max_abs: float = 10.0) -> str | None:
-    """Reason why a skeleton can't be retargeted, or None when it is usable."""
+    """Reason why a skeleton can't be retargeted, or None when it is usable (shape, finite, within ``max_abs`` m,
+    no coincident joints, not collinear: :func:`hand_retarget_ros.validation.skeleton_shape_error`)."""
     j = np.asarray(joints)
     if j.shape != (N_JOINTS, 3):
         return f"expected {N_JOINTS} joints of shape ({N_JOINTS}, 3), got shape {j.shape}"
@@ -133,7 +136,7 @@ def validate(joints: np.ndarray, max_abs: float = 10.0) -> str | None:
         return f"skeleton coordinates exceed {max_abs} m"
     if bone_lengths(j).min() < 1e-4:
         return "skeleton has coincident joints"
-    return None
+    return skeleton_shape_error(j)
 
 
 @dataclass

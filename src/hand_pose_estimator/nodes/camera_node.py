@@ -49,6 +49,7 @@ from sensor_msgs.msg import CameraInfo, Image
 import hand_retarget_ros  # noqa: F401  (MUJOCO_GL=egl before mujoco)
 from hand_retarget_ros import ros_conv as rc
 from hand_retarget_ros.config import DEFAULT_CAMERA_FRAME, DEFAULT_HAND, DEFAULT_INTRINSICS, DEFAULT_SCENE, find_config
+from hand_retarget_ros.validation import MAX_IMAGE_SIDE, RATE_RANGE_HZ
 
 from ..frame_sources import (
     BagCameraSource,
@@ -85,7 +86,14 @@ class CameraNode(Node):
         """``node_kwargs`` go to ``rclpy.node.Node`` (context, parameter_overrides, ...)."""
         super().__init__("camera_node", **node_kwargs)
         source = declare(self, "source", "synthetic", "synthetic | file | realsense", True)
-        self.rate_hz = declare(self, "rate_hz", 30.0, "frame rate (wall clock); realsense: the stream's fps", True)
+        self.rate_hz = declare(
+            self,
+            "rate_hz",
+            30.0,
+            "frame rate (wall clock); realsense: the stream's fps",
+            True,
+            float_range=RATE_RANGE_HZ,
+        )
         intr_yaml = declare(
             self,
             "intrinsics_yaml",
@@ -95,12 +103,21 @@ class CameraNode(Node):
             f"config/{DEFAULT_INTRINSICS} (realsense: the device's)",
             True,
         )
-        width = declare(self, "width", 0, "image width; 0 = the intrinsics' (realsense: 848)", True)
-        height = declare(self, "height", 0, "image height; 0 = the intrinsics' (realsense: 480)", True)
+        width = declare(
+            self, "width", 0, "image width; 0 = the intrinsics' (realsense: 848)", True, int_range=(0, MAX_IMAGE_SIDE)
+        )
+        height = declare(
+            self, "height", 0, "image height; 0 = the intrinsics' (realsense: 480)", True, int_range=(0, MAX_IMAGE_SIDE)
+        )
         self.frame_id = declare(self, "frame_id", DEFAULT_CAMERA_FRAME, "frame of image and camera_info", True)
         self.loop = declare(self, "loop", False, "start again at the end of a finite source instead of exiting", True)
         self.start_delay = declare(
-            self, "start_delay_s", 1.0, "wait after the initial object pose before the first frame (s)", True
+            self,
+            "start_delay_s",
+            1.0,
+            "wait after the initial object pose before the first frame (s)",
+            True,
+            float_range=(0.0, 3600.0),
         )
         self.min_subscribers = declare(
             self,
@@ -108,13 +125,37 @@ class CameraNode(Node):
             0,
             "after start_delay_s, also wait until the image topic has this many subscribers",
             True,
+            int_range=(0, 100),
         )
         hand_yaml = declare(self, "hand_yaml", DEFAULT_HAND, "synthetic: hand mapping (actions, keypoints)", True)
         scene_yaml = declare(self, "scene_yaml", DEFAULT_SCENE, "synthetic: scene (object, table, camera pose)", True)
-        seed = declare(self, "seed", 0, "synthetic: operator seed (object placement, motion, hand shape)", True)
-        seed_step = declare(self, "loop_seed_step", 1, "synthetic: seed increment per loop pass (0 = replay)", True)
-        noise_scale = declare(self, "noise_scale", 1.0, "synthetic: depth sensor noise strength; 0 = clean", True)
-        max_range = declare(self, "max_range_m", 1.5, "synthetic: depth beyond this is invalid (m)", True)
+        seed = declare(
+            self,
+            "seed",
+            0,
+            "synthetic: operator seed (object placement, motion, hand shape)",
+            True,
+            int_range=(0, 2**31 - 1),
+        )
+        seed_step = declare(
+            self,
+            "loop_seed_step",
+            1,
+            "synthetic: seed increment per loop pass (0 = replay)",
+            True,
+            int_range=(0, 1000000),
+        )
+        noise_scale = declare(
+            self,
+            "noise_scale",
+            1.0,
+            "synthetic: depth sensor noise strength; 0 = clean",
+            True,
+            float_range=(0.0, 100.0),
+        )
+        max_range = declare(
+            self, "max_range_m", 1.5, "synthetic: depth beyond this is invalid (m)", True, float_range=(0.01, 100.0)
+        )
         self.publish_gt = declare(
             self,
             "publish_ground_truth",

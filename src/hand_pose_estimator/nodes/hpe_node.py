@@ -13,9 +13,12 @@ newest frame, so a slow estimate drops frames instead of queueing them). For eac
 ``/diagnostics`` (``hpe_node``) reports per-frame times (``total_ms``, ``preprocess_ms``, ``network_ms``:
 mean over the last period, and ``last_total_ms``), ``frame_rate_hz``, ``hand_rate`` (fraction of frames with a
 hand), ``skipped_frames``, the checkpoint. Bad frames — an unsupported encoding, a size that disagrees with
-camera_info, a truncated buffer, all zeros, or no camera_info yet — are logged (rate-limited, with the
-reason) and skipped: nothing is published for them. A missing or broken checkpoint stops the node at
-start (``cannot start: ...``, exit code 2).
+camera_info, data longer or shorter than ``step x height``, all zeros, or no camera_info yet — are logged
+(rate-limited, with the reason) and skipped: nothing is published for them; so is a CameraInfo whose
+intrinsics are non-finite or implausible for its image size (``hand_retarget_ros.validation``).
+``/diagnostics`` counts them (``skipped_frames``, ``rejected_camera_info``) and names the ``last_error``.
+``marker_radius``, ``publish_markers`` and ``diagnostics_rate_hz`` apply when changed; the others are read-only.
+A missing or broken checkpoint stops the node at start (``cannot start: ...``, exit code 2).
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from hand_retarget_ros import ros_conv as rc
 from hand_retarget_ros.depth_image import depth_image_to_mm
 from hand_retarget_ros.skeleton import BONE_CHILD, PARENT
+from hand_retarget_ros.validation import RATE_RANGE_HZ, intrinsics_error, reason_key
 
 from ..estimator import DEFAULT_CHECKPOINT, HandPoseEstimator
 from ..intrinsics import Intrinsics
@@ -69,6 +73,14 @@ def depth_from_image(msg: Image, info: Intrinsics | None) -> tuple[np.ndarray | 
 
 
 def intrinsics_from_camera_info(msg: CameraInfo) -> tuple[Intrinsics | None, str | None]:
+    """(intrinsics, None) or (None, why the CameraInfo is unusable): non-finite, non-positive or implausible
+    fx, fy, cx, cy for its image size (:func:`hand_retarget_ros.validation.intrinsics_error`), or distortion."""
+    k = np.asarray(msg.k, float).reshape(-1)
+    if k.size != 9:
+        return None, f"unusable camera_info: K has {k.size} values, expected 9"
+    err = intrinsics_error(int(msg.width), int(msg.height), k[0], k[4], k[2], k[5])
+    if err is not None:
+        return None, f"unusable camera_info: {err}"
     try:
         k = Intrinsics.from_k(msg.width, msg.height, msg.k)
     except (ValueError, TypeError) as e:
@@ -90,7 +102,6 @@ class HPENode(Node):
             True,
         )
         device = declare(self, "device", "cpu", "torch device: cpu | cuda", True)
-        threads = declare(self, "threads", 1, "torch intra-op threads (1: ~the 10 ms/frame budget on one core)", True)
         refine = declare(
             self,
             "refine",
@@ -99,11 +110,23 @@ class HPENode(Node):
             "centre refinement: -0.4 mm error for +2.6 ms; bench_hpe)",
             True,
         )
-        rate = declare(self, "diagnostics_rate_hz", 1.0, "/diagnostics rate")
-        self.marker_radius = declare(
-            self, "marker_radius", 0.007, "radius of the joint spheres in /hand_pose/markers (m)"
+        threads = declare(
+            self,
+            "threads",
+            1,
+            "torch intra-op threads (1: ~the 10 ms/frame budget on one core)",
+            True,
+            int_range=(1, 256),
         )
-        self.publish_markers = declare(self, "publish_markers", True, "publish /hand_pose/markers")
+        rate = declare(self, "diagnostics_rate_hz", 1.0, "/diagnostics rate (applied live)", float_range=RATE_RANGE_HZ)
+        self.marker_radius = declare(
+            self,
+            "marker_radius",
+            0.007,
+            "radius of the joint spheres in /hand_pose/markers (m; applied live)",
+            float_range=(1e-4, 0.1),
+        )
+        self.publish_markers = declare(self, "publish_markers", True, "publish /hand_pose/markers (applied live)")
         if device not in ("cpu", "cuda"):
             raise ConfigError(f"device must be cpu or cuda, got {device!r}")
         if threads < 1:
@@ -122,23 +145,40 @@ class HPENode(Node):
         self.frames: deque[tuple[float, float, float, float, bool]] = deque()  # (t, total, pre, net, hand)
         self.last_total_ms = float("nan")
         self.skipped = 0
+        self.rejected_info = 0
+        self.last_error = ""
         self.last_hand = False
         self.pub_skel = self.create_publisher(PoseArray, "/hand_pose/skeleton", 10)
         self.pub_markers = self.create_publisher(MarkerArray, "/hand_pose/markers", 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(CameraInfo, "/camera/depth/camera_info", self._on_info, SENSOR_QOS)
         self.create_subscription(Image, "/camera/depth/image_raw", self._on_image, NEWEST_SENSOR_QOS)
-        self.create_timer(1.0 / rate, self._publish_diagnostics)
+        self.diag_timer = self.create_timer(1.0 / rate, self._publish_diagnostics)
+        self.add_post_set_parameters_callback(self._post_set_parameters)
         self.get_logger().info(
             f"HandPoseNet {self.est.path.name} ({self.est.size} px crops, cube "
             f"{self.est.cube_mm:g} mm, refine {self.est.refine}) on {device} x{threads}; "
             f"waiting for /camera/depth/image_raw"
         )
 
+    def _post_set_parameters(self, params: list) -> None:
+        """Apply a change at once (the descriptors' ranges have checked the values)."""
+        for p in params:
+            if p.name == "marker_radius":
+                self.marker_radius = float(p.value)
+            elif p.name == "publish_markers":
+                self.publish_markers = bool(p.value)
+            elif p.name == "diagnostics_rate_hz":
+                self.destroy_timer(self.diag_timer)
+                self.diag_timer = self.create_timer(1.0 / float(p.value), self._publish_diagnostics)
+        self.get_logger().info("parameters changed: " + ", ".join(f"{p.name}={p.value}" for p in params))
+
     def _on_info(self, msg: CameraInfo) -> None:
         k, err = intrinsics_from_camera_info(msg)
         if err is not None:
-            self.errors("info", f"ignoring /camera/depth/camera_info: {err}")
+            self.rejected_info += 1
+            self.last_error = f"camera_info: {err}"
+            self.errors(reason_key(err), f"ignoring /camera/depth/camera_info: {err}")
             return
         self.info = k
 
@@ -148,13 +188,15 @@ class HPENode(Node):
         depth, err = depth_from_image(msg, self.info)
         if err is not None:
             self.skipped += 1
+            self.last_error = f"image: {err}"
             # one severity for everything: rclpy refuses a second severity at LogLimiter's one call site
-            self.errors(err.split(":")[0], f"skipping depth frame (stamp {stamp}): {err}")
+            self.errors(reason_key(err), f"skipping depth frame (stamp {stamp}): {err}")
             return
         try:
             p = self.est.predict_full(depth, self.info)
         except ValueError as e:  # a degenerate frame the checks let through: skip it, keep running
             self.skipped += 1
+            self.last_error = f"estimator: {e}"
             self.errors(f"estimator {e}", f"skipping depth frame (stamp {stamp}): {e}")
             return
         frame = msg.header.frame_id
@@ -226,6 +268,8 @@ class HPENode(Node):
                 ("last_total_ms", f"{self.last_total_ms:.3f}"),
                 ("hand_rate", f"{float(f[:, 3].mean()) if len(f) else float('nan'):.3f}"),
                 ("skipped_frames", str(self.skipped)),
+                ("rejected_camera_info", str(self.rejected_info)),
+                ("last_error", self.last_error),
                 ("checkpoint", str(self.est.path)),
             )
         ]

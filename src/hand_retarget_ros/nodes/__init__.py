@@ -10,7 +10,7 @@ from collections.abc import Callable
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -26,9 +26,27 @@ LATEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 CONFIG_ERROR_EXIT = 2
 
 
-def declare(node: Node, name: str, default: Any, description: str, read_only: bool = False) -> Any:
-    """Declare one parameter with a description and return its value (override or default)."""
+def declare(
+    node: Node,
+    name: str,
+    default: Any,
+    description: str,
+    read_only: bool = False,
+    float_range: tuple[float, float] | None = None,
+    int_range: tuple[int, int] | None = None,
+) -> Any:
+    """Declare one parameter with a description and return its value (override or default).
+
+    ``float_range`` / ``int_range`` (inclusive bounds) go into the descriptor (``FloatingPointRange`` /
+    ``IntegerRange``): rclpy then refuses a value outside them, at runtime with the reason and at start-up
+    (an override) with a ``ParameterException`` that :func:`run_node` turns into one line and exit code 2.
+    A NaN or infinite value is outside every range.
+    """
     d = ParameterDescriptor(description=description, read_only=read_only)
+    if float_range is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=float(float_range[0]), to_value=float(float_range[1]))]
+    if int_range is not None:
+        d.integer_range = [IntegerRange(from_value=int(int_range[0]), to_value=int(int_range[1]), step=1)]
     return node.declare_parameter(name, default, d).value
 
 

@@ -110,33 +110,57 @@ def _qos_dict(qos: QoSProfile) -> dict[str, Any]:
 class RecorderNode(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        topics = list(declare(self, "topics", DEFAULT_TOPICS, "topics to record (absolute names)"))
+        topics = list(declare(self, "topics", DEFAULT_TOPICS, "topics to record (absolute names)", read_only=True))
         record_depth = declare(
-            self, "record_depth", False, "also record /camera/depth/image_raw and /camera/depth/camera_info"
+            self,
+            "record_depth",
+            False,
+            "also record /camera/depth/image_raw and /camera/depth/camera_info",
+            read_only=True,
         )
-        self.output_dir = Path(declare(self, "output_dir", "bags", "directory that receives one bag per episode"))
-        self.prefix = declare(self, "bag_prefix", "teleop", "bag names: <prefix>_<YYYYmmdd-HHMMSS>_ep<episode>")
-        autostart = declare(self, "autostart", True, "start recording an episode at once")
-        self.split = declare(self, "split_on_episode", True, "start a new bag when /sim/episode changes")
-        episode_topic = declare(self, "episode_topic", "/sim/episode", "std_msgs/Int32 episode counter (latched)")
+        self.output_dir = Path(
+            declare(self, "output_dir", "bags", "directory that receives one bag per episode", read_only=True)
+        )
+        self.prefix = declare(
+            self, "bag_prefix", "teleop", "bag names: <prefix>_<YYYYmmdd-HHMMSS>_ep<episode>", read_only=True
+        )
+        autostart = declare(self, "autostart", True, "start recording an episode at once", read_only=True)
+        self.split = declare(
+            self, "split_on_episode", True, "start a new bag when /sim/episode changes", read_only=True
+        )
+        episode_topic = declare(
+            self, "episode_topic", "/sim/episode", "std_msgs/Int32 episode counter (latched)", read_only=True
+        )
         self.flush_interval = declare(
             self,
             "flush_interval_s",
             0.25,
             "hand recorded data to the OS at least this often (s; bounds the loss on a crash)",
+            read_only=True,
+            float_range=(0.001, 1.0),
         )
         self.depth = declare(
             self,
             "queue_depth",
             1000,
             "subscription queue depth of every recorded topic (a starved recorder catches up instead of dropping)",
+            read_only=True,
+            int_range=(1, 100000),
         )
-        discovery = declare(self, "discovery_period_s", 0.25, "how often to look for recorded topics in the graph")
+        discovery = declare(
+            self,
+            "discovery_period_s",
+            0.25,
+            "how often to look for recorded topics in the graph",
+            read_only=True,
+            float_range=(0.05, 60.0),
+        )
         info = declare(
             self,
             "episode_info",
             "",
             'JSON object copied into every episode\'s metadata (e.g. {"object": "sphere", "method": "hybrid"})',
+            read_only=True,
         )
         self.param_nodes = [
             n
@@ -145,6 +169,7 @@ class RecorderNode(Node):
                 "parameter_nodes",
                 ["retarget_node", "sim_node"],
                 "nodes whose parameters go into the episode metadata",
+                read_only=True,
             )
             if n
         ]
@@ -153,6 +178,7 @@ class RecorderNode(Node):
             "object_rest_z",
             float("nan"),
             "object rest height for the success metric (NaN: first recorded /object/pose z)",
+            read_only=True,
         )
         self.discard_idle = declare(
             self,
@@ -160,6 +186,7 @@ class RecorderNode(Node):
             True,
             "delete a bag ended by an episode change or shutdown that holds no message "
             "of activity_topics (e.g. the idle moment before the operator starts)",
+            read_only=True,
         )
         self.activity_topics = list(
             declare(
@@ -167,6 +194,7 @@ class RecorderNode(Node):
                 "activity_topics",
                 ["/hand_pose/skeleton", "/hand_model/actions"],
                 "topics that make an episode worth keeping",
+                read_only=True,
             )
         )
         self.split_grace = declare(
@@ -175,9 +203,15 @@ class RecorderNode(Node):
             1.0,
             "after an episode change, keep the old bag open this long at most for "
             "messages received before the change that are still queued",
+            read_only=True,
+            float_range=(0.0, 60.0),
         )
         self.metadata_topic = declare(
-            self, "metadata_topic", EPISODE_METADATA_TOPIC, "std_msgs/String JSON episode metadata topic (in the bag)"
+            self,
+            "metadata_topic",
+            EPISODE_METADATA_TOPIC,
+            "std_msgs/String JSON episode metadata topic (in the bag)",
+            read_only=True,
         )
         if record_depth:
             topics += [t for t in DEPTH_TOPICS if t not in topics]

@@ -34,9 +34,12 @@ from ..pso import PSOConfig
 from ..retarget import RetargetConfig, Retargeter, Target
 from ..sim import FULL_STATE
 from ..skeleton import WORLD_FRAMES
+from ..validation import MAX_TIMESTEP, RATE_RANGE_HZ, reason_key, stamp_error
 from . import LATEST_QOS, ConfigError, LogLimiter, declare, run_node
 
 EMPTY_BEHAVIORS = ("task_only", "hold")
+#: bounds of the energy weights
+WEIGHT_RANGE = (0.0, 1e6)
 DEFAULTS = RetargetConfig()  # the parameters' defaults (written once, in the core's dataclasses)
 PARAMETERS = (
     "method",
@@ -60,6 +63,7 @@ PARAMETERS = (
     "release_frames",
     "empty_behavior",
     "skeleton_timeout_s",
+    "state_timeout_s",
     "diagnostics_rate_hz",
     "camera_frame_id",
     "camera_position",
@@ -68,7 +72,7 @@ PARAMETERS = (
 )
 # parameters whose change rebuilds the optimiser; the node's own ones are read on use
 REBUILD = frozenset(PARAMETERS) - {
-    "pso_rate_hz", "empty_behavior", "skeleton_timeout_s", "diagnostics_rate_hz",
+    "pso_rate_hz", "empty_behavior", "skeleton_timeout_s", "state_timeout_s", "diagnostics_rate_hz",
     "camera_frame_id", "camera_position", "camera_quat_wxyz", "sync",
 }  # fmt: skip
 
@@ -78,7 +82,7 @@ def check_parameters(p: dict) -> str | None:
     the configs in it, CameraExtrinsics) plus the node-only parameters'."""
     if p["empty_behavior"] not in EMPTY_BEHAVIORS:
         return f"empty_behavior must be one of {'|'.join(EMPTY_BEHAVIORS)}, got {p['empty_behavior']!r}"
-    for k in ("pso_rate_hz", "skeleton_timeout_s", "diagnostics_rate_hz"):
+    for k in ("pso_rate_hz", "skeleton_timeout_s", "state_timeout_s", "diagnostics_rate_hz"):
         if not (np.isfinite(p[k]) and p[k] > 0):
             return f"{k} must be > 0, got {p[k]}"
     try:
@@ -126,13 +130,25 @@ class RetargetNode(Node):
         d = DEFAULTS
         declare(self, "method", d.method, "ik | pso (around the previous solution) | hybrid (IK + PSO, Algorithm 1)")
         declare(self, "eval_mode", d.eval_mode, "particle evaluation: kinematic (FK only) | physics (rollouts)")
-        declare(self, "pso_rate_hz", 60.0, "rate of the PSO timer (publishes /hand_model/actions)")
-        declare(self, "swarm", d.pso.swarm, "PSO swarm size")
-        declare(self, "iterations", d.pso.iterations, "PSO iterations (upper bound; stops on a 1e-4 stall)")
-        declare(self, "w_task", d.weights.w_task, "ω_task (eq. 3)")
-        declare(self, "w_pose", d.weights.w_pose, "ω_pose (eq. 3)")
-        declare(self, "horizon", d.horizon, "s simulated per particle in physics mode")
-        declare(self, "threads", d.threads, "native rollout threads in physics mode")
+        declare(
+            self,
+            "pso_rate_hz",
+            60.0,
+            "rate of the PSO timer (publishes /hand_model/actions)",
+            float_range=RATE_RANGE_HZ,
+        )
+        declare(self, "swarm", d.pso.swarm, "PSO swarm size", int_range=(1, 10000))
+        declare(
+            self,
+            "iterations",
+            d.pso.iterations,
+            "PSO iterations (upper bound; stops on a 1e-4 stall)",
+            int_range=(0, 10000),
+        )
+        declare(self, "w_task", d.weights.w_task, "ω_task (eq. 3)", float_range=WEIGHT_RANGE)
+        declare(self, "w_pose", d.weights.w_pose, "ω_pose (eq. 3)", float_range=WEIGHT_RANGE)
+        declare(self, "horizon", d.horizon, "s simulated per particle in physics mode", float_range=(1e-3, 2.0))
+        declare(self, "threads", d.threads, "native rollout threads in physics mode", int_range=(1, 256))
         declare(self, "gating", d.pso.gating, "full swarm only when > 2 fingertips are near the object")
         declare(
             self,
@@ -140,9 +156,16 @@ class RetargetNode(Node):
             -1.0,
             "E_task optimum penetration (m); < 0: the core's default for "
             "eval_mode (RetargetConfig: the authors' 0.004)",
+            float_range=(-1.0, 0.05),
         )
-        declare(self, "w_smooth", d.weights.w_smooth, "temporal smoothness weight (not in the paper; 0 = off)")
-        declare(self, "seed", d.pso.seed, "PSO random seed")
+        declare(
+            self,
+            "w_smooth",
+            d.weights.w_smooth,
+            "temporal smoothness weight (not in the paper; 0 = off)",
+            float_range=WEIGHT_RANGE,
+        )
+        declare(self, "seed", d.pso.seed, "PSO random seed", int_range=(0, 2**31 - 1))
         declare(
             self,
             "carry_held",
@@ -156,12 +179,14 @@ class RetargetNode(Node):
             d.verify_horizon,
             "physics check (s): the IK actions, the previous answer and the PSO's optimum are simulated this long "
             "from the sim's state and the lowest E after it is published; 0 = off (not in the paper)",
+            float_range=(0.0, 2.0),
         )
         declare(
             self,
             "verify_timestep",
             d.verify_timestep or 0.0,
             "physics check's simulation step (s); 0 = the scene's timestep",
+            float_range=(0.0, MAX_TIMESTEP),
         )
         declare(
             self,
@@ -170,8 +195,20 @@ class RetargetNode(Node):
             "grasp latch: while the object is held, no gating and the fingers' PSO box centred on the grip "
             "(not in the paper)",
         )
-        declare(self, "release_distance", d.release_distance, "grasp latch: an open hand has every IK tip this far (m)")
-        declare(self, "release_frames", d.release_frames, "grasp latch: open for this many frames lets the grip go")
+        declare(
+            self,
+            "release_distance",
+            d.release_distance,
+            "grasp latch: an open hand has every IK tip this far (m)",
+            float_range=(1e-3, 1.0),
+        )
+        declare(
+            self,
+            "release_frames",
+            d.release_frames,
+            "grasp latch: open for this many frames lets the grip go",
+            int_range=(1, 100000),
+        )
         declare(
             self,
             "empty_behavior",
@@ -179,8 +216,21 @@ class RetargetNode(Node):
             "on 'no hand' (empty skeleton): task_only = E_task-only PSO around the last actions, "
             "base held; hold = publish nothing",
         )
-        declare(self, "skeleton_timeout_s", 0.5, "stop publishing when no skeleton arrived for this long (s)")
-        declare(self, "diagnostics_rate_hz", 1.0, "/diagnostics rate")
+        declare(
+            self,
+            "skeleton_timeout_s",
+            0.5,
+            "stop publishing when no skeleton arrived for this long (s)",
+            float_range=(0.01, 60.0),
+        )
+        declare(
+            self,
+            "state_timeout_s",
+            0.5,
+            "a /sim/state older than this is stale: warned once, diagnostics say so (s)",
+            float_range=(0.01, 60.0),
+        )
+        declare(self, "diagnostics_rate_hz", 1.0, "/diagnostics rate", float_range=RATE_RANGE_HZ)
         declare(
             self, "sync", False, "refine once per skeleton in its callback (as replay does) instead of on the PSO timer"
         )
@@ -215,6 +265,11 @@ class RetargetNode(Node):
         self.last_stamp = 0
         self.last_actions: np.ndarray | None = None
         self.state: np.ndarray | None = None
+        self.state_t: float | None = None  # monotonic receipt time of the last usable /sim/state
+        self.state_was_stale = False
+        self.prev_stamp: int | None = None  # stamp of the previous skeleton received (usable or not)
+        self.dropped = 0
+        self.last_error = ""
         self.stats = {
             "ik_ms": float("nan"),
             "pso_ms": float("nan"),
@@ -234,7 +289,7 @@ class RetargetNode(Node):
         self.create_subscription(PoseArray, "/hand_pose/skeleton", self._on_skeleton, LATEST_QOS)
         self.create_subscription(Float64MultiArray, "/sim/state", self._on_state, LATEST_QOS)
         self.pso_timer = self.create_timer(1.0 / p["pso_rate_hz"], self._pso_tick)
-        self.create_timer(1.0 / p["diagnostics_rate_hz"], self._publish_diagnostics)
+        self.diag_timer = self.create_timer(1.0 / p["diagnostics_rate_hz"], self._publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
         self.get_logger().info(
@@ -269,6 +324,9 @@ class RetargetNode(Node):
         if "pso_rate_hz" in changed:
             self.destroy_timer(self.pso_timer)
             self.pso_timer = self.create_timer(1.0 / self.p["pso_rate_hz"], self._pso_tick)
+        if "diagnostics_rate_hz" in changed:
+            self.destroy_timer(self.diag_timer)
+            self.diag_timer = self.create_timer(1.0 / self.p["diagnostics_rate_hz"], self._publish_diagnostics)
         self.get_logger().info("parameters changed: " + ", ".join(f"{p.name}={p.value}" for p in params))
 
     # --- inputs -----------------------------------------------------------------------------------
@@ -285,10 +343,38 @@ class RetargetNode(Node):
             self.errors("state_nan", "ignoring /sim/state with non-finite values")
             return
         self.state = s[: self.nstate]
+        self.state_t = time.monotonic()
+
+    def _skip(self, stamp: int, err: str) -> None:
+        self.dropped += 1
+        self.last_error = err
+        self.errors(reason_key(err), f"skipping /hand_pose/skeleton (stamp {stamp}): {err}")
+
+    def _state_age(self) -> float | None:
+        """Seconds since the last usable /sim/state (None: none yet); warns once when it turns stale."""
+        if self.state_t is None:
+            return None
+        age = time.monotonic() - self.state_t
+        stale = age > self.p["state_timeout_s"]
+        if stale and not self.state_was_stale:
+            self.get_logger().warning(
+                f"/sim/state is stale ({age:.2f} s old > state_timeout_s {self.p['state_timeout_s']:g}): "
+                "is sim_node running?"
+            )
+        elif self.state_was_stale and not stale:
+            self.get_logger().info("/sim/state is fresh again")
+        self.state_was_stale = stale
+        return age
 
     def _on_skeleton(self, msg: PoseArray) -> None:
         now = time.monotonic()
         stamp = rc.stamp_to_ns(msg.header.stamp)
+        prev, self.prev_stamp = self.prev_stamp, stamp
+        # dropped, not restamped: the stamp is the frame's identity (latency, bags); see docs/robustness.md
+        err = stamp_error(stamp, prev, self.get_clock().now().nanoseconds)
+        if err is not None:
+            self._skip(stamp, err)
+            return
         pts = rc.pose_array_to_points(msg)
         if len(pts) == 0:
             self.hand_visible = False
@@ -299,7 +385,7 @@ class RetargetNode(Node):
             return
         err = sk.validate(pts)
         if err is not None:  # a malformed message does not keep the stream alive
-            self.errors(err, f"skipping /hand_pose/skeleton (stamp {stamp}): {err}")
+            self._skip(stamp, err)
             return
         self.last_msg_t = now
         self.skel_times.append(now)
@@ -316,7 +402,7 @@ class RetargetNode(Node):
         try:
             target = self.rt.prepare(x)
         except ValueError as e:  # degenerate skeleton the validation let through
-            self.errors(str(e), f"skipping /hand_pose/skeleton (stamp {stamp}): {e}")
+            self._skip(stamp, str(e))
             return
         self.stats["ik_ms"] = (time.perf_counter() - t0) * 1e3
         self.target, self.target_stamp = target, stamp
@@ -331,6 +417,7 @@ class RetargetNode(Node):
             return
         if time.monotonic() - self.last_msg_t > self.p["skeleton_timeout_s"]:
             return  # skeleton stream stopped: let the sim's watchdog take over
+        self._state_age()  # the stale warning, once, even without a diagnostics subscriber
         if self.hand_visible and self.target is not None:
             self._refine(self.target_stamp)
         elif self._task_only_ready():
@@ -383,9 +470,14 @@ class RetargetNode(Node):
             state = "skeleton stream stopped"
         else:
             state = "tracking" if self.hand_visible else "no hand"
+        age = self._state_age()
+        stale = age is not None and age > self.p["state_timeout_s"]
+        if stale and state in ("tracking", "no hand"):
+            state = f"sim state stale ({age:.1f} s)"
         st = DiagnosticStatus(name="retarget_node", hardware_id=self.hand.mapping.name)
         st.level = DiagnosticStatus.OK if state == "tracking" else DiagnosticStatus.WARN
-        st.message = f"{state}; state from sim: {'yes' if self.state is not None else 'no'}"
+        sim = "no" if self.state is None else ("stale" if stale else "yes")
+        st.message = f"{state}; state from sim: {sim}"
         s = self.stats
         st.values = [
             KeyValue(key=k, value=v)
@@ -400,6 +492,9 @@ class RetargetNode(Node):
                 ("evaluations", str(s["evaluations"])),
                 ("gated", str(s["gated"])),
                 ("method", self.p["method"]),
+                ("sim_state_age_s", "nan" if age is None else f"{age:.3f}"),
+                ("dropped_skeletons", str(self.dropped)),
+                ("last_error", self.last_error),
             )
         ]
         arr = DiagnosticArray(header=rc.header(self.get_clock().now().nanoseconds))

@@ -44,6 +44,7 @@ from ..config import DEFAULT_HAND, DEFAULT_SCENE, load_scene  # noqa: E402
 from ..hand_model import HandModel  # noqa: E402
 from ..sim import Simulator  # noqa: E402
 from ..skeleton import WORLD_FRAMES  # noqa: E402
+from ..validation import MAX_TIMESTEP, RATE_RANGE_HZ, object_pose_error, reason_key, timestep_error  # noqa: E402
 from . import LATCHED_QOS, LATEST_QOS, ConfigError, LogLimiter, declare, run_node  # noqa: E402
 
 CONTACT_LABEL = "palm,thumb,index,middle,ring,pinky"
@@ -61,10 +62,23 @@ class SimNode(Node):
         super().__init__("sim_node", **node_kwargs)
         hand_yaml = declare(self, "hand_yaml", DEFAULT_HAND, "hand-mapping YAML (path or relative to config/)", True)
         scene_yaml = declare(self, "scene_yaml", DEFAULT_SCENE, "scene YAML: object, table, timestep", True)
-        physics_dt = declare(self, "physics_dt", 0.0, "MuJoCo timestep in s; 0 = the scene YAML's", True)
-        rate = declare(self, "publish_rate_hz", 60.0, "physics catch-up + publishing rate (wall clock)", True)
+        physics_dt = declare(
+            self, "physics_dt", 0.0, "MuJoCo timestep in s; 0 = the scene YAML's", True, float_range=(0.0, MAX_TIMESTEP)
+        )
+        rate = declare(
+            self,
+            "publish_rate_hz",
+            60.0,
+            "physics catch-up + publishing rate (wall clock)",
+            True,
+            float_range=RATE_RANGE_HZ,
+        )
         self.watchdog_s = declare(
-            self, "watchdog_timeout_s", 0.5, "relax the fingers when no action arrived for this long (s)"
+            self,
+            "watchdog_timeout_s",
+            0.5,
+            "relax the fingers when no action arrived for this long (s; 0 = off)",
+            float_range=(0.0, 60.0),
         )
         self.snap = declare(
             self,
@@ -73,11 +87,13 @@ class SimNode(Node):
             "after a reset, place the hand at the first command instead of driving it there",
         )
         self.frame_id = declare(self, "frame_id", "world", "frame of keypoints and object pose", True)
-        render_hz = declare(self, "render_rate_hz", 0.0, "offscreen camera image rate; 0 = off", True)
-        width = declare(self, "render_width", 320, "offscreen image width (px)", True)
-        height = declare(self, "render_height", 240, "offscreen image height (px)", True)
+        render_hz = declare(
+            self, "render_rate_hz", 0.0, "offscreen camera image rate; 0 = off", True, float_range=(0.0, 240.0)
+        )
+        width = declare(self, "render_width", 320, "offscreen image width (px)", True, int_range=(1, 4096))
+        height = declare(self, "render_height", 240, "offscreen image height (px)", True, int_range=(1, 4096))
         self.render_camera = declare(self, "render_camera", "overview", "MuJoCo camera to render", True)
-        diag_hz = declare(self, "diagnostics_rate_hz", 1.0, "/diagnostics rate", True)
+        diag_hz = declare(self, "diagnostics_rate_hz", 1.0, "/diagnostics rate", True, float_range=RATE_RANGE_HZ)
         for name, v in (("publish_rate_hz", rate), ("diagnostics_rate_hz", diag_hz)):
             if not v > 0:
                 raise ConfigError(f"{name} must be > 0, got {v}")
@@ -88,11 +104,13 @@ class SimNode(Node):
         ):
             if not v >= 0:
                 raise ConfigError(f"{name} must be >= 0, got {v}")
+        if physics_dt > 0 and (err := timestep_error(physics_dt, "physics_dt")) is not None:
+            raise ConfigError(err)
         if render_hz > 0 and (width < 1 or height < 1):
             raise ConfigError(f"render size must be positive, got {width}x{height}")
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        scene = load_scene(scene_yaml).scene
+        scene = self.scene = load_scene(scene_yaml).scene
         if physics_dt > 0:
             scene.timestep = physics_dt
         self.hand = HandModel(hand_yaml, scene)
@@ -190,8 +208,9 @@ class SimNode(Node):
 
     def _on_initial_pose(self, msg: PoseStamped) -> None:
         pos, quat = rc.pose_stamped_to_numpy(msg)
-        if not (np.isfinite(pos).all() and np.isfinite(quat).all() and np.linalg.norm(quat) > 1e-9):
-            self.errors("initial_pose", "ignoring /object/initial_pose: non-finite position or zero quaternion")
+        err = object_pose_error(pos, quat, self.scene.table_height, self.scene.object.rest_height)
+        if err is not None:
+            self.errors(reason_key(err), f"ignoring /object/initial_pose: {err}")
             return
         if msg.header.frame_id and msg.header.frame_id not in WORLD_FRAMES:
             self.get_logger().warning(f"/object/initial_pose in frame {msg.header.frame_id!r}: used as world")

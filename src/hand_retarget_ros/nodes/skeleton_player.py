@@ -35,13 +35,20 @@ class SkeletonPlayer(Node):
         self.bag_path = declare(self, "bag", "", "rosbag2 directory or .mcap/.db3 file to play", True)
         self.topic = declare(self, "topic", "/hand_pose/skeleton", "skeleton topic (in the bag and published)", True)
         self.object_topic = declare(self, "object_topic", "/object/pose", "object pose topic in the bag", True)
-        self.rate_scale = declare(self, "rate_scale", 1.0, "playback speed factor (2 = twice as fast)", True)
+        self.rate_scale = declare(
+            self, "rate_scale", 1.0, "playback speed factor (2 = twice as fast)", True, float_range=(0.01, 100.0)
+        )
         self.loop = declare(self, "loop", False, "start over at the end instead of exiting", True)
         self.restamp = declare(
             self, "restamp", True, "header.stamp = now at publish (latency tracing); false keeps the bag's stamps", True
         )
         self.start_delay = declare(
-            self, "start_delay_s", 1.0, "wait before the first frame (subscribers connect)", True
+            self,
+            "start_delay_s",
+            1.0,
+            "wait before the first frame (subscribers connect)",
+            True,
+            float_range=(0.0, 3600.0),
         )
         self.min_subscribers = declare(
             self,
@@ -49,6 +56,7 @@ class SkeletonPlayer(Node):
             0,
             "after start_delay_s, also wait until the skeleton topic has this many subscribers",
             True,
+            int_range=(0, 100),
         )
         if not self.bag_path:
             raise ConfigError("parameter 'bag' is required")
