@@ -31,6 +31,8 @@ data_files = [
     (SHARE, ['package.xml']),
     *tree('config', os.path.join(SHARE, 'config')),
     *tree('urdf', os.path.join(SHARE, 'urdf')),
+    # the shipped grasp policy and its training record (gail_policy.checkpoint.SHIPPED_CHECKPOINT finds them here)
+    (os.path.join(SHARE, 'models'), ['models/grasp_policy.pt', 'models/grasp_policy.json']),
 ]
 launch_files = sorted(glob(os.path.join('launch', '*.py')))
 if launch_files:

@@ -132,7 +132,8 @@ def test_launcher_graph_table_matches_launch_file() -> None:
     assert GRAPH.stop_order()[:2] == ("skeleton_player", "camera_node") and GRAPH.stop_order()[-1] == "sim_node"
     for source in SOURCES:  # exactly one stream per source, started after everything it feeds
         nodes = GRAPH.for_run(source, record=True)
-        assert [n.name for n in nodes if n.stream] == (["skeleton_player"] if source == "skeleton" else ["camera_node"])
+        stream = {"skeleton": "skeleton_player", "policy": "policy_node"}.get(source, "camera_node")
+        assert [n.name for n in nodes if n.stream] == [stream], source
         assert nodes[-1].stream and "recorder_node" in [n.name for n in nodes]
         assert "recorder_node" not in [n.name for n in GRAPH.for_run(source, record=False)]
     # what the recorder records without the camera's ground truth: config/recorder_node.yaml's default topics
@@ -202,6 +203,8 @@ def test_colcon_build_installs_ros2_run_layout() -> None:
             "config/scene.yaml",
             "config/hands/mpl_right.yaml",
             "urdf/mpl_right.urdf",
+            "models/grasp_policy.pt",
+            "models/grasp_policy.json",
             *(f"config/{e}.yaml" for e in CONTRACT_EXECUTABLES),
         ):
             assert (share / rel).is_file(), f"{share / rel} not installed"

@@ -130,8 +130,14 @@ def test_stale_and_malformed_state(tmp_path, shipped):
         probe.wait_for_topic("/sim/state", subscribers=1)
         state.publish(rc.float_array(np.zeros(5)))
         pol.wait_for_output(r"ignoring /sim/state: 5 values, expected 101", timeout=5)
-        good = rc.float_array(shipped.heldout_initial_states[0])
-        timer = probe.timer(1 / 60, lambda: state.publish(good))
+        good = shipped.heldout_initial_states[0].copy()
+        ticks = iter(range(10**6))
+
+        def tick() -> None:  # the sim's clock advancing 1/60 s a message: the node acts on it
+            good[0] = next(ticks) / 60
+            state.publish(rc.float_array(good))
+
+        timer = probe.timer(1 / 60, tick)
         actions.wait_for(5, timeout=10)
         timer.cancel()
         pol.wait_for_output(r"/sim/state is .* old .*not acting", timeout=5)

@@ -20,10 +20,13 @@ from typing import Any
 import numpy as np
 import torch
 
+from hand_retarget_ros.config import find_shipped
+
 from .networks import ObsNorm, PolicyNet
 
-#: the shipped policy (train-policy's default output), in the checkout's models/ beside src/
-SHIPPED_CHECKPOINT = Path(__file__).resolve().parents[2] / "models" / "grasp_policy.pt"
+#: the shipped policy (train-policy's default output): the checkout's models/ beside src/, or where setup.py installs
+#: it (share/hand_retarget_ros/models/, with its .json)
+SHIPPED_CHECKPOINT = find_shipped("models/grasp_policy.pt")
 FORMAT = "hand_retarget_ros.grasp_policy"
 FORMAT_VERSION = 1
 REQUIRED = ("format", "format_version", "obs_dim", "act_dim", "hidden", "obs_mean", "obs_std", "policy")

@@ -209,6 +209,12 @@ class GraspEnv(gym.Env):
         return obs, float(max(lift, 0.0)), terminated, truncated, info
 
 
+def control_period(rate_hz: float, physics_dt: float) -> float:
+    """Simulated seconds of one control step: whole physics steps, as ``Simulator.step(1 / rate_hz)`` rounds them
+    (``GraspEnv.step`` holds each action this long; policy_node acts on this grid of sim_node's time)."""
+    return max(1, int(round(1.0 / rate_hz / physics_dt))) * physics_dt
+
+
 def check_probability_sigma(eps: float, sigma: float) -> None:
     if not 0.0 <= eps <= 1.0:
         raise ValueError(f"GraspEnv: eps must be in [0, 1], got {eps}")

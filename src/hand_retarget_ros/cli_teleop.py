@@ -59,7 +59,9 @@ def add_teleop_arguments(p: argparse.ArgumentParser) -> None:
         "camera sees it, then hpe_node (the default; the camera also publishes the ground truth and "
         "the HPE error is reported); file = camera_node playing --input, then hpe_node; realsense = "
         "a RealSense, then hpe_node; skeleton = skeleton_player playing --bag or a synthesised "
-        "skeleton bag (no camera, no HPE; implied by --bag)",
+        "skeleton bag (no camera, no HPE; implied by --bag); policy = policy_node, the trained grasp policy "
+        "(--checkpoint), drives the sim for --episodes episodes, each from a start state it publishes on "
+        "/sim/initial_state (no retargeting; docs/imitation.md)",
     )
     p.add_argument(
         "--bag",
@@ -111,7 +113,34 @@ def add_teleop_arguments(p: argparse.ArgumentParser) -> None:
         "--seed",
         type=int,
         default=0,
-        help="synthetic operator seed: object placement, motion and (source synthetic) hand shape",
+        help="synthetic operator seed: object placement, motion and (source synthetic) hand shape; source "
+        "policy: the episodes' start states, as `hand-retarget policy eval --seed` chooses them",
+    )
+    p.add_argument(
+        "--episodes",
+        type=int,
+        default=1,
+        help="source policy: episodes to run (default 1), each the checkpoint environment's episode length",
+    )
+    p.add_argument(
+        "--checkpoint",
+        default=None,
+        help="source policy: policy checkpoint (default: the shipped models/grasp_policy.pt); its "
+        "heldout_initial_states are the episodes' start states",
+    )
+    p.add_argument(
+        "--sigma",
+        type=float,
+        default=0.0,
+        help="source policy: std of the uniform noise on each start state (hand joints and object x, y, in m / rad; "
+        "GraspEnv.perturb, as `policy eval --sigma`; default 0)",
+    )
+    p.add_argument(
+        "--episode-s",
+        type=float,
+        default=None,
+        help="source policy: episode length in s of simulated time (default: the checkpoint environment's "
+        "max_steps control steps, 5.1 s for the shipped policy)",
     )
     p.add_argument(
         "--object",
@@ -198,6 +227,10 @@ def run_teleop(a: argparse.Namespace) -> int:
         log_dir=a.log_dir,
         status=a.status,
         startup_timeout=a.startup_timeout,
+        episodes=a.episodes,
+        checkpoint=a.checkpoint,
+        sigma=a.sigma,
+        episode_s=a.episode_s,
     )
     try:
         tele = Teleop(opts)
@@ -249,6 +282,13 @@ def run_teleop(a: argparse.Namespace) -> int:
                     if "lifting_ratio" in live
                     else ""
                 )
+            )
+        pol = summary.get("policy")
+        if pol is not None:
+            print(
+                f"policy {pol['stage']} {pol['checkpoint']}: {pol['successes']}/{len(pol['episodes'])} episodes "
+                f"successful (success rate {pol['success_rate']:.2f}), seed {pol['seed']}, sigma {pol['sigma']:g}, "
+                f"{pol['episode_s']:g} s of simulated time each"
             )
         summary["recorded"] = []
         if opts.record and not summary["bags"]:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import re
+import sys
 import types
 import typing
 from collections.abc import Mapping
@@ -59,6 +60,21 @@ def find_config(rel: str | Path) -> Path:
     except Exception:  # no ament index (AMENT_PREFIX_PATH unset) or the package not installed through colcon
         pass
     raise FileNotFoundError(f"config file {str(rel)!r} not found in {[str(d) for d in CONFIG_DIRS]}")
+
+
+def find_shipped(rel: str | Path) -> Path:
+    """A file the package ships beside config/ (e.g. ``models/grasp_policy.pt``): the source checkout's, else the
+    installed share/hand_retarget_ros/ (colcon: through the ament index; pip: under ``sys.prefix``). The checkout's
+    path when neither has it (for the caller's "no such file" message)."""
+    checkout = PACKAGE_DIR.parents[1] / rel
+    if checkout.is_file():
+        return checkout
+    shares = [Path(sys.prefix) / "share" / "hand_retarget_ros"]
+    try:
+        shares.insert(0, Path(get_package_share_directory("hand_retarget_ros")))
+    except Exception:  # no ament index (AMENT_PREFIX_PATH unset) or the package not installed through colcon
+        pass
+    return next((d / rel for d in shares if (d / rel).is_file()), checkout)
 
 
 def read_yaml(path_or_rel: str | Path) -> tuple[Path, dict[str, Any]]:

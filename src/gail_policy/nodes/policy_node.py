@@ -1,12 +1,15 @@
 """policy_node: the trained grasp policy in the live graph (docs/imitation.md "The policy node").
 
-Each tick at ``rate_hz`` restores the newest ``/sim/state`` into the node's own copy of the grasp environment
-(:meth:`Simulator.set_full_state`, the environment's restore), observes it with the environment's
-:class:`~gail_policy.observation.Observer`, runs the policy (torch, one thread) and publishes the decoded joint targets
-(:class:`~gail_policy.env.ActionCodec`) on ``/hand_model/actions``, as retarget_node does for teleoperation. The
-relative base targets build on the node's previous targets; a new episode (``/sim/episode`` changes, which
-``/sim/reset`` and ``/sim/initial_state`` do) starts them again from the state's ctrl. A stale state stops the
-publishing, so that sim_node's watchdog relaxes the hand.
+It acts on the sim's clock, as the environment steps: a ``/sim/state`` whose simulated time (the state's first value,
+mjData.time) has reached the next control step (every ``round(1 / rate_hz / physics_dt)`` physics steps from the
+episode's first state, :func:`control_period`) is restored into the node's own copy of the grasp environment
+(:meth:`Simulator.set_full_state`, the environment's restore), observed with the environment's
+:class:`~gail_policy.observation.Observer` and answered at once with the policy's (torch, one thread) decoded joint
+targets (:class:`~gail_policy.env.ActionCodec`) on ``/hand_model/actions``, as retarget_node does for teleoperation.
+sim_node steps only on its timer, so an action that arrives before its next tick holds from the simulated time of
+the state it answers, as in ``GraspEnv.step``. The relative base targets build on the node's previous targets; a new
+episode (``/sim/episode`` changes, which ``/sim/reset`` and ``/sim/initial_state`` do, or the state's time jumps back)
+starts them again from the state's ctrl. No state, no action: sim_node's watchdog then relaxes the hand.
 """
 
 from __future__ import annotations
@@ -29,13 +32,14 @@ from std_srvs.srv import Trigger
 from hand_retarget_ros import ros_conv as rc
 
 from ..checkpoint import SHIPPED_CHECKPOINT, load_policy, read_checkpoint
-from ..env import GraspEnv
+from ..env import GraspEnv, control_period
 from . import LATCHED_QOS, LATEST_QOS, ConfigError, LogLimiter, declare, run_node
 
 ACTIONS_TOPIC = "/hand_model/actions"
 STATE_TOPIC = "/sim/state"
 EPISODE_TOPIC = "/sim/episode"
 DEFAULT_SAMPLE_STD = 0.22  # the training's initial exploration std, exp(log_std_init = -1.5); checkpoints hold none
+TIME_JUMP_S = 1.0  # a /sim/state this far ahead of the previous one (or behind it) starts a new episode
 
 
 class PolicyNode(Node):
@@ -51,7 +55,9 @@ class PolicyNode(Node):
         )
         hand_yaml = declare(self, "hand_yaml", "", "hand-mapping YAML; '' = the checkpoint's environment's", True)
         scene_yaml = declare(self, "scene_yaml", "", "scene YAML; '' = the checkpoint's environment's", True)
-        rate = declare(self, "rate_hz", 0.0, "actions rate (wall clock); 0 = the checkpoint's control rate", True)
+        rate = declare(
+            self, "rate_hz", 0.0, "actions per simulated second (sim clock); 0 = the checkpoint's control rate", True
+        )
         self.deterministic = declare(
             self, "deterministic", True, "publish the policy's mean action; false: sample around it (sample_std)"
         )
@@ -84,11 +90,16 @@ class PolicyNode(Node):
         self.hand = self.env.hand
         self.policy = load_policy(self.path, self.env.observer.size, self.hand.n_act)
         self.rate = rate if rate > 0 else float(self.env.config.control_hz)
+        self.period = control_period(self.rate, self.env.sim.dt)
         self.rng = np.random.default_rng(seed)
         self.errors = LogLimiter(self.get_logger())
 
         self.state: np.ndarray | None = None
         self.state_t = 0.0
+        self.sim_t: float | None = None  # simulated time of the newest state
+        self.next_t: float | None = None  # simulated time of the next control step; None: the next state's
+        self.sim_dt = float("nan")  # simulated time between the last two states (sim_node's tick)
+        self.episode_by_time = False  # a time jump started this episode before its /sim/episode arrived
         self.stale = False
         self.episode: int | None = None
         self.target: np.ndarray | None = None  # previous targets: what the relative base builds on
@@ -99,15 +110,18 @@ class PolicyNode(Node):
 
         self.pub_actions = self.create_publisher(JointState, ACTIONS_TOPIC, 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(Float64MultiArray, STATE_TOPIC, self._on_state, LATEST_QOS)
+        # the episode first: the executor serves ready subscriptions in creation order, and sim_node publishes a new
+        # episode's number before its first state
         self.create_subscription(Int32, EPISODE_TOPIC, self._on_episode, LATCHED_QOS)
+        self.create_subscription(Float64MultiArray, STATE_TOPIC, self._on_state, LATEST_QOS)
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(Trigger, "~/stop", self._on_stop)
-        self.create_timer(1.0 / self.rate, self._tick)
+        self.create_timer(min(1.0 / self.rate, 0.1), self._check_stale)
         self.create_timer(1.0 / diag_hz, self._publish_diagnostics)
         self.get_logger().info(
             f"{self.policy.meta.stage} policy {self.path.name} ({self.env.observer.size} observations, "
-            f"{self.hand.n_act} actions, {self.env.config.global_action} base) at {self.rate:g} Hz, "
+            f"{self.hand.n_act} actions, {self.env.config.global_action} base) every {self.period * 1e3:g} ms "
+            f"of simulated time, "
             f"{'deterministic' if self.deterministic else f'sampled (std {self.sample_std:g})'}"
             f"{'' if self.running else ', waiting for ~/start'}"
         )
@@ -122,22 +136,52 @@ class PolicyNode(Node):
         if not np.isfinite(s).all():
             self.errors("finite", "ignoring /sim/state: non-finite values")
             return
-        self.state, self.state_t = s, time.monotonic()
+        now, t = time.monotonic(), float(s[0])
+        if self.sim_t is not None:
+            if not self.sim_t - 1e-9 <= t <= self.sim_t + TIME_JUMP_S:  # a reset whose /sim/episode is not here yet
+                self._new_episode()
+                self.episode_by_time = True
+            else:
+                self.sim_dt = t - self.sim_t
+        self.state, self.state_t, self.sim_t = s, now, t
+        if self.running and self._state_ok(now) and self._due(t):
+            self._act_and_publish(now)
+
+    def _due(self, t: float) -> bool:
+        """Whether the state at simulated time ``t`` is the next control step's; advances the schedule. The step
+        goes to the state nearest to it (within half a tick of sim_node), so that the actions hold one control
+        period on average."""
+        if self.next_t is None:
+            self.next_t = t + self.period
+            return True
+        tick = self.sim_dt if np.isfinite(self.sim_dt) and self.sim_dt > 0 else self.env.sim.dt
+        if t < self.next_t - min(0.5 * tick, 0.5 * self.period) + 1e-9:
+            return False
+        self.next_t += self.period
+        if t >= self.next_t:  # sim_node jumped over whole periods (a stall): restart the grid here
+            self.next_t = t + self.period
+        return True
 
     def _on_episode(self, msg: Int32) -> None:
         if msg.data != self.episode:
             if self.episode is not None:
                 self.get_logger().info(f"episode {msg.data}: policy state reset")
+            first = self.episode is None
             self.episode = int(msg.data)
-            self._new_episode()
+            if self.episode_by_time and not first:
+                self.episode_by_time = False  # its first state came first and started it already
+            else:
+                self._new_episode()
 
     def _new_episode(self) -> None:
         self.target, self.steps = None, 0
-        self.state = None  # the next state is the new episode's
+        self.state, self.sim_t, self.next_t = None, None, None  # the next state is the new episode's
+        self.sim_dt = float("nan")
 
     def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         if not self.running:
             self.target = None  # the sim may have relaxed the hand meanwhile: build on its current ctrl
+            self.next_t = None  # act on the next state
         self.running = True
         response.success, response.message = True, f"acting (episode {self.episode})"
         return response
@@ -191,10 +235,10 @@ class PolicyNode(Node):
         self.step_ms = (time.perf_counter() - t0) * 1e3
         return self.target
 
-    def _tick(self) -> None:
-        now = time.monotonic()
-        if not self.running or not self._state_ok(now):
-            return
+    def _check_stale(self) -> None:
+        self._state_ok(time.monotonic())
+
+    def _act_and_publish(self, now: float) -> None:
         target = self.act(self.state)
         self.pub_actions.publish(rc.joint_state(self.hand.actuator_names, target, self.get_clock().now().nanoseconds))
         self.steps += 1

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .options import CAMERA_SOURCES, SOURCES, TeleopOptions
+from .options import CAMERA_SOURCES, SOURCES, TELEOP_SOURCES, TeleopOptions
 
 GT_TOPIC = "/hand_pose/skeleton_gt"
 SKELETON_TOPIC = "/hand_pose/skeleton"
@@ -125,7 +125,9 @@ def _recorder_params(r: RunInputs) -> dict[str, Any]:
     rate = f"{o.rate:g} Hz" if o.rate else "default rate"
     info = {
         "source": r.source,
-        "operator": f"bag {o.bag}"
+        "operator": f"policy {o.checkpoint or 'shipped'} seed {o.seed} sigma {o.sigma:g}"
+        if r.source == "policy"
+        else f"bag {o.bag}"
         if o.bag
         else f"input {o.input}"
         if o.input
@@ -136,7 +138,7 @@ def _recorder_params(r: RunInputs) -> dict[str, Any]:
     if o.object:
         info["object"] = o.object
     p: dict[str, Any] = {"output_dir": str(r.output_dir), "episode_info": json.dumps(info)}
-    if r.source == "synthetic":  # config/recorder_node.yaml's topics plus the camera's ground truth
+    if r.source in ("synthetic", "policy"):  # config/recorder_node.yaml's topics plus the ground truth / no skeleton
         p["topics"] = list(GRAPH.recorded_topics(r.source))
     if o.record_depth:
         p["record_depth"] = True
@@ -166,6 +168,14 @@ def _no_params(r: RunInputs) -> dict[str, Any]:
     return {}
 
 
+def _policy_params(r: RunInputs) -> dict[str, Any]:
+    """The model, the checkpoint; it waits for the launcher's ~/start (after the first episode's start state)."""
+    p = {**_model_params(r), "autostart": False}
+    if r.opts.checkpoint:
+        p["checkpoint"] = str(Path(r.opts.checkpoint).resolve())  # the nodes run in the log directory
+    return p
+
+
 GRAPH = Graph(
     (
         NodeSpec(
@@ -189,6 +199,7 @@ GRAPH = Graph(
             _retarget_params,
             start=2,
             stop=4,
+            sources=TELEOP_SOURCES,
             inputs=(SKELETON_TOPIC,),
             recorded=(ACTIONS_TOPIC,),
         ),
@@ -231,15 +242,16 @@ GRAPH = Graph(
             inputs=(DEPTH_TOPIC,),
             recorded=(SKELETON_TOPIC,),
         ),
-        # the grasp policy in place of camera / HPE / retargeting (launch file policy:=true); the launcher's
-        # --source policy episodes are not wired yet (docs/imitation.md "The policy node")
+        # the grasp policy in place of camera / HPE / retargeting (launch file policy:=true); the stream of
+        # --source policy, whose episodes the launcher starts (launcher.policy_episodes, docs/imitation.md)
         NodeSpec(
             "policy_node",
             "gail_policy.nodes.policy_node",
-            _model_params,
+            _policy_params,
             start=5,
             stop=2,
             sources=frozenset({"policy"}),
+            stream=True,
             inputs=("/sim/state",),
             recorded=(ACTIONS_TOPIC,),
         ),

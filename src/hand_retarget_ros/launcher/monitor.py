@@ -18,16 +18,19 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Int32
+from std_srvs.srv import Trigger
 
 from hand_pose_estimator.accuracy import joint_errors, summarize
 
 from ..metrics import MetricsConfig, episode_metrics, scored_frames
 from ..nodes import LATCHED_QOS
-from ..ros_conv import pose_array_to_points, stamp_to_ns
+from ..ros_conv import float_array, pose_array_to_points, stamp_to_ns
 from .graph import ACTIONS_TOPIC, GT_TOPIC, SKELETON_TOPIC
 
 #: ground-truth frames kept for matching with the HPE's (a few seconds at 30 Hz)
 GT_WINDOW = 256
+#: sim frames kept for scoring a policy episode by their publish time (over a minute at 60 Hz)
+FRAME_WINDOW = 4096
 
 
 @dataclass
@@ -56,6 +59,7 @@ class LiveStats:
     last_gt_t: float | None = None
     no_hand: int = 0  # ground-truth frames the HPE answered with "no hand"
     hpe_ms: list[float] = field(default_factory=list)  # hpe_node's /diagnostics total_ms (mean per period)
+    policy_ms: list[float] = field(default_factory=list)  # policy_node's /diagnostics inference_ms (latest step)
 
 
 class Monitor:
@@ -81,6 +85,12 @@ class Monitor:
         self.hpe_ms = float("nan")
         self._need_rest = True
         self._thread: threading.Thread | None = None
+        # by sim_node's publish time (the DDS source timestamp): what belongs to which episode, whatever order the
+        # executor serves the topics in
+        self.frames: deque[tuple[int, float, np.ndarray]] = deque(maxlen=FRAME_WINDOW)  # (ns, object z, contact)
+        self.sim_times: deque[tuple[int, float]] = deque(maxlen=FRAME_WINDOW)  # (ns, /sim/state's simulated time)
+        self.episode_ns: dict[int, int] = {}  # /sim/episode value -> its publish time
+        self._pub_initial: Any = None
         self._subscribe()
 
     def _subscribe(self) -> None:
@@ -90,6 +100,7 @@ class Monitor:
         n.create_subscription(PoseStamped, "/object/pose", self._on_pose, 20)
         n.create_subscription(Float64MultiArray, "/hand_model/contact_distances", self._on_contact, 20)
         n.create_subscription(Int32, "/sim/episode", self._on_episode, LATCHED_QOS)
+        n.create_subscription(Float64MultiArray, "/sim/state", self._on_state, 20)
         n.create_subscription(PoseArray, SKELETON_TOPIC, self._on_skeleton, 50)
         n.create_subscription(PoseArray, GT_TOPIC, self._on_gt, 50)
 
@@ -164,6 +175,11 @@ class Monitor:
                         self.hpe_ms = ms
                         if np.isfinite(ms):
                             self.stats.hpe_ms.append(ms)
+                elif st.name == "policy_node" and "inference_ms" in values:
+                    ms = float(values["inference_ms"])
+                    with self.lock:
+                        if np.isfinite(ms):
+                            self.stats.policy_ms.append(ms)
                 elif st.name == "sim_node" and "rtf" in values:
                     self.rtf = float(values["rtf"])
                 elif st.name == "recorder_node":
@@ -180,22 +196,68 @@ class Monitor:
                 self.stats.rest_z = z
                 self._need_rest = False
 
-    def _on_contact(self, msg: Any) -> None:
+    def _on_contact(self, msg: Any, info: Any) -> None:
         d = np.asarray(msg.data, dtype=np.float64)
         with self.lock:
             if self._z is not None and d.size == 6:
                 self.stats.object_z.append(self._z)
                 self.stats.contact.append(d)
                 self.stats.contact_t.append(time.monotonic())
+                self.frames.append((source_ns(info), self._z, d))
 
-    def _on_episode(self, msg: Any) -> None:
+    def _on_state(self, msg: Any, info: Any) -> None:
+        if len(msg.data):
+            with self.lock:
+                self.sim_times.append((source_ns(info), float(msg.data[0])))
+
+    def _on_episode(self, msg: Any, info: Any) -> None:
         with self.lock:
+            self.episode_ns.setdefault(int(msg.data), source_ns(info))
             if self.stats.episode is not None and msg.data != self.stats.episode:
                 self.stats.object_z.clear()  # live metrics are per episode, like the recorder's bags
                 self.stats.contact.clear()
                 self.stats.contact_t.clear()
                 self._need_rest = True
             self.stats.episode = int(msg.data)
+
+    # a policy run's episodes (any thread)
+    def publish_initial_state(self, state: np.ndarray) -> None:
+        """``state`` on ``/sim/initial_state`` (latched): sim_node starts a new episode from it."""
+        if self._pub_initial is None:
+            self._pub_initial = self.node.create_publisher(Float64MultiArray, "/sim/initial_state", LATCHED_QOS)
+        self._pub_initial.publish(float_array(np.asarray(state, float)))
+
+    def sim_time_since(self, after_ns: int) -> tuple[int, float] | None:
+        """(publish ns, simulated time) of the newest /sim/state published after ``after_ns``, or None."""
+        with self.lock:
+            if self.sim_times and self.sim_times[-1][0] > after_ns:
+                return self.sim_times[-1]
+        return None
+
+    def frames_between(self, after_ns: int, until_ns: int) -> tuple[np.ndarray, np.ndarray]:
+        """(object z (T,), contact distances (T, 6)) of the sim frames published in (after_ns, until_ns]."""
+        with self.lock:
+            sel = [(z, c) for ns, z, c in self.frames if after_ns < ns <= until_ns]
+        return np.array([z for z, _ in sel]), np.array([c for _, c in sel]).reshape(-1, 6)
+
+    def trigger(self, service: str, timeout: float = 10.0) -> str:
+        """Call a std_srvs/Trigger service (the spin thread runs); its message. Raises RuntimeError."""
+        client = self.node.create_client(Trigger, service)
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                raise RuntimeError(f"{service}: no such service within {timeout:g} s")
+            future = client.call_async(Trigger.Request())
+            end = time.monotonic() + timeout
+            while not future.done():
+                if time.monotonic() > end:
+                    raise RuntimeError(f"{service}: no answer within {timeout:g} s")
+                time.sleep(0.01)
+            res = future.result()
+            if not res.success:
+                raise RuntimeError(f"{service}: {res.message}")
+            return str(res.message)
+        finally:
+            self.node.destroy_client(client)
 
     # graph queries (any thread)
     def node_names(self) -> set[str]:
@@ -314,6 +376,8 @@ class Monitor:
                     out["hpe_rate_hz"] = (len(err) + s.no_hand - 1) / span
             if s.hpe_ms:
                 out["hpe_ms_mean"] = float(np.mean(s.hpe_ms))
+            if s.policy_ms:
+                out["policy_inference_ms"] = [float(x) for x in s.policy_ms]
             # scored like the recorder's episodes: not the hand relaxing once the stream has stopped
             n = scored_frames(s.contact_t, s.last_skeleton_t)
             if n and s.rest_z is not None:
@@ -321,3 +385,8 @@ class Monitor:
                 out.update({k: m[k] for k in ("lifting_ratio", "success", "max_lift", "interest_frames")})
                 out["unscored_tail_frames"] = len(s.contact) - n
         return out
+
+
+def source_ns(info: Any) -> int:
+    """The publisher's timestamp of a received message (rclpy's MessageInfo), 0 if unknown."""
+    return int(info.get("source_timestamp") or 0) if isinstance(info, dict) else 0

@@ -6,10 +6,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-#: --source: camera_node's sources, and the skeleton player
-SOURCES = ("synthetic", "file", "realsense", "skeleton")
-#: the sources whose stream is camera_node (-> hpe_node); 'skeleton' is the skeleton player's
-CAMERA_SOURCES = frozenset(s for s in SOURCES if s != "skeleton")
+#: --source: camera_node's sources, the skeleton player, and the grasp policy (policy_node, episodes)
+SOURCES = ("synthetic", "file", "realsense", "skeleton", "policy")
+#: the sources whose stream is camera_node (-> hpe_node); 'skeleton' is the skeleton player's, 'policy' policy_node's
+CAMERA_SOURCES = frozenset(s for s in SOURCES if s not in ("skeleton", "policy"))
+#: the sources that retarget an operator's skeleton (retarget_node)
+TELEOP_SOURCES = frozenset(s for s in SOURCES if s != "policy")
 
 
 class TeleopError(Exception):
@@ -40,6 +42,12 @@ class TeleopOptions:
     status: str = "auto"  # auto | line | lines | off
     startup_timeout: float = 60.0
     grace_s: float = 1.0  # after the player ends, before stopping
+    # source policy (launcher.policy_episodes): episodes, the checkpoint (None = the shipped one), the std of the
+    # start states' perturbation (GraspEnv.perturb), and an episode length override (None = the checkpoint env's)
+    episodes: int = 1
+    checkpoint: str | None = None
+    sigma: float = 0.0
+    episode_s: float | None = None
 
     def resolved_source(self) -> str:
         """``source``, or its default: 'skeleton' with a bag, else 'synthetic'."""

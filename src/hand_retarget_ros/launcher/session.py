@@ -12,6 +12,10 @@ The sources:
 * ``skeleton`` (implied by ``bag``): ``skeleton_player`` playing ``bag`` or a freshly synthesised
   operator bag (the ``synth`` code with the ``noise`` model on the ground-truth skeleton, written to a
   temporary directory); no camera, no HPE.
+* ``policy``: ``policy_node`` (the grasp policy ``checkpoint``) drives the sim, no retargeting; the launcher runs
+  ``episodes`` episodes, each from a start state on ``/sim/initial_state``
+  (:class:`~hand_retarget_ros.launcher.policy_episodes.PolicyEpisodes`: ``seed``, ``sigma``) for the checkpoint
+  environment's episode length of simulated time, scored like ``GraspEnv`` (``episode_metrics``).
 
 Ctrl-C (:meth:`Teleop.request_stop`), ``duration`` or the end of the stream stops the children in the
 graph's stop order -- stream, HPE, retarget, recorder, sim.
@@ -34,6 +38,7 @@ from hand_pose_estimator.synthetic_operator import OperatorConfig
 
 from ..config import DEFAULT_HAND, DEFAULT_SCENE, ConfigError, find_config, load_scene
 from ..hand_model import HandMapping
+from ..metrics import episode_metrics
 from .graph import GRAPH, RunInputs
 from .monitor import Monitor
 from .options import SOURCES, TeleopError, TeleopOptions
@@ -61,6 +66,11 @@ class Teleop:
             make_noise(opts.noise)
         except ValueError as e:
             raise TeleopError(f"--noise: {e}") from None
+        self.policy_episodes: Any = None  # source policy: launcher.policy_episodes.PolicyEpisodes
+        if self.source == "policy":
+            self._load_policy_episodes()
+        elif opts.checkpoint or opts.sigma or opts.episode_s is not None or opts.episodes != 1:
+            raise TeleopError("--episodes, --checkpoint, --sigma and --episode-s are for source policy")
         if opts.hand:
             try:
                 HandMapping.from_yaml(find_config(opts.hand))
@@ -92,6 +102,22 @@ class Teleop:
         self.stop_reason = ""
         self.exit_codes: dict[str, int | None] = {}
         self._line_len = 0
+
+    def _load_policy_episodes(self) -> None:
+        # heavy: torch (the checkpoint), only for the policy source
+        from .policy_episodes import PolicyEpisodes
+
+        o = self.opts
+        if o.episodes < 1:
+            raise TeleopError(f"--episodes must be >= 1, got {o.episodes}")
+        if o.episode_s is not None and not o.episode_s > 0:
+            raise TeleopError(f"--episode-s must be > 0, got {o.episode_s}")
+        try:
+            self.policy_episodes = PolicyEpisodes(o.checkpoint, o.seed, o.sigma)
+        except ValueError as e:  # CheckpointError included: one line naming the file
+            raise TeleopError(str(e)) from None
+        self.episode_s = o.episode_s or self.policy_episodes.seconds
+        self.episode_results: list[dict[str, Any]] = []
 
     def request_stop(self, reason: str = "Ctrl-C") -> None:
         self.stop_reason = self.stop_reason or reason
@@ -177,7 +203,10 @@ class Teleop:
             self._wait_ready()
             self.procs.start(GRAPH[self.stream], self.node_params(self.stream))
             self.monitor.start_thread()
-            self._stream()
+            if self.source == "policy":
+                self._policy_run()
+            else:
+                self._stream()
         except KeyboardInterrupt:
             self.stop_reason = self.stop_reason or "Ctrl-C"
         except TeleopError as e:
@@ -203,6 +232,88 @@ class Teleop:
             "logs": str(self.log_dir),
             "live": live,
             "bags": [str(b) for b in bags],
+            "policy": self._policy_summary() if self.source == "policy" else None,
+        }
+
+    # -- source policy -----------------------------------------------------------------------
+
+    def _wait(self, what: str, ready: Any, timeout: float) -> Any:
+        """Poll ``ready()`` until it returns something truthy (children and Ctrl-C checked); TeleopError on timeout."""
+        end = time.monotonic() + timeout
+        while not (value := ready()):
+            self._check_children()
+            if self._stop.is_set():
+                raise KeyboardInterrupt
+            if time.monotonic() > end:
+                raise TeleopError(f"{what} within {timeout:g} s; logs in {self.log_dir}")
+            time.sleep(0.01)
+        return value
+
+    def _policy_run(self) -> None:
+        """The episodes: start state -> /sim/initial_state, the sim's new episode, the policy acting (~/start once),
+        until the sim's time has advanced the episode length; each scored and printed (unless status is off)."""
+        assert self.monitor is not None and self.policy_episodes is not None
+        m, pe = self.monitor, self.policy_episodes
+        self._wait(
+            "policy_node did not come up",
+            lambda: "policy_node" in m.node_names() and "policy_node" in m.subscribers_of("/sim/state"),
+            self.opts.startup_timeout,
+        )
+        quiet = self.opts.status == "off"
+        for k in range(self.opts.episodes):
+            ep = pe.episode(k)
+            with m.lock:
+                known = set(m.episode_ns)
+            m.publish_initial_state(ep.state)
+            new = self._wait(
+                "sim_node started no episode from /sim/initial_state",
+                lambda known=known: next((v for v in m.episode_ns.copy() if v not in known), None),
+                10.0,
+            )
+            start_ns = m.episode_ns[new]
+            if k == 0:
+                try:
+                    m.trigger("/policy_node/start")
+                except RuntimeError as e:
+                    raise TeleopError(f"policy_node: {e}") from None
+            end_t = ep.t0 + self.episode_s - 0.5 * pe.physics_dt
+            end_ns, _ = self._wait(
+                f"episode {k + 1}: the sim did not advance {self.episode_s:g} s of simulated time",
+                lambda t0_ns=start_ns, end_t=end_t: (s := m.sim_time_since(t0_ns)) is not None and s[1] >= end_t and s,
+                3.0 * self.episode_s + 20.0,
+            )
+            z, contact = m.frames_between(start_ns - 1, end_ns)
+            res = episode_metrics(z, ep.rest_z, contact, pe.metrics)
+            res = {k_: res[k_] for k_ in ("frames", "interest_frames", "lifting_frames", "lifting_ratio", "success")}
+            res.update(episode=k + 1, sim_episode=new, start=ep.start, max_lift=float(z.max() - ep.rest_z))
+            self.episode_results.append(res)
+            if not quiet:
+                print(
+                    f"episode {k + 1}/{self.opts.episodes} ({ep.start}, sigma {pe.sigma:g}, sim episode {new}): "
+                    f"lifting ratio {res['lifting_ratio']:.3f} ({res['lifting_frames']}/{res['interest_frames']} "
+                    f"of {res['frames']} frames), success {res['success']}, max lift {100 * res['max_lift']:.1f} cm",
+                    flush=True,
+                )
+        try:
+            m.trigger("/policy_node/stop")
+            if self.opts.record:  # the last bag ends with the episode, as the next start state ends the others
+                m.trigger("/recorder/stop")
+        except RuntimeError as e:
+            raise TeleopError(str(e)) from None
+        self.stop_reason = f"{self.opts.episodes} episode{'s' if self.opts.episodes > 1 else ''}"
+
+    def _policy_summary(self) -> dict[str, Any]:
+        pe, res = self.policy_episodes, self.episode_results
+        ok = sum(bool(r["success"]) for r in res)
+        return {
+            "checkpoint": str(pe.path),
+            "stage": pe.stage,
+            "seed": pe.seed,
+            "sigma": pe.sigma,
+            "episode_s": self.episode_s,
+            "episodes": res,
+            "successes": ok,
+            "success_rate": ok / len(res) if res else float("nan"),
         }
 
     def _stream(self) -> None:

@@ -213,6 +213,7 @@ class SimNode(Node):
         self.cmd = self.sim.set_full_state(state)
         self.init_pos, self.init_quat = self.sim.object_pose()  # a later /sim/reset restarts the object there
         self.await_first = False  # the state holds the hand already: no snap to the first command
+        self._publish()  # the start state itself, at once: a policy acts on it before the next physics tick
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         self._reset("/sim/reset")
