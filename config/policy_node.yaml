@@ -7,7 +7,7 @@ policy_node:
     checkpoint: ""                # "" = the shipped models/grasp_policy.pt (read-only)
     hand_yaml: ""                 # "" = the checkpoint's environment's hand (read-only)
     scene_yaml: ""                # "" = the checkpoint's environment's scene (read-only)
-    rate_hz: 0.0                  # actions rate in Hz; 0 = the checkpoint's control rate (30 Hz) (read-only)
+    rate_hz: 0.0                  # actions per simulated second (sim clock); 0 = the checkpoint's control rate (30 Hz) (read-only)
     deterministic: true           # the policy's mean action; false: Gaussian sample around it
     sample_std: 0.22              # std of that sample, normalised action units ([-1, 1])
     seed: 0                       # seed of the sampled actions (read-only)
