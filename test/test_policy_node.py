@@ -4,7 +4,7 @@ The held-out initial state used for the live episode is ``heldout_initial_states
 offline (``GraspEnv`` with ``reset(options={"demo": 9})``, the deterministic policy, as ``hand-retarget policy eval``
 rolls out) it succeeds with lifting ratio 0.96 and the object 0.44 m up at the end, the largest margin of the 11
 offline successes among the 22 held-out states; live (policy_node on the sim's clock, bench/bench_policy_live.py at
-load 7) it is one of the 6 states that succeed both live and offline, so the live graph's tick jitter does not decide it.
+load 7) it is one of the 6 states that succeed both live and offline, so the live tick jitter does not decide it.
 """
 
 from __future__ import annotations
