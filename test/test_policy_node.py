@@ -3,7 +3,8 @@
 The held-out initial state used for the live episode is ``heldout_initial_states[9]`` of models/grasp_policy.pt:
 offline (``GraspEnv`` with ``reset(options={"demo": 9})``, the deterministic policy, as ``hand-retarget policy eval``
 rolls out) it succeeds with lifting ratio 0.96 and the object 0.44 m up at the end, the largest margin of the 11
-offline successes among the 22 held-out states, so the wall-clock timing of the live graph does not decide it.
+offline successes among the 22 held-out states; live (policy_node on the sim's clock, bench/bench_policy_live.py at
+load 7) it is one of the 6 states that succeed both live and offline, so the live tick jitter does not decide it.
 """
 
 from __future__ import annotations
@@ -130,8 +131,14 @@ def test_stale_and_malformed_state(tmp_path, shipped):
         probe.wait_for_topic("/sim/state", subscribers=1)
         state.publish(rc.float_array(np.zeros(5)))
         pol.wait_for_output(r"ignoring /sim/state: 5 values, expected 101", timeout=5)
-        good = rc.float_array(shipped.heldout_initial_states[0])
-        timer = probe.timer(1 / 60, lambda: state.publish(good))
+        good = shipped.heldout_initial_states[0].copy()
+        ticks = iter(range(10**6))
+
+        def tick() -> None:  # the sim's clock advancing 1/60 s a message: the node acts on it
+            good[0] = next(ticks) / 60
+            state.publish(rc.float_array(good))
+
+        timer = probe.timer(1 / 60, tick)
         actions.wait_for(5, timeout=10)
         timer.cancel()
         pol.wait_for_output(r"/sim/state is .* old .*not acting", timeout=5)
