@@ -252,11 +252,13 @@ def test_recorded_bags_carry_tf_and_the_scene(scene_graph) -> None:
     cam = lookup([t for data in raw for t in transforms_from_tf_cdr(data)], WORLD_FRAME, FRAME)
     skel = [m for _, m in rb["/hand_pose/skeleton"] if m.header.frame_id == FRAME and len(m.poses) == 21]
     assert len(skel) > 30
-    world = cam.apply(np.array([[p.position.x, p.position.y, p.position.z] for p in skel[-1].poses]))
     targets = {
         rc_stamp(m.markers[0].header.stamp): m.markers[0] for _, m in rb["/retarget/target_markers"] if m.markers
     }
-    tgt = targets[rc_stamp(skel[-1].header.stamp)]
+    # the newest skeleton that was retargeted before the bag closed (a loaded retarget_node skips stale ones)
+    last = next(m for m in reversed(skel) if rc_stamp(m.header.stamp) in targets)
+    world = cam.apply(np.array([[p.position.x, p.position.y, p.position.z] for p in last.poses]))
+    tgt = targets[rc_stamp(last.header.stamp)]
     assert np.abs(world - np.array([[p.x, p.y, p.z] for p in tgt.points])).max() < 1e-6
     kp = rb["/hand_model/keypoints"][-1][1]
     kpw = np.array([[p.position.x, p.position.y, p.position.z] for p in kp.poses])
