@@ -15,3 +15,4 @@ sim_node:
     diagnostics_rate_hz: 1.0
     marker_rate_hz: 15.0              # /sim/markers: collision geoms of hand, object, table in world; 0 = off
     tf_rate_hz: 30.0                  # /sim/transforms (+ /tf with tf2_msgs): hand_base_link, object; 0 = off
+    publish_clock: true               # /clock (rosgraph_msgs/Clock): the simulated time, for use_sim_time nodes

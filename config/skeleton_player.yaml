@@ -2,7 +2,8 @@
 skeleton_player:
   ros__parameters:
     bag: ""                           # required: rosbag2 directory or .mcap / .db3 file
-    topic: /hand_pose/skeleton
+    topic: hand_pose/skeleton         # published (relative: in the node's namespace)
+    bag_topic: ""                     # in the bag; empty: /hand_pose/skeleton (the topic with a leading /)
     object_topic: /object/pose        # its first message goes out on /object/initial_pose
     rate_scale: 1.0
     loop: false

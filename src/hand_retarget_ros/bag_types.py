@@ -20,6 +20,7 @@ __all__ = [
     "POSE_STAMPED",
     "STRING_TYPE",
     "TYPESTORE",
+    "bag_topic_name",
     "msg_class",
 ]
 
@@ -41,6 +42,17 @@ TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 class BagError(Exception):
     """A bag cannot be read or written as asked; the message names the path and the problem."""
+
+
+def bag_topic_name(graph_name: str, namespace: str = "/") -> str:
+    """The name a recorded topic is stored under in a bag (docs/contracts.md §2 "Namespaces"): its graph name
+    with the recorder's ``namespace`` taken off, so that ``/left/hand_pose/skeleton`` recorded in ``/left``
+    is ``/hand_pose/skeleton`` in the bag and every reader finds it by the one name. A name outside the
+    namespace (``/tf``, ``/diagnostics``) stays as it is; a relative one gets a leading ``/``."""
+    ns = namespace.rstrip("/")
+    if ns and graph_name.startswith(ns + "/"):
+        return graph_name[len(ns) :]
+    return graph_name if graph_name.startswith("/") else "/" + graph_name
 
 
 def msg_class(msgtype: str) -> Any:

@@ -145,6 +145,12 @@ def add_teleop_arguments(p: argparse.ArgumentParser) -> None:
         "--replay", action="store_true", help="at the end, also replay each recorded bag offline and print its metrics"
     )
     p.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID or random)")
+    p.add_argument(
+        "--namespace",
+        default="",
+        help="ROS namespace of every node (e.g. left: /left/hand_pose/skeleton ...; /tf, /tf_static, /diagnostics "
+        "and /clock stay global); the bags store the names without it (default: the root namespace)",
+    )
     p.add_argument("--log-dir", default=None, help="the nodes' logs (default: a temporary directory, kept on error)")
     p.add_argument(
         "--status",
@@ -195,6 +201,7 @@ def run_teleop(a: argparse.Namespace) -> int:
         rate=a.rate,
         output_dir=a.output_dir,
         domain_id=a.domain_id,
+        namespace=a.namespace,
         log_dir=a.log_dir,
         status=a.status,
         startup_timeout=a.startup_timeout,

@@ -32,9 +32,9 @@ from ..checkpoint import SHIPPED_CHECKPOINT, load_policy, read_checkpoint
 from ..env import GraspEnv
 from . import LATCHED_QOS, LATEST_QOS, ConfigError, LogLimiter, declare, run_node
 
-ACTIONS_TOPIC = "/hand_model/actions"
-STATE_TOPIC = "/sim/state"
-EPISODE_TOPIC = "/sim/episode"
+ACTIONS_TOPIC = "hand_model/actions"
+STATE_TOPIC = "sim/state"
+EPISODE_TOPIC = "sim/episode"
 DEFAULT_SAMPLE_STD = 0.22  # the training's initial exploration std, exp(log_std_init = -1.5); checkpoints hold none
 
 

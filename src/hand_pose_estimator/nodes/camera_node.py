@@ -166,15 +166,15 @@ class CameraNode(Node):
             serial,
         )
         self.intrinsics = self.source.intrinsics
-        self.pub_img = self.create_publisher(Image, "/camera/depth/image_raw", SENSOR_QOS)
-        self.pub_info = self.create_publisher(CameraInfo, "/camera/depth/camera_info", SENSOR_QOS)
+        self.pub_img = self.create_publisher(Image, "camera/depth/image_raw", SENSOR_QOS)
+        self.pub_info = self.create_publisher(CameraInfo, "camera/depth/camera_info", SENSOR_QOS)
         self.info = camera_info_msg(self.intrinsics, self.frame_id)
         synthetic = isinstance(self.source, SyntheticCameraSource)
         self.pub_gt = (
-            self.create_publisher(PoseArray, "/hand_pose/skeleton_gt", 10) if synthetic and self.publish_gt else None
+            self.create_publisher(PoseArray, "hand_pose/skeleton_gt", 10) if synthetic and self.publish_gt else None
         )
         self.pub_init = (
-            self.create_publisher(PoseStamped, "/object/initial_pose", LATCHED_QOS)
+            self.create_publisher(PoseStamped, "object/initial_pose", LATCHED_QOS)
             if synthetic and self.publish_gt
             else None
         )
@@ -260,6 +260,8 @@ class CameraNode(Node):
         ex.add_node(self)
         period = 1.0 / self.rate_hz
 
+        # paced on the wall clock also on use_sim_time: the camera (a device, or its stand-in) is the real-time
+        # source; its stamps come from get_clock(), so they are simulated time there
         def wait_until(t: float) -> None:
             while (rem := t - time.monotonic()) > 0:
                 ex.spin_once(timeout_sec=rem)

@@ -123,11 +123,11 @@ class HPENode(Node):
         self.last_total_ms = float("nan")
         self.skipped = 0
         self.last_hand = False
-        self.pub_skel = self.create_publisher(PoseArray, "/hand_pose/skeleton", 10)
-        self.pub_markers = self.create_publisher(MarkerArray, "/hand_pose/markers", 10)
+        self.pub_skel = self.create_publisher(PoseArray, "hand_pose/skeleton", 10)
+        self.pub_markers = self.create_publisher(MarkerArray, "hand_pose/markers", 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(CameraInfo, "/camera/depth/camera_info", self._on_info, SENSOR_QOS)
-        self.create_subscription(Image, "/camera/depth/image_raw", self._on_image, NEWEST_SENSOR_QOS)
+        self.create_subscription(CameraInfo, "camera/depth/camera_info", self._on_info, SENSOR_QOS)
+        self.create_subscription(Image, "camera/depth/image_raw", self._on_image, NEWEST_SENSOR_QOS)
         self.create_timer(1.0 / rate, self._publish_diagnostics)
         self.get_logger().info(
             f"HandPoseNet {self.est.path.name} ({self.est.size} px crops, cube "

@@ -12,13 +12,18 @@ import yaml
 from hand_pose_estimator.accuracy import match_by_stamp, summarize
 
 from ..bag_read import describe_bag, read_skeleton_bag
+from ..bag_types import bag_topic_name
 from ..config import DEFAULT_HAND, DEFAULT_SCENE, load_scene
 from ..episode_metadata import read_episode_metadata
 from ..nodes.retarget_node import retarget_config
 from ..replay import ReplayOptions, replay_bag
 from ..retarget import RetargetConfig
-from .graph import GRAPH, GT_TOPIC, SKELETON_TOPIC
+from .graph import GRAPH
+from .graph import GT_TOPIC as GT_GRAPH_TOPIC
+from .graph import SKELETON_TOPIC as SKELETON_GRAPH_TOPIC
 from .processes import config_dir
+
+GT_TOPIC, SKELETON_TOPIC = bag_topic_name(GT_GRAPH_TOPIC), bag_topic_name(SKELETON_GRAPH_TOPIC)  # the bag's names
 
 #: the offline replay's metrics kept in :func:`analyse_bag`'s ``replay``
 REPLAY_KEYS = ("frames", "lifting_ratio", "success", "max_lift", "interest_frames", "fps", "method", "eval")

@@ -16,10 +16,13 @@ from typing import Any
 
 from .options import CAMERA_SOURCES, SOURCES, TeleopOptions
 
-GT_TOPIC = "/hand_pose/skeleton_gt"
-SKELETON_TOPIC = "/hand_pose/skeleton"
-ACTIONS_TOPIC = "/hand_model/actions"
-DEPTH_TOPIC = "/camera/depth/image_raw"
+# relative names: they resolve in the run's namespace (--namespace); in a bag, with a leading "/"
+# (bag_types.bag_topic_name)
+GT_TOPIC = "hand_pose/skeleton_gt"
+SKELETON_TOPIC = "hand_pose/skeleton"
+ACTIONS_TOPIC = "hand_model/actions"
+DEPTH_TOPIC = "camera/depth/image_raw"
+STATE_TOPIC = "sim/state"
 
 
 @dataclass(frozen=True)
@@ -176,11 +179,11 @@ GRAPH = Graph(
             stop=6,
             inputs=(ACTIONS_TOPIC,),
             recorded=(
-                "/hand_model/joint_states",
-                "/hand_model/keypoints",
-                "/object/pose",
-                "/hand_model/contact_distances",
-                "/sim/state",  # the episode's start state (gail_policy.demos reproduces episodes from it)
+                "hand_model/joint_states",
+                "hand_model/keypoints",
+                "object/pose",
+                "hand_model/contact_distances",
+                STATE_TOPIC,  # the episode's start state (gail_policy.demos reproduces episodes from it)
             ),
         ),
         NodeSpec(
@@ -240,7 +243,7 @@ GRAPH = Graph(
             start=5,
             stop=2,
             sources=frozenset({"policy"}),
-            inputs=("/sim/state",),
+            inputs=(STATE_TOPIC,),
             recorded=(ACTIONS_TOPIC,),
         ),
     )

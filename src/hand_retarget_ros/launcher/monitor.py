@@ -61,10 +61,11 @@ class LiveStats:
 class Monitor:
     """The launcher's own rclpy node: graph checks for start-up and the live status line."""
 
-    def __init__(self, domain_id: int) -> None:
+    def __init__(self, domain_id: int, namespace: str = "") -> None:
+        """``namespace``: the graph's (``/left``; "" = the root); the monitor's relative names resolve in it."""
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = Node("teleop_monitor", context=self.context)
+        self.node = Node("teleop_monitor", namespace=namespace or None, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.lock = threading.Lock()
@@ -86,10 +87,11 @@ class Monitor:
     def _subscribe(self) -> None:
         n = self.node
         n.create_subscription(JointState, ACTIONS_TOPIC, self._on_actions, 50)
+        # /diagnostics is absolute by ROS convention: shared by every namespace (the statuses name their node)
         n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 20)
-        n.create_subscription(PoseStamped, "/object/pose", self._on_pose, 20)
-        n.create_subscription(Float64MultiArray, "/hand_model/contact_distances", self._on_contact, 20)
-        n.create_subscription(Int32, "/sim/episode", self._on_episode, LATCHED_QOS)
+        n.create_subscription(PoseStamped, "object/pose", self._on_pose, 20)
+        n.create_subscription(Float64MultiArray, "hand_model/contact_distances", self._on_contact, 20)
+        n.create_subscription(Int32, "sim/episode", self._on_episode, LATCHED_QOS)
         n.create_subscription(PoseArray, SKELETON_TOPIC, self._on_skeleton, 50)
         n.create_subscription(PoseArray, GT_TOPIC, self._on_gt, 50)
 
@@ -199,10 +201,15 @@ class Monitor:
 
     # graph queries (any thread)
     def node_names(self) -> set[str]:
-        return set(self.node.get_node_names())
+        """The names of the nodes in the monitor's namespace."""
+        ns = self.node.get_namespace()
+        return {name for name, node_ns in self.node.get_node_names_and_namespaces() if node_ns == ns}
 
     def subscribers_of(self, topic: str) -> set[str]:
-        return {i.node_name for i in self.node.get_subscriptions_info_by_topic(topic)}
+        """Names of the nodes (in the monitor's namespace) subscribed to ``topic`` (relative: in the namespace)."""
+        ns = self.node.get_namespace()
+        infos = self.node.get_subscriptions_info_by_topic(self.node.resolve_topic_name(topic))
+        return {i.node_name for i in infos if i.node_namespace == ns}
 
     def spin_for(self, seconds: float) -> None:
         end = time.monotonic() + seconds

@@ -36,6 +36,7 @@ class TeleopOptions:
     rate: float | None = None  # stream rate in Hz; None = 60 (skeleton) or camera_node.yaml's (camera)
     output_dir: str = "bags"
     domain_id: int | None = None
+    namespace: str = ""  # ROS namespace of every node and of the monitor ("" = the root namespace)
     log_dir: str | None = None
     status: str = "auto"  # auto | line | lines | off
     startup_timeout: float = 60.0

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 from ament_index_python.packages import get_package_share_directory
 
 from .graph import GRAPH, NodeSpec
@@ -46,14 +47,18 @@ CHILD_STUB = (
 
 
 def config_dir() -> Path:
-    """The package's config/: the ament share (installed or linked by the Makefile), else the source tree."""
+    """The package's config/: the source tree's when running from a checkout (as ``config.find_config`` looks
+    first), else the ament share (installed)."""
+    checkout = Path(__file__).resolve().parents[3] / "config"
+    if (checkout / "sim_node.yaml").is_file():
+        return checkout
     try:
         d = Path(get_package_share_directory("hand_retarget_ros")) / "config"
         if (d / "sim_node.yaml").is_file():
             return d
     except Exception:  # noqa: BLE001 - no ament index: fall back to the checkout
         pass
-    return Path(__file__).resolve().parents[3] / "config"
+    return checkout
 
 
 def ros_env(
@@ -95,9 +100,36 @@ def param_arg(name: str, value: Any) -> list[str]:
     return ["-p", f"{name}:={text}"]
 
 
-def node_command(node: NodeSpec, cfg: Path, params: dict[str, Any] | None = None) -> list[str]:
-    """``python -m <module> --ros-args --params-file <cfg>/<node>.yaml -p k:=v ...``."""
-    cmd = [sys.executable, "-m", node.module, "--ros-args", "--params-file", str(cfg / node.params_file)]
+def normalize_namespace(namespace: str) -> str:
+    """``left`` / ``/left/`` -> ``/left``; ``""`` / ``/`` -> ``""`` (the root namespace)."""
+    ns = "/" + namespace.strip().strip("/")
+    return "" if ns == "/" else ns
+
+
+def namespaced_params_file(src: Path, node: str, namespace: str, out_dir: Path) -> Path:
+    """A copy of a params file keyed ``<namespace>/<node>`` instead of ``<node>``: a key without a namespace
+    matches the node in the root namespace only (rcl's rule), so a namespaced node would miss its file."""
+    data = yaml.safe_load(src.read_text()) or {}
+    if node not in data:
+        raise ValueError(f"{src}: no top-level key {node!r}")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    out = out_dir / src.name
+    out.write_text(yaml.safe_dump({f"{namespace}/{node}": data[node]}, sort_keys=False))
+    return out
+
+
+def node_command(
+    node: NodeSpec, cfg: Path, params: dict[str, Any] | None = None, namespace: str = "", params_dir: Path | None = None
+) -> list[str]:
+    """``python -m <module> --ros-args [-r __ns:=NS] --params-file <cfg>/<node>.yaml -p k:=v ...``; in a
+    namespace the params file is a re-keyed copy under ``params_dir``."""
+    ns = normalize_namespace(namespace)
+    params_file = cfg / node.params_file
+    cmd = [sys.executable, "-m", node.module, "--ros-args"]
+    if ns:
+        params_file = namespaced_params_file(params_file, node.name, ns, params_dir or Path.cwd())
+        cmd += ["-r", f"__ns:={ns}"]
+    cmd += ["--params-file", str(params_file)]
     for k, v in (params or {}).items():
         cmd += param_arg(k, v)
     return cmd
@@ -125,12 +157,12 @@ class Child:
 class Processes:
     """The graph's node processes: start, watch, stop in order."""
 
-    def __init__(self, cfg: Path, env: dict[str, str], log_dir: Path) -> None:
-        self.cfg, self.env, self.log_dir = cfg, env, log_dir
+    def __init__(self, cfg: Path, env: dict[str, str], log_dir: Path, namespace: str = "") -> None:
+        self.cfg, self.env, self.log_dir, self.namespace = cfg, env, log_dir, namespace
         self.children: dict[str, Child] = {}
 
     def start(self, node: NodeSpec, params: dict[str, Any] | None = None) -> Child:
-        cmd = node_command(node, self.cfg, params)
+        cmd = node_command(node, self.cfg, params, self.namespace, self.log_dir / "params")
         wrapped = [cmd[0], "-c", CHILD_STUB, str(os.getpid()), cmd[2], *cmd[3:]]
         log = self.log_dir / f"{node.name}.log"
         with log.open("w") as f:

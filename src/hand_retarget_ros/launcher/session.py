@@ -20,6 +20,7 @@ graph's stop order -- stream, HPE, retarget, recorder, sim.
 from __future__ import annotations
 
 import os
+import re
 import sys
 import tempfile
 import threading
@@ -37,8 +38,11 @@ from ..hand_model import HandMapping
 from .graph import GRAPH, RunInputs
 from .monitor import Monitor
 from .options import SOURCES, TeleopError, TeleopOptions
-from .processes import Processes, config_dir, pick_domain_id, ros_env
+from .processes import Processes, config_dir, normalize_namespace, pick_domain_id, ros_env
 from .scene_files import write_object_scene
+
+#: a normalised namespace (``normalize_namespace``): ``/token[/token...]``
+NAMESPACE_RE = re.compile(r"(/[A-Za-z_][A-Za-z0-9_]*)+")
 
 
 class Teleop:
@@ -84,7 +88,13 @@ class Teleop:
         for key in ("FASTRTPS_DEFAULT_PROFILES_FILE", "AMENT_PREFIX_PATH"):
             if key in self.env:
                 os.environ.setdefault(key, self.env[key])
-        self.procs = Processes(self.cfg, self.env, self.log_dir)
+        self.namespace = normalize_namespace(opts.namespace)
+        if self.namespace and not NAMESPACE_RE.fullmatch(self.namespace):
+            raise TeleopError(
+                f"--namespace: {opts.namespace!r} is not a ROS namespace (tokens of letters, digits and '_', "
+                "not starting with a digit, separated by '/')"
+            )
+        self.procs = Processes(self.cfg, self.env, self.log_dir, self.namespace)
         self.monitor: Monitor | None = None
         self.scene_yaml: str | None = None
         self.bag: str | None = opts.bag
@@ -170,7 +180,7 @@ class Teleop:
                 raise TeleopError(f"{self.bag}: no such bag")
             else:
                 self.bag = str(Path(self.bag).resolve())  # the nodes run in the log directory
-            self.monitor = Monitor(self.domain_id)
+            self.monitor = Monitor(self.domain_id, self.namespace)
             for node in self.nodes:
                 if not node.stream:
                     self.procs.start(node, self.node_params(node.name))

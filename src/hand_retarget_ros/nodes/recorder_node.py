@@ -3,7 +3,8 @@
 A thin shell around :mod:`hand_retarget_ros.episode_writer` and :mod:`hand_retarget_ros.episode_metadata`
 (docs/live_graph.md):
 
-* subscribes with ``raw=True`` to every topic of the ``topics`` parameter once it has a publisher
+* subscribes with ``raw=True`` to every topic of the ``topics`` parameter (relative names resolve in the
+  recorder's namespace; the bag stores them without it, ``bag_types.bag_topic_name``) once it has a publisher
   (the type and the QoS come from the graph: reliable unless a publisher is best effort,
   transient local when every publisher is), so serialised CDR goes straight into the writer;
 * one bag directory per episode under ``output_dir``: ``/recorder/start`` and ``/recorder/stop``
@@ -11,7 +12,8 @@ A thin shell around :mod:`hand_retarget_ros.episode_writer` and :mod:`hand_retar
   transient local) changes;
 * ``/episode/metadata`` (std_msgs/String, JSON) written at the start and the stop of each
   episode: object, method, evaluation mode, the parameters of ``parameter_nodes`` (fetched
-  through their parameter services), ``episode_info``, and at the stop the grasp metrics and
+  through their parameter services, resolved in the recorder's namespace), ``episode_info``, the
+  recorder's ``namespace``, and at the stop the grasp metrics and
   ``success`` computed from the recorded ``/object/pose`` and ``/hand_model/contact_distances``;
   the same goes into ``metadata.yaml`` ``custom_data``;
 * crash-safe: what was received is handed to the OS at least every ``flush_interval_s``; after a
@@ -33,12 +35,13 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TransformStamped
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters, ListParameters
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Int32
 from std_srvs.srv import Trigger
 
-from hand_retarget_ros.bag_types import TYPESTORE
+from hand_retarget_ros.bag_types import TYPESTORE, bag_topic_name
 from hand_retarget_ros.config import load_scene
 from hand_retarget_ros.episode_metadata import EPISODE_METADATA_TOPIC
 from hand_retarget_ros.episode_recorder import EpisodeRecorder, RecorderConfig
@@ -48,20 +51,21 @@ from hand_retarget_ros.scene_frames import TF_MESSAGE, TRANSFORM_STAMPED, transf
 from . import LATCHED_QOS, ConfigError, LogLimiter, declare, run_node
 
 NODE_NAME = "recorder_node"
+#: relative names: they resolve in the recorder's namespace (docs/contracts.md §2 "Namespaces")
 DEFAULT_TOPICS = [
-    "/hand_pose/skeleton",
-    "/hand_model/actions",
-    "/hand_model/joint_states",
-    "/hand_model/keypoints",
-    "/object/pose",
-    "/hand_model/contact_distances",
-    "/sim/state",  # full state + ctrl: the episode's start state, to reproduce it (gail_policy.demos)
+    "hand_pose/skeleton",
+    "hand_model/actions",
+    "hand_model/joint_states",
+    "hand_model/keypoints",
+    "object/pose",
+    "hand_model/contact_distances",
+    "sim/state",  # full state + ctrl: the episode's start state, to reproduce it (gail_policy.demos)
 ]
-DEPTH_TOPICS = ["/camera/depth/image_raw", "/camera/depth/camera_info"]
+DEPTH_TOPICS = ["camera/depth/image_raw", "camera/depth/camera_info"]
 #: the scene in `world` for Foxglove / RViz (docs/contracts.md §2): record_scene adds them to `topics`
-SCENE_TOPICS = ["/sim/markers", "/retarget/target_markers", "/hand_pose/markers"]
+SCENE_TOPICS = ["sim/markers", "retarget/target_markers", "hand_pose/markers"]
 #: sim_node's frames as geometry_msgs/TransformStamped (no tf2_msgs needed): record_tf writes them as /tf, /tf_static
-TRANSFORM_TOPICS = ("/sim/transforms", "/sim/transforms_static")
+TRANSFORM_TOPICS = ("sim/transforms", "sim/transforms_static")
 TF_QOS = qos_profile_dict(depth=100)
 TF_STATIC_QOS = qos_profile_dict(durability="transient_local", depth=1)
 
@@ -119,7 +123,9 @@ def _qos_dict(qos: QoSProfile) -> dict[str, Any]:
 class RecorderNode(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        topics = list(declare(self, "topics", DEFAULT_TOPICS, "topics to record (absolute names)"))
+        topics = list(
+            declare(self, "topics", DEFAULT_TOPICS, "topics to record (relative names resolve in the namespace)")
+        )
         record_depth = declare(
             self, "record_depth", False, "also record /camera/depth/image_raw and /camera/depth/camera_info"
         )
@@ -127,7 +133,7 @@ class RecorderNode(Node):
         self.prefix = declare(self, "bag_prefix", "teleop", "bag names: <prefix>_<YYYYmmdd-HHMMSS>_ep<episode>")
         autostart = declare(self, "autostart", True, "start recording an episode at once")
         self.split = declare(self, "split_on_episode", True, "start a new bag when /sim/episode changes")
-        episode_topic = declare(self, "episode_topic", "/sim/episode", "std_msgs/Int32 episode counter (latched)")
+        episode_topic = declare(self, "episode_topic", "sim/episode", "std_msgs/Int32 episode counter (latched)")
         self.flush_interval = declare(
             self,
             "flush_interval_s",
@@ -153,7 +159,7 @@ class RecorderNode(Node):
                 self,
                 "parameter_nodes",
                 ["retarget_node", "sim_node"],
-                "nodes whose parameters go into the episode metadata",
+                "nodes whose parameters go into the episode metadata (relative names resolve in the namespace)",
             )
             if n
         ]
@@ -174,7 +180,7 @@ class RecorderNode(Node):
             declare(
                 self,
                 "activity_topics",
-                ["/hand_pose/skeleton", "/hand_model/actions"],
+                ["hand_pose/skeleton", "hand_model/actions"],
                 "topics that make an episode worth keeping",
             )
         )
@@ -202,7 +208,15 @@ class RecorderNode(Node):
             topics += [t for t in DEPTH_TOPICS if t not in topics]
         if record_scene:
             topics += [t for t in SCENE_TOPICS if t not in topics]
-        self.topics = list(dict.fromkeys(t for t in topics if t))
+        self.namespace = self.get_namespace()
+        # graph name (resolved: namespace, remappings) -> the name in the bag (the namespace taken off)
+        try:
+            self.bag_names = {self.resolve_topic_name(t): None for t in topics if t}
+            activity = [bag_topic_name(self.resolve_topic_name(t), self.namespace) for t in self.activity_topics if t]
+        except Exception as e:  # noqa: BLE001 - rclpy's invalid-name errors have no common base
+            raise ConfigError(f"invalid topic name: {e}") from None
+        self.bag_names = {t: bag_topic_name(t, self.namespace) for t in self.bag_names}
+        self.topics = list(self.bag_names)
         if not self.topics:
             raise ConfigError("topics is empty: nothing to record")
         if not 0.0 < self.flush_interval <= 1.0:
@@ -221,7 +235,7 @@ class RecorderNode(Node):
                 split_on_episode=self.split,
                 flush_interval_s=self.flush_interval,
                 discard_idle_episodes=self.discard_idle,
-                activity_topics=tuple(self.activity_topics),
+                activity_topics=tuple(activity),
                 split_grace_s=self.split_grace,
                 metadata_topic=self.metadata_topic,
                 object_rest_z=self.rest_z,
@@ -247,12 +261,16 @@ class RecorderNode(Node):
         self.create_subscription(Int32, episode_topic, self._on_episode, LATCHED_QOS)  # (msg, info) callback
         self.create_service(Trigger, "recorder/start", self._srv_start)
         self.create_service(Trigger, "recorder/stop", self._srv_stop)
-        self.create_timer(max(0.05, float(discovery)), self._discover)
-        self.create_timer(0.1, self._flush_tick)
+        # Housekeeping on a steady clock also on use_sim_time: the crash-safety flush, discovery and the parameter
+        # polling must go on when /clock stops (the sim gone). Bag log times are DDS receipt times (wall clock)
+        # as ros2 bag record's; the messages' header stamps carry the simulated time.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(max(0.05, float(discovery)), self._discover, clock=steady)
+        self.create_timer(0.1, self._flush_tick, clock=steady)
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._window = {"messages": 0, "max_lag_ms": 0.0}
-        self.create_timer(1.0, self._publish_diagnostics)
-        self.create_timer(0.25, self._poll_params)
+        self.create_timer(1.0, self._publish_diagnostics, clock=steady)  # rate_hz: messages per wall second
+        self.create_timer(0.25, self._poll_params, clock=steady)
         self.errors = LogLimiter(self.get_logger())
         if record_tf:
             self._start_tf()
@@ -348,7 +366,13 @@ class RecorderNode(Node):
         win["max_lag_ms"] = max(win["max_lag_ms"], (now - log_ns) * 1e-6)  # DDS receipt -> this callback
         try:
             self.rec.record(
-                topic, self._types[topic], data, log_ns, pub_ns, partial(self._offered_qos, topic), self._subs
+                self.bag_names[topic],
+                self._types[topic],
+                data,
+                log_ns,
+                pub_ns,
+                partial(self._offered_qos, topic),
+                self._subscribed_bag_topics(),
             )
         except RecordingError as e:
             self.get_logger().error(f"cannot record {topic}: {e}; topic dropped")
@@ -380,7 +404,7 @@ class RecorderNode(Node):
         log_ns, pub_ns = self._times(info)
         try:
             tf = transform_stamped_to_tf_cdr(data)
-            self.rec.record("/tf", TF_MESSAGE, tf, log_ns, pub_ns, lambda: [TF_QOS], self._subs)
+            self.rec.record("/tf", TF_MESSAGE, tf, log_ns, pub_ns, lambda: [TF_QOS], self._subscribed_bag_topics())
         except Exception as e:  # noqa: BLE001 - a bad message must not stop the recording
             self.errors("tf", f"cannot record /tf: {e}")
 
@@ -398,13 +422,17 @@ class RecorderNode(Node):
             self._qos[topic] = [_qos_dict(p.qos_profile) for p in self.get_publishers_info_by_topic(topic)]
         return self._qos[topic]
 
+    def _subscribed_bag_topics(self) -> list[str]:
+        return [self.bag_names[t] for t in self._subs]
+
     def _flush_tick(self) -> None:
-        self.rec.flush_tick(self._subs)
+        self.rec.flush_tick(self._subscribed_bag_topics())
 
     def _describe(self) -> dict[str, Any]:
         """object / method / eval / parameters / info for the metadata (what is known now)."""
-        sim = self.node_params.get("sim_node", {})
-        ret = self.node_params.get("retarget_node", {})
+        # the sim and the retargeter by their parameters, so that renamed nodes (launch arguments) still count
+        sim = next((p for p in self.node_params.values() if "physics_dt" in p), {})
+        ret = next((p for p in self.node_params.values() if "eval_mode" in p), {})
 
         def pick(key: str, *cands: tuple[dict[str, Any], str]) -> Any:
             if key in self.info:
@@ -423,6 +451,7 @@ class RecorderNode(Node):
             "eval": pick("eval", (ret, "eval"), (ret, "eval_mode")),
             "parameters": dict(self.node_params),
             "info": dict(self.info),
+            "namespace": self.namespace,
         }
 
     def start(self, stamp_ns: int | None = None) -> Path:
@@ -470,11 +499,10 @@ class RecorderNode(Node):
             if name in self._param_pending:
                 continue
             clients = self._param_clients.get(name)
-            if clients is None:
-                base = name if name.startswith("/") else f"/{name}"
+            if clients is None:  # a relative node name resolves in this node's namespace
                 clients = (
-                    self.create_client(ListParameters, f"{base}/list_parameters"),
-                    self.create_client(GetParameters, f"{base}/get_parameters"),
+                    self.create_client(ListParameters, f"{name}/list_parameters"),
+                    self.create_client(GetParameters, f"{name}/get_parameters"),
                 )
                 self._param_clients[name] = clients
             if not clients[0].service_is_ready():

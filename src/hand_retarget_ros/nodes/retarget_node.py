@@ -229,12 +229,12 @@ class RetargetNode(Node):
         self.last_published_stamp: int | None = None
         self.skel_times: deque[float] = deque()
 
-        self.pub = self.create_publisher(JointState, "/hand_model/actions", 10)
+        self.pub = self.create_publisher(JointState, "hand_model/actions", 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._start_target_markers()
         # depth 1: when the PSO keeps the node busy, IK the newest skeleton, not a queue of stale ones
-        self.create_subscription(PoseArray, "/hand_pose/skeleton", self._on_skeleton, LATEST_QOS)
-        self.create_subscription(Float64MultiArray, "/sim/state", self._on_state, LATEST_QOS)
+        self.create_subscription(PoseArray, "hand_pose/skeleton", self._on_skeleton, LATEST_QOS)
+        self.create_subscription(Float64MultiArray, "sim/state", self._on_state, LATEST_QOS)
         self.pso_timer = self.create_timer(1.0 / p["pso_rate_hz"], self._pso_tick)
         self.create_timer(1.0 / p["diagnostics_rate_hz"], self._publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -337,7 +337,7 @@ class RetargetNode(Node):
             "publish /retarget/target_markers: each skeleton as retargeted, in world (after camera->world)",
             True,
         )
-        self.pub_target = self.create_publisher(MarkerArray, "/retarget/target_markers", 10) if on else None
+        self.pub_target = self.create_publisher(MarkerArray, "retarget/target_markers", 10) if on else None
 
     def _publish_target_markers(self, x: np.ndarray, stamp: int) -> None:
         if self.pub_target is not None:
@@ -347,6 +347,7 @@ class RetargetNode(Node):
     def _pso_tick(self) -> None:
         if self.p["method"] == "ik" or self.p["sync"] or self.last_msg_t is None:
             return
+        # wall time on purpose (also on use_sim_time): a stopped skeleton publisher is a process matter
         if time.monotonic() - self.last_msg_t > self.p["skeleton_timeout_s"]:
             return  # skeleton stream stopped: let the sim's watchdog take over
         if self.hand_visible and self.target is not None:

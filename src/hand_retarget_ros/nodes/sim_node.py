@@ -1,9 +1,10 @@
-"""sim_node: steps the MuJoCo scene in real time and applies the latest /hand_model/actions.
+"""sim_node: steps the MuJoCo scene in real time and applies the latest hand_model/actions.
 
-A wall-clock timer at ``publish_rate_hz`` advances the physics by the elapsed time (whole
+A wall-clock (steady) timer at ``publish_rate_hz`` advances the physics by the elapsed time (whole
 ``physics_dt`` steps) and publishes the joint states, keypoints, object pose, contact distances and
-the full state. The last command is held; when actions stop for ``watchdog_timeout_s`` the fingers
-relax to the neutral pose with the base held where it is. An unstable step resets the scene.
+the full state, and ``/clock`` with the simulated time (``publish_clock``) for nodes on ``use_sim_time``.
+The last command is held; when actions stop for ``watchdog_timeout_s`` the fingers relax to the neutral pose
+with the base held where it is. An unstable step resets the scene.
 """
 
 from __future__ import annotations
@@ -34,8 +35,10 @@ import numpy as np  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
 from geometry_msgs.msg import PoseArray, PoseStamped, TransformStamped  # noqa: E402
 from rcl_interfaces.msg import SetParametersResult  # noqa: E402
+from rclpy.clock import Clock, ClockType  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from rosgraph_msgs.msg import Clock as ClockMsg  # noqa: E402
 from sensor_msgs.msg import Image, JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray, Int32  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
@@ -100,6 +103,9 @@ class SimNode(Node):
         tf_hz = declare(
             self, "tf_rate_hz", 30.0, "/sim/transforms (and /tf) rate: hand base and object frames; 0 = off", True
         )
+        publish_clock = declare(
+            self, "publish_clock", True, "publish /clock (rosgraph_msgs/Clock): the simulated time at each tick", True
+        )
         for name, v in (("publish_rate_hz", rate), ("diagnostics_rate_hz", diag_hz)):
             if not v > 0:
                 raise ConfigError(f"{name} must be > 0, got {v}")
@@ -131,24 +137,28 @@ class SimNode(Node):
         self.instabilities = 0
         self._reset_state()
 
-        self.pub_joints = self.create_publisher(JointState, "/hand_model/joint_states", 10)
-        self.pub_kp = self.create_publisher(PoseArray, "/hand_model/keypoints", 10)
-        self.pub_obj = self.create_publisher(PoseStamped, "/object/pose", 10)
-        self.pub_contact = self.create_publisher(Float64MultiArray, "/hand_model/contact_distances", 10)
-        self.pub_state = self.create_publisher(Float64MultiArray, "/sim/state", LATEST_QOS)
-        self.pub_episode = self.create_publisher(Int32, "/sim/episode", LATCHED_QOS)
+        self.pub_joints = self.create_publisher(JointState, "hand_model/joint_states", 10)
+        self.pub_kp = self.create_publisher(PoseArray, "hand_model/keypoints", 10)
+        self.pub_obj = self.create_publisher(PoseStamped, "object/pose", 10)
+        self.pub_contact = self.create_publisher(Float64MultiArray, "hand_model/contact_distances", 10)
+        self.pub_state = self.create_publisher(Float64MultiArray, "sim/state", LATEST_QOS)
+        self.pub_episode = self.create_publisher(Int32, "sim/episode", LATCHED_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(JointState, "/hand_model/actions", self._on_actions, 10)
-        self.create_subscription(PoseStamped, "/object/initial_pose", self._on_initial_pose, LATCHED_QOS)
-        self.create_subscription(Float64MultiArray, "/sim/initial_state", self._on_initial_state, LATCHED_QOS)
-        self.create_service(Trigger, "/sim/reset", self._on_reset)
+        self.create_subscription(JointState, "hand_model/actions", self._on_actions, 10)
+        self.create_subscription(PoseStamped, "object/initial_pose", self._on_initial_pose, LATCHED_QOS)
+        self.create_subscription(Float64MultiArray, "sim/initial_state", self._on_initial_state, LATCHED_QOS)
+        self.create_service(Trigger, "sim/reset", self._on_reset)
         self.pub_episode.publish(Int32(data=self.episode))
 
         self.wall_last = time.monotonic()
         self.debt = 0.0
         self.rtf_window: deque[tuple[float, float]] = deque()  # (wall, sim time advanced)
         self.sim_time = 0.0
-        self.create_timer(1.0 / rate, self._tick)
+        # /clock: absolute by ROS convention (a use_sim_time node of any namespace listens to /clock)
+        self.pub_clock = self.create_publisher(ClockMsg, "/clock", 10) if publish_clock else None
+        # The physics runs on a steady clock, never on ROS time: under use_sim_time this node's ROS clock
+        # follows the /clock it publishes itself, so a sim-time timer would wait for a tick that never comes.
+        self.create_timer(1.0 / rate, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.create_timer(1.0 / diag_hz, self._publish_diagnostics)
         self._start_scene_outputs(load_scene(scene_yaml), marker_hz, tf_hz)
         self.renderer = None
@@ -202,6 +212,7 @@ class SimNode(Node):
         if self.relaxed:
             self.get_logger().info("actions resumed")
             self.relaxed = False
+        # the watchdog measures a silent publisher (a process), so wall time whatever use_sim_time says
         self.last_action_t = time.monotonic()
 
     def _relax(self) -> None:
@@ -279,6 +290,8 @@ class SimNode(Node):
                 self.instabilities += 1
                 self._reset("instability")
             self.sim_time += n * dt
+        if self.pub_clock is not None:
+            self.pub_clock.publish(ClockMsg(clock=rc.ns_to_stamp(self._sim_time_ns())))
         self.rtf_window.append((now, n * dt))
         while self.rtf_window and now - self.rtf_window[0][0] > 1.0:
             self.rtf_window.popleft()
@@ -295,8 +308,18 @@ class SimNode(Node):
         w = self.sim.data.warning
         return sum(int(w[k].number) for k in BAD_STATE_WARNINGS)
 
+    def _sim_time_ns(self) -> int:
+        return round(self.sim_time * 1e9)
+
+    def _now_ns(self) -> int:
+        """Stamp of what is published now: the simulated time on use_sim_time (exactly the /clock just sent,
+        not the node clock's copy of it, which lags by a callback), else the wall clock."""
+        if self.pub_clock is not None and self.get_clock().ros_time_is_active:
+            return self._sim_time_ns()
+        return self.get_clock().now().nanoseconds
+
     def _publish(self) -> None:
-        stamp = self.get_clock().now().nanoseconds
+        stamp = self._now_ns()
         sim, h = self.sim, self.hand
         q, qd = sim.joint_state()
         self.pub_joints.publish(rc.joint_state(h.actuator_names, q, stamp, qd))
@@ -352,25 +375,25 @@ class SimNode(Node):
             )
         static = camera_transform(setup.camera, setup.camera_frame_id, self.get_clock().now().nanoseconds)
         msg = rc.transform_stamped(static)
-        self.create_publisher(TransformStamped, "/sim/transforms_static", STATIC_TRANSFORMS_QOS).publish(msg)
+        self.create_publisher(TransformStamped, "sim/transforms_static", STATIC_TRANSFORMS_QOS).publish(msg)
         if self.pub_tf_static is not None:
             self.pub_tf_static.publish(TFMessage(transforms=[msg]))
         self.marker_msg = None  # built once, then only stamps and poses change
         if marker_hz > 0:
-            self.pub_markers = self.create_publisher(MarkerArray, "/sim/markers", 10)
+            self.pub_markers = self.create_publisher(MarkerArray, "sim/markers", 10)
             self.create_timer(1.0 / marker_hz, self._publish_markers)
         if tf_hz > 0:
-            self.pub_transforms = self.create_publisher(TransformStamped, "/sim/transforms", 20)
+            self.pub_transforms = self.create_publisher(TransformStamped, "sim/transforms", 20)
             self.create_timer(1.0 / tf_hz, self._publish_transforms)
 
     def _publish_markers(self) -> None:
         prims = self.scene_markers.primitives(self.sim.data)
-        stamp = self.get_clock().now().nanoseconds
+        stamp = self._now_ns()
         self.marker_msg = rc.marker_array(prims, stamp, self.frame_id, reuse=self.marker_msg)
         self.pub_markers.publish(self.marker_msg)
 
     def _publish_transforms(self) -> None:
-        stamp = self.get_clock().now().nanoseconds
+        stamp = self._now_ns()
         msgs = [rc.transform_stamped(t) for t in scene_transforms(self.hand, self.sim.data, stamp, self.base_body)]
         for m in msgs:
             self.pub_transforms.publish(m)
@@ -382,7 +405,7 @@ class SimNode(Node):
         if _GL_ERROR is not None:
             self.get_logger().error(f"offscreen rendering disabled: {_GL_ERROR}")
             return
-        pub = self.create_publisher(Image, "/camera/sim/image_raw", 2)
+        pub = self.create_publisher(Image, "camera/sim/image_raw", 2)
 
         def publish(rgb: np.ndarray) -> None:
             pub.publish(rc.image(rgb, "rgb8", self.get_clock().now().nanoseconds, self.render_camera))

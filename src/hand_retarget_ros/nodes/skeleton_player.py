@@ -1,6 +1,9 @@
 """skeleton_player: publishes a bag's /hand_pose/skeleton stream at its recorded timing (wall clock).
 
-The bag's first /object/pose goes out first on /object/initial_pose (transient local), so the sim
+The published names are relative (``hand_pose/skeleton``, ``object/initial_pose``: they follow the node's
+namespace); the bag's topics are read by their absolute names (``/hand_pose/skeleton``, as the recorder
+stores them, docs/contracts.md §2). The bag's first /object/pose goes out first on object/initial_pose
+(transient local), so the sim
 places the object where the demonstration had it. Malformed frames are skipped with a warning;
 empty ones ("no hand") are published as they are. The node exits when the bag is done, unless
 ``loop`` (each pass republishes the initial pose, which resets the sim).
@@ -33,7 +36,13 @@ class SkeletonPlayer(Node):
             **node_kwargs,
         )
         self.bag_path = declare(self, "bag", "", "rosbag2 directory or .mcap/.db3 file to play", True)
-        self.topic = declare(self, "topic", "/hand_pose/skeleton", "skeleton topic (in the bag and published)", True)
+        self.topic = declare(
+            self, "topic", "hand_pose/skeleton", "skeleton topic published (relative: in the node's namespace)", True
+        )
+        self.bag_topic = declare(
+            self, "bag_topic", "", "skeleton topic in the bag; empty: '/' + topic without the leading '/'", True
+        )
+        self.bag_topic = self.bag_topic or "/" + self.topic.lstrip("/")
         self.object_topic = declare(self, "object_topic", "/object/pose", "object pose topic in the bag", True)
         self.rate_scale = declare(self, "rate_scale", 1.0, "playback speed factor (2 = twice as fast)", True)
         self.loop = declare(self, "loop", False, "start over at the end instead of exiting", True)
@@ -56,13 +65,13 @@ class SkeletonPlayer(Node):
             raise ConfigError(f"rate_scale must be > 0, got {self.rate_scale}")
         if not self.start_delay >= 0:
             raise ConfigError(f"start_delay_s must be >= 0, got {self.start_delay}")
-        self.bag = read_skeleton_bag(self.bag_path, self.topic, self.object_topic)
+        self.bag = read_skeleton_bag(self.bag_path, self.bag_topic, self.object_topic)
         if not self.bag.frames:
-            raise BagError(f"{self.bag_path}: topic {self.topic} has no messages")
+            raise BagError(f"{self.bag_path}: topic {self.bag_topic} has no messages")
         stamps = np.array([f.stamp_ns for f in self.bag.frames], dtype=np.int64)
         self.offsets = np.maximum.accumulate(stamps - stamps[0]) * 1e-9 / self.rate_scale
         self.pub = self.create_publisher(PoseArray, self.topic, 10)
-        self.pub_init = self.create_publisher(PoseStamped, "/object/initial_pose", LATCHED_QOS)
+        self.pub_init = self.create_publisher(PoseStamped, "object/initial_pose", LATCHED_QOS)
         self.warn = LogLimiter(self.get_logger())
         self.get_logger().info(
             f"{self.bag_path}: {len(self.bag.frames)} frames at {self.bag.rate_hz:.1f} Hz "
@@ -79,6 +88,8 @@ class SkeletonPlayer(Node):
         ex = SingleThreadedExecutor(context=self.context)
         ex.add_node(self)
 
+        # paced on the wall clock also on use_sim_time (the recording's timing is real time); restamped
+        # frames carry get_clock()'s time, i.e. simulated time there
         def wait_until(t: float) -> None:
             while (rem := t - time.monotonic()) > 0:
                 ex.spin_once(timeout_sec=rem)
