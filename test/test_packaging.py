@@ -59,6 +59,8 @@ def launch_nodes() -> list[dict]:
     def value(expr: ast.expr):
         if isinstance(expr, ast.Constant):
             return expr.value
+        if isinstance(expr, ast.Call) and getattr(expr.func, "id", None) == "LaunchConfiguration":
+            return f"$({expr.args[0].value})"  # a launch argument
         if isinstance(expr, ast.Name):
             return consts.get(expr.id, expr.id)
         return None
@@ -99,11 +101,18 @@ def test_launch_file_matches_setup_py_and_config() -> None:
     node_scripts = {k for k, v in scripts.items() if ".nodes." in v}
     assert executables == node_scripts == CONTRACT_EXECUTABLES, (executables, node_scripts)
     assert {n.executable: f"{n.module}:main" for n in GRAPH} == {k: scripts[k] for k in node_scripts}
+    # node names are launch arguments <executable>_name, each defaulting to the executable (NODES)
+    names = next(
+        ast.literal_eval(n.value)
+        for n in tree.body
+        if isinstance(n, ast.Assign) and any(getattr(t, "id", None) == "NODES" for t in n.targets)
+    )
+    assert set(names) == executables and len(names) == len(executables)
     for n in nodes:
-        assert n["package"] == PACKAGE and n["name"] == n["executable"], n
+        assert n["package"] == PACKAGE and n["name"] == f"$({n['executable']}_name)", n
         assert n["params"] == [f"{n['executable']}.yaml"], n  # joined onto the package share's config/
         params = yaml.safe_load((REPO / "config" / n["params"][0]).read_text())
-        assert list(params) == [n["name"]] and "ros__parameters" in params[n["name"]], n
+        assert list(params) == [n["executable"]] and "ros__parameters" in params[n["executable"]], n
     for name in node_scripts:  # every entry point resolves to a main() (imports the node modules)
         module, func = scripts[name].split(":")
         r = subprocess.run(
