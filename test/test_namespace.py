@@ -107,7 +107,9 @@ def test_graph_runs_namespaced_on_sim_time(tmp_path: Path) -> None:
     assert set(stop["parameters"]) == {"retarget_node", "sim_node"}, stop["parameters"].keys()
     # scored as without a namespace (test_teleop): the bag's metrics are the launcher's live ones (whether this
     # operator lifts depends on the PSO keeping up, i.e. on the machine's load: not asserted here)
-    assert stop["metrics"]["frames"] >= 0.8 * len(rb["/hand_model/contact_distances"]), stop["metrics"]
+    m = stop["metrics"]
+    assert 0 <= len(rb["/hand_model/contact_distances"]) - m["frames"] - m["unscored_tail_frames"] <= 2, m
+    assert m["frames"] > 100 and m["interest_frames"] > 0, m
     assert summary["recorded"][0]["live"]["lifting_ratio"] == stop["metrics"]["lifting_ratio"]
     assert len(read_skeleton_bag(bag).frames) == len(rb["/hand_pose/skeleton"])
     hand = HandModel("hands/mpl_right.yaml", SceneConfig())
