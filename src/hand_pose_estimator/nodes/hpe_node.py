@@ -148,11 +148,11 @@ class HPENode(Node):
         self.rejected_info = 0
         self.last_error = ""
         self.last_hand = False
-        self.pub_skel = self.create_publisher(PoseArray, "/hand_pose/skeleton", 10)
-        self.pub_markers = self.create_publisher(MarkerArray, "/hand_pose/markers", 10)
+        self.pub_skel = self.create_publisher(PoseArray, "hand_pose/skeleton", 10)
+        self.pub_markers = self.create_publisher(MarkerArray, "hand_pose/markers", 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(CameraInfo, "/camera/depth/camera_info", self._on_info, SENSOR_QOS)
-        self.create_subscription(Image, "/camera/depth/image_raw", self._on_image, NEWEST_SENSOR_QOS)
+        self.create_subscription(CameraInfo, "camera/depth/camera_info", self._on_info, SENSOR_QOS)
+        self.create_subscription(Image, "camera/depth/image_raw", self._on_image, NEWEST_SENSOR_QOS)
         self.diag_timer = self.create_timer(1.0 / rate, self._publish_diagnostics)
         self.add_post_set_parameters_callback(self._post_set_parameters)
         self.get_logger().info(

@@ -24,6 +24,7 @@ graph's stop order -- stream, HPE, retarget, recorder, sim.
 from __future__ import annotations
 
 import os
+import re
 import sys
 import tempfile
 import threading
@@ -42,8 +43,11 @@ from ..metrics import episode_metrics
 from .graph import GRAPH, RunInputs
 from .monitor import Monitor
 from .options import SOURCES, TeleopError, TeleopOptions
-from .processes import Processes, config_dir, pick_domain_id, ros_env
+from .processes import Processes, config_dir, normalize_namespace, pick_domain_id, ros_env
 from .scene_files import write_object_scene
+
+#: a normalised namespace (``normalize_namespace``): ``/token[/token...]``
+NAMESPACE_RE = re.compile(r"(/[A-Za-z_][A-Za-z0-9_]*)+")
 
 
 class Teleop:
@@ -94,7 +98,13 @@ class Teleop:
         for key in ("FASTRTPS_DEFAULT_PROFILES_FILE", "AMENT_PREFIX_PATH"):
             if key in self.env:
                 os.environ.setdefault(key, self.env[key])
-        self.procs = Processes(self.cfg, self.env, self.log_dir)
+        self.namespace = normalize_namespace(opts.namespace)
+        if self.namespace and not NAMESPACE_RE.fullmatch(self.namespace):
+            raise TeleopError(
+                f"--namespace: {opts.namespace!r} is not a ROS namespace (tokens of letters, digits and '_', "
+                "not starting with a digit, separated by '/')"
+            )
+        self.procs = Processes(self.cfg, self.env, self.log_dir, self.namespace)
         self.monitor: Monitor | None = None
         self.scene_yaml: str | None = None
         self.bag: str | None = opts.bag
@@ -196,7 +206,7 @@ class Teleop:
                 raise TeleopError(f"{self.bag}: no such bag")
             else:
                 self.bag = str(Path(self.bag).resolve())  # the nodes run in the log directory
-            self.monitor = Monitor(self.domain_id)
+            self.monitor = Monitor(self.domain_id, self.namespace)
             for node in self.nodes:
                 if not node.stream:
                     self.procs.start(node, self.node_params(node.name))
@@ -256,7 +266,7 @@ class Teleop:
         m, pe = self.monitor, self.policy_episodes
         self._wait(
             "policy_node did not come up",
-            lambda: "policy_node" in m.node_names() and "policy_node" in m.subscribers_of("/sim/state"),
+            lambda: "policy_node" in m.node_names() and "policy_node" in m.subscribers_of("sim/state"),
             self.opts.startup_timeout,
         )
         quiet = self.opts.status == "off"
@@ -273,7 +283,7 @@ class Teleop:
             start_ns = m.episode_ns[new]
             if k == 0:
                 try:
-                    m.trigger("/policy_node/start")
+                    m.trigger("policy_node/start")
                 except RuntimeError as e:
                     raise TeleopError(f"policy_node: {e}") from None
             end_t = ep.t0 + self.episode_s - 0.5 * pe.physics_dt
@@ -295,9 +305,9 @@ class Teleop:
                     flush=True,
                 )
         try:
-            m.trigger("/policy_node/stop")
+            m.trigger("policy_node/stop")
             if self.opts.record:  # the last bag ends with the episode, as the next start state ends the others
-                m.trigger("/recorder/stop")
+                m.trigger("recorder/stop")
         except RuntimeError as e:
             raise TeleopError(str(e)) from None
         self.stop_reason = f"{self.opts.episodes} episode{'s' if self.opts.episodes > 1 else ''}"
