@@ -28,3 +28,4 @@ recorder_node:
     metadata_topic: /episode/metadata
     discard_idle_episodes: true  # drop an auto-split / shutdown bag with no message on activity_topics
     activity_topics: [/hand_pose/skeleton, /hand_model/actions]
+    fault_retry_s: 2.0           # after a disk fault (ENOSPC, EROFS, EIO): try a new bag this often

@@ -82,6 +82,12 @@ def add_teleop_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--record", action="store_true", help="run recorder_node: one bag per episode under --output-dir")
     p.add_argument(
+        "--loop",
+        action="store_true",
+        help="start the stream again at its end (a new episode per pass; the synthetic camera uses the next "
+        "seed each pass, camera_node loop_seed_step): runs until --duration or Ctrl-C",
+    )
+    p.add_argument(
         "--record-depth",
         action="store_true",
         help="the recorder also records /camera/depth/image_raw and camera_info (large bags)",
@@ -198,6 +204,7 @@ def run_teleop(a: argparse.Namespace) -> int:
         log_dir=a.log_dir,
         status=a.status,
         startup_timeout=a.startup_timeout,
+        loop=a.loop,
     )
     try:
         tele = Teleop(opts)
@@ -250,6 +257,21 @@ def run_teleop(a: argparse.Namespace) -> int:
                     else ""
                 )
             )
+        for e in summary.get("recorder_exits", []):
+            print(
+                f"recorder_node exited with code {e['code']} during the run"
+                + (" and was restarted" if e["restarted"] else "; the run went on without recording")
+            )
+        if live.get("recorder_faults"):
+            cut = live.get("cut_short", [])
+            print(
+                f"recorder disk fault(s): {'; '.join(live['recorder_faults'])}; {len(cut)} bag(s) cut short"
+                + (
+                    f" ({', '.join(cut)}: readable up to the fault, `hand-retarget bag recover BAG` completes them)"
+                    if cut
+                    else ""
+                )
+            )
         summary["recorded"] = []
         if opts.record and not summary["bags"]:
             print("no bag was recorded (see the recorder log)")
@@ -259,7 +281,11 @@ def run_teleop(a: argparse.Namespace) -> int:
             over.update({k: v for k, v in (("method", a.method), ("eval_mode", a.eval_mode)) if v})
             rc = live_retarget_config(over, tele.cfg)
         for bag in summary["bags"]:
-            res = analyse_bag(bag, replay=a.replay, retarget=rc, scene_yaml=tele.scene_yaml, hand=a.hand)
+            try:
+                res = analyse_bag(bag, replay=a.replay, retarget=rc, scene_yaml=tele.scene_yaml, hand=a.hand)
+            except Exception as e:  # noqa: BLE001 - e.g. a bag cut short by a disk fault before its first chunk
+                print(f"bag {bag}: cannot read it: {e}")
+                continue
             summary["recorded"].append(res)
             counts = ", ".join(f"{k} {v}" for k, v in sorted(res["counts"].items()))
             print(f"bag {bag} ({res['duration_s']:.1f} s): {counts}")

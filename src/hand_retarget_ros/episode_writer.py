@@ -17,10 +17,15 @@ messages (docs/live_graph.md). :class:`EpisodeWriter` writes the MCAP itself wit
 
 An unfinished bag (no footer, no ``metadata.yaml``) reads back through ``bag_read`` already (with a
 warning); :func:`hand_retarget_ros.bag_recovery.recover_bag` turns it into a complete, indexed bag.
+
+A file system that refuses a write (``ENOSPC``, ``EROFS``, ``EIO``, any ``OSError``) raises :class:`DiskFault`
+(a :class:`RecordingError` that names the errno); the writer is then unusable, :meth:`EpisodeWriter.abort`
+closes the file, and what was flushed before the fault stays readable / recoverable as after a SIGKILL.
 """
 
 from __future__ import annotations
 
+import errno
 import os
 import shutil
 import time
@@ -36,6 +41,7 @@ from .bag_types import STRING_TYPE, TYPESTORE, msg_class
 
 __all__ = [
     "DEFAULT_FLUSH_INTERVAL_S",
+    "DiskFault",
     "EpisodeWriter",
     "RecordingError",
     "qos_profile_dict",
@@ -50,6 +56,21 @@ _INFINITE = {"sec": 9223372036, "nsec": 854775807}  # how rosbag2 writes an infi
 
 class RecordingError(Exception):
     """A bag cannot be written or recovered as asked; the message names the path and the problem."""
+
+
+class DiskFault(RecordingError):
+    """The file system refused to create or write a bag (a full disk, a read-only mount, an I/O error).
+
+    ``code`` is the errno's name (``'ENOSPC'``, ``'EROFS'``, ``'EIO'``, ...; ``'OSError'`` without an errno),
+    ``reason`` its text, ``path`` the bag.
+    """
+
+    def __init__(self, path: Path, what: str, err: OSError) -> None:
+        self.path = Path(path)
+        self.errno = err.errno
+        self.code = errno.errorcode.get(err.errno, "OSError") if err.errno is not None else "OSError"
+        self.reason = err.strerror or str(err)
+        super().__init__(f"{self.path}: {what}: {self.code} ({self.reason})")
 
 
 def qos_profile_dict(
@@ -153,14 +174,22 @@ class EpisodeWriter:
         self.message_count = 0
         self._pending = 0  # messages written since the last flush
         self._last_flush = clock()
+        self.fault: DiskFault | None = None  # set when the file system refused a write
+        created = False
         try:
             self.path.mkdir(parents=True)
+            created = True
             self._stream = self.storage_path.open("xb")
+            self._mcap = Writer(self._stream, chunk_size=_CHUNK_SIZE, compression=CompressionType.NONE)
+            self._mcap.start(profile="ros2", library=library)
+            self._stream.flush()
         except OSError as err:
-            raise RecordingError(f"{self.path}: cannot create bag: {err}") from err
-        self._mcap = Writer(self._stream, chunk_size=_CHUNK_SIZE, compression=CompressionType.NONE)
-        self._mcap.start(profile="ros2", library=library)
-        self._stream.flush()
+            stream = getattr(self, "_stream", None)
+            if stream is not None:
+                _close_quietly(stream)
+            if created:  # nothing worth keeping: not even the header went out
+                shutil.rmtree(self.path, ignore_errors=True)
+            raise DiskFault(self.path, "cannot create bag", err) from err
         self._closed = False
 
     # -- topics ------------------------------------------------------------------------------
@@ -242,8 +271,14 @@ class EpisodeWriter:
     # -- writing -----------------------------------------------------------------------------
 
     def _check_open(self) -> None:
+        if self.fault is not None:
+            raise self.fault
         if self._closed:
             raise RecordingError(f"{self.path}: bag is closed")
+
+    def _failed(self, what: str, err: OSError) -> DiskFault:
+        self.fault = DiskFault(self.path, what, err)
+        return self.fault
 
     def write(
         self,
@@ -259,9 +294,12 @@ class EpisodeWriter:
         if t is None:
             raise RecordingError(f"{self.path}: topic {topic!r} was not added")
         log = int(log_time_ns)
-        self._mcap.add_message(
-            t.channel_id, log, bytes(data), int(publish_time_ns if publish_time_ns else log), sequence
-        )
+        try:  # a full chunk is written out here
+            self._mcap.add_message(
+                t.channel_id, log, bytes(data), int(publish_time_ns if publish_time_ns else log), sequence
+            )
+        except OSError as err:
+            raise self._failed("cannot write", err) from err
         t.count += 1
         self.message_count += 1
         self._pending += 1
@@ -283,7 +321,11 @@ class EpisodeWriter:
         """Close the pending chunk and hand everything written so far to the OS (no fsync)."""
         if self._closed:
             return
-        self._mcap.flush()
+        self._check_open()
+        try:
+            self._mcap.flush()
+        except OSError as err:
+            raise self._failed("cannot write", err) from err
         self._pending = 0
         self._last_flush = self._clock()
 
@@ -347,6 +389,7 @@ class EpisodeWriter:
         """
         if self._closed:
             return self.path
+        self._check_open()
         info = self.metadata()
         try:
             self._mcap.add_metadata(
@@ -367,20 +410,27 @@ class EpisodeWriter:
             )
             tmp.replace(self.path / "metadata.yaml")
         except OSError as err:
-            raise RecordingError(f"{self.path}: cannot finish bag: {err}") from err
+            _close_quietly(self._stream)
+            raise self._failed("cannot finish bag", err) from err
         finally:
             self._closed = True
         return self.path
 
     def abort(self) -> None:
-        """Stop without summary or ``metadata.yaml`` (what was flushed stays: recoverable)."""
+        """Stop without summary or ``metadata.yaml`` (what was flushed stays: recoverable). Never raises
+        ``OSError``: a file system that refuses the last flush leaves :attr:`fault` set; after a
+        :class:`DiskFault` it only closes the file."""
         if self._closed:
             return
         self._closed = True
-        try:
-            self._mcap.flush()
-        finally:
-            self._stream.close()
+        if self.fault is None:
+            try:
+                self._mcap.flush()
+                self._stream.close()
+                return
+            except OSError as err:
+                self._failed("cannot write", err)
+        _close_quietly(self._stream)
 
     def __enter__(self) -> EpisodeWriter:
         return self
@@ -390,3 +440,11 @@ class EpisodeWriter:
             self.close()
         else:
             self.abort()
+
+
+def _close_quietly(stream: Any) -> None:
+    """Close a file whose buffered tail the file system refuses (the descriptor is released all the same)."""
+    try:
+        stream.close()
+    except OSError:
+        pass

@@ -144,7 +144,7 @@ def _recorder_params(r: RunInputs) -> dict[str, Any]:
 
 
 def _player_params(r: RunInputs) -> dict[str, Any]:
-    return {"bag": str(r.bag)}
+    return {"bag": str(r.bag), **({"loop": True} if r.opts.loop else {})}
 
 
 def _camera_params(r: RunInputs) -> dict[str, Any]:
@@ -159,6 +159,8 @@ def _camera_params(r: RunInputs) -> dict[str, Any]:
             p["noise_scale"] = 0.0
     if r.source == "file" and o.input:
         p["input_path"] = str(Path(o.input).resolve())  # the nodes run in the log directory
+    if o.loop:  # synthetic: each pass the next seed (camera_node loop_seed_step)
+        p["loop"] = True
     return p
 
 

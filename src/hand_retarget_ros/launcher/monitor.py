@@ -56,6 +56,9 @@ class LiveStats:
     last_gt_t: float | None = None
     no_hand: int = 0  # ground-truth frames the HPE answered with "no hand"
     hpe_ms: list[float] = field(default_factory=list)  # hpe_node's /diagnostics total_ms (mean per period)
+    frame_latency_t: list[float] = field(default_factory=list)  # monotonic receipt time of each frame latency
+    recorder_faults: list[str] = field(default_factory=list)  # the recorder's distinct disk faults, in order
+    cut_short: list[str] = field(default_factory=list)  # bags the recorder reported cut short by a fault
 
 
 class Monitor:
@@ -146,6 +149,7 @@ class Monitor:
                 self._recent_latency.append((t, lat))
                 if stamp != self._last_stamp:  # the first actions computed from this skeleton frame
                     s.frame_latencies_ms.append(lat)
+                    s.frame_latency_t.append(t)
                     self._last_stamp = stamp
 
     def _on_diag(self, msg: Any) -> None:
@@ -169,6 +173,11 @@ class Monitor:
                 elif st.name == "recorder_node":
                     with self.lock:
                         self.recorder = values
+                        fault, cut = values.get("disk_fault", ""), values.get("last_cut_short", "")
+                        if fault and (not self.stats.recorder_faults or self.stats.recorder_faults[-1] != fault):
+                            self.stats.recorder_faults.append(fault)
+                        if cut and cut not in self.stats.cut_short:
+                            self.stats.cut_short.append(cut)
             except ValueError:
                 continue
 
@@ -267,7 +276,9 @@ class Monitor:
             f"actions {rate:3d} Hz ({names} names) | PSO loop {loop:5.1f} Hz | "
             f"latency p50 {lat:6.1f} ms | object {dz * 100:+6.1f} cm {state:<7s} | episode {ep}"
         )
-        if rec is not None:
+        if rec is not None and rec.get("disk_fault"):
+            line += f" | rec DISK FAULT {rec['disk_fault']}"
+        elif rec is not None:
             line += f" | rec {rec.get('messages', '?')} msgs" if rec.get("recording") == "true" else " | rec off"
             if float(rec.get("max_lag_ms", 0) or 0) > 250:
                 line += f" (lag {float(rec['max_lag_ms']):.0f} ms)"
@@ -300,6 +311,8 @@ class Monitor:
                 "pso_loop_hz_median": float(np.median(s.loop_rates)) if s.loop_rates else None,
                 "episode": s.episode,
                 "skeletons": s.skeletons,
+                "recorder_faults": list(s.recorder_faults),
+                "cut_short": list(s.cut_short),
             }
             if s.gt_frames:
                 # the HPE against the camera's ground truth, by image stamp, over the frames it answered (a

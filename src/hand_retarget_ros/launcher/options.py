@@ -40,6 +40,8 @@ class TeleopOptions:
     status: str = "auto"  # auto | line | lines | off
     startup_timeout: float = 60.0
     grace_s: float = 1.0  # after the player ends, before stopping
+    loop: bool = False  # the stream starts again at its end (camera_node / skeleton_player ``loop``): a new
+    # episode per pass, the synthetic camera with the next seed; the run ends at --duration or Ctrl-C
 
     def resolved_source(self) -> str:
         """``source``, or its default: 'skeleton' with a bag, else 'synthetic'."""

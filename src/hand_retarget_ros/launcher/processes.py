@@ -15,7 +15,8 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
+from collections.abc import Collection
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -109,6 +110,8 @@ class Child:
     proc: subprocess.Popen
     log: Path
     started: float
+    params: dict[str, Any] = field(default_factory=dict)  # its ``-p`` overrides (a restart reuses them)
+    restarts: int = 0
 
     @property
     def name(self) -> str:
@@ -129,11 +132,13 @@ class Processes:
         self.cfg, self.env, self.log_dir = cfg, env, log_dir
         self.children: dict[str, Child] = {}
 
-    def start(self, node: NodeSpec, params: dict[str, Any] | None = None) -> Child:
+    def start(self, node: NodeSpec, params: dict[str, Any] | None = None, append: bool = False) -> Child:
+        """Start ``node`` with its params file and ``params``; its log is ``<log_dir>/<node>.log`` (appended to
+        with ``append``)."""
         cmd = node_command(node, self.cfg, params)
         wrapped = [cmd[0], "-c", CHILD_STUB, str(os.getpid()), cmd[2], *cmd[3:]]
         log = self.log_dir / f"{node.name}.log"
-        with log.open("w") as f:
+        with log.open("a" if append else "w") as f:
             # own session: a terminal's Ctrl-C reaches the launcher only; cwd = the log dir (MUJOCO_LOG.TXT)
             proc = subprocess.Popen(
                 wrapped,
@@ -144,13 +149,30 @@ class Processes:
                 start_new_session=True,
                 cwd=self.log_dir,
             )
-        child = Child(node, proc, log, time.monotonic())
+        child = Child(node, proc, log, time.monotonic(), dict(params or {}))
         self.children[node.name] = child
         return child
 
-    def failed(self) -> Child | None:
-        """A child that exited on its own (the normal end of a finite stream excepted)."""
+    def restart(self, name: str, sig: int | None = None, timeout: float = 5.0) -> Child:
+        """Start the child ``name`` again with the same parameters (log appended to); a running one gets
+        ``sig`` first (default SIGINT, then SIGKILL after ``timeout``)."""
+        old = self.children[name]
+        if old.proc.poll() is None:
+            old.proc.send_signal(signal.SIGINT if sig is None else sig)
+            try:
+                old.proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                old.proc.kill()
+                old.proc.wait(timeout=3.0)
+        child = self.start(old.node, old.params, append=True)
+        child.restarts = old.restarts + 1
+        return child
+
+    def failed(self, ignore: Collection[str] = ()) -> Child | None:
+        """A child that exited on its own (the normal end of a finite stream excepted), ``ignore`` left out."""
         for c in self.children.values():
+            if c.name in ignore:
+                continue
             rc = c.proc.poll()
             if rc is not None and not (c.node.stream and rc == 0):
                 return c

@@ -14,7 +14,13 @@ The sources:
   temporary directory); no camera, no HPE.
 
 Ctrl-C (:meth:`Teleop.request_stop`), ``duration`` or the end of the stream stops the children in the
-graph's stop order -- stream, HPE, retarget, recorder, sim.
+graph's stop order -- stream, HPE, retarget, recorder, sim. ``loop``: the stream starts again at its end (a new
+episode per pass), so only ``duration`` or Ctrl-C end the run.
+
+A node that exits during start-up, or during the run, stops the run with an error -- except the recorder once
+the stream runs: the teleoperation goes on, the launcher says so on stdout and restarts it (at most
+:data:`RECORDER_RESTARTS` times; the bag it left is recoverable with ``hand-retarget bag recover``). Its disk
+faults (it keeps running through them) come to the status line and the summary through its ``/diagnostics``.
 """
 
 from __future__ import annotations
@@ -39,6 +45,10 @@ from .monitor import Monitor
 from .options import SOURCES, TeleopError, TeleopOptions
 from .processes import Processes, config_dir, pick_domain_id, ros_env
 from .scene_files import write_object_scene
+
+#: the recorder is restarted this often at most when it exits during a run
+RECORDER_RESTARTS = 3
+RECORDER = "recorder_node"
 
 
 class Teleop:
@@ -92,6 +102,8 @@ class Teleop:
         self.stop_reason = ""
         self.exit_codes: dict[str, int | None] = {}
         self._line_len = 0
+        self._streaming = False  # the stream has started: a recorder exit no longer stops the run
+        self.recorder_exits: list[dict[str, Any]] = []  # the recorder's exits during the run
 
     def request_stop(self, reason: str = "Ctrl-C") -> None:
         self.stop_reason = self.stop_reason or reason
@@ -149,8 +161,27 @@ class Teleop:
 
     def _check_children(self) -> None:
         c = self.procs.failed()
+        if c is not None and c.name == RECORDER and self._streaming:
+            self._recorder_exited(c)
+            c = self.procs.failed(ignore=(RECORDER,))
         if c is not None:
             raise TeleopError(f"{c.name} exited with code {c.proc.returncode}; the end of {c.log}:\n{c.tail()}")
+
+    def _recorder_exited(self, c: Any) -> None:
+        """The recorder exited mid-run: report it, restart it (RECORDER_RESTARTS at most); the run goes on."""
+        if self.recorder_exits and self.recorder_exits[-1]["restarted"] is False:
+            return  # reported already, not restarted
+        restart = c.restarts < RECORDER_RESTARTS
+        self.recorder_exits.append({"code": c.proc.returncode, "t": time.monotonic(), "restarted": restart})
+        self._end_status()
+        print(
+            f"teleop: {RECORDER} exited with code {c.proc.returncode}; the teleoperation goes on"
+            + (", restarting it" if restart else ", without recording")
+            + f" (its last bag may need `hand-retarget bag recover`); the end of {c.log}:\n{c.tail(5)}",
+            flush=True,
+        )
+        if restart:
+            self.procs.restart(RECORDER)
 
     # -- run ---------------------------------------------------------------------------------
 
@@ -176,6 +207,7 @@ class Teleop:
                     self.procs.start(node, self.node_params(node.name))
             self._wait_ready()
             self.procs.start(GRAPH[self.stream], self.node_params(self.stream))
+            self._streaming = True
             self.monitor.start_thread()
             self._stream()
         except KeyboardInterrupt:
@@ -203,6 +235,7 @@ class Teleop:
             "logs": str(self.log_dir),
             "live": live,
             "bags": [str(b) for b in bags],
+            "recorder_exits": [{k: v for k, v in e.items() if k != "t"} for e in self.recorder_exits],
         }
 
     def _stream(self) -> None:

@@ -15,7 +15,11 @@ A thin shell around :mod:`hand_retarget_ros.episode_writer` and :mod:`hand_retar
   ``success`` computed from the recorded ``/object/pose`` and ``/hand_model/contact_distances``;
   the same goes into ``metadata.yaml`` ``custom_data``;
 * crash-safe: what was received is handed to the OS at least every ``flush_interval_s``; after a
-  SIGKILL ``hand-retarget bag recover BAG`` rebuilds a complete bag.
+  SIGKILL ``hand-retarget bag recover BAG`` rebuilds a complete bag;
+* survives disk faults (a full disk, a read-only mount, an I/O error): the bag is cut short as it stands
+  (readable up to the fault, ``bag recover`` completes it), one error is logged, ``/diagnostics`` turns ERROR
+  with ``disk_fault``, ``/recorder/start`` refuses with the reason, ``/recorder/stop`` names the bag cut
+  short; a new bag is tried every ``fault_retry_s``, on the next episode and on ``/recorder/start``.
 """
 
 from __future__ import annotations
@@ -188,6 +192,12 @@ class RecorderNode(Node):
         self.metadata_topic = declare(
             self, "metadata_topic", EPISODE_METADATA_TOPIC, "std_msgs/String JSON episode metadata topic (in the bag)"
         )
+        fault_retry = declare(
+            self,
+            "fault_retry_s",
+            2.0,
+            "after a disk fault (ENOSPC, EROFS, EIO, ...), try a new bag this often (s) while recording is wanted",
+        )
         record_scene = declare(
             self, "record_scene", True, "also record /sim/markers, /retarget/target_markers and /hand_pose/markers"
         )
@@ -207,6 +217,8 @@ class RecorderNode(Node):
             raise ConfigError("topics is empty: nothing to record")
         if not 0.0 < self.flush_interval <= 1.0:
             raise ConfigError(f"flush_interval_s must be in (0, 1] s, got {self.flush_interval}")
+        if not 0.1 <= fault_retry <= 3600.0:
+            raise ConfigError(f"fault_retry_s must be in [0.1, 3600] s, got {fault_retry}")
         try:
             self.info = json.loads(info) if info.strip() else {}
         except ValueError as e:
@@ -230,6 +242,7 @@ class RecorderNode(Node):
             describe=self._describe,
             log=self._info,
             warn=lambda text: self.get_logger().warning(text),
+            error=self._error,
         )
 
         self._subs: dict[str, Any] = {}
@@ -253,6 +266,7 @@ class RecorderNode(Node):
         self._window = {"messages": 0, "max_lag_ms": 0.0}
         self.create_timer(1.0, self._publish_diagnostics)
         self.create_timer(0.25, self._poll_params)
+        self.create_timer(float(fault_retry), self._retry)
         self.errors = LogLimiter(self.get_logger())
         if record_tf:
             self._start_tf()
@@ -262,7 +276,12 @@ class RecorderNode(Node):
             f"(autostart {autostart}, split on {episode_topic} {self.split})"
         )
         if autostart:
-            self.start()
+            try:
+                self.start()
+            except RecordingError as e:  # a disk fault (reported): retried, the node serves on
+                if self.rec.fault is None:
+                    raise
+                self.get_logger().warning(f"not recording yet: {e}")
 
     # -- graph discovery ---------------------------------------------------------------------
 
@@ -401,6 +420,10 @@ class RecorderNode(Node):
     def _flush_tick(self) -> None:
         self.rec.flush_tick(self._subs)
 
+    def _retry(self) -> None:
+        if self.rec.retry():
+            self._fetch_params()
+
     def _describe(self) -> dict[str, Any]:
         """object / method / eval / parameters / info for the metadata (what is known now)."""
         sim = self.node_params.get("sim_node", {})
@@ -456,7 +479,14 @@ class RecorderNode(Node):
         try:
             path, meta = self.stop()
             resp.success = True
-            resp.message = json.dumps({"bag": str(path), "success": meta["success"], "metrics": meta["metrics"]})
+            answer = {"bag": str(path), "success": meta["success"], "metrics": meta["metrics"]}
+            if meta.get("cut_short"):
+                answer.update(
+                    cut_short=True,
+                    fault=meta["fault"],
+                    note=f"the bag was cut short by the disk fault; `hand-retarget bag recover {path}` completes it",
+                )
+            resp.message = json.dumps(answer)
         except (RecordingError, OSError) as e:
             resp.success, resp.message = False, str(e)
         return resp
@@ -505,10 +535,15 @@ class RecorderNode(Node):
                 self._fetch_params()
 
     def _publish_diagnostics(self) -> None:
-        w, win = self.writer, self._window
+        w, win, rec = self.writer, self._window, self.rec
         st = DiagnosticStatus(name=NODE_NAME, hardware_id="rosbag2_mcap")
         st.level = DiagnosticStatus.OK if w is not None else DiagnosticStatus.WARN
         st.message = f"recording {w.path.name}" if w is not None else "not recording"
+        if rec.fault is not None:
+            st.level = DiagnosticStatus.ERROR
+            st.message = f"disk fault {rec.fault_text}: not recording" + (
+                f", {rec.cut_bags[-1].name} cut short" if rec.cut_bags else ""
+            )
         values = {
             "recording": str(w is not None).lower(),
             "bag": str(w.path) if w is not None else "",
@@ -518,6 +553,10 @@ class RecorderNode(Node):
             "max_lag_ms": f"{win['max_lag_ms']:.1f}",
             "topics": str(len(self._subs)),
             "bags_closed": str(len(self.bags)),
+            "disk_fault": rec.fault_text,  # '' when none; e.g. 'ENOSPC (No space left on device)'
+            "disk_faults": str(rec.faults),
+            "cut_short": str(len(rec.cut_bags)),
+            "last_cut_short": str(rec.cut_bags[-1]) if rec.cut_bags else "",
         }
         st.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         arr = DiagnosticArray()
@@ -533,6 +572,12 @@ class RecorderNode(Node):
         else:
             print(f"[INFO] [{NODE_NAME}]: {text}", file=sys.stderr, flush=True)
 
+    def _error(self, text: str) -> None:
+        if self.context.ok():
+            self.get_logger().error(text)
+        else:
+            print(f"[ERROR] [{NODE_NAME}]: {text}", file=sys.stderr, flush=True)
+
     # -- shutdown ----------------------------------------------------------------------------
 
     def destroy_node(self) -> None:
@@ -540,6 +585,11 @@ class RecorderNode(Node):
             self.rec.shutdown()
         except Exception as e:  # noqa: BLE001 - leave the flushed data recoverable
             print(f"[ERROR] [{NODE_NAME}]: cannot close the bag: {e}", file=sys.stderr, flush=True)
+        if self.rec.cut_bags:
+            self._info(
+                f"{len(self.rec.cut_bags)} bag(s) cut short by disk faults (hand-retarget bag recover BAG "
+                f"completes them): {', '.join(map(str, self.rec.cut_bags))}"
+            )
         super().destroy_node()
 
 
