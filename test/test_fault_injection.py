@@ -1,0 +1,114 @@
+"""Fault injection in the live graph (issue 14): the closed loop camera_node (synthetic, looping) -> hpe_node ->
+retarget_node -> sim_node, with recorder_node, in real processes started by the launcher's process management
+(:class:`hand_retarget_ros.launcher.processes.Processes`). Each node in turn gets SIGKILL and is restarted; the
+rest must stay up, the sim's watchdog must relax the hand while no actions come, the actions must come back, and
+the recording must be intact -- every bag complete, except the one of the killed recorder, which `bag recover`
+completes with at most its last second lost."""
+
+from __future__ import annotations
+
+import signal
+import time
+import warnings
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("rclpy")
+
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+
+from hand_retarget_ros.bag_read import describe_bag  # noqa: E402
+from hand_retarget_ros.bag_recovery import recover_bag  # noqa: E402
+from hand_retarget_ros.launcher import GRAPH  # noqa: E402
+from hand_retarget_ros.launcher.processes import Processes  # noqa: E402
+from ros_helpers import CONFIG, GraphProbe, ros_env, wait_until  # noqa: E402
+
+ORDER = ("camera_node", "hpe_node", "retarget_node", "sim_node", "recorder_node")
+START = ("sim_node", "recorder_node", "retarget_node", "hpe_node", "camera_node")
+
+
+def diag_value(diag, node: str, key: str, since: float) -> str | None:
+    """The latest ``key`` of ``node``'s /diagnostics received after ``since``."""
+    for msg in reversed(diag.since(since)):
+        for st in msg.status:
+            if st.name == node:
+                return {kv.key: kv.value for kv in st.values}.get(key)
+    return None
+
+
+def kill_and_restart(procs: Processes, name: str, actions, diag, report: list[str]) -> int:
+    """SIGKILL ``name``, check the rest stays up (and the watchdog relaxes the hand when the actions stop),
+    restart it, wait until the actions flow again; the wall time of the kill (ns)."""
+    t_kill, kill_ns = time.monotonic(), time.time_ns()
+    procs.children[name].proc.send_signal(signal.SIGKILL)
+    procs.children[name].proc.wait(5)
+    if name in ("camera_node", "hpe_node", "retarget_node"):  # no actions any more: the watchdog relaxes the hand
+        wait_until(
+            lambda: diag_value(diag, "sim_node", "watchdog", t_kill) == "relaxed",
+            10,
+            f"the sim's watchdog to relax the hand after killing {name}",
+        )
+    else:
+        time.sleep(1.0)
+    down = [n for n in START if n != name and procs.children[n].proc.poll() is not None]
+    assert not down, f"{down} went down with {name}: " + procs.children[down[0]].tail()
+    procs.restart(name)
+    t_restart = time.monotonic()
+    if name == "recorder_node":
+        wait_until(
+            lambda: diag_value(diag, "recorder_node", "recording", t_restart) == "true",
+            30,
+            "the restarted recorder to record",
+        )
+    wait_until(
+        lambda: (
+            len(actions.since(t_restart)) > 30
+            and (name != "sim_node" or diag_value(diag, "sim_node", "watchdog", t_restart) == "ok")
+        ),
+        40,
+        f"actions flowing again after restarting {name}",
+    )
+    report.append(f"{name} back after {time.monotonic() - t_kill:.1f} s")
+    return kill_ns
+
+
+def test_kill_and_restart_every_node_in_turn(tmp_path: Path) -> None:
+    env = ros_env()
+    bags = tmp_path / "bags"
+    params = {
+        "camera_node": {"loop": True, "start_delay_s": 0.5, "seed": 0},
+        "recorder_node": {"output_dir": str(bags), "topics": list(GRAPH.recorded_topics("synthetic"))},
+    }
+    procs = Processes(CONFIG, env, tmp_path)
+    t_test = time.monotonic()
+    report: list[str] = []
+    with GraphProbe(env) as probe:
+        actions = probe.collect("/hand_model/actions", JointState, 100)
+        diag = probe.collect("/diagnostics", DiagnosticArray, 50)
+        try:
+            for name in START:
+                procs.start(GRAPH[name], params.get(name, {}))
+            wait_until(lambda: len(actions) > 30 or procs.failed(), 60, "actions from the closed loop")
+            assert procs.failed() is None, procs.failed().tail()
+            kill_ns = {name: kill_and_restart(procs, name, actions, diag, report) for name in ORDER}
+            time.sleep(1.0)
+        finally:
+            codes = procs.stop()
+    print("\nfault injection: " + "; ".join(report) + f"; total {time.monotonic() - t_test:.0f} s; exit codes {codes}")
+    # the recording: every bag complete but the killed recorder's; that one recovers, its last second at most lost
+    cut = [b for b in sorted(bags.iterdir()) if not (b / "metadata.yaml").exists()]
+    assert len(cut) == 1, [b.name for b in cut]
+    rep = recover_bag(cut[0])
+    assert rep.recovered and rep.end_ns is not None
+    lost_s = (kill_ns["recorder_node"] - rep.end_ns) * 1e-9
+    assert lost_s <= 1.0, f"the killed recorder's bag ends {lost_s:.2f} s before the kill"
+    kept = sorted(bags.iterdir())
+    assert len(kept) >= 3, [b.name for b in kept]
+    for bag in kept:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # a complete bag reads without the 'recovered' warning
+            counts = describe_bag(bag).counts
+        assert counts.get("/episode/metadata", 0) >= 2, (bag.name, counts)
+    print(f"bags: {len(kept)}, the killed recorder's recovered {rep.messages} messages, lost {lost_s * 1000:.0f} ms")
