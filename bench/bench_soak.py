@@ -45,7 +45,8 @@ def rss_mb(pid: int) -> float | None:
 
 
 class Sampler(threading.Thread):
-    """Every second: each node's RSS; at each minute boundary (from the first actions): the monitor's counters."""
+    """Every second while actions flow: each node's RSS; at each minute boundary (from the first actions): the
+    monitor's counters."""
 
     def __init__(self, tele: Teleop) -> None:
         super().__init__(daemon=True, name="soak-sampler")
@@ -66,9 +67,10 @@ class Sampler(threading.Thread):
                 first = s.first_action_t
                 answered = len(s.hpe_errors_mm) + s.no_hand
                 counts = (s.gt_frames, answered)
-            if first is None:
-                continue
+                last_action = s.last_action_t
             now = time.monotonic()
+            if first is None or now - last_action > 1.0:  # before the stream, or stopping: not the soak
+                continue
             if self.t0 is None:
                 self.t0 = now
             for name, child in list(self.tele.procs.children.items()):

@@ -97,12 +97,15 @@ def test_kill_and_restart_every_node_in_turn(tmp_path: Path) -> None:
         finally:
             codes = procs.stop()
     print("\nfault injection: " + "; ".join(report) + f"; total {time.monotonic() - t_test:.0f} s; exit codes {codes}")
-    # the recording: every bag complete but the killed recorder's; that one recovers, its last second at most lost
+    # the recording: every bag complete but those the killed recorder had open -- its current one, and one split
+    # off in its split_grace_s when an episode change (the sim's restart) came just before the kill -- which
+    # recover; the current one ends at most a second before the kill
     cut = [b for b in sorted(bags.iterdir()) if not (b / "metadata.yaml").exists()]
-    assert len(cut) == 1, [b.name for b in cut]
-    rep = recover_bag(cut[0])
-    assert rep.recovered and rep.end_ns is not None
-    lost_s = (kill_ns["recorder_node"] - rep.end_ns) * 1e-9
+    assert 1 <= len(cut) <= 2, [b.name for b in cut]
+    reps = [recover_bag(b) for b in cut]
+    assert all(r.recovered for r in reps)
+    end_ns = max(r.end_ns for r in reps if r.end_ns is not None)
+    lost_s = (kill_ns["recorder_node"] - end_ns) * 1e-9
     assert lost_s <= 1.0, f"the killed recorder's bag ends {lost_s:.2f} s before the kill"
     kept = sorted(bags.iterdir())
     assert len(kept) >= 3, [b.name for b in kept]
@@ -111,4 +114,7 @@ def test_kill_and_restart_every_node_in_turn(tmp_path: Path) -> None:
             warnings.simplefilter("error")  # a complete bag reads without the 'recovered' warning
             counts = describe_bag(bag).counts
         assert counts.get("/episode/metadata", 0) >= 2, (bag.name, counts)
-    print(f"bags: {len(kept)}, the killed recorder's recovered {rep.messages} messages, lost {lost_s * 1000:.0f} ms")
+    print(
+        f"bags: {len(kept)} ({len(cut)} left open by the killed recorder, recovered "
+        f"{sum(r.messages for r in reps)} messages); its newest message {lost_s * 1000:.0f} ms before the kill"
+    )
