@@ -49,6 +49,8 @@ class TeleopOptions:
     checkpoint: str | None = None
     sigma: float = 0.0
     episode_s: float | None = None
+    loop: bool = False  # the stream starts again at its end (camera_node / skeleton_player ``loop``): a new
+    # episode per pass, the synthetic camera with the next seed; the run ends at --duration or Ctrl-C
 
     def resolved_source(self) -> str:
         """``source``, or its default: 'skeleton' with a bag, else 'synthetic'."""

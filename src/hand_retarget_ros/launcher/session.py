@@ -18,7 +18,13 @@ The sources:
   environment's episode length of simulated time, scored like ``GraspEnv`` (``episode_metrics``).
 
 Ctrl-C (:meth:`Teleop.request_stop`), ``duration`` or the end of the stream stops the children in the
-graph's stop order -- stream, HPE, retarget, recorder, sim.
+graph's stop order -- stream, HPE, retarget, recorder, sim. ``loop``: the stream starts again at its end (a new
+episode per pass), so only ``duration`` or Ctrl-C end the run.
+
+A node that exits during start-up, or during the run, stops the run with an error -- except the recorder once
+the stream runs: the teleoperation goes on, the launcher says so on stdout and restarts it (at most
+:data:`RECORDER_RESTARTS` times; the bag it left is recoverable with ``hand-retarget bag recover``). Its disk
+faults (it keeps running through them) come to the status line and the summary through its ``/diagnostics``.
 """
 
 from __future__ import annotations
@@ -48,6 +54,9 @@ from .scene_files import write_object_scene
 
 #: a normalised namespace (``normalize_namespace``): ``/token[/token...]``
 NAMESPACE_RE = re.compile(r"(/[A-Za-z_][A-Za-z0-9_]*)+")
+#: the recorder is restarted this often at most when it exits during a run
+RECORDER_RESTARTS = 3
+RECORDER = "recorder_node"
 
 
 class Teleop:
@@ -112,6 +121,8 @@ class Teleop:
         self.stop_reason = ""
         self.exit_codes: dict[str, int | None] = {}
         self._line_len = 0
+        self._streaming = False  # the stream has started: a recorder exit no longer stops the run
+        self.recorder_exits: list[dict[str, Any]] = []  # the recorder's exits during the run
 
     def _load_policy_episodes(self) -> None:
         # heavy: torch (the checkpoint), only for the policy source
@@ -185,8 +196,27 @@ class Teleop:
 
     def _check_children(self) -> None:
         c = self.procs.failed()
+        if c is not None and c.name == RECORDER and self._streaming:
+            self._recorder_exited(c)
+            c = self.procs.failed(ignore=(RECORDER,))
         if c is not None:
             raise TeleopError(f"{c.name} exited with code {c.proc.returncode}; the end of {c.log}:\n{c.tail()}")
+
+    def _recorder_exited(self, c: Any) -> None:
+        """The recorder exited mid-run: report it, restart it (RECORDER_RESTARTS at most); the run goes on."""
+        if self.recorder_exits and self.recorder_exits[-1]["restarted"] is False:
+            return  # reported already, not restarted
+        restart = c.restarts < RECORDER_RESTARTS
+        self.recorder_exits.append({"code": c.proc.returncode, "t": time.monotonic(), "restarted": restart})
+        self._end_status()
+        print(
+            f"teleop: {RECORDER} exited with code {c.proc.returncode}; the teleoperation goes on"
+            + (", restarting it" if restart else ", without recording")
+            + f" (its last bag may need `hand-retarget bag recover`); the end of {c.log}:\n{c.tail(5)}",
+            flush=True,
+        )
+        if restart:
+            self.procs.restart(RECORDER)
 
     # -- run ---------------------------------------------------------------------------------
 
@@ -212,6 +242,7 @@ class Teleop:
                     self.procs.start(node, self.node_params(node.name))
             self._wait_ready()
             self.procs.start(GRAPH[self.stream], self.node_params(self.stream))
+            self._streaming = True
             self.monitor.start_thread()
             if self.source == "policy":
                 self._policy_run()
@@ -242,6 +273,7 @@ class Teleop:
             "logs": str(self.log_dir),
             "live": live,
             "bags": [str(b) for b in bags],
+            "recorder_exits": [{k: v for k, v in e.items() if k != "t"} for e in self.recorder_exits],
             "policy": self._policy_summary() if self.source == "policy" else None,
         }
 
