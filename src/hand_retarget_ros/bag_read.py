@@ -69,6 +69,7 @@ __all__ = [
     "describe_bag",
     "read_skeleton_bag",
     "read_topic_arrays",
+    "read_topics",
 ]
 
 #: Frame rate assumed when a bag has fewer than two skeleton frames.
@@ -425,10 +426,27 @@ def read_topic_arrays(path: str | Path, topic: str) -> list[tuple[int, Any]]:
     p = Path(path)
     raw = _read_raw(p, {topic})
     _require_topic(p, raw, topic)
-    out: list[tuple[int, Any]] = []
-    for _topic, msgtype, log_ns, data in raw.messages:
+    return _decode_all(p, raw)[topic]
+
+
+def read_topics(path: str | Path, topics: Collection[str]) -> dict[str, list[tuple[int, Any]]]:
+    """The messages of several topics in one pass over the bag: topic -> ``[(bag log time ns, decoded
+    message), ...]`` in time order, as :func:`read_topic_arrays` gives them, for each of ``topics`` that the
+    bag has (absent topics are left out, not an error: a caller's optional streams).
+
+    Raises:
+        BagError: as :func:`read_topic_arrays`, except for a missing topic.
+    """
+    p = Path(path)
+    raw = _read_raw(p, set(topics))
+    return {t: msgs for t, msgs in _decode_all(p, raw).items() if t in topics}
+
+
+def _decode_all(p: Path, raw: _RawBag) -> dict[str, list[tuple[int, Any]]]:
+    out: dict[str, list[tuple[int, Any]]] = {t: [] for t in raw.topics}
+    for topic, msgtype, log_ns, data in raw.messages:
         try:
-            out.append((log_ns, _decode(raw, msgtype, data)))
+            out.setdefault(topic, []).append((log_ns, _decode(raw, msgtype, data)))
         except Exception as err:
             raise BagError(f"{p}: undecodable {msgtype!r} message on {topic!r} at {log_ns} ns: {err}") from err
     return out

@@ -1,5 +1,5 @@
-"""`hand-retarget`: command-line entry point (synth, replay, info, export-urdf, bag recover, demos, play, teleop,
-train-hpe, train-policy, policy eval)."""
+"""`hand-retarget`: command-line entry point (synth, replay, info, export-urdf, bag recover / video / plot, demos,
+play, teleop, train-hpe, train-policy, policy eval)."""
 
 from __future__ import annotations
 
@@ -26,6 +26,8 @@ from .cli_demos import add_demos_arguments
 from .cli_teleop import add_teleop_arguments, run_teleop
 from .config import DEFAULT_HAND, DEFAULT_SCENE, ConfigError, load_scene
 from .energies import EnergyWeights
+from .episode_plot import plot_bag
+from .episode_video import BagVideoOptions, bag_object, write_bag_video
 from .episode_writer import RecordingError
 from .evaluation import MODES
 from .hand_model import HandModel
@@ -194,6 +196,39 @@ def cmd_bag_recover(a: argparse.Namespace) -> int:
     return 0
 
 
+def parse_size(text: str) -> tuple[int, int]:
+    """``WxH`` -> (width, height), each 32..1920."""
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, e.g. 320x240, got {text!r}") from None
+    if not (32 <= w <= 1920 and 32 <= h <= 1920):
+        raise argparse.ArgumentTypeError(f"{text}: width and height must be within 32..1920")
+    return w, h
+
+
+def cmd_bag_video(a: argparse.Namespace) -> int:
+    setup = load_scene(a.scene)
+    shape = a.object or bag_object(a.bag)
+    scene = scene_for_object(setup.scene, shape) if shape else setup.scene
+    opts = BagVideoOptions(
+        hand=a.hand, scene=scene, camera=setup.camera, size=a.size, max_fps=a.max_fps, progress=not a.no_progress
+    )
+    r = write_bag_video(a.bag, a.out, opts)
+    print(
+        f"wrote {r.path}: {r.frames} frames at {r.fps:.1f} fps, {r.frame_size[0]}x{r.frame_size[1]} "
+        f"(states from {r.states_from}, {r.depth_images} depth images, {r.skeletons} skeletons)"
+    )
+    return 0
+
+
+def cmd_bag_plot(a: argparse.Namespace) -> int:
+    r = plot_bag(a.bag, a.out, load_scene(a.scene).camera)
+    empty = [p for p, ok in r.has_data.items() if not ok]
+    print(f"wrote {r.path}" + (f" (no data for: {', '.join(empty)})" if empty else ""))
+    return 0
+
+
 def cmd_play(a: argparse.Namespace) -> int:
     return play_main(
         overrides={
@@ -359,7 +394,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--video",
         default=None,
         metavar="MP4",
-        help="also render the simulated episode offscreen (MUJOCO_GL=egl) to this mp4 at 30 fps",
+        help="also write this mp4 (at most 30 fps): the simulated episode rendered offscreen (MUJOCO_GL=egl) beside "
+        "the camera's view of the input skeleton (and of IN_BAG's /hand_pose/skeleton_gt, where it has one), "
+        "320x240 each",
     )
     r.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     r.add_argument("--overwrite", action="store_true", help="replace OUT_BAG if it exists")
@@ -382,7 +419,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     u.set_defaults(func=cmd_export_urdf)
 
-    b = sub.add_parser("bag", help="bag maintenance (recover an unfinished recording)")
+    b = sub.add_parser(
+        "bag", help="bag tools: recover an unfinished recording; a recorded episode as a video or a plot"
+    )
     bsub = b.add_subparsers(dest="bag_cmd", required=True)
     br = bsub.add_parser(
         "recover",
@@ -398,6 +437,39 @@ def build_parser() -> argparse.ArgumentParser:
     )
     br.add_argument("--force", action="store_true", help="rewrite even if the bag is complete")
     br.set_defaults(func=cmd_bag_recover)
+    bv = bsub.add_parser(
+        "video",
+        help="an mp4 of a recorded episode: the simulated hand and object rendered offscreen from the bag's "
+        "/sim/state (or joint states + object pose) beside the depth image with the HPE skeleton",
+    )
+    bv.add_argument("bag", help="a recorded episode bag (directory or .mcap)")
+    bv.add_argument("out", metavar="OUT.mp4", help="the video to write (parent folders are created)")
+    bv.add_argument("--size", type=parse_size, default=(320, 240), help="one panel, WxH (default 320x240)")
+    bv.add_argument(
+        "--max-fps", type=float, default=30.0, help="every n-th recorded state so the video is at most this fast"
+    )
+    bv.add_argument(
+        "--object",
+        choices=["sphere", "cylinder", "box"],
+        default=None,
+        help="the object (default: the bag's episode metadata, else the scene YAML's)",
+    )
+    bv.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    _common(bv)
+    bv.set_defaults(func=cmd_bag_video)
+    bp = bsub.add_parser(
+        "plot",
+        help="a PNG of a recorded episode over time: object height with the lifting frames shaded, HPE error "
+        "(with ground truth in the bag), camera->actions latency, PSO/action and HPE rates",
+    )
+    bp.add_argument("bag", help="a recorded episode bag (directory or .mcap)")
+    bp.add_argument("out", metavar="OUT.png", help="the image to write (parent folders are created)")
+    bp.add_argument(
+        "--scene",
+        default=DEFAULT_SCENE,
+        help=f"scene YAML whose camera pose maps a skeleton in world to the camera (default config/{DEFAULT_SCENE})",
+    )
+    bp.set_defaults(func=cmd_bag_plot)
 
     dm = sub.add_parser("demos", help="demonstration bags (collect) and the imitation dataset built from them (build)")
     add_demos_arguments(dm)

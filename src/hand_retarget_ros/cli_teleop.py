@@ -9,7 +9,9 @@ actions' header stamp, which is the skeleton's publish time: the player restamps
 above rest and the lifting state. Ctrl-C (or ``--duration``, or the end of the bag) stops the
 children in order -- player, retarget, recorder, sim -- with SIGINT, then SIGTERM / SIGKILL after a
 timeout. At the end it prints the recorded bags and their metrics (from the recorder's stop
-metadata, and with ``--replay`` from replaying the bag offline through IK + Hybrid PSO).
+metadata, and with ``--replay`` from replaying the bag offline through IK + Hybrid PSO); with ``--pictures``
+it writes beside each bag its video (:func:`~hand_retarget_ros.episode_video.write_bag_video`) and its plot
+over time (:func:`~hand_retarget_ros.episode_plot.plot_bag`) and prints their paths last.
 """
 
 from __future__ import annotations
@@ -18,13 +20,17 @@ import argparse
 import json
 import signal
 import sys
+from pathlib import Path
 from typing import Any
 
 import yaml
 
 from hand_pose_estimator.noise_registry import NOISE_NAMES, noise_arg
 
-from .config import DEFAULT_HAND
+from .bag_types import BagError
+from .config import DEFAULT_HAND, DEFAULT_SCENE, ConfigError, load_scene
+from .episode_plot import plot_bag
+from .episode_video import BagVideoOptions, default_out, write_bag_video
 from .launcher import (
     CLEAN_EXIT,
     GRAPH,
@@ -144,6 +150,13 @@ def add_teleop_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--replay", action="store_true", help="at the end, also replay each recorded bag offline and print its metrics"
     )
+    p.add_argument(
+        "--pictures",
+        action="store_true",
+        help="at the end, write beside each recorded bag BAG.mp4 (the simulated episode rendered offscreen beside "
+        "the depth image -- with --record-depth -- and the HPE skeleton) and BAG.png (object height and lifting, "
+        "HPE error, latency, rates over time), and print their paths",
+    )
     p.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID or random)")
     p.add_argument("--log-dir", default=None, help="the nodes' logs (default: a temporary directory, kept on error)")
     p.add_argument(
@@ -172,6 +185,15 @@ def hpe_line(h: dict[str, Any], ms: float | None = None) -> str:
         f"{h['detected']}/{h['frames']} frames{skipped}; max error < 20 mm in {100 * h['frac_max_below_20mm']:.0f} %, "
         f"< 40 mm in {100 * h['frac_max_below_40mm']:.0f} %" + (f"; {ms:.1f} ms/frame" if ms else "")
     )
+
+
+def write_pictures(bag: str, scene_yaml: str | None, hand: str | None) -> dict[str, Any]:
+    """``--pictures`` of one recorded bag: ``{"video": BAG.mp4, "video_frames": n, "plot": BAG.png}``."""
+    setup = load_scene(scene_yaml or DEFAULT_SCENE)
+    opts = BagVideoOptions(hand=hand or DEFAULT_HAND, scene=setup.scene, camera=setup.camera)
+    video = write_bag_video(bag, default_out(bag, ".mp4"), opts)
+    plot = plot_bag(bag, default_out(bag, ".png"), setup.camera)
+    return {"video": str(video.path), "video_frames": video.frames, "plot": str(plot.path)}
 
 
 def run_teleop(a: argparse.Namespace) -> int:
@@ -279,11 +301,21 @@ def run_teleop(a: argparse.Namespace) -> int:
                     f"lifting ratio {m['lifting_ratio']:.3f}, success {m['success']}, max lift "
                     f"{100 * m['max_lift']:.1f} cm"
                 )
+        pictures_failed = False
+        for res in summary["recorded"] if a.pictures else []:
+            try:
+                res.update(write_pictures(res["bag"], tele.scene_yaml, tele.opts.hand))
+            except (BagError, ConfigError, OSError, ValueError) as e:
+                print(f"hand-retarget teleop: error: no pictures of {res['bag']}: {e}", file=sys.stderr)
+                pictures_failed = True
+                continue
+            print(f"video of {Path(res['bag']).name} ({res['video_frames']} frames): {res['video']}")
+            print(f"plot of {Path(res['bag']).name}: {res['plot']}")
         if summary["error"]:
             print(f"hand-retarget teleop: error: {summary['error']}", file=sys.stderr)
         if a.json:
             print(json.dumps(summary, default=str))
-        bad = summary["error"] or any(v not in CLEAN_EXIT for v in codes.values())
+        bad = summary["error"] or pictures_failed or any(v not in CLEAN_EXIT for v in codes.values())
         return 1 if bad else 0
     finally:
         if a.log_dir is None and not summary.get("error"):

@@ -32,6 +32,16 @@ def scored_frames(frame_t: np.ndarray, last_skeleton_t: float | None, tail: floa
     return int(np.searchsorted(np.asarray(frame_t, float), last_skeleton_t + tail, side="right"))
 
 
+def lifting_mask(height: np.ndarray, contact: np.ndarray, cfg: MetricsConfig | None = None) -> np.ndarray:
+    """(T,) bool: the lifting frames of a trajectory -- the object raised more than ``cfg.lifted`` above rest
+    (``height``, (T,) m), the palm within ``cfg.palm_max`` and at least one of the 6 points touching (``contact``,
+    (T, 6) distances, palm first)."""
+    cfg = cfg or MetricsConfig()
+    height = np.asarray(height, float)
+    contact = np.asarray(contact, float).reshape(len(height), -1)
+    return (height > cfg.lifted) & (contact[:, 0] < cfg.palm_max) & (contact < cfg.touch).any(axis=1)
+
+
 def episode_metrics(object_z: np.ndarray, rest_z: float, contact: np.ndarray, cfg: MetricsConfig | None = None) -> dict:
     """Metrics of one trajectory: object_z (T,) object centre height; contact (T, 6) distances of
     palm + 5 tips to the object surface (palm first)."""
@@ -51,8 +61,7 @@ def episode_metrics(object_z: np.ndarray, rest_z: float, contact: np.ndarray, cf
         }
     height = object_z - rest_z
     touching = contact < cfg.touch
-    above = height > cfg.lifted
-    lifting = above & (contact[:, 0] < cfg.palm_max) & touching.any(axis=1)
+    lifting = lifting_mask(height, contact, cfg)
     start_idx = np.flatnonzero(touching.sum(axis=1) >= cfg.interest_points)
     if start_idx.size:
         s = int(start_idx[0])

@@ -13,7 +13,7 @@ from tqdm import tqdm
 
 from . import skeleton as sk
 from .bag_read import SkeletonBag, read_skeleton_bag
-from .bag_types import BagError
+from .bag_types import POSE_ARRAY, BagError
 from .bag_write import BagWriter
 from .config import DEFAULT_HAND
 from .hand_model import HandModel
@@ -22,7 +22,7 @@ from .retarget import RetargetConfig, Retargeter
 from .scene import SceneConfig
 from .sim import Simulator
 from .skeleton import WORLD_FRAMES
-from .video import EpisodeVideo
+from .video import PANEL_SIZE, EpisodeVideo, Pinhole
 
 log = logging.getLogger("hand_retarget_ros.replay")
 
@@ -37,7 +37,9 @@ class ReplayOptions:
     skeleton_topic: str = "/hand_pose/skeleton"
     object_topic: str = "/object/pose"
     progress: bool = True
-    video: str | None = None  # mp4 path: offscreen render of the episode (MUJOCO_GL=egl)
+    # mp4 path: the episode rendered offscreen (MUJOCO_GL=egl) beside the camera's view of the skeleton (and of the
+    # bag's ground truth), as `hand-retarget bag video` draws a recorded episode (hand_retarget_ros.video)
+    video: str | None = None
     # also write /sim/state (full physics state + ctrl after each step, docs/contracts.md) and /sim/initial_state
     # (the same layout, once: the state the first step starts from) into the output bag: what an episode needs
     # to be reproduced (gail_policy.demos)
@@ -63,7 +65,18 @@ def state_label(sim: Simulator) -> str:
     return f"state({sim.nstate}),ctrl({sim.hand.n_act})"
 
 
-def replay_frames(bag: SkeletonBag, opts: ReplayOptions, writer: BagWriter | None = None) -> ReplayResult:
+#: the ground-truth skeleton topic that ``replay --video`` draws where the input bag has it
+GT_TOPIC = "/hand_pose/skeleton_gt"
+
+
+def replay_frames(
+    bag: SkeletonBag,
+    opts: ReplayOptions,
+    writer: BagWriter | None = None,
+    truth: dict[int, np.ndarray] | None = None,
+) -> ReplayResult:
+    """Retarget ``bag``'s frames through the simulator (into ``writer``, if any); ``truth``: ground-truth joints
+    by stamp (camera frame) that the video draws beside the skeleton."""
     hand = HandModel(opts.hand, opts.scene)
     sim = Simulator(hand, opts.retarget.weights)
     obj_pos, obj_quat = bag.object_pose if bag.object_pose is not None else (None, None)
@@ -81,7 +94,10 @@ def replay_frames(bag: SkeletonBag, opts: ReplayOptions, writer: BagWriter | Non
     initial_state = None
     if opts.video:
         every = max(1, int(round(bag.rate_hz / 30)))
-        video = EpisodeVideo(opts.video, hand.model, fps=bag.rate_hz / every, every=every)
+        lookat = (*sim.object_pose()[0][:2], 0.14)
+        video = EpisodeVideo(
+            opts.video, hand.model, bag.rate_hz / every, every, PANEL_SIZE, Pinhole.from_yaml(), lookat, 0.8
+        )
     t0 = time.perf_counter()
     for k, fr in enumerate(tqdm(bag.frames, desc="replay", unit="frame", disable=not opts.progress)):
         dt = (stamps[k + 1] - stamps[k]) * 1e-9 if k + 1 < n else period
@@ -122,7 +138,22 @@ def replay_frames(bag: SkeletonBag, opts: ReplayOptions, writer: BagWriter | Non
         contact[k] = sim.contact_distances()
         if video is not None:
             lift_cm = 100 * (obj_z[k] - sim.object_rest_z)
-            video.add(sim.data, f"{opts.retarget.method}  t={k / bag.rate_hz:4.2f}s  lift={lift_cm:+.1f}cm")
+            cam_joints = None
+            if fr.joints is not None:
+                cam_joints = opts.camera.to_camera(fr.joints) if fr.frame_id in WORLD_FRAMES else fr.joints
+            gt = (truth or {}).get(fr.stamp_ns)
+            err = (
+                f"  err {np.linalg.norm(cam_joints - gt, axis=1).mean() * 1000:.1f} mm"
+                if cam_joints is not None and gt is not None
+                else ""
+            )
+            video.add(
+                sim.data,
+                f"{opts.retarget.method}  t={k / bag.rate_hz:4.2f}s  lift={lift_cm:+.1f}cm",
+                skeleton=cam_joints,
+                truth=gt,
+                camera_text="skeleton" + err,
+            )
         if writer is not None:
             q, qd = sim.joint_state()
             writer.write_joint_state("/hand_model/actions", fr.stamp_ns, hand.actuator_names, actions)
@@ -162,7 +193,14 @@ def replay_bag(
     bag = read_skeleton_bag(in_bag, opts.skeleton_topic, opts.object_topic)
     if not bag.frames:
         raise BagError(f"{in_bag}: topic {opts.skeleton_topic} has no messages")
+    truth = None
+    if opts.video and bag.topics.get(GT_TOPIC) == POSE_ARRAY:
+        truth = {
+            f.stamp_ns: opts.camera.to_camera(f.joints) if f.frame_id in WORLD_FRAMES else f.joints
+            for f in read_skeleton_bag(in_bag, GT_TOPIC).frames
+            if f.joints is not None
+        }
     if out_bag is None:
-        return replay_frames(bag, opts)
+        return replay_frames(bag, opts, truth=truth)
     with BagWriter(out_bag, overwrite=overwrite) as w:
-        return replay_frames(bag, opts, w)
+        return replay_frames(bag, opts, w, truth)
