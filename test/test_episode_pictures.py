@@ -152,6 +152,7 @@ def test_cli_bag_plot_video_and_errors(episode: Path, tmp_path: Path, capsys) ->
     assert len(read_video(mp4)) == STATES
     assert main(["bag", "plot", str(tmp_path / "missing"), str(png)]) == 2
     assert "error:" in capsys.readouterr().err
+    assert main(["teleop", "--pictures"]) == 2 and "add --record" in capsys.readouterr().err
     assert default_out(episode, ".mp4") == episode.parent / "teleop_ep001.mp4"
     assert default_out(tmp_path / "x.mcap", ".png") == tmp_path / "x.png"
 

@@ -197,6 +197,9 @@ def write_pictures(bag: str, scene_yaml: str | None, hand: str | None) -> dict[s
 
 
 def run_teleop(a: argparse.Namespace) -> int:
+    if a.pictures and not a.record:
+        print("hand-retarget teleop: error: --pictures draws the recorded bags: add --record", file=sys.stderr)
+        return 2
     params: dict[str, dict[str, Any]] = {}
     for node, name, value in a.param:
         params.setdefault(node, {})[name] = value

@@ -15,6 +15,8 @@ What it reads (docs/contracts.md §2; each optional but the first or the second)
   object's rest height (else the first recorded one).
 
 Times are the bag's log times (receipt at the recorder); skeletons are matched to images and truths by stamp.
+The video spans the skeleton stream (from ``lead_s`` before its first message to ``tail_s`` after its last): the
+idle start-up and shutdown of a live recording are left out.
 """
 
 from __future__ import annotations
@@ -72,6 +74,10 @@ class BagVideoOptions:
     pinhole: Pinhole | None = None  # None: the bag's camera_info, else config/camera_intrinsics.yaml
     size: tuple[int, int] = PANEL_SIZE  # one panel (width, height); the video is twice as wide
     max_fps: float = 30.0  # every n-th state, n = round(state rate / max_fps) (at least 1)
+    # the states from lead_s before the first skeleton to tail_s after the last (the idle start-up and the shutdown
+    # left out); None: all of them (so too in a bag without skeletons)
+    lead_s: float | None = 0.5
+    tail_s: float | None = 1.5
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
     progress: bool = True
 
@@ -231,7 +237,12 @@ def write_bag_video(bag: str | Path, out: str | Path, opts: BagVideoOptions | No
     topics = read_topics(bag, VIDEO_TOPICS)
     hand = HandModel(opts.hand, opts.scene)
     states = StateSetter(hand, topics, bag)
-    n = len(states)
+    est = Skeletons.read(topics.get(SKELETON_TOPIC, []), opts.camera)
+    first, stop = 0, len(states)
+    if len(est.log_ns) and opts.lead_s is not None and opts.tail_s is not None:
+        first = int(np.searchsorted(states.log_ns, est.log_ns[0] - int(opts.lead_s * _NS)))
+        stop = int(np.searchsorted(states.log_ns, est.log_ns[-1] + int(opts.tail_s * _NS), side="right"))
+        first, stop = min(first, len(states) - 1), max(stop, first + 1)
     diffs = np.diff(states.log_ns)
     diffs = diffs[diffs > 0]
     rate = _NS / float(np.median(diffs)) if diffs.size else opts.max_fps
@@ -243,7 +254,6 @@ def write_bag_video(bag: str | Path, out: str | Path, opts: BagVideoOptions | No
     depth = topics.get(DEPTH_TOPIC, [])
     depth_log = np.array([t for t, _ in depth], np.int64)
     depth_stamps = [stamp_ns(m.header) or t for t, m in depth]
-    est = Skeletons.read(topics.get(SKELETON_TOPIC, []), opts.camera)
     truth = Skeletons.read(topics.get(GT_TOPIC, []), opts.camera).by_stamp()
     contact_msgs = topics.get(CONTACT_TOPIC, [])
     contact_log = np.array([t for t, _ in contact_msgs], np.int64)
@@ -260,7 +270,7 @@ def write_bag_video(bag: str | Path, out: str | Path, opts: BagVideoOptions | No
     panel_label = "HPE skeleton" if len(est.log_ns) else f"no {DEPTH_TOPIC} or {SKELETON_TOPIC} in the bag"
     decoded: dict[int, np.ndarray] = {}  # depth image index -> mm (consecutive frames often share one)
     try:
-        for k in tqdm(range(0, n, every), desc="video", unit="frame", disable=not opts.progress):
+        for k in tqdm(range(first, stop, every), desc="video", unit="frame", disable=not opts.progress):
             t = int(states.log_ns[k])
             data = states.set(k)
             lift = states.object_z() - rest_z
