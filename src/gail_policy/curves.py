@@ -22,14 +22,12 @@ def plot_png(
     path: str | Path, x_label: str, x: Sequence[float], series: dict[str, Sequence[float]], title: str
 ) -> Path:
     """One panel per series (NaN points, e.g. no finished episode in an iteration, are left out)."""
-    import matplotlib  # heavy optional: matplotlib, only when a curve is written
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # heavy optional: matplotlib
+    from matplotlib.figure import Figure  # heavy optional: matplotlib (Agg, no pyplot), only when a curve is written
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig, axes = plt.subplots(len(series), 1, figsize=(6, 2.4 * len(series)), squeeze=False, sharex=True)
+    fig = Figure(figsize=(6, 2.4 * len(series)))
+    axes = fig.subplots(len(series), 1, squeeze=False, sharex=True)
     for ax, (name, ys) in zip(axes[:, 0], series.items(), strict=True):
         pts = [(a, b) for a, b in zip(x, ys, strict=True) if not (isinstance(b, float) and math.isnan(b))]
         if pts:
@@ -40,5 +38,4 @@ def plot_png(
     axes[0, 0].set_title(title)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
-    plt.close(fig)
     return path
