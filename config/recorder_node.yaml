@@ -23,7 +23,7 @@ recorder_node:
     discovery_period_s: 0.25
     episode_info: ""             # JSON object merged into /episode/metadata, e.g. '{"operator": "synthetic"}'
     parameter_nodes: [retarget_node, sim_node]
-    object_rest_z: .nan          # NaN: the first recorded /object/pose height of the episode
+    object_rest_z: -1.0          # m; -1: the first recorded /object/pose height of the episode
     split_grace_s: 1.0           # an episode change: the old bag takes still-queued older messages this long at most
     metadata_topic: /episode/metadata
     discard_idle_episodes: true  # drop an auto-split / shutdown bag with no message on activity_topics

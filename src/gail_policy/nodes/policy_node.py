@@ -30,6 +30,7 @@ from std_msgs.msg import Float64MultiArray, Int32
 from std_srvs.srv import Trigger
 
 from hand_retarget_ros import ros_conv as rc
+from hand_retarget_ros.validation import RATE_RANGE_HZ
 
 from ..checkpoint import SHIPPED_CHECKPOINT, load_policy, read_checkpoint
 from ..env import GraspEnv, control_period
@@ -56,18 +57,33 @@ class PolicyNode(Node):
         hand_yaml = declare(self, "hand_yaml", "", "hand-mapping YAML; '' = the checkpoint's environment's", True)
         scene_yaml = declare(self, "scene_yaml", "", "scene YAML; '' = the checkpoint's environment's", True)
         rate = declare(
-            self, "rate_hz", 0.0, "actions per simulated second (sim clock); 0 = the checkpoint's control rate", True
+            self,
+            "rate_hz",
+            0.0,
+            "actions per simulated second (sim clock); 0 = the checkpoint's control rate",
+            True,
+            float_range=(0.0, RATE_RANGE_HZ[1]),
         )
         self.deterministic = declare(
             self, "deterministic", True, "publish the policy's mean action; false: sample around it (sample_std)"
         )
         self.sample_std = declare(
-            self, "sample_std", DEFAULT_SAMPLE_STD, "std of the Gaussian around the mean action (normalised units)"
+            self,
+            "sample_std",
+            DEFAULT_SAMPLE_STD,
+            "std of the Gaussian around the mean action (normalised units)",
+            float_range=(0.0, 10.0),
         )
-        seed = declare(self, "seed", 0, "seed of the sampled actions", True)
-        self.stale_s = declare(self, "stale_after_s", 0.5, "stop publishing when /sim/state is older than this (s)")
+        seed = declare(self, "seed", 0, "seed of the sampled actions", True, int_range=(0, 2**31 - 1))
+        self.stale_s = declare(
+            self,
+            "stale_after_s",
+            0.5,
+            "stop publishing when /sim/state is older than this (s)",
+            float_range=(0.01, 60.0),
+        )
         self.running = declare(self, "autostart", True, "act from the start; false: wait for ~/start", True)
-        diag_hz = declare(self, "diagnostics_rate_hz", 1.0, "/diagnostics rate", True)
+        diag_hz = declare(self, "diagnostics_rate_hz", 1.0, "/diagnostics rate", True, float_range=RATE_RANGE_HZ)
         for name, v in (("diagnostics_rate_hz", diag_hz), ("stale_after_s", self.stale_s)):
             if not v > 0:
                 raise ConfigError(f"{name} must be > 0, got {v}")

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import importlib
 import json
-import math
 import sys
 import time
 from functools import partial
@@ -117,8 +116,9 @@ def _qos_dict(qos: QoSProfile) -> dict[str, Any]:
 
 
 class RecorderNode(Node):
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(self, **node_kwargs: Any) -> None:
+        """``node_kwargs`` go to ``rclpy.node.Node`` (context, parameter_overrides, ...)."""
+        super().__init__(NODE_NAME, **node_kwargs)
         topics = list(declare(self, "topics", DEFAULT_TOPICS, "topics to record (absolute names)", read_only=True))
         record_depth = declare(
             self,
@@ -185,9 +185,10 @@ class RecorderNode(Node):
         rest_z = declare(
             self,
             "object_rest_z",
-            float("nan"),
-            "object rest height for the success metric (NaN: first recorded /object/pose z)",
+            -1.0,
+            "object rest height for the success metric (m); -1: the first recorded /object/pose z",
             read_only=True,
+            float_range=(-1.0, 10.0),
         )
         self.discard_idle = declare(
             self,
@@ -223,7 +224,11 @@ class RecorderNode(Node):
             read_only=True,
         )
         record_scene = declare(
-            self, "record_scene", True, "also record /sim/markers, /retarget/target_markers and /hand_pose/markers"
+            self,
+            "record_scene",
+            True,
+            "also record /sim/markers, /retarget/target_markers and /hand_pose/markers",
+            read_only=True,
         )
         record_tf = declare(
             self,
@@ -231,6 +236,7 @@ class RecorderNode(Node):
             True,
             "write /tf and /tf_static (tf2_msgs/TFMessage) into every bag, from sim_node's /sim/transforms "
             "and /sim/transforms_static",
+            read_only=True,
         )
         if record_depth:
             topics += [t for t in DEPTH_TOPICS if t not in topics]
@@ -247,7 +253,7 @@ class RecorderNode(Node):
             raise ConfigError(f"episode_info is not JSON: {e}") from None
         if not isinstance(self.info, dict):
             raise ConfigError("episode_info must be a JSON object")
-        self.rest_z = None if math.isnan(rest_z) else float(rest_z)
+        self.rest_z = None if rest_z == -1.0 else float(rest_z)
         self.rec = EpisodeRecorder(
             RecorderConfig(
                 output_dir=self.output_dir,

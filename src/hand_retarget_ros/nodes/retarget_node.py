@@ -118,6 +118,31 @@ def retarget_config(p: dict) -> RetargetConfig:
     )
 
 
+def config_values(cfg: RetargetConfig) -> list[tuple[str, str]]:
+    """The optimiser parameters as the running ``Retargeter`` holds them (parameter name, value), for the
+    diagnostics: a runtime change shows there once the optimiser has been rebuilt with it. ``grip_offset`` is
+    the effective value (-1 shows the core's default), ``verify_timestep`` 0 = the scene's."""
+    return [
+        ("eval_mode", cfg.eval_mode),
+        ("swarm", str(cfg.pso.swarm)),
+        ("iterations", str(cfg.pso.iterations)),
+        ("w_task", f"{cfg.weights.w_task:g}"),
+        ("w_pose", f"{cfg.weights.w_pose:g}"),
+        ("horizon", f"{cfg.horizon:g}"),
+        ("threads", str(cfg.threads)),
+        ("gating", str(cfg.pso.gating)),
+        ("grip_offset", f"{cfg.grip_offset:g}"),
+        ("w_smooth", f"{cfg.weights.w_smooth:g}"),
+        ("seed", str(cfg.pso.seed)),
+        ("carry_held", str(cfg.carry_held)),
+        ("verify_horizon", f"{cfg.verify_horizon:g}"),
+        ("verify_timestep", f"{cfg.verify_timestep or 0.0:g}"),
+        ("hold", str(cfg.hold)),
+        ("release_distance", f"{cfg.release_distance:g}"),
+        ("release_frames", str(cfg.release_frames)),
+    ]
+
+
 class RetargetNode(Node):
     def __init__(self, **node_kwargs: Any) -> None:
         """``node_kwargs`` go to ``rclpy.node.Node`` (context, parameter_overrides, ...)."""
@@ -509,10 +534,11 @@ class RetargetNode(Node):
                 ("latency_ms", f"{latency:.3f}"),
                 ("evaluations", str(s["evaluations"])),
                 ("gated", str(s["gated"])),
-                ("method", self.p["method"]),
+                ("method", self.rt.cfg.method),
                 ("sim_state_age_s", "nan" if age is None else f"{age:.3f}"),
                 ("dropped_skeletons", str(self.dropped)),
                 ("last_error", self.last_error),
+                *config_values(self.rt.cfg),
             )
         ]
         arr = DiagnosticArray(header=rc.header(self.get_clock().now().nanoseconds))
