@@ -207,7 +207,7 @@ def test_teleop_closed_loop_camera_hpe_retarget_sim(tmp_path: Path) -> None:
     # frame convention or a wrong camera transform is > 50 mm
     assert hpe["detected"] >= 30 and hpe["detection_rate"] > 0.8, hpe
     assert hpe["mean_mm"] < 25.0, hpe
-    assert "HPE (live, vs /hand_pose/skeleton_gt): mean joint error" in out
+    assert "HPE (live, vs hand_pose/skeleton_gt): mean joint error" in out
 
     (bag,) = [Path(b) for b in summary["bags"]]
     rb = read_with_rosbags(bag)
@@ -262,7 +262,7 @@ def test_teleop_sources_and_their_parameters(tmp_path: Path) -> None:
     try:
         p = t.node_params("camera_node")
         assert t.source == "synthetic" and p == {"source": "synthetic", "seed": 4, "noise_scale": 0.0}
-        assert "/hand_pose/skeleton_gt" in t.node_params("recorder_node")["topics"]
+        assert "hand_pose/skeleton_gt" in t.node_params("recorder_node")["topics"]
     finally:
         t.close()
     t = Teleop(TeleopOptions(bag=str(tmp_path / "x.mcap"), domain_id=0))

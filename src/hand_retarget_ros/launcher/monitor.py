@@ -71,7 +71,8 @@ class Monitor:
     def __init__(self, domain_id: int, namespace: str = "") -> None:
         """``namespace``: the graph's (``/left``; "" = the root); the monitor's relative names resolve in it."""
         self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+        # args=[]: not sys.argv, whose `--param node:name:=value` rcl would read as (deprecated) remap rules
+        rclpy.init(args=[], context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
         self.node = Node("teleop_monitor", namespace=namespace or None, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)

@@ -393,12 +393,18 @@ class RetargetNode(Node):
         self.state_was_stale = stale
         return age
 
+    def _stamp_clock_ns(self, stamp: int) -> int:
+        """Now on the clock that stamped ``stamp``: the node's (sim time under ``use_sim_time``) or the wall clock,
+        whichever is nearer -- a camera on wall time may feed a node on sim time (docs/robustness.md)."""
+        node_now, wall_now = self.get_clock().now().nanoseconds, time.time_ns()
+        return node_now if abs(stamp - node_now) < abs(stamp - wall_now) else wall_now
+
     def _on_skeleton(self, msg: PoseArray) -> None:
         now = time.monotonic()
         stamp = rc.stamp_to_ns(msg.header.stamp)
         prev, self.prev_stamp = self.prev_stamp, stamp
         # dropped, not restamped: the stamp is the frame's identity (latency, bags); see docs/robustness.md
-        err = stamp_error(stamp, prev, self.get_clock().now().nanoseconds)
+        err = stamp_error(stamp, prev, self._stamp_clock_ns(stamp))
         if err is not None:
             self._skip(stamp, err)
             return
@@ -496,7 +502,7 @@ class RetargetNode(Node):
         self.pub_times.append(now)
         self.pub.publish(rc.joint_state(self.hand.actuator_names, actions, stamp))
         if stamp != self.last_published_stamp:  # latency of a skeleton's first result, not of repeats
-            self.latencies.append((now, (self.get_clock().now().nanoseconds - stamp) * 1e-6))
+            self.latencies.append((now, (self._stamp_clock_ns(stamp) - stamp) * 1e-6))
             self.last_published_stamp = stamp
 
     # --- diagnostics ------------------------------------------------------------------------------
