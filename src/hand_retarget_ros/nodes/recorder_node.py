@@ -244,6 +244,8 @@ class RecorderNode(Node):
             "fault_retry_s",
             2.0,
             "after a disk fault (ENOSPC, EROFS, EIO, ...), try a new bag this often (s) while recording is wanted",
+            read_only=True,
+            float_range=(0.1, 3600.0),
         )
         record_scene = declare(
             self,
