@@ -17,7 +17,7 @@ retarget_node:
     w_smooth: 0.0
     seed: 0
     carry_held: true                  # a held object moves with the palm in the kinematic evaluation
-    verify_horizon: 0.2               # s; physics check of IK / previous / PSO optimum; 0 = the paper's Hybrid
+    verify_horizon: 0.1               # s; physics check of IK / previous / PSO optimum; 0 = the paper's Hybrid
     verify_timestep: 0.004            # s, the check's simulation step; 0 = the scene's
     hold: false                       # grasp latch (measured no better; docs/retargeting.md)
     release_distance: 0.06            # m, grasp latch: every IK fingertip this far ...

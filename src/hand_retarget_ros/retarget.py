@@ -40,7 +40,7 @@ class RetargetConfig:
     # physics check of the kinematic optimiser's answer (not in the paper): the IK actions, the previous
     # answer and this frame's optimum are each simulated for verify_horizon s from the frame's state and the
     # one with the lowest E after it is returned; 0 = off
-    verify_horizon: float = 0.2
+    verify_horizon: float = 0.1
     # s, the check's simulation step (None = the scene's): 4 ms ranked as the scene's 2 ms did at 40 % of the cost
     verify_timestep: float | None = 0.004
     # E_task's penetration optimum; None = the authors' 4 mm in both modes.  (A deeper 12 mm kinematic
