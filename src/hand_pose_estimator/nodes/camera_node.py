@@ -320,7 +320,7 @@ class CameraNode(Node):
                     )
                     t_wait = time.monotonic()
                 ex.spin_once(timeout_sec=0.02)
-            while True:
+            while self.context.ok():
                 self._play_pass(n, period, wait_until, ex)
                 length = self.source.length
                 late = f", {self.late} skipped to keep real time" if self.late else ""
@@ -364,6 +364,8 @@ class CameraNode(Node):
                 fr = src.frame(k)
             except Exception as e:  # noqa: BLE001 - a frame the source fails on is skipped, the node runs on
                 fr = CameraFrame(None, f"source error {type(e).__name__}: {e}", name=f"frame {k}")
+            if not self.context.ok():  # shut down (Ctrl-C) while this frame was rendered: nothing to publish to
+                return
             self._publish(fr)
             self._busy_s.append(time.monotonic() - t)
             if t - t_report > 5.0 and self._busy_s:
