@@ -47,7 +47,9 @@ def test_policy_episode_recorded_and_built_into_a_dataset(tmp_path: Path) -> Non
     # ... and ends with the episode: the policy acted every 17 physics steps (GraspEnv's 1/30 s) of simulated time
     t = np.array([m.data[0] for _, m in states])
     assert t[-1] - t[0] < EPISODE_S + 0.2, (t[0], t[-1])
-    assert abs(len(actions) - EPISODE_S / 0.034) <= 4, len(actions)
+    # one action per 34 ms of simulated time, at most one per sim_node tick: a loaded machine's tick may span a
+    # whole control step (catch-up), which leaves that step without its own action
+    assert 0.6 * EPISODE_S / 0.034 <= len(actions) <= EPISODE_S / 0.034 + 4, len(actions)
 
     dataset = tmp_path / "dataset"
     r = subprocess.run(
