@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
+from hand_pose_estimator.intrinsics import Intrinsics
 from hand_pose_estimator.synth_bag import synthesize, write_synth_bag
 from hand_pose_estimator.synthetic_operator import OperatorConfig
 from hand_retarget_ros.bag_types import BagError, msg_class
@@ -21,7 +22,6 @@ from hand_retarget_ros.retarget import RetargetConfig
 from hand_retarget_ros.scene import SceneConfig
 from hand_retarget_ros.sim import Simulator
 from hand_retarget_ros.skeleton import CameraExtrinsics
-from hand_retarget_ros.video import Pinhole
 
 CAM = CameraExtrinsics()
 FRAME = "camera_depth_optical_frame"
@@ -44,7 +44,7 @@ def depth_image(stamp: int, w: int = 320, h: int = 240):
     return img(header(stamp), h, w, "16UC1", 0, 2 * w, d.astype("<u2").view(np.uint8).reshape(-1))
 
 
-def camera_info(stamp: int, p: Pinhole):
+def camera_info(stamp: int, p: Intrinsics):
     k = np.array([p.fx, 0, p.cx, 0, p.fy, p.cy, 0, 0, 1], float)
     roi = msg_class("sensor_msgs/msg/RegionOfInterest")(0, 0, 0, 0, False)
     return msg_class("sensor_msgs/msg/CameraInfo")(
@@ -57,7 +57,7 @@ def write_episode(path: Path, hand, with_state: bool = True) -> None:
     """STATES sim states at 60 Hz, half as many camera frames (depth, camera_info, skeleton + truth, actions
     received LATENCY_NS after their stamp), object pose and contact distances -- the recorder's layout."""
     sim = Simulator(hand)
-    p = Pinhole()
+    p = Intrinsics()
     js = msg_class("sensor_msgs/msg/JointState")
     with BagWriter(path) as w:
         for k in range(STATES):

@@ -29,9 +29,11 @@ import mujoco
 import numpy as np
 from tqdm import tqdm
 
+from hand_pose_estimator.intrinsics import Intrinsics
+
 from .bag_read import read_topics
 from .bag_types import NUM_JOINTS, BagError
-from .config import DEFAULT_HAND
+from .config import DEFAULT_HAND, DEFAULT_INTRINSICS
 from .depth_image import depth_image_to_mm
 from .episode_metadata import read_episode_metadata
 from .hand_model import HandModel
@@ -39,7 +41,7 @@ from .metrics import MetricsConfig, lifting_mask
 from .scene import SceneConfig
 from .sim import FULL_STATE
 from .skeleton import WORLD_FRAMES, CameraExtrinsics
-from .video import PANEL_SIZE, EpisodeVideo, Pinhole
+from .video import PANEL_SIZE, EpisodeVideo
 
 SIM_STATE_TOPIC = "/sim/state"
 JOINT_STATES_TOPIC = "/hand_model/joint_states"
@@ -71,7 +73,7 @@ class BagVideoOptions:
     hand: str = DEFAULT_HAND
     scene: SceneConfig = field(default_factory=SceneConfig)
     camera: CameraExtrinsics = field(default_factory=CameraExtrinsics)
-    pinhole: Pinhole | None = None  # None: the bag's camera_info, else config/camera_intrinsics.yaml
+    pinhole: Intrinsics | None = None  # None: the bag's camera_info, else config/camera_intrinsics.yaml
     size: tuple[int, int] = PANEL_SIZE  # one panel (width, height); the video is twice as wide
     max_fps: float = 30.0  # every n-th state, n = round(state rate / max_fps) (at least 1)
     # the states from lead_s before the first skeleton to tail_s after the last (the idle start-up and the shutdown
@@ -250,7 +252,11 @@ def write_bag_video(bag: str | Path, out: str | Path, opts: BagVideoOptions | No
     pinhole = opts.pinhole
     if pinhole is None:
         info = topics.get(CAMERA_INFO_TOPIC)
-        pinhole = Pinhole.from_camera_info(info[0][1]) if info else Pinhole.from_yaml()
+        if info:
+            msg = info[0][1]
+            pinhole = Intrinsics.from_k(msg.width, msg.height, msg.k)
+        else:
+            pinhole = Intrinsics.from_yaml(DEFAULT_INTRINSICS)
     depth = topics.get(DEPTH_TOPIC, [])
     depth_log = np.array([t for t, _ in depth], np.int64)
     depth_stamps = [stamp_ns(m.header) or t for t, m in depth]

@@ -11,18 +11,20 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from hand_pose_estimator.intrinsics import Intrinsics
+
 from . import skeleton as sk
 from .bag_read import SkeletonBag, read_skeleton_bag
 from .bag_types import POSE_ARRAY, BagError
 from .bag_write import BagWriter
-from .config import DEFAULT_HAND
+from .config import DEFAULT_HAND, DEFAULT_INTRINSICS
 from .hand_model import HandModel
 from .metrics import MetricsConfig, episode_metrics
 from .retarget import RetargetConfig, Retargeter
 from .scene import SceneConfig
 from .sim import Simulator
 from .skeleton import WORLD_FRAMES
-from .video import PANEL_SIZE, EpisodeVideo, Pinhole
+from .video import PANEL_SIZE, EpisodeVideo
 
 log = logging.getLogger("hand_retarget_ros.replay")
 
@@ -96,7 +98,14 @@ def replay_frames(
         every = max(1, int(round(bag.rate_hz / 30)))
         lookat = (*sim.object_pose()[0][:2], 0.14)
         video = EpisodeVideo(
-            opts.video, hand.model, bag.rate_hz / every, every, PANEL_SIZE, Pinhole.from_yaml(), lookat, 0.8
+            opts.video,
+            hand.model,
+            bag.rate_hz / every,
+            every,
+            PANEL_SIZE,
+            Intrinsics.from_yaml(DEFAULT_INTRINSICS),
+            lookat,
+            0.8,
         )
     t0 = time.perf_counter()
     for k, fr in enumerate(tqdm(bag.frames, desc="replay", unit="frame", disable=not opts.progress)):

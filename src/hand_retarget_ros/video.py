@@ -2,21 +2,21 @@
 
 :class:`EpisodeVideo` renders the scene; with ``camera_panel`` it puts the depth camera's view beside it (the
 depth image colour-mapped, or a dark canvas when there is none, with the estimated skeleton -- and the ground
-truth, where known -- projected through the pinhole :class:`Pinhole`): the side-by-side view of ``hand-retarget
+truth, where known -- projected through the camera's
+:class:`~hand_pose_estimator.intrinsics.Intrinsics`): the side-by-side view of ``hand-retarget
 replay --video``, ``hand-retarget bag video`` and ``make demo`` (:mod:`hand_retarget_ros.episode_video`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import cv2
 import mujoco
 import numpy as np
 
-from .config import DEFAULT_INTRINSICS, ConfigError, read_yaml
+from hand_pose_estimator.intrinsics import Intrinsics
+
 from .skeleton import FINGER_JOINTS, N_JOINTS, PARENT
 
 #: one panel of the side-by-side view, (width, height) in pixels
@@ -28,40 +28,11 @@ TRUTH_BGR = (80, 220, 80)
 FINGER_BGR = ((60, 60, 255), (60, 200, 255), (80, 255, 80), (255, 200, 60), (255, 80, 200))
 
 
-@dataclass(frozen=True)
-class Pinhole:
-    """The depth camera's pinhole (OpenCV pixel convention; optical frame: z forward, x right, y down)."""
-
-    width: int = 320
-    height: int = 240
-    fx: float = 285.0
-    fy: float = 285.0
-    cx: float = 160.0
-    cy: float = 120.0
-
-    @classmethod
-    def from_camera_info(cls, msg: Any) -> Pinhole:
-        """From a ``sensor_msgs/CameraInfo`` (rclpy or rosbags message: ``width``, ``height``, ``k``)."""
-        k = np.asarray(msg.k, float).reshape(3, 3)
-        return cls(int(msg.width), int(msg.height), float(k[0, 0]), float(k[1, 1]), float(k[0, 2]), float(k[1, 2]))
-
-    @classmethod
-    def from_yaml(cls, path_or_rel: str | Path = DEFAULT_INTRINSICS) -> Pinhole:
-        """From a camera_calibration YAML (default: the synthetic camera's config/camera_intrinsics.yaml)."""
-        path, data = read_yaml(path_or_rel)
-        try:
-            k = np.asarray(data["camera_matrix"]["data"], float).reshape(3, 3)
-            return cls(int(data["image_width"]), int(data["image_height"]), k[0, 0], k[1, 1], k[0, 2], k[1, 2])
-        except (KeyError, TypeError, ValueError) as e:
-            raise ConfigError(
-                f"not a camera_calibration file (image_width, image_height, camera_matrix): {e}", path
-            ) from None
-
-    def project(self, points_cam: np.ndarray) -> np.ndarray:
-        """(N, 2) pixel coordinates of (N, 3) points in the optical frame (NaN behind the camera)."""
-        p = np.asarray(points_cam, float).reshape(-1, 3)
-        z = np.where(p[:, 2] > 1e-6, p[:, 2], np.nan)
-        return np.stack([self.fx * p[:, 0] / z + self.cx, self.fy * p[:, 1] / z + self.cy], axis=1)
+def project_in_front(intrinsics: Intrinsics, points_cam: np.ndarray) -> np.ndarray:
+    """(N, 2) pixel coordinates of (N, 3) optical-frame points through ``intrinsics``; NaN behind the camera."""
+    p = np.asarray(points_cam, float).reshape(-1, 3).copy()
+    p[:, 2] = np.where(p[:, 2] > 1e-6, p[:, 2], np.nan)
+    return intrinsics.project(p)
 
 
 def depth_colormap(depth_mm: np.ndarray, near_mm: float | None = None, far_mm: float | None = None) -> np.ndarray:
@@ -106,7 +77,7 @@ def put_text(img: np.ndarray, text: str, row: int = 0, scale: float = 0.45) -> N
 
 
 def camera_panel(
-    pinhole: Pinhole,
+    pinhole: Intrinsics,
     size: tuple[int, int],
     depth_mm: np.ndarray | None = None,
     skeleton: np.ndarray | None = None,
@@ -122,9 +93,9 @@ def camera_panel(
         img = np.full((size[1], size[0], 3), 40, np.uint8)
     scale = np.array([size[0] / pinhole.width, size[1] / pinhole.height])  # pinhole pixels -> panel pixels
     if truth is not None:
-        draw_skeleton(img, pinhole.project(truth) * scale, TRUTH_BGR, joints=False)
+        draw_skeleton(img, project_in_front(pinhole, truth) * scale, TRUTH_BGR, joints=False)
     if skeleton is not None:
-        draw_skeleton(img, pinhole.project(skeleton) * scale, ESTIMATE_BGR)
+        draw_skeleton(img, project_in_front(pinhole, skeleton) * scale, ESTIMATE_BGR)
     if text:
         put_text(img, text)
     return img
@@ -133,7 +104,7 @@ def camera_panel(
 class EpisodeVideo:
     """Renders the scene every ``every``-th call from a fixed view of ``lookat`` (``distance`` m away, from above
     the object's far side); ``size`` is the scene's
-    (width, height). With ``camera_panel`` (a :class:`Pinhole`), each frame is the scene and the depth camera's
+    (width, height). With ``camera_panel`` (:class:`Intrinsics`), each frame is the scene and the depth camera's
     view side by side (``2 * width`` wide), and the scene is rendered without shadows and anti-aliasing (a
     software GL renders it ~40x faster)."""
 
@@ -144,7 +115,7 @@ class EpisodeVideo:
         fps: float,
         every: int = 1,
         size: tuple[int, int] = (640, 480),
-        camera_panel: Pinhole | None = None,
+        camera_panel: Intrinsics | None = None,
         lookat: tuple[float, float, float] = (0.0, 0.0, 0.09),
         distance: float = 0.55,
     ):
