@@ -15,6 +15,7 @@ from hand_retarget_ros.cli import main
 from hand_retarget_ros.hand_model import HandModel
 from hand_retarget_ros.scene import SceneConfig
 from hand_retarget_ros.sim import Simulator
+from render_helpers import operator_renderer
 
 
 @pytest.fixture(scope="session")
@@ -81,3 +82,12 @@ def random_actions(hand):
         return q
 
     return _draw
+
+
+@pytest.fixture(scope="session")
+def hand_frame():
+    """One rendered depth frame of the synthetic operator's hand above the table, and its intrinsics (the bad-input
+    campaign and the parameter-effect tests feed it to hpe_node)."""
+    with operator_renderer(777) as (demo, r, poses, intr):
+        t = len(demo.intent) // 2
+        return r.render(demo.intent[t], poses[t])[0], intr

@@ -26,6 +26,7 @@ from std_msgs.msg import Float64MultiArray, Int32
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
+from hand_pose_estimator.nodes.camera_node import camera_info_msg
 from hand_retarget_ros import ros_conv as rc
 from hand_retarget_ros import validation as va
 from hand_retarget_ros.bag_write import BagWriter
@@ -34,7 +35,6 @@ from hand_retarget_ros.nodes import LATCHED_QOS
 from hand_retarget_ros.scene import SceneConfig
 from hand_retarget_ros.sim import Simulator
 from hand_retarget_ros.skeleton import CameraExtrinsics
-from render_helpers import operator_renderer
 from ros_helpers import CONFIG, REPO, GraphProbe, NodeProcess, ros_env, write_params
 
 HAND = "hands/mpl_right.yaml"
@@ -82,9 +82,8 @@ def test_validation_helpers() -> None:
 
 
 def _camera_info(intr, stamp: int, **change) -> CameraInfo:
-    d = intr.to_camera_info_dict()
-    msg = CameraInfo(header=rc.header(stamp, FRAME), width=d["width"], height=d["height"])
-    msg.distortion_model, msg.d, msg.k, msg.r, msg.p = d["distortion_model"], d["d"], d["k"], d["r"], d["p"]
+    msg = camera_info_msg(intr, FRAME)
+    msg.header = rc.header(stamp, FRAME)
     kk = list(msg.k)
     for name, idx in (("fx", 0), ("fy", 4), ("cx", 2), ("cy", 5)):
         if name in change:
@@ -93,14 +92,6 @@ def _camera_info(intr, stamp: int, **change) -> CameraInfo:
     for name, v in change.items():
         setattr(msg, name, v)
     return msg
-
-
-@pytest.fixture(scope="module")
-def hand_frame():
-    """One rendered depth frame of the synthetic operator's hand above the table, and its intrinsics."""
-    with operator_renderer(777) as (demo, r, poses, intr):
-        t = len(demo.intent) // 2
-        return r.render(demo.intent[t], poses[t])[0], intr
 
 
 @pytest.fixture(scope="module")

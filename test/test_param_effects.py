@@ -31,7 +31,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from gail_policy.checkpoint import load_policy
 from gail_policy.nodes.policy_node import PolicyNode
-from hand_pose_estimator.nodes.camera_node import CameraNode
+from hand_pose_estimator.nodes.camera_node import CameraNode, camera_info_msg
 from hand_pose_estimator.nodes.hpe_node import HPENode
 from hand_retarget_ros import ros_conv as rc
 from hand_retarget_ros.hand_model import HandModel
@@ -42,7 +42,6 @@ from hand_retarget_ros.nodes.skeleton_player import SkeletonPlayer
 from hand_retarget_ros.scene import SceneConfig
 from hand_retarget_ros.sim import Simulator
 from hand_retarget_ros.skeleton import CameraExtrinsics
-from render_helpers import operator_renderer
 from ros_helpers import CONFIG, REPO, GraphProbe, NodeProcess, random_domain_id, ros_env, write_params
 
 HAND = "hands/mpl_right.yaml"
@@ -52,14 +51,6 @@ RETARGET = "hand_retarget_ros.nodes.retarget_node"
 HPE = "hand_pose_estimator.nodes.hpe_node"
 POLICY = "gail_policy.nodes.policy_node"
 DOCS = REPO / "docs" / "live_graph.md"
-
-
-@pytest.fixture(scope="module")
-def hand_frame():
-    """One rendered depth frame of the synthetic operator's hand above the table, and its intrinsics."""
-    with operator_renderer(777) as (demo, r, poses, intr):
-        t = len(demo.intent) // 2
-        return r.render(demo.intent[t], poses[t])[0], intr
 
 
 @pytest.fixture(scope="module")
@@ -376,9 +367,8 @@ def test_sim_snap_first_command(g) -> None:
 
 def _frame(w, stamp: int) -> PoseArray:
     """Publish one depth frame until its skeleton comes back."""
-    d = w.intr.to_camera_info_dict()
-    info = CameraInfo(header=rc.header(stamp, FRAME), width=d["width"], height=d["height"])
-    info.distortion_model, info.d, info.k, info.r, info.p = d["distortion_model"], d["d"], d["k"], d["r"], d["p"]
+    info = camera_info_msg(w.intr, FRAME)
+    info.header = rc.header(stamp, FRAME)
     for _ in range(12):
         w.info_pub.publish(info)
         w.img_pub.publish(rc.image(w.depth, "16UC1", stamp, FRAME))
