@@ -361,3 +361,17 @@ def wait_until(predicate: Callable[[], Any], timeout: float, what: str, interval
         if time.monotonic() > deadline:
             raise AssertionError(f"timed out after {timeout} s waiting for {what}")
         time.sleep(interval)
+
+
+def publish_until_answered(publish: Callable[[], None], answers: Collector, stamp: int, what: str, tries: int = 12):
+    """Call ``publish()`` (once a second, ``tries`` times at most) until ``answers`` holds a message whose header is
+    stamped ``stamp`` (ns); returns that message, fails with ``what``."""
+    for _ in range(tries):
+        publish()
+        try:
+            return answers.wait_for(
+                1, timeout=1.0, predicate=lambda m: m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == stamp
+            )
+        except AssertionError:
+            continue
+    raise AssertionError(what)

@@ -35,7 +35,7 @@ from hand_retarget_ros.nodes import LATCHED_QOS
 from hand_retarget_ros.scene import SceneConfig
 from hand_retarget_ros.sim import Simulator
 from hand_retarget_ros.skeleton import CameraExtrinsics
-from ros_helpers import CONFIG, REPO, GraphProbe, NodeProcess, ros_env, write_params
+from ros_helpers import CONFIG, REPO, GraphProbe, NodeProcess, publish_until_answered, ros_env, write_params
 
 HAND = "hands/mpl_right.yaml"
 FRAME = "camera_depth_optical_frame"
@@ -238,14 +238,13 @@ INFO_CASES = [
 
 def _good_skeleton(w, stamp: int) -> PoseArray:
     """Publish a good frame until its skeleton comes back: the node still serves."""
-    for _ in range(12):
-        w.info_pub.publish(_camera_info(w.intr, stamp))
-        w.img_pub.publish(_image(w.depth, stamp))
-        try:
-            return w.skel.wait_for(1, timeout=1.0, predicate=lambda m: rc.stamp_to_ns(m.header.stamp) == stamp)
-        except AssertionError:
-            continue
-    raise AssertionError(f"hpe_node no longer answers:\n{w.hpe.tail()}")
+    info, img = _camera_info(w.intr, stamp), _image(w.depth, stamp)
+    return publish_until_answered(
+        lambda: (w.info_pub.publish(info), w.img_pub.publish(img)),
+        w.skel,
+        stamp,
+        f"hpe_node no longer answers:\n{w.hpe.tail()}",
+    )
 
 
 def test_hpe_node_bad_images_and_camera_info(world) -> None:

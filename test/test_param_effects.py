@@ -42,7 +42,16 @@ from hand_retarget_ros.nodes.skeleton_player import SkeletonPlayer
 from hand_retarget_ros.scene import SceneConfig
 from hand_retarget_ros.sim import Simulator
 from hand_retarget_ros.skeleton import CameraExtrinsics
-from ros_helpers import CONFIG, REPO, GraphProbe, NodeProcess, random_domain_id, ros_env, write_params
+from ros_helpers import (
+    CONFIG,
+    REPO,
+    GraphProbe,
+    NodeProcess,
+    publish_until_answered,
+    random_domain_id,
+    ros_env,
+    write_params,
+)
 
 HAND = "hands/mpl_right.yaml"
 FRAME = "camera_depth_optical_frame"
@@ -369,14 +378,13 @@ def _frame(w, stamp: int) -> PoseArray:
     """Publish one depth frame until its skeleton comes back."""
     info = camera_info_msg(w.intr, FRAME)
     info.header = rc.header(stamp, FRAME)
-    for _ in range(12):
-        w.info_pub.publish(info)
-        w.img_pub.publish(rc.image(w.depth, "16UC1", stamp, FRAME))
-        try:
-            return w.skel.wait_for(1, timeout=1.0, predicate=lambda m: rc.stamp_to_ns(m.header.stamp) == stamp)
-        except AssertionError:
-            continue
-    raise AssertionError(f"hpe_node does not answer:\n{w.hpe.tail()}")
+    img = rc.image(w.depth, "16UC1", stamp, FRAME)
+    return publish_until_answered(
+        lambda: (w.info_pub.publish(info), w.img_pub.publish(img)),
+        w.skel,
+        stamp,
+        f"hpe_node does not answer:\n{w.hpe.tail()}",
+    )
 
 
 def test_hpe_parameters(g) -> None:
