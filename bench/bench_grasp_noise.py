@@ -9,8 +9,9 @@ each Hybrid to IK.  Writes JSON under --out; bags are cached there.
 
 The paper's settings (``paper``): Algorithm 1 with the paper's 25 x 50 swarm and the additions of
 docs/retargeting.md "Grasps under noise" switched off (no held-object carrying, no physics check); the
-default until issue 10.  ``defaults``: RetargetConfig() as shipped
-(what config/retarget_node.yaml and ``replay`` use).
+default until issue 10.  ``no disturbance term``: the shipped defaults with ``verify_disturb=0`` (the physics
+check ranks by E alone; the defaults before the term).  ``defaults``: RetargetConfig() as shipped (what
+config/retarget_node.yaml and ``replay`` use).
 
 Usage: .venv/bin/python bench/bench_grasp_noise.py [--seeds 10] [--pso-seeds 2] [--noises none hpe ...]
 """
@@ -48,7 +49,12 @@ def configs() -> dict[str, RetargetConfig]:
     """The compared methods (PSO seed set per run)."""
     new = RetargetConfig()
     paper = RetargetConfig(carry_held=False, verify_horizon=0.0, pso=PSOConfig())  # Algorithm 1, 25 x 50
-    return {"IK": RetargetConfig(method="ik"), "Hybrid, paper": paper, "Hybrid, defaults": new}
+    return {
+        "IK": RetargetConfig(method="ik"),
+        "Hybrid, paper": paper,
+        "Hybrid, no disturbance term": RetargetConfig(verify_disturb=0.0),
+        "Hybrid, defaults": new,
+    }
 
 
 def bag_path(out: Path, kind: str, seed: int) -> Path:
@@ -89,6 +95,13 @@ def main() -> None:
         help=f"noise specs, each a row (default every model: {' '.join(NOISE_NAMES)})",
     )
     ap.add_argument("--depth-hpe", action="store_true", help="add the depth camera + shipped HPE row (~4 s/seed)")
+    ap.add_argument(
+        "--methods",
+        nargs="+",
+        default=None,
+        help="Hybrid columns to run, by name, IK always (default all: 'Hybrid, paper' "
+        "'Hybrid, no disturbance term' 'Hybrid, defaults')",
+    )
     ap.add_argument("--rate", type=float, default=60.0, help="skeleton rate in Hz (default 60, the live skeleton's)")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     ap.add_argument("--out", type=Path, default=Path("bench/out/grasp_noise"), help="bags and results.json go here")
@@ -96,6 +109,11 @@ def main() -> None:
     kinds = [str(n) for n in a.noises] + ([DEPTH] if a.depth_hpe else [])
     seeds = list(range(a.seeds))
     cfgs = configs()
+    if a.methods:
+        unknown = set(a.methods) - set(cfgs)
+        if unknown:
+            ap.error(f"unknown --methods {sorted(unknown)}; choose from {list(cfgs)}")
+        cfgs = {n: c for n, c in cfgs.items() if n in a.methods or n == "IK"}  # IK: the ratios' reference
     t0 = time.perf_counter()
     with ProcessPoolExecutor(a.jobs) as pool:
         bag_jobs = [(a.out, k, s, a.rate) for k in kinds for s in seeds]
@@ -146,23 +164,27 @@ def main() -> None:
             cells_lr.append(mean_sem(lr))
             cells_sc.append(f"{100 * sc:.0f} %")
         print(f"| {k} | " + " | ".join(cells_lr + cells_sc) + " |")
+    hybrids = [n for n in names if n != "IK"]
+    short = [n.removeprefix("Hybrid, ") for n in hybrids]
     print(
         "\n"
         + table_header(
-            ["input", "paper ÷ IK", "defaults ÷ IK", "PSO-seed spread: paper", "defaults", "fps: paper", "defaults"]
+            ["input"]
+            + [f"{n} ÷ IK" for n in short]
+            + [f"PSO-seed spread: {n}" for n in short]
+            + [f"fps: {n}" for n in short]
         )
     )
     for k in kinds:
         ik = summary[f"{k} | IK"]["lifting_ratio"]
-        p, d = summary[f"{k} | Hybrid, paper"], summary[f"{k} | Hybrid, defaults"]
-        print(
-            f"| {k} | {ratio(p['lifting_ratio'], ik)} | {ratio(d['lifting_ratio'], ik)} | {p['seed_spread']:.3f} | "
-            f"{d['seed_spread']:.3f} | {p['fps']:.0f} | {d['fps']:.0f} |"
-        )
+        rows = [summary[f"{k} | {n}"] for n in hybrids]
+        cells = [ratio(r["lifting_ratio"], ik) for r in rows]
+        cells += [f"{r['seed_spread']:.3f}" for r in rows] + [f"{r['fps']:.0f}" for r in rows]
+        print(f"| {k} | " + " | ".join(cells) + " |")
     a.out.mkdir(parents=True, exist_ok=True)
     out = {
         "summary": summary,
-        "runs": [{"input": k, "method": n, "seed": s, "pso_seed": p, **m} for (k, n, s, p), m in res.items()],
+        "runs": [{**m, "input": k, "method": n, "seed": s, "pso_seed": p} for (k, n, s, p), m in res.items()],
         "configs": {n: asdict(c) for n, c in cfgs.items()},
         "seeds": a.seeds,
         "pso_seeds": a.pso_seeds,

@@ -12,7 +12,7 @@ from hand_pose_estimator.noise_registry import make_noise
 from hand_pose_estimator.synth_bag import synthesize, write_synth_bag
 from hand_pose_estimator.synthetic_operator import GraspPlanner, OperatorConfig
 from hand_retarget_ros.config import DEFAULT_HAND, load_scene
-from hand_retarget_ros.evaluation import KinematicEvaluator
+from hand_retarget_ros.evaluation import KinematicEvaluator, PhysicsEvaluator
 from hand_retarget_ros.hand_model import HandModel
 from hand_retarget_ros.held_object import ContactGroups, GraspLatch, is_held
 from hand_retarget_ros.replay import ReplayOptions, replay_bag
@@ -96,6 +96,43 @@ def test_physics_check_returns_a_candidate_no_worse_than_ik_after_the_rollout(ha
     e, _ = rt.verify_scores(target, sim.get_state(), np.stack([hand.clip(target.center), res.actions]))
     assert e[1] <= e[0] + 1e-12
     rt.close()
+
+
+def test_object_disturbance_counts_only_the_object_escaping_the_hand(hand, grip):
+    """The physics check's disturbance (PhysicsEvaluator.object_disturbance): a held grip and a lift that
+    carries the object score ~0; a ball rolling away from the palm scores how far it got, one rolling
+    towards it 0."""
+    sim, grasp = grip
+    check = PhysicsEvaluator(hand, 0.1, 1, 0.004)
+    lifted = grasp.copy()
+    lifted[hand.base_idx["base_z"]] += 0.05
+    check.set_state(sim.get_state())
+    a = hand.object_qposadr
+    rose = check.raw_rollout(lifted[None])[0, 1 + a + 2] - sim.object_pose()[0][2]
+    check.evaluate(np.stack([grasp, lifted]))
+    moved = check.object_disturbance(2)
+    assert rose > 0.01, rose  # the lift carried the object up ...
+    # ... and neither counts as disturbing it beyond the few mm a kinematically placed grip settles by
+    assert moved.max() < 0.006 and moved[1] < 0.15 * rose, (moved, rose)
+    above = grasp.copy()
+    above[hand.base_idx["base_z"]] += 0.12  # the hand lifted clear of the ball: nothing touches it
+    dof = hand.model.jnt_dofadr[hand.model.body_jntadr[hand.object_body]]
+    scores = {}
+    for sign in (1.0, -1.0):
+        sim.reset(SETUP.scene.object_pos(), SETUP.scene.object.quat, actions=above)
+        palm, o0 = hand.task_points(sim.data)[0], sim.object_pose()[0]
+        away = (o0 - palm)[:2] / np.linalg.norm((o0 - palm)[:2])
+        sim.data.qvel[dof : dof + 2] = sign * 0.4 * away  # 0.4 m/s, from or towards the palm
+        check.set_state(sim.get_state())
+        o1 = check.raw_rollout(above[None])[0, 1 + a : 1 + a + 3]
+        check.evaluate(above[None])
+        growth = np.linalg.norm(o1 - palm) - np.linalg.norm(o0 - palm)  # the held hand's palm stays put
+        scores[sign] = (check.object_disturbance(1)[0], growth, np.linalg.norm(o1 - o0))
+    out, towards = scores[1.0], scores[-1.0]
+    assert out[2] > 0.02 and towards[2] > 0.02, scores  # both rolled a few cm
+    assert out[0] > 0.003 and abs(out[0] - out[1]) < 5e-4, scores  # away: by how much farther from the palm
+    assert towards[0] < 1e-3, scores  # towards the palm: no escape
+    check.close()
 
 
 def _bag(tmp_path, seed: int, noise: str, rate: float = 30.0):

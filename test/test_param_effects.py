@@ -192,6 +192,7 @@ OPTIMISER_CASES = [  # (parameter, value, the diagnostics' value of the rebuilt 
     ("carry_held", False, "False"),
     ("verify_horizon", 0.05, "0.05"),
     ("verify_timestep", 0.0, "0"),
+    ("verify_disturb", 0.0, "0"),
     ("hold", True, "True"),
     ("release_distance", 0.08, "0.08"),
     ("release_frames", 5, "5"),

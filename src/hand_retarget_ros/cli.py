@@ -112,6 +112,7 @@ def cmd_replay(a: argparse.Namespace) -> int:
         grip_offset=a.grip_offset,
         carry_held=a.carry_held,
         verify_horizon=a.verify_horizon,
+        verify_disturb=a.verify_disturb,
         hold=a.hold,
     )
     opts = ReplayOptions(
@@ -376,6 +377,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=RETARGET_DEFAULTS.verify_horizon,
         help="physics check in s: IK, the previous answer and the PSO optimum are simulated this long from the "
         "frame's state and the lowest E after it wins; 0 = off (not in the paper; default %(default)s)",
+    )
+    r.add_argument(
+        "--verify-disturb",
+        type=float,
+        default=RETARGET_DEFAULTS.verify_disturb,
+        help="physics check: weight of the object-disturbance term, so a candidate that pushes, rolls or drops "
+        "the object it does not hold loses; 0 = rank by E alone (not in the paper; default %(default)s)",
     )
     r.add_argument(
         "--hold",

@@ -193,6 +193,19 @@ class PhysicsEvaluator(KinematicEvaluator):
         )
         return states[:, -1, :]
 
+    def object_disturbance(self, n: int) -> np.ndarray:
+        """(n,) how far the last ``evaluate``'s first n rollouts let the object escape the hand (m): the growth of
+        its distance to the palm centre, capped by its displacement in the world.  An object at rest (the hand
+        approaching or leaving it), carried with the palm (the lift) or pulled towards it (a closing grip)
+        scores 0; one pushed or rolled away, or dropped, scores how far it got."""
+        a = self.hand.object_qposadr
+        final = self._states[:n, -1, 1 : 1 + self.nq]
+        palm0 = self._points(self._q0[None])[1][0, 0]
+        palm1 = self._points(final)[1][:, 0]
+        o0, o1 = self._q0[a : a + 3], final[:, a : a + 3]
+        escape = np.linalg.norm(o1 - palm1, axis=1) - np.linalg.norm(o0 - palm0)
+        return np.clip(np.minimum(escape, np.linalg.norm(o1 - o0, axis=1)), 0.0, None)
+
     def raw_rollout(self, actions: np.ndarray) -> np.ndarray:
         """Final full states (N, nstate) of the N particles' rollouts."""
         return self._rollout(actions).copy()

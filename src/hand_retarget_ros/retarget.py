@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 
 from . import skeleton as sk
-from .energies import EnergyWeights
+from .energies import EnergyWeights, disturbance_energy
 from .evaluation import MODES, PhysicsEvaluator, make_evaluator
 from .hand_model import HandModel
 from .held_object import ContactGroups, GraspLatch
@@ -43,6 +43,9 @@ class RetargetConfig:
     verify_horizon: float = 0.1
     # s, the check's simulation step (None = the scene's): 4 ms ranked as the scene's 2 ms did at 40 % of the cost
     verify_timestep: float | None = 0.004
+    # weight of the check's object-disturbance term (energies.disturbance_energy): a candidate whose rollout
+    # pushes, rolls or drops the object scores worse; 0 = the check ranks by E alone
+    verify_disturb: float = 4.0
     # E_task's penetration optimum; None = the authors' 4 mm in both modes.  (A deeper 12 mm kinematic
     # target, meant to squeeze harder under position control, measured no better: bench_experiment.py.)
     grip_offset: float | None = None
@@ -56,6 +59,8 @@ class RetargetConfig:
             raise ValueError(f"horizon must be > 0, got {self.horizon}")
         if not (np.isfinite(self.verify_horizon) and self.verify_horizon >= 0):
             raise ValueError(f"verify_horizon must be >= 0 (0 = off), got {self.verify_horizon}")
+        if not (np.isfinite(self.verify_disturb) and self.verify_disturb >= 0):
+            raise ValueError(f"verify_disturb must be >= 0, got {self.verify_disturb}")
         if self.verify_timestep is not None and not (np.isfinite(self.verify_timestep) and self.verify_timestep > 0):
             raise ValueError(f"verify_timestep must be > 0, got {self.verify_timestep}")
         if not (np.isfinite(self.release_distance) and self.release_distance > 0):
@@ -180,11 +185,16 @@ class Retargeter:
         self, target: Target, state: np.ndarray, candidates: np.ndarray, weights: EnergyWeights | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """What the physics check ranks candidates (N, n_act) by: E (eq. 3) after ``verify_horizon`` s of
-        simulation from ``state``; and the signed distances (N, 6) after the rollout."""
+        simulation from ``state``, plus ``verify_disturb`` times the object's disturbance in the rollout; and the
+        signed distances (N, 6) after the rollout."""
         self.verifier.set_state(state)
-        e = Objective(self.hand, self.verifier, target.x_prime, weights or self.pso.w, self.pso.previous)
-        ev = e.evaluate(candidates)
-        return ev.fitness, ev.aux
+        w = weights or self.pso.w
+        ev = Objective(self.hand, self.verifier, target.x_prime, w, self.pso.previous).evaluate(candidates)
+        score = ev.fitness
+        if self.cfg.verify_disturb > 0:
+            moved = self.verifier.object_disturbance(len(candidates))
+            score = score + self.cfg.verify_disturb * disturbance_energy(moved, w)
+        return score, ev.aux
 
     def _verify(self, res: StepResult, target: Target, state: np.ndarray, weights) -> None:
         """The candidate (IK, the previous answer, this optimum) that scores lowest after a physics rollout."""

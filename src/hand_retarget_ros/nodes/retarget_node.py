@@ -59,6 +59,7 @@ PARAMETERS = (
     "carry_held",
     "verify_horizon",
     "verify_timestep",
+    "verify_disturb",
     "hold",
     "release_distance",
     "release_frames",
@@ -112,6 +113,7 @@ def retarget_config(p: dict) -> RetargetConfig:
         carry_held=p["carry_held"],
         verify_horizon=p["verify_horizon"],
         verify_timestep=None if p["verify_timestep"] <= 0 else p["verify_timestep"],
+        verify_disturb=p["verify_disturb"],
         hold=p["hold"],
         release_distance=p["release_distance"],
         release_frames=p["release_frames"],
@@ -137,6 +139,7 @@ def config_values(cfg: RetargetConfig) -> list[tuple[str, str]]:
         ("carry_held", str(cfg.carry_held)),
         ("verify_horizon", f"{cfg.verify_horizon:g}"),
         ("verify_timestep", f"{cfg.verify_timestep or 0.0:g}"),
+        ("verify_disturb", f"{cfg.verify_disturb:g}"),
         ("hold", str(cfg.hold)),
         ("release_distance", f"{cfg.release_distance:g}"),
         ("release_frames", str(cfg.release_frames)),
@@ -213,6 +216,14 @@ class RetargetNode(Node):
             d.verify_timestep or 0.0,
             "physics check's simulation step (s); 0 = the scene's timestep",
             float_range=(0.0, MAX_TIMESTEP),
+        )
+        declare(
+            self,
+            "verify_disturb",
+            d.verify_disturb,
+            "physics check: weight of the object-disturbance term (a candidate whose rollout pushes, rolls or drops "
+            "the object it does not hold scores worse); 0 = rank by E alone (not in the paper)",
+            float_range=WEIGHT_RANGE,
         )
         declare(
             self,
