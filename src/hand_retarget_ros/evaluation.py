@@ -120,6 +120,12 @@ class KinematicEvaluator:
         sd = signed_distance(tp, h.object_shape, h.object_size, *self._object_pose())
         return kp, sd
 
+    def state_distances(self) -> np.ndarray:
+        """(6,) signed distances of the task points (palm centre, fingertips) to the object in the frame's state."""
+        h = self.hand
+        _, tp = self._points(self._q0[None])
+        return signed_distance(tp, h.object_shape, h.object_size, *self._object_pose())[0]
+
     def _object_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """The object's position and rotation matrix the last ``evaluate`` measured against: the frame's, or
         while held (``carry_held``) per particle (N, 3), (N, 3, 3), carried with the palm."""

@@ -10,7 +10,7 @@ import numpy as np
 
 from . import skeleton as sk
 from .energies import EnergyWeights, disturbance_energy
-from .evaluation import MODES, PhysicsEvaluator, make_evaluator
+from .evaluation import MODES, KinematicEvaluator, PhysicsEvaluator, make_evaluator
 from .hand_model import HandModel
 from .held_object import ContactGroups, GraspLatch
 from .ik import IKConfig, IKSolver
@@ -46,6 +46,9 @@ class RetargetConfig:
     # weight of the check's object-disturbance term (energies.disturbance_energy): a candidate whose rollout
     # pushes, rolls or drops the object scores worse; 0 = the check ranks by E alone
     verify_disturb: float = 4.0
+    # m: the check runs only while a task point (palm centre, fingertip) of the hand now or of a candidate is
+    # this close to the object; farther, no candidate reaches it within the horizon and the swarm's answer stands
+    verify_margin: float = 0.08
     # E_task's penetration optimum; None = the authors' 4 mm in both modes.  (A deeper 12 mm kinematic
     # target, meant to squeeze harder under position control, measured no better: bench_experiment.py.)
     grip_offset: float | None = None
@@ -61,6 +64,8 @@ class RetargetConfig:
             raise ValueError(f"verify_horizon must be >= 0 (0 = off), got {self.verify_horizon}")
         if not (np.isfinite(self.verify_disturb) and self.verify_disturb >= 0):
             raise ValueError(f"verify_disturb must be >= 0, got {self.verify_disturb}")
+        if not (np.isfinite(self.verify_margin) and self.verify_margin > 0):
+            raise ValueError(f"verify_margin must be > 0, got {self.verify_margin}")
         if self.verify_timestep is not None and not (np.isfinite(self.verify_timestep) and self.verify_timestep > 0):
             raise ValueError(f"verify_timestep must be > 0, got {self.verify_timestep}")
         if not (np.isfinite(self.release_distance) and self.release_distance > 0):
@@ -121,6 +126,7 @@ class Retargeter:
         self.verifier = None
         if self.pso is not None and self.cfg.verify_horizon > 0:
             self.verifier = PhysicsEvaluator(hand, self.cfg.verify_horizon, self.cfg.threads, self.cfg.verify_timestep)
+            self._reach = KinematicEvaluator(hand)  # where the hand and the candidates are: does the check matter
         self._prev_answer: np.ndarray | None = None
         self.last: np.ndarray | None = None
         self.latch = GraspLatch(self.cfg.release_distance, self.cfg.release_frames)
@@ -197,12 +203,17 @@ class Retargeter:
         return score, ev.aux
 
     def _verify(self, res: StepResult, target: Target, state: np.ndarray, weights) -> None:
-        """The candidate (IK, the previous answer, this optimum) that scores lowest after a physics rollout."""
+        """The candidate (IK, the previous answer, this optimum) that scores lowest after a physics rollout; the
+        swarm's optimum unchecked while the hand is beyond ``verify_margin`` of the object."""
         h = self.hand
         ik = h.clip(target.center)
         cands = [ik, res.actions]
         if self.last is not None:
             cands.append(self.last)
+        self._reach.set_state(state)
+        near = min(self._reach.state_distances().min(), self._reach.evaluate(np.stack(cands))[1].min())
+        if near >= self.cfg.verify_margin:
+            return
         score, signed = self.verify_scores(target, state, np.stack(cands), weights)
         k = int(np.argmin(score))
         res.actions, res.signed = cands[k].copy(), signed[k]
