@@ -22,6 +22,7 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
+import yaml  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 import bench_common  # noqa: E402
@@ -49,7 +50,21 @@ def main() -> int:
     ap.add_argument("--runs", type=int, default=2, help="live runs per seed for Hybrid, PSO seeds 0.. (default 2)")
     ap.add_argument("--methods", nargs="+", default=["ik", "hybrid"], choices=["ik", "hybrid"], help="methods")
     ap.add_argument("--out", type=Path, default=Path("bench/out/live_grasp"), help="bags and results.json")
+    ap.add_argument(
+        "--retarget-param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a retarget_node parameter over the shipped YAML for the live runs (repeatable; VALUE parsed as YAML, "
+        "e.g. sync=true); the offline column keeps replay's defaults",
+    )
     a = ap.parse_args()
+    extra = {}
+    for item in a.retarget_param:
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            ap.error(f"--retarget-param wants NAME=VALUE, got {item!r}")
+        extra[name] = yaml.safe_load(value)
     rows = []
     jobs = [
         (str(n), m, s, r)
@@ -62,7 +77,7 @@ def main() -> int:
         bag = a.out / "bags" / f"{re.sub(r'[^A-Za-z0-9.-]+', '_', noise)}_seed{seed}.mcap"
         bench_common.make_bag(bag, seed, 60.0, noise=noise)
         live = run_live(
-            TeleopOptions(bag=str(bag), method=method, status="off", params={"retarget_node": {"seed": run}})
+            TeleopOptions(bag=str(bag), method=method, status="off", params={"retarget_node": {"seed": run, **extra}})
         )
         rows.append(dict(noise=noise, method=method, seed=seed, run=run, live=live, offline=offline(bag, method, run)))
     print(f"\n## Live grasps under noise: seeds 0..{a.seeds - 1}, Hybrid x {a.runs} runs, skeleton source at 60 Hz\n")

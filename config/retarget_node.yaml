@@ -19,7 +19,8 @@ retarget_node:
     carry_held: true                  # a held object moves with the palm in the kinematic evaluation
     verify_horizon: 0.1               # s; physics check of IK / previous / PSO optimum; 0 = the paper's Hybrid
     verify_timestep: 0.004            # s, the check's simulation step; 0 = the scene's
-    verify_disturb: 4.0               # the check's object-disturbance weight; 0 = rank by E alone
+    verify_disturb: 4.0               # the check's object-escape weight; 0 = rank by E alone
+    verify_margin: 0.08               # m; the check runs only while the hand or a candidate is this near the object
     hold: false                       # grasp latch (measured no better; docs/retargeting.md)
     release_distance: 0.06            # m, grasp latch: every IK fingertip this far ...
     release_frames: 10                # ... for this many frames lets the grip go

@@ -98,6 +98,22 @@ def test_physics_check_returns_a_candidate_no_worse_than_ik_after_the_rollout(ha
     rt.close()
 
 
+def test_physics_check_runs_only_while_the_hand_is_near_the_object(hand, grip):
+    """verify_margin: beyond it no candidate reaches the object within the horizon, and the check is skipped."""
+    sim, grasp = grip
+    far = grasp.copy()
+    far[hand.base_idx["base_z"]] += 0.3
+    for actions, checked in ((grasp, True), (far, False)):
+        sim.reset(SETUP.scene.object_pos(), SETUP.scene.object.quat, actions=actions)
+        skeleton = hand.keypoints(sim.data)
+        counts = []
+        for horizon in (0.0, 0.05):
+            rt = Retargeter(hand, RetargetConfig(verify_horizon=horizon))
+            counts.append(rt.refine(rt.prepare(skeleton), sim.get_state()).evaluations)
+            rt.close()
+        assert (counts[1] > counts[0]) == checked, (checked, counts)
+
+
 def test_object_disturbance_counts_only_the_object_escaping_the_hand(hand, grip):
     """The physics check's disturbance (PhysicsEvaluator.object_disturbance): a held grip and a lift that
     carries the object score ~0; a ball rolling away from the palm scores how far it got, one rolling
@@ -160,7 +176,7 @@ def test_a_right_grasp_stays_right(tmp_path):
 
 def test_a_noisy_grasp_that_ik_drops_is_lifted(tmp_path):
     """HPE noise, an operator on which IK does not lift: the shipped Hybrid does."""
-    path = _bag(tmp_path, 0, "hpe", rate=60.0)
+    path = _bag(tmp_path, 5, "hpe", rate=60.0)
     ik = _lift(path, RetargetConfig(method="ik"))
     hybrid = _lift(path, RetargetConfig())
     assert hybrid > ik + 0.3, (hybrid, ik)

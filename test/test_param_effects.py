@@ -193,6 +193,7 @@ OPTIMISER_CASES = [  # (parameter, value, the diagnostics' value of the rebuilt 
     ("verify_horizon", 0.05, "0.05"),
     ("verify_timestep", 0.0, "0"),
     ("verify_disturb", 0.0, "0"),
+    ("verify_margin", 0.5, "0.5"),
     ("hold", True, "True"),
     ("release_distance", 0.08, "0.08"),
     ("release_frames", 5, "5"),
@@ -212,15 +213,17 @@ def test_retarget_optimiser_parameters(g) -> None:
         for name, value, shown in OPTIMISER_CASES:
             since = set_ok(w.pr, "retarget_node", **{name: value})
             diag(w.rt_diag, "retarget_node", since, lambda v, n=name, s=shown: v.get(n) == s)
-        # back to a cheap kinematic PSO, then the behaviour: evaluations = swarm x (iterations + 1) + 1 (+ 3 checked)
+        # back to a cheap kinematic PSO, then the behaviour: evaluations = swarm x (iterations + 1) + 1 (+ 4 checked)
         set_ok(w.pr, "retarget_node", method="hybrid", eval_mode="kinematic", hold=False, w_smooth=0.0)
         since = set_ok(w.pr, "retarget_node", verify_horizon=0.0) + 0.3
         v = diag(w.rt_diag, "retarget_node", since, lambda v: v["evaluations"] == "19")
         assert v["pso_iterations"] == "2" and v["gated"] == "False", v
         since = set_ok(w.pr, "retarget_node", swarm=10, iterations=1) + 0.3
         diag(w.rt_diag, "retarget_node", since, lambda v: v["evaluations"] == "21" and v["pso_iterations"] == "1")
-        since = set_ok(w.pr, "retarget_node", verify_horizon=0.1) + 0.3
-        diag(w.rt_diag, "retarget_node", since, lambda v: v["evaluations"] == "24")
+        since = set_ok(w.pr, "retarget_node", verify_horizon=0.1, verify_margin=10.0) + 0.3  # checked however far
+        diag(w.rt_diag, "retarget_node", since, lambda v: v["evaluations"] == "25")
+        since = set_ok(w.pr, "retarget_node", verify_margin=0.001) + 0.3  # the neutral hand is far: not checked
+        diag(w.rt_diag, "retarget_node", since, lambda v: v["evaluations"] == "21")
         # gating: the sim's own neutral hand has no fingertip near the object -> the gated (small) swarm
         since = set_ok(w.pr, "retarget_node", gating=True) + 0.3
         v = diag(w.rt_diag, "retarget_node", since, lambda v: v["gated"] == "True")

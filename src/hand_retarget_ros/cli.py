@@ -113,6 +113,7 @@ def cmd_replay(a: argparse.Namespace) -> int:
         carry_held=a.carry_held,
         verify_horizon=a.verify_horizon,
         verify_disturb=a.verify_disturb,
+        verify_margin=a.verify_margin,
         hold=a.hold,
     )
     opts = ReplayOptions(
@@ -375,8 +376,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--verify-horizon",
         type=float,
         default=RETARGET_DEFAULTS.verify_horizon,
-        help="physics check in s: IK, the previous answer and the PSO optimum are simulated this long from the "
-        "frame's state and the lowest E after it wins; 0 = off (not in the paper; default %(default)s)",
+        help="physics check in s: IK, the PSO optimum, the previous answer and the previous grip on the IK's arm "
+        "are simulated this long from the frame's state and the lowest E after it wins; 0 = off (not in the paper; "
+        "default %(default)s)",
     )
     r.add_argument(
         "--verify-disturb",
@@ -384,6 +386,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=RETARGET_DEFAULTS.verify_disturb,
         help="physics check: weight of the object-disturbance term, so a candidate that pushes, rolls or drops "
         "the object it does not hold loses; 0 = rank by E alone (not in the paper; default %(default)s)",
+    )
+    r.add_argument(
+        "--verify-margin",
+        type=float,
+        default=RETARGET_DEFAULTS.verify_margin,
+        help="physics check only while a palm or fingertip point, now or of a candidate, is this close to the "
+        "object, in m; farther, the swarm's answer stands unchecked (default %(default)s)",
     )
     r.add_argument(
         "--hold",

@@ -37,14 +37,14 @@ class RetargetConfig:
     hold: bool = False
     release_distance: float = 0.06  # m, every IK fingertip this far from the object ...
     release_frames: int = 10  # ... for this many frames lets the grip go
-    # physics check of the kinematic optimiser's answer (not in the paper): the IK actions, the previous
-    # answer and this frame's optimum are each simulated for verify_horizon s from the frame's state and the
-    # one with the lowest E after it is returned; 0 = off
+    # physics check of the kinematic optimiser's answer (not in the paper): the IK actions, this frame's
+    # optimum, the previous answer and the previous grip on the IK's arm are each simulated for verify_horizon s
+    # from the frame's state, and the one with the lowest E (+ the escape term below) after it is returned; 0 = off
     verify_horizon: float = 0.1
     # s, the check's simulation step (None = the scene's): 4 ms ranked as the scene's 2 ms did at 40 % of the cost
     verify_timestep: float | None = 0.004
-    # weight of the check's object-disturbance term (energies.disturbance_energy): a candidate whose rollout
-    # pushes, rolls or drops the object scores worse; 0 = the check ranks by E alone
+    # weight of the check's object-escape term (energies.disturbance_energy): a candidate whose rollout
+    # pushes, rolls or drops the object away from the palm scores worse; 0 = the check ranks by E alone
     verify_disturb: float = 4.0
     # m: the check runs only while a task point (palm centre, fingertip) of the hand now or of a candidate is
     # this close to the object; farther, no candidate reaches it within the horizon and the swarm's answer stands
@@ -203,13 +203,15 @@ class Retargeter:
         return score, ev.aux
 
     def _verify(self, res: StepResult, target: Target, state: np.ndarray, weights) -> None:
-        """The candidate (IK, the previous answer, this optimum) that scores lowest after a physics rollout; the
-        swarm's optimum unchecked while the hand is beyond ``verify_margin`` of the object."""
+        """The candidate that scores lowest after a physics rollout: the IK actions, this optimum, the previous
+        answer, and the previous answer's fingers on the IK's global DoFs (a grip that follows the operator's arm:
+        without it a frozen previous answer can win every frame of a lift); the swarm's optimum unchecked while the
+        hand is beyond ``verify_margin`` of the object."""
         h = self.hand
         ik = h.clip(target.center)
         cands = [ik, res.actions]
-        if self.last is not None:
-            cands.append(self.last)
+        if self.last is not None:  # the previous answer, and its grip carried where the operator's arm goes now
+            cands += [self.last, np.where(h.is_base, ik, self.last)]
         self._reach.set_state(state)
         near = min(self._reach.state_distances().min(), self._reach.evaluate(np.stack(cands))[1].min())
         if near >= self.cfg.verify_margin:

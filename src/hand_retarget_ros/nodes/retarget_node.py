@@ -60,6 +60,7 @@ PARAMETERS = (
     "verify_horizon",
     "verify_timestep",
     "verify_disturb",
+    "verify_margin",
     "hold",
     "release_distance",
     "release_frames",
@@ -114,6 +115,7 @@ def retarget_config(p: dict) -> RetargetConfig:
         verify_horizon=p["verify_horizon"],
         verify_timestep=None if p["verify_timestep"] <= 0 else p["verify_timestep"],
         verify_disturb=p["verify_disturb"],
+        verify_margin=p["verify_margin"],
         hold=p["hold"],
         release_distance=p["release_distance"],
         release_frames=p["release_frames"],
@@ -140,6 +142,7 @@ def config_values(cfg: RetargetConfig) -> list[tuple[str, str]]:
         ("verify_horizon", f"{cfg.verify_horizon:g}"),
         ("verify_timestep", f"{cfg.verify_timestep or 0.0:g}"),
         ("verify_disturb", f"{cfg.verify_disturb:g}"),
+        ("verify_margin", f"{cfg.verify_margin:g}"),
         ("hold", str(cfg.hold)),
         ("release_distance", f"{cfg.release_distance:g}"),
         ("release_frames", str(cfg.release_frames)),
@@ -206,8 +209,9 @@ class RetargetNode(Node):
             self,
             "verify_horizon",
             d.verify_horizon,
-            "physics check (s): the IK actions, the previous answer and the PSO's optimum are simulated this long "
-            "from the sim's state and the lowest E after it is published; 0 = off (not in the paper)",
+            "physics check (s): the IK actions, the PSO's optimum, the previous answer and the previous grip on the "
+            "IK's arm are simulated this long from the sim's state and the lowest E after it is published; 0 = off "
+            "(not in the paper)",
             float_range=(0.0, 2.0),
         )
         declare(
@@ -224,6 +228,14 @@ class RetargetNode(Node):
             "physics check: weight of the object-disturbance term (a candidate whose rollout pushes, rolls or drops "
             "the object it does not hold scores worse); 0 = rank by E alone (not in the paper)",
             float_range=WEIGHT_RANGE,
+        )
+        declare(
+            self,
+            "verify_margin",
+            d.verify_margin,
+            "physics check only while a palm or fingertip point, now or of a candidate, is this close to the "
+            "object (m); farther, the swarm's answer is published unchecked",
+            float_range=(0.001, 10.0),
         )
         declare(
             self,
