@@ -2,7 +2,7 @@
 default `hpe`; docs/noise_models.md).
 
 Left: lifting ratio of IK vs Hybrid PSO at swarm x iterations in {5x5, 25x25, 25x50, 100x100}.
-Right: trajectory success vs ω_task in {0, 0.2, 0.5, 0.8, 1} (ω_pose = 1 - ω_task) at 25x50.
+Right: trajectory success vs ω_task in {0, 0.2, 0.5, 0.8, 1} (ω_pose = 1 - ω_task) at --wtask-size (default 25x50).
 As in the paper, the trajectories are ones where IK mostly fails: by default the first N seeds whose
 IK replay is not successful (``--all-seeds`` takes the first N seeds whatever IK does).
 Prints markdown tables and writes PNG plots + JSON under --out.
@@ -82,7 +82,12 @@ def main() -> None:
     )
     ap.add_argument("--max-seed", type=int, default=60, help="how many seeds to scan for IK failures")
     ap.add_argument("--configs", default="5x5,25x25,25x50,100x100", help="swarm x iterations list for Fig. 5 left")
-    ap.add_argument("--w-tasks", default="0,0.2,0.5,0.8,1", help="ω_task values for Fig. 5 right (at 25x50)")
+    ap.add_argument("--w-tasks", default="0,0.2,0.5,0.8,1", help="ω_task values for Fig. 5 right")
+    ap.add_argument(
+        "--wtask-size",
+        default="25x50",
+        help="swarm x iterations of the ω_task sweep (default 25x50, the paper's; 15x20 = the shipped defaults)",
+    )
     ap.add_argument(
         "--eval",
         choices=["kinematic", "physics"],
@@ -125,6 +130,7 @@ def main() -> None:
     (out / "bags").mkdir(parents=True, exist_ok=True)
     configs = [tuple(int(v) for v in c.split("x")) for c in a.configs.split(",")]
     w_tasks = [float(v) for v in a.w_tasks.split(",")]
+    wsw, wit = (int(v) for v in a.wtask_size.split("x"))
 
     with ProcessPoolExecutor(a.jobs) as pool:
         # 1. trajectories and their IK baseline
@@ -150,7 +156,7 @@ def main() -> None:
             jobs += [(("size", sw, it, s, r), bags[s], "hybrid", sw, it, 0.8, a.eval, a.horizon, {}) for s, r in runs]
         for wt in w_tasks:
             if wt != 0.8:
-                jobs += [(("wtask", wt, s, r), bags[s], "hybrid", 25, 50, wt, a.eval, a.horizon, {}) for s, r in runs]
+                jobs += [(("wtask", wt, s, r), bags[s], "hybrid", wsw, wit, wt, a.eval, a.horizon, {}) for s, r in runs]
         if a.grip_offset is not None:
             jobs += [
                 (("grip", s, r), bags[s], "hybrid", 25, 50, 0.8, a.eval, a.horizon, {"grip_offset": a.grip_offset})
@@ -205,13 +211,15 @@ def main() -> None:
     wrows = []
     for wt in w_tasks:
         ms = (
-            [res[("size", 25, 50, s, r)] if wt == 0.8 else res[("wtask", wt, s, r)] for s, r in runs]
-            if (25, 50) in configs or wt != 0.8
+            [res[("size", wsw, wit, s, r)] if wt == 0.8 else res[("wtask", wt, s, r)] for s, r in runs]
+            if (wsw, wit) in configs or wt != 0.8
             else None
         )
         if ms:
             wrows.append((wt, summarize(ms)))
-    print(f"\nFig. 5 right: success vs ω_task (25x50, ω_pose = 1 - ω_task); IK success {rows[0][1]['success']:.0%}")
+    print(
+        f"\nFig. 5 right: success vs ω_task ({wsw}x{wit}, ω_pose = 1 - ω_task); IK success {rows[0][1]['success']:.0%}"
+    )
     print(table_header(["ω_task", "success", "lifting ratio"]))
     for wt, r in wrows:
         print(f"| {wt:g} | {r['success']:.0%} | {r['lifting_ratio']:.3f} |")
