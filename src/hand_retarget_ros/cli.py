@@ -384,8 +384,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--verify-disturb",
         type=float,
         default=RETARGET_DEFAULTS.verify_disturb,
-        help="physics check: weight of the object-disturbance term, so a candidate that pushes, rolls or drops "
-        "the object it does not hold loses; 0 = rank by E alone (not in the paper; default %(default)s)",
+        help="physics check: weight of the object-escape term, so a candidate that pushes, rolls or drops the "
+        "object away from the palm loses; 0 = rank by E alone (not in the paper; default %(default)s)",
     )
     r.add_argument(
         "--verify-margin",

@@ -90,9 +90,9 @@ def task_energy(signed: np.ndarray, w: EnergyWeights, point_mask: np.ndarray | N
 
 
 def disturbance_energy(displacement: np.ndarray, w: EnergyWeights) -> np.ndarray:
-    """Not in the paper: the physics check's penalty on moving the object it is not holding (N,), from the
-    object's displacement over the check's rollout (m, ``PhysicsEvaluator.object_disturbance``), normalised as
-    E_task's distances are (eq. 8's ω_cost·d_max) and squared."""
+    """Not in the paper: the physics check's penalty (N,) on letting the object escape the hand, from how far it
+    got over the check's rollout (m, ``PhysicsEvaluator.object_disturbance``), normalised as E_task's distances
+    are (eq. 8's ω_cost·d_max) and squared."""
     return (np.asarray(displacement, float) / (w.w_cost * w.d_max)) ** 2
 
 

@@ -191,8 +191,8 @@ class Retargeter:
         self, target: Target, state: np.ndarray, candidates: np.ndarray, weights: EnergyWeights | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """What the physics check ranks candidates (N, n_act) by: E (eq. 3) after ``verify_horizon`` s of
-        simulation from ``state``, plus ``verify_disturb`` times the object's disturbance in the rollout; and the
-        signed distances (N, 6) after the rollout."""
+        simulation from ``state``, plus ``verify_disturb`` times the escape term of how far the object got away
+        from the palm in the rollout; and the signed distances (N, 6) after the rollout."""
         self.verifier.set_state(state)
         w = weights or self.pso.w
         ev = Objective(self.hand, self.verifier, target.x_prime, w, self.pso.previous).evaluate(candidates)

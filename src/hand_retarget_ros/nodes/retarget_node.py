@@ -225,8 +225,8 @@ class RetargetNode(Node):
             self,
             "verify_disturb",
             d.verify_disturb,
-            "physics check: weight of the object-disturbance term (a candidate whose rollout pushes, rolls or drops "
-            "the object it does not hold scores worse); 0 = rank by E alone (not in the paper)",
+            "physics check: weight of the object-escape term (a candidate whose rollout pushes, rolls or drops the "
+            "object away from the palm scores worse); 0 = rank by E alone (not in the paper)",
             float_range=WEIGHT_RANGE,
         )
         declare(
