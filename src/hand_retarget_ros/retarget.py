@@ -127,7 +127,6 @@ class Retargeter:
         if self.pso is not None and self.cfg.verify_horizon > 0:
             self.verifier = PhysicsEvaluator(hand, self.cfg.verify_horizon, self.cfg.threads, self.cfg.verify_timestep)
             self._reach = KinematicEvaluator(hand)  # where the hand and the candidates are: does the check matter
-        self._prev_answer: np.ndarray | None = None
         self.last: np.ndarray | None = None
         self.latch = GraspLatch(self.cfg.release_distance, self.cfg.release_frames)
         self._groups = ContactGroups(hand) if self.cfg.hold else None
