@@ -16,7 +16,7 @@ from hand_retarget_ros.evaluation import KinematicEvaluator, PhysicsEvaluator
 from hand_retarget_ros.hand_model import HandModel
 from hand_retarget_ros.held_object import ContactGroups, GraspLatch, is_held
 from hand_retarget_ros.replay import ReplayOptions, replay_bag
-from hand_retarget_ros.retarget import RetargetConfig, Retargeter
+from hand_retarget_ros.retarget import RetargetConfig, Retargeter, StepResult
 from hand_retarget_ros.sim import Simulator
 
 SETUP = load_scene()
@@ -112,6 +112,21 @@ def test_physics_check_runs_only_while_the_hand_is_near_the_object(hand, grip):
             counts.append(rt.refine(rt.prepare(skeleton), sim.get_state()).evaluations)
             rt.close()
         assert (counts[1] > counts[0]) == checked, (checked, counts)
+
+
+def test_physics_check_simulates_each_distinct_candidate_once(hand, grip):
+    """Identical candidates (a gated swarm returns the IK actions; an unchanged previous answer) share one rollout."""
+    sim, grasp = grip
+    sim.reset(SETUP.scene.object_pos(), SETUP.scene.object.quat, actions=grasp)
+    rt = Retargeter(hand, RetargetConfig())
+    target = rt.prepare(hand.keypoints(sim.data))
+    ik = hand.clip(target.center)
+    for last, rollouts in ((ik, 1), (ik + 0.01, 3)):  # 3: IK = the optimum, the previous, its grip on the IK arm
+        rt.last = hand.clip(last)
+        res = StepResult(ik.copy(), target.ik_actions, target.scale, target.ik_error)
+        rt._verify(res, target, sim.get_state(), None)
+        assert res.evaluations == rollouts, (rollouts, res.evaluations)
+    rt.close()
 
 
 def test_object_disturbance_counts_only_the_object_escaping_the_hand(hand, grip):

@@ -213,7 +213,8 @@ def test_retarget_optimiser_parameters(g) -> None:
         for name, value, shown in OPTIMISER_CASES:
             since = set_ok(w.pr, "retarget_node", **{name: value})
             diag(w.rt_diag, "retarget_node", since, lambda v, n=name, s=shown: v.get(n) == s)
-        # back to a cheap kinematic PSO, then the behaviour: evaluations = swarm x (iterations + 1) + 1 (+ 4 checked)
+        # back to a cheap kinematic PSO, then the behaviour:
+        # evaluations = swarm x (iterations + 1) + 1 (+ up to 4 checked)
         set_ok(w.pr, "retarget_node", method="hybrid", eval_mode="kinematic", hold=False, w_smooth=0.0)
         since = set_ok(w.pr, "retarget_node", verify_horizon=0.0) + 0.3
         v = diag(w.rt_diag, "retarget_node", since, lambda v: v["evaluations"] == "19")
@@ -221,7 +222,7 @@ def test_retarget_optimiser_parameters(g) -> None:
         since = set_ok(w.pr, "retarget_node", swarm=10, iterations=1) + 0.3
         diag(w.rt_diag, "retarget_node", since, lambda v: v["evaluations"] == "21" and v["pso_iterations"] == "1")
         since = set_ok(w.pr, "retarget_node", verify_horizon=0.1, verify_margin=10.0) + 0.3  # checked however far
-        diag(w.rt_diag, "retarget_node", since, lambda v: v["evaluations"] == "25")
+        diag(w.rt_diag, "retarget_node", since, lambda v: 21 < int(v["evaluations"]) <= 25)  # distinct candidates
         since = set_ok(w.pr, "retarget_node", verify_margin=0.001) + 0.3  # the neutral hand is far: not checked
         diag(w.rt_diag, "retarget_node", since, lambda v: v["evaluations"] == "21")
         # gating: the sim's own neutral hand has no fingertip near the object -> the gated (small) swarm

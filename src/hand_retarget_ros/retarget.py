@@ -215,10 +215,12 @@ class Retargeter:
         near = min(self._reach.state_distances().min(), self._reach.evaluate(np.stack(cands))[1].min())
         if near >= self.cfg.verify_margin:
             return
-        score, signed = self.verify_scores(target, state, np.stack(cands), weights)
+        c = np.stack(cands)
+        first = np.sort(np.unique(c, axis=0, return_index=True)[1])  # one rollout per distinct candidate, in order
+        score, signed = self.verify_scores(target, state, c[first], weights)
         k = int(np.argmin(score))
-        res.actions, res.signed = cands[k].copy(), signed[k]
-        res.evaluations += len(cands)
+        res.actions, res.signed = c[first[k]].copy(), signed[k]
+        res.evaluations += len(first)
         self.pso.previous = res.actions.copy()
 
     def step(self, x_world: np.ndarray, state: np.ndarray | None) -> StepResult:
