@@ -61,6 +61,22 @@ def test_dataset_round_trip(grasp_demo):
     assert json.loads((ds / BUILD_INDEX).read_text())["bags"] == [str(bag)]
 
 
+def test_absolute_dataset_observes_the_base(grasp_demo, tmp_path):
+    """--global-action absolute: the base joints join the observation (75 for MPL), and the dataset's env_kwargs
+    rebuild an environment that observes the same."""
+    from hand_retarget_ros.cli import main
+
+    out = tmp_path / "abs"
+    assert main(["demos", "build", str(grasp_demo.bag), "--out", str(out), "--global-action", "absolute"]) == 0
+    d = load_demos(out)
+    assert d.env_kwargs["global_action"] == "absolute" and d.env_kwargs["observation"]["include_base"] is True
+    ep = next(d.dataset.iterate_episodes())
+    assert ep.observations.shape[1] == 75
+    e = GraspEnv(**{k: v for k, v in d.env_kwargs.items() if k != "max_steps"}, max_steps=2)
+    obs, _ = e.reset(seed=0)
+    assert obs.shape == (75,) and "q:base_x" in e.observer.names
+
+
 def test_replaying_a_demo_reproduces_it(grasp_demo):
     bag, ds = grasp_demo.bag, grasp_demo.dataset
     d = load_demos(ds)

@@ -20,7 +20,7 @@ import os
 import shutil
 import time
 import warnings
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import gymnasium as gym
@@ -352,6 +352,7 @@ def build_dataset(
         "max_steps": cfg.max_steps,
         "global_action": cfg.global_action,
         "max_base_step": tuple(cfg.max_base_step),
+        "observation": asdict(cfg.observation),
     }
     spec = gym.spec(ENV_ID)
     spec = gym.envs.registration.EnvSpec(spec.id, spec.entry_point, kwargs=kwargs)

@@ -88,6 +88,8 @@ class GraspEnv(gym.Env):
         bad = sorted(set(overrides) - known)
         if bad:
             raise ValueError(f"GraspEnv: unknown option(s) {', '.join(bad)}; valid: {', '.join(sorted(known))}")
+        if isinstance(overrides.get("observation"), dict):  # from a dataset's / checkpoint's JSON env_kwargs
+            overrides["observation"] = ObservationConfig(**overrides["observation"])
         cfg = replace(config or GraspEnvConfig(), **overrides)
         if not cfg.control_hz > 0 or cfg.max_steps < 1:
             raise ValueError(

@@ -9,6 +9,7 @@ from pathlib import Path
 from gail_policy.demo_data import DATASET_ID
 from gail_policy.demos import CollectConfig, build_dataset, collect_demos
 from gail_policy.env import GLOBAL_ACTIONS, GraspEnvConfig
+from gail_policy.observation import ObservationConfig
 from hand_pose_estimator.noise_registry import NOISE_NAMES, noise_arg
 
 from .config import DEFAULT_HAND, DEFAULT_SCENE
@@ -69,7 +70,9 @@ def run_collect(a: argparse.Namespace) -> int:
 
 
 def run_build(a: argparse.Namespace) -> int:
-    env = GraspEnvConfig(hand=a.hand, scene=a.scene, global_action=a.global_action)
+    # an absolute base target is a world position: the observation then includes the base joints (75 values for MPL)
+    obs = ObservationConfig(include_base=a.global_action == "absolute")
+    env = GraspEnvConfig(hand=a.hand, scene=a.scene, global_action=a.global_action, observation=obs)
     r = build_dataset(a.bags, a.out, env, include_failed=a.all, overwrite=a.overwrite)
     for s in r.skipped:
         print(f"skipped {s}")
