@@ -15,6 +15,7 @@ from gail_policy.demos import INITIAL_STATE_TOPIC, STATE_TOPIC, bag_success, rea
 from gail_policy.env import GraspEnv
 from hand_retarget_ros.bag_read import describe_bag
 from hand_retarget_ros.bag_write import BagWriter
+from hand_retarget_ros.cli import main
 from hand_retarget_ros.config import ConfigError
 
 # replaying a demonstration's actions from its recorded start state, measured: joints within 2e-7 rad (seed 3;
@@ -64,8 +65,6 @@ def test_dataset_round_trip(grasp_demo):
 def test_absolute_dataset_observes_the_base(grasp_demo, tmp_path):
     """--global-action absolute: the base joints join the observation (75 for MPL), and the dataset's env_kwargs
     rebuild an environment that observes the same."""
-    from hand_retarget_ros.cli import main
-
     out = tmp_path / "abs"
     assert main(["demos", "build", str(grasp_demo.bag), "--out", str(out), "--global-action", "absolute"]) == 0
     d = load_demos(out)
