@@ -211,16 +211,16 @@ class Retargeter:
         cands = [ik, res.actions]
         if self.last is not None:  # the previous answer, and its grip carried where the operator's arm goes now
             cands += [self.last, np.where(h.is_base, ik, self.last)]
+        c = np.stack(cands)
+        c = c[np.sort(np.unique(c, axis=0, return_index=True)[1])]  # each distinct candidate once, in this order
         self._reach.set_state(state)
-        near = min(self._reach.state_distances().min(), self._reach.evaluate(np.stack(cands))[1].min())
+        near = min(self._reach.state_distances().min(), self._reach.evaluate(c)[1].min())
         if near >= self.cfg.verify_margin:
             return
-        c = np.stack(cands)
-        first = np.sort(np.unique(c, axis=0, return_index=True)[1])  # one rollout per distinct candidate, in order
-        score, signed = self.verify_scores(target, state, c[first], weights)
+        score, signed = self.verify_scores(target, state, c, weights)
         k = int(np.argmin(score))
-        res.actions, res.signed = c[first[k]].copy(), signed[k]
-        res.evaluations += len(first)
+        res.actions, res.signed = c[k].copy(), signed[k]
+        res.evaluations += len(c)
         self.pso.previous = res.actions.copy()
 
     def step(self, x_world: np.ndarray, state: np.ndarray | None) -> StepResult:
