@@ -145,16 +145,14 @@ class PhysicsEvaluator(KinematicEvaluator):
     def __init__(self, hand: HandModel, horizon: float = 0.1, nthread: int = 1, timestep: float | None = None):
         """``timestep``: simulate the rollouts with this step instead of the model's (a copy of the model)."""
         super().__init__(hand)  # the simulation moves a held object itself: no carrying
-        sparse = mujoco.mjtJacobian.mjJAC_SPARSE
-        if (timestep is not None and timestep != self.model.opt.timestep) or self.model.opt.jacobian != sparse:
-            self.model = copy.deepcopy(hand.model)
-            if timestep is not None:
-                self.model.opt.timestep = timestep
-            # the same constraint solution in sparse form: the check's rollouts at 0.71x the cost on the MPL hand
-            # (nv 35, where MuJoCo's "auto" picks dense below nv 60), the same candidate picked in 466 of 466
-            self.model.opt.jacobian = sparse
-            self.data = mujoco.MjData(self.model)
-            self._qpos, self._site_xpos = self.data.qpos, self.data.site_xpos
+        self.model = copy.deepcopy(hand.model)  # options of its own: the rollout step, the Jacobian's form
+        if timestep is not None:
+            self.model.opt.timestep = timestep
+        # the same constraint solution in sparse form: the check's rollouts at 0.71x the cost on the MPL hand
+        # (nv 35, where MuJoCo's "auto" picks dense below nv 60), the same candidate picked in 466 of 466
+        self.model.opt.jacobian = mujoco.mjtJacobian.mjJAC_SPARSE
+        self.data = mujoco.MjData(self.model)
+        self._qpos, self._site_xpos = self.data.qpos, self.data.site_xpos
         self.nstep = max(1, int(round(horizon / self.model.opt.timestep)))
         self.nthread = max(1, int(nthread))
         self.pool = rollout.Rollout(nthread=self.nthread if self.nthread > 1 else 0)
