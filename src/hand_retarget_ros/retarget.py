@@ -39,8 +39,10 @@ class RetargetConfig:
     release_frames: int = 10  # ... for this many frames lets the grip go
     # physics check of the kinematic optimiser's answer (not in the paper): the IK actions, this frame's
     # optimum, the previous answer and the previous grip on the IK's arm are each simulated for verify_horizon s
-    # from the frame's state, and the one with the lowest E (+ the escape term below) after it is returned; 0 = off
-    verify_horizon: float = 0.1
+    # from the frame's state, and the one with the lowest E (+ the escape term below) after it is returned; 0 = off.
+    # 0.15 s, not the authors' 0.1 s: on 30 operators x 4 noise models x 2 PSO seeds it lifted 229/240 against
+    # 215/240 for 1.5x the check's cost (docs/retargeting.md "Grasps under noise")
+    verify_horizon: float = 0.15
     # s, the check's simulation step (None = the scene's): 4 ms ranked as the scene's 2 ms did at 40 % of the cost
     verify_timestep: float | None = 0.004
     # weight of the check's object-escape term (energies.disturbance_energy): a candidate whose rollout
