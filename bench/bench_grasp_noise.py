@@ -10,7 +10,8 @@ each Hybrid to IK.  Writes JSON under --out; bags are cached there.
 The paper's settings (``paper``): Algorithm 1 with the paper's 25 x 50 swarm and the additions of
 docs/retargeting.md "Grasps under noise" switched off (no held-object carrying, no physics check); the
 default until issue 10.  ``no disturbance term``: the shipped defaults with ``verify_disturb=0`` (the physics
-check ranks by E alone; the defaults before the term).  ``defaults``: RetargetConfig() as shipped (what
+check ranks by E alone; the defaults before the term).  ``0.1 s check``: the shipped defaults with the authors'
+0.1 s particle horizon for the physics check (the default before 0.15 s).  ``defaults``: RetargetConfig() as shipped (what
 config/retarget_node.yaml and ``replay`` use).
 
 Usage: .venv/bin/python bench/bench_grasp_noise.py [--seeds 10] [--pso-seeds 2] [--noises none hpe ...]
@@ -53,6 +54,7 @@ def configs() -> dict[str, RetargetConfig]:
         "IK": RetargetConfig(method="ik"),
         "Hybrid, paper": paper,
         "Hybrid, no disturbance term": RetargetConfig(verify_disturb=0.0),
+        "Hybrid, 0.1 s check": RetargetConfig(verify_horizon=0.1),
         "Hybrid, defaults": new,
     }
 
@@ -100,7 +102,7 @@ def main() -> None:
         nargs="+",
         default=None,
         help="Hybrid columns to run, by name, IK always (default all: 'Hybrid, paper' "
-        "'Hybrid, no disturbance term' 'Hybrid, defaults')",
+        "'Hybrid, no disturbance term' 'Hybrid, 0.1 s check' 'Hybrid, defaults')",
     )
     ap.add_argument("--rate", type=float, default=60.0, help="skeleton rate in Hz (default 60, the live skeleton's)")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
