@@ -105,6 +105,43 @@ def test_one_gail_iteration_updates_discriminator_and_policy(grasp_demo):
         run2.close()
 
 
+def test_resumed_gail_run_repeats_the_uninterrupted_one(grasp_demo, tmp_path):
+    """2 iterations in one go == 1 iteration, its state through a file (weights_only), then 1 more: the same networks
+    and curves.  Episodes (5 steps) outlast an iteration (3 steps per env), so the second iteration continues them."""
+    d = load_transitions(grasp_demo.dataset)
+    norm = ObsNorm.fit(d.obs)
+    cfg = GailConfig(
+        iterations=2, n_envs=2, n_steps=3, disc_steps=2, disc_batch=16, trpo_batch=3,
+        n_critic_updates=1, max_episode_steps=5, hidden=SMALL, vf_hidden=(16,), seed=2, eps=0.5,
+    )  # fmt: skip
+    bc = PolicyNet(OBS, ACT, SMALL)
+    kwargs = {**d.env_kwargs, "initial_states": d.initial_states}
+
+    def run_for(iterations: int, state: dict | None = None) -> tuple[GailRun, dict]:
+        run = GailRun.create(cfg, norm, d.obs, d.act, bc, kwargs)
+        try:
+            if state is not None:
+                run.load_state(state)
+            run.train(iterations)
+            return run, run.state()
+        finally:
+            run.close()
+
+    whole, end = run_for(2)
+    _, half = run_for(1)
+    torch.save(half, tmp_path / "state.pt")
+    resumed, end2 = run_for(2, torch.load(tmp_path / "state.pt", weights_only=True))
+    assert resumed.iteration == 2 and whole.history.episodes == resumed.history.episodes
+    assert whole.history.disc_loss == resumed.history.disc_loss
+    assert np.array_equal(whole.history.success, resumed.history.success, equal_nan=True)  # NaN: no episode ended
+    for a, b in zip(whole.policy().parameters(), resumed.policy().parameters(), strict=True):
+        assert torch.equal(a, b)
+    for a, b in zip(whole.disc.parameters(), resumed.disc.parameters(), strict=True):
+        assert torch.equal(a, b)
+    for a, b in zip(end["envs"], end2["envs"], strict=True):  # the episodes under way, to the last value
+        assert torch.equal(a["sim"], b["sim"]) and a["steps"] == b["steps"] and a["rng"] == b["rng"]
+
+
 def test_checkpoint_weights_only_and_refusals(tmp_path):
     net = PolicyNet(3, 1)
     meta = PolicyMeta(obs_dim=3, act_dim=1, hidden=(1024, 512), env_id=ENV_ID, stage="bc")

@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, replace
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 
 from hand_retarget_ros.config import DEFAULT_HAND, DEFAULT_SCENE, load_scene
@@ -24,6 +25,9 @@ from hand_retarget_ros.sim import Simulator
 from .observation import ObservationConfig, Observer
 
 GLOBAL_ACTIONS = ("relative", "absolute")
+# what a snapshot keeps of the simulation: everything mj_step reads, the constraint solver's warm start included
+# (without it a restored step differs by round-off, and a grasp's contacts amplify that)
+SNAPSHOT_STATE = mujoco.mjtState.mjSTATE_INTEGRATION | mujoco.mjtState.mjSTATE_WARMSTART
 RESET_OPTIONS = ("sigma", "eps", "initial_state", "demo")
 
 
@@ -187,6 +191,42 @@ class GraspEnv(gym.Env):
         self.steps = 0
         self.object_z, self.contact = [], []
         return self.observer(self.sim.data), {"start": source, "sigma": sigma}
+
+    def snapshot(self) -> dict:
+        """The episode so far, for :meth:`restore` to continue it bit for bit (a resumed training run): the
+        simulation (:data:`SNAPSHOT_STATE`), the targets, the step count, the episode's records and the random
+        generator.  Numpy arrays and Python scalars only."""
+        m, d = self.sim.model, self.sim.data
+        sim = np.empty(mujoco.mj_stateSize(m, SNAPSHOT_STATE))
+        mujoco.mj_getState(m, d, sim, SNAPSHOT_STATE)
+        return {
+            "sim": sim,
+            "target": self.target.copy(),
+            "steps": self.steps,
+            "object_z": np.asarray(self.object_z, float),
+            "contact": np.asarray(self.contact, float).reshape(-1, 6),
+            "rest_z": self.rest_z,
+            "initial_state": self.initial_state.copy(),
+            "rng": self.np_random.bit_generator.state,
+        }
+
+    def restore(self, snap: dict) -> None:
+        """Continue the episode a :meth:`snapshot` of an environment of the same configuration describes."""
+        m, d = self.sim.model, self.sim.data
+        sim = np.asarray(snap["sim"], float)
+        if sim.shape != (mujoco.mj_stateSize(m, SNAPSHOT_STATE),):
+            raise ValueError(f"GraspEnv.restore: a snapshot of {sim.size} values, this model's has "
+                             f"{mujoco.mj_stateSize(m, SNAPSHOT_STATE)}")  # fmt: skip
+        mujoco.mj_setState(m, d, sim, SNAPSHOT_STATE)
+        mujoco.mj_forward(m, d)  # derived quantities (positions, contacts) for anything read before the next step
+        mujoco.mj_setState(m, d, sim, SNAPSHOT_STATE)  # the warm start as saved, whatever mj_forward left there
+        self.target = np.asarray(snap["target"], float).copy()
+        self.steps = int(snap["steps"])
+        self.object_z = [float(z) for z in np.asarray(snap["object_z"], float)]
+        self.contact = [c.copy() for c in np.asarray(snap["contact"], float)]
+        self.rest_z = float(snap["rest_z"])
+        self.initial_state = np.asarray(snap["initial_state"], float).copy()
+        self.np_random.bit_generator.state = snap["rng"]
 
     def set_full_state(self, state: np.ndarray) -> None:
         """Restore a /sim/state vector (physics state, then ctrl); the base's previous target is the ctrl."""

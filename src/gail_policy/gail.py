@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 import math
+import random
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -301,8 +302,13 @@ class GailRun:
         return policy_from_trpo(self.model, self.cfg.hidden)
 
     def state(self) -> dict[str, Any]:
-        """Tensors and plain values only (loadable with ``torch.load(weights_only=True)``)."""
-        return {
+        """Tensors and plain values only (loadable with ``torch.load(weights_only=True)``).
+
+        Besides the networks and optimisers: the environments' unfinished episodes (``GraspEnv.snapshot``), the
+        observations TRPO continues from, and the torch, numpy and Python generators (TRPO's minibatches are
+        numpy permutations), so that a resumed run repeats an uninterrupted one exactly."""
+        np_state = np.random.get_state()
+        st = {
             "iteration": self.iteration,
             "num_timesteps": int(self.model.num_timesteps),
             "trpo_policy": self.model.policy.state_dict(),
@@ -311,7 +317,14 @@ class GailRun:
             "disc_optimizer": self.disc_opt.state_dict(),
             "history": self.history.as_dict(),
             "torch_rng": torch.get_rng_state(),
+            "numpy_rng": {"keys": torch.as_tensor(np_state[1].astype(np.int64)), "rest": list(np_state[2:])},
+            "python_rng": torch.tensor(random.getstate()[1], dtype=torch.int64),
         }
+        if self.model._last_obs is not None:  # episodes under way (none before the first iteration)
+            st["envs"] = [_tensors(s) for s in self.venv.env_method("snapshot")]
+            st["last_obs"] = torch.as_tensor(self.model._last_obs)
+            st["last_episode_starts"] = torch.as_tensor(self.model._last_episode_starts)
+        return st
 
     def load_state(self, st: dict[str, Any]) -> None:
         self.iteration = int(st["iteration"])
@@ -322,6 +335,27 @@ class GailRun:
         self.disc_opt.load_state_dict(st["disc_optimizer"])
         self.history = GailHistory.from_dict(st["history"])
         torch.set_rng_state(st["torch_rng"])
+        if "envs" in st:  # (a state without them, or saved before any iteration: the environments start afresh)
+            if len(st["envs"]) != self.cfg.n_envs:
+                raise ValueError(f"GAIL state of {len(st['envs'])} environments, this run has {self.cfg.n_envs}")
+            self.venv.reset()  # uses up the seeds make_vec set, which the saved run spent at its first reset
+            for i, snap in enumerate(st["envs"]):
+                self.venv.env_method("restore", _arrays(snap), indices=[i])
+            self.model._last_obs = self.venv.last_obs = st["last_obs"].numpy().copy()
+            self.model._last_episode_starts = st["last_episode_starts"].numpy().copy()
+        if "numpy_rng" in st:
+            rest = st["numpy_rng"]["rest"]
+            np.random.set_state(("MT19937", st["numpy_rng"]["keys"].numpy().astype(np.uint32), *rest))
+            random.setstate((3, tuple(int(x) for x in st["python_rng"].tolist()), None))
 
     def close(self) -> None:
         self.venv.close()
+
+
+def _tensors(snap: dict[str, Any]) -> dict[str, Any]:
+    """An environment snapshot with its numpy arrays as tensors (``torch.load(weights_only=True)`` reads those)."""
+    return {k: torch.as_tensor(v) if isinstance(v, np.ndarray) else v for k, v in snap.items()}
+
+
+def _arrays(snap: dict[str, Any]) -> dict[str, Any]:
+    return {k: v.numpy() if isinstance(v, torch.Tensor) else v for k, v in snap.items()}

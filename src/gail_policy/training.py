@@ -1,8 +1,9 @@
 """Training and evaluation behind ``hand-retarget train-policy`` / ``policy eval`` (:mod:`gail_policy.cli_policy`).
 
 Training writes ``--out`` (the shipped policy, :mod:`gail_policy.checkpoint`), ``<out>.train.pt`` (the resumable
-state: TRPO, discriminator, optimisers, BC weights, histories), ``<out>.json`` (command, dataset hash, stage times,
-results) and the curves ``<out stem>_bc.csv|png`` and ``<out stem>_gail.csv|png``.
+state: TRPO, discriminator, optimisers, BC weights, histories, the environments' unfinished episodes and the random
+generators, so that ``--resume`` continues exactly where an uninterrupted run would be), ``<out>.json`` (command,
+dataset hash, stage times, results) and the curves ``<out stem>_bc.csv|png`` and ``<out stem>_gail.csv|png``.
 """
 
 from __future__ import annotations
