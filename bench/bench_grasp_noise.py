@@ -11,8 +11,8 @@ The paper's settings (``paper``): Algorithm 1 with the paper's 25 x 50 swarm and
 docs/retargeting.md "Grasps under noise" switched off (no held-object carrying, no physics check); the
 default until issue 10.  ``no disturbance term``: the shipped defaults with ``verify_disturb=0`` (the physics
 check ranks by E alone; the defaults before the term).  ``0.1 s check``: the shipped defaults with the authors'
-0.1 s particle horizon for the physics check (the default before 0.15 s).  ``defaults``: RetargetConfig() as shipped (what
-config/retarget_node.yaml and ``replay`` use).
+0.1 s particle horizon for the physics check (the default before 0.15 s).  ``defaults``: RetargetConfig() as
+shipped (what config/retarget_node.yaml and ``replay`` use).
 
 Usage: .venv/bin/python bench/bench_grasp_noise.py [--seeds 10] [--pso-seeds 2] [--noises none hpe ...]
 """
