@@ -11,7 +11,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import rclpy
 import yaml
+from rclpy.node import Node
 
 from hand_pose_estimator.intrinsics import Intrinsics
 from hand_retarget_ros.cli import build_parser
@@ -27,6 +29,7 @@ from hand_retarget_ros.config import (
 from hand_retarget_ros.energies import EnergyWeights
 from hand_retarget_ros.hand_model import HandMapping
 from hand_retarget_ros.ik import IKConfig
+from hand_retarget_ros.nodes import run_node
 from hand_retarget_ros.nodes.retarget_node import PARAMETERS, check_parameters
 from hand_retarget_ros.pso import PSOConfig
 from hand_retarget_ros.retarget import RetargetConfig
@@ -269,3 +272,21 @@ def test_node_with_a_bad_scene_yaml_exits_2_with_one_line(tmp_path: Path) -> Non
     errors = [ln for ln in out.splitlines() if "cannot start" in ln]
     assert len(errors) == 1 and str(p) in errors[0] and "scene.object.mass" in errors[0], out
     assert "Traceback" not in out, out
+
+
+def test_run_node_exits_cleanly_from_an_exception_raised_during_shutdown() -> None:
+    """The shutdown race seen in policy_node: SIGINT shuts the context down, then the executor raises from a
+    subscription's take.  That is a clean exit (0); the same exception while the context is up is a fault."""
+
+    def racing(node: Node) -> None:
+        rclpy.shutdown()
+        raise RuntimeError("Unable to convert call argument '0' to Python object")
+
+    assert run_node(lambda: Node("shutdown_race_probe"), "shutdown_race_probe", [], spin=racing) == 0
+
+    def failing(node: Node) -> None:
+        raise RuntimeError("a fault while running")
+
+    with pytest.raises(RuntimeError, match="a fault while running"):
+        run_node(lambda: Node("fault_probe"), "fault_probe", [], spin=failing)
+    assert not rclpy.ok()  # run_node shut its context down either way

@@ -107,7 +107,15 @@ def run_node(
             code = next(c for t, c in codes.items() if isinstance(e, t))
             rclpy.logging.get_logger(name).error(f"cannot start: {e}")
             return code
-        rc = (spin or rclpy.spin)(node)
+        try:
+            rc = (spin or rclpy.spin)(node)
+        except Exception as e:
+            if rclpy.ok():
+                raise
+            # shutdown (SIGINT / SIGTERM) under way: the executor can still take a message from a subscription the
+            # shutdown is invalidating, and rclpy raises from it (RuntimeError "Unable to convert call argument")
+            rclpy.logging.get_logger(name).debug(f"exception while shutting down, ignored: {e!r}")
+            return 0
         return int(rc or 0)
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
