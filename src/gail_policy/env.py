@@ -196,11 +196,8 @@ class GraspEnv(gym.Env):
         """The episode so far, for :meth:`restore` to continue it bit for bit (a resumed training run): the
         simulation (:data:`SNAPSHOT_STATE`), the targets, the step count, the episode's records and the random
         generator.  Numpy arrays and Python scalars only."""
-        m, d = self.sim.model, self.sim.data
-        sim = np.empty(mujoco.mj_stateSize(m, SNAPSHOT_STATE))
-        mujoco.mj_getState(m, d, sim, SNAPSHOT_STATE)
         return {
-            "sim": sim,
+            "sim": self.sim.get_state(SNAPSHOT_STATE),
             "target": self.target.copy(),
             "steps": self.steps,
             "object_z": np.asarray(self.object_z, float),
@@ -212,14 +209,10 @@ class GraspEnv(gym.Env):
 
     def restore(self, snap: dict) -> None:
         """Continue the episode a :meth:`snapshot` of an environment of the same configuration describes."""
-        m, d = self.sim.model, self.sim.data
-        sim = np.asarray(snap["sim"], float)
-        if sim.shape != (mujoco.mj_stateSize(m, SNAPSHOT_STATE),):
-            raise ValueError(f"GraspEnv.restore: a snapshot of {sim.size} values, this model's has "
-                             f"{mujoco.mj_stateSize(m, SNAPSHOT_STATE)}")  # fmt: skip
-        mujoco.mj_setState(m, d, sim, SNAPSHOT_STATE)
-        mujoco.mj_forward(m, d)  # derived quantities (positions, contacts) for anything read before the next step
-        mujoco.mj_setState(m, d, sim, SNAPSHOT_STATE)  # the warm start as saved, whatever mj_forward left there
+        sim, size = np.asarray(snap["sim"], float), mujoco.mj_stateSize(self.sim.model, SNAPSHOT_STATE)
+        if sim.shape != (size,):
+            raise ValueError(f"GraspEnv.restore: a snapshot of {sim.size} values, this model's has {size}")
+        self.sim.set_state(sim, SNAPSHOT_STATE)
         self.target = np.asarray(snap["target"], float).copy()
         self.steps = int(snap["steps"])
         self.object_z = [float(z) for z in np.asarray(snap["object_z"], float)]

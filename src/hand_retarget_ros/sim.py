@@ -82,13 +82,16 @@ class Simulator:
             return False
         return True
 
-    def get_state(self) -> np.ndarray:
-        s = np.empty(self.nstate)
-        mujoco.mj_getState(self.model, self.data, s, FULL_STATE)
+    def get_state(self, spec: int = FULL_STATE) -> np.ndarray:
+        """``mj_getState`` of ``spec`` (default the full physics state, /sim/state's first part)."""
+        s = np.empty(mujoco.mj_stateSize(self.model, spec))
+        mujoco.mj_getState(self.model, self.data, s, spec)
         return s
 
-    def set_state(self, state: np.ndarray) -> None:
-        mujoco.mj_setState(self.model, self.data, np.asarray(state, float), FULL_STATE)
+    def set_state(self, state: np.ndarray, spec: int = FULL_STATE) -> None:
+        """``mj_setState`` of ``spec``, then ``mj_forward`` for the derived quantities (it leaves the state,
+        the solver's warm start included, as set)."""
+        mujoco.mj_setState(self.model, self.data, np.asarray(state, float), spec)
         mujoco.mj_forward(self.model, self.data)
 
     @property
