@@ -1,9 +1,12 @@
 """Behavioural cloning of the generator on the demonstrations (the paper pre-trains GAIL's generator this way).
 
 Loss: mean squared error between the policy's mean action and the demonstrated action on standardised
-observations. Train/validation split by whole episodes (consecutive frames of one episode are nearly identical,
-so a per-frame split would validate on the training set); early stopping keeps the weights of the best validation
-epoch. Deterministic for a seed (one torch thread, seeded initialisation and batch order).
+observations; Adam with the learning rate cosine-annealed to 0 over the epochs. Train/validation split by whole
+episodes (consecutive frames of one episode are nearly identical, so a per-frame split would validate on the
+training set). With ``patience`` > 0, early stopping keeps the weights of the best validation epoch; by default
+the last epoch's are kept (docs/imitation.md: the validation loss of these noisy labels flattens within a few
+epochs and picks an under-trained policy). Deterministic for a seed (one torch thread, seeded initialisation and
+batch order).
 """
 
 from __future__ import annotations
@@ -58,6 +61,7 @@ def train_bc(
     xt, yt, xv, yv = x[train_m], y[train_m], x[val_m], y[val_m]
     policy = PolicyNet(obs.shape[1], act.shape[1], cfg.hidden)
     opt = torch.optim.Adam(policy.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, max(1, cfg.epochs * -(-len(xt) // cfg.batch)))
     gen = torch.Generator().manual_seed(cfg.seed)
     res = BCResult(
         policy, norm, train_episodes=len(np.unique(episode[train_m])), val_episodes=len(np.unique(episode[val_m]))
@@ -74,6 +78,7 @@ def train_bc(
             opt.zero_grad()
             loss.backward()
             opt.step()
+            sched.step()
             total += float(loss.detach()) * len(idx)
         res.train_loss.append(total / len(xt))
         policy.eval()
@@ -81,7 +86,9 @@ def train_bc(
             v = float(torch.nn.functional.mse_loss(policy(xv), yv)) if len(xv) else res.train_loss[-1]
         res.val_loss.append(v)
         bar.set_postfix(train=f"{res.train_loss[-1]:.4f}", val=f"{v:.4f}")
-        if v < best - 1e-7:
+        if cfg.patience <= 0:
+            res.best_epoch = epoch
+        elif v < best - 1e-7:
             best, stale, res.best_epoch = v, 0, epoch
             best_state = {k: t.clone() for k, t in policy.state_dict().items()}
         else:
@@ -109,6 +116,6 @@ def write_bc_curves(res: BCResult, stem: str | Path) -> tuple[Path, Path]:
         "epoch",
         epochs,
         {"train MSE": res.train_loss, "val MSE": res.val_loss},
-        f"behavioural cloning (best epoch {res.best_epoch})",
+        f"behavioural cloning (weights of epoch {res.best_epoch})",
     )
     return csv_path, png

@@ -9,10 +9,11 @@ from __future__ import annotations
 import argparse
 
 from . import ENV_ID
-from .train_config import BCConfig, GailConfig
+from .train_config import BCConfig, CorrectiveConfig, GailConfig
 
 DEFAULT_CHECKPOINT = "models/grasp_policy.pt"
 BC_DEFAULTS = BCConfig()
+CORRECTIVE_DEFAULTS = CorrectiveConfig()
 GAIL_DEFAULTS = GailConfig()
 
 
@@ -21,8 +22,36 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--out", default=DEFAULT_CHECKPOINT, help=f"policy checkpoint to write (default {DEFAULT_CHECKPOINT})"
     )
-    p.add_argument("--bc-epochs", type=int, default=BC_DEFAULTS.epochs, help="BC epochs (upper bound: early stopping)")
-    p.add_argument("--bc-patience", type=int, default=BC_DEFAULTS.patience, help="BC epochs without a better val loss")
+    p.add_argument(
+        "--corrective-reps",
+        type=int,
+        default=CORRECTIVE_DEFAULTS.reps,
+        help=f"noisy replays per training demonstration whose states BC also learns, labelled with the action back "
+        f"onto the demonstration (DART; 0 = BC on the demonstrations alone; default {CORRECTIVE_DEFAULTS.reps})",
+    )
+    p.add_argument(
+        "--corrective-sigma",
+        type=float,
+        default=CORRECTIVE_DEFAULTS.sigma,
+        help=f"initial-state noise of those replays (m / rad; default {CORRECTIVE_DEFAULTS.sigma})",
+    )
+    p.add_argument(
+        "--corrective-noise",
+        type=float,
+        nargs=2,
+        metavar=("BASE", "FINGERS"),
+        default=(CORRECTIVE_DEFAULTS.base_noise, CORRECTIVE_DEFAULTS.finger_noise),
+        help="std of the noise on their executed base / finger actions, in normalised action units "
+        f"(default {CORRECTIVE_DEFAULTS.base_noise} {CORRECTIVE_DEFAULTS.finger_noise})",
+    )
+    p.add_argument("--bc-epochs", type=int, default=BC_DEFAULTS.epochs, help="BC epochs (the learning rate's cosine)")
+    p.add_argument(
+        "--bc-patience",
+        type=int,
+        default=BC_DEFAULTS.patience,
+        help="> 0: stop BC after this many epochs without a better val loss and keep the best (default 0: keep the "
+        "last epoch)",
+    )
     p.add_argument("--bc-batch", type=int, default=BC_DEFAULTS.batch, help="BC batch size")
     p.add_argument("--bc-lr", type=float, default=BC_DEFAULTS.lr, help="BC Adam learning rate")
     p.add_argument("--gail-iters", type=int, default=GAIL_DEFAULTS.iterations, help="GAIL iterations (0 = BC only)")

@@ -23,7 +23,8 @@ TIP_NAMES = ("thumb", "index", "middle", "ring", "pinky")
 
 @dataclass(frozen=True)
 class ObservationConfig:
-    include_base: bool = False  # also the base (global) joints' angles and velocities (world-anchored)
+    include_base: bool = False  # also the base (global) joints' angles (and velocities): the hand's world pose
+    joint_velocities: bool = True  # the joints' velocities (the authors' state has them; see docs/imitation.md)
     tip_clip: float = 0.04  # m: fingertip-surface distances above this read as this
 
 
@@ -43,7 +44,7 @@ class Observer:
         joint_names = [hand.actuator_names[k] for k in self.joints]
         self.names = (
             [f"q:{n}" for n in joint_names]
-            + [f"qd:{n}" for n in joint_names]
+            + ([f"qd:{n}" for n in joint_names] if self.config.joint_velocities else [])
             + [f"obj_pos_palm:{a}" for a in "xyz"]
             + [f"obj_rot_palm:{a}" for a in "xyz"]
             + [f"rel_lin_vel_palm:{a}" for a in "xyz"]
@@ -58,7 +59,7 @@ class Observer:
         mujoco.mj_comPos(m, data)
         mujoco.mj_comVel(m, data)
         q = data.qpos[h.act_qposadr[self.joints]]
-        qd = data.qvel[h.act_dofadr[self.joints]]
+        qd = data.qvel[h.act_dofadr[self.joints]] if self.config.joint_velocities else np.zeros(0)
         p_palm = data.site_xpos[self.palm_site]
         r_palm = data.site_xmat[self.palm_site].reshape(3, 3)
         p_obj = data.xpos[h.object_body]

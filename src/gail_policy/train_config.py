@@ -11,14 +11,25 @@ HIDDEN = (1024, 512)  # the paper's generator and discriminator widths
 
 @dataclass(frozen=True)
 class BCConfig:
-    epochs: int = 200
+    epochs: int = 20
     batch: int = 256
-    lr: float = 1e-3
+    lr: float = 1e-3  # cosine-annealed to 0 over ``epochs``
     weight_decay: float = 0.0
     val_fraction: float = 0.15  # of the episodes (at least one episode each side when there are >= 2)
-    patience: int = 20  # epochs without a better validation loss before stopping
+    patience: int = 0  # > 0: stop after this many epochs without a better validation loss and keep the best
     seed: int = 0
     hidden: tuple[int, ...] = HIDDEN
+
+
+@dataclass(frozen=True)
+class CorrectiveConfig:
+    """Noise-injected replays of the demonstrations with corrective labels (:mod:`gail_policy.corrective`)."""
+
+    reps: int = 3  # noisy replays per training demonstration (0: BC on the demonstrations alone)
+    sigma: float = 0.01  # initial-state noise of each replay (as GraspEnv's sigma)
+    base_noise: float = 0.1  # std of the noise on the executed base actions (normalised units; 0.1 = 4 mm a step)
+    finger_noise: float = 0.05  # std of the noise on the executed finger actions (normalised units)
+    seed: int = 0
 
 
 @dataclass(frozen=True)

@@ -24,11 +24,13 @@ from . import ENV_ID
 from .bc import split_episodes, train_bc, write_bc_curves
 from .checkpoint import PolicyMeta, load_policy, read_checkpoint, save_policy, train_state_path, versions
 from .curves import plot_png, write_csv
+from .corrective import corrective_transitions
 from .demo_data import load_transitions
+from .env import GraspEnv
 from .evaluate import evaluate
 from .gail import GailHistory, GailRun, make_env
 from .networks import ObsNorm, PolicyNet
-from .train_config import BCConfig, GailConfig
+from .train_config import BCConfig, CorrectiveConfig, GailConfig
 
 
 def env_meta(env_id: str, max_episode_steps: int | None, env_kwargs: dict) -> tuple[int, int, str, str]:
@@ -65,6 +67,21 @@ def finite(x: float) -> float | None:
     return None if x is None or (isinstance(x, float) and math.isnan(x)) else x
 
 
+def corrective_data(a: argparse.Namespace, demos, bc_cfg: BCConfig, cfg: CorrectiveConfig):
+    """Noisy replays of BC's training demonstrations with corrective labels (the validation ones stay clean)."""
+    train_m, _ = split_episodes(demos.episode, bc_cfg.val_fraction, bc_cfg.seed)
+    ids = np.unique(demos.episode[train_m])
+    kwargs = dict(demos.env_kwargs)
+    if a.max_episode_steps is not None:
+        kwargs["max_steps"] = a.max_episode_steps
+    env = GraspEnv(**kwargs)
+    try:
+        actions = [demos.act[demos.episode == e] for e in ids]
+        return corrective_transitions(env, demos.initial_states[ids], actions, ids, cfg, progress=not a.no_progress)
+    finally:
+        env.close()
+
+
 def train_policy(a: argparse.Namespace) -> int:
     torch.set_num_threads(a.threads)
     words = getattr(a, "command_line", None)
@@ -82,6 +99,7 @@ def train_policy(a: argparse.Namespace) -> int:
             f"environment {a.env}: {obs_dim}/{act_dim}"
         )
     bc_cfg = BCConfig(epochs=a.bc_epochs, batch=a.bc_batch, lr=a.bc_lr, patience=a.bc_patience, seed=a.seed)
+    corr_cfg = CorrectiveConfig(a.corrective_reps, a.corrective_sigma, *a.corrective_noise, seed=a.seed)
     gail_cfg = GailConfig(
         env_id=a.env,
         iterations=a.gail_iters,
@@ -107,7 +125,17 @@ def train_policy(a: argparse.Namespace) -> int:
         bc_summary = dict(st["bc_summary"])
     else:
         st = None
-        res = train_bc(demos.obs, demos.act, demos.episode, bc_cfg, progress=not a.no_progress)
+        obs, act, episode = demos.obs, demos.act, demos.episode
+        corrective = None
+        if corr_cfg.reps > 0 and (a.env != ENV_ID or demos.initial_states is None):
+            print(f"train-policy: no corrective replays (they need {ENV_ID} and the demos' initial states)", file=sys.stderr)
+        elif corr_cfg.reps > 0:
+            corrective = corrective_data(a, demos, bc_cfg, corr_cfg)
+            times["corrective_s"] = corrective.seconds
+            obs = np.concatenate([obs, corrective.obs])
+            act = np.concatenate([act, corrective.act])
+            episode = np.concatenate([episode, corrective.episode])
+        res = train_bc(obs, act, episode, bc_cfg, progress=not a.no_progress)
         times["bc_s"] = res.seconds
         norm, bc_net = res.norm, res.policy
         bc_csv, bc_png = write_bc_curves(res, stem)
@@ -119,6 +147,15 @@ def train_policy(a: argparse.Namespace) -> int:
             "last_train_mse": res.train_loss[-1],
             "train_episodes": res.train_episodes,
             "val_episodes": res.val_episodes,
+            "transitions": int(len(obs)),
+            "corrective": None
+            if corrective is None
+            else {
+                **dataclasses.asdict(corr_cfg),
+                "transitions": int(len(corrective.obs)),
+                "replays": corrective.replays,
+                "replays_successful": corrective.successes,
+            },
             "csv": str(bc_csv),
             "png": str(bc_png),
         }
@@ -176,6 +213,7 @@ def train_policy(a: argparse.Namespace) -> int:
         "hand": hand,
         "action_convention": convention,
         "bc_config": dataclasses.asdict(bc_cfg),
+        "corrective_config": dataclasses.asdict(corr_cfg),
         "gail_config": dataclasses.asdict(gail_cfg),
         "times": times,
         "bc": bc_summary,

@@ -45,6 +45,20 @@ def add_demos_arguments(p: argparse.ArgumentParser) -> None:
     b.add_argument(
         "--global-action", choices=GLOBAL_ACTIONS, default="relative", help="the base DoFs' action convention"
     )
+    b.add_argument(
+        "--observe-base",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="observe the base (global) joints, i.e. the hand's world pose (default on; the authors' state has it "
+        "off, and then the policy cannot see its own drift; always on with --global-action absolute)",
+    )
+    b.add_argument(
+        "--joint-velocities",
+        action=argparse.BooleanOptionalAction,
+        default=False,
+        help="observe the joints' velocities (default off: with them, BC copies its own motion; the authors' state "
+        "has them on; docs/imitation.md has the measurement)",
+    )
     b.add_argument("--hand", default=DEFAULT_HAND, help=f"hand-mapping YAML (default {DEFAULT_HAND})")
     b.add_argument("--scene", default=DEFAULT_SCENE, help=f"scene YAML (default config/{DEFAULT_SCENE})")
     b.set_defaults(func=run_build)
@@ -70,8 +84,10 @@ def run_collect(a: argparse.Namespace) -> int:
 
 
 def run_build(a: argparse.Namespace) -> int:
-    # an absolute base target is a world position: the observation then includes the base joints (75 values for MPL)
-    obs = ObservationConfig(include_base=a.global_action == "absolute")
+    # an absolute base target is a world position: the observation then always includes the base joints
+    obs = ObservationConfig(
+        include_base=a.observe_base or a.global_action == "absolute", joint_velocities=a.joint_velocities
+    )
     env = GraspEnvConfig(hand=a.hand, scene=a.scene, global_action=a.global_action, observation=obs)
     r = build_dataset(a.bags, a.out, env, include_failed=a.all, overwrite=a.overwrite)
     for s in r.skipped:
