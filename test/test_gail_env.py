@@ -56,31 +56,38 @@ def test_dataset_round_trip(grasp_demo):
     d = load_demos(ds)
     assert d.dataset.total_episodes == 1
     ep = next(d.dataset.iterate_episodes())
-    assert ep.observations.shape == (len(ep.actions) + 1, 63)
+    # demos build's default state for MPL: the 29 joint angles (base included), no velocities, 6 + 6 + 5
+    assert ep.observations.shape == (len(ep.actions) + 1, 46)
+    assert d.env_kwargs["observation"] == {"include_base": True, "joint_velocities": False, "tip_clip": 0.04}
     assert len(ep.actions) >= 100 and np.abs(ep.actions).max() <= 1.0
     assert d.initial_states.shape == (1, 72 + 29)
     assert json.loads((ds / BUILD_INDEX).read_text())["bags"] == [str(bag)]
 
 
 def test_absolute_dataset_observes_the_base(grasp_demo, tmp_path):
-    """--global-action absolute: the base joints join the observation (75 for MPL), and the dataset's env_kwargs
-    rebuild an environment that observes the same."""
-    out = tmp_path / "abs"
-    assert main(["demos", "build", str(grasp_demo.bag), "--out", str(out), "--global-action", "absolute"]) == 0
+    """--global-action absolute: the base joints stay in the observation even with --no-observe-base (here with
+    the joint velocities too: 75 for MPL), and the dataset's env_kwargs rebuild an environment that observes the
+    same; --no-observe-base --joint-velocities with relative actions is the authors' 63-value state."""
+    out, paper = tmp_path / "abs", tmp_path / "paper"
+    flags = ["--no-observe-base", "--joint-velocities"]
+    assert main(["demos", "build", str(grasp_demo.bag), "--out", str(out), "--global-action", "absolute", *flags]) == 0
     d = load_demos(out)
     assert d.env_kwargs["global_action"] == "absolute" and d.env_kwargs["observation"]["include_base"] is True
     ep = next(d.dataset.iterate_episodes())
     assert ep.observations.shape[1] == 75
     e = GraspEnv(**{k: v for k, v in d.env_kwargs.items() if k != "max_steps"}, max_steps=2)
     obs, _ = e.reset(seed=0)
-    assert obs.shape == (75,) and "q:base_x" in e.observer.names
+    assert obs.shape == (75,) and "q:base_x" in e.observer.names and "qd:base_x" in e.observer.names
+    assert main(["demos", "build", str(grasp_demo.bag), "--out", str(paper), *flags]) == 0
+    assert next(load_demos(paper).dataset.iterate_episodes()).observations.shape[1] == 63
 
 
 def test_replaying_a_demo_reproduces_it(grasp_demo):
     bag, ds = grasp_demo.bag, grasp_demo.dataset
     d = load_demos(ds)
     ep = next(d.dataset.iterate_episodes())
-    e = GraspEnv(initial_states=d.initial_states, control_hz=d.env_kwargs["control_hz"], max_steps=len(ep.actions))
+    kw = {k: v for k, v in d.env_kwargs.items() if k != "max_steps"}
+    e = GraspEnv(initial_states=d.initial_states, **kw, max_steps=len(ep.actions))
     rec = read_demo(bag, e.hand, e.observer, e.codec)
     obs, info = e.reset(seed=0, options={"demo": 0})
     assert info["start"] == "demo 0"

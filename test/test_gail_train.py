@@ -23,7 +23,8 @@ from hand_retarget_ros.cli import main
 
 STEPS = 4  # episode length of the tiny GAIL / eval runs (the grasp env's own episode end)
 SMALL = (32, 16)  # hidden widths for the quick tests (the CLI and checkpoint test use the paper's)
-OBS, ACT = 63, 29  # MPL: the authors' 63-value state, 29 actuators
+OBS, ACT = 63, 29  # MPL: the authors' 63-value state (GraspEnv's default), 29 actuators
+DEMO_OBS = 46  # `demos build`'s default state for MPL: 29 joint angles (base included), no velocities, 12 + 5
 
 
 def array_episodes(episodes: int = 6, steps: int = 16) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -72,13 +73,13 @@ def test_bc_weights_copied_into_trpo_give_the_same_mean_action():
 
 def test_one_gail_iteration_updates_discriminator_and_policy(grasp_demo):
     d = load_transitions(grasp_demo.dataset)
-    assert d.episodes == 1 and d.obs.shape[1] == OBS and d.act.shape[1] == ACT and d.initial_states is not None
+    assert d.episodes == 1 and d.obs.shape[1] == DEMO_OBS and d.act.shape[1] == ACT and d.initial_states is not None
     norm = ObsNorm.fit(d.obs)
     cfg = GailConfig(
         iterations=1, n_envs=2, n_steps=STEPS, disc_steps=2, disc_batch=32, trpo_batch=8,
         n_critic_updates=1, max_episode_steps=STEPS, hidden=SMALL, vf_hidden=(16,), seed=1, target_kl=0.05,
     )  # fmt: skip
-    bc = PolicyNet(OBS, ACT, SMALL)
+    bc = PolicyNet(DEMO_OBS, ACT, SMALL)
     kwargs = {**d.env_kwargs, "initial_states": d.initial_states}
     run = GailRun.create(cfg, norm, d.obs, d.act, bc, kwargs)
     try:
@@ -114,7 +115,7 @@ def test_resumed_gail_run_repeats_the_uninterrupted_one(grasp_demo, tmp_path):
         iterations=2, n_envs=2, n_steps=3, disc_steps=2, disc_batch=16, trpo_batch=3,
         n_critic_updates=1, max_episode_steps=5, hidden=SMALL, vf_hidden=(16,), seed=2, eps=0.5,
     )  # fmt: skip
-    bc = PolicyNet(OBS, ACT, SMALL)
+    bc = PolicyNet(DEMO_OBS, ACT, SMALL)
     kwargs = {**d.env_kwargs, "initial_states": d.initial_states}
 
     def run_for(iterations: int, state: dict | None = None) -> tuple[GailRun, dict]:
@@ -174,7 +175,7 @@ def test_train_policy_and_policy_eval_cli(two_episodes, tmp_path, capsys):
     assert main(argv) == 0
     rep = json.loads(out.with_suffix(".json").read_text())
     assert rep["dataset"]["episodes"] == 2 and len(rep["dataset"]["sha256"]) == 64
-    assert len(rep["dataset"]["heldout_episodes"]) == 1 and rep["obs_dim"] == OBS and rep["act_dim"] == ACT
+    assert len(rep["dataset"]["heldout_episodes"]) == 1 and rep["obs_dim"] == DEMO_OBS and rep["act_dim"] == ACT
     assert rep["gail"]["iterations"] == 1 and {"bc_s", "gail_s"} <= set(rep["times"])
     for suffix in ("_bc.csv", "_bc.png", "_gail.csv", "_gail.png"):
         assert (out.parent / ("grasp_policy" + suffix)).stat().st_size > 0

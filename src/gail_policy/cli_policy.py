@@ -55,6 +55,20 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--bc-batch", type=int, default=BC_DEFAULTS.batch, help="BC batch size")
     p.add_argument("--bc-lr", type=float, default=BC_DEFAULTS.lr, help="BC Adam learning rate")
     p.add_argument("--gail-iters", type=int, default=GAIL_DEFAULTS.iterations, help="GAIL iterations (0 = BC only)")
+    p.add_argument(
+        "--select-every",
+        type=int,
+        default=GAIL_DEFAULTS.select_every,
+        help="every N GAIL iterations, run the deterministic generator from the training starts and keep the best "
+        f"(0 = keep the last; default {GAIL_DEFAULTS.select_every})",
+    )
+    p.add_argument(
+        "--select-episodes",
+        type=int,
+        default=GAIL_DEFAULTS.select_episodes,
+        help=f"episodes per sigma {list(GAIL_DEFAULTS.select_sigmas)} of each selection "
+        f"(default {GAIL_DEFAULTS.select_episodes})",
+    )
     p.add_argument("--n-steps", type=int, default=GAIL_DEFAULTS.n_steps, help="TRPO steps per env per iteration")
     p.add_argument("--disc-steps", type=int, default=GAIL_DEFAULTS.disc_steps, help="discriminator updates/iteration")
     p.add_argument("--n-envs", type=int, default=GAIL_DEFAULTS.n_envs, help="parallel environments")

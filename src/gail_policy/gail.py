@@ -129,6 +129,7 @@ class GailHistory:
     disc_acc: list[float] = field(default_factory=list)
     disc_reward: list[float] = field(default_factory=list)  # mean -log(1 - D) of the chunk
     success: list[float] = field(default_factory=list)  # NaN: no finished episode with a success flag
+    select_success: list[float] = field(default_factory=list)  # deterministic policy, training starts; NaN: not run
     episodes: list[int] = field(default_factory=list)
     seconds: list[float] = field(default_factory=list)
 
@@ -236,6 +237,10 @@ class GailRun:
     expert_act: torch.Tensor
     history: GailHistory = field(default_factory=GailHistory)
     iteration: int = 0
+    select_env: gym.Env | None = None  # the selection's environment (training starts, standardised observations)
+    best_policy: dict[str, torch.Tensor] | None = None  # PolicyNet weights of the best selection so far
+    best_score: float = -math.inf
+    best_iteration: int = 0
 
     @classmethod
     def create(
@@ -256,7 +261,10 @@ class GailRun:
         opt = torch.optim.Adam(disc.parameters(), lr=cfg.disc_lr)
         xo = torch.as_tensor(norm.apply(expert_obs))
         xa = torch.as_tensor(np.asarray(expert_act, np.float32))
-        return cls(cfg, norm, model, venv, disc, opt, xo, xa)
+        select = None
+        if cfg.select_every > 0 and cfg.env_id == ENV_ID:  # the selection needs the grasp env's success flag
+            select = make_env(cfg.env_id, {"eps": 0.0}, norm, cfg.max_episode_steps, **(env_kwargs or {}))
+        return cls(cfg, norm, model, venv, disc, opt, xo, xa, select_env=select)
 
     def step(self) -> None:
         """One GAIL iteration: a TRPO chunk on the discriminator's reward, then ``disc_steps`` D updates."""
@@ -293,13 +301,45 @@ class GailRun:
         while self.iteration < iterations:
             self.step()
             h = self.history
+            select = self.select_env is not None and self.iteration % self.cfg.select_every == 0
+            h.select_success.append(self.select() if select else math.nan)
             bar.update(1)
-            bar.set_postfix(d_acc=f"{h.disc_acc[-1]:.2f}", success=f"{h.success[-1]:.2f}")
+            bar.set_postfix(d_acc=f"{h.disc_acc[-1]:.2f}", success=f"{h.success[-1]:.2f}", best=f"{self.best_score:.2f}")
         bar.close()
         return self.history
 
-    def policy(self) -> PolicyNet:
+    def select(self) -> float:
+        """Mean success of the deterministic generator from the training starts (``select_episodes`` per sigma);
+        keeps its weights if it beats the best so far."""
+        cfg, env, net = self.cfg, self.select_env, self.last_policy()
+        assert env is not None
+        wins = []
+        for j, sigma in enumerate(cfg.select_sigmas):
+            for k in range(cfg.select_episodes):
+                obs, _ = env.reset(seed=cfg.seed * 1_000_003 + 7_919 * (j + 1) + k, options={"sigma": sigma})
+                done, info = False, {}
+                while not done:
+                    with torch.no_grad():
+                        a = net(torch.as_tensor(obs[None], dtype=torch.float32))[0].numpy().astype(np.float64)
+                    obs, _, term, trunc, info = env.step(a)
+                    done = term or trunc
+                wins.append(float(bool(success_of(info))))
+        score = float(np.mean(wins)) if wins else math.nan
+        if score > self.best_score:
+            self.best_score, self.best_iteration = score, self.iteration
+            self.best_policy = {k: t.clone() for k, t in net.state_dict().items()}
+        return score
+
+    def last_policy(self) -> PolicyNet:
+        """The generator as it is now."""
         return policy_from_trpo(self.model, self.cfg.hidden)
+
+    def policy(self) -> PolicyNet:
+        """The run's result: the best selected generator, or the last one when nothing was selected."""
+        net = self.last_policy()
+        if self.best_policy is not None:
+            net.load_state_dict(self.best_policy)
+        return net
 
     def state(self) -> dict[str, Any]:
         """Tensors and plain values only (loadable with ``torch.load(weights_only=True)``).
@@ -316,10 +356,14 @@ class GailRun:
             "discriminator": self.disc.state_dict(),
             "disc_optimizer": self.disc_opt.state_dict(),
             "history": self.history.as_dict(),
+            "best_score": self.best_score,
+            "best_iteration": self.best_iteration,
             "torch_rng": torch.get_rng_state(),
             "numpy_rng": {"keys": torch.as_tensor(np_state[1].astype(np.int64)), "rest": list(np_state[2:])},
             "python_rng": torch.tensor(random.getstate()[1], dtype=torch.int64),
         }
+        if self.best_policy is not None:
+            st["best_policy"] = self.best_policy
         if self.model._last_obs is not None:  # episodes under way (none before the first iteration)
             st["envs"] = [_tensors(s) for s in self.venv.env_method("snapshot")]
             st["last_obs"] = torch.as_tensor(self.model._last_obs)
@@ -334,6 +378,9 @@ class GailRun:
         self.disc.load_state_dict(st["discriminator"])
         self.disc_opt.load_state_dict(st["disc_optimizer"])
         self.history = GailHistory.from_dict(st["history"])
+        self.best_score = float(st.get("best_score", -math.inf))
+        self.best_iteration = int(st.get("best_iteration", 0))
+        self.best_policy = st.get("best_policy")
         torch.set_rng_state(st["torch_rng"])
         if "envs" in st:  # (a state without them, or saved before any iteration: the environments start afresh)
             if len(st["envs"]) != self.cfg.n_envs:
@@ -350,6 +397,8 @@ class GailRun:
 
     def close(self) -> None:
         self.venv.close()
+        if self.select_env is not None:
+            self.select_env.close()
 
 
 def _tensors(snap: dict[str, Any]) -> dict[str, Any]:

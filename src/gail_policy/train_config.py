@@ -44,13 +44,19 @@ class GailConfig:
     disc_lr: float = 3e-4
     gamma: float = 0.99
     gae_lambda: float = 0.95
-    target_kl: float = 0.01
+    target_kl: float = 0.002  # TRPO's trust region (docs/imitation.md: 0.01 undoes BC within 10 iterations)
     trpo_batch: int = 128
     n_critic_updates: int = 10
-    log_std_init: float = -1.5  # exploration noise of the BC-initialised Gaussian (std ~0.22 of the [-1, 1] range)
+    log_std_init: float = -3.0  # exploration noise of the BC-initialised Gaussian (std ~0.05 of the [-1, 1] range)
     vf_hidden: tuple[int, ...] = (256, 256)
     hidden: tuple[int, ...] = HIDDEN
     eps: float = 0.1
     sigma: float = 0.0
     max_episode_steps: int | None = None
     seed: int = 0
+    # generator selection: every ``select_every`` iterations (0: never; the last one is kept) the deterministic
+    # policy runs ``select_episodes`` episodes per sigma of ``select_sigmas`` from the training starts, and the
+    # best-scoring one (mean success; the earliest on ties) is the run's result
+    select_every: int = 5
+    select_episodes: int = 20
+    select_sigmas: tuple[float, ...] = (0.0, 0.02)

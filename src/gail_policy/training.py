@@ -50,14 +50,20 @@ def env_meta(env_id: str, max_episode_steps: int | None, env_kwargs: dict) -> tu
 
 def gail_curves(h: GailHistory, stem: Path) -> tuple[Path, Path]:
     it = list(range(1, len(h.disc_acc) + 1))
-    cols = ["disc_loss", "disc_acc", "disc_reward", "success", "episodes", "seconds"]
-    rows = [[i, *(getattr(h, c)[i - 1] for c in cols)] for i in it]
+    cols = ["disc_loss", "disc_acc", "disc_reward", "success", "select_success", "episodes", "seconds"]
+    padded = {c: list(getattr(h, c)) + [math.nan] * (len(it) - len(getattr(h, c))) for c in cols}  # older states
+    rows = [[i, *(padded[c][i - 1] for c in cols)] for i in it]
     csv_path = write_csv(stem.with_name(stem.name + "_gail.csv"), ["iteration", *cols], rows)
     png = plot_png(
         stem.with_name(stem.name + "_gail.png"),
         "GAIL iteration",
         it,
-        {"D accuracy": h.disc_acc, "D loss": h.disc_loss, "success (train)": h.success},
+        {
+            "D accuracy": h.disc_acc,
+            "D loss": h.disc_loss,
+            "success (train)": h.success,
+            "success (selection)": padded["select_success"],
+        },
         "GAIL (TRPO generator)",
     )
     return csv_path, png
@@ -111,6 +117,8 @@ def train_policy(a: argparse.Namespace) -> int:
         sigma=a.sigma,
         max_episode_steps=a.max_episode_steps,
         seed=a.seed,
+        select_every=a.select_every,
+        select_episodes=a.select_episodes,
     )
     state_path = train_state_path(out)
     resumed = a.resume and state_path.is_file()
@@ -169,7 +177,7 @@ def train_policy(a: argparse.Namespace) -> int:
     if demos.initial_states is not None:
         env_kwargs["initial_states"] = demos.initial_states[train_eps]
         held = demos.initial_states[held_eps]
-    policy, history, gail_files = bc_net, GailHistory(), {}
+    policy, history, gail_files, selection = bc_net, GailHistory(), {}, {}
     if a.gail_iters > 0:
         t1 = time.perf_counter()
         run = GailRun.create(gail_cfg, norm, demos.obs[train_m], demos.act[train_m], bc_net, env_kwargs)
@@ -178,6 +186,7 @@ def train_policy(a: argparse.Namespace) -> int:
                 run.load_state(st["gail"])
             history = run.train(a.gail_iters, progress=not a.no_progress)
             policy = run.policy()
+            selection = {"best_iteration": run.best_iteration, "best_score": run.best_score if math.isfinite(run.best_score) else None}
             gail_state = run.state()
         finally:
             run.close()
@@ -221,6 +230,7 @@ def train_policy(a: argparse.Namespace) -> int:
             "iterations": len(history.disc_acc),
             "final_disc_acc": finite(history.disc_acc[-1]) if history.disc_acc else None,
             "final_train_success": finite(history.success[-1]) if history.success else None,
+            "selected": selection,
             **gail_files,
         },
         "checkpoint": str(out),
