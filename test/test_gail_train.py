@@ -114,6 +114,7 @@ def test_resumed_gail_run_repeats_the_uninterrupted_one(grasp_demo, tmp_path):
     cfg = GailConfig(
         iterations=2, n_envs=2, n_steps=3, disc_steps=2, disc_batch=16, trpo_batch=3,
         n_critic_updates=1, max_episode_steps=5, hidden=SMALL, vf_hidden=(16,), seed=2, eps=0.5,
+        select_every=1, select_episodes=1, select_sigmas=(0.0, 0.02),
     )  # fmt: skip
     bc = PolicyNet(DEMO_OBS, ACT, SMALL)
     kwargs = {**d.env_kwargs, "initial_states": d.initial_states}
@@ -135,6 +136,13 @@ def test_resumed_gail_run_repeats_the_uninterrupted_one(grasp_demo, tmp_path):
     assert resumed.iteration == 2 and whole.history.episodes == resumed.history.episodes
     assert whole.history.disc_loss == resumed.history.disc_loss
     assert np.array_equal(whole.history.success, resumed.history.success, equal_nan=True)  # NaN: no episode ended
+    assert whole.history.select_success == resumed.history.select_success and len(whole.history.select_success) == 2
+    assert (whole.best_iteration, whole.best_score) == (resumed.best_iteration, resumed.best_score)
+    # the result is the best selection (the earliest on ties), not necessarily the last generator
+    scores = whole.history.select_success
+    assert whole.best_score == max(scores) and whole.best_iteration == 1 + scores.index(max(scores))
+    for a, b in zip(whole.policy().state_dict().values(), whole.best_policy.values(), strict=True):
+        assert torch.equal(a, b)
     for a, b in zip(whole.policy().parameters(), resumed.policy().parameters(), strict=True):
         assert torch.equal(a, b)
     for a, b in zip(whole.disc.parameters(), resumed.disc.parameters(), strict=True):

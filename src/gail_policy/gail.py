@@ -304,7 +304,8 @@ class GailRun:
             select = self.select_env is not None and self.iteration % self.cfg.select_every == 0
             h.select_success.append(self.select() if select else math.nan)
             bar.update(1)
-            bar.set_postfix(d_acc=f"{h.disc_acc[-1]:.2f}", success=f"{h.success[-1]:.2f}", best=f"{self.best_score:.2f}")
+            best = f"{self.best_score:.2f}"
+            bar.set_postfix(d_acc=f"{h.disc_acc[-1]:.2f}", success=f"{h.success[-1]:.2f}", best=best)
         bar.close()
         return self.history
 

@@ -23,8 +23,8 @@ import torch
 from . import ENV_ID
 from .bc import split_episodes, train_bc, write_bc_curves
 from .checkpoint import PolicyMeta, load_policy, read_checkpoint, save_policy, train_state_path, versions
-from .curves import plot_png, write_csv
 from .corrective import corrective_transitions
+from .curves import plot_png, write_csv
 from .demo_data import load_transitions
 from .env import GraspEnv
 from .evaluate import evaluate
@@ -136,7 +136,8 @@ def train_policy(a: argparse.Namespace) -> int:
         obs, act, episode = demos.obs, demos.act, demos.episode
         corrective = None
         if corr_cfg.reps > 0 and (a.env != ENV_ID or demos.initial_states is None):
-            print(f"train-policy: no corrective replays (they need {ENV_ID} and the demos' initial states)", file=sys.stderr)
+            why = f"they need {ENV_ID} and the demos' initial states"
+            print(f"train-policy: no corrective replays ({why})", file=sys.stderr)
         elif corr_cfg.reps > 0:
             corrective = corrective_data(a, demos, bc_cfg, corr_cfg)
             times["corrective_s"] = corrective.seconds
@@ -186,7 +187,8 @@ def train_policy(a: argparse.Namespace) -> int:
                 run.load_state(st["gail"])
             history = run.train(a.gail_iters, progress=not a.no_progress)
             policy = run.policy()
-            selection = {"best_iteration": run.best_iteration, "best_score": run.best_score if math.isfinite(run.best_score) else None}
+            best = run.best_score if math.isfinite(run.best_score) else None
+            selection = {"best_iteration": run.best_iteration, "best_score": best}
             gail_state = run.state()
         finally:
             run.close()
