@@ -71,6 +71,12 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--n-steps", type=int, default=GAIL_DEFAULTS.n_steps, help="TRPO steps per env per iteration")
     p.add_argument("--disc-steps", type=int, default=GAIL_DEFAULTS.disc_steps, help="discriminator updates/iteration")
+    p.add_argument(
+        "--disc-input",
+        choices=["obs-action", "obs"],
+        default="obs-action" if GAIL_DEFAULTS.disc_actions else "obs",
+        help="what the discriminator judges: (observation, action) pairs (GAIL) or observations alone",
+    )
     p.add_argument("--n-envs", type=int, default=GAIL_DEFAULTS.n_envs, help="parallel environments")
     p.add_argument(
         "--vec", choices=["dummy", "subproc"], default=GAIL_DEFAULTS.vec, help="VecEnv: in-process or one process each"

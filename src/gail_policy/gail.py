@@ -253,7 +253,7 @@ class GailRun:
         env_kwargs: dict[str, Any] | None = None,
     ) -> GailRun:
         torch.manual_seed(cfg.seed)
-        disc = Discriminator(expert_obs.shape[1], expert_act.shape[1], cfg.hidden)
+        disc = Discriminator(expert_obs.shape[1], expert_act.shape[1] if cfg.disc_actions else 0, cfg.hidden)
         venv = DiscriminatorReward(make_vec(cfg, norm, env_kwargs), disc)
         model = make_trpo(cfg, venv)
         if bc is not None:

@@ -61,7 +61,8 @@ class PolicyNet(nn.Module):
 
 
 class Discriminator(nn.Module):
-    """D(s, a): logit of the probability that a (normalised observation, action) pair is the expert's.
+    """D(s, a): logit of the probability that a (normalised observation, action) pair is the expert's; with
+    ``act_dim`` 0, D(s) on the observation alone (the action passed in is ignored).
 
     The generator's reward is ``-log(1 - D) = softplus(logit)`` (:meth:`reward`). A torch module of our own: the
     ``imitation`` package's GAIL pins gymnasium 0.29 / stable-baselines3 2.2 and cannot share this venv (1.4 / 2.9).
@@ -73,7 +74,8 @@ class Discriminator(nn.Module):
         self.net = mlp(obs_dim + act_dim, 1, self.hidden)
 
     def forward(self, obs_normed: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
-        return self.net(torch.cat([obs_normed, act], dim=-1)).squeeze(-1)
+        x = obs_normed if self.act_dim == 0 else torch.cat([obs_normed, act], dim=-1)
+        return self.net(x).squeeze(-1)
 
     @torch.no_grad()
     def reward(self, obs_normed: np.ndarray, act: np.ndarray) -> np.ndarray:

@@ -40,6 +40,7 @@ class GailConfig:
     vec: str = "dummy"  # "dummy" or "subproc": measured in gail_policy.gail's docstring
     n_steps: int = 512  # per env per iteration
     disc_steps: int = 5
+    disc_actions: bool = True  # D(s, a) (Ho & Ermon); False: D(s) on the observation alone
     disc_batch: int = 256
     disc_lr: float = 3e-4
     gamma: float = 0.99

@@ -113,6 +113,7 @@ def train_policy(a: argparse.Namespace) -> int:
         vec=a.vec,
         n_steps=a.n_steps,
         disc_steps=a.disc_steps,
+        disc_actions=a.disc_input == "obs-action",
         eps=a.eps,
         sigma=a.sigma,
         max_episode_steps=a.max_episode_steps,
