@@ -80,6 +80,17 @@ def finish(proc: subprocess.Popen, timeout: float) -> tuple[int, str, dict]:
     return proc.returncode, out, summary
 
 
+def episode_log_lines(log_dir: Path) -> list[str]:
+    """The nodes' log lines about episodes and resets (what starts a second episode bag), for a failure message."""
+    keys = ("episode", "reset", "instab")
+    return [
+        f"{f.name}: {line.strip()}"
+        for f in sorted(log_dir.rglob("*.log"))
+        for line in f.read_text(errors="replace").splitlines()
+        if any(k in line.lower() for k in keys)
+    ][-40:]
+
+
 def actions_window(probe_times: list[float]) -> tuple[float, float]:
     """The steady part of the stream: the first and last second of actions left out."""
     return probe_times[0] + 1.0, probe_times[-1] - 1.0
@@ -111,6 +122,7 @@ def test_teleop_records_the_live_graph(tmp_path: Path) -> None:
     assert summary["live"]["action_names"] == 29 and summary["live"]["latency_p50_ms"] < 300  # sanity, loaded CI
 
     # one episode bag (the idle moment before the player's initial pose is discarded), complete
+    assert len(summary["bags"]) == 1, (summary["bags"], episode_log_lines(tmp_path / "logs"), out)
     (bag,) = [Path(b) for b in summary["bags"]]
     assert bag.name.endswith("_ep001") and (bag / "metadata.yaml").exists()
     rb, mc = read_with_rosbags(bag), read_with_mcap_ros2(bag_mcap(bag))
