@@ -45,10 +45,13 @@ def kill_and_restart(procs: Processes, name: str, actions, diag, report: list[st
     procs.children[name].proc.send_signal(signal.SIGKILL)
     procs.children[name].proc.wait(5)
     if name in ("camera_node", "hpe_node", "retarget_node"):  # no actions any more: the watchdog relaxes the hand
+        # "idle" when the synthetic source's loop resets the scene within the watchdog's 0.5 s: a reset puts the
+        # hand at its neutral start and disarms the watchdog until the next command (seen in a full run: the last
+        # action 0.1 s before a reset, no "relaxed" in the next 10 s)
         wait_until(
-            lambda: diag_value(diag, "sim_node", "watchdog", t_kill) == "relaxed",
+            lambda: diag_value(diag, "sim_node", "watchdog", t_kill) in ("relaxed", "idle"),
             10,
-            f"the sim's watchdog to relax the hand after killing {name}",
+            f"the sim's watchdog to relax the hand (or a scene reset to idle it) after killing {name}",
         )
     else:
         time.sleep(1.0)
