@@ -66,8 +66,16 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
         "--select-episodes",
         type=int,
         default=GAIL_DEFAULTS.select_episodes,
-        help=f"episodes per sigma {list(GAIL_DEFAULTS.select_sigmas)} of each selection "
-        f"(default {GAIL_DEFAULTS.select_episodes})",
+        help=f"episodes per sigma of each selection (default {GAIL_DEFAULTS.select_episodes})",
+    )
+    p.add_argument(
+        "--select-sigmas",
+        type=float,
+        nargs="+",
+        default=list(GAIL_DEFAULTS.select_sigmas),
+        help="initial-state noise of the selection's episodes (default "
+        + " ".join(map(str, GAIL_DEFAULTS.select_sigmas))
+        + ")",
     )
     p.add_argument("--n-steps", type=int, default=GAIL_DEFAULTS.n_steps, help="TRPO steps per env per iteration")
     p.add_argument("--disc-steps", type=int, default=GAIL_DEFAULTS.disc_steps, help="discriminator updates/iteration")

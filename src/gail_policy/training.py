@@ -120,6 +120,7 @@ def train_policy(a: argparse.Namespace) -> int:
         seed=a.seed,
         select_every=a.select_every,
         select_episodes=a.select_episodes,
+        select_sigmas=tuple(a.select_sigmas),
     )
     state_path = train_state_path(out)
     resumed = a.resume and state_path.is_file()
