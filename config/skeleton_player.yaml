@@ -9,4 +9,5 @@ skeleton_player:
     loop: false
     restamp: true                     # header.stamp = now at publish
     start_delay_s: 1.0
+    wait_for_sim_s: 5.0               # then wait up to this long for a subscriber of object/initial_pose (the sim)
     wait_for_subscribers: 0           # then also wait until the topic has this many subscribers

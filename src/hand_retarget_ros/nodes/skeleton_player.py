@@ -67,6 +67,15 @@ class SkeletonPlayer(Node):
             True,
             int_range=(0, 100),
         )
+        self.wait_for_sim = declare(
+            self,
+            "wait_for_sim_s",
+            5.0,
+            "after start_delay_s, wait up to this long until object/initial_pose has a subscriber (the sim), so "
+            "that no frame goes out before the sim's reset (0: do not wait)",
+            True,
+            float_range=(0.0, 3600.0),
+        )
         if not self.bag_path:
             raise ConfigError("parameter 'bag' is required")
         if not (np.isfinite(self.rate_scale) and self.rate_scale > 0):
@@ -104,6 +113,16 @@ class SkeletonPlayer(Node):
 
         self._publish_initial_pose()
         wait_until(time.monotonic() + self.start_delay)
+        if self.bag.object_pose is not None and self.wait_for_sim > 0:
+            # the latched pose reaches the sim only once discovery has matched the two (seen taking 1 s on a
+            # loaded machine): a frame before that would reach retarget_node before the sim's new episode
+            t_end = time.monotonic() + self.wait_for_sim
+            while self.pub_init.get_subscription_count() < 1 and time.monotonic() < t_end:
+                ex.spin_once(timeout_sec=0.02)
+            if self.pub_init.get_subscription_count() < 1:
+                self.get_logger().info(f"no subscriber on object/initial_pose after {self.wait_for_sim:g} s: playing")
+            else:
+                wait_until(time.monotonic() + 0.1)  # the transient-local sample's delivery and the sim's reset
         t_wait = time.monotonic()
         while self.pub.get_subscription_count() < self.min_subscribers:
             if time.monotonic() - t_wait > 5.0:
