@@ -312,19 +312,20 @@ class GailRun:
     def select(self) -> float:
         """Mean success of the deterministic generator from the training starts (``select_episodes`` per sigma);
         keeps its weights if it beats the best so far."""
+        from .evaluate import rollout  # (evaluate imports this module)
+
         cfg, env, net = self.cfg, self.select_env, self.last_policy()
         assert env is not None
+
+        @torch.no_grad()
+        def act(obs: np.ndarray) -> np.ndarray:
+            return net(torch.as_tensor(obs[None], dtype=torch.float32))[0].numpy()
+
         wins = []
         for j, sigma in enumerate(cfg.select_sigmas):
             for k in range(cfg.select_episodes):
-                obs, _ = env.reset(seed=cfg.seed * 1_000_003 + 7_919 * (j + 1) + k, options={"sigma": sigma})
-                done, info = False, {}
-                while not done:
-                    with torch.no_grad():
-                        a = net(torch.as_tensor(obs[None], dtype=torch.float32))[0].numpy().astype(np.float64)
-                    obs, _, term, trunc, info = env.step(a)
-                    done = term or trunc
-                wins.append(float(bool(success_of(info))))
+                seed = cfg.seed * 1_000_003 + 7_919 * (j + 1) + k
+                wins.append(float(bool(rollout(env, act, seed, {"sigma": sigma}).success)))
         score = float(np.mean(wins)) if wins else math.nan
         if score > self.best_score:
             self.best_score, self.best_iteration = score, self.iteration
