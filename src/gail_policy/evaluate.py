@@ -14,7 +14,8 @@ from hand_retarget_ros.video import EpisodeVideo
 
 from . import ENV_ID
 from .checkpoint import LoadedPolicy
-from .gail import make_env, success_of
+from .episodes import rollout
+from .gail import make_env
 
 EVAL_SEED_OFFSET = 1_000_003  # evaluation episodes are seeded apart from training's (seed, seed + 1, ...)
 
@@ -29,35 +30,6 @@ class EvalResult:
     mean_lift: float  # m; NaN if the environment reports no "lift" in the final info
     mean_length: float
     seed: int
-
-
-@dataclass(frozen=True)
-class Rollout:
-    """One episode's outcome."""
-
-    success: float | None  # 1.0 / 0.0; None if the environment reports no success flag
-    lift: float | None  # m, the final step's ``info["lift"]``; None if absent
-    ret: float  # the task reward's sum (evaluation only)
-    length: int
-
-
-def rollout(
-    env: gym.Env,
-    act: Callable[[np.ndarray], np.ndarray],
-    seed: int,
-    options: dict | None = None,
-    recorder: Recorder | None = None,
-    label: str = "",
-) -> Rollout:
-    """One episode from ``env.reset(seed=seed, options=options)`` with ``act(obs)`` until it ends."""
-    obs, _ = env.reset(seed=seed, options=options)
-    done, ret, n, info = False, 0.0, 0, {}
-    while not done:
-        obs, r, term, trunc, info = env.step(np.asarray(act(obs)).astype(env.action_space.dtype))
-        ret, n, done = ret + float(r), n + 1, term or trunc
-        if recorder is not None:
-            recorder.add(f"{label}  step {n}")
-    return Rollout(success_of(info), float(info["lift"]) if "lift" in info else None, ret, n)
 
 
 def open_loop(env: gym.Env, actions: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:

@@ -32,10 +32,9 @@ from torch import nn
 from tqdm import tqdm
 
 from . import ENV_ID
+from .episodes import rollout, success_of
 from .networks import Discriminator, ObsNorm, PolicyNet
 from .train_config import GailConfig
-
-SUCCESS_KEYS = ("success", "is_success")  # the grasp env's final-step info key, then sb3's convention
 
 
 def make_env(
@@ -71,13 +70,6 @@ class Standardise(gym.ObservationWrapper):
 
     def observation(self, obs: np.ndarray) -> np.ndarray:
         return self.norm.apply(obs)
-
-
-def success_of(info: dict) -> float | None:
-    for k in SUCCESS_KEYS:
-        if k in info:
-            return float(bool(info[k]))
-    return None
 
 
 class DiscriminatorReward(VecEnvWrapper):
@@ -312,8 +304,6 @@ class GailRun:
     def select(self) -> float:
         """Mean success of the deterministic generator from the training starts (``select_episodes`` per sigma);
         keeps its weights if it beats the best so far."""
-        from .evaluate import rollout  # (evaluate imports this module)
-
         cfg, env, net = self.cfg, self.select_env, self.last_policy()
         assert env is not None
 
