@@ -3,11 +3,12 @@ node processes, the shipped config/retarget_node.yaml) for IK and Hybrid on unse
 Hybrid seed run ``--runs`` times (PSO seed 0, 1, ...), beside the offline replay of the same bag with
 ``hand-retarget replay``'s defaults.
 
-Prints per noise model and method: lifting ratio mean ± s.e.m. and success, live and offline; the retarget
-node's PSO loop rate (median of its /diagnostics) and the frame latency p95 (skeleton stamp -> actions).
-The whole machine per run (~25 s each); writes JSON under --out.
+Prints per noise model and method: the offline lifting ratio mean ± s.e.m. and success, then for each
+``--cpus`` setting (0 = the whole machine, N = the graph pinned to N CPUs as ``taskset -c 0..N-1`` does) the
+live lifting ratio and success, the actions rate as a share of the skeleton rate, and the frame latency p95
+(skeleton stamp -> its actions at an outside subscriber), side by side. ~25 s per live run; JSON under --out.
 
-Usage: .venv/bin/python bench/bench_live_grasp.py [--noises hpe] [--seeds 10] [--runs 2]
+Usage: .venv/bin/python bench/bench_live_grasp.py [--noises hpe] [--seeds 10] [--runs 2] [--cpus 0 1]
 """
 
 from __future__ import annotations
@@ -30,6 +31,8 @@ from bench_common import mean_sem, table_header  # noqa: E402
 from hand_pose_estimator.noise_registry import noise_arg  # noqa: E402
 from hand_retarget_ros.config import load_scene  # noqa: E402
 from hand_retarget_ros.launcher import TeleopOptions, run_live  # noqa: E402
+
+RATE_HZ = 60.0  # the skeleton source's rate
 from hand_retarget_ros.replay import ReplayOptions, replay_bag  # noqa: E402
 from hand_retarget_ros.retarget import RetargetConfig  # noqa: E402
 
@@ -49,6 +52,13 @@ def main() -> int:
     ap.add_argument("--seeds", type=int, default=10, help="operator seeds 0..N-1, unselected (default 10)")
     ap.add_argument("--runs", type=int, default=2, help="live runs per seed for Hybrid, PSO seeds 0.. (default 2)")
     ap.add_argument("--methods", nargs="+", default=["ik", "hybrid"], choices=["ik", "hybrid"], help="methods")
+    ap.add_argument(
+        "--cpus",
+        type=int,
+        nargs="+",
+        default=[0, 1],
+        help="live settings: 0 = the whole machine, N = the graph pinned to the first N CPUs (default: 0 1)",
+    )
     ap.add_argument("--out", type=Path, default=Path("bench/out/live_grasp"), help="bags and results.json")
     ap.add_argument(
         "--retarget-param",
@@ -73,41 +83,43 @@ def main() -> int:
         for s in range(a.seeds)
         for r in range(1 if m == "ik" else a.runs)
     ]
-    for noise, method, seed, run in tqdm(jobs, desc="live runs"):
+    for noise, method, seed, run in tqdm(jobs, desc="bags"):
         bag = a.out / "bags" / f"{re.sub(r'[^A-Za-z0-9.-]+', '_', noise)}_seed{seed}.mcap"
-        bench_common.make_bag(bag, seed, 60.0, noise=noise)
-        live = run_live(
-            TeleopOptions(bag=str(bag), method=method, status="off", params={"retarget_node": {"seed": run, **extra}})
-        )
-        rows.append(dict(noise=noise, method=method, seed=seed, run=run, live=live, offline=offline(bag, method, run)))
-    print(f"\n## Live grasps under noise: seeds 0..{a.seeds - 1}, Hybrid x {a.runs} runs, skeleton source at 60 Hz\n")
+        bench_common.make_bag(bag, seed, RATE_HZ, noise=noise)
+        row = dict(noise=noise, method=method, seed=seed, run=run, offline=offline(bag, method, run), live={})
+        for cpus in a.cpus:
+            params = {"retarget_node": {"seed": run, **extra}}
+            row["live"][cpus] = run_live(
+                TeleopOptions(bag=str(bag), method=method, status="off", params=params, cpus=cpus)
+            )
+        rows.append(row)
+    where = ", ".join("whole machine" if c == 0 else f"{c} CPU{'s' if c > 1 else ''}" for c in a.cpus)
     print(
-        table_header(
-            [
-                "noise",
-                "method",
-                "live lifting ratio",
-                "live success",
-                "offline lifting ratio",
-                "offline success",
-                "PSO loop Hz (median)",
-                "frame latency p95 ms",
-            ]  # fmt: skip
-        )
+        f"\n## Live grasps under noise: seeds 0..{a.seeds - 1}, Hybrid x {a.runs} runs, skeletons at {RATE_HZ:g} Hz; "
+        f"live on: {where}\n"
     )
+    cols = ["noise", "method", "offline lifting ratio", "offline success"]
+    for c in a.cpus:
+        tag = "all" if c == 0 else f"{c} cpu"
+        cols += [f"live lifting ({tag})", f"live success ({tag})"]
+        cols += [f"actions/skeletons ({tag})", f"frame p95 ms ({tag})"]
+    print(table_header(cols))
     for noise in dict.fromkeys(r["noise"] for r in rows):
         for method in a.methods:
             rs = [r for r in rows if r["noise"] == noise and r["method"] == method]
-            live = [r["live"].get("lifting_ratio", 0.0) for r in rs]
             off = [r["offline"]["lifting_ratio"] for r in rs]
-            ls = np.mean([bool(r["live"].get("success")) for r in rs])
-            os_ = np.mean([r["offline"]["success"] for r in rs])
-            loop = [r["live"].get("pso_loop_hz_median") for r in rs if r["live"].get("pso_loop_hz_median")]
-            lat = [r["live"].get("frame_latency_p95_ms") for r in rs if r["live"].get("frame_latency_p95_ms")]
-            print(
-                f"| {noise} | {method} | {mean_sem(live)} | {100 * ls:.0f} % | {mean_sem(off)} | {100 * os_:.0f} % | "
-                f"{np.median(loop) if loop else float('nan'):.1f} | {np.median(lat) if lat else float('nan'):.1f} |"
-            )
+            cells = [noise, method, mean_sem(off), f"{100 * np.mean([r['offline']['success'] for r in rs]):.0f} %"]
+            for c in a.cpus:
+                lv = [r["live"][c] for r in rs]
+                share = [x["actions_rate_hz"] / RATE_HZ for x in lv if x.get("actions_rate_hz")]
+                lat = [x["frame_latency_p95_ms"] for x in lv if x.get("frame_latency_p95_ms")]
+                cells += [
+                    mean_sem([x.get("lifting_ratio", 0.0) for x in lv]),
+                    f"{100 * np.mean([bool(x.get('success')) for x in lv]):.0f} %",
+                    f"{np.median(share):.2f}" if share else "-",
+                    f"{np.median(lat):.1f}" if lat else "-",
+                ]
+            print("| " + " | ".join(cells) + " |")
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "results.json").write_text(json.dumps(rows, indent=1, default=str))
     print(f"\nresults: {a.out / 'results.json'}")

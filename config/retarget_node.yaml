@@ -5,7 +5,6 @@ retarget_node:
     scene_yaml: scene.yaml            # also the camera->world transform (camera_* below override it)
     method: hybrid                    # ik | pso | hybrid
     eval_mode: kinematic              # kinematic (FK only, real time) | physics (rollouts, ~9 Hz at 25x50)
-    pso_rate_hz: 60.0
     swarm: 15                         # the paper's 25 x 50 measured no better with the physics check on
     iterations: 20
     w_task: 0.8
@@ -28,6 +27,9 @@ retarget_node:
     skeleton_timeout_s: 0.5           # no skeleton for this long: stop publishing (the sim's watchdog takes over)
     state_timeout_s: 0.5              # /sim/state older than this is stale: warned once, diagnostics say so
     diagnostics_rate_hz: 1.0
-    sync: false                       # true: refine once per skeleton in its callback (as replay), timer idle
+    sync: false                       # true: the full work on every skeleton, no budget (as replay)
+    budget_ms: 0.0                    # per-skeleton budget for IK + refinement; 0 = budget_fraction x the interval
+    budget_fraction: 0.6              # automatic budget: this share of the measured skeleton interval
+    lookahead: false                  # roll /sim/state forward by its age + compute time before refining
     publish_target_markers: true      # /retarget/target_markers: the skeleton as retargeted, in world
     # camera_frame_id / camera_position / camera_quat_wxyz: default from scene_yaml

@@ -249,6 +249,11 @@ class Collector:
             n = sum(t0 <= t <= t1 for t in self.times)
         return n / (t1 - t0)
 
+    def received(self) -> list[tuple[float, Any]]:
+        """(monotonic receipt time, message) of everything so far."""
+        with self._cv:
+            return list(zip(self.times, self.msgs))
+
     def last(self) -> Any:
         with self._cv:
             return self.msgs[-1] if self.msgs else None
@@ -375,3 +380,84 @@ def publish_until_answered(publish: Callable[[], None], answers: Collector, stam
         except AssertionError:
             continue
     raise AssertionError(what)
+
+
+# --- rates as ratios: one output per input, measured in the same run --------------------------------------------
+
+
+def header_ns(msg: Any) -> int:
+    """A message's header stamp in ns."""
+    return msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+
+
+class Sent:
+    """What the test published, as (monotonic send time, header stamp) pairs (thread safe): the input side of
+    :func:`answers` when the probe is the source."""
+
+    def __init__(self) -> None:
+        self.items: list[tuple[float, int]] = []
+        self._lock = threading.Lock()
+
+    def publish(self, pub: Any, msg: Any) -> None:
+        with self._lock:
+            self.items.append((time.monotonic(), header_ns(msg)))
+        pub.publish(msg)
+
+    def since(self, t0: float) -> list[tuple[float, int]]:
+        with self._lock:
+            return [x for x in self.items if x[0] >= t0]
+
+
+def received_stamps(c: Collector) -> list[tuple[float, int]]:
+    """(receipt time, header stamp) of a collector's messages: the input side of :func:`answers` when another
+    node is the source and the probe listens to it."""
+    return [(t, header_ns(m)) for t, m in c.received()]
+
+
+def answers(
+    outputs: Collector,
+    inputs: Sequence[tuple[float, int]],
+    t0: float,
+    t1: float,
+    settle: float = 10.0,
+) -> tuple[int, int, list[int]]:
+    """How a stream follows its input over the window [t0, t1], by header stamp, with no clock constant: the
+    inputs of the window, those of them some output carries the stamp of, and the stamps of every output received
+    from t0 on (repeats kept, arrival order).
+
+    Waits (at most ``settle`` s, not an assertion) until an output stamped at or after the window's last input
+    arrived, so that the window's answers still in flight are counted. Outputs whose stamp is not an input's are
+    kept in the list too (the caller checks them against ``inputs``)."""
+    window = [s for t, s in inputs if t0 <= t <= t1]
+    if not window:
+        return 0, 0, []
+    last = max(window)
+    deadline = time.monotonic() + settle
+    while time.monotonic() < deadline and not any(header_ns(m) >= last for m in outputs.since(t0)):
+        time.sleep(0.05)
+    stamps = [header_ns(m) for m in outputs.since(t0)]
+    got = set(stamps)
+    return len(window), sum(s in got for s in window), stamps
+
+
+def assert_one_output_per_input(
+    outputs: Collector,
+    inputs: Callable[[], Sequence[tuple[float, int]]],
+    t0: float,
+    t1: float,
+    low: float = 0.7,
+    what: str = "actions per skeleton",
+) -> float:
+    """The output stream follows its input one to one over [t0, t1]: at least ``low`` of the window's inputs are
+    answered, no output repeats a stamp, and every output carries an input's stamp. ``inputs()`` gives the
+    (time, stamp) pairs so far (:meth:`Sent.since`, :func:`received_stamps`). Returns the answered share.
+    (A share, not a rate: it holds on a machine of any speed that keeps up with the input at all.)"""
+    n_in, n_ans, stamps = answers(outputs, inputs(), t0, t1)
+    every = {s for _, s in inputs()}
+    assert n_in >= 3, f"{what}: only {n_in} inputs in the {t1 - t0:.1f} s window"
+    share = n_ans / n_in
+    assert share >= low, f"{what}: {n_ans} of {n_in} inputs answered ({share:.2f} < {low})"
+    assert len(stamps) == len(set(stamps)), f"{what}: a stamp answered twice ({len(stamps) - len(set(stamps))} repeats)"
+    stray = [s for s in stamps if s not in every]
+    assert not stray, f"{what}: {len(stray)} outputs stamped with no input's stamp, e.g. {stray[:3]}"
+    return share

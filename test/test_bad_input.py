@@ -35,7 +35,17 @@ from hand_retarget_ros.nodes import LATCHED_QOS
 from hand_retarget_ros.scene import SceneConfig
 from hand_retarget_ros.sim import Simulator
 from hand_retarget_ros.skeleton import CameraExtrinsics
-from ros_helpers import CONFIG, REPO, GraphProbe, NodeProcess, publish_until_answered, ros_env, write_params
+from ros_helpers import (
+    CONFIG,
+    REPO,
+    GraphProbe,
+    NodeProcess,
+    Sent,
+    assert_one_output_per_input,
+    publish_until_answered,
+    ros_env,
+    write_params,
+)
 
 HAND = "hands/mpl_right.yaml"
 FRAME = "camera_depth_optical_frame"
@@ -102,9 +112,7 @@ def world(tmp_path_factory, hand_frame):
         if a["ROS_DOMAIN_ID"] == b["ROS_DOMAIN_ID"]:
             a["ROS_DOMAIN_ID"] = str(int(b["ROS_DOMAIN_ID"]) % 100 + 1 + (a is env_s))
     hpe = NodeProcess(HPE, env_h, tmp / "hpe.log", write_params(tmp / "hpe.yaml", "hpe_node")).start()
-    rt = NodeProcess(
-        RETARGET, env_r, tmp / "rt.log", write_params(tmp / "rt.yaml", "retarget_node", pso_rate_hz=20.0)
-    ).start()
+    rt = NodeProcess(RETARGET, env_r, tmp / "rt.log", write_params(tmp / "rt.yaml", "retarget_node")).start()
     sim = NodeProcess(SIM, env_s, tmp / "sim.log", write_params(tmp / "sim.yaml", "sim_node")).start()
     rec_params = write_params(tmp / "rec.yaml", "recorder_node", output_dir=str(tmp / "bags"))
     rec = NodeProcess(RECORDER, env_s, tmp / "rec.log", rec_params).start()
@@ -173,7 +181,7 @@ def refused(probe: GraphProbe, node: str, why: str, **param) -> None:
     assert not res[0].successful and why in res[0].reason, (param, res[0].reason)
 
 
-def diag_of(collector, name: str, since: float, predicate=lambda s: True, timeout: float = 6.0):
+def diag_of(collector, name: str, since: float, predicate=lambda s: True, timeout: float = 15.0):
     msg = collector.wait_for(
         1,
         timeout=timeout,
@@ -185,6 +193,14 @@ def diag_of(collector, name: str, since: float, predicate=lambda s: True, timeou
 
 def values(st) -> dict[str, str]:
     return {kv.key: kv.value for kv in st.values}
+
+
+def rate_over(collector, seconds: float, settle: float = 0.5) -> float:
+    """Messages per second received over ``seconds``, after ``settle`` s for a change to apply."""
+    time.sleep(settle)
+    t0 = time.monotonic()
+    time.sleep(seconds)
+    return collector.rate(t0, time.monotonic())
 
 
 # --- hpe_node: images and camera_info ------------------------------------------------------------
@@ -285,12 +301,12 @@ def test_hpe_node_runtime_parameters(world) -> None:
     time.sleep(0.3)
     assert not [a for a in w.markers.msgs if rc.stamp_to_ns(a.markers[0].header.stamp) == t + 1]
     assert w.ph.set_parameters("hpe_node", publish_markers=True, marker_radius=0.007)[0].successful
+    # diagnostics_rate_hz: two settings in this run, compared (10 Hz vs 2.5 Hz: 4x)
     assert w.ph.set_parameters("hpe_node", diagnostics_rate_hz=10.0)[0].successful
-    time.sleep(0.5)
-    t0 = time.monotonic()
-    time.sleep(2.0)
-    rate = w.hpe_diag.rate(t0, time.monotonic())
-    assert 6 <= rate <= 12, rate
+    fast = rate_over(w.hpe_diag, 2.5)
+    assert w.ph.set_parameters("hpe_node", diagnostics_rate_hz=2.5)[0].successful
+    slow = rate_over(w.hpe_diag, 2.5)
+    assert slow > 0 and 2.0 <= fast / slow <= 6.0, (fast, slow)
     assert w.ph.set_parameters("hpe_node", diagnostics_rate_hz=1.0)[0].successful
     assert w.hpe.alive
 
@@ -396,9 +412,11 @@ def test_retarget_node_bad_and_stale_sim_state(world) -> None:
 def test_retarget_node_runtime_parameters(world) -> None:
     w = world
     for param, why in (
-        ({"pso_rate_hz": 1e-12}, "pso_rate_hz out of range"),
-        ({"pso_rate_hz": math.inf}, "pso_rate_hz out of range"),
-        ({"pso_rate_hz": math.nan}, "pso_rate_hz out of range"),
+        ({"budget_ms": -1.0}, "budget_ms out of range"),
+        ({"budget_ms": math.inf}, "budget_ms out of range"),
+        ({"budget_ms": math.nan}, "budget_ms out of range"),
+        ({"budget_fraction": 0.0}, "budget_fraction out of range"),
+        ({"budget_fraction": math.nan}, "budget_fraction out of range"),
         ({"diagnostics_rate_hz": 1e6}, "diagnostics_rate_hz out of range"),
         ({"swarm": 10**6}, "swarm out of range"),
         ({"horizon": -1.0}, "horizon out of range"),
@@ -407,20 +425,28 @@ def test_retarget_node_runtime_parameters(world) -> None:
         ({"scene_yaml": "other.yaml"}, "read-only"),
     ):
         refused(w.pr, "retarget_node", why, **param)
-    # effects: the PSO rate, the method, the diagnostics rate, the camera transform
-    stream = w.pr.timer(1 / 30, lambda: w.skel_pub.publish(_skeleton(w, _now(w.pr))))
+    # effects: the budget, the method, the diagnostics rate, the camera transform
+    sent = Sent()
+    stream = w.pr.timer(1 / 30, lambda: sent.publish(w.skel_pub, _skeleton(w, _now(w.pr))))
     try:
-        assert w.pr.set_parameters("retarget_node", pso_rate_hz=8.0)[0].successful
-        time.sleep(0.5)
+        # a fixed budget applies (the diagnostics report it) and the actions still answer every skeleton
+        assert w.pr.set_parameters("retarget_node", budget_ms=8.0)[0].successful
+        v = values(
+            diag_of(
+                w.rt_diag, "retarget_node", time.monotonic(), lambda s: float(values(s).get("budget_ms", "nan")) == 8.0
+            )
+        )
+        assert float(v["budget_used"]) >= 0 and v["cut"], v
         t0 = time.monotonic()
         time.sleep(1.5)
-        assert 4 <= w.actions.rate(t0, time.monotonic()) <= 11
-        assert w.pr.set_parameters("retarget_node", method="ik", diagnostics_rate_hz=5.0)[0].successful
-        time.sleep(0.5)
-        t0 = time.monotonic()
-        time.sleep(2.0)
-        assert 3 <= w.rt_diag.rate(t0, time.monotonic()) <= 6.5
+        assert_one_output_per_input(w.actions, lambda: sent.since(0), t0, time.monotonic())
+        # diagnostics_rate_hz: two settings in this run, compared (8 Hz vs 2 Hz: 4x); the method applies
+        assert w.pr.set_parameters("retarget_node", method="ik", diagnostics_rate_hz=8.0)[0].successful
+        fast = rate_over(w.rt_diag, 2.5)
         assert values(w.rt_diag.last().status[0])["method"] == "ik"
+        assert w.pr.set_parameters("retarget_node", diagnostics_rate_hz=2.0)[0].successful
+        slow = rate_over(w.rt_diag, 2.5)
+        assert slow > 0 and 2.0 <= fast / slow <= 6.0, (fast, slow)
     finally:
         stream.cancel()
     base = np.asarray(_actions_for(w, _now(w.pr)).position)  # world-frame skeleton: the camera does not apply
@@ -442,7 +468,7 @@ def test_retarget_node_runtime_parameters(world) -> None:
     moved = base_x(0.1) - base_x(0.0)
     assert abs(moved - 0.1) < 0.02, moved  # base_x follows the camera's shift
     assert np.isfinite(base).all()
-    w.pr.set_parameters("retarget_node", camera_position=list(pos), method="hybrid", pso_rate_hz=20.0)
+    w.pr.set_parameters("retarget_node", camera_position=list(pos), method="hybrid", budget_ms=0.0)
     w.pr.set_parameters("retarget_node", diagnostics_rate_hz=1.0)
     assert w.rt.alive
 
@@ -536,7 +562,7 @@ def test_bad_startup_values_and_files(tmp_path: Path) -> None:
     no_mjcf = _hand(t, "hnomjcf", "mjcf: ", "# mjcf: ")
     hand_py = _hand(t, "hpy", "name: mpl_right", "name: !!python/object/apply:os.getpid []")
     cases = [
-        (RETARGET, "retarget_node", {"pso_rate_hz": 1e-12}, "pso_rate_hz out of range"),
+        (RETARGET, "retarget_node", {"budget_ms": -1.0}, "budget_ms out of range"),
         (RETARGET, "retarget_node", {"scene_yaml": py_tag}, "could not determine a constructor"),
         (RETARGET, "retarget_node", {"scene_yaml": no_cam_pos}, "camera.position: position is required"),
         (SIM, "sim_node", {"publish_rate_hz": 1e9}, "publish_rate_hz out of range"),

@@ -49,11 +49,11 @@ def test_synthetic_source_publishes_depth_info_and_ground_truth(tmp_path: Path) 
         init = probe.collect("/object/initial_pose", PoseStamped, LATCHED_QOS)
         with NodeProcess(NODE, env, tmp_path / "cam.log", params) as node:
             imgs.wait_for(6, timeout=45)
-            node.wait_for_output("synthetic operator seed 2", timeout=1)
+            node.wait_for_output("synthetic operator seed 2", timeout=10)
             assert node.alive
         log = node.output()
     assert "Traceback" not in log
-    pose = init.wait_for(1, timeout=1)
+    pose = init.wait_for(1, timeout=10)
     assert pose.header.frame_id == "world" and abs(pose.pose.position.z - 0.035) < 1e-6
     info_by_stamp = {_stamp(m): m for m in infos.msgs}
     gt_by_stamp = {_stamp(m): m for m in gts.msgs}
@@ -112,7 +112,7 @@ def test_file_source_skips_bad_frames(tmp_path: Path) -> None:
         node = NodeProcess(NODE, env, tmp_path / "cam.log", params).start()
         rc_ = node.wait(20)
         node.stop()
-        wait_until(lambda: len(imgs) >= 3, 2, "3 good frames")
+        wait_until(lambda: len(imgs) >= 3, 10, "3 good frames")
     log = node.output()
     assert rc_ == 0 and "Traceback" not in log, log
     for reason in (

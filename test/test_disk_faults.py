@@ -199,7 +199,8 @@ def test_recorder_node_survives_a_full_disk(tmp_path: Path, disk: Path) -> None:
             wait_until(lambda: pose.get_subscription_count() or not rec.alive, 20, "the recorder to subscribe")
             timer = probe.timer(0.01, tick)
             wait_until(lambda: (recorder_status(diag) or {}).get("recording") == "true", 20, "recording")
-            time.sleep(1.0)
+            s0 = seq[0]  # a count of poses sent, not a duration: the bag holds >= 50 of them on a machine of any speed
+            wait_until(lambda: seq[0] - s0 >= 100, 60, "100 poses sent while recording")
             filler = fill(disk)
             st = wait_until(
                 lambda: (s := recorder_status(diag)) and s.get("disk_fault") and s, 20, "the fault in /diagnostics"
@@ -218,7 +219,8 @@ def test_recorder_node_survives_a_full_disk(tmp_path: Path, disk: Path) -> None:
                 20,
                 "recording again once space returns",
             )
-            time.sleep(1.0)
+            s0 = seq[0]
+            wait_until(lambda: seq[0] - s0 >= 100, 60, "100 poses sent while recording again")
             fill(disk)
             wait_until(lambda: (recorder_status(diag) or {}).get("cut_short") == "2", 20, "the second fault")
             r = probe.call(Trigger, "/recorder/stop", Trigger.Request())

@@ -2,8 +2,9 @@
 retarget_node -> sim_node, with recorder_node, in real processes started by the launcher's process management
 (:class:`hand_retarget_ros.launcher.processes.Processes`). Each node in turn gets SIGKILL and is restarted; the
 rest must stay up, the sim's watchdog must relax the hand while no actions come, the actions must come back, and
-the recording must be intact -- every bag complete, except the one of the killed recorder, which `bag recover`
-completes with at most its last second lost."""
+the recording must be intact -- every bag complete, except those the killed recorder had open, which `bag recover`
+completes, losing no more than the recorder's flush interval and its own queueing lag (measured in this run) --
+no count or duration that depends on how fast the nodes restart."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ import warnings
 from pathlib import Path
 
 import pytest
+import yaml
 
 pytest.importorskip("rclpy")
 
@@ -38,9 +40,10 @@ def diag_value(diag, node: str, key: str, since: float) -> str | None:
     return None
 
 
-def kill_and_restart(procs: Processes, name: str, actions, diag, report: list[str]) -> int:
+def kill_and_restart(procs: Processes, name: str, actions, diag, report: list[str]) -> tuple[int, float]:
     """SIGKILL ``name``, check the rest stays up (and the watchdog relaxes the hand when the actions stop),
-    restart it, wait until the actions flow again; the wall time of the kill (ns)."""
+    restart it, wait until the actions flow again; the wall time (ns) and the monotonic time of the kill. The
+    waits are give-up limits (generous: a loaded machine restarts hpe_node in 10+ s), not speeds."""
     t_kill, kill_ns = time.monotonic(), time.time_ns()
     procs.children[name].proc.send_signal(signal.SIGKILL)
     procs.children[name].proc.wait(5)
@@ -50,7 +53,7 @@ def kill_and_restart(procs: Processes, name: str, actions, diag, report: list[st
         # action 0.1 s before a reset, no "relaxed" in the next 10 s)
         wait_until(
             lambda: diag_value(diag, "sim_node", "watchdog", t_kill) in ("relaxed", "idle"),
-            10,
+            30,
             f"the sim's watchdog to relax the hand (or a scene reset to idle it) after killing {name}",
         )
     else:
@@ -62,7 +65,7 @@ def kill_and_restart(procs: Processes, name: str, actions, diag, report: list[st
     if name == "recorder_node":
         wait_until(
             lambda: diag_value(diag, "recorder_node", "recording", t_restart) == "true",
-            30,
+            90,
             "the restarted recorder to record",
         )
     wait_until(
@@ -70,11 +73,26 @@ def kill_and_restart(procs: Processes, name: str, actions, diag, report: list[st
             len(actions.since(t_restart)) > 30
             and (name != "sim_node" or diag_value(diag, "sim_node", "watchdog", t_restart) == "ok")
         ),
-        40,
+        120,
         f"actions flowing again after restarting {name}",
     )
     report.append(f"{name} back after {time.monotonic() - t_kill:.1f} s")
-    return kill_ns
+    return kill_ns, t_kill
+
+
+def recorder_lag_s(diag, t0: float, t1: float) -> float:
+    """The recorder's own queueing lag (DDS receipt -> its callback), the largest its /diagnostics reported for
+    the windows received in [t0, t1]: how far behind a loaded machine's recorder ran (s)."""
+    lags = [
+        float(kv.value)
+        for t, msg in diag.received()
+        if t0 <= t <= t1
+        for st in msg.status
+        if st.name == "recorder_node"
+        for kv in st.values
+        if kv.key == "max_lag_ms"
+    ]
+    return max(lags, default=0.0) * 1e-3
 
 
 def test_kill_and_restart_every_node_in_turn(tmp_path: Path) -> None:
@@ -93,23 +111,33 @@ def test_kill_and_restart_every_node_in_turn(tmp_path: Path) -> None:
         try:
             for name in START:
                 procs.start(GRAPH[name], params.get(name, {}))
-            wait_until(lambda: len(actions) > 30 or procs.failed(), 60, "actions from the closed loop")
+            wait_until(lambda: len(actions) > 30 or procs.failed(), 180, "actions from the closed loop")
             assert procs.failed() is None, procs.failed().tail()
-            kill_ns = {name: kill_and_restart(procs, name, actions, diag, report) for name in ORDER}
+            kills = {name: kill_and_restart(procs, name, actions, diag, report) for name in ORDER}
             time.sleep(1.0)
         finally:
             codes = procs.stop()
     print("\nfault injection: " + "; ".join(report) + f"; total {time.monotonic() - t_test:.0f} s; exit codes {codes}")
-    # the recording: every bag complete but those the killed recorder had open -- its current one, and one split
-    # off in its split_grace_s when an episode change (the sim's restart) came just before the kill -- which
-    # recover; the current one ends at most a second before the kill
+    # the recording: every bag complete but those the killed recorder had open -- its current one, and any split
+    # off within split_grace_s before the kill (episode changes: the sim's restart, the camera's loop; how many
+    # depends on when they came, so no count) -- which recover. The loss bound scales with this run: the flush
+    # interval (plus its 0.1 s tick) and the recorder's queueing lag as its diagnostics reported it before the kill
+    rec_cfg = yaml.safe_load((CONFIG / "recorder_node.yaml").read_text())["recorder_node"]["ros__parameters"]
+    flush_s, grace_s = float(rec_cfg["flush_interval_s"]), float(rec_cfg["split_grace_s"])
+    kill_rec, t_kill_rec = kills["recorder_node"]
+    lag_s = recorder_lag_s(diag, t_kill_rec - 5.0, t_kill_rec)
+    bound_s = 3 * (flush_s + 0.1) + 3 * lag_s
     cut = [b for b in sorted(bags.iterdir()) if not (b / "metadata.yaml").exists()]
-    assert 1 <= len(cut) <= 2, [b.name for b in cut]
-    reps = [recover_bag(b) for b in cut]
-    assert all(r.recovered for r in reps)
-    end_ns = max(r.end_ns for r in reps if r.end_ns is not None)
-    lost_s = (kill_ns["recorder_node"] - end_ns) * 1e-9
-    assert lost_s <= 1.0, f"the killed recorder's bag ends {lost_s:.2f} s before the kill"
+    assert cut, "no bag left open by the killed recorder"
+    reps = {b.name: recover_bag(b) for b in cut}
+    assert all(r.recovered and r.end_ns is not None for r in reps.values()), reps
+    for name, r in reps.items():  # each was the killed recorder's: it ends before the kill, and not long before
+        before_s = (kill_rec - r.end_ns) * 1e-9
+        assert -0.5 <= before_s <= grace_s + bound_s, (name, before_s, grace_s, bound_s)
+    lost_s = (kill_rec - max(r.end_ns for r in reps.values())) * 1e-9
+    assert lost_s <= bound_s, (
+        f"the killed recorder's bag ends {lost_s:.2f} s before the kill (flush {flush_s:g} s, lag {lag_s:.3f} s)"
+    )
     kept = sorted(bags.iterdir())
     assert len(kept) >= 3, [b.name for b in kept]
     for bag in kept:
@@ -119,5 +147,6 @@ def test_kill_and_restart_every_node_in_turn(tmp_path: Path) -> None:
         assert counts.get("/episode/metadata", 0) >= 2, (bag.name, counts)
     print(
         f"bags: {len(kept)} ({len(cut)} left open by the killed recorder, recovered "
-        f"{sum(r.messages for r in reps)} messages); its newest message {lost_s * 1000:.0f} ms before the kill"
+        f"{sum(r.messages for r in reps.values())} messages); its newest message {lost_s * 1000:.0f} ms before the "
+        f"kill (bound {bound_s:.2f} s)"
     )

@@ -17,6 +17,7 @@ import pytest
 pytest.importorskip("rclpy")
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from geometry_msgs.msg import PoseArray  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
@@ -54,6 +55,7 @@ def test_graph_runs_namespaced_on_sim_time(tmp_path: Path) -> None:
     topics: set[str] = set()
     with GraphProbe(env) as probe:
         actions = probe.collect("/left/hand_model/actions", JointState, 50)
+        skeletons = probe.collect("/left/hand_pose/skeleton", PoseArray, 50)
         clock = probe.collect("/clock", Clock, 50)
         diag = probe.collect("/diagnostics", DiagnosticArray, 50)
         root_actions = probe.collect("/hand_model/actions", JointState, 50)
@@ -75,7 +77,7 @@ def test_graph_runs_namespaced_on_sim_time(tmp_path: Path) -> None:
         while proc.poll() is None:  # the topics of the running graph, as any node of the domain sees them
             topics |= {name for name, _ in probe.node.get_topic_names_and_types()}
             time.sleep(0.5)
-        rc, out, summary = finish(proc, 150)
+        rc, out, summary = finish(proc, 240)
     assert rc == 0 and summary["error"] is None, out
     # the probe's own subscription of the root name is the only thing there: nothing is published on it
     ours = topics - GLOBAL_TOPICS - {"/hand_model/actions"}
@@ -88,10 +90,17 @@ def test_graph_runs_namespaced_on_sim_time(tmp_path: Path) -> None:
     if importlib.util.find_spec("tf2_msgs") is not None:  # live /tf only where tf2_msgs is installed
         assert "/tf" in topics and "/left/tf" not in topics
 
-    # sim time: /clock advances with the simulation, actions flow, and the sim-time nodes stamp with it
-    assert len(actions) > 100, out
+    # sim time: /clock advances with the simulation (sim_node steps in real time: about as much simulated time as
+    # the probe saw pass while it listened), actions flow -- one per skeleton --, and the sim-time nodes stamp with it
+    assert len(skeletons) > 30 and 0.7 * len(skeletons) <= len(actions) <= len(skeletons) + 5, (
+        len(actions),
+        len(skeletons),
+        out,
+    )
     sim_s = [c.clock.sec + c.clock.nanosec * 1e-9 for c in clock.msgs]
-    assert len(sim_s) > 100 and np.all(np.diff(sim_s) >= 0) and sim_s[-1] - sim_s[0] > 3.0, sim_s[::50]
+    wall_s = clock.times[-1] - clock.times[0] if len(clock.times) > 1 else 0.0
+    assert len(sim_s) > 30 and np.all(np.diff(sim_s) >= 0), sim_s[::50]
+    assert 0.5 * wall_s <= sim_s[-1] - sim_s[0] <= 1.1 * wall_s + 0.1, (sim_s[-1] - sim_s[0], wall_s)
     stamps = {st.name: msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9 for msg in diag.msgs for st in msg.status}
     wall = time.time()
     for node in ("retarget_node", "recorder_node"):  # on use_sim_time: the simulated time, seconds since start
@@ -109,7 +118,7 @@ def test_graph_runs_namespaced_on_sim_time(tmp_path: Path) -> None:
     # operator lifts depends on the PSO keeping up, i.e. on the machine's load: not asserted here)
     m = stop["metrics"]
     assert 0 <= len(rb["/hand_model/contact_distances"]) - m["frames"] - m["unscored_tail_frames"] <= 2, m
-    assert m["frames"] > 100 and m["interest_frames"] > 0, m
+    assert m["frames"] >= 0.8 * len(rb["/hand_model/contact_distances"]) > 0 and m["interest_frames"] > 0, m
     assert summary["recorded"][0]["live"]["lifting_ratio"] == stop["metrics"]["lifting_ratio"]
     assert len(read_skeleton_bag(bag).frames) == len(rb["/hand_pose/skeleton"])
     hand = HandModel("hands/mpl_right.yaml", SceneConfig())

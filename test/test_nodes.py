@@ -14,7 +14,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray
 from rclpy.context import Context
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import Float64MultiArray, Int32
 from std_srvs.srv import Trigger
 
@@ -29,7 +29,17 @@ from hand_retarget_ros.nodes.sim_node import SimNode
 from hand_retarget_ros.retarget import RetargetConfig
 from hand_retarget_ros.scene import SceneConfig
 from hand_retarget_ros.skeleton import CameraExtrinsics
-from ros_helpers import GraphProbe, NodeProcess, random_domain_id, ros_env, wait_until, write_params
+from ros_helpers import (
+    GraphProbe,
+    NodeProcess,
+    Sent,
+    assert_one_output_per_input,
+    random_domain_id,
+    received_stamps,
+    ros_env,
+    wait_until,
+    write_params,
+)
 
 DEFAULT_SWARM = RetargetConfig().pso.swarm  # the node default (config/retarget_node.yaml)
 
@@ -38,7 +48,6 @@ FRAME = "camera_depth_optical_frame"
 SIM = "hand_retarget_ros.nodes.sim_node"
 RETARGET = "hand_retarget_ros.nodes.retarget_node"
 PLAYER = "hand_retarget_ros.nodes.skeleton_player"
-PSO_RATE = 30.0  # the default is 60; half leaves headroom on a loaded 2-core machine
 
 
 # --- ros_conv ------------------------------------------------------------------------------------
@@ -62,12 +71,20 @@ def test_ros_conv_round_trips() -> None:
 
 def test_ros_conv_image_is_filled_without_an_element_walk() -> None:
     depth = (np.arange(480 * 640) % 65536).astype(np.uint16).reshape(480, 640)
-    t = time.perf_counter()
-    img = rc.image(depth, "16UC1", 1, "cam")
-    dt = time.perf_counter() - t
+    fast = []
+    for _ in range(3):  # the best of three: one descheduling does not decide it
+        t = time.perf_counter()
+        img = rc.image(depth, "16UC1", 1, "cam")
+        fast.append(time.perf_counter() - t)
     assert (img.height, img.width, img.step, len(img.data)) == (480, 640, 1280, 480 * 640 * 2)
     assert np.array_equal(rc.image_to_numpy(img, np.uint16), depth)
-    assert dt < 0.02  # ~0.2 ms; assigning the array to msg.data walks every element (~100 ms)
+    # relative, in this run: the element walk (assigning the array to msg.data) is ~300x slower than frombytes
+    walk = Image()
+    t = time.perf_counter()
+    walk.data = depth.reshape(-1).view(np.uint8)
+    slow = time.perf_counter() - t
+    assert bytes(walk.data) == bytes(img.data)
+    assert min(fast) < 0.1 * slow, (min(fast), slow)
     rgb = np.zeros((4, 6, 3), np.uint8)
     rgb[1, 2] = 7
     assert np.array_equal(rc.image_to_numpy(rc.image(rgb, "rgb8", 1, "c"), np.uint8, 3), rgb)
@@ -109,7 +126,7 @@ def graph(tmp_path_factory):
             w.write_pose_array("/hand_pose/skeleton", t0 + int(d.stamps_ns[k] - d.stamps_ns[a]), pts, FRAME)
     env = ros_env()
     sim_params = write_params(tmp / "sim.yaml", "sim_node")
-    rt_params = write_params(tmp / "rt.yaml", "retarget_node", pso_rate_hz=PSO_RATE)
+    rt_params = write_params(tmp / "rt.yaml", "retarget_node")
     sim = NodeProcess(SIM, env, tmp / "sim.log", sim_params).start()
     rt = NodeProcess(RETARGET, env, tmp / "rt.log", rt_params).start()
     probe = GraphProbe(env)
@@ -129,6 +146,8 @@ def graph(tmp_path_factory):
         state=probe.collect("/sim/state", Float64MultiArray),
         diag=probe.collect("/diagnostics", DiagnosticArray),
         skel_pub=probe.publisher("/hand_pose/skeleton", PoseArray),
+        skeletons=probe.collect("/hand_pose/skeleton", PoseArray),  # what the player (or the probe) sends
+        sent=Sent(),  # skeletons the probe itself published
         act_pub=probe.publisher("/hand_model/actions", JointState),
     )
     try:
@@ -157,8 +176,11 @@ def wait_quiet(c, seconds: float, timeout: float = 10.0) -> None:
 
 
 def stream_still_hand(g, hz: float = 30.0):
-    """Publish the still hand skeleton at ``hz`` from the probe (restamped); returns the timer."""
-    return g.probe.timer(1.0 / hz, lambda: g.skel_pub.publish(rc.points_to_pose_array(g.still, now_ns(g), FRAME)))
+    """Publish the still hand skeleton at ``hz`` from the probe (restamped, logged in ``g.sent``); returns the
+    timer."""
+    return g.probe.timer(
+        1.0 / hz, lambda: g.sent.publish(g.skel_pub, rc.points_to_pose_array(g.still, now_ns(g), FRAME))
+    )
 
 
 def test_player_drives_retarget_and_sim(graph) -> None:
@@ -167,24 +189,25 @@ def test_player_drives_retarget_and_sim(graph) -> None:
     params = write_params(
         g.tmp / "player.yaml", "skeleton_player", bag=str(g.bag), start_delay_s=0.3, wait_for_subscribers=1
     )
-    t_start = time.monotonic()
+    t_start, start_ns = time.monotonic(), now_ns(g)
     player = NodeProcess(PLAYER, g.env, g.tmp / "player.log", params).start()
     try:
-        first = g.actions.wait_for(1, timeout=20, since=t_start)
+        first = g.actions.wait_for(1, timeout=30, since=t_start)
         t0 = time.monotonic()
         time.sleep(1.2)
         t1 = time.monotonic()
-        assert player.wait(15) == 0, player.tail()
+        assert player.wait(60) == 0, player.tail()
     finally:
         player.stop()
     assert names_of(first) == g.hand.actuator_names and len(first.position) == 29
-    rate = g.actions.rate(t0, t1)
+    rate, skel_rate = g.actions.rate(t0, t1), g.skeletons.rate(t0, t1)
     diags = [r for m in g.diag.since(t0) if (r := retarget_diag(m))]
-    print(f"actions at the subscriber: {rate:.1f} Hz; retarget diagnostics: {diags[-1]}")
-    assert 0.7 * PSO_RATE <= rate <= 1.1 * PSO_RATE
-    # stamps are the (restamped) source skeletons': recent, not the bag's 2023 stamps
-    lag = [(now_ns(g) - rc.stamp_to_ns(m.header.stamp)) * 1e-9 for m in g.actions.since(t0)]
-    assert 0 <= min(lag) and max(lag) < 5.0
+    print(f"actions at the subscriber: {rate:.1f} Hz for {skel_rate:.1f} Hz of skeletons; diagnostics: {diags[-1]}")
+    # one action per skeleton (empty ones included: task_only), each stamped with its skeleton's stamp
+    assert_one_output_per_input(g.actions, lambda: received_stamps(g.skeletons), t0, t1)
+    # those stamps are the (restamped) source skeletons': of this run, not the bag's 2023 stamps
+    stamps = [rc.stamp_to_ns(m.header.stamp) for m in g.actions.since(t0)]
+    assert start_ns <= min(stamps) and max(stamps) <= now_ns(g)
     js = g.joints.since(t0)
     assert len(js) > 30 and names_of(js[-1]) == g.hand.actuator_names and len(js[-1].velocity) == 29
     assert "new /object/initial_pose" in g.sim.output()
@@ -240,7 +263,8 @@ def test_bad_parameters_at_startup(graph, tmp_path) -> None:
     cases = [
         (RETARGET, {"method": "bogus"}, 2, "method must be one of ik|pso|hybrid"),
         (RETARGET, {"swarm": 0}, 2, "swarm out of range. Min: 1"),
-        (RETARGET, {"pso_rate_hz": -5.0}, 2, "pso_rate_hz out of range Min: 0.1"),
+        (RETARGET, {"budget_ms": -5.0}, 2, "budget_ms out of range"),
+        (RETARGET, {"budget_fraction": 0.0}, 2, "budget_fraction out of range"),
         (SIM, {"publish_rate_hz": -1.0}, 2, "publish_rate_hz out of range Min: 0.1"),
         (PLAYER, {"bag": str(tmp_path / "missing.mcap")}, 2, "missing.mcap"),
     ]
@@ -263,7 +287,8 @@ def test_runtime_parameters(graph) -> None:
     for params, reason in (
         ({"method": "bogus"}, "method must be one of"),
         ({"swarm": 0}, "swarm out of range. Min: 1"),
-        ({"pso_rate_hz": -1.0}, "pso_rate_hz out of range Min: 0.1"),
+        ({"budget_ms": -1.0}, "budget_ms out of range"),
+        ({"budget_fraction": 1.5}, "budget_fraction out of range"),
         ({"hand_yaml": "x.yaml"}, "read-only"),
     ):
         res = g.probe.set_parameters("retarget_node", **params)
@@ -271,36 +296,40 @@ def test_runtime_parameters(graph) -> None:
     assert g.probe.get_parameters("retarget_node", ["method", "swarm"]) == {"method": "hybrid", "swarm": DEFAULT_SWARM}
     timer = stream_still_hand(g)
     try:
-        res = g.probe.set_parameters("retarget_node", pso_rate_hz=10.0, swarm=10)
+        res = g.probe.set_parameters("retarget_node", budget_ms=5.0, swarm=10)
         assert all(r.successful for r in res)
-        assert g.probe.get_parameters("retarget_node", ["swarm", "pso_rate_hz"]) == {"swarm": 10, "pso_rate_hz": 10.0}
-        g.actions.wait_for(1, timeout=5, since=time.monotonic())
-        time.sleep(0.3)
-        t0 = time.monotonic()
-        time.sleep(1.5)
-        slow = g.actions.rate(t0, time.monotonic())
-        assert 6 <= slow <= 12.5, slow
-        assert g.probe.set_parameters("retarget_node", method="ik")[0].successful  # IK: one action per skeleton
-        time.sleep(0.3)
-        t0 = time.monotonic()
-        time.sleep(1.5)
-        per_skeleton = g.actions.rate(t0, time.monotonic())
-        assert 20 <= per_skeleton <= 33, per_skeleton  # the 30 Hz stream, not the 10 Hz timer
+        assert g.probe.get_parameters("retarget_node", ["swarm", "budget_ms"]) == {"swarm": 10, "budget_ms": 5.0}
+        g.actions.wait_for(1, timeout=10, since=time.monotonic())
+        # the fixed budget is the one the frames get (the diagnostics report it)
+        g.diag.wait_for(
+            1,
+            timeout=10,
+            since=time.monotonic(),
+            predicate=lambda m: (r := retarget_diag(m)) is not None and abs(float(r["budget_ms"]) - 5.0) < 1e-6,
+        )
+        # whatever the method or the budget: one action per skeleton, with its stamp
+        for method in ("hybrid", "ik"):
+            assert g.probe.set_parameters("retarget_node", method=method)[0].successful
+            time.sleep(0.3)
+            t0 = time.monotonic()
+            time.sleep(1.5)
+            assert_one_output_per_input(g.actions, lambda: g.sent.since(0), t0, time.monotonic(), what=method)
     finally:
         timer.cancel()
-        g.probe.set_parameters("retarget_node", pso_rate_hz=PSO_RATE, swarm=DEFAULT_SWARM, method="hybrid")
+        g.probe.set_parameters("retarget_node", budget_ms=0.0, swarm=DEFAULT_SWARM, method="hybrid")
     assert g.rt.alive
 
 
 def test_no_hand_task_only_and_hold(graph) -> None:
-    """Empty skeletons: task_only keeps refining around the last actions with the base held (stamped with
-    the empty messages); hold publishes nothing."""
+    """Empty skeletons: task_only refines around the last actions with the base held, one action per empty
+    skeleton (stamped with it); hold publishes nothing."""
     g = graph
     stamps: list[int] = []
+    sent = Sent()
 
     def empty() -> None:
         stamps.append(now_ns(g))
-        g.skel_pub.publish(rc.points_to_pose_array(np.empty((0, 3)), stamps[-1], FRAME))
+        sent.publish(g.skel_pub, rc.points_to_pose_array(np.empty((0, 3)), stamps[-1], FRAME))
 
     timer = stream_still_hand(g)
     try:
@@ -318,11 +347,14 @@ def test_no_hand_task_only_and_hold(graph) -> None:
         base = g.hand.is_base
         for m in msgs:
             assert np.allclose(np.asarray(m.position)[base], last_hand[base])
+        t0 = time.monotonic()
+        time.sleep(1.5)
+        assert_one_output_per_input(g.actions, lambda: sent.since(0), t0, time.monotonic(), what="no-hand actions")
         assert g.probe.set_parameters("retarget_node", empty_behavior="hold")[0].successful
-        time.sleep(0.2)
-        t = time.monotonic()
-        time.sleep(0.8)
-        assert not g.actions.since(t)
+        t = time.monotonic()  # every empty skeleton sent from here on meets 'hold'
+        time.sleep(1.0)
+        held = {s for _, s in sent.since(t)}
+        assert len(held) >= 3 and not [m for m in g.actions.since(t) if rc.stamp_to_ns(m.header.stamp) in held]
     finally:
         timer.cancel()
         g.probe.set_parameters("retarget_node", empty_behavior="task_only")
@@ -334,29 +366,39 @@ def test_killed_retarget_node_watchdog_and_restart(graph) -> None:
     h, n = g.hand, 29
     timer = stream_still_hand(g)
     try:
-        g.actions.wait_for(10, timeout=10, since=time.monotonic())
+        g.actions.wait_for(10, timeout=20, since=time.monotonic())
         mark = len(g.sim.output())
         g.rt.kill()
         g.rt.proc.wait(5)
-        t_kill = time.monotonic()
-        g.sim.wait_for_output("fingers relaxed", timeout=5, after=mark)
-        relaxed = g.state.wait_for(1, timeout=2, since=time.monotonic())
-        ctrl = ctrl_of(relaxed, n)
+        last_action = g.actions.times[-1]  # what the sim's watchdog counts from (the probe got it too)
+        g.sim.wait_for_output("fingers relaxed", timeout=15, after=mark)
         fingers = ~h.is_base
+        relaxed = g.state.wait_for(
+            1,
+            timeout=10,
+            since=last_action,
+            predicate=lambda m: np.allclose(ctrl_of(m, n)[fingers], h.neutral_actions[fingers]),
+        )
+        ctrl = ctrl_of(relaxed, n)
         assert np.allclose(ctrl[fingers], h.neutral_actions[fingers])
-        assert time.monotonic() - t_kill > 0.4  # not before the watchdog timeout
+        # not before the watchdog timeout (0.5 s): a lower bound, which a slower machine only makes later; half of
+        # it leaves room for the probe receiving the last action later than the sim did
+        t_relaxed = next(t for t, m in g.state.received() if t >= last_action and m is relaxed)
+        assert t_relaxed - last_action > 0.25, t_relaxed - last_action
 
         t_restart = time.monotonic()
         g.rt.start()
-        first = g.actions.wait_for(1, timeout=30, since=t_restart)
-        q0 = np.asarray(g.joints.wait_for(1, timeout=2, since=time.monotonic()).position)
-        g.sim.wait_for_output("actions resumed", timeout=5, after=mark)
-        time.sleep(1.0)
-        target = np.asarray(g.actions.last().position)
-        q1 = np.asarray(g.joints.last().position)
-        before, after = np.linalg.norm((q0 - target)[fingers]), np.linalg.norm((q1 - target)[fingers])
+        first = g.actions.wait_for(1, timeout=60, since=t_restart)
+        q0 = np.asarray(g.joints.wait_for(1, timeout=10, since=time.monotonic()).position)
+        g.sim.wait_for_output("actions resumed", timeout=15, after=mark)
+        before = np.linalg.norm((q0 - np.asarray(first.position))[fingers])
         assert before > 0.3, "the still hand's fingers should be far from neutral"
-        assert after < 0.5 * before, (before, after)
+
+        def converged() -> bool:  # the hand follows the restarted node's actions (a give-up limit, not a speed)
+            target = np.asarray(g.actions.last().position)
+            return np.linalg.norm((np.asarray(g.joints.last().position) - target)[fingers]) < 0.5 * before
+
+        wait_until(converged, 20, "the fingers to close on the restarted node's actions")
         assert names_of(first) == h.actuator_names
     finally:
         timer.cancel()

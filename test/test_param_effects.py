@@ -3,8 +3,10 @@ numeric parameter carries a range in its descriptor; the audit table in docs/liv
 
 One process per node with writable parameters (sim_node, retarget_node, hpe_node, policy_node), each in its own
 domain so that the test owns its inputs; the cases of a node share its process. The effects are read from the
-published output (action rates and stamps, joint trajectories, markers, fitness), the node's log, or the
-diagnostics (retarget_node reports the configuration its rebuilt optimiser holds).
+published output (actions and their stamps, joint trajectories, markers, fitness), the node's log, or the
+diagnostics (retarget_node reports the configuration its rebuilt optimiser holds). Rates are never compared with a
+constant: a stream that follows its input is checked one output per input (by stamp), and a rate parameter by two
+settings measured in the same run, as a ratio.
 """
 
 from __future__ import annotations
@@ -47,6 +49,8 @@ from ros_helpers import (
     REPO,
     GraphProbe,
     NodeProcess,
+    Sent,
+    assert_one_output_per_input,
     publish_until_answered,
     random_domain_id,
     ros_env,
@@ -73,7 +77,7 @@ def g(tmp_path_factory, hand_frame):
             RETARGET,
             env_r,
             tmp / "rt.log",
-            write_params(tmp / "rt.yaml", "retarget_node", pso_rate_hz=20.0, diagnostics_rate_hz=10.0),
+            write_params(tmp / "rt.yaml", "retarget_node", diagnostics_rate_hz=10.0),
         ),
         hpe=NodeProcess(HPE, env_h, tmp / "hpe.log", write_params(tmp / "hpe.yaml", "hpe_node")),
         pol=NodeProcess(POLICY, env_p, tmp / "pol.log", write_params(tmp / "pol.yaml", "policy_node")),
@@ -133,7 +137,7 @@ def set_ok(probe: GraphProbe, node: str, **params: Any) -> float:
     return time.monotonic()
 
 
-def diag(collector, name: str, since: float, predicate=lambda v: True, timeout: float = 8.0) -> dict[str, str]:
+def diag(collector, name: str, since: float, predicate=lambda v: True, timeout: float = 15.0) -> dict[str, str]:
     """Values of the first ``name`` diagnostics status received after ``since`` that satisfies ``predicate``
     (on its values, with the status message under ``"_message"``)."""
 
@@ -167,13 +171,24 @@ class Streams:
     """Skeletons (world frame, or empty = no hand) and /sim/state into retarget_node on probe timers."""
 
     def __init__(self, w, skeleton_hz: float = 10.0, state_hz: float = 30.0):
-        self.w, self.empty = w, False
+        self.w, self.empty, self.sent = w, False, Sent()
         self.skel = w.pr.timer(1.0 / skeleton_hz, self._skeleton)
         self.state = w.pr.timer(1.0 / state_hz, lambda: w.state_pub.publish(rc.float_array(w.state)))
 
     def _skeleton(self) -> None:
         pts = np.zeros((0, 3)) if self.empty else self.w.keypoints
-        self.w.skel_pub.publish(rc.points_to_pose_array(pts, _now(self.w.pr), "world"))
+        self.sent.publish(self.w.skel_pub, rc.points_to_pose_array(pts, _now(self.w.pr), "world"))
+
+    def interval_s(self) -> float:
+        """The median interval of the skeletons sent so far (s): the stream's rate as this run gives it."""
+        return float(np.median(np.diff([s for _, s in self.sent.since(0)]))) * 1e-9
+
+    def one_per_skeleton(self, what: str, seconds: float = 3.0, settle: float = 0.4) -> float:
+        """Over ``seconds`` (after ``settle``): one action per skeleton sent, with its stamp."""
+        time.sleep(settle)
+        t0 = time.monotonic()
+        time.sleep(seconds)
+        return assert_one_output_per_input(self.w.actions, lambda: self.sent.since(0), t0, time.monotonic(), what=what)
 
     def stop(self) -> None:
         self.skel.cancel()
@@ -215,7 +230,8 @@ def test_retarget_optimiser_parameters(g) -> None:
             diag(w.rt_diag, "retarget_node", since, lambda v, n=name, s=shown: v.get(n) == s)
         # back to a cheap kinematic PSO, then the behaviour:
         # evaluations = swarm x (iterations + 1) + 1 (+ up to 4 checked)
-        set_ok(w.pr, "retarget_node", method="hybrid", eval_mode="kinematic", hold=False, w_smooth=0.0)
+        # sync: the full work on every frame, whatever the machine's speed (no budget cuts the counts below)
+        set_ok(w.pr, "retarget_node", method="hybrid", eval_mode="kinematic", hold=False, w_smooth=0.0, sync=True)
         since = set_ok(w.pr, "retarget_node", verify_horizon=0.0) + 0.3
         v = diag(w.rt_diag, "retarget_node", since, lambda v: v["evaluations"] == "19")
         assert v["pso_iterations"] == "2" and v["gated"] == "False", v
@@ -238,46 +254,71 @@ def test_retarget_optimiser_parameters(g) -> None:
         diag(w.rt_diag, "retarget_node", since, lambda v: float(v["best_fitness"]) > 0.2)
     finally:
         streams.stop()
-        set_ok(w.pr, "retarget_node", w_pose=0.2, w_task=0.8, swarm=5, iterations=1, verify_horizon=0.0)
+        set_ok(w.pr, "retarget_node", w_pose=0.2, w_task=0.8, swarm=5, iterations=1, verify_horizon=0.0, sync=False)
     assert w.rt.alive and "Traceback" not in w.rt.output()
 
 
 def test_retarget_schedule_parameters(g) -> None:
-    """pso_rate_hz, sync, method ik, diagnostics_rate_hz, empty_behavior, skeleton_timeout_s, state_timeout_s."""
+    """budget_fraction, budget_ms, sync, method ik, diagnostics_rate_hz, empty_behavior, skeleton_timeout_s,
+    state_timeout_s. retarget_node answers every skeleton once, in its callback, whatever the method, the budget
+    or sync; the budget decides how much refinement fits, not how many actions come."""
     w = g
+    keep = w.pr.get_parameters("retarget_node", ["swarm", "iterations", "gating", "hold", "verify_horizon"])
     streams = Streams(w, skeleton_hz=5.0)
     try:
-        set_ok(w.pr, "retarget_node", pso_rate_hz=20.0)
-        assert 12 <= rate_over(w.actions, 1.5) <= 24
-        set_ok(w.pr, "retarget_node", pso_rate_hz=8.0)
-        assert 4 <= rate_over(w.actions, 1.5) <= 10
-        # sync: once per skeleton (5 Hz), each with its own stamp
-        t = set_ok(w.pr, "retarget_node", pso_rate_hz=20.0, sync=True)
-        assert 2.5 <= rate_over(w.actions, 1.5) <= 6.5
-        stamps = [rc.stamp_to_ns(m.header.stamp) for m in w.actions.since(t + 0.4)]
-        assert len(set(stamps)) == len(stamps), stamps
-        set_ok(w.pr, "retarget_node", sync=False, method="ik")  # IK publishes in the skeleton callback only
-        assert 2.5 <= rate_over(w.actions, 1.5) <= 6.5
-        set_ok(w.pr, "retarget_node", method="hybrid", diagnostics_rate_hz=4.0)
-        assert 2 <= rate_over(w.rt_diag, 2.0) <= 5
+        # the automatic budget: budget_fraction x the measured skeleton interval (two fractions, compared)
+        set_ok(w.pr, "retarget_node", method="hybrid", budget_ms=0.0, budget_fraction=0.6, sync=False)
+        streams.one_per_skeleton("hybrid, automatic budget")
+        auto = float(diag(w.rt_diag, "retarget_node", time.monotonic(), lambda v: v["budget_ms"] != "nan")["budget_ms"])
+        assert 0.8 <= auto / (0.6 * 1e3 * streams.interval_s()) <= 1.25, (auto, streams.interval_s())
+        since = set_ok(w.pr, "retarget_node", budget_fraction=0.3)
+        half = float(diag(w.rt_diag, "retarget_node", since, lambda v: float(v["budget_ms"]) < 0.8 * auto)["budget_ms"])
+        assert 1.5 <= auto / half <= 2.5, (auto, half)
+        # budget_ms fixes it: a generous one cuts nothing, a tiny one cuts the refinement -- and every skeleton is
+        # still answered; sync does the full work even under the tiny one. Evaluations = swarm x (iterations + 1) + 1
+        set_ok(w.pr, "retarget_node", budget_fraction=0.6, swarm=5, iterations=3, gating=False, hold=False)
+        since = set_ok(w.pr, "retarget_node", verify_horizon=0.0, budget_ms=1000.0) + 0.5
+        big = diag(w.rt_diag, "retarget_node", since, lambda v: float(v["budget_ms"]) == 1000.0)
+        assert big["cut"] == "none" and big["evaluations"] == "21", big
+        since = set_ok(w.pr, "retarget_node", budget_ms=0.1)
+        tiny = diag(w.rt_diag, "retarget_node", since, lambda v: float(v["budget_ms"]) == 0.1)
+        assert tiny["cut"] != "none" and float(tiny["budget_used"]) > float(big["budget_used"]), (tiny, big)
+        streams.one_per_skeleton("a tiny budget")
+        t = set_ok(w.pr, "retarget_node", sync=True, swarm=6)  # 6 x 4 + 1: a full refinement of the new swarm
+        diag(w.rt_diag, "retarget_node", t, lambda v: v["evaluations"] == "25")
+        streams.one_per_skeleton("sync")
+        set_ok(w.pr, "retarget_node", sync=False, budget_ms=0.0, method="ik")  # IK: no refinement at all
+        streams.one_per_skeleton("ik")
+        # diagnostics_rate_hz: two settings in this run, compared (10 Hz vs 2.5 Hz: 4x)
+        set_ok(w.pr, "retarget_node", method="hybrid", diagnostics_rate_hz=10.0)
+        fast = rate_over(w.rt_diag, 2.5)
+        set_ok(w.pr, "retarget_node", diagnostics_rate_hz=2.5)
+        slow = rate_over(w.rt_diag, 2.5)
+        assert slow > 0 and 2.0 <= fast / slow <= 6.0, (fast, slow)
         set_ok(w.pr, "retarget_node", diagnostics_rate_hz=10.0)
-        # empty skeletons: task_only keeps refining around the last actions, hold publishes nothing
+        # empty skeletons: task_only answers each around the last actions, hold answers none
         streams.empty = True
-        assert rate_over(w.actions, 1.0) >= 8
-        set_ok(w.pr, "retarget_node", empty_behavior="hold")
-        assert rate_over(w.actions, 1.0) == 0
+        streams.one_per_skeleton("no hand, task_only")
+        t = set_ok(w.pr, "retarget_node", empty_behavior="hold")
+        time.sleep(1.5)
+        held = {s for _, s in streams.sent.since(t)}
+        assert len(held) >= 3 and not [m for m in w.actions.since(t) if rc.stamp_to_ns(m.header.stamp) in held]
         set_ok(w.pr, "retarget_node", empty_behavior="task_only")
-        assert rate_over(w.actions, 1.0) >= 8
+        streams.one_per_skeleton("no hand, task_only again")
         streams.empty = False
-        # skeleton_timeout_s: after the last skeleton, actions go on for that long
+        # skeleton_timeout_s: no skeleton for that long -> "skeleton stream stopped"; a lone skeleton gets exactly
+        # one action (no timer goes on refining it)
         streams.skel.cancel()
-        set_ok(w.pr, "retarget_node", skeleton_timeout_s=0.3)
-        time.sleep(0.5)
+        since = set_ok(w.pr, "retarget_node", skeleton_timeout_s=0.3)
+        diag(w.rt_diag, "retarget_node", since, lambda v: v["_message"].startswith("skeleton stream stopped"))
+        since = set_ok(w.pr, "retarget_node", skeleton_timeout_s=30.0)
         streams._skeleton()
-        assert rate_over(w.actions, 1.0, settle=0.8) == 0
-        set_ok(w.pr, "retarget_node", skeleton_timeout_s=5.0)
-        streams._skeleton()
-        assert rate_over(w.actions, 1.0, settle=0.8) >= 8
+        lone = streams.sent.since(0)[-1][1]
+        w.actions.wait_for(1, timeout=15, since=since, predicate=lambda m: rc.stamp_to_ns(m.header.stamp) == lone)
+        v = diag(w.rt_diag, "retarget_node", time.monotonic() + 0.5)
+        assert not v["_message"].startswith("skeleton stream stopped"), v["_message"]
+        time.sleep(1.0)
+        assert [rc.stamp_to_ns(m.header.stamp) for m in w.actions.since(since)] == [lone]
         streams.skel = w.pr.timer(0.2, streams._skeleton)
         # state_timeout_s: no more /sim/state -> stale after it; a long one: still tracking
         streams.state.cancel()
@@ -288,7 +329,8 @@ def test_retarget_schedule_parameters(g) -> None:
         assert "tracking" in v["_message"], v["_message"]
     finally:
         streams.stop()
-        set_ok(w.pr, "retarget_node", state_timeout_s=0.5, skeleton_timeout_s=0.5, pso_rate_hz=20.0)
+        set_ok(w.pr, "retarget_node", state_timeout_s=0.5, skeleton_timeout_s=0.5, budget_ms=0.0, sync=False)
+        set_ok(w.pr, "retarget_node", method="hybrid", budget_fraction=0.6, diagnostics_rate_hz=10.0, **keep)
     assert w.rt.alive
 
 
@@ -410,8 +452,12 @@ def test_hpe_parameters(g) -> None:
     set_ok(w.ph, "hpe_node", publish_markers=True, marker_radius=0.007)
     _frame(w, t + 2)
     w.markers.wait_for(1, timeout=3, predicate=lambda a: rc.stamp_to_ns(a.markers[0].header.stamp) == t + 2)
+    # diagnostics_rate_hz: two settings in this run, compared (8 Hz vs 2 Hz: 4x)
     set_ok(w.ph, "hpe_node", diagnostics_rate_hz=8.0)
-    assert 5 <= rate_over(w.hpe_diag, 1.5) <= 10
+    fast = rate_over(w.hpe_diag, 2.5)
+    set_ok(w.ph, "hpe_node", diagnostics_rate_hz=2.0)
+    slow = rate_over(w.hpe_diag, 2.5)
+    assert slow > 0 and 2.0 <= fast / slow <= 6.0, (fast, slow)
     set_ok(w.ph, "hpe_node", diagnostics_rate_hz=1.0)
     assert w.hpe.alive
 

@@ -61,24 +61,38 @@ def graph(tmp_path_factory):
         poses = probe.collect("/object/pose", PoseStamped)
         contact = probe.collect("/hand_model/contact_distances", Float64MultiArray)
         diag = probe.collect("/diagnostics", DiagnosticArray)
-        policy.wait_for_output("grasp_policy.pt", timeout=30)
-        actions.wait_for(5, timeout=30)
+        states = probe.collect("/sim/state", Float64MultiArray, 50)
+        policy.wait_for_output("grasp_policy.pt", timeout=60)
+        actions.wait_for(5, timeout=60)
         yield dict(
             sim=sim, policy=policy, probe=probe, actions=actions, episodes=episodes, poses=poses, contact=contact,
-            diag=diag,
+            diag=diag, states=states,
         )  # fmt: skip
+
+
+def sim_times(states, t0: float, t1: float) -> list[float]:
+    """Simulated times (the state's first value) of the /sim/state messages received in [t0, t1]."""
+    return [float(m.data[0]) for t, m in states.received() if t0 <= t <= t1]
 
 
 def test_actions_names_rate_and_stamp(graph, shipped):
     a = graph["actions"]
     t0 = time.monotonic()
     time.sleep(2.0)
-    rate = a.rate(t0, time.monotonic())
+    t1 = time.monotonic()
     msg = a.last()
     assert len(msg.name) == 29 and len(msg.position) == 29
     assert msg.name == list(shipped_names())
     assert rc.stamp_to_ns(msg.header.stamp) > 0
-    assert 20.0 < rate < 36.0, f"actions at {rate:.1f} Hz, configured 30 Hz (the checkpoint's control rate)"
+    # the control rate is one of simulated time (the node acts on /sim/state's clock): actions per simulated
+    # second over the window, whatever the machine's speed; and never more than one per state
+    sim_t = sim_times(graph["states"], t0, t1)
+    n = sum(t0 <= t <= t1 for t in a.times)
+    assert len(sim_t) >= 10 and sim_t[-1] > sim_t[0], sim_t
+    per_sim_s = n / (sim_t[-1] - sim_t[0])
+    hz = float(shipped.meta.env_kwargs.get("control_hz", 30.0))
+    assert 0.7 * hz < per_sim_s < 1.15 * hz, f"{per_sim_s:.1f} actions per simulated second, configured {hz:g}"
+    assert n <= len(sim_t) + 2, (n, len(sim_t))
     st = wait_until(
         lambda: next((s for m in graph["diag"].since(t0) for s in m.status if s.name == "policy_node"), None),
         5.0,
@@ -97,13 +111,22 @@ def test_heldout_episode_lifts_live(graph, shipped):
     for k in HELDOUT:  # the first that lifts ends the test; a broken node or policy lifts none of them
         before = episodes.last().data
         pub.publish(rc.float_array(shipped.heldout_initial_states[k]))
-        wait_until(lambda before=before: episodes.last().data > before, 5.0, "a new episode from /sim/initial_state")
+        wait_until(lambda before=before: episodes.last().data > before, 20.0, "a new episode from /sim/initial_state")
         t0 = time.monotonic()
-        time.sleep(EPISODE_S)
-        z = np.array([m.pose.position.z for m in graph["poses"].since(t0)])
-        c = np.array([m.data for m in graph["contact"].since(t0)])
+        # the episode lasts EPISODE_S of simulated time, as offline (a give-up limit of 10x that in wall time)
+        states = graph["states"]
+        wait_until(
+            lambda t0=t0, states=states: (s := sim_times(states, t0, time.monotonic())) and s[-1] - min(s) >= EPISODE_S,
+            10 * EPISODE_S,
+            f"{EPISODE_S} s of simulated time",
+        )
+        t1 = time.monotonic()
+        z = np.array([m.pose.position.z for t, m in graph["poses"].received() if t0 <= t <= t1])
+        c = np.array([m.data for t, m in graph["contact"].received() if t0 <= t <= t1])
         n = min(len(z), len(c))
-        assert n > 100, f"only {n} sim frames in {EPISODE_S} s"
+        # the sim publishes the pose and the contacts with every state: the episode is scored on all its frames
+        n_states = len(sim_times(states, t0, t1))
+        assert n >= 10 and n >= 0.8 * n_states - 2, f"only {n} sim frames for {n_states} states"
         results[k] = m = episode_metrics(z[:n], float(z[0]), c[:n])
         if m["success"] and m["max_lift"] > 0.1:
             return
@@ -113,13 +136,13 @@ def test_heldout_episode_lifts_live(graph, shipped):
 def test_start_stop(graph):
     probe, a = graph["probe"], graph["actions"]
     assert probe.call(Trigger, "/policy_node/stop", Trigger.Request()).success
-    time.sleep(0.3)  # what was in flight
+    time.sleep(0.5)  # what was in flight
     t0 = time.monotonic()
     time.sleep(1.0)
     assert not a.since(t0), "actions after ~/stop"
     assert probe.call(Trigger, "/policy_node/start", Trigger.Request()).success
     t1 = time.monotonic()
-    a.wait_for(5, timeout=5, since=t1)
+    a.wait_for(5, timeout=20, since=t1)
     assert graph["policy"].alive and graph["sim"].alive
 
 

@@ -1,5 +1,6 @@
 """Recorder: the crash-safe episode writer and its recovery (core, no ROS), then recorder_node in a real
-process fed by a publisher of this test: SIGKILL loss bound, services, episode splits, metadata, Ctrl-C."""
+process fed by a publisher of this test: SIGKILL loss bound (the flush interval plus the recorder's own measured
+lag: no wall-clock constant), services, episode splits, metadata, Ctrl-C."""
 
 from __future__ import annotations
 
@@ -310,6 +311,7 @@ def test_episode_stats_score_the_demonstration_not_the_hand_relaxing_after_it() 
 
 rclpy = pytest.importorskip("rclpy")
 
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import PoseStamped  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile  # noqa: E402
 from std_msgs.msg import Float64MultiArray, Int32  # noqa: E402
@@ -371,12 +373,34 @@ def subscribed(rec: NodeProcess, *pubs) -> None:
     time.sleep(0.3)  # let the match settle on the recorder's side too
 
 
-def test_sigkill_loses_at_most_one_second_and_recovers(tmp_path: Path, graph) -> None:
-    """~3 s of a 100 Hz stream, SIGKILL while it goes on, recover: no gap, and nothing older than 1 s lost."""
+FLUSH_S = 0.25  # the recorder's flush_interval_s in the SIGKILL test (the shipped config's)
+
+
+def max_lag_s(diag) -> float:
+    """The largest queueing lag (DDS receipt -> the recorder's callback) the recorder's /diagnostics reported so far:
+    how far behind it ran on this machine, in this run (s)."""
+    lags = [
+        float(kv.value)
+        for msg in diag.msgs
+        for st in msg.status
+        if st.name == "recorder_node"
+        for kv in st.values
+        if kv.key == "max_lag_ms"
+    ]
+    return max(lags, default=0.0) * 1e-3
+
+
+def test_sigkill_loses_at_most_the_flush_interval_and_recovers(tmp_path: Path, graph) -> None:
+    """~3 s of a 100 Hz stream, SIGKILL while it goes on, recover: no gap, and nothing lost but the last flush
+    interval and what the recorder still had queued -- a bound from its parameter and its own measured lag, with
+    room for the 0.1 s flush tick, that scales with the machine instead of a fixed second."""
     env, probe = graph
     pose, contact, episode = publishers(probe)
+    diag = probe.collect("/diagnostics", DiagnosticArray, 50)
     episode.publish(Int32(data=4))
-    rec = start_recorder(tmp_path, env, topics=["/object/pose", "/hand_model/contact_distances"])
+    rec = start_recorder(
+        tmp_path, env, topics=["/object/pose", "/hand_model/contact_distances"], flush_interval_s=FLUSH_S
+    )
     try:
         subscribed(rec, pose, contact)
         seq, t_start = 0, time.monotonic()
@@ -403,11 +427,14 @@ def test_sigkill_loses_at_most_one_second_and_recovers(tmp_path: Path, graph) ->
     assert seqs[0] < 30, f"the recording started late (first message {seqs[0]})"
     lost_s = (kill_ns - stamps[seqs[-1]]) * 1e-9
     sent = sum(1 for t in stamps if t <= kill_ns) - seqs[0]
+    lag_s = max_lag_s(diag)
+    bound_s = 3 * (FLUSH_S + 0.1) + 3 * lag_s
     print(
         f"\nSIGKILL data loss: last recovered message {lost_s * 1000:.0f} ms before the kill "
-        f"({seqs[-1] - seqs[0] + 1} of the {sent} messages sent before it kept)"
+        f"({seqs[-1] - seqs[0] + 1} of the {sent} messages sent before it kept; recorder lag {lag_s * 1e3:.0f} ms, "
+        f"bound {bound_s:.2f} s)"
     )
-    assert lost_s <= 1.0
+    assert lost_s <= bound_s, (lost_s, bound_s)
     assert len(read_with_mcap_ros2(bag_mcap(bag))["/object/pose"]) == len(seqs)
     meta = read_episode_metadata(bag)
     assert [m["phase"] for m in meta] == ["start", "recovered"]

@@ -223,14 +223,18 @@ def test_recorded_bags_carry_tf_and_the_scene(scene_graph) -> None:
     markers and the target; /tf_static applied to the recorded skeleton gives the recorded target, and lands
     within a few cm of the sim's keypoints."""
     g = scene_graph
-    timer = g.probe.timer(
-        1 / 30,
-        lambda: g.skel_pub.publish(rc.points_to_pose_array(g.still, g.probe.node.get_clock().now().nanoseconds, FRAME)),
-    )
-    try:
-        time.sleep(3.0)
+    sent = [0]
+
+    def send() -> None:
+        g.skel_pub.publish(rc.points_to_pose_array(g.still, g.probe.node.get_clock().now().nanoseconds, FRAME))
+        sent[0] += 1
+
+    timer = g.probe.timer(1 / 30, send)
+    try:  # counts of skeletons sent, not durations: the first bag holds > 30 of them on a machine of any speed
+        wait_until(lambda: sent[0] >= 90, 60, "90 skeletons sent")
         g.probe.call(Trigger, "/sim/reset", Trigger.Request())  # a new episode: the recorder splits
-        time.sleep(2.0)
+        n = sent[0]
+        wait_until(lambda: sent[0] >= n + 60, 60, "60 more skeletons sent")
     finally:
         g.probe.node.destroy_timer(timer)
     resp = g.probe.call(Trigger, "/recorder/stop", Trigger.Request(), timeout=20)

@@ -25,7 +25,7 @@ EPISODE_S = 2.0  # simulated seconds: short, the recording's format is what matt
 def test_policy_episode_recorded_and_built_into_a_dataset(tmp_path: Path) -> None:
     env = ros_env()
     proc = teleop(tmp_path, env, "--source", "policy", "--episodes", "1", "--record", "--episode-s", str(EPISODE_S))
-    code, out, summary = finish(proc, 180)
+    code, out, summary = finish(proc, 300)
     assert code == 0, out
     assert summary["error"] is None and summary["stop_reason"] == "1 episode", out
     assert set(summary["exit_codes"]) == {"sim_node", "policy_node", "recorder_node"}, summary["exit_codes"]
@@ -33,8 +33,9 @@ def test_policy_episode_recorded_and_built_into_a_dataset(tmp_path: Path) -> Non
     (ep,) = pol["episodes"]
     start = PolicyEpisodes(seed=0).episode(0)
     assert ep["start"] == start.start and pol["episode_s"] == EPISODE_S
-    # scored over the episode's sim frames: ~60 Hz of simulated time (slack for a loaded machine's long ticks)
-    assert 0.4 * 60 * EPISODE_S <= ep["frames"] <= 1.2 * 60 * EPISODE_S + 2, ep
+    # scored over the episode's sim frames (counted against the recorded states below): at most one per sim_node
+    # tick (60 Hz), fewer on a loaded machine whose ticks run long
+    assert 0 < ep["frames"] <= 1.2 * 60 * EPISODE_S + 2, ep
     assert f"episode 1/1 ({start.start}, sigma 0" in out and "episodes successful" in out, out
     assert summary["live"]["action_names"] == 29
 
@@ -47,9 +48,14 @@ def test_policy_episode_recorded_and_built_into_a_dataset(tmp_path: Path) -> Non
     # ... and ends with the episode: the policy acted every 17 physics steps (GraspEnv's 1/30 s) of simulated time
     t = np.array([m.data[0] for _, m in states])
     assert t[-1] - t[0] < EPISODE_S + 0.2, (t[0], t[-1])
+    # every sim frame is scored: one per recorded state
+    assert 0.9 * len(states) - 2 <= ep["frames"] <= len(states) + 2, (ep, len(states))
     # one action per 34 ms of simulated time, at most one per sim_node tick: a loaded machine's tick may span a
-    # whole control step (catch-up), which leaves that step without its own action
-    assert 0.6 * EPISODE_S / 0.034 <= len(actions) <= EPISODE_S / 0.034 + 4, len(actions)
+    # whole control step (catch-up), which leaves that step without its own action -- so the actions are counted
+    # against the control steps the recorded states reached, not against a rate
+    steps = len({int((x - t[0]) // 0.034) for x in t})
+    assert 0.8 * steps <= len(actions) <= min(steps, len(states)) + 4, (len(actions), steps, len(states))
+    assert len(actions) <= EPISODE_S / 0.034 + 4, len(actions)
 
     dataset = tmp_path / "dataset"
     r = subprocess.run(

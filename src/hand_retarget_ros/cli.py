@@ -96,6 +96,16 @@ def cmd_synth(a: argparse.Namespace) -> int:
     return 0
 
 
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (v > 0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return v
+
+
 def cmd_replay(a: argparse.Namespace) -> int:
     setup = load_scene(a.scene)
     scene, camera = setup.scene, setup.camera
@@ -125,6 +135,7 @@ def cmd_replay(a: argparse.Namespace) -> int:
         object_topic=a.object_topic,
         progress=not a.no_progress,
         video=a.video,
+        budget_ms=a.budget_ms,
     )
     res = replay_bag(a.in_bag, a.out_bag, opts, overwrite=a.overwrite)
     m = res.metrics
@@ -400,6 +411,14 @@ def build_parser() -> argparse.ArgumentParser:
         default=RETARGET_DEFAULTS.hold,
         help="grasp latch: while the object is held, no gating and the fingers' box centred on the grip "
         "(not in the paper; default %(default)s)",
+    )
+    r.add_argument(
+        "--budget-ms",
+        type=_positive_float,
+        default=None,
+        help="give each frame's IK + refinement this many ms, as the live node's time budget does (the swarm stops "
+        "early and the physics check is shortened or dropped to fit; the metrics count what was cut); default: the "
+        "full work on every frame",
     )
     r.add_argument("--topic", default="/hand_pose/skeleton", help="skeleton topic in IN_BAG")
     r.add_argument("--object-topic", default="/object/pose", help="object pose topic (optional in IN_BAG)")

@@ -41,6 +41,7 @@ from .launcher import (
     TeleopOptions,
     analyse_bag,
     live_retarget_config,
+    pin,
 )
 
 
@@ -208,6 +209,13 @@ def add_teleop_arguments(p: argparse.ArgumentParser) -> None:
         "(auto: line on a terminal)",
     )
     p.add_argument("--startup-timeout", type=float, default=60.0, help="s to wait for the nodes to connect")
+    p.add_argument(
+        "--cpus",
+        type=int,
+        default=0,
+        help="pin the whole graph (this command and every node) to the first N CPUs, as `taskset -c 0..N-1` does: "
+        "what a loaded or slower computer looks like (default 0: no pinning)",
+    )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object on the last line")
 
 
@@ -270,8 +278,10 @@ def run_teleop(a: argparse.Namespace) -> int:
         sigma=a.sigma,
         episode_s=a.episode_s,
         loop=a.loop,
+        cpus=a.cpus,
     )
     try:
+        pin(a.cpus)  # the whole command, as `taskset` would: the replay and pictures after the run too
         tele = Teleop(opts)
     except TeleopError as e:
         print(f"hand-retarget teleop: error: {e}", file=sys.stderr)

@@ -177,18 +177,21 @@ class PhysicsEvaluator(KinematicEvaluator):
         self._models = [m] * n  # skip_checks: one model per rollout, no singleton expansion
         self._init = np.empty((n, self.nstate))
         self._init[:] = self.state
-        self._control = np.empty((n, k, m.nu))
-        self._states = np.empty((n, k, self.nstate))
-        self._sensordata = np.empty((n, k, m.nsensordata))
+        # flat, so that a shorter rollout (``nstep`` of ``_rollout``) gets C-contiguous (n, k, ...) views
+        self._control_buf = np.empty(n * k * m.nu)
+        self._states_buf = np.empty(n * k * self.nstate)
+        self._sensordata_buf = np.empty(n * k * m.nsensordata)
 
-    def _rollout(self, actions: np.ndarray) -> np.ndarray:
-        """Final full states (N, nstate) of the N particles' rollouts: a view into a reused buffer."""
-        n = actions.shape[0]
+    def _rollout(self, actions: np.ndarray, nstep: int | None = None) -> np.ndarray:
+        """Final full states (N, nstate) of the N particles' rollouts of ``nstep`` steps (default: the horizon's;
+        at most that): a view into a reused buffer."""
+        n, m = actions.shape[0], self.model
+        k = self.nstep if nstep is None else max(1, min(int(nstep), self.nstep))
         self._reserve(n)
-        control = self._control[:n]
+        control = self._control_buf[: n * k * m.nu].reshape(n, k, m.nu)
         control[:] = self.data.ctrl  # controls the particles do not set: the frame's
         control[:, :, self.hand.act_ids] = np.asarray(actions, float)[:, None, :]  # held for every step
-        states = self._states[:n]
+        states = self._states_buf[: n * k * self.nstate].reshape(n, k, self.nstate)
         self.pool.rollout(
             self._models[:n],
             self.datas,
@@ -196,10 +199,11 @@ class PhysicsEvaluator(KinematicEvaluator):
             control,
             control_spec=self._ctrl_spec,
             skip_checks=True,
-            nstep=self.nstep,
+            nstep=k,
             state=states,
-            sensordata=self._sensordata[:n],
+            sensordata=self._sensordata_buf[: n * k * m.nsensordata].reshape(n, k, m.nsensordata),
         )
+        self._states = states
         return states[:, -1, :]
 
     def object_disturbance(self, n: int) -> np.ndarray:
@@ -215,13 +219,14 @@ class PhysicsEvaluator(KinematicEvaluator):
         escape = np.linalg.norm(o1 - palm1, axis=1) - np.linalg.norm(o0 - palm0)
         return np.clip(np.minimum(escape, np.linalg.norm(o1 - o0, axis=1)), 0.0, None)
 
-    def raw_rollout(self, actions: np.ndarray) -> np.ndarray:
+    def raw_rollout(self, actions: np.ndarray, nstep: int | None = None) -> np.ndarray:
         """Final full states (N, nstate) of the N particles' rollouts."""
-        return self._rollout(actions).copy()
+        return self._rollout(actions, nstep).copy()
 
-    def evaluate(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def evaluate(self, actions: np.ndarray, nstep: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Keypoints and signed distances after ``nstep`` steps (default: the horizon's)."""
         h = self.hand
-        final = self._rollout(actions)
+        final = self._rollout(actions, nstep)
         qpos = final[:, 1 : 1 + self.nq]  # FULLPHYSICS layout: time, qpos, qvel, ...
         kp, tp = self._points(qpos)
         a = h.object_qposadr

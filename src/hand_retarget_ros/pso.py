@@ -7,6 +7,7 @@ clamped there, stop when the best fitness improves by less than 1e-4.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -64,6 +65,7 @@ class PSOResult:
     history: list[float] = field(default_factory=list)
     evaluations: int = 0  # fitness evaluations (particles) spent
     best_aux: np.ndarray | None = None  # the best particle's Evaluation.aux, when ``f`` returns an Evaluation
+    cut: bool = False  # stopped by the deadline before the iterations or the stall test ended it
 
 
 @dataclass
@@ -84,15 +86,19 @@ def pso_minimize(
     init: np.ndarray | None = None,
     swarm: int | None = None,
     iterations: int | None = None,
+    deadline: float | None = None,
 ) -> PSOResult:
     """Minimise a batched fitness ``f`` ((N, D) -> (N,), or -> Evaluation) over the box [lower, upper].
 
     ``init`` rows, if given, replace the first particles (Hybrid PSO seeds the IK solution there).
     When ``f`` returns an Evaluation, the result's ``best_aux`` is the aux row of the returned best.
+    ``deadline`` (``time.perf_counter`` seconds; None = none): anytime -- no iteration starts that the mean
+    swarm evaluation so far says would end after it; the best so far is returned (the initial swarm is always scored).
     """
     n = swarm or cfg.swarm
     iters = cfg.iterations if iterations is None else iterations
     span = upper - lower
+    tick = time.perf_counter() if deadline is not None else 0.0
     p = lower + rng.random((n, lower.size)) * span
     if init is not None:
         k = min(len(init), n)
@@ -105,8 +111,13 @@ def pso_minimize(
     gbest, gbest_f = p[g].copy(), float(fp[g])
     gbest_aux = None if aux is None else aux[g].copy()
     history = [gbest_f]
-    stall, t = 0, 0
+    stall, t, done, cut = 0, 0, 0, False
     for t in range(1, iters + 1):  # noqa: B007 - t is the iteration count returned below
+        if deadline is not None:
+            now = time.perf_counter()
+            if now + (now - tick) / t > deadline:  # one more swarm evaluation, at the mean so far, would overrun
+                cut = True
+                break
         rp, rg = rng.random(p.shape), rng.random(p.shape)
         v = cfg.inertia * v + cfg.phi_p * rp * (pbest - p) + cfg.phi_g * rg * (gbest - p)  # eq. 1
         p = np.clip(p + v, lower, upper)  # eq. 2 (p + v), clamped to the box
@@ -122,9 +133,10 @@ def pso_minimize(
             gbest_aux = None if aux is None else pbest_aux[g].copy()
         history.append(gbest_f)
         stall = stall + 1 if improvement < cfg.tol else 0
+        done = t
         if stall >= cfg.patience:
             break
-    return PSOResult(gbest, gbest_f, t, history, n * (t + 1), gbest_aux)
+    return PSOResult(gbest, gbest_f, done, history, n * (done + 1), gbest_aux, cut)
 
 
 def _split(out: np.ndarray | Evaluation) -> tuple[np.ndarray, np.ndarray | None]:
@@ -141,6 +153,7 @@ class HybridResult:
     gated: bool
     signed: np.ndarray  # (6,) signed distances (eq. 6) of palm, thumb..pinky tips to the object at ``actions``
     signed_ik: np.ndarray  # (6,) the same at the centre: what the gate counted
+    cut: bool = False  # iterations cut by the deadline
 
 
 @dataclass
@@ -208,12 +221,14 @@ class HybridPSO:
         weights: EnergyWeights | None = None,
         half: np.ndarray | None = None,
         hold: bool = False,
+        deadline: float | None = None,
     ) -> HybridResult:
         """Optimise around ``center`` (the IK actions) from sim ``state``; x_prime is the rescaled skeleton.
 
         ``weights`` and ``half`` (the box half-width per actuator) override this optimiser's for this call
         only (the retargeter's E_task-only mode); nothing shared is changed.  ``hold`` (a grip to keep,
         held_object.GraspLatch): no gating, and the finger joints' box is centred on the previous best.
+        ``deadline`` (``time.perf_counter`` seconds): the anytime form, see ``pso_minimize``.
         """
         h, cfg = self.hand, self.cfg
         half = self.half if half is None else half
@@ -231,7 +246,9 @@ class HybridPSO:
         init = center[None]
         if cfg.seed_previous and self.previous is not None:
             init = np.stack([center, np.clip(self.previous, lo, hi)])
-        res = pso_minimize(f.evaluate, lo, hi, cfg, self.rng, init=init, swarm=swarm, iterations=iters)
+        res = pso_minimize(
+            f.evaluate, lo, hi, cfg, self.rng, init=init, swarm=swarm, iterations=iters, deadline=deadline
+        )
         self.previous = res.best.copy()
         return HybridResult(
             res.best,
@@ -242,4 +259,5 @@ class HybridPSO:
             gated,
             res.best_aux,
             sd.copy(),
+            res.cut,
         )

@@ -17,6 +17,7 @@ from . import skeleton as sk
 from .bag_read import SkeletonBag, read_skeleton_bag
 from .bag_types import POSE_ARRAY, BagError
 from .bag_write import BagWriter
+from .budget import Deadline
 from .config import DEFAULT_HAND, DEFAULT_INTRINSICS
 from .hand_model import HandModel
 from .metrics import MetricsConfig, episode_metrics
@@ -46,6 +47,9 @@ class ReplayOptions:
     # (the same layout, once: the state the first step starts from) into the output bag: what an episode needs
     # to be reproduced (gail_policy.demos)
     record_state: bool = False
+    # ms per frame for IK + refinement, as the live node's budget (budget.py; None = the full work): what the live
+    # loop's cuts alone cost, without its delays
+    budget_ms: float | None = None
 
 
 @dataclass
@@ -92,6 +96,7 @@ def replay_frames(
     obj_z, contact, acts = np.empty(n), np.empty((n, 6)), np.empty((n, hand.n_act))
     skipped = empty = 0
     iters = evals = gated = 0
+    cuts: dict[str, int] = {}
     video = None
     initial_state = None
     if opts.video:
@@ -125,11 +130,16 @@ def replay_frames(
                 log.warning("frame %d (stamp %d): %s; holding the last actions", k, fr.stamp_ns, err)
                 x = None
         if x is not None:
+            t_frame = time.perf_counter()
             target = rt.prepare(x)
             if not started:  # place the hand at the first pose instead of flinging it there
                 sim.reset(obj_pos, obj_quat, actions=target.center)
                 started = True
-            res = rt.refine(target, sim.get_state())
+            deadline = None if opts.budget_ms is None else Deadline.after(opts.budget_ms * 1e-3, t_frame)
+            res = rt.refine(target, sim.get_state(), deadline=deadline)
+            if deadline is not None:
+                for what in deadline.cut:
+                    cuts[what] = cuts.get(what, 0) + 1
             actions = res.actions
             iters += res.iterations
             evals += res.evaluations
@@ -188,6 +198,8 @@ def replay_frames(
             "method": opts.retarget.method,
             "eval": opts.retarget.eval_mode,
             "mean_pso_iterations": iters / max(1, n - skipped - empty),
+            # frames whose budget (--budget-ms) cut each thing (budget.CUTS); {} without a budget
+            "budget_cuts": cuts,
             "evaluations": evals,
             "gated_frames": int(gated),
             "sim_resets": sim.resets,

@@ -3,12 +3,16 @@ Hybrid PSO (Algorithm 1) or plain PSO around the previous solution (``Retargeter
 
 from __future__ import annotations
 
+import math
+import os
+import time
 from dataclasses import dataclass, field, replace
 
 import mujoco
 import numpy as np
 
 from . import skeleton as sk
+from .budget import BudgetConfig, CostModel, Deadline
 from .energies import EnergyWeights, disturbance_energy
 from .evaluation import MODES, KinematicEvaluator, PhysicsEvaluator, make_evaluator
 from .hand_model import HandModel
@@ -18,6 +22,16 @@ from .pso import HybridPSO, Objective, PSOConfig
 from .sim import FULL_STATE
 
 METHODS = ("ik", "pso", "hybrid")
+#: the longest delay ``Retargeter.predict`` rolls a state forward over (s)
+MAX_LOOKAHEAD_S = 0.2
+#: the physics check's candidates, in the order a cut check keeps them
+CHECK_PRIORITY = ("optimum", "grip", "ik", "previous")
+
+
+def rollout_threads(threads: int) -> int:
+    """``threads``, or for 0 one per CPU this process may use (its affinity: ``taskset`` counts), at most 4: the
+    check has at most 4 candidates."""
+    return threads if threads > 0 else max(1, min(4, len(os.sched_getaffinity(0))))
 
 
 @dataclass
@@ -25,7 +39,7 @@ class RetargetConfig:
     method: str = "hybrid"
     eval_mode: str = "kinematic"  # kinematic | physics (see evaluation.py for what each ignores)
     horizon: float = 0.1  # s simulated per particle in physics mode (the authors' 0.1 s)
-    threads: int = 1  # rollout threads in physics mode
+    threads: int = 1  # rollout threads of the physics evaluation and the check; 0 = rollout_threads()
     # the swarm smaller than the paper's 25 x 50 (PSOConfig's defaults): the physics check below picks the
     # answer, and 15 x 20 measured as well at a third of the cost (docs/retargeting.md "Grasps under noise")
     pso: PSOConfig = field(default_factory=lambda: PSOConfig(swarm=15, iterations=20))
@@ -74,8 +88,8 @@ class RetargetConfig:
             raise ValueError(f"release_distance must be > 0, got {self.release_distance}")
         if not self.release_frames >= 1:
             raise ValueError(f"release_frames must be >= 1, got {self.release_frames}")
-        if not self.threads >= 1:
-            raise ValueError(f"threads must be >= 1, got {self.threads}")
+        if not self.threads >= 0:
+            raise ValueError(f"threads must be >= 0 (0 = one per CPU, at most 4), got {self.threads}")
         if self.grip_offset is not None and not np.isfinite(self.grip_offset):
             raise ValueError(f"grip_offset must be finite, got {self.grip_offset}")
         if self.grip_offset is None:
@@ -106,6 +120,9 @@ class StepResult:
     evaluations: int = 0
     gated: bool = False
     signed: np.ndarray | None = None  # (6,) signed contact distances at ``actions`` (None without a PSO)
+    checked: int = 0  # candidates the physics check simulated (0: no check)
+    check_steps: int = 0  # the check's rollout length (steps)
+    picked: str = ""  # the candidate the check returned (CHECK_PRIORITY's names); "" = no check
 
 
 class Retargeter:
@@ -123,12 +140,18 @@ class Retargeter:
         self.ik = IKSolver(hand, self.cfg.ik)
         self.pso = None
         if self.cfg.method != "ik":
-            ev = make_evaluator(self.cfg.eval_mode, hand, self.cfg.horizon, self.cfg.threads, self.cfg.carry_held)
+            threads = rollout_threads(self.cfg.threads)
+            ev = make_evaluator(self.cfg.eval_mode, hand, self.cfg.horizon, threads, self.cfg.carry_held)
             self.pso = HybridPSO(hand, ev, self.cfg.weights, self.cfg.pso)
         self.verifier = None
         if self.pso is not None and self.cfg.verify_horizon > 0:
-            self.verifier = PhysicsEvaluator(hand, self.cfg.verify_horizon, self.cfg.threads, self.cfg.verify_timestep)
+            self.verifier = PhysicsEvaluator(
+                hand, self.cfg.verify_horizon, rollout_threads(self.cfg.threads), self.cfg.verify_timestep
+            )
             self._reach = KinematicEvaluator(hand)  # where the hand and the candidates are: does the check matter
+        self.budget = BudgetConfig()  # how a deadline cuts the check (the caller sets the deadline itself)
+        self.check_cost = CostModel()  # s per candidate-step of the physics check, measured
+        self._predictor: PhysicsEvaluator | None = None  # built on the first ``predict``
         self.last: np.ndarray | None = None
         self.latch = GraspLatch(self.cfg.release_distance, self.cfg.release_frames)
         self._groups = ContactGroups(hand) if self.cfg.hold else None
@@ -161,11 +184,20 @@ class Retargeter:
         ik = self.ik.solve(x_world)
         return Target(ik.x_prime, ik.actions, ik.scale, ik.error, ik.actions)
 
-    def refine(self, target: Target, state: np.ndarray | None, task_only: bool = False) -> StepResult:
+    def refine(
+        self,
+        target: Target,
+        state: np.ndarray | None,
+        task_only: bool = False,
+        deadline: Deadline | None = None,
+    ) -> StepResult:
         """Hybrid PSO (Algorithm 1) or PSO around ``target.center`` against the sim's full ``state``.
 
         Method ik, or no state to evaluate against: the centre itself.  ``task_only`` (no hand seen): E_task
         only (ω_pose = 0 in eq. 3) around the last returned actions, global (base) DoFs held.
+        ``deadline`` (live): the anytime form.  Time for the physics check is kept first, at its measured cost;
+        the swarm iterates in what is left; the check is then cut to what still fits (``_fit_check``).  The
+        deadline records what was cut.  None: the full work (replay).
         """
         center = self.last if task_only and self.last is not None else target.center
         res = StepResult(center, target.ik_actions, target.scale, target.ik_error)
@@ -180,50 +212,123 @@ class Retargeter:
                 ik_sd = self.pso.objective(target.x_prime).evaluate(self.hand.clip(target.center)[None]).aux[0]
                 hold = self.latch.update(self._touching(state), ik_sd, self.hand.task_mask[1:])
             self.holding = hold
-            r = self.pso.refine(target.x_prime, center, state, weights, half, hold)
+            check = self.verifier is not None and not task_only
+            pso_deadline = None
+            if deadline is not None:
+                reserve = 0.0
+                if check and self.check_cost.value is not None and self._near(state, self._candidates(target)[0]):
+                    reserve = self.check_cost.value * self.verifier.nstep * 4
+                pso_deadline = deadline.at - reserve
+            r = self.pso.refine(target.x_prime, center, state, weights, half, hold, pso_deadline)
+            if r.cut and deadline is not None:
+                deadline.note("iterations")
             res.actions, res.fitness, res.fitness_ik, res.signed = r.actions, r.fitness, r.fitness_ik, r.signed
             res.iterations, res.evaluations, res.gated = r.iterations, r.evaluations, r.gated
-            if self.verifier is not None and not task_only:
-                self._verify(res, target, state, weights)
+            if check:
+                self._verify(res, target, state, weights, deadline)
         self.last = res.actions.copy()
         return res
 
+    def _candidates(self, target: Target, optimum: np.ndarray | None = None) -> tuple[np.ndarray, list[str]]:
+        """The physics check's candidates, each distinct one once, in this order: the IK actions, this frame's
+        optimum, the previous answer, and the previous answer's fingers on the IK's global DoFs (a grip that
+        follows the operator's arm: without it a frozen previous answer can win every frame of a lift)."""
+        h = self.hand
+        ik = h.clip(target.center)
+        cands, names = [ik], ["ik"]
+        if optimum is not None:
+            cands, names = [ik, optimum], ["ik", "optimum"]
+        if self.last is not None:
+            cands += [self.last, np.where(h.is_base, ik, self.last)]
+            names += ["previous", "grip"]
+        c = np.stack(cands)
+        keep = np.sort(np.unique(c, axis=0, return_index=True)[1])
+        return c[keep], [names[i] for i in keep]
+
+    def _near(self, state: np.ndarray, c: np.ndarray) -> bool:
+        """Whether the check matters: the hand now, or a candidate, within ``verify_margin`` of the object."""
+        self._reach.set_state(state)
+        return min(self._reach.state_distances().min(), self._reach.evaluate(c)[1].min()) < self.cfg.verify_margin
+
+    def _fit_check(
+        self, c: np.ndarray, names: list[str], deadline: Deadline
+    ) -> tuple[np.ndarray, list[str], int] | None:
+        """The candidates and rollout length the time left affords, at the check's measured cost: the full check;
+        else a shorter horizon (down to ``min_horizon_fraction``); else, at that horizon, the candidates in the
+        order optimum, arm-following grip, IK, previous; None when fewer than two fit (no check)."""
+        k = self.verifier.nstep
+        units = self.check_cost.affordable(deadline.left())
+        if units >= len(c) * k:
+            return c, names, k
+        deadline.note("horizon")
+        kmin = max(1, math.ceil(k * self.budget.min_horizon_fraction))
+        if units >= len(c) * kmin:
+            return c, names, int(units // len(c))
+        m = int(units // kmin)
+        if m < 2:
+            deadline.note("check")
+            return None
+        deadline.note("candidates")
+        keep = sorted([names.index(n) for n in CHECK_PRIORITY if n in names][:m])
+        return c[keep], [names[i] for i in keep], kmin
+
     def verify_scores(
-        self, target: Target, state: np.ndarray, candidates: np.ndarray, weights: EnergyWeights | None = None
+        self,
+        target: Target,
+        state: np.ndarray,
+        candidates: np.ndarray,
+        weights: EnergyWeights | None = None,
+        nstep: int | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """What the physics check ranks candidates (N, n_act) by: E (eq. 3) after ``verify_horizon`` s of
-        simulation from ``state``, plus ``verify_disturb`` times the escape term of how far the object got away
-        from the palm in the rollout; and the signed distances (N, 6) after the rollout."""
+        simulation from ``state`` (``nstep`` steps: a cut horizon), plus ``verify_disturb`` times the escape term of
+        how far the object got away from the palm in the rollout; and the signed distances (N, 6) after it."""
         self.verifier.set_state(state)
         w = weights or self.pso.w
-        ev = Objective(self.hand, self.verifier, target.x_prime, w, self.pso.previous).evaluate(candidates)
+        ev = Objective(self.hand, _Steps(self.verifier, nstep), target.x_prime, w, self.pso.previous)
+        ev = ev.evaluate(candidates)
         score = ev.fitness
         if self.cfg.verify_disturb > 0:
             moved = self.verifier.object_disturbance(len(candidates))
             score = score + self.cfg.verify_disturb * disturbance_energy(moved, w)
         return score, ev.aux
 
-    def _verify(self, res: StepResult, target: Target, state: np.ndarray, weights) -> None:
-        """The candidate that scores lowest after a physics rollout: the IK actions, this optimum, the previous
-        answer, and the previous answer's fingers on the IK's global DoFs (a grip that follows the operator's arm:
-        without it a frozen previous answer can win every frame of a lift); the swarm's optimum unchecked while the
-        hand is beyond ``verify_margin`` of the object."""
-        h = self.hand
-        ik = h.clip(target.center)
-        cands = [ik, res.actions]
-        if self.last is not None:  # the previous answer, and its grip carried where the operator's arm goes now
-            cands += [self.last, np.where(h.is_base, ik, self.last)]
-        c = np.stack(cands)
-        c = c[np.sort(np.unique(c, axis=0, return_index=True)[1])]  # each distinct candidate once, in this order
-        self._reach.set_state(state)
-        near = min(self._reach.state_distances().min(), self._reach.evaluate(c)[1].min())
-        if near >= self.cfg.verify_margin:
+    def _verify(self, res: StepResult, target: Target, state: np.ndarray, weights, deadline=None) -> None:
+        """The candidate (``_candidates``) that scores lowest after a physics rollout; the swarm's optimum
+        unchecked while the hand is beyond ``verify_margin`` of the object.  With a ``deadline``, what fits."""
+        c, names = self._candidates(target, res.actions)
+        if not self._near(state, c):
             return
-        score, signed = self.verify_scores(target, state, c, weights)
-        k = int(np.argmin(score))
-        res.actions, res.signed = c[k].copy(), signed[k]
+        k = None
+        if deadline is not None:
+            fit = self._fit_check(c, names, deadline)
+            if fit is None:
+                return
+            c, names, k = fit
+        t0 = time.perf_counter()
+        score, signed = self.verify_scores(target, state, c, weights, k)
+        steps = self.verifier.nstep if k is None else k
+        self.check_cost.update(time.perf_counter() - t0, len(c) * steps)
+        i = int(np.argmin(score))
+        res.actions, res.signed = c[i].copy(), signed[i]
         res.evaluations += len(c)
+        res.checked, res.check_steps = len(c), steps
+        res.picked = names[i]
         self.pso.previous = res.actions.copy()
+
+    def predict(self, state: np.ndarray, actions: np.ndarray | None, seconds: float) -> np.ndarray:
+        """The sim's full ``state`` rolled ``seconds`` forward (at most ``MAX_LOOKAHEAD_S``) holding ``actions``
+        (the command the sim is following; None: its current ctrl): what a live answer computed now will meet,
+        its state being that much older than the moment the answer lands (delay compensation, not in the paper)."""
+        if self._predictor is None:
+            self._predictor = PhysicsEvaluator(self.hand, MAX_LOOKAHEAD_S, 1, self.cfg.verify_timestep)
+        p = self._predictor
+        k = int(round(min(seconds, MAX_LOOKAHEAD_S) / p.model.opt.timestep))
+        if k < 1:
+            return state
+        p.set_state(state)
+        a = p.data.ctrl[self.hand.act_ids] if actions is None else actions
+        return p.raw_rollout(self.hand.clip(np.asarray(a, float))[None], k)[0]
 
     def step(self, x_world: np.ndarray, state: np.ndarray | None) -> StepResult:
         """Retarget one valid skeleton (21, 3), world frame; ``state`` is the sim's full state now."""
@@ -236,6 +341,7 @@ class Retargeter:
         if cfg.ik == self.cfg.ik:
             new.ik = self.ik
         new.last = self.last
+        new.budget, new.check_cost = self.budget, self.check_cost
         if new.pso is not None and self.pso is not None:
             new.pso.previous = self.pso.previous
         self.close()
@@ -243,7 +349,17 @@ class Retargeter:
 
     def close(self) -> None:
         """Release the evaluator's resources (physics mode: the rollout thread pool)."""
-        for ev in (self.pso.evaluator if self.pso is not None else None, self.verifier):
+        for ev in (self.pso.evaluator if self.pso is not None else None, self.verifier, self._predictor):
             close = getattr(ev, "close", None)
             if close is not None:
                 close()
+
+
+class _Steps:
+    """An evaluator whose rollouts run ``nstep`` steps (None: its horizon's): a cut physics check."""
+
+    def __init__(self, ev: PhysicsEvaluator, nstep: int | None):
+        self.ev, self.nstep = ev, nstep
+
+    def evaluate(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self.ev.evaluate(actions, self.nstep)

@@ -13,7 +13,7 @@ Argument parsing and printing are the CLI's (``hand_retarget_ros.cli_teleop``); 
 from .analysis import analyse_bag, live_retarget_config
 from .graph import GRAPH, GT_TOPIC, Graph, NodeSpec, RunInputs
 from .options import SOURCES, TeleopError, TeleopOptions
-from .processes import CLEAN_EXIT, config_dir, node_command, ros_env
+from .processes import CLEAN_EXIT, config_dir, node_command, pin, pinned, ros_env
 from .session import Teleop, run_live
 
 __all__ = [
@@ -31,6 +31,8 @@ __all__ = [
     "config_dir",
     "live_retarget_config",
     "node_command",
+    "pin",
+    "pinned",
     "ros_env",
     "run_live",
 ]

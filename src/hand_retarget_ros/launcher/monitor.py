@@ -43,6 +43,10 @@ class LiveStats:
     latency_t: list[float] = field(default_factory=list)  # monotonic receipt time of each latency sample
     frame_latencies_ms: list[float] = field(default_factory=list)  # first actions of each skeleton stamp only
     loop_rates: list[float] = field(default_factory=list)
+    budget_ms: list[float] = field(default_factory=list)  # retarget_node's per-frame budget, per diagnostics message
+    budget_used_p95: list[float] = field(default_factory=list)
+    cut_frames: dict[str, int] = field(default_factory=dict)  # what retarget_node cut, frames summed over the run
+    budget_frames: int = 0
     object_z: list[float] = field(default_factory=list)  # one per contact message (current episode)
     contact: list[np.ndarray] = field(default_factory=list)
     contact_t: list[float] = field(default_factory=list)  # monotonic receipt time of each contact sample
@@ -166,6 +170,20 @@ class Monitor:
                     s.frame_latency_t.append(t)
                     self._last_stamp = stamp
 
+    def _budget(self, values: dict[str, str]) -> None:
+        """retarget_node's time budget (its diagnostics keys budget_ms, budget_used_p95, cut_frames), under the lock."""
+        s = self.stats
+        b, u = float(values.get("budget_ms", "nan")), float(values.get("budget_used_p95", "nan"))
+        if np.isfinite(b):
+            s.budget_ms.append(b)
+        if np.isfinite(u):
+            s.budget_used_p95.append(u)
+        counts, _, total = values.get("cut_frames", "").partition(" of ")
+        for item in counts.split():
+            what, _, n = item.partition(":")
+            s.cut_frames[what] = s.cut_frames.get(what, 0) + int(n)
+        s.budget_frames += int(total) if total.strip().isdigit() else 0
+
     def _on_diag(self, msg: Any) -> None:
         for st in msg.status:
             values = {kv.key: kv.value for kv in st.values}
@@ -176,6 +194,7 @@ class Monitor:
                         self.loop_rate = rate
                         if self.stats.actions:
                             self.stats.loop_rates.append(rate)
+                            self._budget(values)
                 elif st.name == "hpe_node" and "total_ms" in values:
                     ms = float(values["total_ms"])
                     with self.lock:
@@ -379,6 +398,12 @@ class Monitor:
                 else None,
                 "frames_with_actions": len(s.frame_latencies_ms),
                 "pso_loop_hz_median": float(np.median(s.loop_rates)) if s.loop_rates else None,
+                "budget_ms_median": float(np.median(s.budget_ms)) if s.budget_ms else None,
+                "budget_used_p95_median": float(np.median(s.budget_used_p95)) if s.budget_used_p95 else None,
+                # share of the budgeted frames that cut each thing (budget.CUTS; "none": nothing cut)
+                "cut_share": {k: v / s.budget_frames for k, v in sorted(s.cut_frames.items())}
+                if s.budget_frames
+                else {},
                 "episode": s.episode,
                 "skeletons": s.skeletons,
                 "recorder_faults": list(s.recorder_faults),

@@ -49,6 +49,8 @@ class TeleopOptions:
     checkpoint: str | None = None
     sigma: float = 0.0
     episode_s: float | None = None
+    cpus: int = 0  # pin the whole graph (this process and every node) to the first N CPUs it may use, as
+    # ``taskset -c 0..N-1`` does: what a loaded or slower computer looks like; 0 = no pinning
     loop: bool = False  # the stream starts again at its end (camera_node / skeleton_player ``loop``): a new
     # episode per pass, the synthetic camera with the next seed; the run ends at --duration or Ctrl-C
 

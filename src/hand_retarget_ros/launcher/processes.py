@@ -15,7 +15,8 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Collection
+from collections.abc import Collection, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,6 +26,7 @@ import yaml
 from ament_index_python.packages import get_package_share_directory
 
 from .graph import GRAPH, NodeSpec
+from .options import TeleopError
 
 #: a child's exit code after a clean stop: 0, or killed by the very SIGINT it was sent (a node that was
 #: already on its way out, e.g. the player at the end of its bag, has no handler left)
@@ -234,3 +236,24 @@ class Processes:
                     continue
             codes[n] = c.proc.poll()
         return codes
+
+
+def pin(cpus: int) -> set[int]:
+    """Pin this thread (and every process and thread it starts from now on) to the first ``cpus`` CPUs of its
+    affinity, as ``taskset -c`` does; 0 = unchanged. Returns the affinity before."""
+    before = os.sched_getaffinity(0)
+    if cpus > len(before):
+        raise TeleopError(f"--cpus {cpus}: this process may use only {len(before)} CPUs ({sorted(before)})")
+    if cpus > 0:
+        os.sched_setaffinity(0, set(sorted(before)[:cpus]))
+    return before
+
+
+@contextmanager
+def pinned(cpus: int) -> Iterator[None]:
+    """The block (and every process it starts) on the first ``cpus`` CPUs (:func:`pin`); restored after."""
+    before = pin(cpus)
+    try:
+        yield
+    finally:
+        os.sched_setaffinity(0, before)

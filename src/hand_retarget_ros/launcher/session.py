@@ -49,7 +49,7 @@ from ..metrics import episode_metrics
 from .graph import GRAPH, RunInputs
 from .monitor import Monitor
 from .options import SOURCES, TeleopError, TeleopOptions
-from .processes import Processes, config_dir, normalize_namespace, pick_domain_id, ros_env
+from .processes import Processes, config_dir, normalize_namespace, pick_domain_id, pinned, ros_env
 from .scene_files import write_object_scene
 
 #: a normalised namespace (``normalize_namespace``): ``/token[/token...]``
@@ -411,7 +411,8 @@ def run_live(opts: TeleopOptions) -> dict[str, Any]:
     :class:`TeleopError` when the run failed. For benchmarks: no status line unless ``opts.status`` asks."""
     tele = Teleop(opts)
     try:
-        summary = tele.run()
+        with pinned(opts.cpus):
+            summary = tele.run()
     finally:
         tele.close()
     if summary["error"]:

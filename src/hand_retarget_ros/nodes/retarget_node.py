@@ -1,11 +1,12 @@
-"""retarget_node: /hand_pose/skeleton -> IK at once -> Hybrid PSO on a timer -> /hand_model/actions.
+"""retarget_node: /hand_pose/skeleton -> IK -> anytime Hybrid PSO -> /hand_model/actions, once per skeleton.
 
-Each valid skeleton is moved camera -> world and prepared (IK) by ``Retargeter.prepare`` in the subscription
-callback (with ``method: ik`` the IK actions are published right there). A separate timer at ``pso_rate_hz``
-refines the latest prepared skeleton with ``Retargeter.refine`` (Hybrid PSO) against the latest
-``/sim/state``, mirrored into this node's own MuJoCo model, and publishes the result with the source
-skeleton's stamp. With ``sync: true`` the callback refines at once instead (once per skeleton, as replay
-does) and the timer is idle. All retargeting is the Retargeter's; this node only schedules it.
+Each valid skeleton is moved camera -> world, prepared (IK) by ``Retargeter.prepare`` and refined by
+``Retargeter.refine`` (Hybrid PSO and its physics check) against the latest ``/sim/state``, mirrored into this
+node's own MuJoCo model, all in the subscription callback; the answer goes out with the skeleton's stamp. So
+``/hand_model/actions`` follows the skeleton stream at its rate, whatever the machine: the refinement works to
+a per-frame time budget (``budget_ms``; 0 = ``budget_fraction`` of the measured skeleton interval) and returns
+the best answer found when it runs out, the IK answer being the floor (budget.py). ``sync: true``: the full work
+on every frame, as the offline replay does. All retargeting is the Retargeter's; this node only schedules it.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from visualization_msgs.msg import MarkerArray
 
 from .. import ros_conv as rc
 from .. import skeleton as sk
+from ..budget import BudgetConfig, Deadline
 from ..config import DEFAULT_HAND, DEFAULT_SCENE, load_scene
 from ..energies import EnergyWeights
 from ..hand_model import HandModel
@@ -45,7 +47,6 @@ DEFAULTS = RetargetConfig()  # the parameters' defaults (written once, in the co
 PARAMETERS = (
     "method",
     "eval_mode",
-    "pso_rate_hz",
     "swarm",
     "iterations",
     "w_task",
@@ -72,12 +73,16 @@ PARAMETERS = (
     "camera_position",
     "camera_quat_wxyz",
     "sync",
+    "budget_ms",
+    "budget_fraction",
+    "lookahead",
 )
 # parameters whose change rebuilds the optimiser; the node's own ones are read on use
 REBUILD = frozenset(PARAMETERS) - {
-    "pso_rate_hz", "empty_behavior", "skeleton_timeout_s", "state_timeout_s", "diagnostics_rate_hz",
-    "camera_frame_id", "camera_position", "camera_quat_wxyz", "sync",
+    "empty_behavior", "skeleton_timeout_s", "state_timeout_s", "diagnostics_rate_hz",
+    "camera_frame_id", "camera_position", "camera_quat_wxyz", "sync", "budget_ms", "budget_fraction", "lookahead",
 }  # fmt: skip
+BUDGET = BudgetConfig()
 
 
 def check_parameters(p: dict) -> str | None:
@@ -85,9 +90,13 @@ def check_parameters(p: dict) -> str | None:
     the configs in it, CameraExtrinsics) plus the node-only parameters'."""
     if p["empty_behavior"] not in EMPTY_BEHAVIORS:
         return f"empty_behavior must be one of {'|'.join(EMPTY_BEHAVIORS)}, got {p['empty_behavior']!r}"
-    for k in ("pso_rate_hz", "skeleton_timeout_s", "state_timeout_s", "diagnostics_rate_hz"):
+    for k in ("skeleton_timeout_s", "state_timeout_s", "diagnostics_rate_hz"):
         if not (np.isfinite(p[k]) and p[k] > 0):
             return f"{k} must be > 0, got {p[k]}"
+    try:
+        budget_config(p)
+    except ValueError as e:
+        return str(e)
     try:
         retarget_config(p)
     except ValueError as e:
@@ -120,6 +129,10 @@ def retarget_config(p: dict) -> RetargetConfig:
         release_distance=p["release_distance"],
         release_frames=p["release_frames"],
     )
+
+
+def budget_config(p: dict) -> BudgetConfig:
+    return BudgetConfig(budget_ms=p["budget_ms"], fraction=p["budget_fraction"])
 
 
 def config_values(cfg: RetargetConfig) -> list[tuple[str, str]]:
@@ -162,13 +175,6 @@ class RetargetNode(Node):
         d = DEFAULTS
         declare(self, "method", d.method, "ik | pso (around the previous solution) | hybrid (IK + PSO, Algorithm 1)")
         declare(self, "eval_mode", d.eval_mode, "particle evaluation: kinematic (FK only) | physics (rollouts)")
-        declare(
-            self,
-            "pso_rate_hz",
-            60.0,
-            "rate of the PSO timer (publishes /hand_model/actions)",
-            float_range=RATE_RANGE_HZ,
-        )
         declare(self, "swarm", d.pso.swarm, "PSO swarm size", int_range=(1, 10000))
         declare(
             self,
@@ -180,7 +186,14 @@ class RetargetNode(Node):
         declare(self, "w_task", d.weights.w_task, "ω_task (eq. 3)", float_range=WEIGHT_RANGE)
         declare(self, "w_pose", d.weights.w_pose, "ω_pose (eq. 3)", float_range=WEIGHT_RANGE)
         declare(self, "horizon", d.horizon, "s simulated per particle in physics mode", float_range=(1e-3, 2.0))
-        declare(self, "threads", d.threads, "native rollout threads in physics mode", int_range=(1, 256))
+        declare(
+            self,
+            "threads",
+            d.threads,
+            "native rollout threads of the physics evaluation and the physics check; 0 = one per CPU this process may "
+            "use (taskset counts), at most 4",
+            int_range=(0, 256),
+        )
         declare(self, "gating", d.pso.gating, "full swarm only when > 2 fingertips are near the object")
         declare(
             self,
@@ -281,7 +294,32 @@ class RetargetNode(Node):
         )
         declare(self, "diagnostics_rate_hz", 1.0, "/diagnostics rate", float_range=RATE_RANGE_HZ)
         declare(
-            self, "sync", False, "refine once per skeleton in its callback (as replay does) instead of on the PSO timer"
+            self,
+            "sync",
+            False,
+            "the full work on every skeleton, no time budget (as the offline replay does): actions then come at the "
+            "optimiser's rate when it is slower than the skeletons",
+        )
+        declare(
+            self,
+            "budget_ms",
+            BUDGET.budget_ms,
+            "per-skeleton time budget for IK + refinement (ms); 0 = budget_fraction of the measured skeleton interval",
+            float_range=(0.0, 10000.0),
+        )
+        declare(
+            self,
+            "budget_fraction",
+            BUDGET.fraction,
+            "automatic budget: this share of the skeleton interval (the rest is left to the other callbacks and nodes)",
+            float_range=(0.01, 1.0),
+        )
+        declare(
+            self,
+            "lookahead",
+            False,
+            "delay compensation: roll the mirrored /sim/state forward by its age plus the expected compute time, "
+            "holding the last actions, before refining against it (not in the paper)",
         )
         declare(self, "camera_frame_id", cam_frame, "skeleton frame the camera->world transform applies to", True)
         declare(
@@ -307,8 +345,7 @@ class RetargetNode(Node):
         self.rt: Retargeter | None = None
         self._apply(p, set(p))
 
-        self.target: Target | None = None  # the latest prepared skeleton: what the PSO timer refines
-        self.target_stamp = 0
+        self.target: Target | None = None  # the latest prepared skeleton
         self.hand_visible = False
         self.last_msg_t: float | None = None  # monotonic receipt time of the last skeleton (incl. empty)
         self.last_stamp = 0
@@ -326,7 +363,16 @@ class RetargetNode(Node):
             "best_fitness": float("nan"),
             "evaluations": 0,
             "gated": False,
+            "budget_ms": float("nan"),
+            "budget_used": float("nan"),
+            "cut": "none",
+            "checked": 0,
+            "check_steps": 0,
+            "lookahead_ms": 0.0,
         }
+        self.stamps: deque[int] = deque(maxlen=BUDGET.window)  # skeleton stamps (usable or empty): the stream's rate
+        self.frame_log: deque[tuple[float, float, str]] = deque()  # (monotonic, budget share used, cuts)
+        self.compute_s = 0.0  # running mean of a frame's compute time (s): the lookahead's share of the delay
         self.pub_times: deque[float] = deque()
         self.latencies: deque[tuple[float, float]] = deque()  # (monotonic, ms)
         self.last_published_stamp: int | None = None
@@ -338,13 +384,14 @@ class RetargetNode(Node):
         # depth 1: when the PSO keeps the node busy, IK the newest skeleton, not a queue of stale ones
         self.create_subscription(PoseArray, "hand_pose/skeleton", self._on_skeleton, LATEST_QOS)
         self.create_subscription(Float64MultiArray, "sim/state", self._on_state, LATEST_QOS)
-        self.pso_timer = self.create_timer(1.0 / p["pso_rate_hz"], self._pso_tick)
         self.diag_timer = self.create_timer(1.0 / p["diagnostics_rate_hz"], self._publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
         self.get_logger().info(
             f"{self.hand.mapping.name}: method {p['method']}, eval {p['eval_mode']}, "
-            f"swarm {p['swarm']}x{p['iterations']}, PSO at {p['pso_rate_hz']:g} Hz"
+            f"swarm {p['swarm']}x{p['iterations']}, budget "
+            + (f"{p['budget_ms']:g} ms" if p["budget_ms"] > 0 else f"{p['budget_fraction']:g} x the skeleton interval")
+            + (", sync (no budget)" if p["sync"] else "")
         )
 
     # --- parameters -------------------------------------------------------------------------------
@@ -371,9 +418,6 @@ class RetargetNode(Node):
     def _post_set_parameters(self, params: list[Parameter]) -> None:
         changed = {p.name for p in params}
         self._apply(self._params(), changed)
-        if "pso_rate_hz" in changed:
-            self.destroy_timer(self.pso_timer)
-            self.pso_timer = self.create_timer(1.0 / self.p["pso_rate_hz"], self._pso_tick)
         if "diagnostics_rate_hz" in changed:
             self.destroy_timer(self.diag_timer)
             self.diag_timer = self.create_timer(1.0 / self.p["diagnostics_rate_hz"], self._publish_diagnostics)
@@ -424,6 +468,7 @@ class RetargetNode(Node):
 
     def _on_skeleton(self, msg: PoseArray) -> None:
         now = time.monotonic()
+        t0 = time.perf_counter()
         stamp = rc.stamp_to_ns(msg.header.stamp)
         prev, self.prev_stamp = self.prev_stamp, stamp
         # dropped, not restamped: the stamp is the frame's identity (latency, bags); see docs/robustness.md
@@ -433,11 +478,12 @@ class RetargetNode(Node):
             return
         pts = rc.pose_array_to_points(msg)
         if len(pts) == 0:
+            self.stamps.append(stamp)
             self.hand_visible = False
             self.last_stamp = stamp
             self.last_msg_t = now
-            if self.p["sync"] and self.p["method"] != "ik" and self._task_only_ready():
-                self._refine(stamp, task_only=True)
+            if self.p["method"] != "ik" and self._task_only_ready():
+                self._refine(stamp, t0, task_only=True)
             return
         err = sk.validate(pts)
         if err is not None:  # a malformed message does not keep the stream alive
@@ -451,22 +497,30 @@ class RetargetNode(Node):
                 f"{'/'.join(WORLD_FRAMES)} nor camera_frame_id {self.p['camera_frame_id']!r}",
             )
             return
+        self.stamps.append(stamp)
         self.last_msg_t = now
         self.skel_times.append(now)
         x = pts if frame in WORLD_FRAMES else self.camera.to_world(pts)
         self._publish_target_markers(x, stamp)
-        t0 = time.perf_counter()
+        t_ik = time.perf_counter()
         try:
             target = self.rt.prepare(x)
         except ValueError as e:  # degenerate skeleton the validation let through
             self._skip(stamp, str(e))
             return
-        self.stats["ik_ms"] = (time.perf_counter() - t0) * 1e3
-        self.target, self.target_stamp = target, stamp
+        self.stats["ik_ms"] = (time.perf_counter() - t_ik) * 1e3
+        self.target = target
         self.hand_visible = True
         self.last_stamp = stamp
-        if self.p["method"] == "ik" or self.p["sync"]:
-            self._refine(stamp)
+        self._refine(stamp, t0)
+
+    def _period_s(self) -> float | None:
+        """Median interval of the recent skeleton stamps (s): the stream's rate, whatever this node's speed."""
+        if len(self.stamps) < 2:
+            return None
+        d = np.diff(np.asarray(self.stamps, np.int64))
+        d = d[d > 0]
+        return float(np.median(d)) * 1e-9 if d.size else None
 
     # --- the target in the world (docs/contracts.md §2) ---------------------------------------------
     def _start_target_markers(self) -> None:
@@ -483,19 +537,7 @@ class RetargetNode(Node):
         if self.pub_target is not None:
             self.pub_target.publish(rc.skeleton_markers(x, stamp, "world", "target", rgba=(0.1, 0.8, 0.3, 1.0)))
 
-    # --- PSO loop ---------------------------------------------------------------------------------
-    def _pso_tick(self) -> None:
-        if self.p["method"] == "ik" or self.p["sync"] or self.last_msg_t is None:
-            return
-        # wall time on purpose (also on use_sim_time): a stopped skeleton publisher is a process matter
-        if time.monotonic() - self.last_msg_t > self.p["skeleton_timeout_s"]:
-            return  # skeleton stream stopped: let the sim's watchdog take over
-        self._state_age()  # the stale warning, once, even without a diagnostics subscriber
-        if self.hand_visible and self.target is not None:
-            self._refine(self.target_stamp)
-        elif self._task_only_ready():
-            self._refine(self.last_stamp, task_only=True)
-
+    # --- refinement ------------------------------------------------------------------------------
     def _task_only_ready(self) -> bool:
         """On 'no hand': refine E_task-only around the last actions (needs a state, actions and a skeleton)."""
         return (
@@ -505,18 +547,36 @@ class RetargetNode(Node):
             and self.target is not None
         )
 
-    def _refine(self, stamp: int, task_only: bool = False) -> None:
-        """Refine the latest target against the latest state (without a state: its centre) and publish."""
-        t0 = time.perf_counter()
-        r = self.rt.refine(self.target, self.state, task_only)
+    def _refine(self, stamp: int, t0: float, task_only: bool = False) -> None:
+        """Refine the latest target against the latest state (without a state: its centre) within this frame's
+        budget, counted from ``t0`` (the callback's start, IK included), and publish."""
+        self._state_age()  # the stale warning, once, even without a diagnostics subscriber
+        deadline = None
+        if not self.p["sync"] and self.rt.cfg.method != "ik":
+            deadline = Deadline.after(budget_config(self.p).seconds(self._period_s()), t0)
+        state = self.state
+        if self.p["lookahead"] and state is not None and self.rt.pso is not None:
+            ahead = time.monotonic() - self.state_t + self.compute_s
+            state = self.rt.predict(state, self.last_actions, ahead)
+            self.stats["lookahead_ms"] = ahead * 1e3
+        t_ref = time.perf_counter()
+        r = self.rt.refine(self.target, state, task_only, deadline)
+        done = time.perf_counter()
+        self.compute_s = 0.8 * self.compute_s + 0.2 * (done - t0) if self.compute_s else done - t0
         if r.evaluations:
             self.stats.update(
-                pso_ms=(time.perf_counter() - t0) * 1e3,
+                pso_ms=(done - t_ref) * 1e3,
                 pso_iterations=r.iterations,
                 best_fitness=r.fitness,
                 evaluations=r.evaluations,
                 gated=r.gated,
+                checked=r.checked,
+                check_steps=r.check_steps,
             )
+        if deadline is not None:
+            used = (done - t0) / (deadline.at - t0)
+            self.stats.update(budget_ms=(deadline.at - t0) * 1e3, budget_used=used, cut=deadline.cuts())
+            self.frame_log.append((time.monotonic(), used, deadline.cuts()))
         self._publish_actions(r.actions, stamp)
 
     def _publish_actions(self, actions: np.ndarray, stamp: int) -> None:
@@ -536,6 +596,14 @@ class RetargetNode(Node):
                 q.popleft()
         while self.latencies and now - self.latencies[0][0] > 1.0:
             self.latencies.popleft()
+        while self.frame_log and now - self.frame_log[0][0] > 1.0:
+            self.frame_log.popleft()
+        used = [u for _, u, _ in self.frame_log]
+        cuts = {}
+        for _, _, c in self.frame_log:
+            for what in c.split(","):
+                cuts[what] = cuts.get(what, 0) + 1
+        period = self._period_s()
         latency = float(np.mean([ms for _, ms in self.latencies])) if self.latencies else float("nan")
         if self.last_msg_t is None:
             state = "waiting for skeletons"
@@ -564,6 +632,15 @@ class RetargetNode(Node):
                 ("latency_ms", f"{latency:.3f}"),
                 ("evaluations", str(s["evaluations"])),
                 ("gated", str(s["gated"])),
+                ("budget_ms", f"{s['budget_ms']:.3f}"),
+                ("budget_used", f"{s['budget_used']:.3f}"),
+                ("budget_used_p95", f"{np.percentile(used, 95):.3f}" if used else "nan"),
+                ("cut", s["cut"]),
+                ("cut_frames", " ".join(f"{k}:{v}" for k, v in sorted(cuts.items())) + f" of {len(used)}"),
+                ("check_candidates", str(s["checked"])),
+                ("check_steps", str(s["check_steps"])),
+                ("skeleton_interval_ms", "nan" if period is None else f"{period * 1e3:.3f}"),
+                ("lookahead_ms", f"{s['lookahead_ms']:.3f}"),
                 ("method", self.rt.cfg.method),
                 ("sim_state_age_s", "nan" if age is None else f"{age:.3f}"),
                 ("dropped_skeletons", str(self.dropped)),

@@ -181,6 +181,7 @@ class SimNode(Node):
 
         self.wall_last = time.monotonic()
         self.debt = 0.0
+        self._stepped = 0  # physics steps since the last tick (the ticks' and the commands' catch-up)
         self.rtf_window: deque[tuple[float, float]] = deque()  # (wall, sim time advanced)
         self.sim_time = 0.0
         # /clock: absolute by ROS convention (a use_sim_time node of any namespace listens to /clock)
@@ -232,6 +233,9 @@ class SimNode(Node):
         if err is not None:
             self.errors(err, f"ignoring /hand_model/actions: {err}")
             return
+        # the physics up to now under the previous command first: a command takes effect when it arrives, not at
+        # the next publishing tick (up to 1 / publish_rate_hz later)
+        self._advance(time.monotonic())
         idx = [self.index[n] for n in names]
         self.cmd[idx] = pos
         if self.await_first and self.snap and len(idx) == self.hand.n_act:
@@ -300,6 +304,24 @@ class SimNode(Node):
     # --- stepping and publishing ------------------------------------------------------------------
     def _tick(self) -> None:
         now = time.monotonic()
+        self._advance(now)
+        if self.pub_clock is not None:
+            self.pub_clock.publish(ClockMsg(clock=rc.ns_to_stamp(self._sim_time_ns())))
+        n, self._stepped = self._stepped, 0  # this tick's steps and those the commands took since the last
+        self.rtf_window.append((now, n * self.sim.dt))
+        while self.rtf_window and now - self.rtf_window[0][0] > 1.0:
+            self.rtf_window.popleft()
+        if (
+            self.watchdog_s > 0
+            and self.last_action_t is not None
+            and not self.relaxed
+            and now - self.last_action_t > self.watchdog_s
+        ):
+            self._relax()
+        self._publish()
+
+    def _advance(self, now: float) -> None:
+        """Step the physics up to wall time ``now`` (whole steps; the rest carried as debt)."""
         self.debt = min(self.debt + now - self.wall_last, MAX_CATCH_UP_S)
         self.wall_last = now
         dt = self.sim.dt
@@ -321,19 +343,7 @@ class SimNode(Node):
                 self.instabilities += 1
                 self._reset("instability")
             self.sim_time += n * dt
-        if self.pub_clock is not None:
-            self.pub_clock.publish(ClockMsg(clock=rc.ns_to_stamp(self._sim_time_ns())))
-        self.rtf_window.append((now, n * dt))
-        while self.rtf_window and now - self.rtf_window[0][0] > 1.0:
-            self.rtf_window.popleft()
-        if (
-            self.watchdog_s > 0
-            and self.last_action_t is not None
-            and not self.relaxed
-            and now - self.last_action_t > self.watchdog_s
-        ):
-            self._relax()
-        self._publish()
+        self._stepped += n
 
     def _bad_state_warnings(self) -> int:
         w = self.sim.data.warning

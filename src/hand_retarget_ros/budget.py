@@ -1,0 +1,108 @@
+"""A per-frame time budget for the anytime refinement (not in the paper: the authors ran offline).
+
+The live loop must answer every skeleton before the next one arrives, whatever the machine's speed. The
+Hybrid PSO (Algorithm 1) and the physics check are therefore given a deadline instead of a fixed amount of
+work: the swarm stops iterating when the next iteration would run past the time kept for the check, and the
+check itself is cut (a shorter horizon, then fewer candidates) to what its measured cost lets fit. The IK
+answer is the floor: it is always there, whatever was cut.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: what a frame can have cut, in the order it is cut
+CUTS = ("iterations", "horizon", "candidates", "check")
+
+
+@dataclass
+class Deadline:
+    """When a frame's refinement must be done (``time.perf_counter`` seconds), and what it cut to get there."""
+
+    at: float
+    start: float = field(default_factory=time.perf_counter)
+    cut: list[str] = field(default_factory=list)
+
+    @classmethod
+    def after(cls, seconds: float, start: float | None = None) -> Deadline:
+        t0 = time.perf_counter() if start is None else start
+        return cls(t0 + seconds, t0)
+
+    def left(self) -> float:
+        """Seconds left (negative: overrun)."""
+        return self.at - time.perf_counter()
+
+    def used(self) -> float:
+        """Share of the budget spent so far (1 = all of it)."""
+        total = self.at - self.start
+        return (time.perf_counter() - self.start) / total if total > 0 else float("inf")
+
+    def note(self, what: str) -> None:
+        if what not in self.cut:
+            self.cut.append(what)
+
+    def cuts(self) -> str:
+        return ",".join(self.cut) or "none"
+
+
+@dataclass
+class CostModel:
+    """A running estimate of the cost of one unit of work (s): the median of the last ``window`` measurements.
+
+    A median, not a mean: a measurement that the scheduler stretched (another process ran in the middle of it)
+    should not make the next frames cut work they had time for. ``None`` until measured: a frame with no estimate
+    yet does the full work once, and that measurement seeds the model.
+    """
+
+    window: int = 15
+    samples: deque = field(default_factory=deque)
+    value: float | None = None
+
+    def update(self, seconds: float, units: float) -> None:
+        if units <= 0 or not seconds >= 0:
+            return
+        self.samples.append(seconds / units)
+        while len(self.samples) > self.window:
+            self.samples.popleft()
+        self.value = float(np.median(self.samples))
+
+    def affordable(self, seconds: float) -> float:
+        """How many units fit in ``seconds`` (inf while unmeasured)."""
+        if self.value is None or self.value <= 0:
+            return float("inf")
+        return max(0.0, seconds) / self.value
+
+
+@dataclass
+class BudgetConfig:
+    """How a live node sizes each frame's budget.
+
+    ``budget_ms`` > 0 fixes it; 0 derives it from the skeleton stream: ``fraction`` of the median interval of
+    the last ``window`` skeletons (the rest of the period is left to the node's other callbacks and the rest of
+    the graph). ``min_horizon_fraction``: the check's horizon is shortened down to this share of
+    ``verify_horizon`` before candidates are dropped.
+    """
+
+    budget_ms: float = 0.0
+    fraction: float = 0.6
+    window: int = 30
+    default_period_s: float = 1.0 / 30.0  # before two skeletons have been seen
+    min_horizon_fraction: float = 0.5
+
+    def __post_init__(self):
+        if not (self.budget_ms >= 0 and self.budget_ms < float("inf")):
+            raise ValueError(f"budget_ms must be >= 0 (0 = from the skeleton rate), got {self.budget_ms}")
+        if not 0 < self.fraction <= 1:
+            raise ValueError(f"budget_fraction must be in (0, 1], got {self.fraction}")
+        if not 0 < self.min_horizon_fraction <= 1:
+            raise ValueError(f"min_horizon_fraction must be in (0, 1], got {self.min_horizon_fraction}")
+
+    def seconds(self, period_s: float | None) -> float:
+        """The budget for a frame of a stream whose median interval is ``period_s`` (None: not known yet)."""
+        if self.budget_ms > 0:
+            return self.budget_ms * 1e-3
+        return self.fraction * (period_s if period_s and period_s > 0 else self.default_period_s)

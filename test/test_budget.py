@@ -1,0 +1,165 @@
+"""The per-frame time budget (budget.py): the anytime PSO, the check cut to what fits, the state predictor.
+
+No test here asserts how long anything takes: deadlines are set in the past (nothing fits) or far ahead (all
+fits), and the check's cost model is set by hand, so the outcomes do not depend on the machine's speed."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from hand_pose_estimator.synth_bag import synthesize
+from hand_pose_estimator.synthetic_operator import OperatorConfig
+from hand_retarget_ros.budget import BudgetConfig, CostModel, Deadline
+from hand_retarget_ros.pso import PSOConfig, pso_minimize
+from hand_retarget_ros.retarget import RetargetConfig, Retargeter
+from hand_retarget_ros.scene import SceneConfig
+from hand_retarget_ros.sim import Simulator
+from hand_retarget_ros.skeleton import CameraExtrinsics
+
+
+def sphere(x: np.ndarray) -> np.ndarray:
+    return np.sum((x - 0.3) ** 2, axis=1)
+
+
+def test_pso_without_time_returns_the_initial_swarms_best() -> None:
+    lo, hi = np.zeros(4), np.ones(4)
+    init = np.full((1, 4), 0.3)  # the optimum, seeded
+    r = pso_minimize(sphere, lo, hi, PSOConfig(swarm=8, iterations=50), np.random.default_rng(0), init, deadline=0.0)
+    assert r.cut and r.iterations == 0 and r.evaluations == 8
+    assert r.best_fitness == 0.0 and np.allclose(r.best, 0.3)
+
+
+def test_pso_with_time_to_spare_is_the_unbudgeted_pso() -> None:
+    lo, hi, cfg = np.zeros(4), np.ones(4), PSOConfig(swarm=8, iterations=30, patience=100)
+    a = pso_minimize(sphere, lo, hi, cfg, np.random.default_rng(1))
+    b = pso_minimize(sphere, lo, hi, cfg, np.random.default_rng(1), deadline=time.perf_counter() + 1e4)
+    assert not b.cut and b.iterations == a.iterations == 30
+    assert np.array_equal(a.best, b.best) and a.history == b.history
+
+
+def test_budget_config_and_cost_model() -> None:
+    assert BudgetConfig().seconds(1 / 60) == pytest.approx(0.6 / 60)
+    assert BudgetConfig(budget_ms=7).seconds(1 / 60) == pytest.approx(0.007)
+    assert BudgetConfig().seconds(None) == pytest.approx(0.6 / 30)  # before the rate is known
+    for bad in (dict(budget_ms=-1), dict(budget_ms=float("inf")), dict(fraction=0), dict(fraction=1.5)):
+        with pytest.raises(ValueError):
+            BudgetConfig(**bad)
+    c = CostModel()
+    assert c.affordable(1e-6) == float("inf")  # unmeasured: the full work once
+    c.update(0.01, 100)
+    assert c.value == pytest.approx(1e-4) and c.affordable(0.005) == pytest.approx(50)
+    c.update(0.02, 100)
+    c.update(0.5, 100)  # one measurement the scheduler stretched: the median stays with the other two
+    assert c.value == pytest.approx(2e-4)
+
+
+@pytest.fixture(scope="module")
+def grasp(hand):
+    """Frames of a clean grasp where the hand is at the object (the check runs), and the sim state there."""
+    res = synthesize("hands/mpl_right.yaml", SceneConfig(), OperatorConfig(seed=0), None, CameraExtrinsics())
+    d = res.demo
+    sim = Simulator(hand)
+    sim.reset(d.object_pos, d.object_quat)
+    rt = Retargeter(hand, RetargetConfig())
+    dt = 1.0 / 60
+    frames = []
+    for k in range(len(d.skeleton_world)):
+        target = rt.prepare(d.skeleton_world[k])
+        state = sim.get_state()
+        r = rt.refine(target, state)
+        if r.checked and len(frames) < 3:
+            frames.append((d.skeleton_world[k], state, rt.last.copy(), rt.pso.previous.copy()))
+        sim.apply(r.actions)
+        sim.step(dt)
+        if len(frames) == 3:
+            break
+    assert frames, "the clean grasp reaches the object"
+    return frames
+
+
+def primed(hand, frame, cfg: RetargetConfig | None = None) -> Retargeter:
+    """A retargeter with the warm start a replay had at ``frame``."""
+    rt = Retargeter(hand, cfg or RetargetConfig())
+    rt.last, rt.pso.previous = frame[2].copy(), frame[3].copy()
+    return rt
+
+
+def test_time_to_spare_changes_nothing(hand, grasp) -> None:
+    x, state = grasp[0][:2]
+    a, b = primed(hand, grasp[0]), primed(hand, grasp[0])
+    ra = a.refine(a.prepare(x), state)
+    dl = Deadline.after(1e4)
+    rb = b.refine(b.prepare(x), state, deadline=dl)
+    assert dl.cuts() == "none" and ra.checked == rb.checked >= 3  # the distinct candidates
+    assert np.array_equal(ra.actions, rb.actions) and ra.iterations == rb.iterations
+
+
+def test_no_time_left_still_answers_with_a_valid_pose(hand, grasp) -> None:
+    x, state = grasp[0][:2]
+    rt = primed(hand, grasp[0])
+    rt.check_cost.value = 1.0  # one second per candidate-step: no check fits
+    target = rt.prepare(x)
+    dl = Deadline.after(0.0)
+    r = rt.refine(target, state, deadline=dl)
+    assert dl.cut == ["iterations", "horizon", "check"]
+    assert r.iterations == 0 and r.checked == 0
+    assert np.all(np.isfinite(r.actions)) and np.all(r.actions >= hand.lower) and np.all(r.actions <= hand.upper)
+
+
+@pytest.mark.parametrize(
+    ("share", "cut", "checked", "steps"),
+    [
+        (1.0, [], 4, 38),  # the whole check fits
+        (0.75, ["horizon"], 4, 28),  # a shorter horizon: 4 x 28 of the 4 x 38 candidate-steps
+        (0.3, ["horizon", "candidates"], 2, 19),  # half the horizon, the two candidates that come first
+        (0.2, ["horizon", "check"], 0, 0),  # not even two at half the horizon: no check
+    ],
+)
+def test_the_check_is_cut_to_what_fits(hand, grasp, share, cut, checked, steps) -> None:
+    """The check's cost model says how many candidate-steps the time left affords (4 x 38 for the full one)."""
+    x = grasp[0][0]
+    rt = primed(hand, grasp[0])
+    assert rt.verifier.nstep == 38  # 0.15 s at 4 ms
+    per = 1e-3
+    rt.check_cost.value = per
+    ik = rt.prepare(x).center
+    c = np.stack([ik, ik + 1e-3, rt.last, np.where(hand.is_base, ik, rt.last)])
+    names = ["ik", "optimum", "previous", "grip"]
+    dl = Deadline.after(share * 4 * 38 * per + 0.5 * per)  # that share of the full check, and half a step of slack
+    fit = rt._fit_check(c, names, dl)
+    assert dl.cut == cut
+    if checked == 0:
+        assert fit is None
+        return
+    got, got_names, k = fit
+    assert len(got) == checked and k == steps
+    if checked == 2:  # optimum and grip, in their original order
+        assert np.array_equal(got, c[[1, 3]]) and got_names == ["optimum", "grip"]
+
+
+def test_a_cut_check_ranks_and_returns_a_candidate(hand, grasp) -> None:
+    x, state = grasp[1][:2]
+    rt = primed(hand, grasp[1])
+    per = 0.01  # s per candidate-step, as if the machine were very slow: the PSO's reserve is in the past
+    rt.check_cost.value = per
+    target = rt.prepare(x)
+    dl = Deadline.after(2.5 * 19 * per)  # two candidates at half the horizon fit, three do not
+    r = rt.refine(target, state, deadline=dl)
+    assert dl.cut == ["iterations", "horizon", "candidates"] and r.checked == 2 and r.check_steps == 19
+    assert np.all(np.isfinite(r.actions)) and np.all(r.actions >= hand.lower) and np.all(r.actions <= hand.upper)
+    assert np.array_equal(rt.pso.previous, r.actions)  # the checked winner is the next frame's warm start
+
+
+def test_predict_rolls_the_state_forward(hand, grasp) -> None:
+    _, state, last, _ = grasp[2]
+    rt = primed(hand, grasp[2])
+    assert np.array_equal(rt.predict(state, last, 0.0), state)  # less than a step: the state itself
+    ahead = rt.predict(state, last, 0.02)
+    step = rt._predictor.model.opt.timestep
+    assert ahead[0] == pytest.approx(state[0] + 5 * step)  # FULLPHYSICS starts with the time
+    assert not np.allclose(ahead[1:], state[1:])
+    capped = rt.predict(state, last, 10.0)
+    assert capped[0] == pytest.approx(state[0] + 0.2, abs=step)  # at most MAX_LOOKAHEAD_S
