@@ -10,14 +10,14 @@ retarget_node:
     w_task: 0.8
     w_pose: 0.2
     horizon: 0.1                      # s per particle, physics mode
-    threads: 1                        # rollout threads, physics mode
+    threads: 0                        # rollout threads (physics mode, the check); 0 = one per CPU, at most 4
     gating: true                      # full swarm only when > 2 fingertips are near the object
     grip_offset: -1.0                 # m; < 0 = RetargetConfig's default (the authors' 0.004)
     w_smooth: 0.0
     seed: 0
     carry_held: true                  # a held object moves with the palm in the kinematic evaluation
     verify_horizon: 0.15              # s; physics check of IK / previous / PSO optimum; 0 = the paper's Hybrid
-    verify_timestep: 0.004            # s, the check's simulation step; 0 = the scene's
+    verify_timestep: 0.008            # s, the check's simulation step; 0 = the scene's (8 ms: half the cost of 4 ms)
     verify_disturb: 4.0               # the check's object-escape weight; 0 = rank by E alone
     verify_margin: 0.08               # m; the check runs only while the hand or a candidate is this near the object
     hold: false                       # grasp latch (measured no better; docs/retargeting.md)

@@ -12,7 +12,7 @@ import pytest
 
 from hand_pose_estimator.synth_bag import synthesize
 from hand_pose_estimator.synthetic_operator import OperatorConfig
-from hand_retarget_ros.budget import BudgetConfig, CostModel, Deadline
+from hand_retarget_ros.budget import BudgetConfig, CostModel, Deadline, Lateness
 from hand_retarget_ros.pso import PSOConfig, pso_minimize
 from hand_retarget_ros.retarget import RetargetConfig, Retargeter
 from hand_retarget_ros.scene import SceneConfig
@@ -81,8 +81,8 @@ def grasp(hand):
 
 
 def primed(hand, frame, cfg: RetargetConfig | None = None) -> Retargeter:
-    """A retargeter with the warm start a replay had at ``frame``."""
-    rt = Retargeter(hand, cfg or RetargetConfig())
+    """A retargeter with the warm start a replay had at ``frame``; its check at a 4 ms step (38 steps in 0.15 s)."""
+    rt = Retargeter(hand, cfg or RetargetConfig(verify_timestep=0.004))
     rt.last, rt.pso.previous = frame[2].copy(), frame[3].copy()
     return rt
 
@@ -163,3 +163,18 @@ def test_predict_rolls_the_state_forward(hand, grasp) -> None:
     assert not np.allclose(ahead[1:], state[1:])
     capped = rt.predict(state, last, 10.0)
     assert capped[0] == pytest.approx(state[0] + 0.2, abs=step)  # at most MAX_LOOKAHEAD_S
+
+
+def test_lateness_backs_the_budget_off_and_restores_it() -> None:
+    lat, period = Lateness(), 1 / 60
+    assert lat.update(5.0, period) == 1.0  # the first frame sets the clock offset: 5 s is no lateness
+    for _ in range(20):
+        lat.update(5.0 + 0.5 * period, period)  # every frame half an interval late
+    assert lat.scale == lat.floor
+    assert BudgetConfig().seconds(period, lat.scale) == pytest.approx(lat.floor * 0.6 * period)
+    assert BudgetConfig(budget_ms=7).seconds(period, lat.scale) == pytest.approx(0.007)  # a fixed budget is kept
+    for _ in range(100):
+        lat.update(5.0, period)  # on time again
+    assert lat.scale == 1.0
+    lat.update(float("nan"), period)
+    assert lat.scale == 1.0

@@ -144,7 +144,7 @@ def test_intrinsics_yaml_is_strict(tmp_path: Path) -> None:
         (lambda: PSOConfig(patience=0), "patience", "0"),
         (lambda: IKConfig(damping=-1e-3), "damping", "-0.001"),
         (lambda: RetargetConfig(eval_mode="magic"), "eval_mode", "'magic'"),
-        (lambda: RetargetConfig(threads=0), "threads", "0"),
+        (lambda: RetargetConfig(threads=-1), "threads", "-1"),
         (lambda: RetargetConfig(grip_offset=float("inf")), "grip_offset", "inf"),
         (lambda: ObjectConfig(shape="box", size=[0.03, 0.03]), "size", "[0.03, 0.03]"),
         (lambda: SceneConfig(table_half_size=[0.4, 0.4]), "table_half_size", "[0.4, 0.4]"),

@@ -101,8 +101,45 @@ class BudgetConfig:
         if not 0 < self.min_horizon_fraction <= 1:
             raise ValueError(f"min_horizon_fraction must be in (0, 1], got {self.min_horizon_fraction}")
 
-    def seconds(self, period_s: float | None) -> float:
-        """The budget for a frame of a stream whose median interval is ``period_s`` (None: not known yet)."""
+    def seconds(self, period_s: float | None, scale: float = 1.0) -> float:
+        """The budget for a frame of a stream whose median interval is ``period_s`` (None: not known yet), times
+        ``scale`` (:class:`Lateness`'s backing off; a fixed ``budget_ms`` is not scaled)."""
         if self.budget_ms > 0:
             return self.budget_ms * 1e-3
-        return self.fraction * (period_s if period_s and period_s > 0 else self.default_period_s)
+        return scale * self.fraction * (period_s if period_s and period_s > 0 else self.default_period_s)
+
+
+@dataclass
+class Lateness:
+    """Backs the automatic budget off while frames start late, and restores it when they no longer do.
+
+    A frame's lateness is how long after its stamp its callback started: transport, and the time the frame
+    waited behind the node's previous frame or behind other processes sharing the CPU. On a machine that has
+    the CPU to spare it stays a small share of the interval; on a loaded one (or the whole graph on one core)
+    the other nodes need the time the budget would take. Multiplicative decrease when a frame starts later
+    than ``late`` of the interval, additive increase when earlier than ``early`` (AIMD, as congestion control
+    does), the scale kept within [``floor``, 1]. Lateness counts above the least of the last ``window`` frames', so
+    that a constant offset between the source's clock and this one (a camera's own time base) is not taken
+    for lateness.
+    """
+
+    late: float = 0.3
+    early: float = 0.15
+    decrease: float = 0.85
+    increase: float = 0.02
+    floor: float = 0.5
+    window: int = 120
+    scale: float = 1.0
+    recent: deque = field(default_factory=deque)
+
+    def update(self, lateness_s: float, period_s: float | None) -> float:
+        if period_s and period_s > 0 and np.isfinite(lateness_s):
+            self.recent.append(lateness_s)
+            while len(self.recent) > self.window:
+                self.recent.popleft()
+            lateness_s -= min(self.recent)
+            if lateness_s > self.late * period_s:
+                self.scale = max(self.floor, self.scale * self.decrease)
+            elif lateness_s < self.early * period_s:
+                self.scale = min(1.0, self.scale + self.increase)
+        return self.scale

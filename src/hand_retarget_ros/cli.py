@@ -363,7 +363,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="seconds simulated per particle in physics mode",
     )
     r.add_argument(
-        "--threads", type=int, default=RETARGET_DEFAULTS.threads, help="native rollout threads in physics mode"
+        "--threads",
+        type=int,
+        default=RETARGET_DEFAULTS.threads,
+        help="native rollout threads of the physics evaluation and the physics check; 0 = one per CPU this process "
+        "may use, at most 4 (default %(default)s)",
     )
     r.add_argument(
         "--no-gating",

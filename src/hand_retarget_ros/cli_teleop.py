@@ -4,8 +4,9 @@ arguments, and the run's summary printed.
 Starts ``sim_node``, ``retarget_node``, optionally ``recorder_node`` (``--record``) and the front end of
 ``--source``, waits until they are connected, then streams (see :mod:`hand_retarget_ros.launcher.session`).
 While it runs, the launcher's monitor node prints one status line (carriage-return updated on a
-terminal): actions rate, the retarget node's PSO loop rate (``/diagnostics``), latency (now minus the
-actions' header stamp, which is the skeleton's publish time: the player restamps), object height
+terminal): actions rate, the retarget node's own actions rate (``/diagnostics``: one action per skeleton),
+latency (now minus the actions' header stamp, which is the skeleton's publish time: the player restamps),
+object height
 above rest and the lifting state. Ctrl-C (or ``--duration``, or the end of the bag) stops the
 children in order -- player, retarget, recorder, sim -- with SIGINT, then SIGTERM / SIGKILL after a
 timeout. At the end it prints the recorded bags and their metrics (from the recorder's stop
@@ -319,12 +320,12 @@ def run_teleop(a: argparse.Namespace) -> int:
                 f"live: {live['actions']} actions ({live['action_names']} names) at {live['actions_rate_hz']:.1f} Hz"
                 + (
                     f", latency of a frame's first actions p50 {live['frame_latency_p50_ms']:.1f} ms / p95 "
-                    f"{live['frame_latency_p95_ms']:.1f} ms (all actions, repeats between frames included: p50 "
+                    f"{live['frame_latency_p95_ms']:.1f} ms (all actions: p50 "
                     f"{lat:.1f} / p95 {live['latency_p95_ms']:.1f} ms)"
                     if lat is not None and live.get("frame_latency_p50_ms") is not None
                     else ""
                 )
-                + (f", PSO loop {live['pso_loop_hz_median']:.1f} Hz" if live.get("pso_loop_hz_median") else "")
+                + (f", retarget {live['pso_loop_hz_median']:.1f} actions/s" if live.get("pso_loop_hz_median") else "")
                 + (
                     f", lifting ratio {live['lifting_ratio']:.3f}, success {live['success']}, max lift "
                     f"{100 * live['max_lift']:.1f} cm"

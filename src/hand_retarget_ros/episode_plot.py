@@ -10,7 +10,7 @@ Four panels on one time axis (s since the bag's first message, receipt times at 
    matched by stamp), where the bag has both;
 3. the latency camera -> actions: a ``/hand_model/actions`` message's receipt time minus its header stamp (the
    camera frame's time);
-4. rates over a sliding 1 s window: the actions (one per PSO loop of retarget_node) and the HPE's skeletons.
+4. rates over a sliding 1 s window: the actions (one per skeleton from retarget_node) and the HPE's skeletons.
 
 A panel whose topics the bag lacks (or whose latency is zero throughout: an offline replay's bag writes log time
 = stamp) says so in place of a curve.
@@ -159,7 +159,7 @@ def plot_bag(
     # 4. rates
     ax = axes[3]
     has[PANELS[3]] = bool(actions) or bool(est.joints)
-    for msgs, label, colour in ((actions, "actions (PSO loop)", "C4"), (topics.get(SKELETON_TOPIC, []), "HPE", "C5")):
+    for msgs, label, colour in ((actions, "actions", "C4"), (topics.get(SKELETON_TOPIC, []), "HPE", "C5")):
         if len(msgs) > 1:
             t = secs([x for x, _ in msgs])
             ax.plot(t, sliding_rate(t), color=colour, label=label)

@@ -24,6 +24,9 @@ from .sim import FULL_STATE
 METHODS = ("ik", "pso", "hybrid")
 #: the longest delay ``Retargeter.predict`` rolls a state forward over (s)
 MAX_LOOKAHEAD_S = 0.2
+#: the time kept for the check, as a multiple of its measured cost: room for the swarm's last iteration to overrun
+#: and for the work around the rollouts (candidates, reach test), so the whole check fits when it can
+CHECK_RESERVE = 1.25
 #: the physics check's candidates, in the order a cut check keeps them
 CHECK_PRIORITY = ("optimum", "grip", "ik", "previous")
 
@@ -39,7 +42,7 @@ class RetargetConfig:
     method: str = "hybrid"
     eval_mode: str = "kinematic"  # kinematic | physics (see evaluation.py for what each ignores)
     horizon: float = 0.1  # s simulated per particle in physics mode (the authors' 0.1 s)
-    threads: int = 1  # rollout threads of the physics evaluation and the check; 0 = rollout_threads()
+    threads: int = 0  # rollout threads of the physics evaluation and the check; 0 = rollout_threads()
     # the swarm smaller than the paper's 25 x 50 (PSOConfig's defaults): the physics check below picks the
     # answer, and 15 x 20 measured as well at a third of the cost (docs/retargeting.md "Grasps under noise")
     pso: PSOConfig = field(default_factory=lambda: PSOConfig(swarm=15, iterations=20))
@@ -57,8 +60,10 @@ class RetargetConfig:
     # 0.15 s, not the authors' 0.1 s: on 30 operators x 4 noise models x 2 PSO seeds it lifted 229/240 against
     # 215/240 for 1.5x the check's cost (docs/retargeting.md "Grasps under noise")
     verify_horizon: float = 0.15
-    # s, the check's simulation step (None = the scene's): 4 ms ranked as the scene's 2 ms did at 40 % of the cost
-    verify_timestep: float | None = 0.004
+    # s, the check's simulation step (None = the scene's): 4 ms ranked as the scene's 2 ms did at 40 % of the cost;
+    # 8 ms lifted as 4 ms did (11/12 operators over 5 noise models, mean lifting ratio 0.66 against 0.67) at half of
+    # it, which is what lets the whole check fit a 60 Hz frame's budget (docs/retargeting.md "per-frame budget")
+    verify_timestep: float | None = 0.008
     # weight of the check's object-escape term (energies.disturbance_energy): a candidate whose rollout
     # pushes, rolls or drops the object away from the palm scores worse; 0 = the check ranks by E alone
     verify_disturb: float = 4.0
@@ -217,7 +222,7 @@ class Retargeter:
             if deadline is not None:
                 reserve = 0.0
                 if check and self.check_cost.value is not None and self._near(state, self._candidates(target)[0]):
-                    reserve = self.check_cost.value * self.verifier.nstep * 4
+                    reserve = CHECK_RESERVE * self.check_cost.value * self.verifier.nstep * 4
                 pso_deadline = deadline.at - reserve
             r = self.pso.refine(target.x_prime, center, state, weights, half, hold, pso_deadline)
             if r.cut and deadline is not None:

@@ -47,6 +47,7 @@ class LiveStats:
     budget_used_p95: list[float] = field(default_factory=list)
     cut_frames: dict[str, int] = field(default_factory=dict)  # what retarget_node cut, frames summed over the run
     budget_frames: int = 0
+    state_age_ms: list[float] = field(default_factory=list)  # retarget_node's state_age_ms_p50, per message
     object_z: list[float] = field(default_factory=list)  # one per contact message (current episode)
     contact: list[np.ndarray] = field(default_factory=list)
     contact_t: list[float] = field(default_factory=list)  # monotonic receipt time of each contact sample
@@ -183,6 +184,9 @@ class Monitor:
             what, _, n = item.partition(":")
             s.cut_frames[what] = s.cut_frames.get(what, 0) + int(n)
         s.budget_frames += int(total) if total.strip().isdigit() else 0
+        age = float(values.get("state_age_ms_p50", "nan"))
+        if np.isfinite(age):
+            s.state_age_ms.append(age)
 
     def _on_diag(self, msg: Any) -> None:
         for st in msg.status:
@@ -362,7 +366,7 @@ class Monitor:
         if np.isfinite(hpe_ms):
             line += f"HPE {hpe_ms:4.1f} ms" + (f" err {hpe_err:5.1f} mm" if hpe_err is not None else "") + " | "
         line += (
-            f"actions {rate:3d} Hz ({names} names) | PSO loop {loop:5.1f} Hz | "
+            f"actions {rate:3d} Hz ({names} names) | retarget {loop:5.1f} Hz | "
             f"latency p50 {lat:6.1f} ms | object {dz * 100:+6.1f} cm {state:<7s} | episode {ep}"
         )
         if rec is not None and rec.get("disk_fault"):
@@ -388,8 +392,8 @@ class Monitor:
                 "latency_p95_ms": float(np.percentile(lat, 95)) if lat.size else None,
                 "steady_latency_p50_ms": float(np.percentile(steady, 50)) if steady.size else None,
                 "steady_latency_p95_ms": float(np.percentile(steady, 95)) if steady.size else None,
-                # a new skeleton frame -> its first actions (the PSO timer republishes the latest target
-                # between frames, so the all-actions numbers include the age of the frame)
+                # a new skeleton frame -> its first actions (retarget_node answers each skeleton once, so these
+                # and the all-actions numbers differ only where something else publishes actions between frames)
                 "frame_latency_p50_ms": float(np.percentile(s.frame_latencies_ms, 50))
                 if s.frame_latencies_ms
                 else None,
@@ -398,6 +402,7 @@ class Monitor:
                 else None,
                 "frames_with_actions": len(s.frame_latencies_ms),
                 "pso_loop_hz_median": float(np.median(s.loop_rates)) if s.loop_rates else None,
+                "state_age_ms_median": float(np.median(s.state_age_ms)) if s.state_age_ms else None,
                 "budget_ms_median": float(np.median(s.budget_ms)) if s.budget_ms else None,
                 "budget_used_p95_median": float(np.median(s.budget_used_p95)) if s.budget_used_p95 else None,
                 # share of the budgeted frames that cut each thing (budget.CUTS; "none": nothing cut)

@@ -29,7 +29,7 @@ from visualization_msgs.msg import MarkerArray
 
 from .. import ros_conv as rc
 from .. import skeleton as sk
-from ..budget import BudgetConfig, Deadline
+from ..budget import BudgetConfig, Deadline, Lateness
 from ..config import DEFAULT_HAND, DEFAULT_SCENE, load_scene
 from ..energies import EnergyWeights
 from ..hand_model import HandModel
@@ -369,9 +369,13 @@ class RetargetNode(Node):
             "checked": 0,
             "check_steps": 0,
             "lookahead_ms": 0.0,
+            "state_age_ms": float("nan"),
+            "lateness_ms": float("nan"),
         }
+        self.state_ages: deque[float] = deque(maxlen=60)  # age of the state each frame was refined against (ms)
         self.stamps: deque[int] = deque(maxlen=BUDGET.window)  # skeleton stamps (usable or empty): the stream's rate
         self.frame_log: deque[tuple[float, float, str]] = deque()  # (monotonic, budget share used, cuts)
+        self.lateness = Lateness()  # backs the automatic budget off while frames start late (a loaded CPU)
         self.compute_s = 0.0  # running mean of a frame's compute time (s): the lookahead's share of the delay
         self.pub_times: deque[float] = deque()
         self.latencies: deque[tuple[float, float]] = deque()  # (monotonic, ms)
@@ -381,9 +385,11 @@ class RetargetNode(Node):
         self.pub = self.create_publisher(JointState, "hand_model/actions", 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._start_target_markers()
-        # depth 1: when the PSO keeps the node busy, IK the newest skeleton, not a queue of stale ones
-        self.create_subscription(PoseArray, "hand_pose/skeleton", self._on_skeleton, LATEST_QOS)
+        # the state first: the executor serves ready subscriptions in the order they were created, so a state that
+        # arrived while a frame was being refined is taken before the next skeleton, not one frame later
         self.create_subscription(Float64MultiArray, "sim/state", self._on_state, LATEST_QOS)
+        # depth 1: when the refinement keeps the node busy, the newest skeleton, not a queue of stale ones
+        self.create_subscription(PoseArray, "hand_pose/skeleton", self._on_skeleton, LATEST_QOS)
         self.diag_timer = self.create_timer(1.0 / p["diagnostics_rate_hz"], self._publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
@@ -553,8 +559,15 @@ class RetargetNode(Node):
         self._state_age()  # the stale warning, once, even without a diagnostics subscriber
         deadline = None
         if not self.p["sync"] and self.rt.cfg.method != "ik":
-            deadline = Deadline.after(budget_config(self.p).seconds(self._period_s()), t0)
+            period = self._period_s()
+            late = (self._stamp_clock_ns(stamp) - stamp) * 1e-9 - (time.perf_counter() - t0)  # at the callback's start
+            self.stats["lateness_ms"] = late * 1e3
+            scale = self.lateness.update(late, period)
+            deadline = Deadline.after(budget_config(self.p).seconds(period, scale), t0)
         state = self.state
+        if state is not None:
+            self.stats["state_age_ms"] = (time.monotonic() - self.state_t) * 1e3
+            self.state_ages.append(self.stats["state_age_ms"])
         if self.p["lookahead"] and state is not None and self.rt.pso is not None:
             ahead = time.monotonic() - self.state_t + self.compute_s
             state = self.rt.predict(state, self.last_actions, ahead)
@@ -641,6 +654,10 @@ class RetargetNode(Node):
                 ("check_steps", str(s["check_steps"])),
                 ("skeleton_interval_ms", "nan" if period is None else f"{period * 1e3:.3f}"),
                 ("lookahead_ms", f"{s['lookahead_ms']:.3f}"),
+                ("lateness_ms", f"{s['lateness_ms']:.3f}"),  # the last frame's: its callback's start after its stamp
+                ("budget_scale", f"{self.lateness.scale:.3f}"),  # the automatic budget's backing off (1 = none)
+                # the age of the mirrored /sim/state when each of the last 60 frames was refined against it
+                ("state_age_ms_p50", f"{np.median(self.state_ages):.3f}" if self.state_ages else "nan"),
                 ("method", self.rt.cfg.method),
                 ("sim_state_age_s", "nan" if age is None else f"{age:.3f}"),
                 ("dropped_skeletons", str(self.dropped)),
