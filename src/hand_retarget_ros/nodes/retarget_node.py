@@ -472,9 +472,12 @@ class RetargetNode(Node):
         node_now, wall_now = self.get_clock().now().nanoseconds, time.time_ns()
         return node_now if abs(stamp - node_now) < abs(stamp - wall_now) else wall_now
 
-    def _on_skeleton(self, msg: PoseArray) -> None:
+    def _on_skeleton(self, msg: PoseArray, info: Any) -> None:
         now = time.monotonic()
         t0 = time.perf_counter()
+        # how long the message waited here before this callback (behind the previous frame, or for the CPU)
+        received = int(info.get("received_timestamp") or 0) if isinstance(info, dict) else 0
+        waited = (time.time_ns() - received) * 1e-9 if received else float("nan")
         stamp = rc.stamp_to_ns(msg.header.stamp)
         prev, self.prev_stamp = self.prev_stamp, stamp
         # dropped, not restamped: the stamp is the frame's identity (latency, bags); see docs/robustness.md
@@ -489,7 +492,7 @@ class RetargetNode(Node):
             self.last_stamp = stamp
             self.last_msg_t = now
             if self.p["method"] != "ik" and self._task_only_ready():
-                self._refine(stamp, t0, task_only=True)
+                self._refine(stamp, t0, waited, task_only=True)
             return
         err = sk.validate(pts)
         if err is not None:  # a malformed message does not keep the stream alive
@@ -518,7 +521,7 @@ class RetargetNode(Node):
         self.target = target
         self.hand_visible = True
         self.last_stamp = stamp
-        self._refine(stamp, t0)
+        self._refine(stamp, t0, waited)
 
     def _period_s(self) -> float | None:
         """Median interval of the recent skeleton stamps (s): the stream's rate, whatever this node's speed."""
@@ -553,16 +556,16 @@ class RetargetNode(Node):
             and self.target is not None
         )
 
-    def _refine(self, stamp: int, t0: float, task_only: bool = False) -> None:
+    def _refine(self, stamp: int, t0: float, waited: float = float("nan"), task_only: bool = False) -> None:
         """Refine the latest target against the latest state (without a state: its centre) within this frame's
-        budget, counted from ``t0`` (the callback's start, IK included), and publish."""
+        budget, counted from ``t0`` (the callback's start, IK included), and publish; ``waited``: how long the
+        skeleton waited in this node before its callback (s), what backs the automatic budget off."""
         self._state_age()  # the stale warning, once, even without a diagnostics subscriber
         deadline = None
         if not self.p["sync"] and self.rt.cfg.method != "ik":
             period = self._period_s()
-            late = (self._stamp_clock_ns(stamp) - stamp) * 1e-9 - (time.perf_counter() - t0)  # at the callback's start
-            self.stats["lateness_ms"] = late * 1e3
-            scale = self.lateness.update(late, period)
+            self.stats["lateness_ms"] = waited * 1e3
+            scale = self.lateness.update(waited, period)
             deadline = Deadline.after(budget_config(self.p).seconds(period, scale), t0)
         state = self.state
         if state is not None:
@@ -654,7 +657,7 @@ class RetargetNode(Node):
                 ("check_steps", str(s["check_steps"])),
                 ("skeleton_interval_ms", "nan" if period is None else f"{period * 1e3:.3f}"),
                 ("lookahead_ms", f"{s['lookahead_ms']:.3f}"),
-                ("lateness_ms", f"{s['lateness_ms']:.3f}"),  # the last frame's: its callback's start after its stamp
+                ("lateness_ms", f"{s['lateness_ms']:.3f}"),  # the last skeleton's wait in this node before its callback
                 ("budget_scale", f"{self.lateness.scale:.3f}"),  # the automatic budget's backing off (1 = none)
                 # the age of the mirrored /sim/state when each of the last 60 frames was refined against it
                 ("state_age_ms_p50", f"{np.median(self.state_ages):.3f}" if self.state_ages else "nan"),
