@@ -157,7 +157,7 @@ def test_stale_and_malformed_state(tmp_path, shipped):
         state = probe.publisher("/sim/state", Float64MultiArray, LATEST_QOS)
         probe.wait_for_topic("/sim/state", subscribers=1)
         state.publish(rc.float_array(np.zeros(5)))
-        pol.wait_for_output(r"ignoring /sim/state: 5 values, expected 101", timeout=5)
+        pol.wait_for_output(r"ignoring /sim/state: 5 values, expected 101", timeout=30)
         good = shipped.heldout_initial_states[0].copy()
         ticks = iter(range(10**6))
 
@@ -166,9 +166,11 @@ def test_stale_and_malformed_state(tmp_path, shipped):
             state.publish(rc.float_array(good))
 
         timer = probe.timer(1 / 60, tick)
-        actions.wait_for(5, timeout=10)
+        actions.wait_for(5, timeout=30)
         timer.cancel()
-        pol.wait_for_output(r"/sim/state is .* old .*not acting", timeout=5)
+        # a give-up limit, not a speed: the warning comes 0.3 s after the last state (a fresh clone with a busy
+        # core once missed a 5 s limit here)
+        pol.wait_for_output(r"/sim/state is .* old .*not acting", timeout=30)
         time.sleep(0.2)
         t0 = time.monotonic()
         time.sleep(0.6)
