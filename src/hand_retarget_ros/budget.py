@@ -83,23 +83,19 @@ class BudgetConfig:
 
     ``budget_ms`` > 0 fixes it; 0 derives it from the skeleton stream: ``fraction`` of the median interval of
     the last ``window`` skeletons (the rest of the period is left to the node's other callbacks and the rest of
-    the graph). ``min_horizon_fraction``: the check's horizon is shortened down to this share of
-    ``verify_horizon`` before candidates are dropped.
+    the graph).
     """
 
     budget_ms: float = 0.0
     fraction: float = 0.6
     window: int = 30
     default_period_s: float = 1.0 / 30.0  # before two skeletons have been seen
-    min_horizon_fraction: float = 0.5
 
     def __post_init__(self):
         if not (self.budget_ms >= 0 and self.budget_ms < float("inf")):
             raise ValueError(f"budget_ms must be >= 0 (0 = from the skeleton rate), got {self.budget_ms}")
         if not 0 < self.fraction <= 1:
             raise ValueError(f"budget_fraction must be in (0, 1], got {self.fraction}")
-        if not 0 < self.min_horizon_fraction <= 1:
-            raise ValueError(f"min_horizon_fraction must be in (0, 1], got {self.min_horizon_fraction}")
 
     def seconds(self, period_s: float | None, scale: float = 1.0) -> float:
         """The budget for a frame of a stream whose median interval is ``period_s`` (None: not known yet), times

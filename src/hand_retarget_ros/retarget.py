@@ -12,7 +12,7 @@ import mujoco
 import numpy as np
 
 from . import skeleton as sk
-from .budget import BudgetConfig, CostModel, Deadline
+from .budget import CostModel, Deadline
 from .energies import EnergyWeights, disturbance_energy
 from .evaluation import MODES, KinematicEvaluator, PhysicsEvaluator, make_evaluator
 from .hand_model import HandModel
@@ -27,6 +27,8 @@ MAX_LOOKAHEAD_S = 0.2
 #: the time kept for the check, as a multiple of its measured cost: room for the swarm's last iteration to overrun
 #: and for the work around the rollouts (candidates, reach test), so the whole check fits when it can
 CHECK_RESERVE = 1.25
+#: a cut check shortens its horizon down to this share of ``verify_horizon`` before it drops candidates
+MIN_HORIZON_FRACTION = 0.5
 #: the physics check's candidates, in the order a cut check keeps them
 CHECK_PRIORITY = ("optimum", "grip", "ik", "previous")
 
@@ -127,7 +129,6 @@ class StepResult:
     signed: np.ndarray | None = None  # (6,) signed contact distances at ``actions`` (None without a PSO)
     checked: int = 0  # candidates the physics check simulated (0: no check)
     check_steps: int = 0  # the check's rollout length (steps)
-    picked: str = ""  # the candidate the check returned (CHECK_PRIORITY's names); "" = no check
 
 
 class Retargeter:
@@ -144,17 +145,14 @@ class Retargeter:
         self.cfg = cfg or RetargetConfig()
         self.ik = IKSolver(hand, self.cfg.ik)
         self.pso = None
+        threads = rollout_threads(self.cfg.threads)
         if self.cfg.method != "ik":
-            threads = rollout_threads(self.cfg.threads)
             ev = make_evaluator(self.cfg.eval_mode, hand, self.cfg.horizon, threads, self.cfg.carry_held)
             self.pso = HybridPSO(hand, ev, self.cfg.weights, self.cfg.pso)
         self.verifier = None
         if self.pso is not None and self.cfg.verify_horizon > 0:
-            self.verifier = PhysicsEvaluator(
-                hand, self.cfg.verify_horizon, rollout_threads(self.cfg.threads), self.cfg.verify_timestep
-            )
+            self.verifier = PhysicsEvaluator(hand, self.cfg.verify_horizon, threads, self.cfg.verify_timestep)
             self._reach = KinematicEvaluator(hand)  # where the hand and the candidates are: does the check matter
-        self.budget = BudgetConfig()  # how a deadline cuts the check (the caller sets the deadline itself)
         self.check_cost = CostModel()  # s per candidate-step of the physics check, measured
         self._predictor: PhysicsEvaluator | None = None  # built on the first ``predict``
         self.last: np.ndarray | None = None
@@ -218,11 +216,13 @@ class Retargeter:
                 hold = self.latch.update(self._touching(state), ik_sd, self.hand.task_mask[1:])
             self.holding = hold
             check = self.verifier is not None and not task_only
-            pso_deadline = None
+            pso_deadline, near = None, False
             if deadline is not None:
                 reserve = 0.0
-                if check and self.check_cost.value is not None and self._near(state, self._candidates(target)[0]):
-                    reserve = CHECK_RESERVE * self.check_cost.value * self.verifier.nstep * 4
+                if check and self.check_cost.value is not None:
+                    near = self._near(state, self._candidates(target)[0])
+                    if near:
+                        reserve = CHECK_RESERVE * self.check_cost.value * self.verifier.nstep * 4
                 pso_deadline = deadline.at - reserve
             r = self.pso.refine(target.x_prime, center, state, weights, half, hold, pso_deadline)
             if r.cut and deadline is not None:
@@ -230,7 +230,7 @@ class Retargeter:
             res.actions, res.fitness, res.fitness_ik, res.signed = r.actions, r.fitness, r.fitness_ik, r.signed
             res.iterations, res.evaluations, res.gated = r.iterations, r.evaluations, r.gated
             if check:
-                self._verify(res, target, state, weights, deadline)
+                self._verify(res, target, state, weights, deadline, near)
         self.last = res.actions.copy()
         return res
 
@@ -259,14 +259,14 @@ class Retargeter:
         self, c: np.ndarray, names: list[str], deadline: Deadline
     ) -> tuple[np.ndarray, list[str], int] | None:
         """The candidates and rollout length the time left affords, at the check's measured cost: the full check;
-        else a shorter horizon (down to ``min_horizon_fraction``); else, at that horizon, the candidates in the
+        else a shorter horizon (down to ``MIN_HORIZON_FRACTION``); else, at that horizon, the candidates in the
         order optimum, arm-following grip, IK, previous; None when fewer than two fit (no check)."""
         k = self.verifier.nstep
         units = self.check_cost.affordable(deadline.left())
         if units >= len(c) * k:
             return c, names, k
         deadline.note("horizon")
-        kmin = max(1, math.ceil(k * self.budget.min_horizon_fraction))
+        kmin = max(1, math.ceil(k * MIN_HORIZON_FRACTION))
         if units >= len(c) * kmin:
             return c, names, int(units // len(c))
         m = int(units // kmin)
@@ -298,11 +298,14 @@ class Retargeter:
             score = score + self.cfg.verify_disturb * disturbance_energy(moved, w)
         return score, ev.aux
 
-    def _verify(self, res: StepResult, target: Target, state: np.ndarray, weights, deadline=None) -> None:
+    def _verify(
+        self, res: StepResult, target: Target, state: np.ndarray, weights, deadline=None, near: bool = False
+    ) -> None:
         """The candidate (``_candidates``) that scores lowest after a physics rollout; the swarm's optimum
-        unchecked while the hand is beyond ``verify_margin`` of the object.  With a ``deadline``, what fits."""
+        unchecked while the hand is beyond ``verify_margin`` of the object.  With a ``deadline``, what fits.
+        ``near``: already known near (``refine`` tested the candidates without the optimum)."""
         c, names = self._candidates(target, res.actions)
-        if not self._near(state, c):
+        if not near and not self._near(state, c):
             return
         k = None
         if deadline is not None:
@@ -318,7 +321,6 @@ class Retargeter:
         res.actions, res.signed = c[i].copy(), signed[i]
         res.evaluations += len(c)
         res.checked, res.check_steps = len(c), steps
-        res.picked = names[i]
         self.pso.previous = res.actions.copy()
 
     def predict(self, state: np.ndarray, actions: np.ndarray | None, seconds: float) -> np.ndarray:
@@ -346,7 +348,7 @@ class Retargeter:
         if cfg.ik == self.cfg.ik:
             new.ik = self.ik
         new.last = self.last
-        new.budget, new.check_cost = self.budget, self.check_cost
+        new.check_cost = self.check_cost
         if new.pso is not None and self.pso is not None:
             new.pso.previous = self.pso.previous
         self.close()

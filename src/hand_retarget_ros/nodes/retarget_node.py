@@ -590,8 +590,8 @@ class RetargetNode(Node):
                 check_steps=r.check_steps,
             )
         if deadline is not None:
-            used = (done - t0) / (deadline.at - t0)
-            self.stats.update(budget_ms=(deadline.at - t0) * 1e3, budget_used=used, cut=deadline.cuts())
+            used = deadline.used()
+            self.stats.update(budget_ms=(deadline.at - deadline.start) * 1e3, budget_used=used, cut=deadline.cuts())
             self.frame_log.append((time.monotonic(), used, deadline.cuts()))
         self._publish_actions(r.actions, stamp)
 
