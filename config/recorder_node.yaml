@@ -17,6 +17,8 @@ recorder_node:
     bag_prefix: teleop
     autostart: true              # false: wait for /recorder/start
     split_on_episode: true       # new bag when /sim/episode changes (the sim increments it on every reset)
+    min_episode_s: 0.5           # s; a shorter episode gets no bag of its own (a reset storm is merged into the open bag)
+    max_episodes_per_min: 20     # at most this many episode splits (new bags) a minute, more changes merged; 0 = no limit
     episode_topic: sim/episode
     flush_interval_s: 0.25       # crash safety: at most this much (plus the DDS queue) is lost on SIGKILL
     queue_depth: 1000           # deep: a recorder starved of CPU for a while catches up instead of dropping

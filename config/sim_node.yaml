@@ -16,3 +16,5 @@ sim_node:
     marker_rate_hz: 15.0              # /sim/markers: collision geoms of hand, object, table in world; 0 = off
     tf_rate_hz: 30.0                  # /sim/transforms (+ /tf with tf2_msgs): hand_base_link, object; 0 = off
     publish_clock: true               # /clock (rosgraph_msgs/Clock): the simulated time, for use_sim_time nodes
+    storm_resets: 5                   # this many unstable resets within storm_window_s (a reset storm):
+    storm_window_s: 2.0               # hold the scene's default start unstepped, /diagnostics ERROR, until /sim/reset

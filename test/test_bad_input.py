@@ -18,7 +18,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseArray, PoseStamped
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image, JointState
@@ -35,6 +35,7 @@ from hand_retarget_ros.nodes import LATCHED_QOS
 from hand_retarget_ros.scene import SceneConfig
 from hand_retarget_ros.sim import Simulator
 from hand_retarget_ros.skeleton import CameraExtrinsics
+from hand_retarget_ros.storm import StormGuard
 from ros_helpers import (
     CONFIG,
     REPO,
@@ -513,6 +514,203 @@ def test_sim_node_bad_initial_poses_and_parameters(world) -> None:
     assert w.sim.alive and "Traceback" not in w.sim.output()
 
 
+# --- round two: absurd magnitudes and reset storms (issue 28) --------------------------------------
+
+F1_QUAT = (1e200, 1e200, 0.0, 0.0)  # finite and non-zero, but its plain norm overflows to inf
+#: sim_node whose physics blows up (a NaN joint before every step) while the file $SIM_FAULT_FILE exists: a start
+#: that no reset cures, which the input checks cannot produce any more
+FAULTY_SIM = """import os
+import sys
+
+import mujoco
+
+_step = mujoco.mj_step
+
+
+def mj_step(m, d, *args):
+    if os.path.exists(os.environ["SIM_FAULT_FILE"]):
+        d.qpos[0] = float("nan")
+    _step(m, d, *args)
+
+
+mujoco.mj_step = mj_step
+from hand_retarget_ros.nodes.sim_node import main  # noqa: E402
+
+sys.exit(main())
+"""
+
+
+def test_magnitude_validation_helpers() -> None:
+    r = math.sqrt(0.5)
+    np.testing.assert_allclose(va.unit_quaternion(F1_QUAT), [r, r, 0, 0])
+    np.testing.assert_allclose(va.unit_quaternion([1e-300, 0, 0, 0]), [1, 0, 0, 0])
+    assert va.unit_quaternion([0, 0, 0, 0]) is None and va.unit_quaternion([math.inf, 0, 0, 0]) is None
+    assert va.object_pose_error([0, 0, 0.035], F1_QUAT, 0.0, 0.035) is None  # normalisable: usable
+    assert "from the origin" in va.object_pose_error([1e200, 0, 0.035], [1, 0, 0, 0])
+    hand = HandModel(HAND, SceneConfig())
+    sim = Simulator(hand)
+    sim.reset(np.array([0, 0, 0.035]), np.array(F1_QUAT))
+    assert np.isfinite(sim.data.qpos).all()
+    bounds = sim.state_bounds()
+    good = np.concatenate([sim.get_state(), sim.data.ctrl[hand.act_ids]])
+    assert va.full_state_error(good, bounds) is None
+    qa, nq, joint = 1 + hand.object_qposadr, hand.model.nq, hand.model.joint(int(hand.act_joint_ids[7])).name
+
+    def changed(idx, v) -> np.ndarray:
+        s = good.copy()
+        s[idx] = v
+        return s
+
+    for state, why in (
+        (np.full(sim.full_state_size, 1e308), "out of bounds (101 of 101 values): the first time = 1e+308"),
+        (good[:-1], "100 values, expected 101"),
+        (changed(5, math.nan), "non-finite (1 of 101 values)"),
+        (changed(1 + hand.act_qposadr[7], 10.0), f"the first joint {joint} = 10 outside"),
+        (changed(qa, 1e3), "the first object_free position x = 1000 outside [-5, 5]"),
+        (changed(slice(qa + 3, qa + 7), 0.9), "object_free quaternion (from index 33) has norm 1.8"),
+        (changed(1 + nq + 3, 1e6), "velocity base_rz [3] = 1e+06 outside [-100, 100]"),
+        (changed(-1, 1e308), "the first ctrl pinky_DIP = 1e+308"),
+    ):
+        assert why in (va.full_state_error(state, bounds) or ""), (why, va.full_state_error(state, bounds))
+    names, lo, hi = hand.actuator_names, hand.lower, hand.upper
+    assert va.action_range_error(hand.neutral_actions, lo, hi, names) is None
+    far = hand.neutral_actions.copy()
+    far[3] = 1e308
+    assert f"(1 of 29 values): the farthest {names[3]} = 1e+308" in va.action_range_error(far, lo, hi, names)
+    assert "duplicate" in va.joint_command_error(["a", "a"], np.zeros(2), {"a"})
+    assert "unknown" in va.joint_command_error(["b"], np.zeros(1), {"a"})
+    assert "non-finite" in va.joint_command_error(["a"], np.array([math.inf]), {"a"})
+    # the storm guard: 5 unstable resets within 2 s trip it, once; one a second never does
+    g = StormGuard(5, 2.0)
+    assert not any(g.unstable(float(t)) for t in range(10))
+    assert [g.unstable(20 + 0.1 * i) for i in range(5)] == [False] * 4 + [True]
+    assert g.held and g.reason == "5 unstable resets within 2 s" and not g.unstable(20.6) and g.trips == 1
+    assert g.release() and not g.held and not g.release()
+    assert not any(g.unstable(21 + 0.1 * i) for i in range(4))  # counting starts again after a release
+
+
+def _lone_graph(tmp: Path, env: dict[str, str], module: str = SIM) -> tuple[NodeProcess, GraphProbe, SimpleNamespace]:
+    """A sim_node of the test's own (not the shared world's, which a storm would spoil) and a probe on its domain."""
+    params = write_params(tmp / "sim.yaml", "sim_node", marker_rate_hz=0.0, tf_rate_hz=0.0)
+    sim = NodeProcess(module, env, tmp / "sim.log", params).start()
+    p = GraphProbe(env, "probe_lone")
+    c = SimpleNamespace(
+        episode=p.collect("/sim/episode", Int32, LATCHED_QOS),
+        states=p.collect("/sim/state", Float64MultiArray, 100),
+        diag=p.collect("/diagnostics", DiagnosticArray),
+        actions=p.collect("/hand_model/actions", JointState),
+        pose_pub=p.publisher("/object/initial_pose", PoseStamped, LATCHED_QOS),
+        state_pub=p.publisher("/sim/initial_state", Float64MultiArray, LATCHED_QOS),
+    )
+    return sim, p, c
+
+
+def test_sim_and_policy_nodes_absurd_magnitudes(tmp_path: Path) -> None:
+    """F1 (a pose whose quaternion is 1e200s) is normalised, F2 (101 x 1e308 as /sim/initial_state) is refused;
+    no reset loop, a bounded log, every /sim/state in bounds; policy_node refuses the F2 vector as a /sim/state
+    and publishes finite actions only."""
+    env = ros_env()
+    pol_params = write_params(tmp_path / "policy.yaml", "policy_node", REPO / "config" / "policy_node.yaml")
+    pol = NodeProcess("gail_policy.nodes.policy_node", env, tmp_path / "policy.log", pol_params).start()
+    sim, p, c = _lone_graph(tmp_path, env)
+    intruder = GraphProbe(env, "probe_intruder")
+    try:
+        bad_state = intruder.publisher("/sim/state", Float64MultiArray)
+        hand = HandModel(HAND, SceneConfig())
+        bounds, qa = Simulator(hand).state_bounds(), 1 + hand.object_qposadr
+        c.actions.wait_for(1, timeout=120)  # policy_node acting on the sim's states
+        p.wait_for_topic("/object/initial_pose", publishers=1, subscribers=1, timeout=20)
+        p.wait_for_topic("/sim/initial_state", publishers=1, subscribers=1, timeout=20)
+        ep0 = c.episode.wait_for(1, timeout=10).data
+        mark, t0 = len(sim.output()), time.monotonic()
+        c.pose_pub.publish(rc.pose_stamped(np.array([0, 0, 0.035]), np.array(F1_QUAT), _now(p), "world"))
+        c.episode.wait_for(1, timeout=10, predicate=lambda m: m.data == ep0 + 1)
+        r = math.sqrt(0.5)
+        c.states.wait_for(  # the object's quaternion: F1's, normalised
+            1,
+            timeout=10,
+            since=t0,
+            predicate=lambda m: np.allclose(np.abs(m.data[qa + 3 : qa + 7]), [r, r, 0, 0], atol=0.05),
+        )
+        c.state_pub.publish(rc.float_array(np.full(len(bounds.names), 1e308)))
+        sim.wait_for_output(
+            r"ignoring /sim/initial_state: out of bounds \(101 of 101 values\): the first time = 1e\+308",
+            timeout=10,
+            after=mark,
+        )
+        t_bad = time.monotonic()
+        absurd = rc.float_array(np.full(len(bounds.names), 1e308))
+        expect_log(pol, r"ignoring /sim/state: out of bounds \(101 of 101 values\)", lambda: bad_state.publish(absurd))
+        time.sleep(max(0.0, t0 + 10.0 - time.monotonic()))
+        lines = sim.output()[mark:].splitlines()
+        assert c.episode.last().data == ep0 + 1, "F1: one reset; F2: none"
+        assert len(lines) <= 6, lines
+        states = [np.asarray(m.data) for m in c.states.since(t0) if m.data[0] != 1e308]
+        assert len(states) >= 10
+        assert all(va.full_state_error(s, bounds) is None for s in states)
+        acts = [np.asarray(m.position) for m in c.actions.since(t0)]
+        assert acts and all(np.isfinite(a).all() for a in acts)
+        assert int(values(diag_of(c.diag, "policy_node", t_bad))["skipped"]) >= 1
+        st = diag_of(c.diag, "sim_node", time.monotonic())
+        assert st.level != DiagnosticStatus.ERROR and values(st)["held"] == "False", st.message
+        assert sim.alive and pol.alive and "Traceback" not in sim.output() + pol.output()
+    finally:
+        intruder.close()
+        p.close()
+        for n in (pol, sim):
+            n.stop()
+
+
+def test_sim_node_reset_storm_holds_a_safe_state_and_resumes(tmp_path: Path) -> None:
+    """Physics that blows up on every step (FAULTY_SIM): after storm_resets (5) unstable resets within
+    storm_window_s (2 s) sim_node stops stepping and holds the scene's default start, says so once, publishes
+    that finite state and /diagnostics ERROR; /sim/reset resumes. Before issue 28: ~60 resets and ~180 log lines a
+    second, forever."""
+    (tmp_path / "faulty_sim.py").write_text(FAULTY_SIM)
+    fault = tmp_path / "blow_up"
+    env = ros_env(SIM_FAULT_FILE=str(fault))
+    env["PYTHONPATH"] = f"{tmp_path}:{env['PYTHONPATH']}"
+    sim, p, c = _lone_graph(tmp_path, env, "faulty_sim")
+    try:
+        hand = HandModel(HAND, SceneConfig())
+        qa = 1 + hand.object_qposadr
+        c.states.wait_for(1, timeout=60)
+        ep0 = c.episode.wait_for(1, timeout=10).data
+        mark, t0 = len(sim.output()), time.monotonic()
+        fault.touch()
+        held = diag_of(c.diag, "sim_node", t0, lambda s: s.level == DiagnosticStatus.ERROR, timeout=30)
+        assert "held after a reset storm (5 unstable resets within 2 s)" in held.message, held.message
+        sim.wait_for_output("reset storm: 5 unstable resets within 2 s; holding the scene's default start", 10, mark)
+        t_held = time.monotonic()
+        time.sleep(max(1.0, t0 + 10.0 - time.monotonic()))
+        out = sim.output()[mark:]
+        ep_held = c.episode.last().data
+        assert 1 <= ep_held - ep0 <= 6, (ep0, ep_held)
+        assert out.count("reset storm:") == 1 and len(out.splitlines()) <= 12, out
+        still = [np.asarray(m.data) for m in c.states.since(t_held + 0.5)]
+        assert len(still) >= 5 and all(np.isfinite(s).all() for s in still)
+        assert len({s[0] for s in still}) == 1, "held: the simulated time stands still"
+        np.testing.assert_allclose(still[-1][qa : qa + 3], SceneConfig().object_pos(), atol=1e-9)
+        np.testing.assert_allclose(still[-1][1 + hand.act_qposadr], hand.neutral_actions, atol=1e-9)
+        assert diag_of(c.diag, "sim_node", time.monotonic()).level == DiagnosticStatus.ERROR
+        # /sim/reset resumes: one new episode, the physics steps again, diagnostics no longer ERROR
+        fault.unlink()
+        mark = len(sim.output())
+        res = p.call(Trigger, "/sim/reset", Trigger.Request())
+        t_res = time.monotonic()
+        assert res.success and res.message == f"episode {ep_held + 1}", res.message
+        sim.wait_for_output("resuming after the reset storm: /sim/reset", 5, mark)
+        c.states.wait_for(1, timeout=15, since=t_res, predicate=lambda m: m.data[0] > 0.2)
+        st = diag_of(c.diag, "sim_node", t_res, lambda s: s.level != DiagnosticStatus.ERROR)
+        assert values(st)["held"] == "False" and values(st)["storms"] == "1", values(st)
+        assert c.episode.last().data == ep_held + 1
+        assert all(np.isfinite(np.asarray(m.data)).all() for m in c.states.since(t_res))
+        assert sim.alive and "Traceback" not in sim.output()
+    finally:
+        p.close()
+        sim.stop()
+
+
 def test_recorder_parameters_are_read_only(world) -> None:
     w = world
     for name, value in (
@@ -609,3 +807,220 @@ def test_bad_startup_values_and_files(tmp_path: Path) -> None:
         )
         assert r.returncode == 2 and "error:" in r.stderr and expect in r.stderr, r.stderr
         assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+# --- round two: recorder splits, CLI errors, unknown frames (issue 28) --------------------------------------------
+
+import json  # noqa: E402
+
+from hand_retarget_ros.bag_read import read_topic_arrays  # noqa: E402
+from hand_retarget_ros.bag_types import POSE_ARRAY, STRING_TYPE, TYPESTORE  # noqa: E402
+from hand_retarget_ros.episode_recorder import EpisodeRecorder, RecorderConfig  # noqa: E402
+from hand_retarget_ros.episode_splits import SplitLimiter  # noqa: E402
+from hand_retarget_ros.episode_writer import EpisodeWriter  # noqa: E402
+
+CLI = [sys.executable, "-m", "hand_retarget_ros.cli"]
+
+
+def _cli_all(commands: list[list[str]], env: dict[str, str]) -> list[tuple[int, str, str]]:
+    """Run the CLI commands in parallel: (exit code, stdout, stderr) of each."""
+    procs = [subprocess.Popen(CLI + args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+             for args in commands]  # fmt: skip
+    out = []
+    for p in procs:
+        stdout, stderr = p.communicate(timeout=180)
+        out.append((p.returncode, stdout, stderr))
+    return out
+
+
+def _string(text: str) -> bytes:
+    return bytes(TYPESTORE.serialize_cdr(TYPESTORE.types[STRING_TYPE](data=text), STRING_TYPE))
+
+
+def test_round_two_split_limiter_and_bag_info(tmp_path: Path) -> None:
+    """A reset storm (30 changes at 10 Hz) gives one merged bag and one warning, not a bag per reset; more than
+    max_episodes_per_min splits wait for the minute; `bag info` reports the bag, its episode and the merge."""
+    now = [100.0]
+    clock = lambda: now[0]  # noqa: E731
+    rec = EpisodeRecorder(
+        RecorderConfig(output_dir=tmp_path / "bags", discard_idle_episodes=False),
+        describe=lambda: {"object": "sphere", "method": "hybrid"},
+        log=lambda _text: None,
+        clock=clock,
+    )
+    warned: list[str] = []
+    lim = SplitLimiter(min_episode_s=0.5, max_per_min=4, warn=warned.append, clock=clock)
+    rec.start()
+    lim.opened()
+    lim.on_episode(rec, 0, time.time_ns())  # the first value names the bag
+    msg = _string("x")
+
+    def step(dt: float, value: int | None = None) -> None:
+        now[0] += dt
+        if value is not None:
+            lim.on_episode(rec, value, time.time_ns())
+        rec.record("/chatter", STRING_TYPE, msg, time.time_ns(), time.time_ns(), lambda: [], ["/chatter"])
+        lim.tick(rec)
+        rec.flush_tick([])
+
+    step(1.0, 1)  # episode 0 lasted 1 s: split
+    for ep in range(2, 31):
+        step(0.1, ep)  # each lasted 0.1 s: merged into episode 1's bag
+    assert rec.current.episode == 1 and len(warned) == 1 and "min_episode_s 0.5" in warned[0], warned
+    step(0.3)
+    assert rec.current.episode == 1  # 30 has not lasted 0.5 s yet
+    step(0.3)
+    assert rec.current.episode == 30  # now it has: its own bag
+    for ep in (31, 32, 33):  # 1 s apart: split, split, then the 5th split of the minute waits
+        step(1.0, ep)
+    assert rec.current.episode == 32 and len(warned) == 2 and "max_episodes_per_min 4" in warned[1], warned
+    step(60.0)
+    assert rec.current.episode == 33
+    rec.shutdown()
+    bags = sorted((tmp_path / "bags").iterdir(), key=lambda p: p.name[-3:])
+    assert [p.name[-5:] for p in bags] == ["ep000", "ep001", "ep030", "ep031", "ep032", "ep033"], bags
+    (r1, text, err1), (r2, js, err2) = _cli_all(
+        [["bag", "info", str(bags[1])], ["bag", "info", str(bags[1]), "--json"]], ros_env()
+    )
+    assert r1 == 0 and r2 == 0 and not err1 and not err2, (err1, err2)
+    for label in ("Path:", "Storage:", "Complete:  yes", "Duration:", "Start:", "End:", "Messages:", "Topics:"):
+        assert label in text, text
+    assert "/episode/metadata" in text and "merged_episodes" in text, text
+    info = json.loads(js)
+    assert info["complete"] and info["recover"] is None and info["storage"] == "mcap", info
+    assert info["messages"] == sum(t["count"] for t in info["topics"]) and info["duration_s"] >= 0
+    assert {t["name"]: t["type"] for t in info["topics"]} == {"/chatter": STRING_TYPE, "/episode/metadata": STRING_TYPE}
+    assert info["episode"]["episode"] == 1 and info["episode"]["object"] == "sphere", info["episode"]
+    assert info["episode"]["merged_episodes"] == {"changes": 29, "first": 2, "last": 30}, info["episode"]
+    assert info["episode_metadata"] == ["start", "stop"] and info["start_ns"] <= info["end_ns"]
+
+
+def test_round_two_recorder_reset_storm(tmp_path: Path) -> None:
+    """recorder_node driven with 30 rapid /sim/episode increments: a few bag directories, not 31; one warning."""
+    env = ros_env()
+    out = tmp_path / "bags"
+    params = write_params(
+        tmp_path / "rec.yaml",
+        "recorder_node",
+        output_dir=str(out),
+        discard_idle_episodes=False,  # every bag the recorder opens stays: the count is the number of splits
+        record_scene=False,
+        record_tf=False,
+        parameter_nodes=[""],
+    )
+    with NodeProcess(RECORDER, env, tmp_path / "rec.log", params) as rec, GraphProbe(env, "probe_storm") as probe:
+        rec.wait_for_output("recording episode \\? into", timeout=30)
+        pub = probe.publisher("/sim/episode", Int32, LATCHED_QOS)
+        probe.wait_for_topic("/sim/episode", publishers=1, subscribers=1, timeout=20)
+        pub.publish(Int32(data=0))
+        rec.wait_for_output("episode 0 \\(from sim/episode\\)", timeout=10)
+        time.sleep(0.7)
+        for ep in range(1, 31):
+            pub.publish(Int32(data=ep))
+            time.sleep(0.1)
+        rec.wait_for_output("recording episode 30 into", timeout=20)
+        time.sleep(0.3)
+    dirs = sorted(p.name for p in out.iterdir() if p.is_dir())
+    log = rec.output()
+    print(f"reset storm: {len(dirs)} bag directories for 31 episodes: {dirs}")
+    assert 2 <= len(dirs) <= 8, dirs  # without the limit: 31
+    assert any(d.endswith("_ep030") for d in dirs), dirs
+    assert log.count("merging the episode changes") == 1, log
+    assert any("merged_episodes" in (out / d / "metadata.yaml").read_text() for d in dirs), dirs
+    assert "Traceback" not in log
+
+
+def test_round_two_cli_errors_are_one_line(tmp_path: Path) -> None:
+    """Checkpoints, bags and YAMLs of every kind of wrong: exit code 2 and one `error:` line each; a truncated
+    bag replays with one `warning:` line."""
+    t = tmp_path
+    # checkpoints: a text file, a zip of something else, a pickle of an object, zero bytes, torch files of the
+    # wrong content
+    (t / "notes.txt").write_text("some notes\nline two\n")
+    subprocess.run(
+        [sys.executable, "-c", "import zipfile, pickle, types, torch, sys; d = sys.argv[1]\n"
+         "with zipfile.ZipFile(d + '/other.zip', 'w') as z: z.writestr('a.txt', 'hi')\n"
+         "pickle.dump(types.SimpleNamespace(a=1), open(d + '/obj.pkl', 'wb'))\n"
+         "torch.save({'weights': torch.zeros(2)}, d + '/foreign.pt')\n"
+         "torch.save({'format': 'hand_retarget_ros.grasp_policy', 'format_version': 1, 'obs_dim': 'x', "
+         "'act_dim': 1, 'hidden': [4], 'obs_mean': torch.zeros(3), 'obs_std': torch.ones(3), 'policy': {}}, "
+         "d + '/wrong.pt')", str(t)],
+        check=True,
+        timeout=120,
+    )  # fmt: skip
+    (t / "zero.pt").write_bytes(b"")
+    ckpt = {
+        "notes.txt": "not a readable torch file",
+        "other.zip": "not a readable torch file",
+        "obj.pkl": "not a readable torch file",
+        "zero.pt": "not a readable torch file",
+        "foreign.pt": "not a hand_retarget_ros.grasp_policy checkpoint",
+        "wrong.pt": "wrong type of obs_dim (str)",
+    }
+    # bags: corrupt, truncated to nothing, not a bag, missing; and one cut short that still reads (a warning)
+    (t / "junk.mcap").write_bytes(b"\x89MCAP0\r\n" + bytes(1000))
+    (t / "notabag.txt").write_text("hello")
+    with BagWriter(t / "good.mcap") as bw:
+        for i in range(20):
+            bw.write_pose_array("/hand_pose/skeleton", 10**18 + i * 16_666_667, np.zeros((21, 3)), FRAME)
+    (t / "cut.mcap").write_bytes((t / "good.mcap").read_bytes()[:300])
+    kp = Simulator(HandModel(HAND, SceneConfig())).keypoints()
+    killed = EpisodeWriter(t / "killed", flush_interval_s=0.001)
+    with BagWriter(t / "kp.mcap") as bw:
+        for i in range(15):
+            bw.write_pose_array("/hand_pose/skeleton", 10**18 + i * 16_666_667, kp, "world")
+    for stamp, m in read_topic_arrays(t / "kp.mcap", "/hand_pose/skeleton"):
+        killed.write_msg("/hand_pose/skeleton", POSE_ARRAY, m, stamp)
+    killed.abort()  # no metadata.yaml, no footer: as a killed recorder leaves it
+    # YAMLs: bad syntax, wrong type, unknown key; a missing MJCF named with the YAML that points to it
+    syntax = _hand(t, "hsyntax", "name: mpl_right", "name: [a, b")
+    wrong_type = _scene(t, "stype", "table_height: 0.0", "table_height: abc")
+    unknown = _scene(t, "sunknown", "timestep: 0.002", "timestep: 0.002\n  bogus: 1")
+    no_model = _hand(t, "hnomodel", "mpl_right.xml", "no_such_model.xml")
+    cases = [(["policy", "eval", "--checkpoint", str(t / f), "--episodes", "1"], why) for f, why in ckpt.items()]
+    cases += [
+        (["bag", "info", str(t / "junk.mcap")], "corrupt or truncated bag"),
+        (["bag", "info", str(t / "cut.mcap")], "corrupt or truncated bag"),
+        (["bag", "info", str(t / "notabag.txt")], "not a rosbag2 bag"),
+        (["bag", "info", str(t / "missing.mcap")], "no such file or directory"),
+        (["replay", str(t / "junk.mcap")], "corrupt or truncated bag"),
+        (["info", "--hand", syntax], f"{syntax}: not valid YAML"),
+        (["info", "--scene", wrong_type], f"{wrong_type}: scene.table_height: expected a number"),
+        (["info", "--scene", unknown], f"{unknown}: scene.bogus: unknown key"),
+        (["info", "--hand", no_model], f"{no_model}: mjcf: model file "),
+    ]
+    replay = ["replay", str(t / "killed"), "--method", "ik", "--no-progress"]
+    runs = _cli_all([args for args, _ in cases] + [replay], ros_env())
+    for (args, why), (code, _stdout, err) in zip(cases, runs, strict=False):
+        lines = err.strip().splitlines()
+        assert code == 2 and len(lines) == 1 and "error:" in lines[0] and why in lines[0], (args, code, err)
+    assert "no_such_model.xml not found" in runs[len(cases) - 1][2]
+    code, stdout, err = runs[-1]
+    lines = err.strip().splitlines()
+    assert code == 0 and "15 frames" in stdout, (code, stdout, err)
+    assert len(lines) == 1 and lines[0].startswith("hand-retarget replay: warning: "), err
+    assert "metadata.yaml is missing" in lines[0] and "UserWarning" not in err
+
+
+def test_round_two_retarget_node_unknown_frame(world) -> None:
+    """A skeleton (or an empty array) in a frame that is neither world nor the camera's is dropped with a
+    rate-limited reason and counted in `dropped_skeletons`; the node still serves."""
+    w = world
+    _actions_for(w, _now(w.pr))
+    v0 = int(values(diag_of(w.rt_diag, "retarget_node", time.monotonic()))["dropped_skeletons"])
+    bad: list[int] = []
+
+    def send(pts: np.ndarray) -> None:
+        bad.append(_now(w.pr))
+        w.skel_pub.publish(rc.points_to_pose_array(pts, bad[-1], "no_such_frame"))
+
+    expect_log(w.rt, r"rejecting /hand_pose/skeleton \(stamp \d+\) in frame 'no_such_frame'", lambda: send(w.keypoints))
+    for _ in range(3):
+        send(np.zeros((0, 3)))  # "no hand" in that frame: not an answer either
+        time.sleep(0.05)
+    since = time.monotonic()
+    _actions_for(w, _now(w.pr))
+    assert not [m for m in w.actions.msgs if rc.stamp_to_ns(m.header.stamp) in bad]
+    v = values(diag_of(w.rt_diag, "retarget_node", since))
+    assert int(v["dropped_skeletons"]) >= v0 + 2 and "no_such_frame" in v["last_error"], v
+    assert w.rt.alive and "Traceback" not in w.rt.output()

@@ -10,8 +10,8 @@ training state lives in a separate file (:func:`train_state_path`) so the shippe
 
 from __future__ import annotations
 
-import pickle
-import zipfile
+import re
+import warnings
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
@@ -30,6 +30,20 @@ SHIPPED_CHECKPOINT = find_shipped("models/grasp_policy.pt")
 FORMAT = "hand_retarget_ros.grasp_policy"
 FORMAT_VERSION = 1
 REQUIRED = ("format", "format_version", "obs_dim", "act_dim", "hidden", "obs_mean", "obs_std", "policy")
+#: the type of each entry a checkpoint may hold (a file of the right format with the wrong content is refused)
+TYPES: dict[str, type | tuple[type, ...]] = {
+    "obs_dim": int,
+    "act_dim": int,
+    "hidden": (list, tuple),
+    "obs_mean": torch.Tensor,
+    "obs_std": torch.Tensor,
+    "policy": dict,
+    "bc_policy": dict,
+    "heldout_initial_states": torch.Tensor,
+    "env_id": str,
+    "env_kwargs": dict,
+    "versions": dict,
+}
 
 
 class CheckpointError(ValueError):
@@ -126,10 +140,11 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
     if not path.is_file():
         raise CheckpointError(f"policy checkpoint {path}: no such file")
     try:
-        ck = torch.load(path, map_location="cpu", weights_only=True)
-    except (RuntimeError, pickle.UnpicklingError, zipfile.BadZipFile, EOFError, ValueError, OSError) as e:
-        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise CheckpointError(f"policy checkpoint {path}: not a readable torch file ({first})") from None
+        with warnings.catch_warnings():  # e.g. "Detected pickle protocol 4": the error below says it all
+            warnings.simplefilter("ignore")
+            ck = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # noqa: BLE001 - a text file, a foreign zip or pickle: torch's unpickler raises anything
+        raise CheckpointError(f"policy checkpoint {path}: not a readable torch file ({_load_error(e)})") from None
     if not isinstance(ck, dict) or ck.get("format") != FORMAT:
         raise CheckpointError(f"policy checkpoint {path}: not a {FORMAT} checkpoint")
     if ck.get("format_version") != FORMAT_VERSION:
@@ -139,7 +154,22 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
     missing = [k for k in REQUIRED if k not in ck]
     if missing:
         raise CheckpointError(f"policy checkpoint {path}: missing {', '.join(missing)}")
+    wrong = [f"{k} ({type(ck[k]).__name__})" for k, t in TYPES.items() if k in ck and not isinstance(ck[k], t)]
+    if wrong:
+        raise CheckpointError(f"policy checkpoint {path}: wrong type of {', '.join(wrong)}")
     return ck
+
+
+def _load_error(e: Exception) -> str:
+    """One line of why ``torch.load`` refused a file (its weights-only unpickler's long advice left out)."""
+    text = str(e).strip()
+    m = re.search(r"WeightsUnpickler error:\s*(.+?)\s*(?:\n\s*\n|$)", text, re.S)
+    if m:  # a pickle of something other than tensors and plain values, or not a pickle at all
+        return f"not weights-only data: {' '.join(m.group(1).split())}"
+    first = text.splitlines()[0] if text else ""
+    if isinstance(e, (RuntimeError, OSError)) and first:  # torch's and the OS's messages stand alone
+        return first
+    return f"{type(e).__name__}: {first}" if first else type(e).__name__
 
 
 def load_policy(
@@ -148,17 +178,43 @@ def load_policy(
     """Load ``which`` ("policy" or "bc_policy"); ``obs_dim`` / ``act_dim``: the environment's, checked."""
     path = Path(path)
     ck = read_checkpoint(path)
-    if obs_dim is not None and int(ck["obs_dim"]) != obs_dim:
-        raise CheckpointError(
-            f"policy checkpoint {path}: observation size {ck['obs_dim']} but the environment's is {obs_dim}"
-        )
-    if act_dim is not None and int(ck["act_dim"]) != act_dim:
-        raise CheckpointError(
-            f"policy checkpoint {path}: action size {ck['act_dim']} but the environment's is {act_dim}"
-        )
     if which not in ck:
         raise CheckpointError(f"policy checkpoint {path}: has no {which}")
-    meta = PolicyMeta(
+    try:
+        meta = _meta(ck, which)
+        mean = np.asarray(ck["obs_mean"], dtype=np.float32)
+        std = np.asarray(ck["obs_std"], dtype=np.float32)
+        held = ck.get("heldout_initial_states")
+        held = None if held is None else np.asarray(held, dtype=np.float64)
+    except (TypeError, ValueError, AttributeError) as e:  # a value of the wrong type
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise CheckpointError(f"policy checkpoint {path}: malformed content ({first})") from None
+    if obs_dim is not None and meta.obs_dim != obs_dim:
+        raise CheckpointError(
+            f"policy checkpoint {path}: observation size {meta.obs_dim} but the environment's is {obs_dim}"
+        )
+    if act_dim is not None and meta.act_dim != act_dim:
+        raise CheckpointError(
+            f"policy checkpoint {path}: action size {meta.act_dim} but the environment's is {act_dim}"
+        )
+    net = PolicyNet(meta.obs_dim, meta.act_dim, meta.hidden)
+    try:
+        net.load_state_dict(ck[which])
+    except (RuntimeError, KeyError, TypeError, AttributeError) as e:
+        text = " ".join(str(e).split())  # torch's is several lines: "Error(s) in loading ...", then the keys
+        first = text[:300] + ("..." if len(text) > 300 else "") if text else type(e).__name__
+        raise CheckpointError(
+            f"policy checkpoint {path}: {which} weights do not fit the stated sizes ({first})"
+        ) from None
+    if mean.shape != (meta.obs_dim,) or std.shape != (meta.obs_dim,):
+        raise CheckpointError(
+            f"policy checkpoint {path}: observation statistics of shape {mean.shape}, not ({meta.obs_dim},)"
+        )
+    return LoadedPolicy(net.eval(), ObsNorm(mean, std), meta, path, held)
+
+
+def _meta(ck: dict[str, Any], which: str) -> PolicyMeta:
+    return PolicyMeta(
         obs_dim=int(ck["obs_dim"]),
         act_dim=int(ck["act_dim"]),
         hidden=tuple(int(h) for h in ck["hidden"]),
@@ -169,20 +225,3 @@ def load_policy(
         versions={str(k): str(v) for k, v in dict(ck.get("versions", {})).items()},
         env_kwargs=dict(ck.get("env_kwargs", {})),
     )
-    net = PolicyNet(meta.obs_dim, meta.act_dim, meta.hidden)
-    try:
-        net.load_state_dict(ck[which])
-    except (RuntimeError, KeyError, TypeError) as e:
-        first = str(e).strip().splitlines()[0]
-        raise CheckpointError(
-            f"policy checkpoint {path}: {which} weights do not fit the stated sizes ({first})"
-        ) from None
-    mean = np.asarray(ck["obs_mean"], dtype=np.float32)
-    std = np.asarray(ck["obs_std"], dtype=np.float32)
-    if mean.shape != (meta.obs_dim,) or std.shape != (meta.obs_dim,):
-        raise CheckpointError(
-            f"policy checkpoint {path}: observation statistics of shape {mean.shape}, not ({meta.obs_dim},)"
-        )
-    held = ck.get("heldout_initial_states")
-    held = None if held is None else np.asarray(held, dtype=np.float64)
-    return LoadedPolicy(net.eval(), ObsNorm(mean, std), meta, path, held)

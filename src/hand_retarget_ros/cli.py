@@ -1,5 +1,9 @@
-"""`hand-retarget`: command-line entry point (synth, replay, info, export-urdf, bag recover / video / plot, demos,
-play, teleop, train-hpe, train-policy, policy eval)."""
+"""`hand-retarget`: command-line entry point (synth, replay, info, export-urdf, bag info / recover / video / plot,
+demos, play, teleop, train-hpe, train-policy, policy eval).
+
+Every error is one line on stderr, ``hand-retarget CMD: error: ...``, and exit code 2; a Python warning is one line,
+``hand-retarget CMD: warning: ...`` (no source line).
+"""
 
 from __future__ import annotations
 
@@ -7,6 +11,9 @@ import argparse
 import json
 import logging
 import sys
+import warnings
+from pathlib import Path
+from typing import TextIO
 
 from gail_policy.cli_policy import add_eval_arguments as add_policy_eval_arguments
 from gail_policy.cli_policy import add_train_arguments as add_train_policy_arguments
@@ -22,15 +29,16 @@ from hand_pose_estimator.train import run as run_train_hpe
 
 from .bag_recovery import recover_bag
 from .bag_types import BagError
+from .cli_bag import add_bag_info_arguments
 from .cli_demos import add_demos_arguments
 from .cli_teleop import add_teleop_arguments, run_teleop
-from .config import DEFAULT_HAND, DEFAULT_SCENE, ConfigError, load_scene
+from .config import DEFAULT_HAND, DEFAULT_SCENE, ConfigError, find_config, load_scene
 from .energies import EnergyWeights
 from .episode_plot import plot_bag
 from .episode_video import BagVideoOptions, bag_object, write_bag_video
 from .episode_writer import RecordingError
 from .evaluation import MODES
-from .hand_model import HandModel
+from .hand_model import HandMapping, HandModel
 from .nodes.skeleton_player import main as play_main
 from .pso import PSOConfig
 from .replay import ReplayOptions, replay_bag
@@ -188,7 +196,7 @@ def cmd_bag_recover(a: argparse.Namespace) -> int:
     try:
         rep = recover_bag(a.path, a.out, force=a.force)
     except RecordingError as e:
-        print(f"hand-retarget bag recover: error: {e}", file=sys.stderr)
+        print(f"hand-retarget bag recover: error: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
     if not rep.recovered:
         print(
@@ -460,9 +468,17 @@ def build_parser() -> argparse.ArgumentParser:
     u.set_defaults(func=cmd_export_urdf)
 
     b = sub.add_parser(
-        "bag", help="bag tools: recover an unfinished recording; a recorded episode as a video or a plot"
+        "bag",
+        help="bag tools: what a bag holds; recover an unfinished recording; a recorded episode as a video or a plot",
     )
     bsub = b.add_subparsers(dest="bag_cmd", required=True)
+    add_bag_info_arguments(
+        bsub.add_parser(
+            "info",
+            help="a bag's path, storage, duration, start and end, message count, topics with types and counts, "
+            "episode metadata, and whether it is complete or needs `bag recover` (as `ros2 bag info`)",
+        )
+    )
     br = bsub.add_parser(
         "recover",
         help="rebuild a complete rosbag2 (MCAP + metadata.yaml) from an unfinished or "
@@ -564,21 +580,44 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def check_model_file(a: argparse.Namespace) -> None:
+    """``--hand``'s MJCF / URDF exists: else a ConfigError naming it and the hand YAML that points to it (the hand
+    model would only name the model file). Other mistakes of the YAML are left to the command, in its order."""
+    hand = getattr(a, "hand", None)
+    if not isinstance(hand, str):
+        return
+    try:
+        path = find_config(hand)
+        mapping = HandMapping.from_yaml(path)
+    except (ConfigError, OSError, ValueError):
+        return
+    if not Path(mapping.mjcf).is_file():
+        raise ConfigError(f"model file {mapping.mjcf} not found", path, "mjcf")
+
+
+def _warning_line(cmd: str, message: Warning | str, *_where: object, file: TextIO | None = None, **_: object) -> None:
+    """``warnings.showwarning`` of the CLI: one line, no source line."""
+    text = " ".join(str(message).split())
+    print(f"hand-retarget {cmd}: warning: {text}", file=sys.stderr if file is None else file)
+
+
 def main(argv: list[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
     a.command_line = list(sys.argv[1:] if argv is None else argv)  # train-hpe records it
     logging.basicConfig(level=logging.WARNING, format="[%(levelname)s] %(name)s: %(message)s", stream=sys.stderr)
     logging.getLogger("hand_retarget_ros").setLevel(logging.DEBUG if getattr(a, "verbose", False) else logging.INFO)
+    with warnings.catch_warnings():  # restored on return (main called in-process, e.g. by the tests)
+        warnings.showwarning = lambda *w, **kw: _warning_line(a.cmd, *w, **kw)
+        return _run(a)
+
+
+def _run(a: argparse.Namespace) -> int:
     try:
+        check_model_file(a)
         return a.func(a)
-    except ConfigError as e:  # one line naming the file and key, exit code 2 (as the nodes do)
-        print(f"hand-retarget {a.cmd}: error: {e}", file=sys.stderr)
-        return 2
-    except BagError as e:
-        print(f"hand-retarget {a.cmd}: error: {e}", file=sys.stderr)
-        return 2
-    except (ValueError, FileNotFoundError, FileExistsError, OSError) as e:
-        print(f"hand-retarget {a.cmd}: error: {e}", file=sys.stderr)
+    # a ConfigError names the file and key (as the nodes do); a library's message may span lines: one line here
+    except (ConfigError, BagError, ValueError, FileNotFoundError, FileExistsError, OSError) as e:
+        print(f"hand-retarget {a.cmd}: error: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
 
 

@@ -8,6 +8,16 @@ import numpy as np
 from .energies import EnergyWeights
 from .hand_model import HandModel
 from .object_distance import signed_distance
+from .validation import (
+    JOINT_RANGE_MARGIN,
+    MAX_OBJECT_DISTANCE,
+    MAX_STATE_TIME,
+    MAX_STATE_VELOCITY,
+    MAX_UNLIMITED_HINGE,
+    QUAT_NORM_TOLERANCE,
+    StateBounds,
+    unit_quaternion,
+)
 
 FULL_STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
@@ -53,7 +63,10 @@ class Simulator:
         if object_pos is not None:
             d.qpos[adr : adr + 3] = object_pos
         if object_quat is not None:
-            d.qpos[adr + 3 : adr + 7] = np.asarray(object_quat) / np.linalg.norm(object_quat)
+            q = unit_quaternion(object_quat)
+            if q is None:
+                raise ValueError(f"object quaternion must be 4 finite values, not all 0, got {object_quat}")
+            d.qpos[adr + 3 : adr + 7] = q
         mujoco.mj_forward(m, d)
         self.object_rest_z = float(d.qpos[adr + 2])
 
@@ -114,6 +127,63 @@ class Simulator:
         ctrl = state[self.nstate :].copy()
         self.data.ctrl[self.hand.act_ids] = ctrl
         return ctrl
+
+    def state_bounds(self) -> StateBounds:
+        """Bounds of a /sim/state vector (``validation.full_state_error``): time in [0, MAX_STATE_TIME]; each
+        limited hinge or slide within its range +- JOINT_RANGE_MARGIN (an unlimited slide within
+        MAX_OBJECT_DISTANCE, an unlimited hinge within MAX_UNLIMITED_HINGE); a free body's position within
+        MAX_OBJECT_DISTANCE of the origin; quaternions unit; velocities within MAX_STATE_VELOCITY; the ctrl
+        within the actuator's range +- JOINT_RANGE_MARGIN; the state's other parts (activations, plugin
+        state) only finite."""
+        m, h = self.model, self.hand
+        free, ball, slide = (
+            int(k) for k in (mujoco.mjtJoint.mjJNT_FREE, mujoco.mjtJoint.mjJNT_BALL, mujoco.mjtJoint.mjJNT_SLIDE)
+        )
+        q_lo, q_hi = np.full(m.nq, -np.inf), np.full(m.nq, np.inf)
+        q_names = [f"qpos[{i}]" for i in range(m.nq)]
+        quats = []
+        for j in range(m.njnt):
+            a, kind, name = int(m.jnt_qposadr[j]), int(m.jnt_type[j]), m.joint(j).name or f"joint{j}"
+            if kind in (free, ball):
+                if kind == free:
+                    q_lo[a : a + 3], q_hi[a : a + 3] = -MAX_OBJECT_DISTANCE, MAX_OBJECT_DISTANCE
+                    q_names[a : a + 3] = [f"{name} position {c}" for c in "xyz"]
+                    a += 3
+                q_lo[a : a + 4], q_hi[a : a + 4] = -1 - QUAT_NORM_TOLERANCE, 1 + QUAT_NORM_TOLERANCE
+                q_names[a : a + 4] = [f"{name} quaternion {c}" for c in "wxyz"]
+                quats.append(a)
+                continue
+            q_names[a] = f"joint {name}"
+            if m.jnt_limited[j]:
+                q_lo[a], q_hi[a] = m.jnt_range[j, 0] - JOINT_RANGE_MARGIN, m.jnt_range[j, 1] + JOINT_RANGE_MARGIN
+            else:
+                lim = MAX_OBJECT_DISTANCE if kind == slide else MAX_UNLIMITED_HINGE
+                q_lo[a], q_hi[a] = -lim, lim
+        st = mujoco.mjtState
+        t_bit, q_bit, v_bit = int(st.mjSTATE_TIME), int(st.mjSTATE_QPOS), int(st.mjSTATE_QVEL)
+        names, lo, hi, offset, quat_at = [], [], [], 0, []
+        for bit in sorted(int(b) for b in st.__members__.values() if int(b) & (int(b) - 1) == 0):  # single parts
+            if not bit & int(FULL_STATE):
+                continue
+            n = mujoco.mj_stateSize(m, bit)
+            if bit == t_bit:
+                part = (["time"], [0.0], [MAX_STATE_TIME])
+            elif bit == q_bit:
+                part = (q_names, q_lo, q_hi)
+                quat_at = [offset + a for a in quats]
+            elif bit == v_bit:
+                v_names = [f"velocity {m.joint(int(j)).name or j} [{i}]" for i, j in enumerate(m.dof_jntid)]
+                part = (v_names, [-MAX_STATE_VELOCITY] * n, [MAX_STATE_VELOCITY] * n)
+            else:
+                part = ([f"state part {bit} [{i}]" for i in range(n)], [-np.inf] * n, [np.inf] * n)
+            names += list(part[0])
+            lo.append(np.asarray(part[1], float))
+            hi.append(np.asarray(part[2], float))
+            offset += n
+        names += [f"ctrl {a}" for a in h.actuator_names]
+        lo.append(h.lower - JOINT_RANGE_MARGIN)
+        hi.append(h.upper + JOINT_RANGE_MARGIN)
+        return StateBounds(tuple(names), np.concatenate(lo), np.concatenate(hi), tuple(quat_at))
 
     # --- observations ---------------------------------------------------------------------------
     def keypoints(self) -> np.ndarray:

@@ -9,7 +9,10 @@ targets (:class:`~gail_policy.env.ActionCodec`) on ``/hand_model/actions``, as r
 sim_node steps only on its timer, so an action that arrives before its next tick holds from the simulated time of
 the state it answers, as in ``GraspEnv.step``. The relative base targets build on the node's previous targets; a new
 episode (``/sim/episode`` changes, which ``/sim/reset`` and ``/sim/initial_state`` do, or the state's time jumps back)
-starts them again from the state's ctrl. No state, no action: sim_node's watchdog then relaxes the hand.
+starts them again from the state's ctrl. No state, no action: sim_node's watchdog then relaxes the hand. A state
+out of bounds (``validation.full_state_error``: finite is not enough), or a non-finite observation or action, is
+skipped with a rate-limited log line and counted (``skipped`` in /diagnostics): the node never publishes a non-finite
+target.
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ from std_msgs.msg import Float64MultiArray, Int32
 from std_srvs.srv import Trigger
 
 from hand_retarget_ros import ros_conv as rc
-from hand_retarget_ros.validation import RATE_RANGE_HZ
+from hand_retarget_ros.validation import RATE_RANGE_HZ, full_state_error, reason_key
 
 from ..checkpoint import SHIPPED_CHECKPOINT, load_policy, read_checkpoint
 from ..env import GraspEnv, control_period
@@ -109,6 +112,8 @@ class PolicyNode(Node):
         self.period = control_period(self.rate, self.env.sim.dt)
         self.rng = np.random.default_rng(seed)
         self.errors = LogLimiter(self.get_logger())
+        self.state_bounds = self.env.sim.state_bounds()
+        self.skipped = 0  # states, observations or actions refused as non-finite or out of bounds
 
         self.state: np.ndarray | None = None
         self.state_t = 0.0
@@ -150,7 +155,12 @@ class PolicyNode(Node):
             self.errors("size", f"ignoring /sim/state: {s.size} values, expected {n} (another hand or scene?)")
             return
         if not np.isfinite(s).all():
+            self.skipped += 1
             self.errors("finite", "ignoring /sim/state: non-finite values")
+            return
+        if (err := full_state_error(s, self.state_bounds)) is not None:
+            self.skipped += 1
+            self.errors(reason_key(err), f"ignoring /sim/state: {err}")
             return
         now, t = time.monotonic(), float(s[0])
         if self.sim_t is not None:
@@ -237,25 +247,38 @@ class PolicyNode(Node):
             self.get_logger().info("/sim/state fresh again: acting")
         return True
 
-    def act(self, state: np.ndarray) -> np.ndarray:
-        """The joint targets for one /sim/state vector (updates the previous targets)."""
+    def act(self, state: np.ndarray) -> np.ndarray | None:
+        """The joint targets for one /sim/state vector (updates the previous targets); None, logged and counted,
+        when the observation or the targets are not finite (the previous targets then stay)."""
         t0 = time.perf_counter()
         ctrl = self.env.sim.set_full_state(state)
         obs = self.env.observer(self.env.sim.data)
+        if not np.isfinite(obs).all():
+            return self._skip("observation", obs)
         t1 = time.perf_counter()
         a = self.policy.act(obs)
         self.infer_ms = (time.perf_counter() - t1) * 1e3
         if not self.deterministic and self.sample_std > 0:
             a = np.clip(a + self.rng.normal(0.0, self.sample_std, a.shape), -1.0, 1.0)
-        self.target = self.env.codec.decode(a.astype(np.float64), ctrl if self.target is None else self.target)
+        target = self.env.codec.decode(a.astype(np.float64), ctrl if self.target is None else self.target)
+        if not np.isfinite(target).all():
+            return self._skip("action", target)
+        self.target = target
         self.step_ms = (time.perf_counter() - t0) * 1e3
         return self.target
+
+    def _skip(self, what: str, values: np.ndarray) -> None:
+        self.skipped += 1
+        n = int((~np.isfinite(values)).sum())
+        self.errors(what, f"not publishing /hand_model/actions: {n} non-finite values in the {what}")
 
     def _check_stale(self) -> None:
         self._state_ok(time.monotonic())
 
     def _act_and_publish(self, now: float) -> None:
         target = self.act(self.state)
+        if target is None:
+            return
         self.pub_actions.publish(rc.joint_state(self.hand.actuator_names, target, self.get_clock().now().nanoseconds))
         self.steps += 1
         self.sent.append(now)
@@ -278,6 +301,7 @@ class PolicyNode(Node):
                 ("rate_hz", len(self.sent)),
                 ("episode", self.episode),
                 ("steps", self.steps),
+                ("skipped", self.skipped),
                 ("checkpoint", self.path.name),
                 ("state", state),
                 ("running", self.running),

@@ -9,7 +9,8 @@ A thin shell around :mod:`hand_retarget_ros.episode_writer` and :mod:`hand_retar
   transient local when every publisher is), so serialised CDR goes straight into the writer;
 * one bag directory per episode under ``output_dir``: ``/recorder/start`` and ``/recorder/stop``
   (std_srvs/Trigger), ``autostart``, and a new bag whenever ``/sim/episode`` (std_msgs/Int32,
-  transient local) changes;
+  transient local) changes -- at most ``max_episodes_per_min`` a minute and none for an episode shorter than
+  ``min_episode_s``: a reset storm is merged into the open bag (``episode_splits.SplitLimiter``, one warning);
 * ``/episode/metadata`` (std_msgs/String, JSON) written at the start and the stop of each
   episode: object, method, evaluation mode, the parameters of ``parameter_nodes`` (fetched
   through their parameter services, resolved in the recorder's namespace), ``episode_info``, the
@@ -48,6 +49,7 @@ from hand_retarget_ros.bag_types import TYPESTORE, bag_topic_name
 from hand_retarget_ros.config import load_scene
 from hand_retarget_ros.episode_metadata import EPISODE_METADATA_TOPIC
 from hand_retarget_ros.episode_recorder import EpisodeRecorder, RecorderConfig
+from hand_retarget_ros.episode_splits import SplitLimiter
 from hand_retarget_ros.episode_writer import EpisodeWriter, RecordingError, qos_profile_dict
 from hand_retarget_ros.scene_frames import TF_MESSAGE, TRANSFORM_STAMPED, transform_stamped_to_tf_cdr
 
@@ -239,6 +241,22 @@ class RecorderNode(Node):
             "std_msgs/String JSON episode metadata topic (in the bag)",
             read_only=True,
         )
+        min_episode = declare(
+            self,
+            "min_episode_s",
+            0.5,
+            "an episode shorter than this (s) gets no bag of its own: the changes are merged into the open bag",
+            read_only=True,
+            float_range=(0.0, 60.0),
+        )
+        max_splits = declare(
+            self,
+            "max_episodes_per_min",
+            20,
+            "at most this many episode splits (new bags) a minute; more changes are merged; 0 = no limit",
+            read_only=True,
+            int_range=(0, 10000),
+        )
         fault_retry = declare(
             self,
             "fault_retry_s",
@@ -334,6 +352,8 @@ class RecorderNode(Node):
         self.create_timer(0.25, self._poll_params, clock=steady)
         self.create_timer(float(fault_retry), self._retry, clock=steady)
         self.errors = LogLimiter(self.get_logger())
+        split_log = LogLimiter(self.get_logger(), period=10.0)
+        self.split_limit = SplitLimiter(min_episode, max_splits, lambda text: split_log("split", text, "warning"))
         if record_tf:
             self._start_tf()
         self._discover()
@@ -494,6 +514,8 @@ class RecorderNode(Node):
 
     def _flush_tick(self) -> None:
         self.rec.flush_tick(self._subscribed_bag_topics())
+        if self.split_limit.tick(self.rec):  # the split a reset storm deferred
+            self._fetch_params()
 
     def _retry(self) -> None:
         if self.rec.retry():
@@ -528,6 +550,7 @@ class RecorderNode(Node):
     def start(self, stamp_ns: int | None = None) -> Path:
         """Open a new episode bag (error if one is open)."""
         path = self.rec.start(stamp_ns)
+        self.split_limit.opened()
         self._fetch_params()
         return path
 
@@ -539,7 +562,7 @@ class RecorderNode(Node):
         value = int(msg.data)
         split_ns = int(info.get("received_timestamp") or 0) if isinstance(info, dict) else 0
         first = self.rec.current is not None and self.rec.current.episode is None
-        if self.rec.on_episode(value, split_ns or time.time_ns()):
+        if self.split_limit.on_episode(self.rec, value, split_ns or time.time_ns()):
             self._fetch_params()
         elif first:
             self._info(f"episode {value} (from {self._episode_topic}): recording into {self.rec.writer.path}")
@@ -629,6 +652,7 @@ class RecorderNode(Node):
             "max_lag_ms": f"{win['max_lag_ms']:.1f}",
             "topics": str(len(self._subs)),
             "bags_closed": str(len(self.bags)),
+            "episodes_merged": str(self.split_limit.merged_total),  # changes a reset storm merged (no bag each)
             "disk_fault": rec.fault_text,  # '' when none; e.g. 'ENOSPC (No space left on device)'
             "disk_faults": str(rec.faults),
             "cut_short": str(len(rec.cut_bags)),

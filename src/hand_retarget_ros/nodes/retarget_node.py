@@ -485,6 +485,16 @@ class RetargetNode(Node):
         if err is not None:
             self._skip(stamp, err)
             return
+        frame = msg.header.frame_id
+        if frame not in WORLD_FRAMES and frame != self.p["camera_frame_id"]:  # not transformed: rejected
+            self.dropped += 1  # also an empty array ("no hand" would still drive the task-only refinement)
+            self.last_error = f"frame {frame!r} is neither a world frame nor camera_frame_id"
+            self.errors(
+                f"frame {frame}",
+                f"rejecting /hand_pose/skeleton (stamp {stamp}) in frame {frame!r}: neither a world frame "
+                f"{'/'.join(WORLD_FRAMES)} nor camera_frame_id {self.p['camera_frame_id']!r}",
+            )
+            return
         pts = rc.pose_array_to_points(msg)
         if len(pts) == 0:
             self.stamps.append(stamp)
@@ -497,14 +507,6 @@ class RetargetNode(Node):
         err = sk.validate(pts)
         if err is not None:  # a malformed message does not keep the stream alive
             self._skip(stamp, err)
-            return
-        frame = msg.header.frame_id
-        if frame not in WORLD_FRAMES and frame != self.p["camera_frame_id"]:  # not transformed: rejected
-            self.errors(
-                f"frame {frame}",
-                f"rejecting /hand_pose/skeleton (stamp {stamp}) in frame {frame!r}: neither a world frame "
-                f"{'/'.join(WORLD_FRAMES)} nor camera_frame_id {self.p['camera_frame_id']!r}",
-            )
             return
         self.stamps.append(stamp)
         self.last_msg_t = now
@@ -596,6 +598,10 @@ class RetargetNode(Node):
         self._publish_actions(r.actions, stamp)
 
     def _publish_actions(self, actions: np.ndarray, stamp: int) -> None:
+        if not np.isfinite(actions).all():  # never drive the sim with NaN / inf (the last actions stand)
+            self.last_error = f"non-finite actions for stamp {stamp}: not published"
+            self.errors("actions_nan", f"not publishing /hand_model/actions (stamp {stamp}): non-finite values")
+            return
         self.last_actions = actions.copy()
         now = time.monotonic()
         self.pub_times.append(now)

@@ -4,7 +4,8 @@ A wall-clock (steady) timer at ``publish_rate_hz`` advances the physics by the e
 ``physics_dt`` steps) and publishes the joint states, keypoints, object pose, contact distances and
 the full state, and ``/clock`` with the simulated time (``publish_clock``) for nodes on ``use_sim_time``.
 The last command is held; when actions stop for ``watchdog_timeout_s`` the fingers relax to the neutral pose
-with the base held where it is. An unstable step resets the scene.
+with the base held where it is. An unstable step resets the scene; ``storm_resets`` of them within ``storm_window_s``
+hold the scene's default start, unstepped, until a new start (docs/robustness.md). Repeated log lines are rate-limited.
 """
 
 from __future__ import annotations
@@ -56,7 +57,18 @@ from ..scene_frames import camera_transform, hand_base_body, scene_transforms  #
 from ..scene_markers import SceneMarkers  # noqa: E402
 from ..sim import Simulator  # noqa: E402
 from ..skeleton import WORLD_FRAMES  # noqa: E402
-from ..validation import MAX_TIMESTEP, RATE_RANGE_HZ, object_pose_error, reason_key, timestep_error  # noqa: E402
+from ..storm import RESUME_HINT, StormGuard  # noqa: E402
+from ..validation import (  # noqa: E402
+    MAX_TIMESTEP,
+    RATE_RANGE_HZ,
+    action_range_error,
+    full_state_error,
+    joint_command_error,
+    object_pose_error,
+    reason_key,
+    timestep_error,
+    unit_quaternion,
+)
 from . import LATCHED_QOS, LATEST_QOS, ConfigError, LogLimiter, declare, run_node  # noqa: E402
 
 #: /sim/transforms_static: every static transform reaches a late subscriber (a recorder started later)
@@ -132,6 +144,17 @@ class SimNode(Node):
         publish_clock = declare(
             self, "publish_clock", True, "publish /clock (rosgraph_msgs/Clock): the simulated time at each tick", True
         )
+        storm_resets = declare(
+            self,
+            "storm_resets",
+            5,
+            "unstable resets within storm_window_s that hold the scene",
+            True,
+            int_range=(1, 1000),
+        )
+        storm_window_s = declare(
+            self, "storm_window_s", 2.0, "window of storm_resets (s)", True, float_range=(0.1, 600.0)
+        )
         for name, v in (("publish_rate_hz", rate), ("diagnostics_rate_hz", diag_hz)):
             if not v > 0:
                 raise ConfigError(f"{name} must be > 0, got {v}")
@@ -156,12 +179,16 @@ class SimNode(Node):
             scene.timestep = physics_dt
         self.hand = HandModel(hand_yaml, scene)
         self.sim = Simulator(self.hand)
+        self.state_bounds = self.sim.state_bounds()
+        self.errors = LogLimiter(self.get_logger())
         # MuJoCo's warnings (e.g. "Nan, Inf or huge value in QPOS") into the node's log, not MUJOCO_LOG.TXT
         self._prev_mj_warning = mujoco.get_mju_user_warning()
-        mujoco.set_mju_user_warning(lambda msg: self.get_logger().warning(f"MuJoCo: {msg.strip()}"))
-        self.init_pos, self.init_quat = scene.object_pos(), np.asarray(scene.object.quat, float)
+        mujoco.set_mju_user_warning(lambda msg: self.errors(reason_key(msg), f"MuJoCo: {msg.strip()}", "warning"))
+        # the scene's default start: what a reset storm falls back to
+        self.default_pos, self.default_quat = scene.object_pos(), unit_quaternion(scene.object.quat)
+        self.init_pos, self.init_quat = self.default_pos.copy(), self.default_quat.copy()
         self.index = {n: i for i, n in enumerate(self.hand.actuator_names)}
-        self.errors = LogLimiter(self.get_logger())
+        self.storm = StormGuard(storm_resets, storm_window_s)
         self.episode = 0
         self.instabilities = 0
         self._reset_state()
@@ -207,43 +234,49 @@ class SimNode(Node):
         self.relaxed = False
         self.await_first = True
 
-    def _reset(self, why: str) -> None:
+    def _reset(self, why: str, log: bool = True) -> None:
         self._reset_state()
         self.episode += 1
         self.pub_episode.publish(Int32(data=self.episode))
-        self.get_logger().info(f"scene reset ({why}); episode {self.episode}")
+        if log:
+            self.errors(f"reset {why}", f"scene reset ({why}); episode {self.episode}", "info")
 
-    def _check_actions(self, names: list[str], pos: np.ndarray) -> str | None:
-        if not names:
-            return "no joint names"
-        if len(pos) != len(names):
-            return f"{len(names)} names but {len(pos)} positions"
-        unknown = [n for n in names if n not in self.index]
-        if unknown:
-            return f"unknown actuator names {unknown[:5]}{' ...' if len(unknown) > 5 else ''}"
-        if len(set(names)) != len(names):
-            return "duplicate actuator names"
-        if not np.isfinite(pos).all():
-            return "non-finite positions"
-        return None
+    def _hold(self) -> None:
+        """A reset storm: the scene's default start, not stepped until :meth:`_resume` (a /sim/reset starts there)."""
+        self.init_pos, self.init_quat = self.default_pos.copy(), self.default_quat.copy()
+        self._reset("reset storm", log=False)
+        self.get_logger().error(
+            f"reset storm: {self.storm.reason}; holding the scene's default start (hand neutral, object at its "
+            f"initial pose), not stepping: {RESUME_HINT}"
+        )
+
+    def _resume(self, why: str) -> None:
+        if self.storm.release():
+            self.get_logger().info(f"resuming after the reset storm: {why}")
 
     def _on_actions(self, msg: JointState) -> None:
         names, pos = rc.joint_state_positions(msg)
-        err = self._check_actions(names, pos)
+        err = joint_command_error(names, pos, self.index)
         if err is not None:
             self.errors(err, f"ignoring /hand_model/actions: {err}")
             return
+        if self.storm.held:  # said once and in /diagnostics; commands wait for a new start
+            return
+        idx = [self.index[n] for n in names]
+        lo, hi = self.hand.lower[idx], self.hand.upper[idx]
+        if (clipped := action_range_error(pos, lo, hi, names)) is not None:
+            self.errors("clipped", f"/hand_model/actions clipped to the ctrl range: {clipped}", "warning")
+            pos = np.clip(pos, lo, hi)
         # the physics up to now under the previous command first: a command takes effect when it arrives, not at
         # the next publishing tick (up to 1 / publish_rate_hz later)
         self._advance(time.monotonic())
-        idx = [self.index[n] for n in names]
         self.cmd[idx] = pos
         if self.await_first and self.snap and len(idx) == self.hand.n_act:
             self.sim.reset(*self.sim.object_pose(), actions=self.hand.clip(self.cmd))
         self.await_first = False
         self.sim.apply(self.cmd)
         if self.relaxed:
-            self.get_logger().info("actions resumed")
+            self.errors("resumed", "actions resumed", "info")
             self.relaxed = False
         # the watchdog measures a silent publisher (a process), so wall time whatever use_sim_time says
         self.last_action_t = time.monotonic()
@@ -254,8 +287,10 @@ class SimNode(Node):
         self.cmd = np.where(h.is_base, q, h.neutral_actions)
         self.sim.apply(self.cmd)
         self.relaxed = True
-        self.get_logger().warning(
-            f"no /hand_model/actions for {self.watchdog_s:g} s: fingers relaxed to the neutral pose, base held"
+        self.errors(
+            "relaxed",
+            f"no /hand_model/actions for {self.watchdog_s:g} s: fingers relaxed to the neutral pose, base held",
+            "warning",
         )
 
     def _on_initial_pose(self, msg: PoseStamped) -> None:
@@ -265,20 +300,18 @@ class SimNode(Node):
             self.errors(reason_key(err), f"ignoring /object/initial_pose: {err}")
             return
         if msg.header.frame_id and msg.header.frame_id not in WORLD_FRAMES:
-            self.get_logger().warning(f"/object/initial_pose in frame {msg.header.frame_id!r}: used as world")
-        self.init_pos, self.init_quat = pos, quat / np.linalg.norm(quat)
+            self.errors("frame", f"/object/initial_pose in frame {msg.header.frame_id!r}: used as world", "warning")
+        self._resume("new /object/initial_pose")
+        self.init_pos, self.init_quat = pos, unit_quaternion(quat)
         self._reset("new /object/initial_pose")
 
     def _on_initial_state(self, msg: Float64MultiArray) -> None:
         """A new episode from a full state in the /sim/state layout (a demonstration's ``/sim/initial_state``)."""
         state = rc.float_array_to_numpy(msg)
-        if state.shape != (self.sim.full_state_size,) or not np.isfinite(state).all():
-            self.errors(
-                "initial_state",
-                f"ignoring /sim/initial_state: {state.size} values (finite: {bool(np.isfinite(state).all())}), "
-                f"expected {self.sim.full_state_size} finite",
-            )
+        if (err := full_state_error(state, self.state_bounds)) is not None:
+            self.errors(reason_key(err), f"ignoring /sim/initial_state: {err}")
             return
+        self._resume("new /sim/initial_state")
         self._reset("new /sim/initial_state")
         self.cmd = self.sim.set_full_state(state)
         self.init_pos, self.init_quat = self.sim.object_pose()  # a later /sim/reset restarts the object there
@@ -286,6 +319,7 @@ class SimNode(Node):
         self._publish()  # the start state itself, at once: a policy acts on it before the next physics tick
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        self._resume("/sim/reset")
         self._reset("/sim/reset")
         response.success, response.message = True, f"episode {self.episode}"
         return response
@@ -315,13 +349,17 @@ class SimNode(Node):
             self.watchdog_s > 0
             and self.last_action_t is not None
             and not self.relaxed
+            and not self.storm.held
             and now - self.last_action_t > self.watchdog_s
         ):
             self._relax()
         self._publish()
 
     def _advance(self, now: float) -> None:
-        """Step the physics up to wall time ``now`` (whole steps; the rest carried as debt)."""
+        """Step the physics up to wall time ``now`` (whole steps; the rest carried as debt); none while held."""
+        if self.storm.held:
+            self.wall_last, self.debt = now, 0.0
+            return
         self.debt = min(self.debt + now - self.wall_last, MAX_CATCH_UP_S)
         self.wall_last = now
         dt = self.sim.dt
@@ -333,15 +371,19 @@ class SimNode(Node):
                 ok = self.sim.step(n * dt)
             except Exception as e:  # noqa: BLE001 - the node must survive anything the physics raises
                 ok = False
-                self.get_logger().error(f"physics step raised {type(e).__name__}: {e}")
+                self.errors(f"raised {type(e).__name__}", f"physics step raised {type(e).__name__}: {e}")
             # MuJoCo resets the data itself on a NaN / huge qpos or qvel (Simulator.step then sees a
             # finite state): its warning counters tell
             if not ok or self._bad_state_warnings() > warned:
-                self.get_logger().error(
-                    "simulation became unstable (NaN, huge position / velocity or bad acceleration); resetting"
-                )
                 self.instabilities += 1
-                self._reset("instability")
+                if self.storm.unstable(now):
+                    self._hold()
+                else:
+                    self.errors(
+                        "unstable",
+                        "simulation became unstable (NaN, huge position / velocity or bad acceleration); resetting",
+                    )
+                    self._reset("instability")
             self.sim_time += n * dt
         self._stepped += n
 
@@ -386,11 +428,18 @@ class SimNode(Node):
         st = DiagnosticStatus(name="sim_node", hardware_id="mujoco")
         st.level = DiagnosticStatus.WARN if self.relaxed or rtf < 0.9 else DiagnosticStatus.OK
         st.message = f"rtf {rtf:.2f}, watchdog {watchdog}"
+        if self.storm.held:
+            st.level, st.message = (
+                DiagnosticStatus.ERROR,
+                f"held after a reset storm ({self.storm.reason}): {RESUME_HINT}",
+            )
         st.values = [
             KeyValue(key=k, value=str(v))
             for k, v in (
                 ("rtf", f"{rtf:.3f}"),
                 ("resets", self.instabilities),
+                ("held", self.storm.held),
+                ("storms", self.storm.trips),
                 ("episode", self.episode),
                 ("sim_time", f"{self.sim_time:.3f}"),
                 ("watchdog", watchdog),
