@@ -55,10 +55,10 @@ setup(
     entry_points={
         'console_scripts': [
             'hand-retarget = hand_retarget_ros.cli:main',
-            'recorder_node = hand_retarget_ros.nodes.recorder_node:main',
-            'sim_node = hand_retarget_ros.nodes.sim_node:main',
-            'retarget_node = hand_retarget_ros.nodes.retarget_node:main',
-            'skeleton_player = hand_retarget_ros.nodes.skeleton_player:main',
+            'recorder_node = hand_retarget_ros.ros.nodes.recorder_node:main',
+            'sim_node = hand_retarget_ros.ros.nodes.sim_node:main',
+            'retarget_node = hand_retarget_ros.ros.nodes.retarget_node:main',
+            'skeleton_player = hand_retarget_ros.ros.nodes.skeleton_player:main',
             'camera_node = hand_pose_estimator.nodes.camera_node:main',
             'hpe_node = hand_pose_estimator.nodes.hpe_node:main',
             'policy_node = gail_policy.nodes.policy_node:main',

@@ -38,10 +38,10 @@ from tqdm import tqdm  # noqa: E402
 import bench_common  # noqa: E402
 from bench_common import mean_sem, table_header  # noqa: E402
 from hand_pose_estimator.accuracy import joint_errors  # noqa: E402
-from hand_pose_estimator.synth_bag import SynthResult  # noqa: E402
+from hand_pose_estimator.operator.synth_bag import SynthResult  # noqa: E402
 from hand_retarget_ros.config import load_scene  # noqa: E402
+from hand_retarget_ros.episodes.replay import ReplayOptions, replay_bag  # noqa: E402
 from hand_retarget_ros.launcher import TeleopOptions, live_retarget_config, run_live  # noqa: E402
-from hand_retarget_ros.replay import ReplayOptions, replay_bag  # noqa: E402
 
 STREAMS = ("gt+hpe-noise", "depth+HPE")
 RATE_HZ = 30.0

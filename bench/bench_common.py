@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from hand_pose_estimator.noise_registry import make_noise
-from hand_pose_estimator.synth_bag import SynthResult, synthesize, synthesize_depth_hpe, write_synth_bag
-from hand_pose_estimator.synthetic_operator import OperatorConfig
+from hand_pose_estimator.operator.synth_bag import SynthResult, synthesize, synthesize_depth_hpe, write_synth_bag
+from hand_pose_estimator.operator.synthetic_operator import OperatorConfig
 from hand_retarget_ros.config import DEFAULT_HAND, load_scene
 
 #: the hand every benchmark's synthetic operator and replay use (the CLI's default)

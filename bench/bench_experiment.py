@@ -27,10 +27,10 @@ from tqdm import tqdm  # noqa: E402
 import bench_common  # noqa: E402
 from bench_common import HAND, table_header  # noqa: E402
 from hand_pose_estimator.noise_registry import NOISE_NAMES, noise_arg  # noqa: E402
-from hand_retarget_ros.energies import EnergyWeights  # noqa: E402
-from hand_retarget_ros.pso import PSOConfig  # noqa: E402
-from hand_retarget_ros.replay import ReplayOptions, replay_bag  # noqa: E402
-from hand_retarget_ros.retarget import RetargetConfig  # noqa: E402
+from hand_retarget_ros.episodes.replay import ReplayOptions, replay_bag  # noqa: E402
+from hand_retarget_ros.method.pso import PSOConfig  # noqa: E402
+from hand_retarget_ros.method.retarget import RetargetConfig  # noqa: E402
+from hand_retarget_ros.model.energies import EnergyWeights  # noqa: E402
 
 
 def bag_path(out: Path, noise: str, seed: int) -> Path:

@@ -2,11 +2,11 @@
 """Fidelity to free human motion, on every hand of config/hands/*.yaml (docs/retargeting.md "Fidelity to human
 motion"), single core.
 
-The independent human hand (hand_pose_estimator.human_hand) performs the free-motion sequences
-(hand_pose_estimator.free_motion: finger-by-finger flexion, thumb opposition to each tip, fist / open, spread /
+The independent human hand (hand_pose_estimator.operator.human_hand) performs the free-motion sequences
+(hand_pose_estimator.operator.free_motion: finger-by-finger flexion, thumb opposition to each tip, fist / open, spread /
 close, wrist rotation, a random mix) for a few subjects; each hand's IK (Retargeter method ik, frame by frame,
 warm start, a cold start at each sequence's first frame) retargets them; the model's keypoints are compared with
-the input by the 15 flexion angles (hand_retarget_ros.fidelity): mean error, the hold-still baseline (the first
+the input by the 15 flexion angles (hand_retarget_ros.episodes.fidelity): mean error, the hold-still baseline (the first
 output pose held), per-finger correlation over time, IK ms/frame (median).
 
 Then a fingertip workspace summary per hand (and for the human hand): random joint configurations in the joint box
@@ -36,15 +36,15 @@ from scipy.spatial.transform import Rotation  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 import bench_common  # noqa: E402
-from hand_pose_estimator.free_motion import SEQUENCE_NAMES, free_motion_sequences  # noqa: E402
-from hand_pose_estimator.human_hand import ROM_LOWER, ROM_UPPER, HandPose, HumanHand  # noqa: E402
 from hand_pose_estimator.noise import SkeletonNoise  # noqa: E402
 from hand_pose_estimator.noise_registry import NOISE_NAMES, make_noise, noise_arg  # noqa: E402
-from hand_retarget_ros import skeleton as sk  # noqa: E402
+from hand_pose_estimator.operator.free_motion import SEQUENCE_NAMES, free_motion_sequences  # noqa: E402
+from hand_pose_estimator.operator.human_hand import ROM_LOWER, ROM_UPPER, HandPose, HumanHand  # noqa: E402
 from hand_retarget_ros.config import load_scene  # noqa: E402
-from hand_retarget_ros.fidelity import fidelity  # noqa: E402
-from hand_retarget_ros.hand_model import HandModel  # noqa: E402
-from hand_retarget_ros.retarget import RetargetConfig, Retargeter  # noqa: E402
+from hand_retarget_ros.episodes.fidelity import fidelity  # noqa: E402
+from hand_retarget_ros.method.retarget import RetargetConfig, Retargeter  # noqa: E402
+from hand_retarget_ros.model import skeleton as sk  # noqa: E402
+from hand_retarget_ros.model.hand_model import HandModel  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 FINGER_COLS = ("thumb", "index", "middle", "ring", "little")

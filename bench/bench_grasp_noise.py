@@ -39,9 +39,9 @@ import bench_common  # noqa: E402
 from bench_common import HAND, mean_sem, table_header  # noqa: E402
 from hand_pose_estimator.noise_registry import NOISE_NAMES, noise_arg  # noqa: E402
 from hand_retarget_ros.config import load_scene  # noqa: E402
-from hand_retarget_ros.pso import PSOConfig  # noqa: E402
-from hand_retarget_ros.replay import ReplayOptions, replay_bag  # noqa: E402
-from hand_retarget_ros.retarget import RetargetConfig  # noqa: E402
+from hand_retarget_ros.episodes.replay import ReplayOptions, replay_bag  # noqa: E402
+from hand_retarget_ros.method.pso import PSOConfig  # noqa: E402
+from hand_retarget_ros.method.retarget import RetargetConfig  # noqa: E402
 
 DEPTH = "depth+HPE"
 

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """IK benchmark, single core.
 
-(a) Our IK (hand_retarget_ros.ik) on our MPL hand, on a smooth keypoint trajectory generated from the
+(a) Our IK (hand_retarget_ros.method.ik) on our MPL hand, on a smooth keypoint trajectory generated from the
     MPL model's own FK at time-varying joint angles (60 fps, base moving too): ms/frame and tip error.
     The same for the Shadow hand (config/hands/shadow_right.yaml) and the Adroit hand
     (config/hands/adroit_right.yaml, its own global joints as the base) as other embodiments.
@@ -45,9 +45,9 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
 
-from hand_retarget_ros import skeleton as sk  # noqa: E402
-from hand_retarget_ros.hand_model import HandMapping, HandModel  # noqa: E402
-from hand_retarget_ros.ik import IKSolver  # noqa: E402
+from hand_retarget_ros.method.ik import IKSolver  # noqa: E402
+from hand_retarget_ros.model import skeleton as sk  # noqa: E402
+from hand_retarget_ros.model.hand_model import HandMapping, HandModel  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 FPS = 60.0

@@ -34,8 +34,8 @@ os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
 import bench_common  # noqa: E402
 from bench_common import fmt, mean_sem, table_header  # noqa: E402
 from hand_retarget_ros.config import load_scene  # noqa: E402
+from hand_retarget_ros.episodes.replay import ReplayOptions, replay_bag  # noqa: E402
 from hand_retarget_ros.launcher import TeleopOptions, live_retarget_config, run_live  # noqa: E402
-from hand_retarget_ros.replay import ReplayOptions, replay_bag  # noqa: E402
 
 
 def make_bag(out: Path, seed: int, rate: float) -> Path:

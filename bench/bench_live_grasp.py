@@ -33,8 +33,8 @@ from hand_retarget_ros.config import load_scene  # noqa: E402
 from hand_retarget_ros.launcher import TeleopOptions, run_live  # noqa: E402
 
 RATE_HZ = 60.0  # the skeleton source's rate
-from hand_retarget_ros.replay import ReplayOptions, replay_bag  # noqa: E402
-from hand_retarget_ros.retarget import RetargetConfig  # noqa: E402
+from hand_retarget_ros.episodes.replay import ReplayOptions, replay_bag  # noqa: E402
+from hand_retarget_ros.method.retarget import RetargetConfig  # noqa: E402
 
 
 def offline(bag: Path, method: str, pso_seed: int) -> dict:

@@ -19,7 +19,7 @@ import bench_common
 from bench_common import table_header
 from hand_pose_estimator.noise_registry import NOISE_MODELS, noise_arg
 from hand_retarget_ros.config import load_scene
-from hand_retarget_ros.skeleton import TIPS
+from hand_retarget_ros.model.skeleton import TIPS
 
 
 def main() -> None:

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Hybrid PSO throughput, next to the raw MuJoCo cost of the same particle evaluations.
 
-Scenario: one synthetic demonstration (hand_pose_estimator.synthetic_operator, --seed) on the MPL hand
+Scenario: one synthetic demonstration (hand_pose_estimator.operator.synthetic_operator, --seed) on the MPL hand
 and the default scene.  A real simulation of it is run first, driven by our IK (60 fps), and its full
 state is recorded at every frame; the fixed-work rows use --frames frames spread evenly over the
 grasp (the frames where more than 2 fingertips are within d_max of the object, so the hand is at the
@@ -34,7 +34,7 @@ CLI does; frames/s is averaged over all frames (IK included), and also given for
 
 Also printed: whether mj_kinematics releases the GIL (two Python threads on a 4000-body model, where
 one call takes ~0.3 ms) -- it does, but on the 23-body hand a call is ~2 us and the Python between
-calls holds the GIL, so threads cannot speed up the kinematic path (see evaluation.py); and the
+calls holds the GIL, so threads cannot speed up the kinematic path (see method/particles.py); and the
 production kinematic evaluator next to the same loop split over 2 persistent threads (an experiment
 defined here, SplitKinematicEvaluator), on the same batches, with a check that both give identical
 outputs.
@@ -75,14 +75,14 @@ from mujoco import rollout  # noqa: E402
 import bench_common  # noqa: E402
 from bench_common import HAND  # noqa: E402
 from hand_pose_estimator.noise_registry import NOISE_NAMES, noise_arg  # noqa: E402
-from hand_retarget_ros.evaluation import KinematicEvaluator, make_evaluator  # noqa: E402
-from hand_retarget_ros.hand_model import HandModel  # noqa: E402
-from hand_retarget_ros.ik import IKSolver  # noqa: E402
-from hand_retarget_ros.pso import HybridPSO, PSOConfig  # noqa: E402
-from hand_retarget_ros.retarget import RetargetConfig, Retargeter  # noqa: E402
-from hand_retarget_ros.scene import SceneConfig  # noqa: E402
-from hand_retarget_ros.sim import FULL_STATE, Simulator  # noqa: E402
-from hand_retarget_ros.skeleton import CameraExtrinsics  # noqa: E402
+from hand_retarget_ros.method.ik import IKSolver  # noqa: E402
+from hand_retarget_ros.method.particles import KinematicEvaluator, make_evaluator  # noqa: E402
+from hand_retarget_ros.method.pso import HybridPSO, PSOConfig  # noqa: E402
+from hand_retarget_ros.method.retarget import RetargetConfig, Retargeter  # noqa: E402
+from hand_retarget_ros.model.hand_model import HandModel  # noqa: E402
+from hand_retarget_ros.model.scene import SceneConfig  # noqa: E402
+from hand_retarget_ros.model.sim import FULL_STATE, Simulator  # noqa: E402
+from hand_retarget_ros.model.skeleton import CameraExtrinsics  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 FPS = 60.0

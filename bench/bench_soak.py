@@ -6,7 +6,7 @@ Prints, per node, the resident set size at the start (after the first minute's w
 sample once actions flow) and at the end, and per minute the actions rate, the frame latency (a skeleton
 frame's first actions: camera stamp -> actions, p50 / p95), camera frames, frames the HPE left unanswered
 (dropped while busy); then the recorded bags: complete ones (``metadata.yaml`` and an indexed MCAP) and
-whether every bag reads back (``hand_retarget_ros.bag_read``). Goals: RSS growth <= 5 %, no rate decay, no
+whether every bag reads back (``hand_retarget_ros.bags.read``). Goals: RSS growth <= 5 %, no rate decay, no
 frame-loss trend, every bag readable. RSS comes from ``/proc/<pid>/status`` (VmRSS).
 
     nice -n 10 python bench/bench_soak.py --minutes 3
@@ -28,9 +28,9 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
 
-from hand_retarget_ros.bag_read import describe_bag  # noqa: E402
+from hand_retarget_ros.bags.mcap_stream import is_complete_mcap  # noqa: E402
+from hand_retarget_ros.bags.read import describe_bag  # noqa: E402
 from hand_retarget_ros.launcher import Teleop, TeleopOptions  # noqa: E402
-from hand_retarget_ros.mcap_stream import is_complete_mcap  # noqa: E402
 
 
 def rss_mb(pid: int) -> float | None:

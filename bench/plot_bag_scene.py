@@ -25,8 +25,8 @@ import numpy as np  # noqa: E402
 from rosbags.rosbag2 import Reader  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
 
-from hand_retarget_ros.bag_types import TYPESTORE  # noqa: E402
-from hand_retarget_ros.skeleton import PARENT  # noqa: E402
+from hand_retarget_ros.bags.typestore import TYPESTORE  # noqa: E402
+from hand_retarget_ros.model.skeleton import PARENT  # noqa: E402
 
 TOPICS = ("/sim/markers", "/hand_pose/markers", "/retarget/target_markers", "/tf", "/tf_static")
 SPHERE, CUBE, CYLINDER, SPHERE_LIST, LINE_LIST = 2, 1, 3, 7, 5

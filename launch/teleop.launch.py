@@ -26,6 +26,7 @@ wildcard key, so it reaches the node whatever its name and namespace. ``use_sim_
 the ``/clock`` that sim_node publishes. The package's Fast DDS profile (docs/contracts.md §6: larger shared-memory
 segment for depth frames) is opt-in: ``fastdds_profile:=<path>`` (``fastdds_profile:=default`` = the package's).
 """
+
 import os
 
 import yaml
@@ -37,131 +38,221 @@ from launch.event_handlers import OnProcessExit
 from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
 
-PACKAGE = 'hand_retarget_ros'
-NODES = ('sim_node', 'retarget_node', 'policy_node', 'recorder_node', 'camera_node', 'hpe_node', 'skeleton_player')
+PACKAGE = "hand_retarget_ros"
+NODES = ("sim_node", "retarget_node", "policy_node", "recorder_node", "camera_node", "hpe_node", "skeleton_player")
 
 
 def params(config, filename):
     """The ``ros__parameters`` of ``config/<node>.yaml`` as a dictionary (a file keyed by the node's name would
     miss a node in a namespace or renamed)."""
     with open(os.path.join(config, filename)) as f:
-        return yaml.safe_load(f)[filename[:-len('.yaml')]]['ros__parameters']
+        return yaml.safe_load(f)[filename[: -len(".yaml")]]["ros__parameters"]
 
 
 def generate_launch_description():
-    config = os.path.join(get_package_share_directory(PACKAGE), 'config')
-    bag = LaunchConfiguration('bag')
-    record = LaunchConfiguration('record')
-    method = LaunchConfiguration('method')
-    eval_mode = LaunchConfiguration('eval_mode')
-    output_dir = LaunchConfiguration('output_dir')
-    camera_source = LaunchConfiguration('camera_source')
-    policy = LaunchConfiguration('policy')
-    namespace = LaunchConfiguration('namespace')
-    depth_topic = LaunchConfiguration('depth_topic')
-    fastdds = LaunchConfiguration('fastdds_profile')
-    sim_time = {'use_sim_time': LaunchConfiguration('use_sim_time')}
+    config = os.path.join(get_package_share_directory(PACKAGE), "config")
+    bag = LaunchConfiguration("bag")
+    record = LaunchConfiguration("record")
+    method = LaunchConfiguration("method")
+    eval_mode = LaunchConfiguration("eval_mode")
+    output_dir = LaunchConfiguration("output_dir")
+    camera_source = LaunchConfiguration("camera_source")
+    policy = LaunchConfiguration("policy")
+    namespace = LaunchConfiguration("namespace")
+    depth_topic = LaunchConfiguration("depth_topic")
+    fastdds = LaunchConfiguration("fastdds_profile")
+    sim_time = {"use_sim_time": LaunchConfiguration("use_sim_time")}
     teleop = PythonExpression(["'", policy, "'.lower() != 'true'"])
     front_end = ["'", bag, "' == '' and '", policy, "'.lower() != 'true'"]
     camera = IfCondition(PythonExpression(front_end + [" and '", camera_source, "' != 'none'"]))
-    hpe = IfCondition(PythonExpression(front_end + [" and '", LaunchConfiguration('hpe'), "'.lower() == 'true'"]))
+    hpe = IfCondition(PythonExpression(front_end + [" and '", LaunchConfiguration("hpe"), "'.lower() == 'true'"]))
     player = IfCondition(PythonExpression(["'", bag, "' != '' and '", policy, "'.lower() != 'true'"]))
-    profile = PythonExpression(["r'", os.path.join(config, 'fastdds_profile.xml'), "' if '", fastdds,
-                                "' == 'default' else '", fastdds, "'"])
+    profile = PythonExpression(
+        ["r'", os.path.join(config, "fastdds_profile.xml"), "' if '", fastdds, "' == 'default' else '", fastdds, "'"]
+    )
 
     camera_node = Node(
-        package=PACKAGE, executable='camera_node', name=LaunchConfiguration('camera_node_name'), namespace=namespace,
-        output='screen',
-        parameters=[params(config, 'camera_node.yaml'), sim_time,
-                    {'source': camera_source, 'input_path': LaunchConfiguration('input_path'),
-                     'seed': LaunchConfiguration('seed')}],
+        package=PACKAGE,
+        executable="camera_node",
+        name=LaunchConfiguration("camera_node_name"),
+        namespace=namespace,
+        output="screen",
+        parameters=[
+            params(config, "camera_node.yaml"),
+            sim_time,
+            {
+                "source": camera_source,
+                "input_path": LaunchConfiguration("input_path"),
+                "seed": LaunchConfiguration("seed"),
+            },
+        ],
         condition=camera,
     )
     skeleton_player = Node(
-        package=PACKAGE, executable='skeleton_player', name=LaunchConfiguration('skeleton_player_name'),
-        namespace=namespace, output='screen',
-        parameters=[params(config, 'skeleton_player.yaml'), sim_time, {'bag': bag}],
+        package=PACKAGE,
+        executable="skeleton_player",
+        name=LaunchConfiguration("skeleton_player_name"),
+        namespace=namespace,
+        output="screen",
+        parameters=[params(config, "skeleton_player.yaml"), sim_time, {"bag": bag}],
         condition=player,
     )
-    return LaunchDescription([
-        DeclareLaunchArgument('bag', default_value='',
-                              description='skeleton bag for skeleton_player (empty: no player, e.g. a live HPE)'),
-        DeclareLaunchArgument('camera_source', default_value='synthetic',
-                              description='camera_node source without a bag: synthetic | file | realsense | none '
-                                          '(none: no camera_node; hpe_node still runs on depth_topic)'),
-        DeclareLaunchArgument('input_path', default_value='',
-                              description='camera_source file: a folder of 16-bit PNGs or a bag of depth images'),
-        DeclareLaunchArgument('seed', default_value='0', description='camera_source synthetic: operator seed'),
-        DeclareLaunchArgument('hpe', default_value='true',
-                              description='run hpe_node (depth_topic -> hand_pose/skeleton) without a bag; false: '
-                                          'your own HPE publishes hand_pose/skeleton'),
-        DeclareLaunchArgument('depth_topic', default_value='camera/depth/image_raw',
-                              description="hpe_node's depth image input (relative: in the namespace), e.g. "
-                                          '/camera/camera/depth/image_rect_raw of realsense2_camera'),
-        DeclareLaunchArgument('depth_info_topic',
-                              default_value=PythonExpression(["'", depth_topic, "'.rsplit('/', 1)[0] + '/camera_info' "
-                                                              "if '/' in '", depth_topic, "' else 'camera_info'"]),
-                              description="hpe_node's camera_info input (default: camera_info beside depth_topic)"),
-        DeclareLaunchArgument('record', default_value='false', description='run recorder_node'),
-        DeclareLaunchArgument('policy', default_value='false',
-                              description='true: policy_node (the grasp policy) instead of retarget_node + front end'),
-        DeclareLaunchArgument('checkpoint', default_value='',
-                              description="policy:=true: policy checkpoint ('' = the shipped models/grasp_policy.pt)"),
-        DeclareLaunchArgument('method', default_value='hybrid', description='ik | pso | hybrid'),
-        DeclareLaunchArgument('eval_mode', default_value='kinematic', description='kinematic | physics'),
-        DeclareLaunchArgument('output_dir', default_value='bags', description='recorder_node bag directory'),
-        DeclareLaunchArgument('namespace', default_value='',
-                              description='ROS namespace of every node (e.g. left); /tf, /tf_static, /diagnostics '
-                                          'and /clock stay global'),
-        DeclareLaunchArgument('use_sim_time', default_value='false',
-                              description="every node on sim_node's /clock (the simulated time)"),
-        *[DeclareLaunchArgument(f'{n}_name', default_value=n, description=f'node name of {n}') for n in NODES],
-        DeclareLaunchArgument('fastdds_profile', default_value='',
-                              description="FASTRTPS_DEFAULT_PROFILES_FILE for the nodes: '' = leave the environment's "
-                                          "DDS set-up alone, default = the package's config/fastdds_profile.xml"),
-        SetEnvironmentVariable('FASTRTPS_DEFAULT_PROFILES_FILE', profile,
-                               condition=IfCondition(PythonExpression(["'", fastdds, "' != ''"]))),
-        Node(
-            package=PACKAGE, executable='sim_node', name=LaunchConfiguration('sim_node_name'), namespace=namespace,
-            output='screen',
-            parameters=[params(config, 'sim_node.yaml'), sim_time],
-        ),
-        Node(
-            package=PACKAGE, executable='retarget_node', name=LaunchConfiguration('retarget_node_name'),
-            namespace=namespace, output='screen',
-            parameters=[params(config, 'retarget_node.yaml'), sim_time, {'method': method, 'eval_mode': eval_mode}],
-            condition=IfCondition(teleop),
-        ),
-        Node(
-            package=PACKAGE, executable='policy_node', name=LaunchConfiguration('policy_node_name'),
-            namespace=namespace, output='screen',
-            parameters=[params(config, 'policy_node.yaml'), sim_time,
-                        {'checkpoint': LaunchConfiguration('checkpoint')}],
-            condition=IfCondition(policy),
-        ),
-        Node(
-            package=PACKAGE, executable='recorder_node', name=LaunchConfiguration('recorder_node_name'),
-            namespace=namespace, output='screen',
-            parameters=[params(config, 'recorder_node.yaml'), sim_time,
-                        {'output_dir': output_dir,
-                         # a list of lists: an array of strings (a flat list of substitutions is one string)
-                         'parameter_nodes': [[LaunchConfiguration('retarget_node_name')],
-                                             [LaunchConfiguration('sim_node_name')]]}],
-            condition=IfCondition(record),
-        ),
-        camera_node,
-        Node(
-            package=PACKAGE, executable='hpe_node', name=LaunchConfiguration('hpe_node_name'), namespace=namespace,
-            output='screen',
-            parameters=[params(config, 'hpe_node.yaml'), sim_time],
-            remappings=[('camera/depth/image_raw', depth_topic),
-                        ('camera/depth/camera_info', LaunchConfiguration('depth_info_topic'))],
-            condition=hpe,
-        ),
-        skeleton_player,
-        # a finite source (the synthetic operator, a file, a bag) ends the run
-        RegisterEventHandler(OnProcessExit(target_action=camera_node,
-                                           on_exit=[Shutdown(reason='camera_node ended (end of its source)')])),
-        RegisterEventHandler(OnProcessExit(target_action=skeleton_player,
-                                           on_exit=[Shutdown(reason='skeleton_player ended (end of the bag)')])),
-    ])
+    return LaunchDescription(
+        [
+            DeclareLaunchArgument(
+                "bag",
+                default_value="",
+                description="skeleton bag for skeleton_player (empty: no player, e.g. a live HPE)",
+            ),
+            DeclareLaunchArgument(
+                "camera_source",
+                default_value="synthetic",
+                description="camera_node source without a bag: synthetic | file | realsense | none "
+                "(none: no camera_node; hpe_node still runs on depth_topic)",
+            ),
+            DeclareLaunchArgument(
+                "input_path",
+                default_value="",
+                description="camera_source file: a folder of 16-bit PNGs or a bag of depth images",
+            ),
+            DeclareLaunchArgument("seed", default_value="0", description="camera_source synthetic: operator seed"),
+            DeclareLaunchArgument(
+                "hpe",
+                default_value="true",
+                description="run hpe_node (depth_topic -> hand_pose/skeleton) without a bag; false: "
+                "your own HPE publishes hand_pose/skeleton",
+            ),
+            DeclareLaunchArgument(
+                "depth_topic",
+                default_value="camera/depth/image_raw",
+                description="hpe_node's depth image input (relative: in the namespace), e.g. "
+                "/camera/camera/depth/image_rect_raw of realsense2_camera",
+            ),
+            DeclareLaunchArgument(
+                "depth_info_topic",
+                default_value=PythonExpression(
+                    [
+                        "'",
+                        depth_topic,
+                        "'.rsplit('/', 1)[0] + '/camera_info' if '/' in '",
+                        depth_topic,
+                        "' else 'camera_info'",
+                    ]
+                ),
+                description="hpe_node's camera_info input (default: camera_info beside depth_topic)",
+            ),
+            DeclareLaunchArgument("record", default_value="false", description="run recorder_node"),
+            DeclareLaunchArgument(
+                "policy",
+                default_value="false",
+                description="true: policy_node (the grasp policy) instead of retarget_node + front end",
+            ),
+            DeclareLaunchArgument(
+                "checkpoint",
+                default_value="",
+                description="policy:=true: policy checkpoint ('' = the shipped models/grasp_policy.pt)",
+            ),
+            DeclareLaunchArgument("method", default_value="hybrid", description="ik | pso | hybrid"),
+            DeclareLaunchArgument("eval_mode", default_value="kinematic", description="kinematic | physics"),
+            DeclareLaunchArgument("output_dir", default_value="bags", description="recorder_node bag directory"),
+            DeclareLaunchArgument(
+                "namespace",
+                default_value="",
+                description="ROS namespace of every node (e.g. left); /tf, /tf_static, /diagnostics "
+                "and /clock stay global",
+            ),
+            DeclareLaunchArgument(
+                "use_sim_time",
+                default_value="false",
+                description="every node on sim_node's /clock (the simulated time)",
+            ),
+            *[DeclareLaunchArgument(f"{n}_name", default_value=n, description=f"node name of {n}") for n in NODES],
+            DeclareLaunchArgument(
+                "fastdds_profile",
+                default_value="",
+                description="FASTRTPS_DEFAULT_PROFILES_FILE for the nodes: '' = leave the environment's "
+                "DDS set-up alone, default = the package's config/fastdds_profile.xml",
+            ),
+            SetEnvironmentVariable(
+                "FASTRTPS_DEFAULT_PROFILES_FILE",
+                profile,
+                condition=IfCondition(PythonExpression(["'", fastdds, "' != ''"])),
+            ),
+            Node(
+                package=PACKAGE,
+                executable="sim_node",
+                name=LaunchConfiguration("sim_node_name"),
+                namespace=namespace,
+                output="screen",
+                parameters=[params(config, "sim_node.yaml"), sim_time],
+            ),
+            Node(
+                package=PACKAGE,
+                executable="retarget_node",
+                name=LaunchConfiguration("retarget_node_name"),
+                namespace=namespace,
+                output="screen",
+                parameters=[params(config, "retarget_node.yaml"), sim_time, {"method": method, "eval_mode": eval_mode}],
+                condition=IfCondition(teleop),
+            ),
+            Node(
+                package=PACKAGE,
+                executable="policy_node",
+                name=LaunchConfiguration("policy_node_name"),
+                namespace=namespace,
+                output="screen",
+                parameters=[
+                    params(config, "policy_node.yaml"),
+                    sim_time,
+                    {"checkpoint": LaunchConfiguration("checkpoint")},
+                ],
+                condition=IfCondition(policy),
+            ),
+            Node(
+                package=PACKAGE,
+                executable="recorder_node",
+                name=LaunchConfiguration("recorder_node_name"),
+                namespace=namespace,
+                output="screen",
+                parameters=[
+                    params(config, "recorder_node.yaml"),
+                    sim_time,
+                    {
+                        "output_dir": output_dir,
+                        # a list of lists: an array of strings (a flat list of substitutions is one string)
+                        "parameter_nodes": [
+                            [LaunchConfiguration("retarget_node_name")],
+                            [LaunchConfiguration("sim_node_name")],
+                        ],
+                    },
+                ],
+                condition=IfCondition(record),
+            ),
+            camera_node,
+            Node(
+                package=PACKAGE,
+                executable="hpe_node",
+                name=LaunchConfiguration("hpe_node_name"),
+                namespace=namespace,
+                output="screen",
+                parameters=[params(config, "hpe_node.yaml"), sim_time],
+                remappings=[
+                    ("camera/depth/image_raw", depth_topic),
+                    ("camera/depth/camera_info", LaunchConfiguration("depth_info_topic")),
+                ],
+                condition=hpe,
+            ),
+            skeleton_player,
+            # a finite source (the synthetic operator, a file, a bag) ends the run
+            RegisterEventHandler(
+                OnProcessExit(
+                    target_action=camera_node, on_exit=[Shutdown(reason="camera_node ended (end of its source)")]
+                )
+            ),
+            RegisterEventHandler(
+                OnProcessExit(
+                    target_action=skeleton_player, on_exit=[Shutdown(reason="skeleton_player ended (end of the bag)")]
+                )
+            ),
+        ]
+    )

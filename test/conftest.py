@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from hand_retarget_ros.cli import main
-from hand_retarget_ros.hand_model import HandModel
-from hand_retarget_ros.scene import SceneConfig
-from hand_retarget_ros.sim import Simulator
+from hand_retarget_ros.model.hand_model import HandModel
+from hand_retarget_ros.model.scene import SceneConfig
+from hand_retarget_ros.model.sim import Simulator
 from render_helpers import operator_renderer
 
 

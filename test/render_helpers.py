@@ -7,10 +7,10 @@ from collections.abc import Iterator
 
 from hand_pose_estimator.depth_noise import DepthNoise
 from hand_pose_estimator.depth_render import DepthRenderer, Intrinsics
-from hand_pose_estimator.operator_camera import carried_object_poses
-from hand_pose_estimator.synthetic_operator import OperatorConfig, SyntheticOperator
+from hand_pose_estimator.operator.operator_camera import carried_object_poses
+from hand_pose_estimator.operator.synthetic_operator import OperatorConfig, SyntheticOperator
 from hand_retarget_ros.config import load_scene
-from hand_retarget_ros.hand_model import HandModel
+from hand_retarget_ros.model.hand_model import HandModel
 
 
 @contextlib.contextmanager

@@ -4,7 +4,7 @@ Typical use::
 
     env = ros_env()                                   # random ROS_DOMAIN_ID, loopback discovery, profile
     params = write_params(tmp_path / "sim.yaml", "sim_node", publish_rate_hz=30.0)
-    with NodeProcess("hand_retarget_ros.nodes.sim_node", env, tmp_path / "sim.log", params) as sim, \\
+    with NodeProcess("hand_retarget_ros.ros.nodes.sim_node", env, tmp_path / "sim.log", params) as sim, \\
             GraphProbe(env) as probe:
         joints = probe.collect("/hand_model/joint_states", JointState)
         joints.wait_for(5, timeout=20)

@@ -9,14 +9,14 @@ import pytest
 mujoco = pytest.importorskip("mujoco")
 pytest.importorskip("gymnasium_robotics")
 
-from hand_pose_estimator.synthetic_operator import OperatorConfig, SyntheticOperator, hand_roles  # noqa: E402
-from hand_retarget_ros import skeleton as sk  # noqa: E402
+from hand_pose_estimator.operator.synthetic_operator import OperatorConfig, SyntheticOperator, hand_roles  # noqa: E402
 from hand_retarget_ros.config import ConfigError  # noqa: E402
-from hand_retarget_ros.hand_model import POINT_SITE_RADIUS, HandMapping, HandModel  # noqa: E402
-from hand_retarget_ros.ik import IKSolver  # noqa: E402
-from hand_retarget_ros.metrics import episode_metrics  # noqa: E402
-from hand_retarget_ros.scene import SceneConfig  # noqa: E402
-from hand_retarget_ros.sim import Simulator  # noqa: E402
+from hand_retarget_ros.episodes.metrics import episode_metrics  # noqa: E402
+from hand_retarget_ros.method.ik import IKSolver  # noqa: E402
+from hand_retarget_ros.model import skeleton as sk  # noqa: E402
+from hand_retarget_ros.model.hand_model import POINT_SITE_RADIUS, HandMapping, HandModel  # noqa: E402
+from hand_retarget_ros.model.scene import SceneConfig  # noqa: E402
+from hand_retarget_ros.model.sim import Simulator  # noqa: E402
 
 ADROIT = "hands/adroit_right.yaml"
 

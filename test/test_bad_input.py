@@ -27,15 +27,15 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
 from hand_pose_estimator.nodes.camera_node import camera_info_msg
-from hand_retarget_ros import ros_conv as rc
 from hand_retarget_ros import validation as va
-from hand_retarget_ros.bag_write import BagWriter
-from hand_retarget_ros.hand_model import HandModel
-from hand_retarget_ros.nodes import LATCHED_QOS
-from hand_retarget_ros.scene import SceneConfig
-from hand_retarget_ros.sim import Simulator
-from hand_retarget_ros.skeleton import CameraExtrinsics
-from hand_retarget_ros.storm import StormGuard
+from hand_retarget_ros.bags.write import BagWriter
+from hand_retarget_ros.model.hand_model import HandModel
+from hand_retarget_ros.model.scene import SceneConfig
+from hand_retarget_ros.model.sim import Simulator
+from hand_retarget_ros.model.skeleton import CameraExtrinsics
+from hand_retarget_ros.model.storm import StormGuard
+from hand_retarget_ros.ros import convert as rc
+from hand_retarget_ros.ros.nodes import LATCHED_QOS
 from ros_helpers import (
     CONFIG,
     REPO,
@@ -52,10 +52,10 @@ HAND = "hands/mpl_right.yaml"
 FRAME = "camera_depth_optical_frame"
 HPE = "hand_pose_estimator.nodes.hpe_node"
 CAMERA = "hand_pose_estimator.nodes.camera_node"
-SIM = "hand_retarget_ros.nodes.sim_node"
-RETARGET = "hand_retarget_ros.nodes.retarget_node"
-RECORDER = "hand_retarget_ros.nodes.recorder_node"
-PLAYER = "hand_retarget_ros.nodes.skeleton_player"
+SIM = "hand_retarget_ros.ros.nodes.sim_node"
+RETARGET = "hand_retarget_ros.ros.nodes.retarget_node"
+RECORDER = "hand_retarget_ros.ros.nodes.recorder_node"
+PLAYER = "hand_retarget_ros.ros.nodes.skeleton_player"
 
 
 # --- core checks (no ROS) --------------------------------------------------------------------------
@@ -534,7 +534,7 @@ def mj_step(m, d, *args):
 
 
 mujoco.mj_step = mj_step
-from hand_retarget_ros.nodes.sim_node import main  # noqa: E402
+from hand_retarget_ros.ros.nodes.sim_node import main  # noqa: E402
 
 sys.exit(main())
 """
@@ -813,11 +813,11 @@ def test_bad_startup_values_and_files(tmp_path: Path) -> None:
 
 import json  # noqa: E402
 
-from hand_retarget_ros.bag_read import read_topic_arrays  # noqa: E402
-from hand_retarget_ros.bag_types import POSE_ARRAY, STRING_TYPE, TYPESTORE  # noqa: E402
-from hand_retarget_ros.episode_recorder import EpisodeRecorder, RecorderConfig  # noqa: E402
-from hand_retarget_ros.episode_splits import SplitLimiter  # noqa: E402
-from hand_retarget_ros.episode_writer import EpisodeWriter  # noqa: E402
+from hand_retarget_ros.bags.crash_safe_writer import EpisodeWriter  # noqa: E402
+from hand_retarget_ros.bags.read import read_topic_arrays  # noqa: E402
+from hand_retarget_ros.bags.typestore import POSE_ARRAY, STRING_TYPE, TYPESTORE  # noqa: E402
+from hand_retarget_ros.episodes.recorder import EpisodeRecorder, RecorderConfig  # noqa: E402
+from hand_retarget_ros.episodes.splits import SplitLimiter  # noqa: E402
 
 CLI = [sys.executable, "-m", "hand_retarget_ros.cli"]
 

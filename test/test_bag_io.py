@@ -1,4 +1,4 @@
-"""Tests of hand_retarget_ros.bag_read / bag_write / bag_types: rosbag2 / MCAP round trips, flags, errors, recovery."""
+"""Tests of hand_retarget_ros.bags.read / write / typestore: rosbag2 / MCAP round trips, flags, errors, recovery."""
 
 from __future__ import annotations
 
@@ -14,9 +14,9 @@ with warnings.catch_warnings():  # mcap_ros2.reader warns on import that it is d
     warnings.simplefilter("ignore", DeprecationWarning)
     from mcap_ros2.reader import read_ros2_messages
 
-from hand_retarget_ros.bag_read import describe_bag, read_skeleton_bag, read_topic_arrays
-from hand_retarget_ros.bag_types import TYPESTORE, BagError, msg_class
-from hand_retarget_ros.bag_write import BagWriter
+from hand_retarget_ros.bags.read import describe_bag, read_skeleton_bag, read_topic_arrays
+from hand_retarget_ros.bags.typestore import TYPESTORE, BagError, msg_class
+from hand_retarget_ros.bags.write import BagWriter
 
 SKEL = "/hand_pose/skeleton"
 T0 = 1_700_000_000_123_456_789  # sec and nanosec both non-trivial

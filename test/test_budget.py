@@ -10,14 +10,14 @@ import time
 import numpy as np
 import pytest
 
-from hand_pose_estimator.synth_bag import synthesize
-from hand_pose_estimator.synthetic_operator import OperatorConfig
-from hand_retarget_ros.budget import BudgetConfig, CostModel, Deadline, Lateness
-from hand_retarget_ros.pso import PSOConfig, pso_minimize
-from hand_retarget_ros.retarget import RetargetConfig, Retargeter
-from hand_retarget_ros.scene import SceneConfig
-from hand_retarget_ros.sim import Simulator
-from hand_retarget_ros.skeleton import CameraExtrinsics
+from hand_pose_estimator.operator.synth_bag import synthesize
+from hand_pose_estimator.operator.synthetic_operator import OperatorConfig
+from hand_retarget_ros.method.budget import BudgetConfig, CostModel, Deadline, Lateness
+from hand_retarget_ros.method.pso import PSOConfig, pso_minimize
+from hand_retarget_ros.method.retarget import RetargetConfig, Retargeter
+from hand_retarget_ros.model.scene import SceneConfig
+from hand_retarget_ros.model.sim import Simulator
+from hand_retarget_ros.model.skeleton import CameraExtrinsics
 
 
 def sphere(x: np.ndarray) -> np.ndarray:

@@ -14,12 +14,12 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
 
 from hand_pose_estimator.frame_sources import BagCameraSource, check_frame
-from hand_pose_estimator.intrinsics import Intrinsics
-from hand_retarget_ros import ros_conv as rc
-from hand_retarget_ros.bag_types import TYPESTORE
-from hand_retarget_ros.bag_write import BagWriter
-from hand_retarget_ros.depth_image import depth_image_to_mm
-from hand_retarget_ros.nodes import LATCHED_QOS
+from hand_retarget_ros.bags.depth_image import depth_image_to_mm
+from hand_retarget_ros.bags.typestore import TYPESTORE
+from hand_retarget_ros.bags.write import BagWriter
+from hand_retarget_ros.model.intrinsics import Intrinsics
+from hand_retarget_ros.ros import convert as rc
+from hand_retarget_ros.ros.nodes import LATCHED_QOS
 from ros_helpers import GraphProbe, NodeProcess, ros_env, wait_until, write_params
 
 NODE = "hand_pose_estimator.nodes.camera_node"

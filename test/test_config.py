@@ -15,7 +15,6 @@ import rclpy
 import yaml
 from rclpy.node import Node
 
-from hand_pose_estimator.intrinsics import Intrinsics
 from hand_retarget_ros.cli import build_parser
 from hand_retarget_ros.config import (
     DEFAULT_CAMERA_FRAME,
@@ -26,15 +25,16 @@ from hand_retarget_ros.config import (
     find_config,
     load_scene,
 )
-from hand_retarget_ros.energies import EnergyWeights
-from hand_retarget_ros.hand_model import HandMapping
-from hand_retarget_ros.ik import IKConfig
-from hand_retarget_ros.nodes import run_node
-from hand_retarget_ros.nodes.retarget_node import PARAMETERS, check_parameters
-from hand_retarget_ros.pso import PSOConfig
-from hand_retarget_ros.retarget import RetargetConfig
-from hand_retarget_ros.scene import ObjectConfig, SceneConfig
-from hand_retarget_ros.skeleton import CameraExtrinsics
+from hand_retarget_ros.method.ik import IKConfig
+from hand_retarget_ros.method.pso import PSOConfig
+from hand_retarget_ros.method.retarget import RetargetConfig
+from hand_retarget_ros.model.energies import EnergyWeights
+from hand_retarget_ros.model.hand_model import HandMapping
+from hand_retarget_ros.model.intrinsics import Intrinsics
+from hand_retarget_ros.model.scene import ObjectConfig, SceneConfig
+from hand_retarget_ros.model.skeleton import CameraExtrinsics
+from hand_retarget_ros.ros.nodes import run_node
+from hand_retarget_ros.ros.nodes.retarget_node import PARAMETERS, check_parameters
 from ros_helpers import CONFIG, ros_env, run_node_process, write_params
 
 SCENE = yaml.safe_load((CONFIG / "scene.yaml").read_text())
@@ -267,7 +267,9 @@ def test_cli_replay_rejects_a_negative_derived_weight(tmp_path: Path) -> None:
 def test_node_with_a_bad_scene_yaml_exits_2_with_one_line(tmp_path: Path) -> None:
     p = scene_file(tmp_path, mass=-1.0)
     params = write_params(tmp_path / "sim.yaml", "sim_node", scene_yaml=str(p))
-    rc_, out = run_node_process("hand_retarget_ros.nodes.sim_node", ros_env(), tmp_path / "sim.log", params, timeout=60)
+    rc_, out = run_node_process(
+        "hand_retarget_ros.ros.nodes.sim_node", ros_env(), tmp_path / "sim.log", params, timeout=60
+    )
     assert rc_ == 2, out
     errors = [ln for ln in out.splitlines() if "cannot start" in ln]
     assert len(errors) == 1 and str(p) in errors[0] and "scene.object.mass" in errors[0], out

@@ -1,4 +1,4 @@
-"""hand_retarget_ros.depth_image.depth_image_to_mm: the one depth-image decoder (camera bag source, hpe_node)."""
+"""hand_retarget_ros.bags.depth_image.depth_image_to_mm: the one depth-image decoder (camera bag source, hpe_node)."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from sensor_msgs.msg import Image
 
-from hand_retarget_ros.bag_types import TYPESTORE
-from hand_retarget_ros.depth_image import depth_image_to_mm
+from hand_retarget_ros.bags.depth_image import depth_image_to_mm
+from hand_retarget_ros.bags.typestore import TYPESTORE
 
 
 def _msg(arr: np.ndarray, encoding: str, pad: int = 0, bigendian: bool = False) -> Image:

@@ -1,6 +1,6 @@
 """Disk faults while recording (issue 14): a full file system (ENOSPC) and a read-only remount (EROFS) of a
 small tmpfs, under the core's EpisodeRecorder and under recorder_node in a real process. The bag open at the
-fault is cut short (readable up to the fault through bag_read, completed by `bag recover`), one error is
+fault is cut short (readable up to the fault through bags.read, completed by `bag recover`), one error is
 reported, the recorder keeps running and records again once the disk takes writes.
 
 The tmpfs needs root (mount); without it the tests are skipped."""
@@ -17,10 +17,10 @@ from pathlib import Path
 
 import pytest
 
-from hand_retarget_ros.bag_read import describe_bag
-from hand_retarget_ros.bag_recovery import recover_bag
-from hand_retarget_ros.episode_recorder import EpisodeRecorder, RecorderConfig
-from hand_retarget_ros.episode_writer import DiskFault, EpisodeWriter, RecordingError
+from hand_retarget_ros.bags.crash_safe_writer import DiskFault, EpisodeWriter, RecordingError
+from hand_retarget_ros.bags.read import describe_bag
+from hand_retarget_ros.bags.recovery import recover_bag
+from hand_retarget_ros.episodes.recorder import EpisodeRecorder, RecorderConfig
 from test_recorder import PS, pose_cdr, read_with_rosbags
 
 

@@ -1,4 +1,4 @@
-"""Tests of hand_retarget_ros.energies (paper eq. 3-9) and object_distance, against hand-computed values."""
+"""Tests of hand_retarget_ros.model.energies (paper eq. 3-9) and object_distance, against hand-computed values."""
 
 from __future__ import annotations
 
@@ -6,10 +6,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from hand_retarget_ros import energies as en
-from hand_retarget_ros import skeleton as sk
-from hand_retarget_ros.energies import EnergyWeights
-from hand_retarget_ros.object_distance import signed_distance
+from hand_retarget_ros.model import energies as en
+from hand_retarget_ros.model import skeleton as sk
+from hand_retarget_ros.model.energies import EnergyWeights
+from hand_retarget_ros.model.object_distance import signed_distance
 
 W = EnergyWeights()
 

@@ -1,5 +1,5 @@
-"""The pictures of a recorded episode: the side-by-side video (hand_retarget_ros.episode_video, replay --video) and
-the plot over time (hand_retarget_ros.episode_plot), from a tiny bag written here with the recorder's topics."""
+"""The pictures of a recorded episode: the side-by-side video (hand_retarget_ros.viz.bag_video, replay --video) and
+the plot over time (hand_retarget_ros.viz.plots), from a tiny bag written here with the recorder's topics."""
 
 from __future__ import annotations
 
@@ -9,19 +9,19 @@ import cv2
 import numpy as np
 import pytest
 
-from hand_pose_estimator.intrinsics import Intrinsics
-from hand_pose_estimator.synth_bag import synthesize, write_synth_bag
-from hand_pose_estimator.synthetic_operator import OperatorConfig
-from hand_retarget_ros.bag_types import BagError, msg_class
-from hand_retarget_ros.bag_write import BagWriter
+from hand_pose_estimator.operator.synth_bag import synthesize, write_synth_bag
+from hand_pose_estimator.operator.synthetic_operator import OperatorConfig
+from hand_retarget_ros.bags.typestore import BagError, msg_class
+from hand_retarget_ros.bags.write import BagWriter
 from hand_retarget_ros.cli import main
-from hand_retarget_ros.episode_plot import PANELS, plot_bag, sliding_rate
-from hand_retarget_ros.episode_video import BagVideoOptions, default_out, write_bag_video
-from hand_retarget_ros.replay import ReplayOptions, replay_bag
-from hand_retarget_ros.retarget import RetargetConfig
-from hand_retarget_ros.scene import SceneConfig
-from hand_retarget_ros.sim import Simulator
-from hand_retarget_ros.skeleton import CameraExtrinsics
+from hand_retarget_ros.episodes.replay import ReplayOptions, replay_bag
+from hand_retarget_ros.method.retarget import RetargetConfig
+from hand_retarget_ros.model.intrinsics import Intrinsics
+from hand_retarget_ros.model.scene import SceneConfig
+from hand_retarget_ros.model.sim import Simulator
+from hand_retarget_ros.model.skeleton import CameraExtrinsics
+from hand_retarget_ros.viz.bag_video import BagVideoOptions, default_out, write_bag_video
+from hand_retarget_ros.viz.plots import PANELS, plot_bag, sliding_rate
 
 CAM = CameraExtrinsics()
 FRAME = "camera_depth_optical_frame"

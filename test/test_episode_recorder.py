@@ -1,12 +1,12 @@
-"""hand_retarget_ros.episode_recorder: the recorder's episode state machine, in-process (no rclpy)."""
+"""hand_retarget_ros.episodes.recorder: the recorder's episode state machine, in-process (no rclpy)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from hand_retarget_ros.bag_read import read_topic_arrays
-from hand_retarget_ros.episode_metadata import read_episode_metadata
-from hand_retarget_ros.episode_recorder import EpisodeRecorder, RecorderConfig
+from hand_retarget_ros.bags.read import read_topic_arrays
+from hand_retarget_ros.episodes.metadata import read_episode_metadata
+from hand_retarget_ros.episodes.recorder import EpisodeRecorder, RecorderConfig
 from test_recorder import PS, pose_cdr
 
 SKEL = "/hand_pose/skeleton"

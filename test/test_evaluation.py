@@ -1,4 +1,4 @@
-"""Tests of hand_retarget_ros.evaluation: kinematic and physics (mujoco.rollout) particle evaluation."""
+"""Tests of hand_retarget_ros.method.particles: kinematic and physics (mujoco.rollout) particle evaluation."""
 
 from __future__ import annotations
 
@@ -6,9 +6,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from hand_retarget_ros.evaluation import KinematicEvaluator, PhysicsEvaluator, make_evaluator
-from hand_retarget_ros.object_distance import signed_distance
-from hand_retarget_ros.sim import FULL_STATE, quat_to_mat
+from hand_retarget_ros.method.particles import KinematicEvaluator, PhysicsEvaluator, make_evaluator
+from hand_retarget_ros.model.object_distance import signed_distance
+from hand_retarget_ros.model.sim import FULL_STATE, quat_to_mat
 
 N = 3
 

@@ -21,8 +21,8 @@ pytest.importorskip("rclpy")
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
-from hand_retarget_ros.bag_read import describe_bag  # noqa: E402
-from hand_retarget_ros.bag_recovery import recover_bag  # noqa: E402
+from hand_retarget_ros.bags.read import describe_bag  # noqa: E402
+from hand_retarget_ros.bags.recovery import recover_bag  # noqa: E402
 from hand_retarget_ros.launcher import GRAPH  # noqa: E402
 from hand_retarget_ros.launcher.processes import Processes  # noqa: E402
 from ros_helpers import CONFIG, GraphProbe, ros_env, wait_until  # noqa: E402

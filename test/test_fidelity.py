@@ -1,4 +1,4 @@
-"""Flexion angles and the fidelity report (hand_retarget_ros.fidelity)."""
+"""Flexion angles and the fidelity report (hand_retarget_ros.episodes.fidelity)."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from hand_retarget_ros import skeleton as sk
-from hand_retarget_ros.fidelity import FidelityReport, angle_mask, fidelity, flexion_angles
+from hand_retarget_ros.episodes.fidelity import FidelityReport, angle_mask, fidelity, flexion_angles
+from hand_retarget_ros.model import skeleton as sk
 
 
 def straight_hand() -> np.ndarray:

@@ -13,8 +13,8 @@ from gail_policy import ENV_ID
 from gail_policy.demo_data import BUILD_INDEX, load_demos
 from gail_policy.demos import INITIAL_STATE_TOPIC, STATE_TOPIC, bag_success, read_demo
 from gail_policy.env import GraspEnv
-from hand_retarget_ros.bag_read import describe_bag
-from hand_retarget_ros.bag_write import BagWriter
+from hand_retarget_ros.bags.read import describe_bag
+from hand_retarget_ros.bags.write import BagWriter
 from hand_retarget_ros.cli import main
 from hand_retarget_ros.config import ConfigError
 

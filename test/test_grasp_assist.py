@@ -9,15 +9,15 @@ import numpy as np
 import pytest
 
 from hand_pose_estimator.noise_registry import make_noise
-from hand_pose_estimator.synth_bag import synthesize, write_synth_bag
-from hand_pose_estimator.synthetic_operator import GraspPlanner, OperatorConfig
+from hand_pose_estimator.operator.synth_bag import synthesize, write_synth_bag
+from hand_pose_estimator.operator.synthetic_operator import GraspPlanner, OperatorConfig
 from hand_retarget_ros.config import DEFAULT_HAND, load_scene
-from hand_retarget_ros.evaluation import KinematicEvaluator, PhysicsEvaluator
-from hand_retarget_ros.hand_model import HandModel
-from hand_retarget_ros.held_object import ContactGroups, GraspLatch, is_held
-from hand_retarget_ros.replay import ReplayOptions, replay_bag
-from hand_retarget_ros.retarget import RetargetConfig, Retargeter, StepResult
-from hand_retarget_ros.sim import Simulator
+from hand_retarget_ros.episodes.replay import ReplayOptions, replay_bag
+from hand_retarget_ros.method.particles import KinematicEvaluator, PhysicsEvaluator
+from hand_retarget_ros.method.retarget import RetargetConfig, Retargeter, StepResult
+from hand_retarget_ros.model.hand_model import HandModel
+from hand_retarget_ros.model.held_object import ContactGroups, GraspLatch, is_held
+from hand_retarget_ros.model.sim import Simulator
 
 SETUP = load_scene()
 

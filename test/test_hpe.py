@@ -16,11 +16,11 @@ import torch
 from hand_pose_estimator import preprocess as pp
 from hand_pose_estimator.datasets import CropSet, FolderSource, build_crops, read_labels
 from hand_pose_estimator.estimator import DEFAULT_CHECKPOINT, HandPoseEstimator, load_checkpoint, save_checkpoint
-from hand_pose_estimator.intrinsics import Intrinsics
 from hand_pose_estimator.network import HandPoseNet
-from hand_retarget_ros.bag_read import read_skeleton_bag
+from hand_retarget_ros.bags.read import read_skeleton_bag
 from hand_retarget_ros.cli import main as cli_main
-from hand_retarget_ros.skeleton import mano_to_bighand
+from hand_retarget_ros.model.intrinsics import Intrinsics
+from hand_retarget_ros.model.skeleton import mano_to_bighand
 from render_helpers import operator_renderer
 
 K = Intrinsics()  # 320x240, f = 285 px: the synthetic camera

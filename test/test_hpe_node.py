@@ -15,7 +15,7 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
 from visualization_msgs.msg import Marker, MarkerArray
 
-from hand_retarget_ros import ros_conv as rc
+from hand_retarget_ros.ros import convert as rc
 from render_helpers import operator_renderer
 from ros_helpers import GraphProbe, NodeProcess, ros_env, run_node_process, write_params
 

@@ -1,4 +1,4 @@
-"""The independent human hand (hand_pose_estimator.human_hand) and its free-motion sequences."""
+"""The independent human hand (hand_pose_estimator.operator.human_hand) and its free-motion sequences."""
 
 from __future__ import annotations
 
@@ -8,19 +8,19 @@ import sys
 import numpy as np
 import pytest
 
-from hand_pose_estimator import human_hand as hh
-from hand_pose_estimator.free_motion import (
+from hand_pose_estimator.operator import human_hand as hh
+from hand_pose_estimator.operator.free_motion import (
     OPPOSITION_GAP,
     SEQUENCE_NAMES,
     free_motion_sequences,
     opposition,
     relaxed,
 )
-from hand_retarget_ros import skeleton as sk
-from hand_retarget_ros.bag_read import read_skeleton_bag
-from hand_retarget_ros.fidelity import fidelity, flexion_angles
-from hand_retarget_ros.replay import ReplayOptions, replay_bag
-from hand_retarget_ros.retarget import RetargetConfig
+from hand_retarget_ros.bags.read import read_skeleton_bag
+from hand_retarget_ros.episodes.fidelity import fidelity, flexion_angles
+from hand_retarget_ros.episodes.replay import ReplayOptions, replay_bag
+from hand_retarget_ros.method.retarget import RetargetConfig
+from hand_retarget_ros.model import skeleton as sk
 
 
 @pytest.fixture(scope="module")

@@ -1,12 +1,12 @@
-"""Tests of hand_retarget_ros.ik: FK -> IK round trips on our hand, warm starts, eq. 7 scaling."""
+"""Tests of hand_retarget_ros.method.ik: FK -> IK round trips on our hand, warm starts, eq. 7 scaling."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from hand_retarget_ros import skeleton as sk
-from hand_retarget_ros.ik import IKConfig, IKSolver, euler_zyx_to_matrix, matrix_to_euler_zyx
+from hand_retarget_ros.method.ik import IKConfig, IKSolver, euler_zyx_to_matrix, matrix_to_euler_zyx
+from hand_retarget_ros.model import skeleton as sk
 
 TOL = 0.003  # m, max over the 21 keypoints
 

@@ -4,7 +4,7 @@ thumb opposition and flexion (CMC, MCP, IP) and full little-finger curls.
 For each of the thumb's and the little finger's three flexion angles, every frame where the human bends
 the joint by more than ``BENT`` must have the model bend it about the same axis (the bend axis a × b of the
 two bones, in each skeleton's own palm frame: no mirrored or crossed-over plane) and by the same order of
-magnitude. The human is hand_pose_estimator.human_hand (independent of any robot MJCF, published ranges of
+magnitude. The human is hand_pose_estimator.operator.human_hand (independent of any robot MJCF, published ranges of
 motion): its joint centres, bone lengths and axes differ from the robot's, like a real operator's.
 """
 
@@ -13,11 +13,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hand_pose_estimator.free_motion import opposition, relaxed
-from hand_pose_estimator.human_hand import JOINT_INDEX, ROM_LOWER, ROM_UPPER, HandPose, HumanHand
-from hand_retarget_ros import skeleton as sk
-from hand_retarget_ros.hand_model import HandModel
-from hand_retarget_ros.ik import IKSolver
+from hand_pose_estimator.operator.free_motion import opposition, relaxed
+from hand_pose_estimator.operator.human_hand import JOINT_INDEX, ROM_LOWER, ROM_UPPER, HandPose, HumanHand
+from hand_retarget_ros.method.ik import IKSolver
+from hand_retarget_ros.model import skeleton as sk
+from hand_retarget_ros.model.hand_model import HandModel
 
 BENT = np.radians(20)  # input angles above this are checked
 HUMAN = HumanHand()

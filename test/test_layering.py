@@ -4,24 +4,24 @@ Module names come from the file paths: ``src/<pkg>/a/b.py`` is ``<pkg>.a.b`` (``
 ``bench/x.py`` and ``test/x.py`` are ``bench.x`` and ``test.x``. Relative imports are resolved against the
 importing module; ``from p import n`` counts as an import of ``p.n`` when that is a module of the tree.
 
-Module classes in ``hand_retarget_ros``:
+The tree (docs/architecture.md):
 
-* nodes    -- ``hand_retarget_ros.nodes`` and below (rclpy shells);
+* library  -- ``hand_retarget_ros`` but ``ros/``, ``launcher/`` and ``cli/``: config, validation, topics, model/,
+  method/, bags/, episodes/, viz/ (numpy, MuJoCo, rosbags; no ROS graph);
+* ros      -- ``hand_retarget_ros.ros`` and below: the message conversions and the rclpy nodes;
 * launcher -- ``hand_retarget_ros.launcher`` and below (the pip-only launcher; starts nodes);
-* cli      -- ``hand_retarget_ros.cli`` and ``hand_retarget_ros.cli_*`` (and below, should they become packages);
-* adapter  -- ``hand_retarget_ros.ros_conv``: the message <-> numpy conversions. It builds ROS message objects, so
-  it may import message packages, but not rclpy; only nodes and the launcher (and hand_pose_estimator's nodes)
-  use it;
-* core     -- everything else.
+* cli      -- ``hand_retarget_ros.cli`` and below;
+* hpe / gail -- ``hand_pose_estimator`` / ``gail_policy``; their ``nodes`` subpackages are hpe-nodes / gail-nodes.
 
 Rules (each failure message names file:line, the rule and what to do):
 
-a) core modules of ``hand_retarget_ros`` (and the non-node modules of ``hand_pose_estimator`` and
-   ``gail_policy``) import no ROS Python package (:data:`ROS_PACKAGES`, any ``*_msgs`` / ``*_srvs`` /
-   ``*_interfaces``) and none of nodes / launcher / cli / adapter. ``ament_index_python`` is a plain package-share
-   lookup without a ROS graph; it is allowed in the config lookup only (:data:`AMENT_INDEX_ALLOWED`).
-b) ``hand_pose_estimator`` imports from ``hand_retarget_ros`` only core modules; its ``nodes`` may also import the
-   shared node helpers (the ``hand_retarget_ros.nodes`` package itself, not a node module) and the adapter.
+a) the library imports no ROS Python package (:data:`ROS_PACKAGES`, any ``*_msgs`` / ``*_srvs`` /
+   ``*_interfaces``), none of ros / launcher / cli, and neither hand_pose_estimator nor gail_policy; the
+   non-node modules of hand_pose_estimator and gail_policy import no ROS package either. ``ament_index_python``
+   is a plain package-share lookup without a ROS graph; it is allowed in the config lookup only
+   (:data:`AMENT_INDEX_ALLOWED`).
+b) hand_pose_estimator and gail_policy import from ``hand_retarget_ros`` only the library; their ``nodes`` may also
+   import ``ros/``. ``ros/`` imports neither of them: only launcher/ and cli/ join all three packages.
 c) nothing in src/ or bench/ imports a cli module except the cli modules themselves (tests may: they test it).
 d) no private name (one leading underscore, not a dunder) is imported across modules: ``from x import _y``,
    ``import x._y``; over src/, bench/ and test/.
@@ -34,6 +34,7 @@ f) function-level imports (any import not at module level: inside a def or a cla
    when its module-level imports reach a :data:`HEAVY_OPTIONAL` module, directly or through other modules of the
    tree imported at their module level (:func:`heavy_first_party`; e.g. ``hand_pose_estimator.estimator``, which
    imports torch at its top): importing it lazily is what keeps torch out of a light import path (the CLI).
+g) no folder of src/ holds more than :data:`MAX_MODULES_PER_FOLDER` (15) modules, ``__init__`` not counted.
 
 ``python test/test_layering.py --report`` prints the counts (cycles, function-level imports, cli importers, ...).
 """
@@ -76,7 +77,7 @@ ROS_PACKAGES = frozenset(
 )
 ROS_SUFFIXES = ("_msgs", "_srvs", "_interfaces")
 #: core modules that may use ament_index_python: the package-share lookup of config files
-AMENT_INDEX_ALLOWED = frozenset({"hand_retarget_ros.config", "hand_retarget_ros.hand_model"})
+AMENT_INDEX_ALLOWED = frozenset({"hand_retarget_ros.config", "hand_retarget_ros.model.hand_model"})
 
 #: function-level imports may only import these (or their submodules)
 HEAVY_OPTIONAL = frozenset(
@@ -204,24 +205,21 @@ def _under(name: str, prefix: str) -> bool:
     return name == prefix or name.startswith(prefix + ".")
 
 
+LIBRARY_OUT = ("hand_retarget_ros.ros", "hand_retarget_ros.launcher", "hand_retarget_ros.cli")
+OTHER_PACKAGES = ("hand_pose_estimator", "gail_policy")
+
+
 def kind(module: str) -> str:
-    """core | nodes | launcher | cli | adapter (hand_retarget_ros); hpe-core | hpe-nodes; other."""
+    """library | ros | launcher | cli (hand_retarget_ros); hpe | hpe-nodes; gail | gail-nodes; other."""
     top = module.split(".")[0]
     if top == "hand_retarget_ros":
-        if _under(module, "hand_retarget_ros.nodes"):
-            return "nodes"
-        if _under(module, "hand_retarget_ros.launcher"):
-            return "launcher"
-        second = module.split(".")[1] if "." in module else ""
-        if second == "cli" or second.startswith("cli_"):
-            return "cli"
-        if module == "hand_retarget_ros.ros_conv":
-            return "adapter"
-        return "core"
-    if top == "hand_pose_estimator":
-        return "hpe-nodes" if _under(module, "hand_pose_estimator.nodes") else "hpe-core"
-    if top == "gail_policy":
-        return "hpe-core" if ".nodes" not in module else "hpe-nodes"  # same rules: no ROS outside nodes
+        for k, prefix in zip(("ros", "launcher", "cli"), LIBRARY_OUT, strict=True):
+            if _under(module, prefix):
+                return k
+        return "library"
+    if top in OTHER_PACKAGES:
+        short = "hpe" if top == "hand_pose_estimator" else "gail"
+        return f"{short}-nodes" if _under(module, f"{top}.nodes") else short
     return "other"
 
 
@@ -238,53 +236,54 @@ def _where(i: Imp) -> str:
 
 
 def rule_a(tree: Tree) -> list[str]:
+    """The library imports no ROS package, none of ros/ launcher/ cli/, and neither hand_pose_estimator nor
+    gail_policy; the core modules of those two packages (outside their nodes) import no ROS package either."""
     bad = []
     for i in tree.imports:
         k = kind(i.importer)
-        if k not in ("core", "hpe-core") or not i.file.startswith("src/"):
+        if k not in ("library", "hpe", "gail") or not i.file.startswith("src/"):
             continue
         if is_ros(i.target):
             if i.target.split(".")[0] == "ament_index_python" and i.importer in AMENT_INDEX_ALLOWED:
                 continue
             bad.append(
-                f"{_where(i)}: rule a (core imports no ROS package): move the ROS code into a node "
-                f"(nodes/) or the adapter (ros_conv); the core takes and returns numpy / dataclasses"
+                f"{_where(i)}: rule a (the library imports no ROS package): move the ROS code into ros/ (a node "
+                f"or the message conversions); the library takes and returns numpy / dataclasses"
             )
-        elif k == "core" and kind(i.target) in ("nodes", "launcher", "cli", "adapter"):
+        elif k == "library" and kind(i.target) in ("ros", "launcher", "cli", "hpe", "hpe-nodes", "gail", "gail-nodes"):
             bad.append(
-                f"{_where(i)}: rule a (core imports no {kind(i.target)} module): move what the core needs "
-                f"into a core module, or move this code out of the core"
+                f"{_where(i)}: rule a (the library imports no {kind(i.target)} module): move what the library needs "
+                f"into it, or move this code out of the library"
             )
     return bad
 
 
 def rule_b(tree: Tree) -> list[str]:
+    """hand_pose_estimator and gail_policy use the library and (their nodes) ros/ of hand_retarget_ros, never
+    its launcher or cli; ros/ imports neither of them (only the launcher and the CLI join all three packages)."""
     bad = []
     for i in tree.imports:
-        k = kind(i.importer)
-        if k not in ("hpe-core", "hpe-nodes") or not _under(i.target, "hand_retarget_ros"):
-            continue
-        tk = kind(i.target)
-        if tk == "core":
-            continue
-        if k == "hpe-nodes" and (i.target == "hand_retarget_ros.nodes" or tk == "adapter"):
-            continue
-        allowed = (
-            "core modules, the node helpers (hand_retarget_ros.nodes) and ros_conv"
-            if k == "hpe-nodes"
-            else "core modules"
-        )
-        bad.append(
-            f"{_where(i)}: rule b ({i.importer.split('.')[0]} uses only {allowed} of hand_retarget_ros; "
-            f"`{i.target}` is {tk}): move what it needs into a core module / the node helpers"
-        )
+        k, tk = kind(i.importer), kind(i.target)
+        if k in ("hpe", "gail", "hpe-nodes", "gail-nodes") and _under(i.target, "hand_retarget_ros"):
+            if tk == "library" or (tk == "ros" and k.endswith("-nodes")):
+                continue
+            allowed = "the library and ros/" if k.endswith("-nodes") else "the library"
+            bad.append(
+                f"{_where(i)}: rule b ({i.importer.split('.')[0]} uses only {allowed} of hand_retarget_ros; "
+                f"`{i.target}` is {tk}): move what it needs into the library"
+            )
+        elif k == "ros" and tk in ("hpe", "hpe-nodes", "gail", "gail-nodes"):
+            bad.append(
+                f"{_where(i)}: rule b (ros/ imports neither hand_pose_estimator nor gail_policy; only launcher/ "
+                f"and cli/ join the packages): move the shared code into the library"
+            )
     return bad
 
 
 def rule_c(tree: Tree) -> list[str]:
     return [
-        f"{_where(i)}: rule c (nothing imports the CLI but the CLI): move the shared code into a core "
-        f"module (or the launcher) and import it from there"
+        f"{_where(i)}: rule c (nothing imports the CLI but the CLI): move the shared code into the library "
+        f"(or the launcher) and import it from there"
         for i in tree.imports
         if kind(i.target) == "cli" and kind(i.importer) != "cli" and not i.file.startswith("test/")
     ]
@@ -488,33 +487,49 @@ def _fail(problems: list[str]) -> None:
 
 def test_scanner_resolves_modules_and_relative_imports():
     tree = scan()
-    assert "hand_retarget_ros.skeleton" in tree.modules and "hand_pose_estimator.nodes" in tree.modules
+    assert "hand_retarget_ros.model.skeleton" in tree.modules and "hand_pose_estimator.nodes" in tree.modules
     hit = [
         i
         for i in tree.imports
-        if i.file == "src/hand_retarget_ros/hand_model.py"
-        and i.target == "hand_retarget_ros.skeleton"
+        if i.file == "src/hand_retarget_ros/model/hand_model.py"
+        and i.target == "hand_retarget_ros.model.skeleton"
         and not i.function_level
     ]
-    assert hit, "`from . import skeleton as sk` in hand_model.py should resolve to hand_retarget_ros.skeleton"
+    assert hit, (
+        "`from hand_retarget_ros.model import skeleton as sk` in hand_model.py should resolve to "
+        "hand_retarget_ros.model.skeleton"
+    )
     assert _resolve("a.b.c", False, 2, "d") == "a.d" and _resolve("a.b", True, 1, None) == "a.b"
-    assert kind("hand_retarget_ros.cli_teleop") == "cli" and kind("hand_retarget_ros.nodes.sim_node") == "nodes"
-    assert kind("hand_retarget_ros.skeleton") == "core" and is_ros("sensor_msgs.msg") and not is_ros("numpy")
+    assert kind("hand_retarget_ros.cli.teleop") == "cli" and kind("hand_retarget_ros.ros.nodes.sim_node") == "ros"
+    assert kind("hand_retarget_ros.model.skeleton") == "library" and kind("hand_retarget_ros.ros.convert") == "ros"
+    assert kind("gail_policy.nodes.policy_node") == "gail-nodes" and kind("hand_pose_estimator.estimator") == "hpe"
+    assert is_ros("sensor_msgs.msg") and not is_ros("numpy")
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [(["a", "b", "c", "a"], ["a", "b", "c"])]
     assert mutual_pairs({"a": {"b"}, "b": {"a"}, "c": {"a"}}) == [("a", "b")]
     assert cycles({"a": {"b"}, "b": set()}) == []
 
 
-def test_a_core_imports_no_ros_nor_nodes_launcher_cli():
+def test_a_the_library_imports_no_ros_nor_the_other_packages():
     _fail(rule_a(scan()))
 
 
-def test_b_hand_pose_estimator_uses_only_the_core():
+def test_b_the_other_packages_use_the_library_and_ros_only():
     _fail(rule_b(scan()))
 
 
 def test_c_nothing_imports_the_cli():
     _fail(rule_c(scan()))
+
+
+MAX_MODULES_PER_FOLDER = 15
+
+
+def test_g_no_folder_holds_more_than_15_modules():
+    """A folder of src/ holds at most MAX_MODULES_PER_FOLDER modules (``__init__`` not counted): more is a
+    subpackage waiting to be named."""
+    per = Counter(p.parent for p in SRC.rglob("*.py") if p.name != "__init__.py" and "__pycache__" not in p.parts)
+    bad = [f"{d.relative_to(ROOT)}: {n} modules" for d, n in sorted(per.items()) if n > MAX_MODULES_PER_FOLDER]
+    _fail(bad)
 
 
 def test_d_no_private_names_across_modules():
@@ -539,7 +554,7 @@ def test_f_heavy_first_party_modules():
     for light in (
         "hand_retarget_ros.cli",
         "hand_pose_estimator.train",
-        "hand_pose_estimator.synth_bag",
+        "hand_pose_estimator.operator.synth_bag",
         "hand_pose_estimator.datasets",
         "hand_retarget_ros.launcher",
     ):

@@ -1,4 +1,4 @@
-"""Tests of hand_retarget_ros.metrics (paper §6.2): lifting frames, sequence of interest, lifting
+"""Tests of hand_retarget_ros.episodes.metrics (paper §6.2): lifting frames, sequence of interest, lifting
 ratio and success, on hand-built trajectories."""
 
 from __future__ import annotations
@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hand_retarget_ros.metrics import MetricsConfig, episode_metrics
+from hand_retarget_ros.episodes.metrics import MetricsConfig, episode_metrics
 
 REST = 0.035  # resting height of the sphere's centre
 FAR = 0.1  # contact distance of a point nowhere near the object

@@ -24,12 +24,12 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from gail_policy.demos import read_demo  # noqa: E402
 from gail_policy.env import ActionCodec  # noqa: E402
 from gail_policy.observation import Observer  # noqa: E402
-from hand_retarget_ros.bag_read import read_skeleton_bag  # noqa: E402
-from hand_retarget_ros.bag_types import bag_topic_name  # noqa: E402
-from hand_retarget_ros.hand_model import HandModel  # noqa: E402
+from hand_retarget_ros.bags.read import read_skeleton_bag  # noqa: E402
+from hand_retarget_ros.bags.typestore import bag_topic_name  # noqa: E402
 from hand_retarget_ros.launcher import TeleopError, TeleopOptions  # noqa: E402
 from hand_retarget_ros.launcher.session import Teleop  # noqa: E402
-from hand_retarget_ros.scene import SceneConfig  # noqa: E402
+from hand_retarget_ros.model.hand_model import HandModel  # noqa: E402
+from hand_retarget_ros.model.scene import SceneConfig  # noqa: E402
 from ros_helpers import GraphProbe, ros_env  # noqa: E402
 from test_recorder import read_with_rosbags  # noqa: E402
 from test_teleop import RECORDED, SCENE, finish, teleop  # noqa: E402

@@ -1,6 +1,6 @@
 """The live graph in real processes over Fast DDS (loopback, random domain): skeleton_player ->
 retarget_node -> sim_node observed by the test's own rclpy node; bad input, bad parameters,
-a killed and restarted retarget node. Plus the ros_conv message conversions."""
+a killed and restarted retarget node. Plus the ros.convert message conversions."""
 
 from __future__ import annotations
 
@@ -19,16 +19,16 @@ from std_msgs.msg import Float64MultiArray, Int32
 from std_srvs.srv import Trigger
 
 from hand_pose_estimator.noise import HPENoise
-from hand_pose_estimator.synth_bag import synthesize
-from hand_pose_estimator.synthetic_operator import OperatorConfig
-from hand_retarget_ros import ros_conv as rc
-from hand_retarget_ros.bag_write import BagWriter
-from hand_retarget_ros.hand_model import HandModel
-from hand_retarget_ros.nodes import LATCHED_QOS
-from hand_retarget_ros.nodes.sim_node import SimNode
-from hand_retarget_ros.retarget import RetargetConfig
-from hand_retarget_ros.scene import SceneConfig
-from hand_retarget_ros.skeleton import CameraExtrinsics
+from hand_pose_estimator.operator.synth_bag import synthesize
+from hand_pose_estimator.operator.synthetic_operator import OperatorConfig
+from hand_retarget_ros.bags.write import BagWriter
+from hand_retarget_ros.method.retarget import RetargetConfig
+from hand_retarget_ros.model.hand_model import HandModel
+from hand_retarget_ros.model.scene import SceneConfig
+from hand_retarget_ros.model.skeleton import CameraExtrinsics
+from hand_retarget_ros.ros import convert as rc
+from hand_retarget_ros.ros.nodes import LATCHED_QOS
+from hand_retarget_ros.ros.nodes.sim_node import SimNode
 from ros_helpers import (
     GraphProbe,
     NodeProcess,
@@ -45,12 +45,12 @@ DEFAULT_SWARM = RetargetConfig().pso.swarm  # the node default (config/retarget_
 
 HAND = "hands/mpl_right.yaml"
 FRAME = "camera_depth_optical_frame"
-SIM = "hand_retarget_ros.nodes.sim_node"
-RETARGET = "hand_retarget_ros.nodes.retarget_node"
-PLAYER = "hand_retarget_ros.nodes.skeleton_player"
+SIM = "hand_retarget_ros.ros.nodes.sim_node"
+RETARGET = "hand_retarget_ros.ros.nodes.retarget_node"
+PLAYER = "hand_retarget_ros.ros.nodes.skeleton_player"
 
 
-# --- ros_conv ------------------------------------------------------------------------------------
+# --- ros.convert ---------------------------------------------------------------------------------
 def test_ros_conv_round_trips() -> None:
     pts = np.random.default_rng(0).normal(size=(21, 3))
     msg = rc.points_to_pose_array(pts, 1_700_000_000_123_456_789, FRAME)

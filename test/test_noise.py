@@ -8,19 +8,11 @@ import hashlib
 import numpy as np
 import pytest
 
-from hand_pose_estimator.noise import (
-    Compose,
-    FingerDrift,
-    FrameDrops,
-    HandOffset,
-    HPENoise,
-    Occlusion,
-    ShortTips,
-)
+from hand_pose_estimator.noise import Compose, FingerDrift, FrameDrops, HandOffset, HPENoise, Occlusion, ShortTips
 from hand_pose_estimator.noise_registry import NOISE_MODELS, NOISE_NAMES, make_noise
 from hand_retarget_ros.cli import build_parser
 from hand_retarget_ros.launcher import Teleop, TeleopError, TeleopOptions
-from hand_retarget_ros.skeleton import FINGER_JOINTS, PARENT
+from hand_retarget_ros.model.skeleton import FINGER_JOINTS, PARENT
 
 RATE = 30.0
 

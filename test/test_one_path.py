@@ -17,20 +17,20 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from hand_pose_estimator.synth_bag import synthesize
-from hand_pose_estimator.synthetic_operator import OperatorConfig
-from hand_retarget_ros import ros_conv as rc
-from hand_retarget_ros.bag_read import read_skeleton_bag
-from hand_retarget_ros.bag_write import BagWriter
-from hand_retarget_ros.hand_model import HandModel
-from hand_retarget_ros.nodes import LATEST_QOS
-from hand_retarget_ros.nodes.retarget_node import RetargetNode
-from hand_retarget_ros.pso import PSOConfig
-from hand_retarget_ros.replay import ReplayOptions, replay_bag
-from hand_retarget_ros.retarget import RetargetConfig, Retargeter
-from hand_retarget_ros.scene import SceneConfig
-from hand_retarget_ros.sim import Simulator
-from hand_retarget_ros.skeleton import CameraExtrinsics
+from hand_pose_estimator.operator.synth_bag import synthesize
+from hand_pose_estimator.operator.synthetic_operator import OperatorConfig
+from hand_retarget_ros.bags.read import read_skeleton_bag
+from hand_retarget_ros.bags.write import BagWriter
+from hand_retarget_ros.episodes.replay import ReplayOptions, replay_bag
+from hand_retarget_ros.method.pso import PSOConfig
+from hand_retarget_ros.method.retarget import RetargetConfig, Retargeter
+from hand_retarget_ros.model.hand_model import HandModel
+from hand_retarget_ros.model.scene import SceneConfig
+from hand_retarget_ros.model.sim import Simulator
+from hand_retarget_ros.model.skeleton import CameraExtrinsics
+from hand_retarget_ros.ros import convert as rc
+from hand_retarget_ros.ros.nodes import LATEST_QOS
+from hand_retarget_ros.ros.nodes.retarget_node import RetargetNode
 from ros_helpers import random_domain_id
 
 HAND = "hands/mpl_right.yaml"

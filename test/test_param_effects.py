@@ -35,15 +35,15 @@ from gail_policy.checkpoint import load_policy
 from gail_policy.nodes.policy_node import PolicyNode
 from hand_pose_estimator.nodes.camera_node import CameraNode, camera_info_msg
 from hand_pose_estimator.nodes.hpe_node import HPENode
-from hand_retarget_ros import ros_conv as rc
-from hand_retarget_ros.hand_model import HandModel
-from hand_retarget_ros.nodes.recorder_node import RecorderNode
-from hand_retarget_ros.nodes.retarget_node import RetargetNode
-from hand_retarget_ros.nodes.sim_node import SimNode
-from hand_retarget_ros.nodes.skeleton_player import SkeletonPlayer
-from hand_retarget_ros.scene import SceneConfig
-from hand_retarget_ros.sim import Simulator
-from hand_retarget_ros.skeleton import CameraExtrinsics
+from hand_retarget_ros.model.hand_model import HandModel
+from hand_retarget_ros.model.scene import SceneConfig
+from hand_retarget_ros.model.sim import Simulator
+from hand_retarget_ros.model.skeleton import CameraExtrinsics
+from hand_retarget_ros.ros import convert as rc
+from hand_retarget_ros.ros.nodes.recorder_node import RecorderNode
+from hand_retarget_ros.ros.nodes.retarget_node import RetargetNode
+from hand_retarget_ros.ros.nodes.sim_node import SimNode
+from hand_retarget_ros.ros.nodes.skeleton_player import SkeletonPlayer
 from ros_helpers import (
     CONFIG,
     REPO,
@@ -59,8 +59,8 @@ from ros_helpers import (
 
 HAND = "hands/mpl_right.yaml"
 FRAME = "camera_depth_optical_frame"
-SIM = "hand_retarget_ros.nodes.sim_node"
-RETARGET = "hand_retarget_ros.nodes.retarget_node"
+SIM = "hand_retarget_ros.ros.nodes.sim_node"
+RETARGET = "hand_retarget_ros.ros.nodes.retarget_node"
 HPE = "hand_pose_estimator.nodes.hpe_node"
 POLICY = "gail_policy.nodes.policy_node"
 DOCS = REPO / "docs" / "live_graph.md"

@@ -21,15 +21,15 @@ from std_srvs.srv import Trigger
 
 from gail_policy.checkpoint import PolicyMeta, load_policy, save_policy
 from gail_policy.networks import ObsNorm, PolicyNet
-from hand_retarget_ros import ros_conv as rc
-from hand_retarget_ros.hand_model import HandModel
-from hand_retarget_ros.metrics import episode_metrics
-from hand_retarget_ros.nodes import LATCHED_QOS, LATEST_QOS
-from hand_retarget_ros.scene import SceneConfig
+from hand_retarget_ros.episodes.metrics import episode_metrics
+from hand_retarget_ros.model.hand_model import HandModel
+from hand_retarget_ros.model.scene import SceneConfig
+from hand_retarget_ros.ros import convert as rc
+from hand_retarget_ros.ros.nodes import LATCHED_QOS, LATEST_QOS
 from ros_helpers import REPO, GraphProbe, NodeProcess, ros_env, run_node_process, wait_until, write_params
 
 POLICY = "gail_policy.nodes.policy_node"
-SIM = "hand_retarget_ros.nodes.sim_node"
+SIM = "hand_retarget_ros.ros.nodes.sim_node"
 # held-out starts that lift offline (policy eval) and did so live in bench/bench_policy_live.py; live physics
 # is asynchronous (sim_node's ticks vs the 34 ms control step), so one episode may still miss on a loaded machine
 HELDOUT = (9, 12, 2)

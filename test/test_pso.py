@@ -1,4 +1,4 @@
-"""Tests of hand_retarget_ros.pso: the inertia-weight PSO on test functions, its determinism, box
+"""Tests of hand_retarget_ros.method.pso: the inertia-weight PSO on test functions, its determinism, box
 clamping and early stop, and the Hybrid PSO (Algorithm 1) on our hand."""
 
 from __future__ import annotations
@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hand_retarget_ros import skeleton as sk
-from hand_retarget_ros.energies import EnergyWeights
-from hand_retarget_ros.evaluation import KinematicEvaluator, PhysicsEvaluator
-from hand_retarget_ros.ik import IKSolver
-from hand_retarget_ros.pso import HybridPSO, PSOConfig, pso_minimize
+from hand_retarget_ros.method.ik import IKSolver
+from hand_retarget_ros.method.particles import KinematicEvaluator, PhysicsEvaluator
+from hand_retarget_ros.method.pso import HybridPSO, PSOConfig, pso_minimize
+from hand_retarget_ros.model import skeleton as sk
+from hand_retarget_ros.model.energies import EnergyWeights
 
 CENTER5 = np.array([0.3, -0.2, 0.5, -0.4, 0.1])
 

@@ -18,17 +18,17 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader
 
-from hand_retarget_ros.bag_read import describe_bag
-from hand_retarget_ros.bag_recovery import recover_bag
-from hand_retarget_ros.bag_types import TYPESTORE, BagError
-from hand_retarget_ros.episode_metadata import (
+from hand_retarget_ros.bags.crash_safe_writer import EpisodeWriter, RecordingError, qos_profile_dict
+from hand_retarget_ros.bags.read import describe_bag
+from hand_retarget_ros.bags.recovery import recover_bag
+from hand_retarget_ros.bags.typestore import TYPESTORE, BagError
+from hand_retarget_ros.episodes.metadata import (
     EPISODE_METADATA_TOPIC,
     EpisodeStats,
     episode_metadata_json,
     read_episode_metadata,
 )
-from hand_retarget_ros.episode_writer import EpisodeWriter, RecordingError, qos_profile_dict
-from hand_retarget_ros.metrics import episode_metrics
+from hand_retarget_ros.episodes.metrics import episode_metrics
 
 PS = "geometry_msgs/msg/PoseStamped"
 FMA = "std_msgs/msg/Float64MultiArray"
@@ -324,7 +324,7 @@ def start_recorder(tmp_path: Path, env: dict[str, str], **params) -> NodeProcess
     params.setdefault("output_dir", str(tmp_path / "bags"))
     params.setdefault("parameter_nodes", ["retarget_node"])
     pfile = write_params(tmp_path / "recorder.yaml", "recorder_node", **params)
-    return NodeProcess("hand_retarget_ros.nodes.recorder_node", env, tmp_path / "recorder.log", pfile).start()
+    return NodeProcess("hand_retarget_ros.ros.nodes.recorder_node", env, tmp_path / "recorder.log", pfile).start()
 
 
 @pytest.fixture

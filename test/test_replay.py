@@ -16,16 +16,16 @@ from rclpy.serialization import serialize_message
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from hand_pose_estimator.noise import HPENoise
-from hand_pose_estimator.synth_bag import SynthResult, synthesize, write_synth_bag
-from hand_pose_estimator.synthetic_operator import OperatorConfig
-from hand_retarget_ros.bag_read import read_topic_arrays
-from hand_retarget_ros.bag_types import TYPESTORE
-from hand_retarget_ros.bag_write import BagWriter
-from hand_retarget_ros.pso import PSOConfig
-from hand_retarget_ros.replay import ReplayOptions, replay_bag
-from hand_retarget_ros.retarget import RetargetConfig
-from hand_retarget_ros.scene import SceneConfig
-from hand_retarget_ros.skeleton import CameraExtrinsics
+from hand_pose_estimator.operator.synth_bag import SynthResult, synthesize, write_synth_bag
+from hand_pose_estimator.operator.synthetic_operator import OperatorConfig
+from hand_retarget_ros.bags.read import read_topic_arrays
+from hand_retarget_ros.bags.typestore import TYPESTORE
+from hand_retarget_ros.bags.write import BagWriter
+from hand_retarget_ros.episodes.replay import ReplayOptions, replay_bag
+from hand_retarget_ros.method.pso import PSOConfig
+from hand_retarget_ros.method.retarget import RetargetConfig
+from hand_retarget_ros.model.scene import SceneConfig
+from hand_retarget_ros.model.skeleton import CameraExtrinsics
 
 HAND = "hands/mpl_right.yaml"
 CAM = CameraExtrinsics()

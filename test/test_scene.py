@@ -24,14 +24,15 @@ from std_msgs.msg import Float64MultiArray  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
-from hand_pose_estimator.synth_bag import synthesize  # noqa: E402
-from hand_pose_estimator.synthetic_operator import OperatorConfig  # noqa: E402
-from hand_retarget_ros import ros_conv as rc  # noqa: E402
-from hand_retarget_ros.bag_types import TYPESTORE  # noqa: E402
+from hand_pose_estimator.operator.synth_bag import synthesize  # noqa: E402
+from hand_pose_estimator.operator.synthetic_operator import OperatorConfig  # noqa: E402
+from hand_retarget_ros.bags.typestore import TYPESTORE  # noqa: E402
 from hand_retarget_ros.config import load_scene  # noqa: E402
-from hand_retarget_ros.hand_model import HandModel  # noqa: E402
-from hand_retarget_ros.nodes.sim_node import STATIC_TRANSFORMS_QOS  # noqa: E402
-from hand_retarget_ros.scene_frames import (  # noqa: E402
+from hand_retarget_ros.model.hand_model import HandModel  # noqa: E402
+from hand_retarget_ros.model.sim import FULL_STATE  # noqa: E402
+from hand_retarget_ros.ros import convert as rc  # noqa: E402
+from hand_retarget_ros.ros.nodes.sim_node import STATIC_TRANSFORMS_QOS  # noqa: E402
+from hand_retarget_ros.viz.frames import (
     HAND_BASE_FRAME,
     OBJECT_FRAME,
     TF_MESSAGE,
@@ -41,8 +42,7 @@ from hand_retarget_ros.scene_frames import (  # noqa: E402
     scene_transforms,
     transforms_from_tf_cdr,
 )
-from hand_retarget_ros.scene_markers import CYLINDER, SPHERE, SceneMarkers  # noqa: E402
-from hand_retarget_ros.sim import FULL_STATE  # noqa: E402
+from hand_retarget_ros.viz.markers import CYLINDER, SPHERE, SceneMarkers  # noqa: E402
 from ros_helpers import CONFIG, GraphProbe, NodeProcess, ros_env, wait_until, write_params  # noqa: E402
 from test_recorder import read_with_rosbags  # noqa: E402
 
@@ -59,19 +59,19 @@ def scene_graph(tmp_path_factory):
     hand = HandModel(HAND, setup.scene)
     demo = synthesize(HAND, setup.scene, OperatorConfig(seed=0), None, setup.camera).demo
     sim = NodeProcess(
-        "hand_retarget_ros.nodes.sim_node",
+        "hand_retarget_ros.ros.nodes.sim_node",
         env,
         tmp / "sim.log",
         write_params(tmp / "sim.yaml", "sim_node", marker_rate_hz=15.0, tf_rate_hz=30.0),
     ).start()
     rt = NodeProcess(
-        "hand_retarget_ros.nodes.retarget_node",
+        "hand_retarget_ros.ros.nodes.retarget_node",
         env,
         tmp / "rt.log",
         write_params(tmp / "rt.yaml", "retarget_node", method="ik"),
     ).start()
     rec = NodeProcess(
-        "hand_retarget_ros.nodes.recorder_node",
+        "hand_retarget_ros.ros.nodes.recorder_node",
         env,
         tmp / "rec.log",
         write_params(

@@ -10,11 +10,11 @@ import pytest
 mujoco = pytest.importorskip("mujoco")
 pytest.importorskip("gymnasium_robotics")
 
-from hand_retarget_ros import skeleton as sk  # noqa: E402
-from hand_retarget_ros.hand_model import BASE_JOINTS, HandMapping, HandModel, resolve_pkg_path  # noqa: E402
-from hand_retarget_ros.ik import IKSolver  # noqa: E402
-from hand_retarget_ros.scene import SceneConfig  # noqa: E402
-from hand_retarget_ros.sim import Simulator  # noqa: E402
+from hand_retarget_ros.method.ik import IKSolver  # noqa: E402
+from hand_retarget_ros.model import skeleton as sk  # noqa: E402
+from hand_retarget_ros.model.hand_model import BASE_JOINTS, HandMapping, HandModel, resolve_pkg_path  # noqa: E402
+from hand_retarget_ros.model.scene import SceneConfig  # noqa: E402
+from hand_retarget_ros.model.sim import Simulator  # noqa: E402
 
 SHADOW = "hands/shadow_right.yaml"
 COUPLED = "FMRL"  # fingers whose J0 follows J1 through a tendon in the Shadow MJCF

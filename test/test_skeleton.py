@@ -1,4 +1,4 @@
-"""Tests of hand_retarget_ros.skeleton: joint orders, bone vectors, eq. 7 scale, joint angles,
+"""Tests of hand_retarget_ros.model.skeleton: joint orders, bone vectors, eq. 7 scale, joint angles,
 validation and the camera extrinsics."""
 
 from __future__ import annotations
@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hand_retarget_ros import skeleton as sk
 from hand_retarget_ros.config import CameraSection
-from hand_retarget_ros.skeleton import CameraExtrinsics, look_at_quat
+from hand_retarget_ros.model import skeleton as sk
+from hand_retarget_ros.model.skeleton import CameraExtrinsics, look_at_quat
 
 FINGER_DIRS = np.array([[1.0, 1.0, 0.0], [0.2, 1.0, 0.0], [0.0, 1.0, 0.0], [-0.2, 1.0, 0.0], [-0.4, 1.0, 0.0]])
 

@@ -27,10 +27,10 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from gail_policy.demos import read_demo  # noqa: E402
 from gail_policy.env import ActionCodec  # noqa: E402
 from gail_policy.observation import Observer  # noqa: E402
-from hand_retarget_ros.hand_model import HandModel  # noqa: E402
 from hand_retarget_ros.launcher import CLEAN_EXIT, Teleop, TeleopError, TeleopOptions  # noqa: E402
-from hand_retarget_ros.retarget import RetargetConfig  # noqa: E402
-from hand_retarget_ros.scene import SceneConfig  # noqa: E402
+from hand_retarget_ros.method.retarget import RetargetConfig  # noqa: E402
+from hand_retarget_ros.model.hand_model import HandModel  # noqa: E402
+from hand_retarget_ros.model.scene import SceneConfig  # noqa: E402
 from ros_helpers import (  # noqa: E402
     GraphProbe,
     assert_one_output_per_input,

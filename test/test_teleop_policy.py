@@ -13,7 +13,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from hand_retarget_ros.bag_read import read_topic_arrays  # noqa: E402
+from hand_retarget_ros.bags.read import read_topic_arrays  # noqa: E402
 from hand_retarget_ros.launcher import Teleop, TeleopError, TeleopOptions  # noqa: E402
 from hand_retarget_ros.launcher.policy_episodes import PolicyEpisodes  # noqa: E402
 from ros_helpers import ros_env  # noqa: E402

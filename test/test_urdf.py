@@ -1,4 +1,4 @@
-"""URDF export (hand_retarget_ros.urdf_export, `hand-retarget export-urdf`): the URDF loaded by yourdfpy (a URDF
+"""URDF export (hand_retarget_ros.viz.urdf_export, `hand-retarget export-urdf`): the URDF loaded by yourdfpy (a URDF
 library from PyPI) reproduces MuJoCo's forward kinematics of every keypoint site within 1 mm on random poses,
 its joints are the names of /hand_model/joint_states, and the shipped urdf/mpl_right.urdf is a fresh export."""
 
@@ -14,8 +14,8 @@ import yourdfpy
 
 from hand_retarget_ros.cli import main
 from hand_retarget_ros.config import DEFAULT_HAND
-from hand_retarget_ros.hand_model import HandModel
-from hand_retarget_ros.urdf_export import ROOT_LINK, frame_site_names, hand_urdf, model_urdf
+from hand_retarget_ros.model.hand_model import HandModel
+from hand_retarget_ros.viz.urdf_export import ROOT_LINK, frame_site_names, hand_urdf, model_urdf
 
 REPO = Path(__file__).resolve().parents[1]
 SHIPPED = REPO / "urdf" / "mpl_right.urdf"

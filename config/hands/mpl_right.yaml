@@ -18,7 +18,7 @@ actuators: [base_x, base_y, base_z, base_rz, base_ry, base_rx,
             ring_ABD, ring_MCP, ring_PIP, ring_DIP,
             pinky_ABD, pinky_MCP, pinky_PIP, pinky_DIP]
 neutral: {thumb_ABD: 0.4, index_MCP: 0.15, middle_MCP: 0.15, ring_MCP: 0.15, pinky_MCP: 0.15}
-# the synthetic operator's pre-shape (hand_pose_estimator.synthetic_operator.GraspPlanner): fingers half curled;
+# the synthetic operator's pre-shape (hand_pose_estimator.operator.synthetic_operator.GraspPlanner): fingers half curled;
 # the thumb is the grasp the planner found with the MPL's original thumb_MCP axis, refitted to the palmar-normal
 # axis (docs/retargeting.md "Hand model")
 grasp_preshape: {thumb_ABD: 0.85, thumb_MCP: -0.05, thumb_PIP: 0.97, thumb_DIP: 1.25,

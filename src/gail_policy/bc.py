@@ -19,9 +19,9 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from .curves import plot_png, write_csv
-from .networks import ObsNorm, PolicyNet
-from .train_config import BCConfig
+from gail_policy.curves import plot_png, write_csv
+from gail_policy.networks import ObsNorm, PolicyNet
+from gail_policy.train_config import BCConfig
 
 
 @dataclass

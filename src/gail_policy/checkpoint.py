@@ -20,9 +20,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from gail_policy.networks import ObsNorm, PolicyNet
 from hand_retarget_ros.config import find_shipped
-
-from .networks import ObsNorm, PolicyNet
 
 #: the shipped policy (train-policy's default output): the checkout's models/ beside src/, or where setup.py installs
 #: it (share/hand_retarget_ros/models/, with its .json)

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import argparse
 
-from . import ENV_ID
-from .train_config import BCConfig, CorrectiveConfig, GailConfig
+from gail_policy import ENV_ID
+from gail_policy.train_config import BCConfig, CorrectiveConfig, GailConfig
 
 DEFAULT_CHECKPOINT = "models/grasp_policy.pt"
 BC_DEFAULTS = BCConfig()
@@ -119,12 +119,12 @@ def add_eval_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run_train(a: argparse.Namespace) -> int:
-    from .training import train_policy  # torch, stable-baselines3: only when the command runs
+    from gail_policy.training import train_policy  # torch, stable-baselines3: only when the command runs
 
     return train_policy(a)
 
 
 def run_eval(a: argparse.Namespace) -> int:
-    from .training import eval_policy  # torch, stable-baselines3: only when the command runs
+    from gail_policy.training import eval_policy  # torch, stable-baselines3: only when the command runs
 
     return eval_policy(a)

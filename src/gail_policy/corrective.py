@@ -23,8 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 from tqdm import tqdm
 
-from .env import GraspEnv
-from .train_config import CorrectiveConfig
+from gail_policy.env import GraspEnv
+from gail_policy.train_config import CorrectiveConfig
 
 SHIFTED_SLIDES = ("base_x", "base_y")  # world-aligned base slides (HandModel's add_base) follow the object
 

@@ -1,7 +1,7 @@
 """Demonstrations as rosbags, and the dataset built from them (docs/imitation.md).
 
 * :func:`collect_demos` (``hand-retarget demos collect``): synthetic operators (seeds, the given skeleton noise
-  models in turn) retargeted offline with the shipped defaults (:func:`hand_retarget_ros.replay.replay_frames`,
+  models in turn) retargeted offline with the shipped defaults (:func:`hand_retarget_ros.episodes.replay.replay_frames`,
   ``RetargetConfig()``) into episode bags in the recorder's format: the sim topics, the skeleton stream,
   ``/episode/metadata`` (start + stop, with ``success`` and ``metrics``) and ``metadata.yaml`` custom_data, plus
   ``/sim/state`` after every step and ``/sim/initial_state`` (once: the state the first step starts from), both in
@@ -30,34 +30,34 @@ import numpy as np
 from minari.data_collector import EpisodeBuffer
 from tqdm import tqdm
 
+from gail_policy import ENV_ID
+from gail_policy.demo_data import BUILD_INDEX, DATASET_ID, INITIAL_STATES_FILE
+from gail_policy.env import ActionCodec, GraspEnv, GraspEnvConfig
+from gail_policy.observation import Observer
 from hand_pose_estimator.noise_registry import make_noise
-from hand_pose_estimator.synth_bag import synthesize, write_skeleton_stream
-from hand_pose_estimator.synthetic_operator import OperatorConfig
-from hand_retarget_ros.bag_read import SkeletonBag, SkeletonFrame, read_topic_arrays
-from hand_retarget_ros.bag_types import STRING_TYPE, BagError, msg_class
-from hand_retarget_ros.bag_write import BagWriter
+from hand_pose_estimator.operator.synth_bag import synthesize, write_skeleton_stream
+from hand_pose_estimator.operator.synthetic_operator import OperatorConfig
+from hand_retarget_ros import topics
+from hand_retarget_ros.bags.read import SkeletonBag, SkeletonFrame, read_topic_arrays
+from hand_retarget_ros.bags.typestore import STRING_TYPE, BagError, msg_class
+from hand_retarget_ros.bags.write import BagWriter
 from hand_retarget_ros.config import DEFAULT_HAND, DEFAULT_SCENE, load_scene
-from hand_retarget_ros.episode_metadata import (
+from hand_retarget_ros.episodes.metadata import (
     EPISODE_METADATA_TOPIC,
     custom_data_from_metadata,
     episode_metadata_json,
     read_episode_metadata,
 )
-from hand_retarget_ros.hand_model import HandModel
-from hand_retarget_ros.replay import ReplayOptions, replay_frames
-from hand_retarget_ros.retarget import RetargetConfig
-from hand_retarget_ros.sim import FULL_STATE
+from hand_retarget_ros.episodes.replay import ReplayOptions, replay_frames
+from hand_retarget_ros.method.retarget import RetargetConfig
+from hand_retarget_ros.model.hand_model import HandModel
+from hand_retarget_ros.model.sim import FULL_STATE
 
-from . import ENV_ID
-from .demo_data import BUILD_INDEX, DATASET_ID, INITIAL_STATES_FILE
-from .env import ActionCodec, GraspEnv, GraspEnvConfig
-from .observation import Observer
-
-STATE_TOPIC = "/sim/state"
-INITIAL_STATE_TOPIC = "/sim/initial_state"
-ACTIONS_TOPIC = "/hand_model/actions"
-JOINTS_TOPIC = "/hand_model/joint_states"
-OBJECT_TOPIC = "/object/pose"
+STATE_TOPIC = topics.bag(topics.SIM_STATE)
+INITIAL_STATE_TOPIC = topics.bag(topics.SIM_INITIAL_STATE)
+ACTIONS_TOPIC = topics.bag(topics.ACTIONS)
+JOINTS_TOPIC = topics.bag(topics.JOINT_STATES)
+OBJECT_TOPIC = topics.bag(topics.OBJECT_POSE)
 T0_NS = 1_700_000_000_000_000_000
 
 

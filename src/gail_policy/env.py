@@ -5,7 +5,8 @@ Built like sim_node (``load_scene`` + ``HandModel(hand_yaml, scene)``); one step
 for ``1 / control_hz`` s of physics, as sim_node holds the latest /hand_model/actions between ticks. The
 initial state of an episode is a demonstration's (``initial_states``, the /sim/state layout: full physics state
 then ctrl) with probability ``1 - eps``, else a randomised one; ``sigma`` adds uniform noise of that standard
-deviation to it (the paper's Fig. 6 test). Success is :func:`hand_retarget_ros.metrics.episode_metrics`'s, reported
+deviation to it (the paper's Fig. 6 test). Success is
+:func:`hand_retarget_ros.episodes.metrics.episode_metrics`'s, reported
 in ``info`` when the episode ends; the reward (the object's lift in m) is for evaluation only.
 """
 
@@ -17,12 +18,11 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
+from gail_policy.observation import ObservationConfig, Observer
 from hand_retarget_ros.config import DEFAULT_HAND, DEFAULT_SCENE, load_scene
-from hand_retarget_ros.hand_model import HandModel
-from hand_retarget_ros.metrics import MetricsConfig, episode_metrics
-from hand_retarget_ros.sim import Simulator
-
-from .observation import ObservationConfig, Observer
+from hand_retarget_ros.episodes.metrics import MetricsConfig, episode_metrics
+from hand_retarget_ros.model.hand_model import HandModel
+from hand_retarget_ros.model.sim import Simulator
 
 GLOBAL_ACTIONS = ("relative", "absolute")
 # what a snapshot keeps of the simulation: everything mj_step reads, the constraint solver's warm start included
@@ -146,7 +146,7 @@ class GraspEnv(gym.Env):
             if name in h.base_idx:  # the base slides are world-aligned (HandModel's add_base)
                 a[h.base_idx[name]] += offset + rng.uniform(-cfg.hand_jitter, cfg.hand_jitter)
         self.sim.reset(pos, self.init_object_quat, actions=h.clip(a))
-        return np.concatenate([self.sim.get_state(), self.sim.data.ctrl[h.act_ids]])
+        return self.sim.full_state()
 
     def perturb(self, state: np.ndarray, sigma: float) -> np.ndarray:
         """``state`` with uniform noise of std ``sigma`` (half-width sigma sqrt 3) on the hand's actuated joints

@@ -10,12 +10,11 @@ import cv2
 import gymnasium as gym
 import numpy as np
 
-from hand_retarget_ros.video import EpisodeVideo
-
-from . import ENV_ID
-from .checkpoint import LoadedPolicy
-from .episodes import rollout
-from .gail import make_env
+from gail_policy import ENV_ID
+from gail_policy.checkpoint import LoadedPolicy
+from gail_policy.episodes import rollout
+from gail_policy.gail import make_env
+from hand_retarget_ros.viz.episode_video import EpisodeVideo
 
 EVAL_SEED_OFFSET = 1_000_003  # evaluation episodes are seeded apart from training's (seed, seed + 1, ...)
 

@@ -31,10 +31,10 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv,
 from torch import nn
 from tqdm import tqdm
 
-from . import ENV_ID
-from .episodes import rollout, success_of
-from .networks import Discriminator, ObsNorm, PolicyNet
-from .train_config import GailConfig
+from gail_policy import ENV_ID
+from gail_policy.episodes import rollout, success_of
+from gail_policy.networks import Discriminator, ObsNorm, PolicyNet
+from gail_policy.train_config import GailConfig
 
 
 def make_env(

@@ -12,7 +12,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .train_config import HIDDEN
+from gail_policy.train_config import HIDDEN
 
 STD_FLOOR = 1e-3  # slots that are (nearly) constant in the demonstrations are divided by this, not by ~0
 

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from hand_retarget_ros.hand_model import HandModel
-from hand_retarget_ros.object_distance import signed_distance
+from hand_retarget_ros.model.hand_model import HandModel
+from hand_retarget_ros.model.object_distance import signed_distance
 
 TIP_NAMES = ("thumb", "index", "middle", "ring", "pinky")
 

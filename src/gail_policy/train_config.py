@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from . import ENV_ID
+from gail_policy import ENV_ID
 
 HIDDEN = (1024, 512)  # the paper's generator and discriminator widths
 

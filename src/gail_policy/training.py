@@ -20,17 +20,17 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from . import ENV_ID
-from .bc import split_episodes, train_bc, write_bc_curves
-from .checkpoint import PolicyMeta, load_policy, read_checkpoint, save_policy, train_state_path, versions
-from .corrective import corrective_transitions
-from .curves import plot_png, write_csv
-from .demo_data import load_transitions
-from .env import GraspEnv
-from .evaluate import evaluate
-from .gail import GailHistory, GailRun, make_env
-from .networks import ObsNorm, PolicyNet
-from .train_config import BCConfig, CorrectiveConfig, GailConfig
+from gail_policy import ENV_ID
+from gail_policy.bc import split_episodes, train_bc, write_bc_curves
+from gail_policy.checkpoint import PolicyMeta, load_policy, read_checkpoint, save_policy, train_state_path, versions
+from gail_policy.corrective import corrective_transitions
+from gail_policy.curves import plot_png, write_csv
+from gail_policy.demo_data import load_transitions
+from gail_policy.env import GraspEnv
+from gail_policy.evaluate import evaluate
+from gail_policy.gail import GailHistory, GailRun, make_env
+from gail_policy.networks import ObsNorm, PolicyNet
+from gail_policy.train_config import BCConfig, CorrectiveConfig, GailConfig
 
 
 def env_meta(env_id: str, max_episode_steps: int | None, env_kwargs: dict) -> tuple[int, int, str, str]:

@@ -21,7 +21,7 @@ ground-truth joints (metres, camera optical frame, MANO order) and the intrinsic
 
   ``joint_order="mano"`` expects docs/contracts.md §4 order (wrist, thumb CMC..tip, index MCP..tip, ...);
   ``"bighand"`` reorders BigHand2.2M labels (wrist, 5 MCPs T..P, then PIP/DIP/TIP per finger T..P)
-  with ``hand_retarget_ros.skeleton.bighand_to_mano``. ``flip_y=True`` converts labels with y up
+  with ``hand_retarget_ros.model.skeleton.bighand_to_mano``. ``flip_y=True`` converts labels with y up
   (e.g. NYU's xyz export) to the optical frame's y down. Other datasets (NYU's 36 joints, ICVL's 16)
   need their own 21-joint selection first: write the labels file in one of the two orders.
 
@@ -44,16 +44,15 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
+from hand_pose_estimator import preprocess as pp
+from hand_pose_estimator.depth_noise import DepthNoise
+from hand_pose_estimator.depth_render import DepthRenderer, random_thickness
+from hand_pose_estimator.operator.operator_camera import carried_object_poses
+from hand_pose_estimator.operator.synthetic_operator import HumanHandShape, OperatorConfig, SyntheticOperator
 from hand_retarget_ros.config import DEFAULT_HAND, DEFAULT_SCENE, load_scene
-from hand_retarget_ros.hand_model import HandModel
-from hand_retarget_ros.skeleton import N_JOINTS, CameraExtrinsics, bighand_to_mano
-
-from . import preprocess as pp
-from .depth_noise import DepthNoise
-from .depth_render import DepthRenderer, random_thickness
-from .intrinsics import Intrinsics
-from .operator_camera import carried_object_poses
-from .synthetic_operator import HumanHandShape, OperatorConfig, SyntheticOperator
+from hand_retarget_ros.model.hand_model import HandModel
+from hand_retarget_ros.model.intrinsics import Intrinsics
+from hand_retarget_ros.model.skeleton import N_JOINTS, CameraExtrinsics, bighand_to_mano
 
 JOINT_ORDERS = ("mano", "bighand")
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
-from .intrinsics import Intrinsics
+from hand_retarget_ros.model.intrinsics import Intrinsics
 
 __all__ = ["DepthNoise"]
 

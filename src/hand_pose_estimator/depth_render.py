@@ -2,13 +2,13 @@
 seen by a pinhole depth camera, optionally through the stereo depth-sensor noise model of
 :mod:`hand_pose_estimator.depth_noise` (docs/hpe.md).
 
-The hand is :func:`~hand_pose_estimator.synthetic_operator.human_hand_spec` (human bone lengths) with
+The hand is :func:`~hand_pose_estimator.operator.synthetic_operator.human_hand_spec` (human bone lengths) with
 skin-like thickness: every capsule radius and the palm's thickness are scaled by ``shape.scale`` times a
 ``thickness`` factor, and the forearm is lengthened so that the camera sees an arm entering the view.
 It is driven by *model-order actions* (the joint targets named ``HandModel(hand_yaml).actuator_names``;
 the human hand has the model's joints, so an action vector means the same pose on both).
 
-Frames (REP 103/105): :class:`~hand_retarget_ros.skeleton.CameraExtrinsics` is the pose of the optical
+Frames (REP 103/105): :class:`~hand_retarget_ros.model.skeleton.CameraExtrinsics` is the pose of the optical
 frame (z forward, x right, y down) in the world (z up). A MuJoCo camera looks along its -z with y up,
 so its orientation is the optical frame's rotated by 180° about x. MuJoCo's depth buffer, as
 ``mujoco.Renderer`` returns it (``enable_depth_rendering``), is the metric z-depth along the optical
@@ -37,13 +37,13 @@ EGL device renders much faster; the noise model is numpy on one core either way.
 Example::
 
     import numpy as np
-    from hand_retarget_ros.hand_model import HandModel
-    from hand_retarget_ros.scene import SceneConfig
-    from hand_retarget_ros.skeleton import CameraExtrinsics
+    from hand_retarget_ros.model.hand_model import HandModel
+    from hand_retarget_ros.model.scene import SceneConfig
+    from hand_retarget_ros.model.skeleton import CameraExtrinsics
     from hand_pose_estimator.depth_noise import DepthNoise
     from hand_pose_estimator.depth_render import DepthRenderer, Intrinsics
-    from hand_pose_estimator.operator_camera import carried_object_poses
-    from hand_pose_estimator.synthetic_operator import HumanHandShape, OperatorConfig, SyntheticOperator
+    from hand_pose_estimator.operator.operator_camera import carried_object_poses
+    from hand_pose_estimator.operator.synthetic_operator import HumanHandShape, OperatorConfig, SyntheticOperator
 
     scene = SceneConfig()
     demo = SyntheticOperator(HandModel("hands/mpl_right.yaml", scene)).generate(OperatorConfig(seed=3))
@@ -63,14 +63,13 @@ import sys
 import mujoco
 import numpy as np
 
+from hand_pose_estimator.depth_noise import DepthNoise
+from hand_pose_estimator.operator.synthetic_operator import HumanHandShape, human_hand_spec
 from hand_retarget_ros.config import DEFAULT_HAND
-from hand_retarget_ros.hand_model import HandMapping
-from hand_retarget_ros.scene import SceneConfig, add_scene
-from hand_retarget_ros.skeleton import CameraExtrinsics
-
-from .depth_noise import DepthNoise
-from .intrinsics import Intrinsics  # re-exported: renders and their intrinsics travel together
-from .synthetic_operator import HumanHandShape, human_hand_spec
+from hand_retarget_ros.model.hand_model import HandMapping
+from hand_retarget_ros.model.intrinsics import Intrinsics  # re-exported: renders and their intrinsics travel together
+from hand_retarget_ros.model.scene import SceneConfig, add_scene
+from hand_retarget_ros.model.skeleton import CameraExtrinsics
 
 CAMERA_NAME = "depth_optical"
 #: optical frame -> MuJoCo camera frame: 180° about x (wxyz)

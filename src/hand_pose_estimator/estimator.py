@@ -21,9 +21,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from . import preprocess as pp
-from .intrinsics import Intrinsics
-from .network import HandPoseNet
+from hand_pose_estimator import preprocess as pp
+from hand_pose_estimator.network import HandPoseNet
+from hand_retarget_ros.model.intrinsics import Intrinsics
 
 FORMAT = "hand_pose_estimator/HandPoseNet-v1"
 MODELS = Path(__file__).resolve().parent / "models"

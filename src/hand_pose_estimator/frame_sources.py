@@ -16,15 +16,14 @@ import cv2
 import numpy as np
 
 import hand_retarget_ros  # noqa: F401  (MUJOCO_GL=egl before mujoco)
-from hand_retarget_ros.bag_read import read_topic_arrays
-from hand_retarget_ros.bag_types import BagError
+from hand_pose_estimator.depth_noise import DepthNoise
+from hand_pose_estimator.operator.operator_camera import OperatorCamera
+from hand_retarget_ros.bags.depth_image import depth_image_to_mm
+from hand_retarget_ros.bags.read import read_topic_arrays
+from hand_retarget_ros.bags.typestore import BagError
 from hand_retarget_ros.config import load_scene
-from hand_retarget_ros.depth_image import depth_image_to_mm
-from hand_retarget_ros.hand_model import HandModel
-
-from .depth_noise import DepthNoise
-from .intrinsics import Intrinsics
-from .operator_camera import OperatorCamera
+from hand_retarget_ros.model.hand_model import HandModel
+from hand_retarget_ros.model.intrinsics import Intrinsics
 
 __all__ = [
     "BagCameraSource",

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import ndtr
 
-from hand_retarget_ros.skeleton import FINGER_JOINTS
+from hand_retarget_ros.model.skeleton import FINGER_JOINTS
 
 TIPS = np.array([4, 8, 12, 16, 20])
 N_FINGERS = len(FINGER_JOINTS)

@@ -11,7 +11,16 @@ import argparse
 import dataclasses
 import re
 
-from .noise import Compose, FingerDrift, FrameDrops, HandOffset, HPENoise, Occlusion, ShortTips, SkeletonNoise
+from hand_pose_estimator.noise import (
+    Compose,
+    FingerDrift,
+    FrameDrops,
+    HandOffset,
+    HPENoise,
+    Occlusion,
+    ShortTips,
+    SkeletonNoise,
+)
 
 #: the models by their ``--noise`` name (``none`` is no model)
 NOISE_MODELS: dict[str, type[SkeletonNoise]] = {

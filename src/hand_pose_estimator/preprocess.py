@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .intrinsics import Intrinsics
+from hand_retarget_ros.model.intrinsics import Intrinsics
 
 
 @dataclass

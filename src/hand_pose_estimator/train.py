@@ -29,9 +29,9 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from .accuracy import joint_errors, summarize
-from .datasets import CropSet, FolderSource, Subset, SyntheticConfig, SyntheticSource, build_crops
-from .preprocess import DetectorConfig
+from hand_pose_estimator.accuracy import joint_errors, summarize
+from hand_pose_estimator.datasets import CropSet, FolderSource, Subset, SyntheticConfig, SyntheticSource, build_crops
+from hand_pose_estimator.preprocess import DetectorConfig
 
 log = logging.getLogger("hand_pose_estimator.train")
 
@@ -193,8 +193,9 @@ def run(a: argparse.Namespace) -> int:
     # heavy optional: torch (seconds to import); the estimator and the network import it at their top
     import torch
 
-    from .estimator import HandPoseEstimator, load_checkpoint, save_checkpoint  # heavy optional: torch (above)
-    from .network import HandPoseNet, count_parameters  # heavy optional: torch (above)
+    # heavy optional: torch (above)
+    from hand_pose_estimator.estimator import HandPoseEstimator, load_checkpoint, save_checkpoint
+    from hand_pose_estimator.network import HandPoseNet, count_parameters  # heavy optional: torch (above)
 
     logging.basicConfig(level=logging.INFO, format="[%(levelname)s] %(name)s: %(message)s", stream=sys.stderr)
     log.setLevel(logging.INFO)

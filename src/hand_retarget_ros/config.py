@@ -20,8 +20,8 @@ import numpy as np
 import yaml
 from ament_index_python.packages import get_package_share_directory
 
-from .scene import SceneConfig
-from .skeleton import CameraExtrinsics, look_at_quat
+from hand_retarget_ros.model.scene import SceneConfig
+from hand_retarget_ros.model.skeleton import CameraExtrinsics, look_at_quat
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 CONFIG_DIRS = (PACKAGE_DIR.parents[1] / "config", PACKAGE_DIR / "config")
@@ -229,7 +229,7 @@ def build(cls: type, data: Any, path: Path | None, key: str = "") -> Any:
 @dataclass
 class CameraSection:
     """The scene YAML's ``camera:`` section: the optical frame's pose in the world, by ``look_at`` or
-    ``quat_wxyz`` (w, x, y, z); no pose given = :class:`~hand_retarget_ros.skeleton.CameraExtrinsics`' default."""
+    ``quat_wxyz`` (w, x, y, z); no pose given = :class:`~hand_retarget_ros.model.skeleton.CameraExtrinsics`' default."""
 
     frame_id: str = DEFAULT_CAMERA_FRAME
     position: list[float] | None = None

@@ -32,16 +32,16 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Int32
 from std_srvs.srv import Trigger
 
-from hand_retarget_ros import ros_conv as rc
+from gail_policy.checkpoint import SHIPPED_CHECKPOINT, load_policy, read_checkpoint
+from gail_policy.env import GraspEnv, control_period
+from gail_policy.nodes import LATCHED_QOS, LATEST_QOS, ConfigError, LogLimiter, declare, run_node
+from hand_retarget_ros import topics
+from hand_retarget_ros.ros import convert as rc
 from hand_retarget_ros.validation import RATE_RANGE_HZ, full_state_error, reason_key
 
-from ..checkpoint import SHIPPED_CHECKPOINT, load_policy, read_checkpoint
-from ..env import GraspEnv, control_period
-from . import LATCHED_QOS, LATEST_QOS, ConfigError, LogLimiter, declare, run_node
-
-ACTIONS_TOPIC = "hand_model/actions"
-STATE_TOPIC = "sim/state"
-EPISODE_TOPIC = "sim/episode"
+ACTIONS_TOPIC = topics.ACTIONS
+STATE_TOPIC = topics.SIM_STATE
+EPISODE_TOPIC = topics.SIM_EPISODE
 DEFAULT_SAMPLE_STD = 0.22  # the training's initial exploration std, exp(log_std_init = -1.5); checkpoints hold none
 TIME_JUMP_S = 1.0  # a /sim/state this far ahead of the previous one (or behind it) starts a new episode
 
@@ -130,13 +130,13 @@ class PolicyNode(Node):
         self.sent: deque[float] = deque()
 
         self.pub_actions = self.create_publisher(JointState, ACTIONS_TOPIC, 10)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
         # the episode first: the executor serves ready subscriptions in creation order, and sim_node publishes a new
         # episode's number before its first state
         self.create_subscription(Int32, EPISODE_TOPIC, self._on_episode, LATCHED_QOS)
         self.create_subscription(Float64MultiArray, STATE_TOPIC, self._on_state, LATEST_QOS)
-        self.create_service(Trigger, "~/start", self._on_start)
-        self.create_service(Trigger, "~/stop", self._on_stop)
+        self.create_service(Trigger, topics.PRIVATE_START, self._on_start)
+        self.create_service(Trigger, topics.PRIVATE_STOP, self._on_stop)
         self.create_timer(min(1.0 / self.rate, 0.1), self._check_stale)
         self.create_timer(1.0 / diag_hz, self._publish_diagnostics)
         self.get_logger().info(

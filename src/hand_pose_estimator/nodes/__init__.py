@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from rclpy.qos import qos_profile_sensor_data
 
-from hand_retarget_ros.nodes import LATCHED_QOS, ConfigError, LogLimiter, declare, run_node
+from hand_retarget_ros.ros.nodes import LATCHED_QOS, ConfigError, LogLimiter, declare, run_node
 
 #: depth images and camera info (best effort, keep last 5, volatile), as camera drivers publish them
 SENSOR_QOS = qos_profile_sensor_data

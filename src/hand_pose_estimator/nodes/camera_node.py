@@ -47,11 +47,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 
 import hand_retarget_ros  # noqa: F401  (MUJOCO_GL=egl before mujoco)
-from hand_retarget_ros import ros_conv as rc
-from hand_retarget_ros.config import DEFAULT_CAMERA_FRAME, DEFAULT_HAND, DEFAULT_INTRINSICS, DEFAULT_SCENE, find_config
-from hand_retarget_ros.validation import MAX_IMAGE_SIDE, RATE_RANGE_HZ
-
-from ..frame_sources import (
+from hand_pose_estimator.frame_sources import (
     BagCameraSource,
     CameraFrame,
     CameraSource,
@@ -61,8 +57,12 @@ from ..frame_sources import (
     SyntheticCameraSource,
     check_frame,
 )
-from ..intrinsics import Intrinsics
-from . import LATCHED_QOS, SENSOR_QOS, ConfigError, LogLimiter, declare, run_node
+from hand_pose_estimator.nodes import LATCHED_QOS, SENSOR_QOS, ConfigError, LogLimiter, declare, run_node
+from hand_retarget_ros import topics
+from hand_retarget_ros.config import DEFAULT_CAMERA_FRAME, DEFAULT_HAND, DEFAULT_INTRINSICS, DEFAULT_SCENE, find_config
+from hand_retarget_ros.model.intrinsics import Intrinsics
+from hand_retarget_ros.ros import convert as rc
+from hand_retarget_ros.validation import MAX_IMAGE_SIDE, RATE_RANGE_HZ
 
 SOURCES = ("synthetic", "file", "realsense")
 REALSENSE_SIZE = (848, 480)
@@ -166,11 +166,11 @@ class CameraNode(Node):
         path = declare(
             self, "input_path", "", "file: folder of 16-bit PNGs, or a rosbag2 directory / .mcap / .db3", True
         )
-        bag_topic = declare(self, "bag_topic", "/camera/depth/image_raw", "file (bag): image topic", True)
+        bag_topic = declare(self, "bag_topic", topics.bag(topics.DEPTH_IMAGE), "file (bag): image topic", True)
         bag_info = declare(
             self,
             "bag_camera_info_topic",
-            "/camera/depth/camera_info",
+            topics.bag(topics.DEPTH_INFO),
             "file (bag): CameraInfo topic for the intrinsics ('' = YAML)",
             True,
         )
@@ -207,15 +207,15 @@ class CameraNode(Node):
             serial,
         )
         self.intrinsics = self.source.intrinsics
-        self.pub_img = self.create_publisher(Image, "camera/depth/image_raw", SENSOR_QOS)
-        self.pub_info = self.create_publisher(CameraInfo, "camera/depth/camera_info", SENSOR_QOS)
+        self.pub_img = self.create_publisher(Image, topics.DEPTH_IMAGE, SENSOR_QOS)
+        self.pub_info = self.create_publisher(CameraInfo, topics.DEPTH_INFO, SENSOR_QOS)
         self.info = camera_info_msg(self.intrinsics, self.frame_id)
         synthetic = isinstance(self.source, SyntheticCameraSource)
         self.pub_gt = (
-            self.create_publisher(PoseArray, "hand_pose/skeleton_gt", 10) if synthetic and self.publish_gt else None
+            self.create_publisher(PoseArray, topics.SKELETON_GT, 10) if synthetic and self.publish_gt else None
         )
         self.pub_init = (
-            self.create_publisher(PoseStamped, "object/initial_pose", LATCHED_QOS)
+            self.create_publisher(PoseStamped, topics.OBJECT_INITIAL_POSE, LATCHED_QOS)
             if synthetic and self.publish_gt
             else None
         )

@@ -38,14 +38,14 @@ from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from hand_retarget_ros import ros_conv as rc
-from hand_retarget_ros.depth_image import depth_image_to_mm
-from hand_retarget_ros.skeleton import BONE_CHILD, PARENT
+from hand_pose_estimator.estimator import DEFAULT_CHECKPOINT, HandPoseEstimator
+from hand_pose_estimator.nodes import SENSOR_QOS, ConfigError, LogLimiter, declare, run_node
+from hand_retarget_ros import topics
+from hand_retarget_ros.bags.depth_image import depth_image_to_mm
+from hand_retarget_ros.model.intrinsics import Intrinsics
+from hand_retarget_ros.model.skeleton import BONE_CHILD, PARENT
+from hand_retarget_ros.ros import convert as rc
 from hand_retarget_ros.validation import RATE_RANGE_HZ, intrinsics_error, reason_key
-
-from ..estimator import DEFAULT_CHECKPOINT, HandPoseEstimator
-from ..intrinsics import Intrinsics
-from . import SENSOR_QOS, ConfigError, LogLimiter, declare, run_node
 
 #: sensor-data QoS (best effort, volatile) keeping only the newest depth frame
 NEWEST_SENSOR_QOS = QoSProfile(
@@ -58,7 +58,7 @@ NEWEST_SENSOR_QOS = QoSProfile(
 
 def depth_from_image(msg: Image, info: Intrinsics | None) -> tuple[np.ndarray | None, str | None]:
     """(float32 millimetres (H, W), None) or (None, why the frame is unusable); decoded by
-    :func:`hand_retarget_ros.depth_image.depth_image_to_mm` (whole millimetres, 0 = invalid)."""
+    :func:`hand_retarget_ros.bags.depth_image.depth_image_to_mm` (whole millimetres, 0 = invalid)."""
     if info is None:
         return None, "no camera_info received yet"
     if (msg.width, msg.height) != (info.width, info.height):
@@ -148,11 +148,11 @@ class HPENode(Node):
         self.rejected_info = 0
         self.last_error = ""
         self.last_hand = False
-        self.pub_skel = self.create_publisher(PoseArray, "hand_pose/skeleton", 10)
-        self.pub_markers = self.create_publisher(MarkerArray, "hand_pose/markers", 10)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(CameraInfo, "camera/depth/camera_info", self._on_info, SENSOR_QOS)
-        self.create_subscription(Image, "camera/depth/image_raw", self._on_image, NEWEST_SENSOR_QOS)
+        self.pub_skel = self.create_publisher(PoseArray, topics.SKELETON, 10)
+        self.pub_markers = self.create_publisher(MarkerArray, topics.SKELETON_MARKERS, 10)
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
+        self.create_subscription(CameraInfo, topics.DEPTH_INFO, self._on_info, SENSOR_QOS)
+        self.create_subscription(Image, topics.DEPTH_IMAGE, self._on_image, NEWEST_SENSOR_QOS)
         self.diag_timer = self.create_timer(1.0 / rate, self._publish_diagnostics)
         self.add_post_set_parameters_callback(self._post_set_parameters)
         self.get_logger().info(

@@ -7,14 +7,14 @@ pip-only world (no ``ros2 launch``; ``launch/teleop.launch.py`` starts the same 
 * :mod:`.session` -- one run (:class:`Teleop`, :func:`run_live`) from :class:`TeleopOptions`;
 * :mod:`.analysis` -- the recorded bags afterwards (:func:`analyse_bag`).
 
-Argument parsing and printing are the CLI's (``hand_retarget_ros.cli_teleop``); benches import from here.
+Argument parsing and printing are the CLI's (``hand_retarget_ros.cli.teleop``); benches import from here.
 """
 
-from .analysis import analyse_bag, live_retarget_config
-from .graph import GRAPH, GT_TOPIC, Graph, NodeSpec, RunInputs
-from .options import SOURCES, TeleopError, TeleopOptions
-from .processes import CLEAN_EXIT, config_dir, node_command, pin, pinned, ros_env
-from .session import Teleop, run_live
+from hand_retarget_ros.launcher.analysis import analyse_bag, live_retarget_config
+from hand_retarget_ros.launcher.graph import GRAPH, GT_TOPIC, Graph, NodeSpec, RunInputs
+from hand_retarget_ros.launcher.options import SOURCES, TeleopError, TeleopOptions
+from hand_retarget_ros.launcher.processes import CLEAN_EXIT, config_dir, node_command, pin, pinned, ros_env
+from hand_retarget_ros.launcher.session import Teleop, run_live
 
 __all__ = [
     "CLEAN_EXIT",

@@ -10,18 +10,17 @@ import numpy as np
 import yaml
 
 from hand_pose_estimator.accuracy import match_by_stamp, summarize
-
-from ..bag_read import describe_bag, read_skeleton_bag
-from ..bag_types import bag_topic_name
-from ..config import DEFAULT_HAND, DEFAULT_SCENE, load_scene
-from ..episode_metadata import read_episode_metadata
-from ..nodes.retarget_node import retarget_config
-from ..replay import ReplayOptions, replay_bag
-from ..retarget import RetargetConfig
-from .graph import GRAPH
-from .graph import GT_TOPIC as GT_GRAPH_TOPIC
-from .graph import SKELETON_TOPIC as SKELETON_GRAPH_TOPIC
-from .processes import config_dir
+from hand_retarget_ros.bags.read import describe_bag, read_skeleton_bag
+from hand_retarget_ros.bags.typestore import bag_topic_name
+from hand_retarget_ros.config import DEFAULT_HAND, DEFAULT_SCENE, load_scene
+from hand_retarget_ros.episodes.metadata import read_episode_metadata
+from hand_retarget_ros.episodes.replay import ReplayOptions, replay_bag
+from hand_retarget_ros.launcher.graph import GRAPH
+from hand_retarget_ros.launcher.graph import GT_TOPIC as GT_GRAPH_TOPIC
+from hand_retarget_ros.launcher.graph import SKELETON_TOPIC as SKELETON_GRAPH_TOPIC
+from hand_retarget_ros.launcher.processes import config_dir
+from hand_retarget_ros.method.retarget import RetargetConfig
+from hand_retarget_ros.ros.nodes.retarget_node import retarget_config
 
 GT_TOPIC, SKELETON_TOPIC = bag_topic_name(GT_GRAPH_TOPIC), bag_topic_name(SKELETON_GRAPH_TOPIC)  # the bag's names
 

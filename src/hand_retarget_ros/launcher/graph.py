@@ -14,15 +14,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .options import CAMERA_SOURCES, SOURCES, TELEOP_SOURCES, TeleopOptions
+from hand_retarget_ros import topics as topic_names
+from hand_retarget_ros.launcher.options import CAMERA_SOURCES, SOURCES, TELEOP_SOURCES, TeleopOptions
 
 # relative names: they resolve in the run's namespace (--namespace); in a bag, with a leading "/"
-# (bag_types.bag_topic_name)
-GT_TOPIC = "hand_pose/skeleton_gt"
-SKELETON_TOPIC = "hand_pose/skeleton"
-ACTIONS_TOPIC = "hand_model/actions"
-DEPTH_TOPIC = "camera/depth/image_raw"
-STATE_TOPIC = "sim/state"
+# (bags.typestore.bag_topic_name)
+GT_TOPIC = topic_names.SKELETON_GT
+SKELETON_TOPIC = topic_names.SKELETON
+ACTIONS_TOPIC = topic_names.ACTIONS
+DEPTH_TOPIC = topic_names.DEPTH_IMAGE
+STATE_TOPIC = topic_names.SIM_STATE
 
 
 @dataclass(frozen=True)
@@ -185,22 +186,22 @@ GRAPH = Graph(
     (
         NodeSpec(
             "sim_node",
-            "hand_retarget_ros.nodes.sim_node",
+            "hand_retarget_ros.ros.nodes.sim_node",
             _model_params,
             start=0,
             stop=6,
             inputs=(ACTIONS_TOPIC,),
             recorded=(
-                "hand_model/joint_states",
-                "hand_model/keypoints",
-                "object/pose",
-                "hand_model/contact_distances",
+                topic_names.JOINT_STATES,
+                topic_names.KEYPOINTS,
+                topic_names.OBJECT_POSE,
+                topic_names.CONTACT_DISTANCES,
                 STATE_TOPIC,  # the episode's start state (gail_policy.demos reproduces episodes from it)
             ),
         ),
         NodeSpec(
             "retarget_node",
-            "hand_retarget_ros.nodes.retarget_node",
+            "hand_retarget_ros.ros.nodes.retarget_node",
             _retarget_params,
             start=2,
             stop=4,
@@ -211,7 +212,7 @@ GRAPH = Graph(
         # inputs: its recorded topics, GRAPH.recorded_topics (they depend on the source)
         NodeSpec(
             "recorder_node",
-            "hand_retarget_ros.nodes.recorder_node",
+            "hand_retarget_ros.ros.nodes.recorder_node",
             _recorder_params,
             start=1,
             stop=5,
@@ -219,7 +220,7 @@ GRAPH = Graph(
         ),
         NodeSpec(
             "skeleton_player",
-            "hand_retarget_ros.nodes.skeleton_player",
+            "hand_retarget_ros.ros.nodes.skeleton_player",
             _player_params,
             start=4,
             stop=0,

@@ -21,11 +21,11 @@ from std_msgs.msg import Float64MultiArray, Int32
 from std_srvs.srv import Trigger
 
 from hand_pose_estimator.accuracy import joint_errors, summarize
-
-from ..metrics import MetricsConfig, episode_metrics, scored_frames
-from ..nodes import LATCHED_QOS
-from ..ros_conv import float_array, pose_array_to_points, stamp_to_ns
-from .graph import ACTIONS_TOPIC, GT_TOPIC, SKELETON_TOPIC
+from hand_retarget_ros import topics
+from hand_retarget_ros.episodes.metrics import MetricsConfig, episode_metrics, scored_frames
+from hand_retarget_ros.launcher.graph import ACTIONS_TOPIC, GT_TOPIC, SKELETON_TOPIC
+from hand_retarget_ros.ros.convert import float_array, pose_array_to_points, stamp_to_ns
+from hand_retarget_ros.ros.nodes import LATCHED_QOS
 
 #: ground-truth frames kept for matching with the HPE's (a few seconds at 30 Hz)
 GT_WINDOW = 256
@@ -107,11 +107,11 @@ class Monitor:
         n = self.node
         n.create_subscription(JointState, ACTIONS_TOPIC, self._on_actions, 50)
         # /diagnostics is absolute by ROS convention: shared by every namespace (the statuses name their node)
-        n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 20)
-        n.create_subscription(PoseStamped, "object/pose", self._on_pose, 20)
-        n.create_subscription(Float64MultiArray, "hand_model/contact_distances", self._on_contact, 20)
-        n.create_subscription(Int32, "sim/episode", self._on_episode, LATCHED_QOS)
-        n.create_subscription(Float64MultiArray, "sim/state", self._on_state, 20)
+        n.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._on_diag, 20)
+        n.create_subscription(PoseStamped, topics.OBJECT_POSE, self._on_pose, 20)
+        n.create_subscription(Float64MultiArray, topics.CONTACT_DISTANCES, self._on_contact, 20)
+        n.create_subscription(Int32, topics.SIM_EPISODE, self._on_episode, LATCHED_QOS)
+        n.create_subscription(Float64MultiArray, topics.SIM_STATE, self._on_state, 20)
         n.create_subscription(PoseArray, SKELETON_TOPIC, self._on_skeleton, 50)
         n.create_subscription(PoseArray, GT_TOPIC, self._on_gt, 50)
 
@@ -259,7 +259,7 @@ class Monitor:
     def publish_initial_state(self, state: np.ndarray) -> None:
         """``state`` on ``/sim/initial_state`` (latched): sim_node starts a new episode from it."""
         if self._pub_initial is None:
-            self._pub_initial = self.node.create_publisher(Float64MultiArray, "sim/initial_state", LATCHED_QOS)
+            self._pub_initial = self.node.create_publisher(Float64MultiArray, topics.SIM_INITIAL_STATE, LATCHED_QOS)
         self._pub_initial.publish(float_array(np.asarray(state, float)))
 
     def sim_time_since(self, after_ns: int) -> tuple[int, float] | None:

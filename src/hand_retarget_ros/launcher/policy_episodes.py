@@ -19,8 +19,7 @@ import numpy as np
 from gail_policy.checkpoint import SHIPPED_CHECKPOINT, CheckpointError, load_policy
 from gail_policy.env import GraspEnv, control_period
 from gail_policy.evaluate import EVAL_SEED_OFFSET
-
-from ..metrics import MetricsConfig
+from hand_retarget_ros.episodes.metrics import MetricsConfig
 
 
 @dataclass(frozen=True)

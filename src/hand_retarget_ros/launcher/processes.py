@@ -25,8 +25,8 @@ import numpy as np
 import yaml
 from ament_index_python.packages import get_package_share_directory
 
-from .graph import GRAPH, NodeSpec
-from .options import TeleopError
+from hand_retarget_ros.launcher.graph import GRAPH, NodeSpec
+from hand_retarget_ros.launcher.options import TeleopError
 
 #: a child's exit code after a clean stop: 0, or killed by the very SIGINT it was sent (a node that was
 #: already on its way out, e.g. the player at the end of its bag, has no handler left)

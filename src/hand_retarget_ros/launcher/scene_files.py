@@ -6,9 +6,8 @@ from pathlib import Path
 
 import yaml
 
-from hand_pose_estimator.synth_bag import scene_for_object
-
-from ..config import DEFAULT_SCENE, load_scene, read_yaml
+from hand_pose_estimator.operator.synth_bag import scene_for_object
+from hand_retarget_ros.config import DEFAULT_SCENE, load_scene, read_yaml
 
 
 def write_object_scene(shape: str | None, directory: Path) -> str | None:

@@ -40,17 +40,24 @@ from pathlib import Path
 from typing import Any
 
 from hand_pose_estimator.noise_registry import make_noise
-from hand_pose_estimator.synth_bag import scene_for_object, synthesize, write_synth_bag
-from hand_pose_estimator.synthetic_operator import OperatorConfig
-
-from ..config import DEFAULT_HAND, DEFAULT_SCENE, ConfigError, find_config, load_scene
-from ..hand_model import HandMapping
-from ..metrics import episode_metrics
-from .graph import GRAPH, RunInputs
-from .monitor import Monitor
-from .options import SOURCES, TeleopError, TeleopOptions
-from .processes import Processes, config_dir, normalize_namespace, pick_domain_id, pinned, ros_env
-from .scene_files import write_object_scene
+from hand_pose_estimator.operator.synth_bag import scene_for_object, synthesize, write_synth_bag
+from hand_pose_estimator.operator.synthetic_operator import OperatorConfig
+from hand_retarget_ros import topics
+from hand_retarget_ros.config import DEFAULT_HAND, DEFAULT_SCENE, ConfigError, find_config, load_scene
+from hand_retarget_ros.episodes.metrics import episode_metrics
+from hand_retarget_ros.launcher.graph import GRAPH, RunInputs
+from hand_retarget_ros.launcher.monitor import Monitor
+from hand_retarget_ros.launcher.options import SOURCES, TeleopError, TeleopOptions
+from hand_retarget_ros.launcher.processes import (
+    Processes,
+    config_dir,
+    normalize_namespace,
+    pick_domain_id,
+    pinned,
+    ros_env,
+)
+from hand_retarget_ros.launcher.scene_files import write_object_scene
+from hand_retarget_ros.model.hand_model import HandMapping
 
 #: a normalised namespace (``normalize_namespace``): ``/token[/token...]``
 NAMESPACE_RE = re.compile(r"(/[A-Za-z_][A-Za-z0-9_]*)+")
@@ -126,7 +133,7 @@ class Teleop:
 
     def _load_policy_episodes(self) -> None:
         # heavy: torch (the checkpoint), only for the policy source
-        from .policy_episodes import PolicyEpisodes
+        from hand_retarget_ros.launcher.policy_episodes import PolicyEpisodes
 
         o = self.opts
         if o.episodes < 1:
@@ -298,7 +305,7 @@ class Teleop:
         m, pe = self.monitor, self.policy_episodes
         self._wait(
             "policy_node did not come up",
-            lambda: "policy_node" in m.node_names() and "policy_node" in m.subscribers_of("sim/state"),
+            lambda: "policy_node" in m.node_names() and "policy_node" in m.subscribers_of(topics.SIM_STATE),
             self.opts.startup_timeout,
         )
         quiet = self.opts.status == "off"
@@ -339,7 +346,7 @@ class Teleop:
         try:
             m.trigger("policy_node/stop")
             if self.opts.record:  # the last bag ends with the episode, as the next start state ends the others
-                m.trigger("recorder/stop")
+                m.trigger(topics.RECORDER_STOP)
         except RuntimeError as e:
             raise TeleopError(str(e)) from None
         self.stop_reason = f"{self.opts.episodes} episode{'s' if self.opts.episodes > 1 else ''}"

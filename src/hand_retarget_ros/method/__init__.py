@@ -1,0 +1,10 @@
+"""The method: skeleton -> actuator targets (the paper's Algorithm 1, no ROS).
+
+- ``ik``: damped least-squares inverse kinematics of the rescaled skeleton (the Hybrid's starting point).
+- ``particles``: the swarm's particle evaluators, kinematic or physics (batched ``mujoco.rollout``).
+- ``pso``: PSO updates (eq. 1-2), the anytime ``pso_minimize`` and the Hybrid PSO.
+- ``budget``: the live per-frame time budget: deadline, cost model, lateness control.
+- ``retarget``: ``RetargetConfig`` and the one stateful ``Retargeter`` that live nodes, replay and benches share.
+"""
+
+__all__ = ["budget", "ik", "particles", "pso", "retarget"]

@@ -1,0 +1,249 @@
+"""IK baseline: 21-joint skeleton -> actions (joint targets) of a hand model.
+
+Global pose from the wrist and palm (Kabsch on wrist + MCPs), then damped least squares on all
+keypoints (weighted as in E_p, eq. 5), warm-started from the previous frame, clamped to the joint
+limits.  Jacobians: :class:`~hand_retarget_ros.model.site_jacobian.SiteJacobian`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from scipy.linalg import lapack
+
+from hand_retarget_ros.model import skeleton as sk
+from hand_retarget_ros.model.hand_model import BASE_JOINTS, HandModel
+from hand_retarget_ros.model.site_jacobian import SiteJacobian
+
+
+@dataclass
+class IKConfig:
+    iterations: int = 3  # DLS iterations per frame when warm-started
+    cold_iterations: int = 30  # first frame / after a jump
+    damping: float = 1e-4
+    tolerance: float = 2e-4  # stop when the largest step is below this (rad or m)
+    jump_threshold: float = 0.05  # m of wrist motion that triggers a cold start
+    restarts: int = 4  # on a cold start with error above restart_error: random restarts of the fingers
+    restart_error: float = 0.002  # m
+    bone_weight: float = 2.0  # weight of the bone-direction residuals relative to E_p's unit joint weight
+    angle_weight: float = 1.0  # weight of the flexion-angle residuals (E_a-like, eq. 9); docs/retargeting.md
+    seed: int = 0
+
+    def __post_init__(self):
+        for name in ("iterations", "cold_iterations", "restarts"):
+            v = getattr(self, name)
+            if not v >= 0:
+                raise ValueError(f"{name} must be >= 0, got {v}")
+        for name in ("damping", "tolerance", "restart_error", "bone_weight", "angle_weight"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be finite and >= 0, got {v}")
+        if not (np.isfinite(self.jump_threshold) and self.jump_threshold > 0):
+            raise ValueError(f"jump_threshold must be > 0, got {self.jump_threshold}")
+
+
+@dataclass
+class IKResult:
+    actions: np.ndarray
+    scale: float
+    x_prime: np.ndarray  # rescaled input (eq. 7)
+    keypoints: np.ndarray  # model keypoints at the solution
+    error: float  # weighted RMS keypoint error (m)
+    iterations: int
+
+
+class IKSolver:
+    """Stateful (warm-started) IK for one hand model; reuses one MjData."""
+
+    def __init__(self, hand: HandModel, config: IKConfig | None = None):
+        self.hand = hand
+        self.cfg = config or IKConfig()
+        m = hand.model
+        self.data = mujoco.MjData(m)
+        self.data.qpos[:] = m.qpos0
+        self._jac = SiteJacobian(hand, hand.kp_site_ids_filled)
+        self.w = np.sqrt(hand.joint_weights)  # per-keypoint residual weights
+        reg = np.zeros(hand.n_act)
+        for n, v in hand.mapping.ik_regularize.items():
+            reg[hand.actuator_names.index(n)] = v
+        self.reg = reg
+        self.has_base = all(n in hand.base_idx for n in BASE_JOINTS)
+        if self.has_base:
+            self.base_cols = np.array([hand.base_idx[n] for n in BASE_JOINTS])
+            self.base_anchor_body = m.jnt_bodyid[hand.act_joint_ids[self.base_cols[3]]]
+        self.palm_idx = sk.PALM_JOINTS[hand.kp_mask[sk.PALM_JOINTS]]
+        self._palm: tuple[np.ndarray, np.ndarray] | None = None
+        self.prev: np.ndarray | None = None
+        self.prev_wrist: np.ndarray | None = None
+        self.rng = np.random.default_rng(self.cfg.seed)
+        self.keep = hand.is_base | (reg > 0)  # restarts re-seed the fingers only
+        # E_p (eq. 5) and the bone-direction term are quadratic in the keypoints with a constant metric:
+        # sum_k w_k |x'_k - y_k|^2 + bone_weight * sum_b |L_b x^_b - (y_child - y_parent)|^2; C1 is its 21 x 21
+        # Hessian in the keypoints (the same for x, y and z)
+        inc = np.zeros((sk.N_JOINTS - 1, sk.N_JOINTS))
+        inc[np.arange(sk.N_JOINTS - 1), sk.BONE_CHILD] = 1.0
+        inc[np.arange(sk.N_JOINTS - 1), sk.PARENT[sk.BONE_CHILD]] = -1.0
+        self._bone_inc_w = self.cfg.bone_weight * hand.bone_mask[:, None] * inc  # (20, 21), weighted
+        self._metric = np.diag(self.w**2) + inc.T @ self._bone_inc_w
+        self._angle_len = float(hand.bone_lengths[hand.bone_mask].mean())  # turns angle residuals into metres
+        self._angle_w2 = self.cfg.angle_weight * hand.angle_mask
+        # d f / d keypoints as a (15, xyz · 21) matrix, filled through one flat index per iteration: angle k's
+        # coefficients on its keypoints t0, t1, t2 (ANGLE_TRIPLETS), each for x, y, z
+        tri = sk.ANGLE_TRIPLETS
+        k, c = np.arange(sk.N_ANGLES)[:, None, None], np.arange(3)[None, None, :]
+        self._angle_idx = (k * 3 * sk.N_JOINTS + c * sk.N_JOINTS + tri[:, :, None]).reshape(-1)
+        self._angle_coef = np.zeros(sk.N_ANGLES * 3 * sk.N_JOINTS)
+
+    def reset(self) -> None:
+        self._palm = None
+        self.prev = None
+        self.prev_wrist = None
+
+    def _fk(self, q: np.ndarray) -> np.ndarray:
+        self.hand.set_actions_qpos(self.data.qpos, q)
+        mujoco.mj_kinematics(self.hand.model, self.data)
+        return self.data.site_xpos[self.hand.kp_site_ids_filled]
+
+    def _jacobian(self, p: np.ndarray) -> np.ndarray:
+        """(3·21, n_act) positional Jacobian of the keypoints, rows ordered (xyz, keypoint)."""
+        return self._jac(self.data, p).reshape(3 * sk.N_JOINTS, -1)
+
+    def _palm_local(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Palm points (wrist + MCPs) relative to the base hinge anchor, base unrotated, from the FK
+        in ``self.data`` (computed at ``q``); and the anchor's offset from the base slides."""
+        b = self.base_cols
+        anchor = self.data.xanchor[self.hand.act_joint_ids[b[3]]]
+        p = self.data.site_xpos[self.hand.kp_site_ids_filled[self.palm_idx]]
+        return (p - anchor) @ euler_zyx_to_matrix(q[b[3:]]), anchor - q[b[:3]]
+
+    def _init_base(self, q: np.ndarray, xp: np.ndarray) -> np.ndarray:
+        """Rigidly align the model's palm (wrist + MCPs) to the target: Kabsch, then z-y-x Euler.
+        The palm's local shape comes from the previous frame's FK when warm (it only changes with the
+        wrist joints, and this is an initialiser that DLS refines)."""
+        hand = self.hand
+        if self._palm is None:
+            self._fk(q)
+            self._palm = self._palm_local(q)
+        local, off = self._palm
+        b = self.base_cols
+        anchor = q[b[:3]] + off
+        tgt = xp[self.palm_idx]
+        lc, tc = local.mean(0), tgt.mean(0)
+        h = (local - lc).T @ (tgt - tc)
+        u, _, vt = np.linalg.svd(h)
+        dfix = np.diag([1.0, 1.0, np.sign(np.linalg.det(vt.T @ u.T))])
+        r = vt.T @ dfix @ u.T
+        q = q.copy()
+        q[b[3:]] = matrix_to_euler_zyx(r)
+        q[b[:3]] += (tc - r @ lc) - anchor
+        return hand.clip(q)
+
+    def solve(self, x: np.ndarray, warm: np.ndarray | None = None) -> IKResult:
+        """Retarget one skeleton ``x`` (21, 3), world frame, metres."""
+        hand, cfg = self.hand, self.cfg
+        s = sk.scale_factor(x, hand.bone_lengths, hand.bone_mask)
+        xp = sk.rescale(x, s)
+        q = warm if warm is not None else self.prev
+        cold = q is None or self.prev_wrist is None or np.linalg.norm(xp[0] - self.prev_wrist) > cfg.jump_threshold
+        if q is None:
+            q = hand.neutral_actions.copy()
+        q = np.array(q, dtype=float)
+        q, p, err, it = self._descend(q, xp, cfg.cold_iterations if cold else cfg.iterations)
+        if cold:  # a cold start may land in the wrong one of two thumb/finger solutions: restart
+            for i in range(cfg.restarts):
+                if err <= cfg.restart_error:
+                    break
+                frac = (0.02, 0.5, 0.98)[i] if i < 3 else self.rng.random(hand.n_act)  # low, mid, high, random
+                q0 = hand.lower + frac * (hand.upper - hand.lower)
+                q0[self.keep] = q[self.keep]
+                cand = self._descend(q0, xp, cfg.cold_iterations)
+                if cand[2] < err:
+                    q, p, err, it = cand
+        self.prev, self.prev_wrist = q.copy(), xp[0].copy()
+        return IKResult(q, s, xp, p, err, it)
+
+    def _descend(self, q: np.ndarray, xp: np.ndarray, n_it: int) -> tuple[np.ndarray, np.ndarray, float, int]:
+        """Kabsch base alignment, then ``n_it`` damped Gauss-Newton steps on E_p (eq. 5) + the bone-direction
+        and flexion-angle terms (``IKConfig.bone_weight``, ``angle_weight``)."""
+        hand, cfg = self.hand, self.cfg
+        if self.has_base:
+            q = self._init_base(q, xp)
+        q_ref = hand.neutral_actions
+        w2 = self.w**2
+        child, parent = sk.BONE_CHILD, sk.PARENT[sk.BONE_CHILD]
+        # target bones: the input's directions at the model's lengths (scale-free, eq. 7 not needed)
+        tb = xp[child] - xp[parent]
+        tb *= (hand.bone_lengths / np.maximum(np.sqrt((tb * tb).sum(-1)), 1e-9))[:, None]
+        use_angles = cfg.angle_weight > 0
+        if use_angles:
+            f_in = _chords(xp)[0]
+        diag = np.diag_indices(hand.n_act)
+        it = 0
+        for it in range(1, n_it + 1):  # noqa: B007 - it is the iteration count used after the loop
+            p = self._fk(q)
+            J = self._jacobian(p)
+            # gradient of the quadratic terms in the keypoints, rows ordered (xyz, keypoint) like J
+            r = w2[:, None] * (xp - p) + self._bone_inc_w.T @ (tb - (p[child] - p[parent]))
+            CJ = np.matmul(self._metric, J.reshape(3, sk.N_JOINTS, -1)).reshape(3 * sk.N_JOINTS, -1)
+            H = J.T @ CJ
+            g = J.T @ r.T.reshape(-1) - self.reg * (q - q_ref)
+            if use_angles:
+                f, G = _chords(p)
+                A = self._angle_coef  # d f / d keypoints
+                A[self._angle_idx] = (_BONES_TO_KEYPOINTS @ G).reshape(-1)
+                Ja = self._angle_len * (A.reshape(sk.N_ANGLES, -1) @ J)
+                Jat = Ja.T * self._angle_w2
+                H += Jat @ Ja
+                g += Jat @ (self._angle_len * (f_in - f))
+            H[diag] += cfg.damping + self.reg
+            dq = lapack.dposv(H, g)[1]  # H is SPD (damped normal equations)
+            q = hand.clip(q + dq)
+            if np.abs(dq).max() < cfg.tolerance:
+                break
+        p = self._fk(q).copy()
+        if self.has_base:
+            self._palm = self._palm_local(q)
+        err = float(np.sqrt(((xp - p) ** 2).sum(-1) @ hand.joint_weights / hand.joint_weights.sum()))
+        return q, p, err, it
+
+
+#: the angle's keypoints t0, t1, t2 from its bones a = t1 - t0 and b = t2 - t1: d/dt = M @ (d/da, d/db)
+_BONES_TO_KEYPOINTS = np.array([[-1.0, 0.0], [1.0, -1.0], [0.0, 1.0]])
+
+
+def _chords(p: np.ndarray, eps: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+    """Smoothed chords f = sqrt(|b^ - a^|² + eps²) ≈ 2 sin(θ/2) of the 15 flexion angles θ between bones a and b
+    of keypoints ``p`` (21, 3) (``ANGLE_TRIPLETS``), a measure that is smooth at θ = 0 where θ itself is not; and
+    their gradients (15, 2, 3): d f / d a, d f / d b."""
+    tri = sk.ANGLE_TRIPLETS
+    d = p[tri[:, 1:]] - p[tri[:, :2]]  # (15, 2, 3): bones a and b
+    # a missing keypoint repeats the wrist: a zero bone, whose angle the caller weights 0; keep it finite
+    length = np.maximum(np.sqrt((d * d).sum(-1)), 1e-9)[..., None]
+    u = d / length
+    diff = u[:, 1] - u[:, 0]
+    f = np.sqrt((diff * diff).sum(-1) + eps * eps)
+    v = diff / f[:, None]
+    # d f / d a = -(v - (v·â) â) / |a|, d f / d b = (v - (v·b̂) b̂) / |b|
+    g = (v[:, None, :] - (u @ v[:, :, None]) * u) / length
+    g[:, 0] *= -1.0
+    return f, g
+
+
+def euler_zyx_to_matrix(a: np.ndarray) -> np.ndarray:
+    """R = Rz(a0)·Ry(a1)·Rx(a2): the base hinges z, y, x in chain order (scipy's 'ZYX', 20x faster here)."""
+    cz, cy, cx = np.cos(a)
+    sz, sy, sx = np.sin(a)
+    return np.array(
+        [
+            [cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx],
+            [sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx],
+            [-sy, cy * sx, cy * cx],
+        ]
+    )
+
+
+def matrix_to_euler_zyx(r: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`euler_zyx_to_matrix` (y in [-π/2, π/2])."""
+    return np.array([np.arctan2(r[1, 0], r[0, 0]), np.arcsin(np.clip(-r[2, 0], -1, 1)), np.arctan2(r[2, 1], r[2, 2])])

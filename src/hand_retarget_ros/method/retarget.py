@@ -1,0 +1,372 @@
+"""One retargeting path, shared by the replay CLI and the live retarget node: IK, then (optionally)
+Hybrid PSO (Algorithm 1) or plain PSO around the previous solution (``Retargeter``)."""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass, field, replace
+
+import mujoco
+import numpy as np
+
+from hand_retarget_ros.method.budget import CostModel, Deadline
+from hand_retarget_ros.method.ik import IKConfig, IKSolver
+from hand_retarget_ros.method.particles import MODES, KinematicEvaluator, PhysicsEvaluator, make_evaluator
+from hand_retarget_ros.method.pso import HybridPSO, Objective, PSOConfig
+from hand_retarget_ros.model import skeleton as sk
+from hand_retarget_ros.model.energies import EnergyWeights, disturbance_energy
+from hand_retarget_ros.model.hand_model import HandModel
+from hand_retarget_ros.model.held_object import ContactGroups, GraspLatch
+from hand_retarget_ros.model.sim import FULL_STATE
+
+METHODS = ("ik", "pso", "hybrid")
+#: the longest delay ``Retargeter.predict`` rolls a state forward over (s)
+MAX_LOOKAHEAD_S = 0.2
+#: the time kept for the check, as a multiple of its measured cost: room for the swarm's last iteration to overrun
+#: and for the work around the rollouts (candidates, reach test), so the whole check fits when it can
+CHECK_RESERVE = 1.25
+#: a cut check shortens its horizon down to this share of ``verify_horizon`` before it drops candidates
+MIN_HORIZON_FRACTION = 0.5
+#: the physics check's candidates, in the order a cut check keeps them
+CHECK_PRIORITY = ("optimum", "grip", "ik", "previous")
+
+
+def rollout_threads(threads: int) -> int:
+    """``threads``, or for 0 one per CPU this process may use (its affinity: ``taskset`` counts), at most 4: the
+    check has at most 4 candidates."""
+    return threads if threads > 0 else max(1, min(4, len(os.sched_getaffinity(0))))
+
+
+@dataclass
+class RetargetConfig:
+    method: str = "hybrid"
+    eval_mode: str = "kinematic"  # kinematic | physics (see particles.py for what each ignores)
+    horizon: float = 0.1  # s simulated per particle in physics mode (the authors' 0.1 s)
+    threads: int = 0  # rollout threads of the physics evaluation and the check; 0 = rollout_threads()
+    # the swarm smaller than the paper's 25 x 50 (PSOConfig's defaults): the physics check below picks the
+    # answer, and 15 x 20 measured as well at a third of the cost (docs/retargeting.md "Grasps under noise")
+    pso: PSOConfig = field(default_factory=lambda: PSOConfig(swarm=15, iterations=20))
+    weights: EnergyWeights = field(default_factory=EnergyWeights)
+    ik: IKConfig = field(default_factory=IKConfig)
+    # kinematic evaluation: a held object moves with the palm (held_object.py; not in the paper)
+    carry_held: bool = True
+    # hysteresis on the gate while the object is held (held_object.GraspLatch; not in the paper)
+    hold: bool = False
+    release_distance: float = 0.06  # m, every IK fingertip this far from the object ...
+    release_frames: int = 10  # ... for this many frames lets the grip go
+    # physics check of the kinematic optimiser's answer (not in the paper): the IK actions, this frame's
+    # optimum, the previous answer and the previous grip on the IK's arm are each simulated for verify_horizon s
+    # from the frame's state, and the one with the lowest E (+ the escape term below) after it is returned; 0 = off.
+    # 0.15 s, not the authors' 0.1 s: on 30 operators x 4 noise models x 2 PSO seeds it lifted 229/240 against
+    # 215/240 for 1.5x the check's cost (docs/retargeting.md "Grasps under noise")
+    verify_horizon: float = 0.15
+    # s, the check's simulation step (None = the scene's): 4 ms ranked as the scene's 2 ms did at 40 % of the cost;
+    # 8 ms lifted as 4 ms did (11/12 operators over 5 noise models, mean lifting ratio 0.66 against 0.67) at half of
+    # it, which is what lets the whole check fit a 60 Hz frame's budget (docs/retargeting.md "per-frame budget")
+    verify_timestep: float | None = 0.008
+    # weight of the check's object-escape term (energies.disturbance_energy): a candidate whose rollout
+    # pushes, rolls or drops the object away from the palm scores worse; 0 = the check ranks by E alone
+    verify_disturb: float = 4.0
+    # m: the check runs only while a task point (palm centre, fingertip) of the hand now or of a candidate is
+    # this close to the object; farther, no candidate reaches it within the horizon and the swarm's answer stands
+    verify_margin: float = 0.08
+    # E_task's penetration optimum; None = the authors' 4 mm in both modes.  (A deeper 12 mm kinematic
+    # target, meant to squeeze harder under position control, measured no better: bench_experiment.py.)
+    grip_offset: float | None = None
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {'|'.join(METHODS)}, got {self.method!r}")
+        if self.eval_mode not in MODES:
+            raise ValueError(f"eval_mode must be one of {'|'.join(MODES)}, got {self.eval_mode!r}")
+        if not (np.isfinite(self.horizon) and self.horizon > 0):
+            raise ValueError(f"horizon must be > 0, got {self.horizon}")
+        if not (np.isfinite(self.verify_horizon) and self.verify_horizon >= 0):
+            raise ValueError(f"verify_horizon must be >= 0 (0 = off), got {self.verify_horizon}")
+        if not (np.isfinite(self.verify_disturb) and self.verify_disturb >= 0):
+            raise ValueError(f"verify_disturb must be >= 0, got {self.verify_disturb}")
+        if not (np.isfinite(self.verify_margin) and self.verify_margin > 0):
+            raise ValueError(f"verify_margin must be > 0, got {self.verify_margin}")
+        if self.verify_timestep is not None and not (np.isfinite(self.verify_timestep) and self.verify_timestep > 0):
+            raise ValueError(f"verify_timestep must be > 0, got {self.verify_timestep}")
+        if not (np.isfinite(self.release_distance) and self.release_distance > 0):
+            raise ValueError(f"release_distance must be > 0, got {self.release_distance}")
+        if not self.release_frames >= 1:
+            raise ValueError(f"release_frames must be >= 1, got {self.release_frames}")
+        if not self.threads >= 0:
+            raise ValueError(f"threads must be >= 0 (0 = one per CPU, at most 4), got {self.threads}")
+        if self.grip_offset is not None and not np.isfinite(self.grip_offset):
+            raise ValueError(f"grip_offset must be finite, got {self.grip_offset}")
+        if self.grip_offset is None:
+            self.grip_offset = 0.004
+        self.weights.grip_offset = self.grip_offset
+
+
+@dataclass
+class Target:
+    """One skeleton made ready for the optimiser (``Retargeter.prepare``)."""
+
+    x_prime: np.ndarray  # (21, 3) rescaled skeleton (eq. 7), world frame
+    center: np.ndarray  # where the swarm is centred: the IK actions (method pso: the previous solution)
+    scale: float  # eq. 7's scale factor
+    ik_error: float  # weighted RMS keypoint error of the IK solution (m); nan when IK did not run
+    ik_actions: np.ndarray | None  # None when IK did not run (method pso after the first frame)
+
+
+@dataclass
+class StepResult:
+    actions: np.ndarray
+    ik_actions: np.ndarray | None
+    scale: float
+    ik_error: float
+    fitness: float = float("nan")
+    fitness_ik: float = float("nan")
+    iterations: int = 0
+    evaluations: int = 0
+    gated: bool = False
+    signed: np.ndarray | None = None  # (6,) signed contact distances at ``actions`` (None without a PSO)
+    checked: int = 0  # candidates the physics check simulated (0: no check)
+    check_steps: int = 0  # the check's rollout length (steps)
+
+
+class Retargeter:
+    """The one retargeting path, used by the replay CLI and the live retarget node alike.
+
+    Per valid skeleton: ``prepare`` (IK, or for method pso only eq. 7's rescale), then ``refine`` against the
+    simulator's state (Algorithm 1: Hybrid PSO with fitness E of eq. 3, updates eq. 1-2); ``step`` is both.
+    State kept between frames, the warm start: the IK solver's previous solution, the PSO's previous best
+    and random generator, and the last returned actions.
+    """
+
+    def __init__(self, hand: HandModel, cfg: RetargetConfig | None = None):
+        self.hand = hand
+        self.cfg = cfg or RetargetConfig()
+        self.ik = IKSolver(hand, self.cfg.ik)
+        self.pso = None
+        threads = rollout_threads(self.cfg.threads)
+        if self.cfg.method != "ik":
+            ev = make_evaluator(self.cfg.eval_mode, hand, self.cfg.horizon, threads, self.cfg.carry_held)
+            self.pso = HybridPSO(hand, ev, self.cfg.weights, self.cfg.pso)
+        self.verifier = None
+        if self.pso is not None and self.cfg.verify_horizon > 0:
+            self.verifier = PhysicsEvaluator(hand, self.cfg.verify_horizon, threads, self.cfg.verify_timestep)
+            self._reach = KinematicEvaluator(hand)  # where the hand and the candidates are: does the check matter
+        self.check_cost = CostModel()  # s per candidate-step of the physics check, measured
+        self._predictor: PhysicsEvaluator | None = None  # built on the first ``predict``
+        self.last: np.ndarray | None = None
+        self.latch = GraspLatch(self.cfg.release_distance, self.cfg.release_frames)
+        self._groups = ContactGroups(hand) if self.cfg.hold else None
+        self._contact_data = mujoco.MjData(hand.model) if self.cfg.hold else None
+        self.holding = False
+
+    def _touching(self, state: np.ndarray) -> np.ndarray:
+        """(6,) palm, thumb..little touching the object in the sim ``state``."""
+        m, d = self.hand.model, self._contact_data
+        mujoco.mj_setState(m, d, np.asarray(state, float), FULL_STATE)
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_collision(m, d)
+        return self._groups.in_contact(d)
+
+    def reset(self) -> None:
+        """Forget the warm start (a new episode)."""
+        self.ik.reset()
+        self.last = None
+        self.latch.reset()
+        if self.pso is not None:
+            self.pso.previous = None
+
+    def prepare(self, x_world: np.ndarray) -> Target:
+        """IK of one valid skeleton (21, 3), world frame; method pso: eq. 7's rescale around the previous
+        solution (IK only for the first frame).  Raises ValueError on a degenerate skeleton."""
+        if self.cfg.method == "pso":
+            s = sk.scale_factor(x_world, self.hand.bone_lengths, self.hand.bone_mask)
+            center = self.last if self.last is not None else self.ik.solve(x_world).actions
+            return Target(sk.rescale(x_world, s), center, s, float("nan"), None)
+        ik = self.ik.solve(x_world)
+        return Target(ik.x_prime, ik.actions, ik.scale, ik.error, ik.actions)
+
+    def refine(
+        self,
+        target: Target,
+        state: np.ndarray | None,
+        task_only: bool = False,
+        deadline: Deadline | None = None,
+    ) -> StepResult:
+        """Hybrid PSO (Algorithm 1) or PSO around ``target.center`` against the sim's full ``state``.
+
+        Method ik, or no state to evaluate against: the centre itself.  ``task_only`` (no hand seen): E_task
+        only (ω_pose = 0 in eq. 3) around the last returned actions, global (base) DoFs held.
+        ``deadline`` (live): the anytime form.  Time for the physics check is kept first, at its measured cost;
+        the swarm iterates in what is left; the check is then cut to what still fits (``_fit_check``).  The
+        deadline records what was cut.  None: the full work (replay).
+        """
+        center = self.last if task_only and self.last is not None else target.center
+        res = StepResult(center, target.ik_actions, target.scale, target.ik_error)
+        if self.pso is not None and state is not None:
+            weights = half = None
+            if task_only:
+                weights = replace(self.pso.w, w_pose=0.0)
+                half = np.where(self.hand.is_base, 0.0, self.pso.half)
+            hold = False
+            if self.cfg.hold and not task_only:
+                self.pso.evaluator.set_state(state)
+                ik_sd = self.pso.objective(target.x_prime).evaluate(self.hand.clip(target.center)[None]).aux[0]
+                hold = self.latch.update(self._touching(state), ik_sd, self.hand.task_mask[1:])
+            self.holding = hold
+            check = self.verifier is not None and not task_only
+            pso_deadline, near = None, False
+            if deadline is not None:
+                reserve = 0.0
+                if check and self.check_cost.value is not None:
+                    near = self._near(state, self._candidates(target)[0])
+                    if near:
+                        reserve = CHECK_RESERVE * self.check_cost.value * self.verifier.nstep * 4
+                pso_deadline = deadline.at - reserve
+            r = self.pso.refine(target.x_prime, center, state, weights, half, hold, pso_deadline)
+            if r.cut and deadline is not None:
+                deadline.note("iterations")
+            res.actions, res.fitness, res.fitness_ik, res.signed = r.actions, r.fitness, r.fitness_ik, r.signed
+            res.iterations, res.evaluations, res.gated = r.iterations, r.evaluations, r.gated
+            if check:
+                self._verify(res, target, state, weights, deadline, near)
+        self.last = res.actions.copy()
+        return res
+
+    def _candidates(self, target: Target, optimum: np.ndarray | None = None) -> tuple[np.ndarray, list[str]]:
+        """The physics check's candidates, each distinct one once, in this order: the IK actions, this frame's
+        optimum, the previous answer, and the previous answer's fingers on the IK's global DoFs (a grip that
+        follows the operator's arm: without it a frozen previous answer can win every frame of a lift)."""
+        h = self.hand
+        ik = h.clip(target.center)
+        cands, names = [ik], ["ik"]
+        if optimum is not None:
+            cands, names = [ik, optimum], ["ik", "optimum"]
+        if self.last is not None:
+            cands += [self.last, np.where(h.is_base, ik, self.last)]
+            names += ["previous", "grip"]
+        c = np.stack(cands)
+        keep = np.sort(np.unique(c, axis=0, return_index=True)[1])
+        return c[keep], [names[i] for i in keep]
+
+    def _near(self, state: np.ndarray, c: np.ndarray) -> bool:
+        """Whether the check matters: the hand now, or a candidate, within ``verify_margin`` of the object."""
+        self._reach.set_state(state)
+        return min(self._reach.state_distances().min(), self._reach.evaluate(c)[1].min()) < self.cfg.verify_margin
+
+    def _fit_check(
+        self, c: np.ndarray, names: list[str], deadline: Deadline
+    ) -> tuple[np.ndarray, list[str], int] | None:
+        """The candidates and rollout length the time left affords, at the check's measured cost: the full check;
+        else a shorter horizon (down to ``MIN_HORIZON_FRACTION``); else, at that horizon, the candidates in the
+        order optimum, arm-following grip, IK, previous; None when fewer than two fit (no check)."""
+        k = self.verifier.nstep
+        units = self.check_cost.affordable(deadline.left())
+        if units >= len(c) * k:
+            return c, names, k
+        deadline.note("horizon")
+        kmin = max(1, math.ceil(k * MIN_HORIZON_FRACTION))
+        if units >= len(c) * kmin:
+            return c, names, int(units // len(c))
+        m = int(units // kmin)
+        if m < 2:
+            deadline.note("check")
+            return None
+        deadline.note("candidates")
+        keep = sorted([names.index(n) for n in CHECK_PRIORITY if n in names][:m])
+        return c[keep], [names[i] for i in keep], kmin
+
+    def verify_scores(
+        self,
+        target: Target,
+        state: np.ndarray,
+        candidates: np.ndarray,
+        weights: EnergyWeights | None = None,
+        nstep: int | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """What the physics check ranks candidates (N, n_act) by: E (eq. 3) after ``verify_horizon`` s of
+        simulation from ``state`` (``nstep`` steps: a cut horizon), plus ``verify_disturb`` times the escape term of
+        how far the object got away from the palm in the rollout; and the signed distances (N, 6) after it."""
+        self.verifier.set_state(state)
+        w = weights or self.pso.w
+        ev = Objective(self.hand, _Steps(self.verifier, nstep), target.x_prime, w, self.pso.previous)
+        ev = ev.evaluate(candidates)
+        score = ev.fitness
+        if self.cfg.verify_disturb > 0:
+            moved = self.verifier.object_disturbance(len(candidates))
+            score = score + self.cfg.verify_disturb * disturbance_energy(moved, w)
+        return score, ev.aux
+
+    def _verify(
+        self, res: StepResult, target: Target, state: np.ndarray, weights, deadline=None, near: bool = False
+    ) -> None:
+        """The candidate (``_candidates``) that scores lowest after a physics rollout; the swarm's optimum
+        unchecked while the hand is beyond ``verify_margin`` of the object.  With a ``deadline``, what fits.
+        ``near``: already known near (``refine`` tested the candidates without the optimum)."""
+        c, names = self._candidates(target, res.actions)
+        if not near and not self._near(state, c):
+            return
+        k = None
+        if deadline is not None:
+            fit = self._fit_check(c, names, deadline)
+            if fit is None:
+                return
+            c, names, k = fit
+        t0 = time.perf_counter()
+        score, signed = self.verify_scores(target, state, c, weights, k)
+        steps = self.verifier.nstep if k is None else k
+        self.check_cost.update(time.perf_counter() - t0, len(c) * steps)
+        i = int(np.argmin(score))
+        res.actions, res.signed = c[i].copy(), signed[i]
+        res.evaluations += len(c)
+        res.checked, res.check_steps = len(c), steps
+        self.pso.previous = res.actions.copy()
+
+    def predict(self, state: np.ndarray, actions: np.ndarray | None, seconds: float) -> np.ndarray:
+        """The sim's full ``state`` rolled ``seconds`` forward (at most ``MAX_LOOKAHEAD_S``) holding ``actions``
+        (the command the sim is following; None: its current ctrl): what a live answer computed now will meet,
+        its state being that much older than the moment the answer lands (delay compensation, not in the paper)."""
+        if self._predictor is None:
+            self._predictor = PhysicsEvaluator(self.hand, MAX_LOOKAHEAD_S, 1, self.cfg.verify_timestep)
+        p = self._predictor
+        k = int(round(min(seconds, MAX_LOOKAHEAD_S) / p.model.opt.timestep))
+        if k < 1:
+            return state
+        p.set_state(state)
+        a = p.data.ctrl[self.hand.act_ids] if actions is None else actions
+        return p.raw_rollout(self.hand.clip(np.asarray(a, float))[None], k)[0]
+
+    def step(self, x_world: np.ndarray, state: np.ndarray | None) -> StepResult:
+        """Retarget one valid skeleton (21, 3), world frame; ``state`` is the sim's full state now."""
+        return self.refine(self.prepare(x_world), state)
+
+    def rebuild(self, cfg: RetargetConfig) -> Retargeter:
+        """A retargeter for a new configuration that keeps this one's warm start (IK solver state, PSO
+        previous best, last actions); this one is closed."""
+        new = Retargeter(self.hand, cfg)
+        if cfg.ik == self.cfg.ik:
+            new.ik = self.ik
+        new.last = self.last
+        new.check_cost = self.check_cost
+        if new.pso is not None and self.pso is not None:
+            new.pso.previous = self.pso.previous
+        self.close()
+        return new
+
+    def close(self) -> None:
+        """Release the evaluator's resources (physics mode: the rollout thread pool)."""
+        for ev in (self.pso.evaluator if self.pso is not None else None, self.verifier, self._predictor):
+            close = getattr(ev, "close", None)
+            if close is not None:
+                close()
+
+
+class _Steps:
+    """An evaluator whose rollouts run ``nstep`` steps (None: its horizon's): a cut physics check."""
+
+    def __init__(self, ev: PhysicsEvaluator, nstep: int | None):
+        self.ev, self.nstep = ev, nstep
+
+    def evaluate(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self.ev.evaluate(actions, self.nstep)

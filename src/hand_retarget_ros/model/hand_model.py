@@ -1,0 +1,487 @@
+"""Config-driven hand: a hand-mapping YAML names the MJCF, keypoint sites, actuator order, E_task
+points and neutral pose, so another MJCF hand needs a YAML only (dex-retargeting style)."""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.util
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from hand_retarget_ros.config import PACKAGE_DIR, ConfigError, build, read_yaml
+from hand_retarget_ros.model import skeleton as sk
+from hand_retarget_ros.model.energies import default_joint_weights
+from hand_retarget_ros.model.scene import SceneConfig, add_scene
+
+POINT_SITE_RADIUS = 0.004  # m, the keypoint / palm / tip sites the loader adds
+BASE_JOINTS = ("base_x", "base_y", "base_z", "base_rz", "base_ry", "base_rx")  # slides, then hinges z-y-x
+
+
+def resolve_pkg_path(uri: str) -> Path:
+    """``pkg://PACKAGE/rel/path`` -> the file inside the installed Python package PACKAGE
+    (e.g. ``pkg://gymnasium_robotics/envs/assets/hand/reach.xml``), found via importlib."""
+    rest = uri[len("pkg://") :]
+    pkg, _, rel = rest.partition("/")
+    spec = importlib.util.find_spec(pkg)
+    if spec is None:
+        raise FileNotFoundError(f"{uri}: Python package {pkg!r} is not installed")
+    roots = list(spec.submodule_search_locations or []) or [str(Path(spec.origin).parent)]
+    for root in roots:
+        cand = Path(root) / rel
+        if cand.is_file():
+            return cand
+    raise FileNotFoundError(f"{uri}: no file {rel!r} in package {pkg!r} ({roots})")
+
+
+@dataclass
+class HandMapping:
+    """Contents of a hand-mapping YAML (config/hands/*.yaml)."""
+
+    name: str
+    mjcf: Path  # MJCF or URDF; relative to the YAML, or pkg://python_package/path/in/package.xml
+    keypoints: list  # 21 entries (MANO order): site name, {body, pos}, or None
+    palm_point: str | dict | None
+    tip_points: list  # 5 entries thumb..pinky: site name, {body, pos}, or None
+    actuators: list[str] | None = None  # action order; default: model order
+    add_base: bool = False  # add 3 slides + 3 hinges (z-y-x) above the root body
+    base_pos: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    base_quat: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.0, 0.0])
+    root_body: str | None = None  # body to put under the added base (default: first child of world)
+    reset_root_pose: bool = False  # with add_base: zero the root body's own pose (base_pos/quat place it)
+    strip_world: bool = False  # drop the file's other world content (floor, lights, target markers)
+    gravcomp: bool = False  # gravity-compensate the hand's bodies (a floating hand held by its base)
+    # MjSpec compiler / option overrides, any attribute MuJoCo has: e.g. {autolimits: false, fusestatic: false},
+    # {timestep: 0.002, integrator: implicitfast}; enum values by name (integrator, cone, jacobian, solver)
+    compiler: dict | None = None
+    option: dict | None = None
+    # the file's own joints that move the whole hand (e.g. Adroit's ARTx..ARRz); add_base implies BASE_JOINTS
+    base_joints: list[str] | None = None
+    joint_ranges: dict[str, list[float]] = field(default_factory=dict)  # joint -> [lower, upper] replacing the file's
+    # {kp, kv[, base_kp: [slide, hinge], base_kv: [slide, hinge], base_hz]}: position actuators for unactuated
+    # joints. The base's gains default to critical damping at base_hz (default 2 Hz) for the mass each base
+    # joint moves, capped so that the timestep resolves it (see base_gains)
+    add_actuators: dict | None = None
+    replace_actuators: bool = False  # with add_actuators: delete the file's actuators, one per joint instead
+    neutral: dict[str, float] = field(default_factory=dict)
+    ik_regularize: dict[str, float] = field(default_factory=dict)  # joint -> pull towards neutral
+    pso_box: dict[str, float] = field(default_factory=dict)  # actuator -> absolute PSO box half-width
+    joint_weights: list[float] | None = None
+    # the synthetic operator's grasp pre-shape (actuator -> target), start and prior of its grasp search;
+    # default: derived from the kinematic tree (synthetic_operator.GraspPlanner)
+    grasp_preshape: dict[str, float] = field(default_factory=dict)
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> "HandMapping":
+        """Strictly (``config.build``): unknown, missing or mistyped keys raise ConfigError naming the file."""
+        path, d = read_yaml(path)
+        raw = d.get("mjcf")
+        if not isinstance(raw, str):
+            raise ConfigError(
+                "missing required key" if raw is None else f"expected a string, got {raw!r}", path, "mjcf"
+            )
+        try:
+            mjcf = resolve_pkg_path(raw) if raw.startswith("pkg://") else Path(raw).expanduser()
+        except FileNotFoundError as e:
+            raise ConfigError(str(e), path, "mjcf") from None
+        if not mjcf.is_absolute():
+            cand = [path.parent / mjcf, PACKAGE_DIR / "models" / mjcf.name]
+            mjcf = next((c for c in cand if c.is_file()), cand[0])
+        mapping = build(cls, {**d, "mjcf": mjcf.resolve()}, path)
+        if len(mapping.keypoints) != sk.N_JOINTS:
+            raise ConfigError(
+                f"must list {sk.N_JOINTS} entries in MANO order, got {len(mapping.keypoints)}", path, "keypoints"
+            )
+        if len(mapping.tip_points) != 5:
+            raise ConfigError(f"must list 5 entries (thumb..pinky), got {len(mapping.tip_points)}", path, "tip_points")
+        probe = mujoco.MjSpec()
+        for group in ("compiler", "option"):
+            for k, v in (getattr(mapping, group) or {}).items():
+                spec_setting(getattr(probe, group), group, k, v, path)
+        return mapping
+
+
+# option attributes MuJoCo stores as enums: a YAML may name the value (integrator: implicitfast)
+ENUM_SETTINGS = {
+    "integrator": (mujoco.mjtIntegrator, "mjINT_"),
+    "cone": (mujoco.mjtCone, "mjCONE_"),
+    "jacobian": (mujoco.mjtJacobian, "mjJAC_"),
+    "solver": (mujoco.mjtSolver, "mjSOL_"),
+}
+
+
+def spec_setting(target, group: str, key: str, value, path: Path | None = None) -> None:
+    """Set ``target.key = value`` on an MjSpec's ``compiler`` or ``option`` (``group``): an unknown name or a
+    value MuJoCo refuses -> ConfigError naming ``group.key`` (and listing the valid names)."""
+    valid = sorted(a for a in dir(target) if not a.startswith("_"))
+    if key not in valid:
+        raise ConfigError(f"unknown {group} option; valid names: {', '.join(valid)}", path, f"{group}.{key}")
+    if key in ENUM_SETTINGS and isinstance(value, str):
+        enum, prefix = ENUM_SETTINGS[key]
+        names = [n[len(prefix) :].lower() for n in enum.__members__]
+        if value.lower() not in names:
+            raise ConfigError(f"expected one of {', '.join(names)}, got {value!r}", path, f"{group}.{key}")
+        value = int(getattr(enum, prefix + value.upper()))
+    try:
+        setattr(target, key, value)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"MuJoCo refuses {value!r}: {e}", path, f"{group}.{key}") from None
+
+
+@contextlib.contextmanager
+def _quiet_empty_prefix():
+    """Swallow MuJoCo's "Attaching a spec with an empty prefix ..." warning (printed to stdout by the
+    default handler) that add_base's re-attach triggers on attach and compile; others pass through."""
+    prev = mujoco.get_mju_user_warning()
+
+    def handler(msg: str) -> None:
+        if "empty prefix" in msg:
+            return
+        if prev is not None:
+            prev(msg)
+        else:
+            warnings.warn(f"MuJoCo: {msg}", RuntimeWarning, stacklevel=2)
+
+    mujoco.set_mju_user_warning(handler)
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="Attaching a spec with an empty prefix")
+            yield
+    finally:
+        mujoco.set_mju_user_warning(prev)
+
+
+def _add_point_site(spec: mujoco.MjSpec, entry, name: str) -> str | None:
+    if entry is None:
+        return None
+    if isinstance(entry, str):
+        return entry
+    body = spec.body(entry["body"])
+    if body is None:
+        raise ValueError(f"hand mapping names body {entry['body']!r} which the MJCF lacks")
+    site = body.add_site(name=name, pos=entry.get("pos", [0, 0, 0]))
+    # explicit, whatever defaults the body's childclass (or the file's main class) sets for sites
+    site.type = mujoco.mjtGeom.mjGEOM_SPHERE
+    site.size = [POINT_SITE_RADIUS, 0, 0]
+    site.group = 4
+    site.rgba = [1.0, 0.3, 0.1, 0.5]
+    site.material = ""
+    site.quat = [1.0, 0.0, 0.0, 0.0]
+    return name
+
+
+class HandModel:
+    """A compiled hand (+ optional scene) with the index maps the retargeting core needs."""
+
+    def __init__(self, mapping: HandMapping | str | Path, scene: SceneConfig | None = None):
+        self.mapping = mapping if isinstance(mapping, HandMapping) else HandMapping.from_yaml(mapping)
+        self.scene = scene
+        spec = self._build_spec()
+        self.spec = spec
+        with _quiet_empty_prefix():
+            self.model = spec.compile()
+        self._index()
+        self._base_gains()
+
+    # --- construction -------------------------------------------------------------------------
+    def _build_spec(self) -> mujoco.MjSpec:
+        mp = self.mapping
+        if not Path(mp.mjcf).is_file():
+            raise FileNotFoundError(f"hand mapping {mp.name}: model file {mp.mjcf} not found")
+        spec = mujoco.MjSpec.from_file(str(mp.mjcf))  # .xml (MJCF) or .urdf
+        for group in ("compiler", "option"):
+            for k, v in (getattr(mp, group) or {}).items():
+                spec_setting(getattr(spec, group), group, k, v, f"hand mapping {mp.name}")
+        root_name = mp.root_body or spec.worldbody.first_body().name
+        self.base_joint_names = (list(BASE_JOINTS) if mp.add_base else []) + list(mp.base_joints or [])
+        self.auto_gain_actuators: list[str] = []
+        if mp.strip_world:
+            self._strip_world(spec, root_name)
+        for jn, rng in mp.joint_ranges.items():
+            j = spec.joint(jn)
+            if j is None or len(rng) != 2 or not rng[0] < rng[1]:
+                raise ConfigError(
+                    f"needs a joint of the model and [lower < upper], got {rng!r}", None, f"joint_ranges.{jn}"
+                )
+            j.range = [float(v) for v in rng]
+            j.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+        if mp.add_base:
+            self._add_base(spec, root_name)
+        if mp.replace_actuators:
+            if mp.add_actuators is None:
+                raise ValueError(f"hand mapping {mp.name}: replace_actuators needs add_actuators")
+            gone = {a.name for a in spec.actuators}
+            for a in list(spec.actuators):
+                spec.delete(a)
+            for sen in list(spec.sensors):  # e.g. actuatorfrc sensors of the deleted actuators
+                if sen.objtype == mujoco.mjtObj.mjOBJ_ACTUATOR and sen.objname in gone:
+                    spec.delete(sen)
+        self.kp_site_names = [_add_point_site(spec, e, f"hr_kp_{i}") for i, e in enumerate(mp.keypoints)]
+        self.palm_site_name = _add_point_site(spec, mp.palm_point, "hr_palm")
+        self.tip_site_names = [_add_point_site(spec, e, f"hr_tip_{i}") for i, e in enumerate(mp.tip_points)]
+        if mp.add_actuators is not None:
+            kp = float(mp.add_actuators.get("kp", 5.0))
+            kv = float(mp.add_actuators.get("kv", 0.1 * kp))
+            auto = "base_kp" not in mp.add_actuators  # base gains from the model's mass (base_gains)
+            base_kp = [float(v) for v in mp.add_actuators.get("base_kp", [1.0, 1.0])]
+            base_kv = [float(v) for v in mp.add_actuators.get("base_kv", [0.0, 0.0])]
+            actuated = {a.target for a in spec.actuators}
+            for j in spec.joints:
+                if j.type in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE) and j.name not in actuated:
+                    if j.name in self.base_joint_names:
+                        k = int(j.type == mujoco.mjtJoint.mjJNT_HINGE)
+                        jkp, jkv = base_kp[k], base_kv[k]
+                        if auto:
+                            self.auto_gain_actuators.append(j.name)
+                    else:
+                        jkp, jkv = kp, kv
+                    a = spec.add_actuator(name=j.name, target=j.name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+                    a.set_to_position(kp=jkp, kv=jkv)
+                    if j.range[1] > j.range[0]:
+                        a.ctrlrange = j.range
+                        a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        if mp.gravcomp:
+            root = spec.body("hr_base") if mp.add_base else spec.body(root_name)
+            for b in [root] + list(root.find_all(mujoco.mjtObj.mjOBJ_BODY)):
+                b.gravcomp = 1.0
+        if self.scene is not None:
+            add_scene(spec, self.scene)
+        return spec
+
+    @staticmethod
+    def _strip_world(spec: mujoco.MjSpec, root_name: str) -> None:
+        """Remove everything under <worldbody> but the hand's root subtree (cameras and lights stay)."""
+        wb = spec.worldbody
+        for b in list(wb.bodies):
+            if b.name != root_name:
+                spec.delete(b)
+        for e in list(wb.geoms) + list(wb.sites):
+            spec.delete(e)
+
+    def _add_base(self, spec: mujoco.MjSpec, root_name: str) -> None:
+        """Put the root body under 3 slides + 3 hinges (z-y-x, world-aligned at base_pos).
+
+        MjSpec cannot re-parent a body inside one spec (attach_body refuses a body of the same spec),
+        so the root subtree is deleted and re-attached from a deep copy of the spec; the copy's assets
+        are dropped first so that the subtree binds to the (identical) ones still in ``spec``.
+        Actuators, tendons, sensors, contact pairs, excludes and equalities that reference the subtree
+        travel with it."""
+        mp = self.mapping
+        if spec.body(root_name) is None:
+            raise ValueError(f"hand mapping {mp.name}: root body {root_name!r} not in the model")
+        if spec.body(root_name).parent.name != "world":
+            raise ValueError(f"hand mapping {mp.name}: root body {root_name!r} must be a child of the world")
+        src = spec.copy()
+        for assets in (src.meshes, src.materials, src.textures, src.hfields, src.skins):
+            for a in list(assets):
+                src.delete(a)
+        spec.delete(spec.body(root_name))  # cascades to actuators, tendons, sensors ... of the subtree
+        for k in list(spec.keys):  # keyframes no longer match nq
+            spec.delete(k)
+        root = src.body(root_name)
+        for j in list(root.joints):  # a floating hand's free joint: the added base replaces it
+            if j.type == mujoco.mjtJoint.mjJNT_FREE:
+                src.delete(j)
+        if mp.reset_root_pose:
+            root.pos = [0.0, 0.0, 0.0]
+            root.alt.type = mujoco.mjtOrientation.mjORIENTATION_QUAT
+            root.quat = [1.0, 0.0, 0.0, 0.0]
+        base = spec.worldbody.add_body(name="hr_base", pos=mp.base_pos)
+        chain = base
+        for jn, (jt, axis, rng) in zip(
+            BASE_JOINTS,
+            [
+                ("slide", [1, 0, 0], [-0.3, 0.3]),
+                ("slide", [0, 1, 0], [-0.3, 0.3]),
+                ("slide", [0, 0, 1], [-0.3, 0.3]),
+                ("hinge", [0, 0, 1], [-np.pi, np.pi]),
+                ("hinge", [0, 1, 0], [-1.5, 1.5]),
+                ("hinge", [1, 0, 0], [-np.pi, np.pi]),
+            ],
+        ):
+            if jn != "base_x":
+                chain = chain.add_body(name=f"hr_{jn}")
+            chain.mass, chain.inertia = 0.05, [1e-5, 1e-5, 1e-5]
+            chain.explicitinertial = True
+            chain.add_joint(
+                name=jn,
+                type=getattr(mujoco.mjtJoint, f"mjJNT_{jt.upper()}"),
+                axis=axis,
+                range=rng,
+                damping=5.0 if jt == "slide" else 1.0,
+                limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+            )
+        frame = chain.add_frame(quat=mp.base_quat)
+        with _quiet_empty_prefix():  # names are kept on purpose
+            frame.attach_body(root, "", "")
+
+    def _index(self) -> None:
+        m = self.model
+        mp = self.mapping
+        names = mp.actuators or [m.actuator(i).name for i in range(m.nu)]
+        self.actuator_names: list[str] = list(names)
+        ids = []
+        for n in names:
+            i = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n)
+            if i < 0:
+                raise ValueError(f"hand mapping {mp.name}: actuator {n!r} not in the model")
+            if m.actuator_trntype[i] != mujoco.mjtTrn.mjTRN_JOINT:
+                raise ValueError(f"actuator {n!r} must drive a joint directly (position target = joint angle)")
+            ids.append(i)
+        self.act_ids = np.array(ids)
+        self.n_act = len(ids)
+        jnt = m.actuator_trnid[self.act_ids, 0]
+        self.act_joint_ids = jnt
+        self.act_qposadr = m.jnt_qposadr[jnt]
+        self.act_dofadr = m.jnt_dofadr[jnt]
+        lo = m.actuator_ctrlrange[self.act_ids, 0].copy()
+        hi = m.actuator_ctrlrange[self.act_ids, 1].copy()
+        lim = m.actuator_ctrllimited[self.act_ids].astype(bool)
+        jlo, jhi = m.jnt_range[jnt, 0], m.jnt_range[jnt, 1]
+        jl = m.jnt_limited[jnt].astype(bool)
+        lo = np.where(lim, lo, np.where(jl, jlo, -np.pi))
+        hi = np.where(lim, hi, np.where(jl, jhi, np.pi))
+        self.lower, self.upper = lo, hi
+        base = set(BASE_JOINTS) | set(self.base_joint_names)
+        for n in self.base_joint_names:
+            if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) < 0:
+                raise ValueError(f"hand mapping {mp.name}: base joint {n!r} not in the model")
+        self.is_base = np.array([m.joint(j).name in base for j in jnt])
+        self.base_idx = {m.joint(j).name: k for k, j in enumerate(jnt) if m.joint(j).name in base}
+
+        def sid(name):
+            if name is None:
+                return -1
+            i = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, name)
+            if i < 0:
+                raise ValueError(f"hand mapping {mp.name}: site {name!r} not in the model")
+            return i
+
+        self.kp_site_ids = np.array([sid(n) for n in self.kp_site_names])
+        self.kp_mask = self.kp_site_ids >= 0
+        if not self.kp_mask[0]:
+            raise ValueError(f"hand mapping {mp.name}: the wrist keypoint (index 0) is required")
+        self.kp_site_ids_filled = np.where(self.kp_mask, self.kp_site_ids, self.kp_site_ids[0])
+        self.task_site_ids = np.array([sid(self.palm_site_name)] + [sid(n) for n in self.tip_site_names])
+        self.task_mask = (self.task_site_ids >= 0).astype(float)
+        self.task_site_ids_filled = np.where(self.task_site_ids >= 0, self.task_site_ids, self.kp_site_ids[0])
+        self.bone_mask = self.kp_mask[sk.BONE_CHILD] & self.kp_mask[sk.PARENT[sk.BONE_CHILD]]
+        self.angle_mask = self.kp_mask[sk.ANGLE_TRIPLETS].all(axis=1).astype(float)
+        jw = np.asarray(mp.joint_weights, float) if mp.joint_weights else None
+        self.joint_weights = (jw if jw is not None else default_joint_weights()) * self.kp_mask
+        self.neutral_actions = self._neutral()
+        # the model's bone lengths are constant for rigid links: read them once at the neutral pose
+        d = mujoco.MjData(m)
+        self.set_actions_qpos(d.qpos, self.neutral_actions)
+        mujoco.mj_kinematics(m, d)
+        self.bone_lengths = sk.bone_lengths(self.keypoints(d))
+        self.bone_lengths[~self.bone_mask] = 0.0
+        # scene indices
+        self.object_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "object")
+        if self.object_body >= 0:
+            self.object_qposadr = m.jnt_qposadr[m.body_jntadr[self.object_body]]
+            g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "object_geom")
+            self.object_geom = g
+            self.object_shape = self.scene.object.shape
+            self.object_size = np.array(self.scene.object.size)
+
+    def base_masses(self) -> dict[str, float]:
+        """Base actuator -> the mass (slide, kg) or inertia (hinge, kg m^2) its joint moves at the neutral pose:
+        the joint's diagonal entry of the joint-space inertia matrix (armature included)."""
+        m = self.model
+        d = mujoco.MjData(m)
+        self.set_actions_qpos(d.qpos, self.neutral_actions)
+        mujoco.mj_forward(m, d)
+        full = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, full)
+        return {
+            self.actuator_names[k]: float(full[self.act_dofadr[k], self.act_dofadr[k]])
+            for k in np.flatnonzero(self.is_base)
+        }
+
+    def _base_gains(self) -> None:
+        """Gains of the base's position actuators: automatic ones (add_actuators without base_kp) become
+        kp = M w^2, kv = 2 M w (critically damped at w = 2 pi base_hz for the mass M the joint moves, w capped
+        at 0.2 / timestep so that the integrator resolves it); given ones are checked (kp dt^2 / M <= 1)."""
+        m, mp = self.model, self.mapping
+        if not self.is_base.any():
+            return
+        dt = float(m.opt.timestep)
+        masses = self.base_masses()
+        hz = float((mp.add_actuators or {}).get("base_hz", 2.0))
+        w = min(2 * np.pi * hz, 0.2 / dt)
+        euler = m.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
+        for k in np.flatnonzero(self.is_base):
+            name, a = self.actuator_names[k], self.act_ids[k]
+            mass = masses[name]
+            if name in self.auto_gain_actuators:
+                kp, kv = mass * w * w, 2.0 * mass * w
+                m.actuator_gainprm[a, 0] = kp
+                m.actuator_biasprm[a, 1:3] = [-kp, -kv]
+                act = self.spec.actuator(name)  # the spec too, should anyone compile it again
+                act.set_to_position(kp=kp, kv=kv)
+                continue
+            kp, kv = float(m.actuator_gainprm[a, 0]), -float(m.actuator_biasprm[a, 2])
+            if kp * dt * dt / mass > 1.0 or (euler and kv * dt / mass > 2.0):  # w dt > 1; explicit damping
+                raise ConfigError(
+                    f"hand mapping {mp.name}: base actuator {name!r} (kp {kp:g}, kv {kv:g}) is unstable at timestep "
+                    f"{dt:g} s for the {mass:.3g} it moves (need kp dt^2/M <= 1 and, with the Euler integrator, "
+                    f"kv dt/M <= 2); lower add_actuators.base_kp/base_kv, drop them for automatic gains, "
+                    "or set option.timestep",
+                    None,
+                    "add_actuators.base_kp",
+                )
+
+    def _neutral(self) -> np.ndarray:
+        a = np.clip(np.zeros(self.n_act), self.lower, self.upper)
+        for n, v in self.mapping.neutral.items():
+            if n not in self.actuator_names:
+                raise ValueError(f"neutral pose names unknown actuator {n!r}")
+            a[self.actuator_names.index(n)] = v
+        return a
+
+    # --- accessors ----------------------------------------------------------------------------
+    def set_actions_qpos(self, qpos: np.ndarray, actions: np.ndarray) -> None:
+        """Write actions (joint targets) into qpos (..., nq) in place: the kinematic reading of an action."""
+        qpos[..., self.act_qposadr] = actions
+
+    def clip(self, actions: np.ndarray) -> np.ndarray:
+        return np.clip(actions, self.lower, self.upper)
+
+    def keypoints(self, data: mujoco.MjData) -> np.ndarray:
+        """The model's 21 keypoints (observation y), world frame; missing ones repeat the wrist."""
+        return data.site_xpos[self.kp_site_ids_filled].copy()
+
+    def task_points(self, data: mujoco.MjData) -> np.ndarray:
+        """Palm centre + 5 fingertips (6, 3)."""
+        return data.site_xpos[self.task_site_ids_filled].copy()
+
+    def object_pose(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        a = self.object_qposadr
+        return data.qpos[a : a + 3].copy(), data.qpos[a + 3 : a + 7].copy()
+
+    def describe(self) -> dict:
+        m = self.model
+        return {
+            "name": self.mapping.name,
+            "mjcf": str(self.mapping.mjcf),
+            "actuators": [
+                {"name": n, "lower": float(lo), "upper": float(hi)}
+                for n, lo, hi in zip(self.actuator_names, self.lower, self.upper)
+            ],
+            "keypoints": {sk.JOINT_NAMES[i]: n for i, n in enumerate(self.kp_site_names)},
+            "task_points": [self.palm_site_name] + list(self.tip_site_names),
+            "objects": [
+                {
+                    "name": m.body(m.geom_bodyid[g]).name,
+                    "geom": m.geom(g).name,
+                    "type": mujoco.mjtGeom(m.geom_type[g]).name[7:].lower(),
+                    "size": m.geom_size[g].tolist(),
+                }
+                for g in range(m.ngeom)
+                if m.geom_bodyid[g] == self.object_body or m.geom(g).name == "table"
+            ],
+        }

@@ -1,0 +1,11 @@
+"""Pictures and exports: videos, plots, scene markers, frames and URDF (no ROS messages).
+
+- ``episode_video``: ``EpisodeVideo``, offscreen MuJoCo video of a simulated episode.
+- ``bag_video``: ``write_bag_video``, the side-by-side video of a recorded bag.
+- ``plots``: a recorded episode over time as one PNG.
+- ``markers``: the scene's collision geoms as display primitives.
+- ``frames``: the scene's coordinate frames as a TF tree.
+- ``urdf_export``: a compiled hand as URDF.
+"""
+
+__all__ = ["bag_video", "episode_video", "frames", "markers", "plots", "urdf_export"]
