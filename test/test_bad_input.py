@@ -977,6 +977,8 @@ def test_round_two_cli_errors_are_one_line(tmp_path: Path) -> None:
     wrong_type = _scene(t, "stype", "table_height: 0.0", "table_height: abc")
     unknown = _scene(t, "sunknown", "timestep: 0.002", "timestep: 0.002\n  bogus: 1")
     no_model = _hand(t, "hnomodel", "mpl_right.xml", "no_such_model.xml")
+    binary = t / "binary.yaml"
+    binary.write_bytes(bytes(range(128, 256)))  # not UTF-8 text
     cases = [(["policy", "eval", "--checkpoint", str(t / f), "--episodes", "1"], why) for f, why in ckpt.items()]
     cases += [
         (["bag", "info", str(t / "junk.mcap")], "corrupt or truncated bag"),
@@ -987,6 +989,7 @@ def test_round_two_cli_errors_are_one_line(tmp_path: Path) -> None:
         (["info", "--hand", syntax], f"{syntax}: not valid YAML"),
         (["info", "--scene", wrong_type], f"{wrong_type}: scene.table_height: expected a number"),
         (["info", "--scene", unknown], f"{unknown}: scene.bogus: unknown key"),
+        (["info", "--scene", str(binary)], f"{binary}: not a text file"),
         (["info", "--hand", no_model], f"{no_model}: mjcf: model file "),
     ]
     replay = ["replay", str(t / "killed"), "--method", "ik", "--no-progress"]

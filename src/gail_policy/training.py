@@ -22,7 +22,15 @@ import torch
 
 from gail_policy import ENV_ID
 from gail_policy.bc import split_episodes, train_bc, write_bc_curves
-from gail_policy.checkpoint import PolicyMeta, load_policy, read_checkpoint, save_policy, train_state_path, versions
+from gail_policy.checkpoint import (
+    CheckpointError,
+    PolicyMeta,
+    load_policy,
+    read_checkpoint,
+    save_policy,
+    train_state_path,
+    versions,
+)
 from gail_policy.corrective import corrective_transitions
 from gail_policy.curves import plot_png, write_csv
 from gail_policy.demo_data import load_transitions
@@ -128,11 +136,18 @@ def train_policy(a: argparse.Namespace) -> int:
         print(f"train-policy: no {state_path} to resume from; starting afresh", file=sys.stderr)
     bc_summary: dict = {}
     if resumed:
-        st = torch.load(state_path, map_location="cpu", weights_only=True)
-        norm = ObsNorm(np.asarray(st["obs_mean"], np.float32), np.asarray(st["obs_std"], np.float32))
-        bc_net = PolicyNet(obs_dim, act_dim, bc_cfg.hidden)
-        bc_net.load_state_dict(st["bc_policy"])
-        bc_summary = dict(st["bc_summary"])
+        try:
+            st = torch.load(state_path, map_location="cpu", weights_only=True)
+            norm = ObsNorm(np.asarray(st["obs_mean"], np.float32), np.asarray(st["obs_std"], np.float32))
+            bc_net = PolicyNet(obs_dim, act_dim, bc_cfg.hidden)
+            bc_net.load_state_dict(st["bc_policy"])
+            bc_summary = dict(st["bc_summary"])
+        except Exception as e:  # noqa: BLE001 - a corrupt or foreign file: torch's unpickler raises anything
+            first = (str(e).splitlines() or [""])[0]
+            raise CheckpointError(
+                f"training state {state_path}: not a resumable state ({type(e).__name__}: {first}); "
+                "delete it or train without --resume"
+            ) from None
     else:
         st = None
         obs, act, episode = demos.obs, demos.act, demos.episode

@@ -85,6 +85,8 @@ def read_yaml(path_or_rel: str | Path) -> tuple[Path, dict[str, Any]]:
             data = yaml.safe_load(f)
     except yaml.YAMLError as e:
         raise ConfigError(f"not valid YAML: {e}", path) from None
+    except UnicodeDecodeError:
+        raise ConfigError("not a text file (YAML is UTF-8 text)", path) from None
     if data is None:
         return path, {}
     if not isinstance(data, Mapping):
