@@ -59,12 +59,12 @@ class RetargetConfig:
     # physics check of the kinematic optimiser's answer (not in the paper): the IK actions, this frame's
     # optimum, the previous answer and the previous grip on the IK's arm are each simulated for verify_horizon s
     # from the frame's state, and the one with the lowest E (+ the escape term below) after it is returned; 0 = off.
-    # 0.15 s, not the authors' 0.1 s: on 30 operators x 4 noise models x 2 PSO seeds it lifted 229/240 against
-    # 215/240 for 1.5x the check's cost (docs/retargeting.md "Grasps under noise")
+    # 0.15 s, not the authors' 0.1 s: it lifted more often under noise for 1.5x the check's cost (the tallies:
+    # docs/retargeting.md "Grasps under noise")
     verify_horizon: float = 0.15
-    # s, the check's simulation step (None = the scene's): 4 ms ranked as the scene's 2 ms did at 40 % of the cost;
-    # 8 ms lifted as 4 ms did (11/12 operators over 5 noise models, mean lifting ratio 0.66 against 0.67) at half of
-    # it, which is what lets the whole check fit a 60 Hz frame's budget (docs/retargeting.md "per-frame budget")
+    # s, the check's simulation step (None = the scene's): 8 ms lifted as 4 ms and 2 ms did at a fraction of the
+    # cost, which is what lets the whole check fit a 60 Hz frame's budget; 12 ms lifted less (docs/retargeting.md
+    # "per-frame budget")
     verify_timestep: float | None = 0.008
     # weight of the check's object-escape term (energies.disturbance_energy): a candidate whose rollout
     # pushes, rolls or drops the object away from the palm scores worse; 0 = the check ranks by E alone
