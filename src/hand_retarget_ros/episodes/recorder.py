@@ -311,6 +311,12 @@ class EpisodeRecorder:
             self.log(f"recording episode {self.episode if self.episode is not None else '?'} into {path}")
         return path
 
+    def discards(self, ep: Episode | None) -> bool:
+        """Whether closing ``ep`` at a split or shutdown deletes its bag: nothing on the activity topics yet and
+        ``discard_idle_episodes`` on."""
+        counts = ep.writer.counts if ep is not None else {}
+        return self.config.discard_idle_episodes and not any(counts.get(t, 0) for t in self.config.activity_topics)
+
     def stop(self, reason: str = "stop service", discard_idle: bool = False) -> tuple[Path, dict[str, Any]]:
         """Close the open bag with its stop metadata; (bag, metadata). With ``discard_idle`` (automatic
         splits and shutdown) a bag without activity is deleted (``discard_idle_episodes``). Paused by a disk
@@ -362,11 +368,9 @@ class EpisodeRecorder:
             self._fail(e, also=[ep])
             return w.path, {"cut_short": True, "fault": self.fault_text, "success": None, "metrics": m}
         meta["cut_short"] = False
-        counts = w.counts
-        activity = self.config.activity_topics
-        if discard_idle and self.config.discard_idle_episodes and not any(counts.get(t, 0) for t in activity):
+        if discard_idle and self.discards(ep):
             shutil.rmtree(path, ignore_errors=True)
-            self.log(f"discarded {path}: no message on {', '.join(activity)} ({reason})")
+            self.log(f"discarded {path}: no message on {', '.join(self.config.activity_topics)} ({reason})")
             return path, {**meta, "discarded": True}
         self.bags.append(path)
         self.log(

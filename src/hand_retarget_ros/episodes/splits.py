@@ -65,19 +65,12 @@ class SplitLimiter:
         if cur is not None and cur.episode is not None and rec.config.split_on_episode:
             if value == rec.episode and self.pending is not None:  # a repeat of the value a merge deferred
                 return False
-            if value != rec.episode and not self._idle(rec):  # an idle bag is discarded: no directory stays
+            if value != rec.episode and not rec.discards(cur):  # an idle bag is deleted: no directory stays
                 why = "before the previous change settled" if self.pending is not None else self.reason(now)
                 if why is not None:
                     self._merge(rec, value, why, now)
                     return False
         return self._split(rec, value, split_ns, now)
-
-    @staticmethod
-    def _idle(rec: EpisodeRecorder) -> bool:
-        """The open bag has nothing on the activity topics yet: a split discards it (``discard_idle_episodes``)."""
-        cur = rec.current
-        counts = cur.writer.counts if cur is not None else {}
-        return rec.config.discard_idle_episodes and not any(counts.get(t, 0) for t in rec.config.activity_topics)
 
     def tick(self, rec: EpisodeRecorder) -> bool:
         """Make the split a merge deferred, once it is due; True when a new bag was started."""
