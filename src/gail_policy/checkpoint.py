@@ -143,7 +143,7 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
             warnings.simplefilter("ignore")
             ck = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # noqa: BLE001 - a text file, a foreign zip or pickle: torch's unpickler raises anything
-        raise CheckpointError(f"policy checkpoint {path}: not a readable torch file ({_load_error(e)})") from None
+        raise CheckpointError(f"policy checkpoint {path}: not a readable torch file ({torch_load_error(e)})") from None
     if not isinstance(ck, dict) or ck.get("format") != FORMAT:
         raise CheckpointError(f"policy checkpoint {path}: not a {FORMAT} checkpoint")
     if ck.get("format_version") != FORMAT_VERSION:
@@ -159,7 +159,7 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
     return ck
 
 
-def _load_error(e: Exception) -> str:
+def torch_load_error(e: Exception) -> str:
     """One line of why ``torch.load`` refused a file (its weights-only unpickler's long advice left out)."""
     text = str(e).strip()
     m = re.search(r"WeightsUnpickler error:\s*(.+?)\s*(?:\n\s*\n|$)", text, re.S)

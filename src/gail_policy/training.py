@@ -28,6 +28,7 @@ from gail_policy.checkpoint import (
     load_policy,
     read_checkpoint,
     save_policy,
+    torch_load_error,
     train_state_path,
     versions,
 )
@@ -143,9 +144,8 @@ def train_policy(a: argparse.Namespace) -> int:
             bc_net.load_state_dict(st["bc_policy"])
             bc_summary = dict(st["bc_summary"])
         except Exception as e:  # noqa: BLE001 - a corrupt or foreign file: torch's unpickler raises anything
-            first = (str(e).splitlines() or [""])[0]
             raise CheckpointError(
-                f"training state {state_path}: not a resumable state ({type(e).__name__}: {first}); "
+                f"training state {state_path}: not a resumable state ({torch_load_error(e)}); "
                 "delete it or train without --resume"
             ) from None
     else:
