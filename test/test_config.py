@@ -3,8 +3,8 @@ themselves, each default written once, and one-line exit code 2 for config mista
 
 from __future__ import annotations
 
-import dataclasses
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -25,7 +25,9 @@ from hand_retarget_ros.config import (
     find_config,
     load_scene,
 )
+from hand_retarget_ros.method import parameters as params
 from hand_retarget_ros.method.ik import IKConfig
+from hand_retarget_ros.method.parameters import check_parameters, check_yaml
 from hand_retarget_ros.method.pso import PSOConfig
 from hand_retarget_ros.method.retarget import RetargetConfig
 from hand_retarget_ros.model.energies import EnergyWeights
@@ -34,7 +36,6 @@ from hand_retarget_ros.model.intrinsics import Intrinsics
 from hand_retarget_ros.model.scene import ObjectConfig, SceneConfig
 from hand_retarget_ros.model.skeleton import CameraExtrinsics
 from hand_retarget_ros.ros.nodes import run_node
-from hand_retarget_ros.ros.nodes.retarget_node import PARAMETERS, check_parameters
 from ros_helpers import CONFIG, ros_env, run_node_process, write_params
 
 SCENE = yaml.safe_load((CONFIG / "scene.yaml").read_text())
@@ -162,7 +163,7 @@ def test_defaults_are_valid() -> None:
         cls()
 
 
-def test_node_check_parameters_uses_the_core_configs() -> None:
+def test_node_check_parameters_uses_the_table_and_the_core_configs() -> None:
     node_yaml = yaml.safe_load((CONFIG / "retarget_node.yaml").read_text())["retarget_node"]["ros__parameters"]
     s = load_scene()
     p = {
@@ -171,35 +172,42 @@ def test_node_check_parameters_uses_the_core_configs() -> None:
         "camera_position": s.camera.position.tolist(),
         "camera_quat_wxyz": s.camera.quat_wxyz.tolist(),
     }
-    assert set(PARAMETERS) <= set(p) and check_parameters(p) is None
-    assert check_parameters({**p, "w_task": -0.5}).startswith("w_task must be a finite weight >= 0, got -0.5")
+    assert set(p) == set(params.NAMES) and check_parameters(p) is None
+    # the table: ranges, choices, types, names
+    assert check_parameters({**p, "w_task": -0.5}) == "w_task must be in [0, 1e+06], got -0.5"
+    assert check_parameters({**p, "horizon": 0.0}) == "horizon must be in [0.001, 2], got 0.0"
+    assert check_parameters({**p, "grip_offset": float("nan")}) == "grip_offset must be in [-1, 0.05], got nan"
+    assert check_parameters({**p, "empty_behavior": "panic"}).startswith("empty_behavior must be one of task_only|")
+    assert check_parameters({**p, "swarm": 2.5}) == "swarm must be an integer, got 2.5"
+    assert check_parameters({**p, "swarm_size": 3}).startswith("unknown parameter(s) swarm_size; valid: hand_yaml")
+    # the core configs' own checks
     assert check_parameters({**p, "w_task": 0.0, "w_pose": 0.0}).startswith("w_task + w_pose must be > 0")
-    assert check_parameters({**p, "horizon": 0.0}) == "horizon must be > 0, got 0.0"
-    assert check_parameters({**p, "grip_offset": float("nan")}).startswith("grip_offset must be finite")
     assert check_parameters({**p, "camera_quat_wxyz": [0.0] * 4}).startswith("camera_quat_wxyz must be")
-    assert check_parameters({**p, "empty_behavior": "panic"}).startswith("empty_behavior must be one of")
 
 
-# --- each default written once -----------------------------------------------------------------------
+def test_the_parameter_table_yields_the_core_defaults() -> None:
+    """The table's defaults are the dataclasses' (each written once), and what the diagnostics list is what the
+    optimiser holds."""
+    defaults = {prm.name: prm.default for prm in params.TABLE if prm.default is not params.FROM_SCENE}
+    assert repr(params.retarget_config(defaults)) == repr(RetargetConfig())  # repr: EnergyWeights holds an array
+    assert params.budget_config(defaults) == params.BudgetConfig()
+    cfg = params.retarget_config({**defaults, "swarm": 7, "verify_timestep": 0.0, "grip_offset": 0.01})
+    listed = dict(params.config_values(cfg))
+    assert (listed["swarm"], listed["verify_timestep"], listed["grip_offset"]) == ("7", "0", "0.01")
+    assert cfg.verify_timestep is None and cfg.weights.grip_offset == 0.01
+    assert set(listed) == {prm.name for prm in params.TABLE if prm.field} - {"method"}
+    for prm in params.TABLE:  # every field the table names exists in the config
+        obj = RetargetConfig()
+        for part in prm.field.split(".") if prm.field else ():
+            obj = getattr(obj, part)
+
+
 def test_params_yamls_repeat_the_core_defaults_exactly() -> None:
-    """config/*_node.yaml spell the defaults out for the reader; they must equal the dataclasses'."""
-    node = yaml.safe_load((CONFIG / "retarget_node.yaml").read_text())["retarget_node"]["ros__parameters"]
-    d = RetargetConfig()
-    core = {
-        "method": d.method,
-        "eval_mode": d.eval_mode,
-        "swarm": d.pso.swarm,
-        "iterations": d.pso.iterations,
-        "w_task": d.weights.w_task,
-        "w_pose": d.weights.w_pose,
-        "horizon": d.horizon,
-        "threads": d.threads,
-        "gating": d.pso.gating,
-        "w_smooth": d.weights.w_smooth,
-        "seed": d.pso.seed,
-    }
-    assert {k: node[k] for k in core} == core
-    assert node["grip_offset"] < 0 and RetargetConfig(grip_offset=None).grip_offset == EnergyWeights().grip_offset
+    """config/*_node.yaml spell the defaults out for the reader; they must equal the table's."""
+    node = check_yaml(CONFIG / "retarget_node.yaml")
+    table = {prm.name: prm.default for prm in params.TABLE if prm.default is not params.FROM_SCENE}
+    assert node == table
+    assert RetargetConfig(grip_offset=None).grip_offset == EnergyWeights().grip_offset
     for name in ("retarget_node", "sim_node", "camera_node"):
         p = yaml.safe_load((CONFIG / f"{name}.yaml").read_text())[name]["ros__parameters"]
         assert (p["hand_yaml"], p["scene_yaml"]) == (DEFAULT_HAND, DEFAULT_SCENE), name
@@ -207,23 +215,47 @@ def test_params_yamls_repeat_the_core_defaults_exactly() -> None:
     assert cam["frame_id"] == DEFAULT_CAMERA_FRAME == SCENE["camera"]["frame_id"]
 
 
-def test_cli_defaults_come_from_the_dataclasses() -> None:
-    a = build_parser().parse_args(["replay", "in.mcap"])
-    d = RetargetConfig()
-    assert (a.method, a.eval, a.swarm, a.iters, a.w_task, a.w_smooth, a.horizon, a.threads, a.seed) == (
-        d.method,
-        d.eval_mode,
-        d.pso.swarm,
-        d.pso.iterations,
-        d.weights.w_task,
-        d.weights.w_smooth,
-        d.horizon,
-        d.threads,
-        d.pso.seed,
-    )
+def test_check_yaml_names_the_file_and_the_problem(tmp_path: Path) -> None:
+    bad = tmp_path / "retarget.yaml"
+    for body, why in (
+        ({"swarm": 0}, "swarm must be in [1, 10000], got 0"),
+        ({"itertions": 5}, "unknown parameter(s) itertions"),
+        ({"method": "dexpilot"}, "method must be one of ik|pso|hybrid"),
+    ):
+        bad.write_text(yaml.safe_dump({"retarget_node": {"ros__parameters": body}}))
+        with pytest.raises(ValueError, match=re.escape(f"{bad}: {why}")):
+            check_yaml(bad)
+    bad.write_bytes(b"retarget_node: [\x00")
+    with pytest.raises(ValueError, match=re.escape(str(bad))):
+        check_yaml(bad)
+
+
+def test_cli_replay_flags_come_from_the_table() -> None:
+    parser = build_parser()
+    a = parser.parse_args(["replay", "in.mcap"])
+    expected = RetargetConfig()
+    expected.weights.w_pose = 1.0 - expected.weights.w_task  # replay's ω_pose: 1 - ω_task
+    assert repr(params.replay_config(a)) == repr(expected)
     assert (a.hand, a.scene) == (DEFAULT_HAND, DEFAULT_SCENE)
-    fields = {f.name for f in dataclasses.fields(RetargetConfig)}
-    assert {"method", "eval_mode", "horizon", "threads"} <= fields
+    a = parser.parse_args(["replay", "in.mcap", "--iters", "5", "--no-gating", "--w-task", "0.5", "--eval", "physics"])
+    cfg = params.replay_config(a)
+    assert (cfg.pso.iterations, cfg.pso.gating, cfg.weights.w_task, cfg.weights.w_pose) == (5, False, 0.5, 0.5)
+    assert cfg.eval_mode == "physics" and cfg.pso.swarm == RetargetConfig().pso.swarm
+    a = parser.parse_args(["replay", "in.mcap", "--verify-timestep", "0", "--release-frames", "3"])
+    assert params.replay_config(a).verify_timestep is None and params.replay_config(a).release_frames == 3
+    flagged = {prm.name for prm in params.TABLE if prm.flag}
+    assert flagged == {prm.name for prm in params.TABLE if prm.field}  # every optimiser parameter has its flag
+
+
+def test_cli_replay_flag_out_of_range_is_one_argparse_error() -> None:
+    r = subprocess.run(
+        [sys.executable, "-m", "hand_retarget_ros.cli", "replay", "in.mcap", "--swarm", "0"],
+        capture_output=True,
+        text=True,
+        env=dict(os.environ, MUJOCO_GL="egl"),
+        timeout=120,
+    )
+    assert r.returncode == 2 and "argument --swarm: must be in [1, 10000], got 0" in r.stderr, r.stderr
 
 
 # --- one line and exit code 2 ------------------------------------------------------------------------

@@ -35,6 +35,7 @@ from gail_policy.checkpoint import load_policy
 from gail_policy.nodes.policy_node import PolicyNode
 from hand_pose_estimator.nodes.camera_node import CameraNode, camera_info_msg
 from hand_pose_estimator.nodes.hpe_node import HPENode
+from hand_retarget_ros.method.parameters import FROM_SCENE, TABLE
 from hand_retarget_ros.model.hand_model import HandModel
 from hand_retarget_ros.model.scene import SceneConfig
 from hand_retarget_ros.model.sim import Simulator
@@ -590,3 +591,16 @@ def test_numeric_parameters_have_ranges_and_the_audit_table_is_complete() -> Non
             assert row == ("no" if d.read_only else "yes"), (node, name, row, d.read_only)
         assert {p for n, p in table if n == node} == set(params), node
     assert not missing, f"numeric parameters without a range: {missing}"
+
+
+def test_retarget_node_declares_the_parameter_table() -> None:
+    """One table (method/parameters.py) generates the node's declarations: names, defaults, ranges, read-only."""
+    params = declared(RetargetNode)
+    assert list(params) == [prm.name for prm in TABLE]
+    for prm in TABLE:
+        default, d = params[prm.name]
+        assert d.description == prm.description and d.read_only == prm.read_only, prm.name
+        if prm.default is not FROM_SCENE:
+            assert default == prm.default, prm.name
+        rng = [(r.from_value, r.to_value) for r in (*d.floating_point_range, *d.integer_range)]
+        assert rng == ([] if prm.range is None else [prm.range]), prm.name

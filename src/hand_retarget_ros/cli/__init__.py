@@ -40,17 +40,12 @@ from hand_retarget_ros.cli.demos import add_demos_arguments
 from hand_retarget_ros.cli.teleop import add_teleop_arguments, run_teleop
 from hand_retarget_ros.config import DEFAULT_HAND, DEFAULT_SCENE, ConfigError, find_config, load_scene
 from hand_retarget_ros.episodes.replay import ReplayOptions, replay_bag
-from hand_retarget_ros.method.particles import MODES
-from hand_retarget_ros.method.pso import PSOConfig
-from hand_retarget_ros.method.retarget import METHODS, RetargetConfig
-from hand_retarget_ros.model.energies import EnergyWeights
+from hand_retarget_ros.method.parameters import add_replay_flags, replay_config
 from hand_retarget_ros.model.hand_model import HandMapping, HandModel
 from hand_retarget_ros.ros.nodes.skeleton_player import main as play_main
 from hand_retarget_ros.viz.bag_video import BagVideoOptions, bag_object, write_bag_video
 from hand_retarget_ros.viz.plots import plot_bag
 from hand_retarget_ros.viz.urdf_export import hand_urdf, write_hand_urdf
-
-RETARGET_DEFAULTS = RetargetConfig()  # argparse defaults of `replay` (each default written once, in the dataclass)
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -124,21 +119,7 @@ def cmd_replay(a: argparse.Namespace) -> int:
     scene, camera = setup.scene, setup.camera
     if a.object is not None:
         scene = scene_for_object(scene, a.object)
-    w_pose = 1.0 - a.w_task if a.w_pose is None else a.w_pose
-    rc = RetargetConfig(
-        method=a.method,
-        eval_mode=a.eval,
-        horizon=a.horizon,
-        threads=a.threads,
-        pso=PSOConfig(swarm=a.swarm, iterations=a.iters, seed=a.seed, gating=not a.no_gating),
-        weights=EnergyWeights(w_task=a.w_task, w_pose=w_pose, w_smooth=a.w_smooth),
-        grip_offset=a.grip_offset,
-        carry_held=a.carry_held,
-        verify_horizon=a.verify_horizon,
-        verify_disturb=a.verify_disturb,
-        verify_margin=a.verify_margin,
-        hold=a.hold,
-    )
+    rc = replay_config(a)
     opts = ReplayOptions(
         hand=a.hand,
         scene=scene,
@@ -330,105 +311,7 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("replay", help="retarget a bag's skeleton stream through the simulator; write a bag + metrics")
     r.add_argument("in_bag", help="input bag with a geometry_msgs/PoseArray skeleton topic (21 joints, MANO order)")
     r.add_argument("out_bag", nargs="?", default=None, help="output bag (omit to only print metrics)")
-    r.add_argument(
-        "--method",
-        choices=METHODS,
-        default=RETARGET_DEFAULTS.method,
-        help="ik: IK baseline; pso: PSO around the previous solution, no IK; hybrid: Algorithm 1",
-    )
-    r.add_argument(
-        "--eval",
-        choices=MODES,
-        default=RETARGET_DEFAULTS.eval_mode,
-        help="particle evaluation: physics = simulate --horizon s per particle (paper-faithful); "
-        "kinematic = forward kinematics only (fast, ignores dynamics and contact forces)",
-    )
-    r.add_argument("--swarm", type=int, default=RETARGET_DEFAULTS.pso.swarm, help="PSO swarm size")
-    r.add_argument(
-        "--iters",
-        type=int,
-        default=RETARGET_DEFAULTS.pso.iterations,
-        help="PSO iterations (upper bound; stops on a 1e-4 stall)",
-    )
-    r.add_argument(
-        "--w-task",
-        type=float,
-        default=RETARGET_DEFAULTS.weights.w_task,
-        help="ω_task (eq. 3); ω_pose defaults to 1 - ω_task",
-    )
-    r.add_argument("--w-pose", type=float, default=None, help="ω_pose (eq. 3); default 1 - ω_task")
-    r.add_argument(
-        "--w-smooth",
-        type=float,
-        default=RETARGET_DEFAULTS.weights.w_smooth,
-        help="weight of a temporal smoothness term (not in the paper; 0 = paper-faithful)",
-    )
-    r.add_argument(
-        "--grip-offset",
-        type=float,
-        default=None,
-        help=f"E_task optimum penetration in m (default {RETARGET_DEFAULTS.grip_offset:g}, the authors')",
-    )
-    r.add_argument(
-        "--horizon",
-        type=float,
-        default=RETARGET_DEFAULTS.horizon,
-        help="seconds simulated per particle in physics mode",
-    )
-    r.add_argument(
-        "--threads",
-        type=int,
-        default=RETARGET_DEFAULTS.threads,
-        help="native rollout threads of the physics evaluation and the physics check; 0 = one per CPU this process "
-        "may use, at most 4 (default %(default)s)",
-    )
-    r.add_argument(
-        "--no-gating",
-        action="store_true",
-        help="always run the full swarm (default: 2 particles x 3 iterations unless > 2 tips near)",
-    )
-    r.add_argument(
-        "--seed",
-        type=int,
-        default=RETARGET_DEFAULTS.pso.seed,
-        help="PSO random seed (results are deterministic per seed)",
-    )
-    r.add_argument(
-        "--carry-held",
-        action=argparse.BooleanOptionalAction,
-        default=RETARGET_DEFAULTS.carry_held,
-        help="kinematic evaluation: a held object moves with the palm, so E_task does not hold the hand back "
-        "while lifting (not in the paper; default %(default)s)",
-    )
-    r.add_argument(
-        "--verify-horizon",
-        type=float,
-        default=RETARGET_DEFAULTS.verify_horizon,
-        help="physics check in s: IK, the PSO optimum, the previous answer and the previous grip on the IK's arm "
-        "are simulated this long from the frame's state and the lowest E after it wins; 0 = off (not in the paper; "
-        "default %(default)s)",
-    )
-    r.add_argument(
-        "--verify-disturb",
-        type=float,
-        default=RETARGET_DEFAULTS.verify_disturb,
-        help="physics check: weight of the object-escape term, so a candidate that pushes, rolls or drops the "
-        "object away from the palm loses; 0 = rank by E alone (not in the paper; default %(default)s)",
-    )
-    r.add_argument(
-        "--verify-margin",
-        type=float,
-        default=RETARGET_DEFAULTS.verify_margin,
-        help="physics check only while a palm or fingertip point, now or of a candidate, is this close to the "
-        "object, in m; farther, the swarm's answer stands unchecked (default %(default)s)",
-    )
-    r.add_argument(
-        "--hold",
-        action=argparse.BooleanOptionalAction,
-        default=RETARGET_DEFAULTS.hold,
-        help="grasp latch: while the object is held, no gating and the fingers' box centred on the grip "
-        "(not in the paper; default %(default)s)",
-    )
+    add_replay_flags(r)
     r.add_argument(
         "--budget-ms",
         type=_positive_float,

@@ -7,7 +7,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from hand_pose_estimator.accuracy import match_by_stamp, summarize
 from hand_retarget_ros.bags.read import describe_bag, read_skeleton_bag
@@ -19,8 +18,8 @@ from hand_retarget_ros.launcher.graph import GRAPH
 from hand_retarget_ros.launcher.graph import GT_TOPIC as GT_GRAPH_TOPIC
 from hand_retarget_ros.launcher.graph import SKELETON_TOPIC as SKELETON_GRAPH_TOPIC
 from hand_retarget_ros.launcher.processes import config_dir
+from hand_retarget_ros.method.parameters import check_yaml, retarget_config
 from hand_retarget_ros.method.retarget import RetargetConfig
-from hand_retarget_ros.ros.nodes.retarget_node import retarget_config
 
 GT_TOPIC, SKELETON_TOPIC = bag_topic_name(GT_GRAPH_TOPIC), bag_topic_name(SKELETON_GRAPH_TOPIC)  # the bag's names
 
@@ -29,11 +28,11 @@ REPLAY_KEYS = ("frames", "lifting_ratio", "success", "max_lift", "interest_frame
 
 
 def live_retarget_config(overrides: dict[str, Any] | None = None, cfg: Path | None = None) -> RetargetConfig:
-    """The RetargetConfig the live retarget node runs: config/retarget_node.yaml plus ``overrides``,
-    through the node's own ``retarget_config`` (so an offline replay optimises exactly the same way)."""
+    """The RetargetConfig the live retarget node runs: config/retarget_node.yaml (checked against the parameter
+    table) plus ``overrides``, through the node's own ``retarget_config`` (so an offline replay optimises exactly the
+    same way). Raises ``ValueError`` naming the file for a YAML the node would refuse."""
     node = GRAPH["retarget_node"]
-    path = (cfg or config_dir()) / node.params_file
-    p = dict((yaml.safe_load(path.read_text()) or {}).get(node.name, {}).get("ros__parameters", {}))
+    p = check_yaml((cfg or config_dir()) / node.params_file, node.name)
     p.update(overrides or {})
     return retarget_config(p)
 

@@ -5,6 +5,9 @@
 - ``pso``: PSO updates (eq. 1-2), the anytime ``pso_minimize`` and the Hybrid PSO.
 - ``budget``: the live per-frame time budget: deadline, cost model, lateness control.
 - ``retarget``: ``RetargetConfig`` and the one stateful ``Retargeter`` that live nodes, replay and benches share.
+- ``parameters``: the one table of the retarget parameters (name, default, description, range, read-only), from
+  which retarget_node's declarations, ``retarget_config``, the diagnostics listing, ``replay``'s flags and the
+  YAML check are generated.
 """
 
-__all__ = ["budget", "ik", "particles", "pso", "retarget"]
+__all__ = ["budget", "ik", "parameters", "particles", "pso", "retarget"]

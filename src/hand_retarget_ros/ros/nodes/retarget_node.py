@@ -28,313 +28,66 @@ from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import MarkerArray
 
 from hand_retarget_ros import topics
-from hand_retarget_ros.config import DEFAULT_HAND, DEFAULT_SCENE, load_scene
+from hand_retarget_ros.config import SceneSetup, load_scene
 from hand_retarget_ros.method.budget import BudgetConfig, Deadline, Lateness
-from hand_retarget_ros.method.pso import PSOConfig
-from hand_retarget_ros.method.retarget import RetargetConfig, Retargeter, Target
+from hand_retarget_ros.method.parameters import (
+    FROM_SCENE,
+    NAMES,
+    REBUILD,
+    TABLE,
+    budget_config,
+    check_parameters,
+    config_values,
+    retarget_config,
+)
+from hand_retarget_ros.method.retarget import Retargeter, Target
 from hand_retarget_ros.model import skeleton as sk
-from hand_retarget_ros.model.energies import EnergyWeights
 from hand_retarget_ros.model.hand_model import HandModel
 from hand_retarget_ros.model.sim import FULL_STATE
 from hand_retarget_ros.model.skeleton import WORLD_FRAMES
 from hand_retarget_ros.ros import convert as rc
 from hand_retarget_ros.ros.nodes import LATEST_QOS, ConfigError, LogLimiter, declare, run_node
-from hand_retarget_ros.validation import MAX_TIMESTEP, RATE_RANGE_HZ, reason_key, stamp_error
+from hand_retarget_ros.validation import reason_key, stamp_error
 
-EMPTY_BEHAVIORS = ("task_only", "hold")
-#: bounds of the energy weights
-WEIGHT_RANGE = (0.0, 1e6)
-DEFAULTS = RetargetConfig()  # the parameters' defaults (written once, in the core's dataclasses)
-PARAMETERS = (
-    "method",
-    "eval_mode",
-    "swarm",
-    "iterations",
-    "w_task",
-    "w_pose",
-    "horizon",
-    "threads",
-    "gating",
-    "grip_offset",
-    "w_smooth",
-    "seed",
-    "carry_held",
-    "verify_horizon",
-    "verify_timestep",
-    "verify_disturb",
-    "verify_margin",
-    "hold",
-    "release_distance",
-    "release_frames",
-    "empty_behavior",
-    "skeleton_timeout_s",
-    "state_timeout_s",
-    "diagnostics_rate_hz",
-    "camera_frame_id",
-    "camera_position",
-    "camera_quat_wxyz",
-    "sync",
-    "budget_ms",
-    "budget_fraction",
-    "lookahead",
-)
-# parameters whose change rebuilds the optimiser; the node's own ones are read on use
-REBUILD = frozenset(PARAMETERS) - {
-    "empty_behavior", "skeleton_timeout_s", "state_timeout_s", "diagnostics_rate_hz",
-    "camera_frame_id", "camera_position", "camera_quat_wxyz", "sync", "budget_ms", "budget_fraction", "lookahead",
-}  # fmt: skip
 BUDGET = BudgetConfig()
 
 
-def check_parameters(p: dict) -> str | None:
-    """Why this parameter set cannot run, or None: the core configs' own checks (RetargetConfig and
-    the configs in it, CameraExtrinsics) plus the node-only parameters'."""
-    if p["empty_behavior"] not in EMPTY_BEHAVIORS:
-        return f"empty_behavior must be one of {'|'.join(EMPTY_BEHAVIORS)}, got {p['empty_behavior']!r}"
-    for k in ("skeleton_timeout_s", "state_timeout_s", "diagnostics_rate_hz"):
-        if not (np.isfinite(p[k]) and p[k] > 0):
-            return f"{k} must be > 0, got {p[k]}"
-    try:
-        budget_config(p)
-    except ValueError as e:
-        return str(e)
-    try:
-        retarget_config(p)
-    except ValueError as e:
-        return str(e)
-    try:
-        sk.CameraExtrinsics(np.asarray(p["camera_position"], float), np.asarray(p["camera_quat_wxyz"], float))
-    except ValueError as e:  # its messages name `position` / `quat_wxyz`: the parameters are camera_*
-        return f"camera_{e}"
-    return None
-
-
-def retarget_config(p: dict) -> RetargetConfig:
-    pso = PSOConfig(swarm=p["swarm"], iterations=p["iterations"], gating=p["gating"], seed=p["seed"])
-    w = EnergyWeights(w_pose=p["w_pose"], w_task=p["w_task"], w_smooth=p["w_smooth"])
-    grip = None if p["grip_offset"] < 0 else p["grip_offset"]  # None: RetargetConfig's default (NaN: rejected)
-    return RetargetConfig(
-        method=p["method"],
-        eval_mode=p["eval_mode"],
-        horizon=p["horizon"],
-        threads=p["threads"],
-        pso=pso,
-        weights=w,
-        grip_offset=grip,
-        carry_held=p["carry_held"],
-        verify_horizon=p["verify_horizon"],
-        verify_timestep=None if p["verify_timestep"] <= 0 else p["verify_timestep"],
-        verify_disturb=p["verify_disturb"],
-        verify_margin=p["verify_margin"],
-        hold=p["hold"],
-        release_distance=p["release_distance"],
-        release_frames=p["release_frames"],
-    )
-
-
-def budget_config(p: dict) -> BudgetConfig:
-    return BudgetConfig(budget_ms=p["budget_ms"], fraction=p["budget_fraction"])
-
-
-def config_values(cfg: RetargetConfig) -> list[tuple[str, str]]:
-    """The optimiser parameters as the running ``Retargeter`` holds them (parameter name, value), for the
-    diagnostics: a runtime change shows there once the optimiser has been rebuilt with it. ``grip_offset`` is
-    the effective value (-1 shows the core's default), ``verify_timestep`` 0 = the scene's."""
-    return [
-        ("eval_mode", cfg.eval_mode),
-        ("swarm", str(cfg.pso.swarm)),
-        ("iterations", str(cfg.pso.iterations)),
-        ("w_task", f"{cfg.weights.w_task:g}"),
-        ("w_pose", f"{cfg.weights.w_pose:g}"),
-        ("horizon", f"{cfg.horizon:g}"),
-        ("threads", str(cfg.threads)),
-        ("gating", str(cfg.pso.gating)),
-        ("grip_offset", f"{cfg.grip_offset:g}"),
-        ("w_smooth", f"{cfg.weights.w_smooth:g}"),
-        ("seed", str(cfg.pso.seed)),
-        ("carry_held", str(cfg.carry_held)),
-        ("verify_horizon", f"{cfg.verify_horizon:g}"),
-        ("verify_timestep", f"{cfg.verify_timestep or 0.0:g}"),
-        ("verify_disturb", f"{cfg.verify_disturb:g}"),
-        ("verify_margin", f"{cfg.verify_margin:g}"),
-        ("hold", str(cfg.hold)),
-        ("release_distance", f"{cfg.release_distance:g}"),
-        ("release_frames", str(cfg.release_frames)),
-    ]
+def declare_parameters(node: Node) -> tuple[dict[str, Any], SceneSetup]:
+    """Declare every retarget parameter of ``TABLE`` on ``node``; name -> value, and the scene file's setup
+    (``hand_yaml`` and ``scene_yaml`` come first: the camera parameters' defaults are the scene file's)."""
+    values: dict[str, Any] = {}
+    from_scene: dict[str, Any] = {}
+    setup: SceneSetup | None = None
+    for prm in TABLE:
+        if prm.default is FROM_SCENE and setup is None:
+            setup = load_scene(values["scene_yaml"])
+            from_scene = {
+                "camera_frame_id": setup.camera_frame_id,
+                "camera_position": setup.camera.position.tolist(),
+                "camera_quat_wxyz": setup.camera.quat_wxyz.tolist(),
+            }
+        default = from_scene[prm.name] if prm.default is FROM_SCENE else prm.default
+        is_float = isinstance(default, float)
+        is_int = isinstance(default, int) and not isinstance(default, bool)
+        values[prm.name] = declare(
+            node,
+            prm.name,
+            default,
+            prm.description,
+            prm.read_only,
+            float_range=prm.range if is_float else None,
+            int_range=prm.range if is_int else None,
+        )
+    assert setup is not None  # the table holds the camera parameters
+    return values, setup
 
 
 class RetargetNode(Node):
     def __init__(self, **node_kwargs: Any) -> None:
         """``node_kwargs`` go to ``rclpy.node.Node`` (context, parameter_overrides, ...)."""
         super().__init__("retarget_node", **node_kwargs)
-        hand_yaml = declare(self, "hand_yaml", DEFAULT_HAND, "hand-mapping YAML (path or relative to config/)", True)
-        scene_yaml = declare(
-            self, "scene_yaml", DEFAULT_SCENE, "scene YAML: object, table, timestep, camera->world transform", True
-        )
-        setup = load_scene(scene_yaml)
-        scene, camera, cam_frame = setup.scene, setup.camera, setup.camera_frame_id
-        d = DEFAULTS
-        declare(self, "method", d.method, "ik | pso (around the previous solution) | hybrid (IK + PSO, Algorithm 1)")
-        declare(self, "eval_mode", d.eval_mode, "particle evaluation: kinematic (FK only) | physics (rollouts)")
-        declare(self, "swarm", d.pso.swarm, "PSO swarm size", int_range=(1, 10000))
-        declare(
-            self,
-            "iterations",
-            d.pso.iterations,
-            "PSO iterations (upper bound; stops on a 1e-4 stall)",
-            int_range=(0, 10000),
-        )
-        declare(self, "w_task", d.weights.w_task, "ω_task (eq. 3)", float_range=WEIGHT_RANGE)
-        declare(self, "w_pose", d.weights.w_pose, "ω_pose (eq. 3)", float_range=WEIGHT_RANGE)
-        declare(self, "horizon", d.horizon, "s simulated per particle in physics mode", float_range=(1e-3, 2.0))
-        declare(
-            self,
-            "threads",
-            d.threads,
-            "native rollout threads of the physics evaluation and the physics check; 0 = one per CPU this process may "
-            "use (taskset counts), at most 4",
-            int_range=(0, 256),
-        )
-        declare(self, "gating", d.pso.gating, "full swarm only when > 2 fingertips are near the object")
-        declare(
-            self,
-            "grip_offset",
-            -1.0,
-            "E_task optimum penetration (m); < 0: the core's default for "
-            "eval_mode (RetargetConfig: the authors' 0.004)",
-            float_range=(-1.0, 0.05),
-        )
-        declare(
-            self,
-            "w_smooth",
-            d.weights.w_smooth,
-            "temporal smoothness weight (not in the paper; 0 = off)",
-            float_range=WEIGHT_RANGE,
-        )
-        declare(self, "seed", d.pso.seed, "PSO random seed", int_range=(0, 2**31 - 1))
-        declare(
-            self,
-            "carry_held",
-            d.carry_held,
-            "kinematic evaluation: an object the hand holds (thumb + another digit or the palm touching) moves "
-            "with the palm, so E_task does not hold the hand back while the operator lifts (not in the paper)",
-        )
-        declare(
-            self,
-            "verify_horizon",
-            d.verify_horizon,
-            "physics check (s): the IK actions, the PSO's optimum, the previous answer and the previous grip on the "
-            "IK's arm are simulated this long from the sim's state and the lowest E after it is published; 0 = off "
-            "(not in the paper)",
-            float_range=(0.0, 2.0),
-        )
-        declare(
-            self,
-            "verify_timestep",
-            d.verify_timestep or 0.0,
-            "physics check's simulation step (s); 0 = the scene's timestep",
-            float_range=(0.0, MAX_TIMESTEP),
-        )
-        declare(
-            self,
-            "verify_disturb",
-            d.verify_disturb,
-            "physics check: weight of the object-escape term (a candidate whose rollout pushes, rolls or drops the "
-            "object away from the palm scores worse); 0 = rank by E alone (not in the paper)",
-            float_range=WEIGHT_RANGE,
-        )
-        declare(
-            self,
-            "verify_margin",
-            d.verify_margin,
-            "physics check only while a palm or fingertip point, now or of a candidate, is this close to the "
-            "object (m); farther, the swarm's answer is published unchecked",
-            float_range=(0.001, 10.0),
-        )
-        declare(
-            self,
-            "hold",
-            d.hold,
-            "grasp latch: while the object is held, no gating and the fingers' PSO box centred on the grip "
-            "(not in the paper)",
-        )
-        declare(
-            self,
-            "release_distance",
-            d.release_distance,
-            "grasp latch: an open hand has every IK tip this far (m)",
-            float_range=(1e-3, 1.0),
-        )
-        declare(
-            self,
-            "release_frames",
-            d.release_frames,
-            "grasp latch: open for this many frames lets the grip go",
-            int_range=(1, 100000),
-        )
-        declare(
-            self,
-            "empty_behavior",
-            "task_only",
-            "on 'no hand' (empty skeleton): task_only = E_task-only PSO around the last actions, "
-            "base held; hold = publish nothing",
-        )
-        declare(
-            self,
-            "skeleton_timeout_s",
-            0.5,
-            "stop publishing when no skeleton arrived for this long (s)",
-            float_range=(0.01, 60.0),
-        )
-        declare(
-            self,
-            "state_timeout_s",
-            0.5,
-            "a /sim/state older than this is stale: warned once, diagnostics say so (s)",
-            float_range=(0.01, 60.0),
-        )
-        declare(self, "diagnostics_rate_hz", 1.0, "/diagnostics rate", float_range=RATE_RANGE_HZ)
-        declare(
-            self,
-            "sync",
-            False,
-            "the full work on every skeleton, no time budget (as the offline replay does): actions then come at the "
-            "optimiser's rate when it is slower than the skeletons",
-        )
-        declare(
-            self,
-            "budget_ms",
-            BUDGET.budget_ms,
-            "per-skeleton time budget for IK + refinement (ms); 0 = budget_fraction of the measured skeleton interval",
-            float_range=(0.0, 10000.0),
-        )
-        declare(
-            self,
-            "budget_fraction",
-            BUDGET.fraction,
-            "automatic budget: this share of the skeleton interval (the rest is left to the other callbacks and nodes)",
-            float_range=(0.01, 1.0),
-        )
-        declare(
-            self,
-            "lookahead",
-            False,
-            "delay compensation: roll the mirrored /sim/state forward by its age plus the expected compute time, "
-            "holding the last actions, before refining against it (not in the paper)",
-        )
-        declare(self, "camera_frame_id", cam_frame, "skeleton frame the camera->world transform applies to", True)
-        declare(
-            self,
-            "camera_position",
-            camera.position.tolist(),
-            "camera optical frame origin in the world (m); default from scene_yaml",
-        )
-        declare(
-            self,
-            "camera_quat_wxyz",
-            camera.quat_wxyz.tolist(),
-            "camera optical frame orientation in the world (w, x, y, z); default from scene_yaml",
-        )
+        declared, setup = declare_parameters(self)
+        hand_yaml, scene = declared["hand_yaml"], setup.scene
         p = self._params()
         err = check_parameters(p)
         if err is not None:
@@ -403,7 +156,7 @@ class RetargetNode(Node):
 
     # --- parameters -------------------------------------------------------------------------------
     def _params(self, updates: list[Parameter] | None = None) -> dict:
-        p = {k: self.get_parameter(k).value for k in PARAMETERS}
+        p = {k: self.get_parameter(k).value for k in NAMES}
         for u in updates or []:
             p[u.name] = u.value
         return p
@@ -536,13 +289,7 @@ class RetargetNode(Node):
 
     # --- the target in the world (docs/contracts.md §2) ---------------------------------------------
     def _start_target_markers(self) -> None:
-        on = declare(
-            self,
-            "publish_target_markers",
-            True,
-            "publish /retarget/target_markers: each skeleton as retargeted, in world (after camera->world)",
-            True,
-        )
+        on = self.p["publish_target_markers"]
         self.pub_target = self.create_publisher(MarkerArray, topics.TARGET_MARKERS, 10) if on else None
 
     def _publish_target_markers(self, x: np.ndarray, stamp: int) -> None:
