@@ -9,7 +9,8 @@ import pytest
 mujoco = pytest.importorskip("mujoco")
 pytest.importorskip("gymnasium_robotics")
 
-from hand_pose_estimator.operator.synthetic_operator import OperatorConfig, SyntheticOperator, hand_roles  # noqa: E402
+from hand_pose_estimator.operator.hand_roles import hand_roles  # noqa: E402
+from hand_pose_estimator.operator.synthetic_operator import OperatorConfig, SyntheticOperator  # noqa: E402
 from hand_retarget_ros.config import ConfigError  # noqa: E402
 from hand_retarget_ros.episodes.metrics import episode_metrics  # noqa: E402
 from hand_retarget_ros.method.ik import IKSolver  # noqa: E402

@@ -9,8 +9,9 @@ import pytest
 
 from hand_pose_estimator.depth_noise import DepthNoise
 from hand_pose_estimator.depth_render import CAMERA_NAME, DepthRenderer, Intrinsics, metres_to_mm
+from hand_pose_estimator.operator.hand_shape import HumanHandShape
 from hand_pose_estimator.operator.operator_camera import carried_object_poses
-from hand_pose_estimator.operator.synthetic_operator import HumanHandShape, OperatorConfig, SyntheticOperator
+from hand_pose_estimator.operator.synthetic_operator import OperatorConfig, SyntheticOperator
 from hand_retarget_ros.config import find_config
 from hand_retarget_ros.model.hand_model import HandModel
 from hand_retarget_ros.model.scene import ObjectConfig, SceneConfig

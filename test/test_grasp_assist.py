@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from hand_pose_estimator.noise_registry import make_noise
+from hand_pose_estimator.operator.grasp_plan import GraspPlanner
 from hand_pose_estimator.operator.synth_bag import synthesize, write_synth_bag
-from hand_pose_estimator.operator.synthetic_operator import GraspPlanner, OperatorConfig
+from hand_pose_estimator.operator.synthetic_operator import OperatorConfig
 from hand_retarget_ros.config import DEFAULT_HAND, load_scene
 from hand_retarget_ros.episodes.replay import ReplayOptions, replay_bag
 from hand_retarget_ros.method.particles import KinematicEvaluator, PhysicsEvaluator

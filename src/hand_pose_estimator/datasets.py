@@ -47,8 +47,9 @@ from tqdm import tqdm
 from hand_pose_estimator import preprocess as pp
 from hand_pose_estimator.depth_noise import DepthNoise
 from hand_pose_estimator.depth_render import DepthRenderer, random_thickness
+from hand_pose_estimator.operator.hand_shape import HumanHandShape
 from hand_pose_estimator.operator.operator_camera import carried_object_poses
-from hand_pose_estimator.operator.synthetic_operator import HumanHandShape, OperatorConfig, SyntheticOperator
+from hand_pose_estimator.operator.synthetic_operator import OperatorConfig, SyntheticOperator
 from hand_retarget_ros.config import DEFAULT_HAND, DEFAULT_SCENE, load_scene
 from hand_retarget_ros.model.hand_model import HandModel
 from hand_retarget_ros.model.intrinsics import Intrinsics

@@ -2,7 +2,7 @@
 seen by a pinhole depth camera, optionally through the stereo depth-sensor noise model of
 :mod:`hand_pose_estimator.depth_noise` (docs/hpe.md).
 
-The hand is :func:`~hand_pose_estimator.operator.synthetic_operator.human_hand_spec` (human bone lengths) with
+The hand is :func:`~hand_pose_estimator.operator.hand_shape.human_hand_spec` (human bone lengths) with
 skin-like thickness: every capsule radius and the palm's thickness are scaled by ``shape.scale`` times a
 ``thickness`` factor, and the forearm is lengthened so that the camera sees an arm entering the view.
 It is driven by *model-order actions* (the joint targets named ``HandModel(hand_yaml).actuator_names``;
@@ -43,7 +43,8 @@ Example::
     from hand_pose_estimator.depth_noise import DepthNoise
     from hand_pose_estimator.depth_render import DepthRenderer, Intrinsics
     from hand_pose_estimator.operator.operator_camera import carried_object_poses
-    from hand_pose_estimator.operator.synthetic_operator import HumanHandShape, OperatorConfig, SyntheticOperator
+    from hand_pose_estimator.operator.hand_shape import HumanHandShape
+    from hand_pose_estimator.operator.synthetic_operator import OperatorConfig, SyntheticOperator
 
     scene = SceneConfig()
     demo = SyntheticOperator(HandModel("hands/mpl_right.yaml", scene)).generate(OperatorConfig(seed=3))
@@ -64,7 +65,7 @@ import mujoco
 import numpy as np
 
 from hand_pose_estimator.depth_noise import DepthNoise
-from hand_pose_estimator.operator.synthetic_operator import HumanHandShape, human_hand_spec
+from hand_pose_estimator.operator.hand_shape import HumanHandShape, human_hand_spec
 from hand_retarget_ros.config import DEFAULT_HAND
 from hand_retarget_ros.model.hand_model import HandMapping
 from hand_retarget_ros.model.intrinsics import Intrinsics  # re-exported: renders and their intrinsics travel together
@@ -133,7 +134,7 @@ def human_depth_spec(
 
 
 class DepthRenderer:
-    """MuJoCo offscreen depth (MUJOCO_GL=egl) of the *human* hand (synthetic_operator.human_hand_spec with
+    """MuJoCo offscreen depth (MUJOCO_GL=egl) of the *human* hand (hand_shape.human_hand_spec with
     thicker capsules), the object and the table, seen by the camera at CameraExtrinsics.
 
     Args:

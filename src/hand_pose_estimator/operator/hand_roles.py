@@ -1,0 +1,118 @@
+"""What the synthetic operator needs to know about a hand, derived from its mapping and kinematic tree: the
+actuators' roles (:func:`hand_roles`: finger, flexion and its curling direction, base slides, yaw hinge, thumb
+opposition) and how deep each fingertip task site sits inside its pad (:func:`pad_depths`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from hand_retarget_ros.model.hand_model import HandModel
+
+
+@dataclass
+class HandRoles:
+    """What the synthetic operator needs to know about a hand, derived from its mapping and kinematic tree."""
+
+    finger: np.ndarray  # (n_act,) int: 0..4 thumb..little for a joint that moves one finger's keypoints only, else -1
+    flex_sign: np.ndarray  # (n_act,) +1 / -1: the direction that curls the finger towards the palm (+1 if not flexion)
+    is_flexion: np.ndarray  # (n_act,) bool: the joint moves its fingertip mostly along the palm normal
+    slides: np.ndarray  # base slide actuator indices
+    slide_axes: np.ndarray  # (3, len(slides)) their world axes at neutral
+    yaw: int  # the base hinge closest to the world vertical (-1: none)
+    yaw_sign: float
+    opposition: int  # the thumb's most proximal actuated joint (kept at its grasp value while the hand opens)
+
+    @property
+    def fingers(self) -> list[int]:
+        return [int(i) for i in np.flatnonzero(self.finger >= 0)]
+
+    def base_shift(self, world: np.ndarray) -> np.ndarray:
+        """Slide actuator increments that move the hand by ``world`` (3,) (least squares over the slides)."""
+        return np.linalg.lstsq(self.slide_axes, np.asarray(world, float), rcond=None)[0]
+
+
+def hand_roles(hand: HandModel) -> HandRoles:
+    """Actuator roles from the kinematic tree at the neutral pose: which finger's keypoints (MANO chains) each
+    actuated joint moves, whether it flexes (fingertip velocity along the palm normal, wrist x index-MCP x
+    little-MCP of a right hand), the base slides' world axes, the base hinge about the vertical."""
+    m = hand.model
+    d = mujoco.MjData(m)
+    hand.set_actions_qpos(d.qpos, hand.neutral_actions)
+    mujoco.mj_kinematics(m, d)
+    jb = m.jnt_bodyid[hand.act_joint_ids]
+
+    def ancestors(body: int) -> set[int]:
+        out = set()
+        while body > 0:
+            out.add(int(body))
+            body = m.body_parentid[body]
+        return out
+
+    kp_anc = [ancestors(m.site_bodyid[s]) if s >= 0 else set() for s in hand.kp_site_ids]
+    moves = np.array([[int(b) in a for a in kp_anc] for b in jb])  # (n_act, 21)
+    finger = np.full(hand.n_act, -1)
+    for k in range(hand.n_act):
+        if hand.is_base[k] or moves[k, 0]:
+            continue
+        per = [moves[k, 1 + 4 * f : 5 + 4 * f].any() for f in range(5)]
+        if sum(per) == 1:
+            finger[k] = per.index(True)
+    kp = hand.keypoints(d)
+    normal = np.cross(kp[5] - kp[0], kp[17] - kp[0])
+    normal /= np.linalg.norm(normal) + 1e-12
+    flex_sign = np.ones(hand.n_act)
+    is_flex = np.zeros(hand.n_act, bool)
+    opposition, depth = -1, 10**9
+    for k in np.flatnonzero(finger >= 0):
+        j = hand.act_joint_ids[k]
+        tip = kp[4 + 4 * finger[k]]
+        v = np.cross(d.xaxis[j], tip - d.xanchor[j])
+        along = float(v @ normal)
+        if abs(along) > 0.5 * np.linalg.norm(v):
+            is_flex[k], flex_sign[k] = True, np.sign(along)
+        if finger[k] == 0 and len(ancestors(jb[k])) < depth:
+            opposition, depth = int(k), len(ancestors(jb[k]))
+    jt = m.jnt_type[hand.act_joint_ids]
+    base = np.flatnonzero(hand.is_base)
+    slides = base[jt[base] == mujoco.mjtJoint.mjJNT_SLIDE]
+    hinges = base[jt[base] == mujoco.mjtJoint.mjJNT_HINGE]
+    axes = d.xaxis[hand.act_joint_ids[slides]].T if len(slides) else np.zeros((3, 0))
+    yaw, yaw_sign = -1, 1.0
+    if len(hinges):
+        up = d.xaxis[hand.act_joint_ids[hinges], 2]
+        yaw = int(hinges[np.argmax(np.abs(up))])
+        yaw_sign = float(np.sign(up[np.argmax(np.abs(up))]))
+    return HandRoles(finger, flex_sign, is_flex, slides, axes, yaw, yaw_sign, opposition)
+
+
+def pad_depths(hand: HandModel) -> np.ndarray:
+    """How far (m) each fingertip task site (thumb..little) lies inside its body's collision geometry: a sphere's
+    or capsule's radius less the site's distance from its centre / axis, the deepest over the body's colliding
+    spheres and capsules (0 for a site outside them or a hand whose pads are other shapes, e.g. meshes)."""
+    m = hand.model
+    d = mujoco.MjData(m)
+    hand.set_actions_qpos(d.qpos, hand.neutral_actions)
+    mujoco.mj_kinematics(m, d)
+    out = np.zeros(len(hand.task_site_ids_filled) - 1)
+    for i, sid in enumerate(hand.task_site_ids_filled[1:]):
+        if not hand.task_mask[1 + i]:
+            continue
+        p = d.site_xpos[sid]
+        body = m.site_bodyid[sid]
+        for g in np.flatnonzero(m.geom_bodyid == body):
+            if m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0:
+                continue
+            c, radius = d.geom_xpos[g], m.geom_size[g, 0]
+            if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE:
+                dist = np.linalg.norm(p - c)
+            elif m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE:
+                axis = d.geom_xmat[g].reshape(3, 3)[:, 2]
+                s = np.clip((p - c) @ axis, -m.geom_size[g, 1], m.geom_size[g, 1])
+                dist = np.linalg.norm(p - c - s * axis)
+            else:
+                continue
+            out[i] = max(out[i], radius - dist)
+    return out
