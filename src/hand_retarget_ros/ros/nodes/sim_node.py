@@ -12,10 +12,8 @@ from __future__ import annotations
 
 import os
 import sys
-import threading
 import time
 from collections import deque
-from collections.abc import Callable
 from typing import Any
 
 # Offscreen rendering backend, set before mujoco is imported (docs/contracts.md §6). `import mujoco` raises on a
@@ -34,57 +32,38 @@ except Exception as _e:  # noqa: BLE001
 
 import numpy as np  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
-from geometry_msgs.msg import PoseArray, PoseStamped, TransformStamped  # noqa: E402
+from geometry_msgs.msg import PoseArray, PoseStamped  # noqa: E402
 from rcl_interfaces.msg import SetParametersResult  # noqa: E402
 from rclpy.clock import Clock, ClockType  # noqa: E402
 from rclpy.node import Node  # noqa: E402
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rosgraph_msgs.msg import Clock as ClockMsg  # noqa: E402
 from sensor_msgs.msg import Image, JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray, Int32  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
-from visualization_msgs.msg import MarkerArray  # noqa: E402
-
-try:  # live /tf and /tf_static only where tf2_msgs is installed (any ROS install; not the pip-only venv)
-    from tf2_msgs.msg import TFMessage
-except ImportError:
-    TFMessage = None
 
 from hand_retarget_ros import topics  # noqa: E402
-from hand_retarget_ros.config import DEFAULT_HAND, DEFAULT_SCENE, SceneSetup, load_scene  # noqa: E402
+from hand_retarget_ros.config import load_scene  # noqa: E402
 from hand_retarget_ros.model.hand_model import HandModel  # noqa: E402
 from hand_retarget_ros.model.sim import Simulator  # noqa: E402
 from hand_retarget_ros.model.skeleton import WORLD_FRAMES  # noqa: E402
 from hand_retarget_ros.model.storm import RESUME_HINT, StormGuard  # noqa: E402
 from hand_retarget_ros.ros import convert as rc  # noqa: E402
-from hand_retarget_ros.ros.nodes import (  # noqa: E402
-    LATCHED_QOS,
-    LATEST_QOS,
-    ConfigError,
-    LogLimiter,
-    declare,
-    run_node,
+from hand_retarget_ros.ros.nodes import LATCHED_QOS, LATEST_QOS, LogLimiter, run_node  # noqa: E402
+from hand_retarget_ros.ros.nodes.sim_params import declare_sim_params  # noqa: E402
+from hand_retarget_ros.ros.nodes.sim_scene import (  # noqa: E402
+    STATIC_TRANSFORMS_QOS,  # noqa: F401 - re-exported: sim_node's QoS of /sim/transforms_static
+    TF_QOS,  # noqa: F401 - re-exported
+    SceneOutputs,
 )
 from hand_retarget_ros.validation import (  # noqa: E402
-    MAX_TIMESTEP,
-    RATE_RANGE_HZ,
     action_range_error,
     full_state_error,
     joint_command_error,
     object_pose_error,
     reason_key,
-    timestep_error,
     unit_quaternion,
 )
-from hand_retarget_ros.viz.frames import camera_transform, hand_base_body, scene_transforms  # noqa: E402
-from hand_retarget_ros.viz.markers import SceneMarkers  # noqa: E402
-
-#: /sim/transforms_static: every static transform reaches a late subscriber (a recorder started later)
-STATIC_TRANSFORMS_QOS = QoSProfile(
-    depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
-)
-#: /tf as tf2_ros publishes it
-TF_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+from hand_retarget_ros.viz.sim_render import RenderWorker  # noqa: E402
 
 CONTACT_LABEL = "palm,thumb,index,middle,ring,pinky"
 MAX_CATCH_UP_S = 0.1  # physics skipped rather than run faster than real time after a stall
@@ -99,93 +78,16 @@ class SimNode(Node):
     def __init__(self, **node_kwargs: Any) -> None:
         """``node_kwargs`` go to ``rclpy.node.Node`` (context, parameter_overrides, ...)."""
         super().__init__("sim_node", **node_kwargs)
-        hand_yaml = declare(self, "hand_yaml", DEFAULT_HAND, "hand-mapping YAML (path or relative to config/)", True)
-        scene_yaml = declare(self, "scene_yaml", DEFAULT_SCENE, "scene YAML: object, table, timestep", True)
-        physics_dt = declare(
-            self, "physics_dt", 0.0, "MuJoCo timestep in s; 0 = the scene YAML's", True, float_range=(0.0, MAX_TIMESTEP)
-        )
-        rate = declare(
-            self,
-            "publish_rate_hz",
-            60.0,
-            "physics catch-up + publishing rate (wall clock)",
-            True,
-            float_range=RATE_RANGE_HZ,
-        )
-        self.watchdog_s = declare(
-            self,
-            "watchdog_timeout_s",
-            0.5,
-            "relax the fingers when no action arrived for this long (s; 0 = off)",
-            float_range=(0.0, 60.0),
-        )
-        self.snap = declare(
-            self,
-            "snap_first_command",
-            True,
-            "after a reset, place the hand at the first command instead of driving it there",
-        )
-        self.frame_id = declare(self, "frame_id", "world", "frame of keypoints and object pose", True)
-        render_hz = declare(
-            self, "render_rate_hz", 0.0, "offscreen camera image rate; 0 = off", True, float_range=(0.0, 240.0)
-        )
-        width = declare(self, "render_width", 320, "offscreen image width (px)", True, int_range=(1, 4096))
-        height = declare(self, "render_height", 240, "offscreen image height (px)", True, int_range=(1, 4096))
-        self.render_camera = declare(self, "render_camera", "overview", "MuJoCo camera to render", True)
-        diag_hz = declare(self, "diagnostics_rate_hz", 1.0, "/diagnostics rate", True, float_range=RATE_RANGE_HZ)
-        marker_hz = declare(
-            self,
-            "marker_rate_hz",
-            15.0,
-            "/sim/markers rate (collision geoms of hand, object, table); 0 = off",
-            True,
-            float_range=(0.0, 240.0),
-        )
-        tf_hz = declare(
-            self,
-            "tf_rate_hz",
-            30.0,
-            "/sim/transforms (and /tf) rate: hand base and object frames; 0 = off",
-            True,
-            float_range=(0.0, 1000.0),
-        )
-        publish_clock = declare(
-            self, "publish_clock", True, "publish /clock (rosgraph_msgs/Clock): the simulated time at each tick", True
-        )
-        storm_resets = declare(
-            self,
-            "storm_resets",
-            5,
-            "unstable resets within storm_window_s that hold the scene",
-            True,
-            int_range=(1, 1000),
-        )
-        storm_window_s = declare(
-            self, "storm_window_s", 2.0, "window of storm_resets (s)", True, float_range=(0.1, 600.0)
-        )
-        for name, v in (("publish_rate_hz", rate), ("diagnostics_rate_hz", diag_hz)):
-            if not v > 0:
-                raise ConfigError(f"{name} must be > 0, got {v}")
-        for name, v in (
-            ("physics_dt", physics_dt),
-            ("render_rate_hz", render_hz),
-            ("watchdog_timeout_s", self.watchdog_s),
-            ("marker_rate_hz", marker_hz),
-            ("tf_rate_hz", tf_hz),
-        ):
-            if not v >= 0:
-                raise ConfigError(f"{name} must be >= 0, got {v}")
-        if physics_dt > 0 and (err := timestep_error(physics_dt, "physics_dt")) is not None:
-            raise ConfigError(err)
-        if render_hz > 0 and (width < 1 or height < 1):
-            raise ConfigError(f"render size must be positive, got {width}x{height}")
+        prm = declare_sim_params(self)
+        self.watchdog_s, self.snap = prm.watchdog_timeout_s, prm.snap_first_command
+        self.frame_id, self.render_camera = prm.frame_id, prm.render_camera
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        setup = load_scene(scene_yaml)
+        setup = load_scene(prm.scene_yaml)
         scene = self.scene = setup.scene
-        if physics_dt > 0:
-            scene.timestep = physics_dt
-        self.hand = HandModel(hand_yaml, scene)
+        if prm.physics_dt > 0:
+            scene.timestep = prm.physics_dt
+        self.hand = HandModel(prm.hand_yaml, scene)
         self.sim = Simulator(self.hand)
         self.state_bounds = self.sim.state_bounds()
         self.errors = LogLimiter(self.get_logger())
@@ -196,7 +98,7 @@ class SimNode(Node):
         self.default_pos, self.default_quat = scene.object_pos(), unit_quaternion(scene.object.quat)
         self.init_pos, self.init_quat = self.default_pos.copy(), self.default_quat.copy()
         self.index = {n: i for i, n in enumerate(self.hand.actuator_names)}
-        self.storm = StormGuard(storm_resets, storm_window_s)
+        self.storm = StormGuard(prm.storm_resets, prm.storm_window_s)
         self.episode = 0
         self.instabilities = 0
         self._reset_state()
@@ -220,18 +122,20 @@ class SimNode(Node):
         self.rtf_window: deque[tuple[float, float]] = deque()  # (wall, sim time advanced)
         self.sim_time = 0.0
         # /clock: absolute by ROS convention (a use_sim_time node of any namespace listens to /clock)
-        self.pub_clock = self.create_publisher(ClockMsg, topics.CLOCK, 10) if publish_clock else None
+        self.pub_clock = self.create_publisher(ClockMsg, topics.CLOCK, 10) if prm.publish_clock else None
         # The physics runs on a steady clock, never on ROS time: under use_sim_time this node's ROS clock
         # follows the /clock it publishes itself, so a sim-time timer would wait for a tick that never comes.
-        self.create_timer(1.0 / rate, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.create_timer(1.0 / diag_hz, self._publish_diagnostics)
-        self._start_scene_outputs(setup, marker_hz, tf_hz)
+        self.create_timer(1.0 / prm.publish_rate_hz, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.create_timer(1.0 / prm.diagnostics_rate_hz, self._publish_diagnostics)
+        self.scene_outputs = SceneOutputs(
+            self, self.hand, self.sim, setup, prm.marker_rate_hz, prm.tf_rate_hz, self.frame_id, self._now_ns
+        )
         self.renderer = None
-        if render_hz > 0:
-            self._start_renderer(width, height, render_hz)
+        if prm.render_rate_hz > 0:
+            self._start_renderer(prm.render_width, prm.render_height, prm.render_rate_hz)
         self.get_logger().info(
             f"{self.hand.mapping.name}: {self.hand.n_act} actuators, dt {self.sim.dt * 1e3:g} ms, "
-            f"publishing at {rate:g} Hz, watchdog {self.watchdog_s:g} s"
+            f"publishing at {prm.publish_rate_hz:g} Hz, watchdog {self.watchdog_s:g} s"
         )
 
     # --- commands ---------------------------------------------------------------------------------
@@ -454,46 +358,6 @@ class SimNode(Node):
         arr.status = [st]
         self.pub_diag.publish(arr)
 
-    # --- scene display: markers and frames (docs/contracts.md §2, §3) ---------------------------------
-    def _start_scene_outputs(self, setup: SceneSetup, marker_hz: float, tf_hz: float) -> None:
-        """/sim/markers, /sim/transforms(_static) and, with tf2_msgs, /tf and /tf_static."""
-        self.scene_markers = SceneMarkers(self.hand.model, self.hand.object_body)
-        self.base_body = hand_base_body(self.hand)
-        self.pub_tf = self.pub_tf_static = None
-        if TFMessage is not None:
-            self.pub_tf = self.create_publisher(TFMessage, topics.TF, TF_QOS)
-            self.pub_tf_static = self.create_publisher(TFMessage, topics.TF_STATIC, LATCHED_QOS)
-        else:
-            self.get_logger().info(
-                "tf2_msgs not importable: no live /tf, /tf_static (frames on /sim/transforms, /sim/transforms_static)"
-            )
-        static = camera_transform(setup.camera, setup.camera_frame_id, self.get_clock().now().nanoseconds)
-        msg = rc.transform_stamped(static)
-        self.create_publisher(TransformStamped, topics.SIM_TRANSFORMS_STATIC, STATIC_TRANSFORMS_QOS).publish(msg)
-        if self.pub_tf_static is not None:
-            self.pub_tf_static.publish(TFMessage(transforms=[msg]))
-        self.marker_msg = None  # built once, then only stamps and poses change
-        if marker_hz > 0:
-            self.pub_markers = self.create_publisher(MarkerArray, topics.SIM_MARKERS, 10)
-            self.create_timer(1.0 / marker_hz, self._publish_markers)
-        if tf_hz > 0:
-            self.pub_transforms = self.create_publisher(TransformStamped, topics.SIM_TRANSFORMS, 20)
-            self.create_timer(1.0 / tf_hz, self._publish_transforms)
-
-    def _publish_markers(self) -> None:
-        prims = self.scene_markers.primitives(self.sim.data)
-        stamp = self._now_ns()
-        self.marker_msg = rc.marker_array(prims, stamp, self.frame_id, reuse=self.marker_msg)
-        self.pub_markers.publish(self.marker_msg)
-
-    def _publish_transforms(self) -> None:
-        stamp = self._now_ns()
-        msgs = [rc.transform_stamped(t) for t in scene_transforms(self.hand, self.sim.data, stamp, self.base_body)]
-        for m in msgs:
-            self.pub_transforms.publish(m)
-        if self.pub_tf is not None:
-            self.pub_tf.publish(TFMessage(transforms=msgs))
-
     # --- optional offscreen camera ----------------------------------------------------------------
     def _start_renderer(self, width: int, height: int, rate: float) -> None:
         if _GL_ERROR is not None:
@@ -519,65 +383,6 @@ class SimNode(Node):
             self.renderer.stop()
         mujoco.set_mju_user_warning(self._prev_mj_warning)
         super().destroy_node()
-
-
-class RenderWorker(threading.Thread):
-    """Renders snapshots of the sim in its own thread (the GL context lives there), so that a slow
-    (software) renderer does not hold up the physics; a frame is skipped while the last one renders."""
-
-    def __init__(
-        self,
-        model: mujoco.MjModel,
-        width: int,
-        height: int,
-        camera: str,
-        publish: Callable[[np.ndarray], None],
-        logger: object,
-    ):
-        super().__init__(daemon=True, name="sim_render")
-        self.model, self.size, self.camera = model, (height, width), camera
-        self.publish, self.logger = publish, logger
-        self.snap = mujoco.MjData(model)
-        self.lock = threading.Lock()
-        self.fresh = threading.Event()
-        self.stopping = False
-        vis = model.vis.global_
-        vis.offwidth, vis.offheight = max(vis.offwidth, width), max(vis.offheight, height)
-        self.start()
-
-    def offer(self, data: mujoco.MjData) -> None:
-        if self.lock.acquire(blocking=False):
-            try:
-                mujoco.mj_copyData(self.snap, self.model, data)
-            finally:
-                self.lock.release()
-            self.fresh.set()
-
-    def stop(self) -> None:
-        self.stopping = True
-        self.fresh.set()
-        self.join(timeout=2.0)
-
-    def run(self) -> None:
-        try:
-            renderer = mujoco.Renderer(self.model, *self.size)
-        except Exception as e:  # noqa: BLE001 - no usable GL here: run without images
-            self.logger.error(f"offscreen rendering disabled (MUJOCO_GL={os.environ.get('MUJOCO_GL')}): {e}")
-            return
-        try:
-            while not self.stopping:
-                if not self.fresh.wait(0.5):
-                    continue
-                self.fresh.clear()
-                with self.lock:
-                    renderer.update_scene(self.snap, camera=self.camera)
-                    rgb = renderer.render()
-                self.publish(rgb)
-        except Exception as e:  # noqa: BLE001
-            if not self.stopping:
-                self.logger.error(f"offscreen rendering failed, disabled: {e}")
-        finally:
-            renderer.close()
 
 
 def main(args: list[str] | None = None) -> int:
