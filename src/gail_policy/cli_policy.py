@@ -118,13 +118,13 @@ def add_eval_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
 
 
-def run_train(a: argparse.Namespace) -> int:
+def cmd_train_policy(a: argparse.Namespace) -> int:
     from gail_policy.training import train_policy  # torch, stable-baselines3: only when the command runs
 
     return train_policy(a)
 
 
-def run_eval(a: argparse.Namespace) -> int:
+def cmd_policy_eval(a: argparse.Namespace) -> int:
     from gail_policy.training import eval_policy  # torch, stable-baselines3: only when the command runs
 
     return eval_policy(a)

@@ -189,7 +189,7 @@ def _sources(a):
     raise ValueError(f"--data must be 'synthetic' or 'folder PATH', got {' '.join(a.data)!r}")
 
 
-def run(a: argparse.Namespace) -> int:
+def cmd_train_hpe(a: argparse.Namespace) -> int:
     # heavy optional: torch (seconds to import); the estimator and the network import it at their top
     import torch
 
@@ -210,10 +210,8 @@ def run(a: argparse.Namespace) -> int:
     torch.manual_seed(a.seed)
     np.random.seed(a.seed)
     t_start = time.perf_counter()
-    argv = getattr(a, "argv", None)
-    if argv is None:
-        argv = sys.argv[1:]
-    command = "hand-retarget train-hpe " + " ".join(shlex.quote(x) for x in argv)
+    words = getattr(a, "command_line", None)  # hand-retarget's whole command line; else train.main's arguments
+    command = "hand-retarget " + shlex.join(words) if words else "hand-retarget train-hpe " + shlex.join(a.argv)
 
     init = None
     if a.resume:
@@ -387,7 +385,7 @@ def main(argv: list[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
     a.argv = argv
     try:
-        return run(a)
+        return cmd_train_hpe(a)
     except (ValueError, FileNotFoundError) as e:
         print(f"hand-retarget train-hpe: error: {e}", file=sys.stderr)
         return 2

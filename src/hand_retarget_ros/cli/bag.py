@@ -1,4 +1,6 @@
-"""`hand-retarget bag info BAG [--json]`: what a bag holds, in the spirit of ``ros2 bag info``.
+"""`hand-retarget bag info | recover | video | plot`.
+
+``bag info BAG [--json]``: what a bag holds, in the spirit of ``ros2 bag info``.
 
 Path, storage, whether it is complete (``metadata.yaml`` and every MCAP file closed with its footer) or needs
 ``hand-retarget bag recover``, duration, start and end time, message count, the topics with their types and
@@ -13,17 +15,25 @@ import argparse
 import datetime as _dt
 import json
 import re
+import sys
 import warnings
 from pathlib import Path
 from typing import Any
 
 import yaml
 
+from hand_pose_estimator.operator.synth_bag import scene_for_object
+from hand_retarget_ros.bags.crash_safe_writer import RecordingError
 from hand_retarget_ros.bags.mcap_stream import is_complete_mcap, is_mcap
 from hand_retarget_ros.bags.read import describe_bag
+from hand_retarget_ros.bags.recovery import recover_bag
+from hand_retarget_ros.cli.arguments import OBJECT_SHAPES, add_hand_scene_arguments, parse_size
+from hand_retarget_ros.config import DEFAULT_SCENE, load_scene
 from hand_retarget_ros.episodes.metadata import read_episode_metadata
+from hand_retarget_ros.viz.bag_video import BagVideoOptions, bag_object, write_bag_video
+from hand_retarget_ros.viz.plots import plot_bag
 
-__all__ = ["add_bag_info_arguments", "bag_info", "cmd_bag_info"]
+__all__ = ["add_bag_arguments", "bag_info", "cmd_bag_info", "cmd_bag_plot", "cmd_bag_recover", "cmd_bag_video"]
 
 #: episode metadata fields shown (the last /episode/metadata message's)
 EPISODE_FIELDS = ("episode", "phase", "object", "method", "eval", "success", "stop_reason", "namespace")
@@ -152,4 +162,114 @@ def cmd_bag_info(a: argparse.Namespace) -> int:
         print(f"Episode:   {fields} ({len(r['episode_metadata'])} metadata messages: {phases})")
     else:
         print("Episode:   no /episode/metadata (not a recorder bag)")
+    return 0
+
+
+def add_bag_arguments(sub: argparse._SubParsersAction) -> None:
+    """``bag info | recover | video | plot``."""
+    b = sub.add_parser(
+        "bag",
+        help="bag tools: what a bag holds; recover an unfinished recording; a recorded episode as a video or a plot",
+    )
+    bsub = b.add_subparsers(dest="bag_cmd", required=True)
+    add_bag_info_arguments(
+        bsub.add_parser(
+            "info",
+            help="a bag's path, storage, duration, start and end, message count, topics with types and counts, "
+            "episode metadata, and whether it is complete or needs `bag recover` (as `ros2 bag info`)",
+        )
+    )
+    br = bsub.add_parser(
+        "recover",
+        help="rebuild a complete rosbag2 (MCAP + metadata.yaml) from an unfinished or "
+        "damaged recording, e.g. of a killed recorder_node",
+    )
+    br.add_argument("path", help="bag directory (metadata.yaml may be missing) or bare .mcap file")
+    br.add_argument(
+        "-o",
+        "--out",
+        default=None,
+        help="write the recovered bag here (directory, or a .mcap file) and leave PATH alone; default: in place",
+    )
+    br.add_argument("--force", action="store_true", help="rewrite even if the bag is complete")
+    br.set_defaults(func=cmd_bag_recover)
+    bv = bsub.add_parser(
+        "video",
+        help="an mp4 of a recorded episode: the simulated hand and object rendered offscreen from the bag's "
+        "/sim/state (or joint states + object pose) beside the depth image with the HPE skeleton",
+    )
+    bv.add_argument("bag", help="a recorded episode bag (directory or .mcap)")
+    bv.add_argument("out", metavar="OUT.mp4", help="the video to write (parent folders are created)")
+    bv.add_argument("--size", type=parse_size, default=(320, 240), help="one panel, WxH (default 320x240)")
+    bv.add_argument(
+        "--max-fps", type=float, default=30.0, help="every n-th recorded state so the video is at most this fast"
+    )
+    bv.add_argument(
+        "--object",
+        choices=OBJECT_SHAPES,
+        default=None,
+        help="the object (default: the bag's episode metadata, else the scene YAML's)",
+    )
+    bv.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    add_hand_scene_arguments(bv)
+    bv.set_defaults(func=cmd_bag_video)
+    bp = bsub.add_parser(
+        "plot",
+        help="a PNG of a recorded episode over time: object height with the lifting frames shaded, HPE error "
+        "(with ground truth in the bag), camera->actions latency, PSO/action and HPE rates",
+    )
+    bp.add_argument("bag", help="a recorded episode bag (directory or .mcap)")
+    bp.add_argument("out", metavar="OUT.png", help="the image to write (parent folders are created)")
+    bp.add_argument(
+        "--scene",
+        default=DEFAULT_SCENE,
+        help=f"scene YAML whose camera pose maps a skeleton in world to the camera (default config/{DEFAULT_SCENE})",
+    )
+    bp.set_defaults(func=cmd_bag_plot)
+
+
+def cmd_bag_recover(a: argparse.Namespace) -> int:
+    try:
+        rep = recover_bag(a.path, a.out, force=a.force)
+    except RecordingError as e:
+        print(f"hand-retarget bag recover: error: {' '.join(str(e).split())}", file=sys.stderr)
+        return 2
+    if not rep.recovered:
+        print(
+            f"{rep.source}: complete already (metadata.yaml and indexed MCAP); nothing to do "
+            f"(--force or -o OUT to rewrite)"
+        )
+        return 0
+    span = (rep.end_ns - rep.start_ns) * 1e-9 if rep.start_ns is not None and rep.end_ns is not None else 0.0
+    print(f"recovered {rep.messages} messages ({span:.2f} s) into {rep.output}")
+    for problem in rep.problems:
+        print(f"  source: {problem}")
+    for topic, n in sorted(rep.counts.items()):
+        print(f"  {topic}: {n}")
+    if rep.metadata:
+        m = rep.metadata
+        added = " (appended to /episode/metadata)" if rep.appended_metadata else ""
+        print(f"  episode {m.get('episode')}: {m.get('phase')}{added}, success {m.get('success')}")
+    return 0
+
+
+def cmd_bag_video(a: argparse.Namespace) -> int:
+    setup = load_scene(a.scene)
+    shape = a.object or bag_object(a.bag)
+    scene = scene_for_object(setup.scene, shape) if shape else setup.scene
+    opts = BagVideoOptions(
+        hand=a.hand, scene=scene, camera=setup.camera, size=a.size, max_fps=a.max_fps, progress=not a.no_progress
+    )
+    r = write_bag_video(a.bag, a.out, opts)
+    print(
+        f"wrote {r.path}: {r.frames} frames at {r.fps:.1f} fps, {r.frame_size[0]}x{r.frame_size[1]} "
+        f"(states from {r.states_from}, {r.depth_images} depth images, {r.skeletons} skeletons)"
+    )
+    return 0
+
+
+def cmd_bag_plot(a: argparse.Namespace) -> int:
+    r = plot_bag(a.bag, a.out, load_scene(a.scene).camera)
+    empty = [p for p, ok in r.has_data.items() if not ok]
+    print(f"wrote {r.path}" + (f" (no data for: {', '.join(empty)})" if empty else ""))
     return 0

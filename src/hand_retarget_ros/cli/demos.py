@@ -35,7 +35,7 @@ def add_demos_arguments(p: argparse.ArgumentParser) -> None:
     c.add_argument("--keep-failed", action="store_true", help="keep the unsuccessful episodes' bags too")
     c.add_argument("--hand", default=DEFAULT_HAND, help=f"hand-mapping YAML (default {DEFAULT_HAND})")
     c.add_argument("--scene", default=DEFAULT_SCENE, help=f"scene YAML (default config/{DEFAULT_SCENE})")
-    c.set_defaults(func=run_collect)
+    c.set_defaults(func=cmd_demos_collect)
     b = sub.add_parser("build", help="episode bags -> Minari dataset of (observation, action) at the control rate")
     b.add_argument("bags", nargs="+", help="bag directories, or directories of bags")
     b.add_argument("--out", required=True, type=Path, help=f"dataset directory (Minari id {DATASET_ID} inside)")
@@ -60,10 +60,10 @@ def add_demos_arguments(p: argparse.ArgumentParser) -> None:
     )
     b.add_argument("--hand", default=DEFAULT_HAND, help=f"hand-mapping YAML (default {DEFAULT_HAND})")
     b.add_argument("--scene", default=DEFAULT_SCENE, help=f"scene YAML (default config/{DEFAULT_SCENE})")
-    b.set_defaults(func=run_build)
+    b.set_defaults(func=cmd_demos_build)
 
 
-def run_collect(a: argparse.Namespace) -> int:
+def cmd_demos_collect(a: argparse.Namespace) -> int:
     cfg = CollectConfig(
         out=a.out,
         episodes=a.episodes,
@@ -82,7 +82,7 @@ def run_collect(a: argparse.Namespace) -> int:
     return 0
 
 
-def run_build(a: argparse.Namespace) -> int:
+def cmd_demos_build(a: argparse.Namespace) -> int:
     # an absolute base target is a world position: the observation then always includes the base joints
     obs = ObservationConfig(
         include_base=a.observe_base or a.global_action == "absolute", joint_velocities=a.joint_velocities

@@ -28,6 +28,7 @@ import yaml
 
 from hand_pose_estimator.noise_registry import NOISE_NAMES, noise_arg
 from hand_retarget_ros.bags.typestore import BagError
+from hand_retarget_ros.cli.arguments import OBJECT_SHAPES
 from hand_retarget_ros.config import DEFAULT_HAND, DEFAULT_SCENE, ConfigError, load_scene
 from hand_retarget_ros.launcher import (
     CLEAN_EXIT,
@@ -157,7 +158,7 @@ def add_teleop_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--object",
-        choices=["sphere", "cylinder", "box"],
+        choices=OBJECT_SHAPES,
         default=None,
         help="object (synthetic operator and sim; default: the scene's)",
     )
@@ -245,7 +246,7 @@ def write_pictures(bag: str, scene_yaml: str | None, hand: str | None) -> dict[s
     return {"video": str(video.path), "video_frames": video.frames, "plot": str(plot.path)}
 
 
-def run_teleop(a: argparse.Namespace) -> int:
+def cmd_teleop(a: argparse.Namespace) -> int:
     if a.pictures and not a.record:
         print("hand-retarget teleop: error: --pictures draws the recorded bags: add --record", file=sys.stderr)
         return 2

@@ -1,0 +1,88 @@
+"""`hand-retarget replay`: a bag's skeleton stream through IK + Hybrid PSO and the simulator, offline."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from hand_pose_estimator.operator.synth_bag import scene_for_object
+from hand_retarget_ros import topics
+from hand_retarget_ros.cli.arguments import OBJECT_SHAPES, add_hand_scene_arguments
+from hand_retarget_ros.config import load_scene
+from hand_retarget_ros.episodes.replay import ReplayOptions, replay_bag
+from hand_retarget_ros.method.parameters import add_replay_flags, replay_config
+
+
+def add_replay_arguments(sub: argparse._SubParsersAction) -> None:
+    r = sub.add_parser("replay", help="retarget a bag's skeleton stream through the simulator; write a bag + metrics")
+    r.add_argument("in_bag", help="input bag with a geometry_msgs/PoseArray skeleton topic (21 joints, MANO order)")
+    r.add_argument("out_bag", nargs="?", default=None, help="output bag (omit to only print metrics)")
+    add_replay_flags(r)
+    r.add_argument(
+        "--budget-ms",
+        type=_positive_float,
+        default=None,
+        help="give each frame's IK + refinement this many ms, as the live node's time budget does (the swarm stops "
+        "early and the physics check is shortened or dropped to fit; the metrics count what was cut); default: the "
+        "full work on every frame",
+    )
+    r.add_argument("--topic", default=topics.bag(topics.SKELETON), help="skeleton topic in IN_BAG")
+    r.add_argument(
+        "--object-topic", default=topics.bag(topics.OBJECT_POSE), help="object pose topic (optional in IN_BAG)"
+    )
+    r.add_argument("--object", choices=OBJECT_SHAPES, default=None, help="object shape (default: the scene YAML's)")
+    r.add_argument("--json", action="store_true", help="print the metrics as one JSON object on the last line")
+    r.add_argument(
+        "--video",
+        default=None,
+        metavar="MP4",
+        help="also write this mp4 (at most 30 fps): the simulated episode rendered offscreen (MUJOCO_GL=egl) beside "
+        "the camera's view of the input skeleton (and of IN_BAG's /hand_pose/skeleton_gt, where it has one), "
+        "320x240 each",
+    )
+    r.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    r.add_argument("--overwrite", action="store_true", help="replace OUT_BAG if it exists")
+    add_hand_scene_arguments(r)
+    r.set_defaults(func=cmd_replay)
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (v > 0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return v
+
+
+def cmd_replay(a: argparse.Namespace) -> int:
+    setup = load_scene(a.scene)
+    scene, camera = setup.scene, setup.camera
+    if a.object is not None:
+        scene = scene_for_object(scene, a.object)
+    rc = replay_config(a)
+    opts = ReplayOptions(
+        hand=a.hand,
+        scene=scene,
+        camera=camera,
+        retarget=rc,
+        skeleton_topic=a.topic,
+        object_topic=a.object_topic,
+        progress=not a.no_progress,
+        video=a.video,
+        budget_ms=a.budget_ms,
+    )
+    res = replay_bag(a.in_bag, a.out_bag, opts, overwrite=a.overwrite)
+    m = res.metrics
+    print(
+        f"{m['frames']} frames, {m['skipped_frames']} skipped, {m['empty_frames']} without hand | "
+        f"{m['method']}/{m['eval']} | lifting ratio {m['lifting_ratio']:.3f} "
+        f"({m['lifting_frames']}/{m['interest_frames']} frames of interest) | success {m['success']} | "
+        f"max lift {m['max_lift'] * 100:.1f} cm | {m['fps']:.1f} frames/s"
+    )
+    if a.out_bag:
+        print(f"wrote {a.out_bag}")
+    if a.json:
+        print(json.dumps(m))
+    return 0
