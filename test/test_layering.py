@@ -620,13 +620,13 @@ def report() -> None:
         {
             i.importer
             for i in tree.imports
-            if _under(i.target, "hand_pose_estimator") and kind(i.importer) in ("core", "adapter", "nodes")
+            if _under(i.target, "hand_pose_estimator") and kind(i.importer) in ("library", "ros")
         }
     )
     print(f"hand_retarget_ros modules (not cli / launcher) importing hand_pose_estimator: {len(up)}: {', '.join(up)}")
     for name, rule in (
-        ("a core -> ROS / nodes / launcher / cli / adapter", rule_a),
-        ("b hand_pose_estimator -> non-core hand_retarget_ros", rule_b),
+        ("a library -> ROS / ros / launcher / cli / hpe / gail", rule_a),
+        ("b hpe / gail -> beyond the library (their nodes: and ros/)", rule_b),
         ("c CLI importers (src, bench)", rule_c),
         ("d private-name imports", rule_d),
         ("e cycles", rule_e),

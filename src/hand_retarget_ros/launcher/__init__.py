@@ -1,11 +1,14 @@
 """`hand-retarget teleop`'s machinery as a Python API: the live graph as separate node processes, for a
 pip-only world (no ``ros2 launch``; ``launch/teleop.launch.py`` starts the same nodes in a ROS install).
 
+* :mod:`.options` -- what a run is asked to do (:class:`TeleopOptions`), the front ends, :class:`TeleopError`;
 * :mod:`.graph` -- the graph as one table of nodes (:data:`GRAPH`);
 * :mod:`.processes` -- the node processes: environment, command lines, start, stop;
 * :mod:`.monitor` -- the launcher's own rclpy node: readiness, the status line, the live metrics;
 * :mod:`.session` -- one run (:class:`Teleop`, :func:`run_live`) from :class:`TeleopOptions`;
-* :mod:`.analysis` -- the recorded bags afterwards (:func:`analyse_bag`).
+* :mod:`.analysis` -- the recorded bags afterwards (:func:`analyse_bag`);
+* :mod:`.policy_episodes` -- the start states and lengths of ``--source policy`` episodes;
+* :mod:`.scene_files` -- the scene file written for ``--object``.
 
 Argument parsing and printing are the CLI's (``hand_retarget_ros.cli.teleop``); benches import from here.
 """

@@ -71,7 +71,7 @@ class HandMapping:
     pso_box: dict[str, float] = field(default_factory=dict)  # actuator -> absolute PSO box half-width
     joint_weights: list[float] | None = None
     # the synthetic operator's grasp pre-shape (actuator -> target), start and prior of its grasp search;
-    # default: derived from the kinematic tree (synthetic_operator.GraspPlanner)
+    # default: derived from the kinematic tree (hand_pose_estimator.operator.grasp_plan.GraspPlanner)
     grasp_preshape: dict[str, float] = field(default_factory=dict)
 
     @classmethod
