@@ -2,11 +2,22 @@
 
 from __future__ import annotations
 
+import copy
+
 import mujoco
 import numpy as np
 import pytest
 
-from hand_retarget_ros.method.particles import KinematicEvaluator, PhysicsEvaluator, make_evaluator
+from hand_retarget_ros.config import load_scene
+from hand_retarget_ros.method.particles import (
+    STEP_SAFETY,
+    KinematicEvaluator,
+    PhysicsEvaluator,
+    coarse_model,
+    make_evaluator,
+    servo_step_limit,
+)
+from hand_retarget_ros.model.hand_model import HandModel
 from hand_retarget_ros.model.object_distance import signed_distance
 from hand_retarget_ros.model.sim import FULL_STATE, quat_to_mat
 
@@ -139,3 +150,33 @@ def test_make_evaluator(hand):
     assert isinstance(pe, PhysicsEvaluator) and pe.nstep == 10
     with pytest.raises(ValueError):
         make_evaluator("magic", hand)
+
+
+def test_coarse_check_step_stays_stable_on_an_euler_hand() -> None:
+    """The Shadow hand's file integrates with Euler, whose explicit servo damping makes an 8 ms step diverge
+    (its base hinges: 2 M / kv = 2.9 ms). The check's coarse copy switches to implicitfast and caps the step
+    by the servos' stiffness limit: the same commands then stay finite and bounded."""
+    shadow = HandModel("hands/shadow_right.yaml", load_scene().scene)
+    coarse = coarse_model(shadow.model, 0.008)
+    assert coarse.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    assert shadow.model.opt.timestep < coarse.opt.timestep <= STEP_SAFETY * servo_step_limit(shadow.model) < 0.008
+    rng = np.random.default_rng(0)
+    targets = shadow.lower + rng.random((8, shadow.n_act)) * (shadow.upper - shadow.lower)
+
+    def divergences(model: mujoco.MjModel) -> int:
+        """MuJoCo's bad-acceleration warnings (it resets the data on each) over the commands' rollouts."""
+        d = mujoco.MjData(model)
+        for a in targets:
+            shadow.set_actions_qpos(d.qpos, shadow.neutral_actions)
+            d.qvel[:] = 0
+            d.ctrl[shadow.act_ids] = a
+            for _ in range(int(0.15 / model.opt.timestep)):
+                mujoco.mj_step(model, d)
+        return int(d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
+
+    euler = copy.deepcopy(shadow.model)
+    euler.opt.timestep = 0.008
+    assert divergences(coarse) == 0 < divergences(euler)
+    # a hand that already integrates implicitly at a step its servos allow keeps the requested step
+    mpl = HandModel("hands/mpl_right.yaml", load_scene().scene)
+    assert coarse_model(mpl.model, 0.008).opt.timestep == 0.008

@@ -132,6 +132,41 @@ class KinematicEvaluator:
         return self._carried if self.held else (self.obj_pos, self.obj_rot)
 
 
+#: a coarse rollout step stays at most this share of the position servos' explicit stability limit 2 / omega
+STEP_SAFETY = 0.5
+
+
+def servo_step_limit(model: mujoco.MjModel) -> float:
+    """The step (s) above which the stiffest position servo of ``model`` goes unstable: 2 / omega of its joint,
+    omega = sqrt(kp / M_ii) with M_ii the joint's diagonal inertia (armature included) at qpos0. The servos'
+    damping is not limited here: the coarse rollouts integrate it implicitly (``coarse_model``)."""
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    m_full = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, m_full)
+    joint = model.actuator_trntype == mujoco.mjtTrn.mjTRN_JOINT
+    kp = model.actuator_gainprm[joint, 0] * model.actuator_gear[joint, 0] ** 2
+    dof = model.jnt_dofadr[model.actuator_trnid[joint, 0]]
+    inertia = np.diag(m_full)[dof]
+    ok = (kp > 0) & (inertia > 0)
+    if not ok.any():
+        return float("inf")
+    return float(2.0 / np.sqrt(kp[ok] / inertia[ok]).max())
+
+
+def coarse_model(model: mujoco.MjModel, timestep: float) -> mujoco.MjModel:
+    """A copy of ``model`` that steps ``timestep`` s (at most ``STEP_SAFETY`` of :func:`servo_step_limit`, at
+    least the model's own step) with the implicitfast integrator: a hand whose servo damping the model's Euler
+    integrates explicitly (e.g. the Shadow's base hinges: 2 M / kv = 2.9 ms) then stays stable at a step 4x the
+    scene's, as the MPL hand, whose file asks for implicitfast, already does."""
+    out = copy.deepcopy(model)
+    limit = STEP_SAFETY * servo_step_limit(model)
+    out.opt.timestep = max(float(model.opt.timestep), min(float(timestep), limit))
+    if out.opt.timestep > model.opt.timestep and out.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER:
+        out.opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    return out
+
+
 class PhysicsEvaluator(KinematicEvaluator):
     """Each particle's targets held for ``horizon`` s from the frame's state, batched with mujoco.rollout.
 
@@ -143,11 +178,11 @@ class PhysicsEvaluator(KinematicEvaluator):
     """
 
     def __init__(self, hand: HandModel, horizon: float = 0.1, nthread: int = 1, timestep: float | None = None):
-        """``timestep``: simulate the rollouts with this step instead of the model's (a copy of the model)."""
+        """``timestep``: simulate the rollouts with a coarser step than the model's, as far as the hand's servos
+        stay stable at it (:func:`coarse_model`)."""
         super().__init__(hand)  # the simulation moves a held object itself: no carrying
-        self.model = copy.deepcopy(hand.model)  # options of its own: the rollout step, the Jacobian's form
-        if timestep is not None:
-            self.model.opt.timestep = timestep
+        # options of its own: the rollout step and integrator, the Jacobian's form
+        self.model = copy.deepcopy(hand.model) if timestep is None else coarse_model(hand.model, timestep)
         # the same constraint solution in sparse form: the check's rollouts at 0.71x the cost on the MPL hand
         # (nv 35, where MuJoCo's "auto" picks dense below nv 60), the same candidate picked in 466 of 466
         self.model.opt.jacobian = mujoco.mjtJacobian.mjJAC_SPARSE
