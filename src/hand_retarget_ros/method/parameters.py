@@ -176,8 +176,8 @@ TABLE: tuple[Param, ...] = (
     Param(
         "verify_timestep",
         _R.verify_timestep or 0.0,
-        "the physics check's simulation step (s), capped where the hand's servos would go unstable (particles.coarse_model); "
-        "0 = the scene's timestep",
+        "the physics check's simulation step (s), capped where the hand's servos would go unstable "
+        "(particles.coarse_model); 0 = the scene's timestep",
         (0.0, MAX_TIMESTEP),
         field="verify_timestep",
         to_config=_none_if_not_positive,

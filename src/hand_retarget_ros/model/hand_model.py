@@ -404,8 +404,11 @@ class HandModel:
 
     def _base_gains(self) -> None:
         """Gains of the base's position actuators: automatic ones (add_actuators without base_kp) become
-        kp = M w^2, kv = 2 M w (critically damped at w = 2 pi base_hz for the mass M the joint moves, w capped
-        at 0.2 / timestep so that the integrator resolves it); given ones are checked (kp dt^2 / M <= 1)."""
+        kp = M w^2, kv = 2 M w - c (critically damped at w = 2 pi base_hz for the mass M the joint moves and the
+        joint's own damping c, w capped at 0.2 / timestep so that the integrator resolves it); where c alone
+        overdamps that, kp = c w (at most M (0.5 / timestep)^2), kv = 0, so the servo still settles within
+        about 1 / w (the Adroit's file damps its rotations with c = 20 against M = 0.011 kg m^2: kp = M w^2 took
+        11 s to turn the hand). Given gains are checked (kp dt^2 / M <= 1)."""
         m, mp = self.model, self.mapping
         if not self.is_base.any():
             return
@@ -418,7 +421,9 @@ class HandModel:
             name, a = self.actuator_names[k], self.act_ids[k]
             mass = masses[name]
             if name in self.auto_gain_actuators:
-                kp, kv = mass * w * w, 2.0 * mass * w
+                c = float(m.dof_damping[self.act_dofadr[k]])
+                kp = max(mass * w * w, min(c * w, mass * (0.5 / dt) ** 2))
+                kv = max(0.0, 2.0 * np.sqrt(kp * mass) - c)
                 m.actuator_gainprm[a, 0] = kp
                 m.actuator_biasprm[a, 1:3] = [-kp, -kv]
                 act = self.spec.actuator(name)  # the spec too, should anyone compile it again
