@@ -47,10 +47,12 @@ def test_kinematic_matches_direct_fk(hand, fk, settled, particles):
         x, tp = fk(particles[i], qpos)
         np.testing.assert_allclose(kp[i], x, atol=1e-12)
         np.testing.assert_allclose(
-            sd[i], signed_distance(tp, "sphere", np.array([0.035]), pos, quat_to_mat(quat)), atol=1e-12
+            sd[i],  # from the pads' surface (HandModel.task_pad_depth)
+            signed_distance(tp, "sphere", np.array([0.035]), pos, quat_to_mat(quat)) - hand.task_pad_depth,
+            atol=1e-12,
         )
         # the default object is a 3.5 cm sphere: |p - c| - r
-        np.testing.assert_allclose(sd[i], np.linalg.norm(tp - pos, axis=1) - 0.035, atol=1e-12)
+        np.testing.assert_allclose(sd[i], np.linalg.norm(tp - pos, axis=1) - 0.035 - hand.task_pad_depth, atol=1e-12)
     assert not np.allclose(kp[0], kp[1])  # particles really are evaluated separately
 
 
@@ -136,7 +138,7 @@ def test_physics_object_pose_from_final_state(hand, settled, fk):
     assert s[a + 2] - pos[2] == pytest.approx(0.5 * 9.81 * 0.05**2, abs=2e-3)
     # distances are to the object where it is at the end of the rollout, from the final hand pose
     _, tp = fk(final[1 + hand.act_qposadr], final[1 : 1 + hand.model.nq])
-    np.testing.assert_allclose(sd[0], np.linalg.norm(tp - pos, axis=1) - 0.035, atol=1e-12)
+    np.testing.assert_allclose(sd[0], np.linalg.norm(tp - pos, axis=1) - 0.035 - hand.task_pad_depth, atol=1e-12)
     ke = KinematicEvaluator(hand)
     ke.set_state(s)
     _, sd_before = ke.evaluate(hold)

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from hand_retarget_ros.model.hand_model import HandModel
+from hand_retarget_ros.model.hand_model import HandModel, pad_depths  # noqa: F401 - pad_depths: the operator's too
 
 
 @dataclass
@@ -86,33 +86,3 @@ def hand_roles(hand: HandModel) -> HandRoles:
         yaw = int(hinges[np.argmax(np.abs(up))])
         yaw_sign = float(np.sign(up[np.argmax(np.abs(up))]))
     return HandRoles(finger, flex_sign, is_flex, slides, axes, yaw, yaw_sign, opposition)
-
-
-def pad_depths(hand: HandModel) -> np.ndarray:
-    """How far (m) each fingertip task site (thumb..little) lies inside its body's collision geometry: a sphere's
-    or capsule's radius less the site's distance from its centre / axis, the deepest over the body's colliding
-    spheres and capsules (0 for a site outside them or a hand whose pads are other shapes, e.g. meshes)."""
-    m = hand.model
-    d = mujoco.MjData(m)
-    hand.set_actions_qpos(d.qpos, hand.neutral_actions)
-    mujoco.mj_kinematics(m, d)
-    out = np.zeros(len(hand.task_site_ids_filled) - 1)
-    for i, sid in enumerate(hand.task_site_ids_filled[1:]):
-        if not hand.task_mask[1 + i]:
-            continue
-        p = d.site_xpos[sid]
-        body = m.site_bodyid[sid]
-        for g in np.flatnonzero(m.geom_bodyid == body):
-            if m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0:
-                continue
-            c, radius = d.geom_xpos[g], m.geom_size[g, 0]
-            if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE:
-                dist = np.linalg.norm(p - c)
-            elif m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE:
-                axis = d.geom_xmat[g].reshape(3, 3)[:, 2]
-                s = np.clip((p - c) @ axis, -m.geom_size[g, 1], m.geom_size[g, 1])
-                dist = np.linalg.norm(p - c - s * axis)
-            else:
-                continue
-            out[i] = max(out[i], radius - dist)
-    return out

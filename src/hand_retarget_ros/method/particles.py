@@ -117,14 +117,14 @@ class KinematicEvaluator:
     def evaluate(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         h = self.hand
         kp, tp = self._points(self._particle_qpos(actions))
-        sd = signed_distance(tp, h.object_shape, h.object_size, *self._object_pose())
+        sd = signed_distance(tp, h.object_shape, h.object_size, *self._object_pose()) - h.task_pad_depth
         return kp, sd
 
     def state_distances(self) -> np.ndarray:
         """(6,) signed distances of the task points (palm centre, fingertips) to the object in the frame's state."""
         h = self.hand
         _, tp = self._points(self._q0[None])
-        return signed_distance(tp, h.object_shape, h.object_size, *self._object_pose())[0]
+        return signed_distance(tp, h.object_shape, h.object_size, *self._object_pose())[0] - h.task_pad_depth
 
     def _object_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """The object's position and rotation matrix the last ``evaluate`` measured against: the frame's, or
@@ -266,7 +266,7 @@ class PhysicsEvaluator(KinematicEvaluator):
         kp, tp = self._points(qpos)
         a = h.object_qposadr
         sd = signed_distance(tp, h.object_shape, h.object_size, qpos[:, a : a + 3], quat_to_mat(qpos[:, a + 3 : a + 7]))
-        return kp, sd
+        return kp, sd - h.task_pad_depth
 
     def close(self) -> None:
         self.pool.close() if hasattr(self.pool, "close") else None

@@ -236,15 +236,21 @@ class Retargeter:
 
     def _candidates(self, target: Target, optimum: np.ndarray | None = None) -> tuple[np.ndarray, list[str]]:
         """The physics check's candidates, each distinct one once, in this order: the IK actions, this frame's
-        optimum, the previous answer, and the previous answer's fingers on the IK's global DoFs (a grip that
-        follows the operator's arm: without it a frozen previous answer can win every frame of a lift)."""
+        optimum, the previous answer (its global DoFs within the swarm's box around the IK), and the previous
+        answer's fingers on the IK's global DoFs (a grip that follows the operator's arm)."""
         h = self.hand
         ik = h.clip(target.center)
         cands, names = [ik], ["ik"]
         if optimum is not None:
             cands, names = [ik, optimum], ["ik", "optimum"]
         if self.last is not None:
-            cands += [self.last, np.where(h.is_base, ik, self.last)]
+            # the previous answer's global DoFs kept within the swarm's box around this frame's IK: a previous
+            # answer that keeps winning must not hold the hand where the operator's arm no longer is
+            half = self.pso.half[h.is_base]
+            base = np.clip(self.last[h.is_base], ik[h.is_base] - half, ik[h.is_base] + half)
+            previous = self.last.copy()
+            previous[h.is_base] = base
+            cands += [previous, np.where(h.is_base, ik, self.last)]
             names += ["previous", "grip"]
         c = np.stack(cands)
         keep = np.sort(np.unique(c, axis=0, return_index=True)[1])

@@ -1,0 +1,78 @@
+"""What lets a hand other than the default grasp from the same demonstrations, each derived from the hand's model:
+contact measured from the fingertip pads' surface, a search box on the global DoFs that does not scale with their
+workspace, and a physics check whose previous answer cannot hold the hand away from the operator's arm."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+mujoco = pytest.importorskip("mujoco")
+pytest.importorskip("gymnasium_robotics")
+
+from hand_retarget_ros.config import load_scene  # noqa: E402
+from hand_retarget_ros.method.particles import KinematicEvaluator  # noqa: E402
+from hand_retarget_ros.method.pso import BASE_BOX, HybridPSO  # noqa: E402
+from hand_retarget_ros.method.retarget import RetargetConfig, Retargeter  # noqa: E402
+from hand_retarget_ros.model.hand_model import HandModel, pad_depths  # noqa: E402
+from hand_retarget_ros.model.sim import Simulator  # noqa: E402
+
+SCENE = load_scene().scene
+
+
+@pytest.fixture(scope="module")
+def hands() -> dict[str, HandModel]:
+    return {n: HandModel(f"hands/{n}_right.yaml", SCENE) for n in ("mpl", "shadow", "adroit")}
+
+
+def test_pad_depths_come_from_the_fingertip_geoms(hands) -> None:
+    """The MPL hand's tip sites sit on its pads; the Shadow's and Adroit's S_*tip sites sit ~5 mm (the thumb's
+    ~8 mm) inside them. The optimiser's contact distances are measured from the pads' surface."""
+    mpl, shadow, adroit = (pad_depths(hands[n]) for n in ("mpl", "shadow", "adroit"))
+    assert mpl.max() < 0.004 and np.all(mpl[1:] < 1e-3), mpl
+    for depth in (shadow, adroit):
+        assert np.all((depth > 0.004) & (depth < 0.01)) and depth[0] > depth[1:].max(), depth
+    hand = hands["shadow"]
+    np.testing.assert_array_equal(hand.task_pad_depth, np.concatenate([[0.0], shadow]))
+    sim = Simulator(hand)
+    sim.reset()
+    ev = KinematicEvaluator(hand)
+    ev.set_state(sim.get_state())
+    np.testing.assert_allclose(ev.state_distances(), sim.signed_distances() - hand.task_pad_depth, atol=1e-9)
+
+
+def test_global_dofs_get_a_fixed_search_box_unless_the_yaml_sets_one(hands) -> None:
+    """A fraction of a workspace range (the Adroit's ARTy: 0.4 m) says nothing about one frame's search: slides
+    get BASE_BOX[0] m, hinges BASE_BOX[1] rad; a YAML's pso_box (the MPL hand's) still wins."""
+    adroit, mpl = hands["adroit"], hands["mpl"]
+    half = HybridPSO(adroit, KinematicEvaluator(adroit)).half
+    names = adroit.actuator_names
+    for joint, expected in (("ARTx", BASE_BOX[0]), ("ARTy", BASE_BOX[0]), ("ARRz", BASE_BOX[1])):
+        assert half[names.index(joint)] == expected, joint
+    finger = names.index("FFJ1")
+    assert half[finger] == pytest.approx(0.2 * (adroit.upper[finger] - adroit.lower[finger]))
+    mpl_half = HybridPSO(mpl, KinematicEvaluator(mpl)).half
+    for name, v in mpl.mapping.pso_box.items():
+        assert mpl_half[mpl.actuator_names.index(name)] == v
+
+
+def test_a_previous_answer_keeps_to_the_box_around_this_frames_ik(hands) -> None:
+    """The check's 'previous' candidate used to keep its global DoFs wherever they were: once it won, it could win
+    every frame and hold the hand at the table while the operator lifted (the Adroit hand, 0 of 9 lifts)."""
+    hand = hands["adroit"]
+    sim = Simulator(hand)
+    sim.reset()
+    rt = Retargeter(hand, RetargetConfig())
+    target = rt.prepare(hand.keypoints(sim.data))
+    ik = hand.clip(target.center)
+    stuck = ik.copy()
+    up = hand.actuator_names.index("ARTy")
+    stuck[up] -= 0.2  # 20 cm below where the operator's arm is now
+    rt.last = stuck
+    cands, names = rt._candidates(target, ik + 1e-3)
+    previous = cands[names.index("previous")]
+    half = rt.pso.half
+    assert np.all(np.abs(previous - ik)[hand.is_base] <= half[hand.is_base] + 1e-12)
+    assert previous[up] == pytest.approx(ik[up] - half[up])
+    np.testing.assert_array_equal(previous[~hand.is_base], stuck[~hand.is_base])  # the fingers stay the grip's
+    rt.close()
