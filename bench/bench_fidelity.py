@@ -162,7 +162,15 @@ def fmt_corr(c) -> str:
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--hands", nargs="*", default=None, help="hand YAMLs (default: config/hands/*.yaml)")
+    p.add_argument(
+        "--hands",
+        nargs="*",
+        metavar="YAML",
+        default=None,
+        help="robot hands to retarget onto, each a hand-mapping YAML (relative to config/ or a path, e.g. "
+        "hands/shadow_right.yaml), each a block of rows labelled by the hand's name (first column); "
+        "default: every config/hands/*.yaml",
+    )
     p.add_argument("--subjects", type=int, default=2, help="random human subjects (seeds 0..N-1)")
     p.add_argument("--rate", type=float, default=30.0)
     p.add_argument("--workspace-samples", type=int, default=3000)

@@ -1,10 +1,12 @@
 """Grasp success under every skeleton noise model: IK vs Hybrid PSO (the paper's settings) vs Hybrid with
 this project's defaults, offline (``hand-retarget replay``'s core), on unselected synthetic operators.
 
-Rows: the clean skeleton (``none``), each ``--noise`` model of docs/noise_models.md at its defaults, and
-optionally ``depth+HPE`` (every frame rendered by the synthetic depth camera and estimated by the shipped
-network).  Columns: lifting ratio mean ± s.e.m. over seeds × PSO seeds, and success.  Then the spread across PSO
-seeds on one trajectory (the std of the lifting ratio over PSO seeds, averaged over trajectories) and the ratio of
+Rows: per robot hand of ``--hands`` (first column, the YAML's file stem; default the default hand), the clean
+skeleton (``none``), each ``--noise`` model of docs/noise_models.md at its defaults, and optionally ``depth+HPE``
+(every frame rendered by the synthetic depth camera and estimated by the shipped network).  The operator's bags
+are the same for every hand (the default operator, ``bench_common.make_bag``); only the replay's hand changes.
+Columns: lifting ratio mean ± s.e.m. over seeds × PSO seeds, and success.  Then the spread across PSO seeds on
+one trajectory (the std of the lifting ratio over PSO seeds, averaged over trajectories) and the ratio of
 each Hybrid to IK.  Writes JSON under --out; bags are cached there.
 
 The paper's settings (``paper``): Algorithm 1 with the paper's 25 x 50 swarm and the additions of
@@ -15,6 +17,7 @@ check ranks by E alone; the defaults before the term).  ``0.1 s check``: the shi
 shipped (what config/retarget_node.yaml and ``replay`` use).
 
 Usage: .venv/bin/python bench/bench_grasp_noise.py [--seeds 10] [--pso-seeds 2] [--noises none hpe ...]
+           [--hands hands/shadow_right.yaml hands/adroit_right.yaml]
 """
 
 from __future__ import annotations
@@ -38,7 +41,7 @@ from tqdm import tqdm  # noqa: E402
 import bench_common  # noqa: E402
 from bench_common import HAND, mean_sem, table_header  # noqa: E402
 from hand_pose_estimator.noise_registry import NOISE_NAMES, noise_arg  # noqa: E402
-from hand_retarget_ros.config import load_scene  # noqa: E402
+from hand_retarget_ros.config import find_config, load_scene  # noqa: E402
 from hand_retarget_ros.episodes.replay import ReplayOptions, replay_bag  # noqa: E402
 from hand_retarget_ros.method.pso import PSOConfig  # noqa: E402
 from hand_retarget_ros.method.retarget import RetargetConfig  # noqa: E402
@@ -71,11 +74,16 @@ def make_bag(job: tuple) -> Path:
     return bench_common.make_bag(path, seed, rate, noise=kind)
 
 
+def hand_name(hand: str) -> str:
+    """A hand's table label: its YAML's file stem (``hands/shadow_right.yaml`` -> ``shadow_right``)."""
+    return Path(hand).stem
+
+
 def run_one(job: tuple) -> tuple:
-    key, bag, cfg = job
+    key, bag, hand, cfg = job
     setup = load_scene()
     t0 = time.perf_counter()
-    opts = ReplayOptions(hand=HAND, scene=setup.scene, camera=setup.camera, retarget=cfg, progress=False)
+    opts = ReplayOptions(hand=hand, scene=setup.scene, camera=setup.camera, retarget=cfg, progress=False)
     m = replay_bag(bag, None, opts).metrics
     m["wall_s"] = time.perf_counter() - t0
     return key, m
@@ -104,11 +112,28 @@ def main() -> None:
         help="Hybrid columns to run, by name, IK always (default all: 'Hybrid, paper' "
         "'Hybrid, no disturbance term' 'Hybrid, 0.1 s check' 'Hybrid, defaults')",
     )
+    ap.add_argument(
+        "--hands",
+        nargs="+",
+        metavar="YAML",
+        default=[HAND],
+        help="robot hands to replay onto, each a hand-mapping YAML (relative to config/ or a path), each a block "
+        "of rows labelled by the file's stem; the operator's bags are the same for every hand "
+        f"(default: {HAND}, the default hand)",
+    )
     ap.add_argument("--rate", type=float, default=60.0, help="skeleton rate in Hz (default 60, the live skeleton's)")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     ap.add_argument("--out", type=Path, default=Path("bench/out/grasp_noise"), help="bags and results.json go here")
     a = ap.parse_args()
     kinds = [str(n) for n in a.noises] + ([DEPTH] if a.depth_hpe else [])
+    for h in a.hands:
+        try:
+            find_config(h)
+        except FileNotFoundError as e:
+            ap.error(f"--hands: {e}")
+    hands = {hand_name(h): h for h in a.hands}  # label -> YAML
+    if len(hands) != len(a.hands):
+        ap.error(f"--hands: two YAMLs share a file stem ({a.hands}); the tables label hands by it")
     seeds = list(range(a.seeds))
     cfgs = configs()
     if a.methods:
@@ -126,12 +151,13 @@ def main() -> None:
             )
         )
         jobs = []
-        for k in kinds:
-            for s in seeds:
-                for name, cfg in cfgs.items():
-                    for p in range(1 if cfg.method == "ik" else a.pso_seeds):
-                        c = replace(cfg, pso=replace(cfg.pso, seed=p))
-                        jobs.append(((k, name, s, p), bags[k, s], c))
+        for h, hand in hands.items():
+            for k in kinds:
+                for s in seeds:
+                    for name, cfg in cfgs.items():
+                        for p in range(1 if cfg.method == "ik" else a.pso_seeds):
+                            c = replace(cfg, pso=replace(cfg.pso, seed=p))
+                            jobs.append(((h, k, name, s, p), bags[k, s], hand, c))
         res: dict[tuple, dict] = {}
         for key, m in tqdm(pool.map(run_one, jobs), total=len(jobs), desc="replays"):
             res[key] = m
@@ -139,54 +165,60 @@ def main() -> None:
     names = list(cfgs)
     print(
         f"\n## Grasps under skeleton noise: seeds 0..{a.seeds - 1}, {a.pso_seeds} PSO seeds, {a.rate:g} Hz, "
-        f"offline ({wall:.0f} s)\n"
+        f"offline, hands {', '.join(hands)} ({wall:.0f} s)\n"
     )
-    print(table_header(["input"] + [f"{n}: lifting ratio" for n in names] + [f"{n}: success" for n in names]))
+    print(table_header(["hand", "input"] + [f"{n}: lifting ratio" for n in names] + [f"{n}: success" for n in names]))
     summary: dict = {}
-    for k in kinds:
-        cells_lr, cells_sc = [], []
-        for n in names:
-            ms = [m for (kk, nn, _, _), m in res.items() if kk == k and nn == n]
-            lr = [m["lifting_ratio"] for m in ms]
-            sc = float(np.mean([m["success"] for m in ms]))
-            # spread across PSO seeds on one trajectory, averaged over trajectories
-            per_traj = [
-                [m["lifting_ratio"] for (kk, nn, s, _), m in res.items() if kk == k and nn == n and s == t]
-                for t in seeds
-            ]
-            spread = float(np.mean([np.std(x) for x in per_traj])) if a.pso_seeds > 1 else 0.0
-            summary[f"{k} | {n}"] = {
-                "lifting_ratio": float(np.mean(lr)),
-                "sem": float(np.std(lr) / np.sqrt(len(lr))),
-                "success": sc,
-                "seed_spread": spread,
-                "runs": len(ms),
-                "fps": float(np.mean([m["fps"] for m in ms])),
-            }
-            cells_lr.append(mean_sem(lr))
-            cells_sc.append(f"{100 * sc:.0f} %")
-        print(f"| {k} | " + " | ".join(cells_lr + cells_sc) + " |")
+    for h in hands:
+        for k in kinds:
+            cells_lr, cells_sc = [], []
+            for n in names:
+                ms = [m for (hh, kk, nn, _, _), m in res.items() if (hh, kk, nn) == (h, k, n)]
+                lr = [m["lifting_ratio"] for m in ms]
+                sc = float(np.mean([m["success"] for m in ms]))
+                # spread across PSO seeds on one trajectory, averaged over trajectories
+                per_traj = [
+                    [m["lifting_ratio"] for (hh, kk, nn, s, _), m in res.items() if (hh, kk, nn, s) == (h, k, n, t)]
+                    for t in seeds
+                ]
+                spread = float(np.mean([np.std(x) for x in per_traj])) if a.pso_seeds > 1 else 0.0
+                summary[f"{h} | {k} | {n}"] = {
+                    "hand": h,
+                    "lifting_ratio": float(np.mean(lr)),
+                    "sem": float(np.std(lr) / np.sqrt(len(lr))),
+                    "success": sc,
+                    "seed_spread": spread,
+                    "runs": len(ms),
+                    "fps": float(np.mean([m["fps"] for m in ms])),
+                }
+                cells_lr.append(mean_sem(lr))
+                cells_sc.append(f"{100 * sc:.0f} %")
+            print(f"| {h} | {k} | " + " | ".join(cells_lr + cells_sc) + " |")
     hybrids = [n for n in names if n != "IK"]
     short = [n.removeprefix("Hybrid, ") for n in hybrids]
     print(
         "\n"
         + table_header(
-            ["input"]
+            ["hand", "input"]
             + [f"{n} ÷ IK" for n in short]
             + [f"PSO-seed spread: {n}" for n in short]
             + [f"fps: {n}" for n in short]
         )
     )
-    for k in kinds:
-        ik = summary[f"{k} | IK"]["lifting_ratio"]
-        rows = [summary[f"{k} | {n}"] for n in hybrids]
-        cells = [ratio(r["lifting_ratio"], ik) for r in rows]
-        cells += [f"{r['seed_spread']:.3f}" for r in rows] + [f"{r['fps']:.0f}" for r in rows]
-        print(f"| {k} | " + " | ".join(cells) + " |")
+    for h in hands:
+        for k in kinds:
+            ik = summary[f"{h} | {k} | IK"]["lifting_ratio"]
+            rows = [summary[f"{h} | {k} | {n}"] for n in hybrids]
+            cells = [ratio(r["lifting_ratio"], ik) for r in rows]
+            cells += [f"{r['seed_spread']:.3f}" for r in rows] + [f"{r['fps']:.0f}" for r in rows]
+            print(f"| {h} | {k} | " + " | ".join(cells) + " |")
     a.out.mkdir(parents=True, exist_ok=True)
     out = {
         "summary": summary,
-        "runs": [{**m, "input": k, "method": n, "seed": s, "pso_seed": p} for (k, n, s, p), m in res.items()],
+        "runs": [
+            {**m, "hand": h, "input": k, "method": n, "seed": s, "pso_seed": p} for (h, k, n, s, p), m in res.items()
+        ],
+        "hands": hands,
         "configs": {n: asdict(c) for n, c in cfgs.items()},
         "seeds": a.seeds,
         "pso_seeds": a.pso_seeds,
