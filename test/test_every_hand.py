@@ -14,7 +14,7 @@ from hand_retarget_ros.config import load_scene  # noqa: E402
 from hand_retarget_ros.method.particles import KinematicEvaluator  # noqa: E402
 from hand_retarget_ros.method.pso import BASE_BOX, HybridPSO  # noqa: E402
 from hand_retarget_ros.method.retarget import RetargetConfig, Retargeter  # noqa: E402
-from hand_retarget_ros.model.hand_model import HandModel, pad_depths  # noqa: E402
+from hand_retarget_ros.model.hand_model import HandModel  # noqa: E402
 from hand_retarget_ros.model.sim import Simulator  # noqa: E402
 
 SCENE = load_scene().scene
@@ -28,12 +28,11 @@ def hands() -> dict[str, HandModel]:
 def test_pad_depths_come_from_the_fingertip_geoms(hands) -> None:
     """The MPL hand's tip sites sit on its pads; the Shadow's and Adroit's S_*tip sites sit ~5 mm (the thumb's
     ~8 mm) inside them. The optimiser's contact distances are measured from the pads' surface."""
-    mpl, shadow, adroit = (pad_depths(hands[n]) for n in ("mpl", "shadow", "adroit"))
+    mpl, shadow, adroit = (hands[n].task_pad_depth[1:] for n in ("mpl", "shadow", "adroit"))
     assert mpl.max() < 0.004 and np.all(mpl[1:] < 1e-3), mpl
     for depth in (shadow, adroit):
         assert np.all((depth > 0.004) & (depth < 0.01)) and depth[0] > depth[1:].max(), depth
     hand = hands["shadow"]
-    np.testing.assert_array_equal(hand.task_pad_depth, np.concatenate([[0.0], shadow]))
     sim = Simulator(hand)
     sim.reset()
     ev = KinematicEvaluator(hand)

@@ -34,7 +34,8 @@ f) function-level imports (any import not at module level: inside a def or a cla
    when its module-level imports reach a :data:`HEAVY_OPTIONAL` module, directly or through other modules of the
    tree imported at their module level (:func:`heavy_first_party`; e.g. ``hand_pose_estimator.estimator``, which
    imports torch at its top): importing it lazily is what keeps torch out of a light import path (the CLI).
-g) no folder of src/ holds more than :data:`MAX_MODULES_PER_FOLDER` (15) modules, ``__init__`` not counted.
+g) no folder of src/ holds more than :data:`MAX_MODULES_PER_FOLDER` (15) modules, ``__init__`` not counted;
+h) no file of src/ is over :data:`MAX_LINES_PER_FILE` (500) lines.
 
 ``python test/test_layering.py --report`` prints the counts (cycles, function-level imports, cli importers, ...).
 """
@@ -530,6 +531,17 @@ def test_g_no_folder_holds_more_than_15_modules():
     per = Counter(p.parent for p in SRC.rglob("*.py") if p.name != "__init__.py" and "__pycache__" not in p.parts)
     bad = [f"{d.relative_to(ROOT)}: {n} modules" for d, n in sorted(per.items()) if n > MAX_MODULES_PER_FOLDER]
     _fail(bad)
+
+
+MAX_LINES_PER_FILE = 500
+
+
+def test_h_no_file_of_src_is_over_500_lines():
+    """A file of src/ holds at most MAX_LINES_PER_FILE lines: more is several ideas in one place."""
+    long = {
+        p: len(p.read_text(encoding="utf-8").splitlines()) for p in SRC.rglob("*.py") if "__pycache__" not in p.parts
+    }
+    _fail([f"{p.relative_to(ROOT)}: {n} lines" for p, n in sorted(long.items()) if n > MAX_LINES_PER_FILE])
 
 
 def test_d_no_private_names_across_modules():

@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 from scipy.optimize import least_squares
 
-from hand_pose_estimator.operator.hand_roles import hand_roles, pad_depths
+from hand_pose_estimator.operator.hand_roles import hand_roles
 from hand_retarget_ros.model.hand_model import HandModel
 from hand_retarget_ros.model.object_distance import signed_distance
 from hand_retarget_ros.model.sim import quat_to_mat
@@ -53,7 +53,7 @@ class GraspPlanner:
             self.nominal = hand.clip(self.nominal)
             self.nominal = self.opposition_preshape(self.nominal)
         # how deep each tip site sits inside its finger's pad: the press is planned at the pad's surface
-        self.pad_depth = pad_depths(hand) if self.generic else np.zeros(len(hand.task_site_ids_filled) - 1)
+        self.pad_depth = hand.task_pad_depth[1:] if self.generic else np.zeros(len(hand.task_site_ids_filled) - 1)
 
     def curl(self, a: np.ndarray, joints: np.ndarray) -> np.ndarray:
         """How far each of ``joints`` is curled, as a fraction of its range (0 = fully open, 1 = fully curled)."""
@@ -120,9 +120,9 @@ class GraspPlanner:
         return h.clip(out)
 
     def plan(self, obj_pos: np.ndarray, obj_quat: np.ndarray, yaw: float, press: float | None = None) -> np.ndarray:
-        """The grasp for the object at ``obj_pos``: each tip ``press`` m inside the object, measured from the finger
-        pad's surface (:func:`pad_depths`) for hands without a hand-tuned pre-shape (default 0: the pad touches,
-        the squeeze grips), from the tip site itself for the MPL hand (default 4 mm)."""
+        """The grasp for the object at ``obj_pos``: each tip ``press`` m inside the object, measured from the
+        finger pad's surface (``HandModel.task_pad_depth``) for hands without a hand-tuned pre-shape (default 0:
+        the pad touches, the squeeze grips), from the tip site itself for the MPL hand (default 4 mm)."""
         h, d, r = self.hand, self.data, self.roles
         if press is None:
             press = 0.0 if self.generic else 0.004

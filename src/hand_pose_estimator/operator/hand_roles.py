@@ -1,6 +1,7 @@
 """What the synthetic operator needs to know about a hand, derived from its mapping and kinematic tree: the
 actuators' roles (:func:`hand_roles`: finger, flexion and its curling direction, base slides, yaw hinge, thumb
-opposition) and how deep each fingertip task site sits inside its pad (:func:`pad_depths`)."""
+opposition). How deep each fingertip task site sits inside its pad is the hand model's own
+(``HandModel.task_pad_depth``, hand_retarget_ros.model.pads)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from hand_retarget_ros.model.hand_model import HandModel, pad_depths  # noqa: F401 - pad_depths: the operator's too
+from hand_retarget_ros.model.hand_model import HandModel
 
 
 @dataclass

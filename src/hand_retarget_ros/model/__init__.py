@@ -4,6 +4,7 @@
 - ``intrinsics``: the pinhole camera model shared with the hand pose estimator.
 - ``scene``: the object, the table and the timestep (config/scene.yaml).
 - ``hand_model``: a hand's YAML mapping compiled with MuJoCo: actuators, keypoint sites, limits.
+- ``pads``: how deep each fingertip point sits inside its pad (contact is measured from the pad's surface).
 - ``site_jacobian``: the keypoint sites' Jacobians in one numpy call (for IK).
 - ``object_distance``: signed distances from points to the object's surface, batched (closed form).
 - ``energies``: E_pose, E_task and the fitness E of eq. 3-8.
@@ -18,6 +19,7 @@ __all__ = [
     "held_object",
     "intrinsics",
     "object_distance",
+    "pads",
     "scene",
     "sim",
     "site_jacobian",

@@ -15,6 +15,7 @@ import numpy as np
 from hand_retarget_ros.config import PACKAGE_DIR, ConfigError, build, read_yaml
 from hand_retarget_ros.model import skeleton as sk
 from hand_retarget_ros.model.energies import default_joint_weights
+from hand_retarget_ros.model.pads import pad_depths
 from hand_retarget_ros.model.scene import SceneConfig, add_scene
 
 POINT_SITE_RADIUS = 0.004  # m, the keypoint / palm / tip sites the loader adds
@@ -187,7 +188,10 @@ class HandModel:
         self._base_gains()
         # (6,) how far each task point (palm, thumb..little tips) lies inside its pad: the optimiser measures
         # contact from the pad's surface, whichever point of the finger the hand's file marks as its tip
-        self.task_pad_depth = np.concatenate([[0.0], pad_depths(self)])
+        qpos = self.model.qpos0.copy()
+        self.set_actions_qpos(qpos, self.neutral_actions)
+        tips = np.where(self.task_mask[1:] > 0, self.task_site_ids_filled[1:], -1)
+        self.task_pad_depth = np.concatenate([[0.0], pad_depths(self.model, qpos, tips)])
 
     # --- construction -------------------------------------------------------------------------
     def _build_spec(self) -> mujoco.MjSpec:
@@ -493,33 +497,3 @@ class HandModel:
                 if m.geom_bodyid[g] == self.object_body or m.geom(g).name == "table"
             ],
         }
-
-
-def pad_depths(hand: HandModel) -> np.ndarray:
-    """How far (m) each fingertip task site (thumb..little) lies inside its body's collision geometry: a sphere's
-    or capsule's radius less the site's distance from its centre / axis, the deepest over the body's colliding
-    spheres and capsules (0 for a site outside them or a hand whose pads are other shapes, e.g. meshes)."""
-    m = hand.model
-    d = mujoco.MjData(m)
-    hand.set_actions_qpos(d.qpos, hand.neutral_actions)
-    mujoco.mj_kinematics(m, d)
-    out = np.zeros(len(hand.task_site_ids_filled) - 1)
-    for i, sid in enumerate(hand.task_site_ids_filled[1:]):
-        if not hand.task_mask[1 + i]:
-            continue
-        p = d.site_xpos[sid]
-        body = m.site_bodyid[sid]
-        for g in np.flatnonzero(m.geom_bodyid == body):
-            if m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0:
-                continue
-            c, radius = d.geom_xpos[g], m.geom_size[g, 0]
-            if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE:
-                dist = np.linalg.norm(p - c)
-            elif m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE:
-                axis = d.geom_xmat[g].reshape(3, 3)[:, 2]
-                s = np.clip((p - c) @ axis, -m.geom_size[g, 1], m.geom_size[g, 1])
-                dist = np.linalg.norm(p - c - s * axis)
-            else:
-                continue
-            out[i] = max(out[i], radius - dist)
-    return out
