@@ -140,11 +140,14 @@ def test_teleop_records_the_live_graph(tmp_path: Path) -> None:
         assert len(got["/hand_model/actions"]) == len(rb["/hand_model/actions"])
         assert [json.loads(m.data)["phase"] for _, m in got["/episode/metadata"]] == ["start", "stop"]
     counts = {t: len(v) for t, v in rb.items()}
-    # the recorder saw what the test's subscriber saw (both from the start of the stream), over the whole
-    # --duration (counted from the first skeleton)
-    assert abs(counts["/hand_model/actions"] - len(actions)) <= max(5, 0.05 * len(actions)), (counts, len(actions))
-    n_sk = counts["/hand_pose/skeleton"]
-    assert abs(n_sk - len(skeletons)) <= max(5, 0.05 * len(skeletons)), (counts, len(skeletons))
+    # the recorder kept every message the test's subscriber saw within the recording, over the whole --duration
+    # (counted from the first skeleton); compared by stamp, since on a loaded machine the test's own subscriber
+    # is the one that drops messages (279 of the recorder's 326 actions once, with a busy core)
+    for topic, seen in (("/hand_model/actions", actions), ("/hand_pose/skeleton", skeletons)):
+        recorded = {header_ns(m) for _, m in rb[topic]}
+        inside = {ns for ns in map(header_ns, seen.msgs) if min(recorded) <= ns <= max(recorded)}
+        assert len(inside - recorded) <= 2 and len(recorded) >= len(inside), (topic, len(inside - recorded))
+        assert len(recorded) >= 0.8 * DURATION_S * 30, (topic, len(recorded))  # the stream, not a part of it
     sk_ns = [header_ns(m) for _, m in rb["/hand_pose/skeleton"]]
     assert (max(sk_ns) - min(sk_ns)) * 1e-9 >= 0.8 * DURATION_S, (min(sk_ns), max(sk_ns))
     # the sim publishes both every tick (the recorder's shutdown may fall between the two)
