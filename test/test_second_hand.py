@@ -10,6 +10,7 @@ import pytest
 mujoco = pytest.importorskip("mujoco")
 pytest.importorskip("gymnasium_robotics")
 
+from hand_pose_estimator.operator.hand_roles import palm_normal  # noqa: E402
 from hand_retarget_ros.method.ik import IKSolver  # noqa: E402
 from hand_retarget_ros.model import skeleton as sk  # noqa: E402
 from hand_retarget_ros.model.hand_model import BASE_JOINTS, HandMapping, HandModel, resolve_pkg_path  # noqa: E402
@@ -247,3 +248,7 @@ def test_urdf_four_fingered_hand(tmp_path):
         r = ik.solve(x)
     err = np.linalg.norm(r.keypoints - x, axis=1)[hand.kp_mask]
     assert err.max() < 1e-3, err
+    # the synthetic operator's palm normal comes from the outermost MCP the hand has (here the ring's): the little
+    # finger's, which repeats the wrist, gave a zero normal and a NaN grasp plan
+    normal = palm_normal(hand, x)
+    assert np.linalg.norm(normal) == pytest.approx(1.0) and normal @ (x[13] - x[0]) == pytest.approx(0.0, abs=1e-12)

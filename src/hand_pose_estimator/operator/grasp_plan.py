@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 from scipy.optimize import least_squares
 
-from hand_pose_estimator.operator.hand_roles import hand_roles
+from hand_pose_estimator.operator.hand_roles import hand_roles, palm_normal
 from hand_retarget_ros.model.hand_model import HandModel
 from hand_retarget_ros.model.object_distance import signed_distance
 from hand_retarget_ros.model.sim import quat_to_mat
@@ -67,8 +67,7 @@ class GraspPlanner:
         h.set_actions_qpos(d.qpos, a)
         mujoco.mj_kinematics(h.model, d)
         kp = h.keypoints(d)
-        normal = np.cross(kp[5] - kp[0], kp[17] - kp[0])  # palmar normal of a right hand (as hand_roles)
-        normal /= np.linalg.norm(normal) + 1e-12
+        normal = palm_normal(h, kp)
         r_obj = float(h.object_size[0])
         return d.site_xpos[h.task_site_ids_filled[0]] + normal * (r_obj + 0.01), r_obj
 

@@ -62,8 +62,7 @@ def hand_roles(hand: HandModel) -> HandRoles:
         if sum(per) == 1:
             finger[k] = per.index(True)
     kp = hand.keypoints(d)
-    normal = np.cross(kp[5] - kp[0], kp[17] - kp[0])
-    normal /= np.linalg.norm(normal) + 1e-12
+    normal = palm_normal(hand, kp)
     flex_sign = np.ones(hand.n_act)
     is_flex = np.zeros(hand.n_act, bool)
     opposition, depth = -1, 10**9
@@ -87,3 +86,11 @@ def hand_roles(hand: HandModel) -> HandRoles:
         yaw = int(hinges[np.argmax(np.abs(up))])
         yaw_sign = float(np.sign(up[np.argmax(np.abs(up))]))
     return HandRoles(finger, flex_sign, is_flex, slides, axes, yaw, yaw_sign, opposition)
+
+
+def palm_normal(hand: HandModel, kp: np.ndarray) -> np.ndarray:
+    """The palmar normal of a right hand (unit): index MCP x the outermost MCP the hand has (the little finger's,
+    else the ring's or middle's: a four-fingered hand has no little finger), both from the wrist."""
+    outer = next(i for i in (17, 13, 9) if hand.kp_mask[i])
+    normal = np.cross(kp[5] - kp[0], kp[outer] - kp[0])
+    return normal / (np.linalg.norm(normal) + 1e-12)
