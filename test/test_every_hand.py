@@ -1,6 +1,6 @@
 """What lets a hand other than the default grasp from the same demonstrations, each derived from the hand's model:
-contact measured from the fingertip pads' surface, a search box on the global DoFs that does not scale with their
-workspace, and a physics check whose previous answer cannot hold the hand away from the operator's arm."""
+contact measured from the fingertip pads' surface, and a physics check whose previous answer cannot hold the hand
+away from the operator's arm."""
 
 from __future__ import annotations
 
@@ -12,7 +12,6 @@ pytest.importorskip("gymnasium_robotics")
 
 from hand_retarget_ros.config import load_scene  # noqa: E402
 from hand_retarget_ros.method.particles import KinematicEvaluator  # noqa: E402
-from hand_retarget_ros.method.pso import BASE_BOX, HybridPSO  # noqa: E402
 from hand_retarget_ros.method.retarget import RetargetConfig, Retargeter  # noqa: E402
 from hand_retarget_ros.model.hand_model import HandModel  # noqa: E402
 from hand_retarget_ros.model.sim import Simulator  # noqa: E402
@@ -40,21 +39,6 @@ def test_pad_depths_come_from_the_fingertip_geoms(hands) -> None:
     np.testing.assert_allclose(ev.state_distances(), sim.signed_distances() - hand.task_pad_depth, atol=1e-9)
 
 
-def test_global_dofs_get_a_fixed_search_box_unless_the_yaml_sets_one(hands) -> None:
-    """A fraction of a workspace range (the Adroit's ARTy: 0.4 m) says nothing about one frame's search: slides
-    get BASE_BOX[0] m, hinges BASE_BOX[1] rad; a YAML's pso_box (the MPL hand's) still wins."""
-    adroit, mpl = hands["adroit"], hands["mpl"]
-    half = HybridPSO(adroit, KinematicEvaluator(adroit)).half
-    names = adroit.actuator_names
-    for joint, expected in (("ARTx", BASE_BOX[0]), ("ARTy", BASE_BOX[0]), ("ARRz", BASE_BOX[1])):
-        assert half[names.index(joint)] == expected, joint
-    finger = names.index("FFJ1")
-    assert half[finger] == pytest.approx(0.2 * (adroit.upper[finger] - adroit.lower[finger]))
-    mpl_half = HybridPSO(mpl, KinematicEvaluator(mpl)).half
-    for name, v in mpl.mapping.pso_box.items():
-        assert mpl_half[mpl.actuator_names.index(name)] == v
-
-
 def test_a_previous_answer_keeps_to_the_box_around_this_frames_ik(hands) -> None:
     """The check's 'previous' candidate used to keep its global DoFs wherever they were: once it won, it could win
     every frame and hold the hand at the table while the operator lifted (the Adroit hand, 0 of 9 lifts)."""
@@ -66,7 +50,7 @@ def test_a_previous_answer_keeps_to_the_box_around_this_frames_ik(hands) -> None
     ik = hand.clip(target.center)
     stuck = ik.copy()
     up = hand.actuator_names.index("ARTy")
-    stuck[up] -= 0.2  # 20 cm below where the operator's arm is now
+    stuck[up] -= 0.2  # 20 cm below where the operator's arm is now (the box: 8 cm, 20 % of ARTy's range)
     rt.last = stuck
     cands, names = rt._candidates(target, ik + 1e-3)
     previous = cands[names.index("previous")]

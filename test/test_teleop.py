@@ -331,10 +331,7 @@ def test_teleop_realsense_without_a_device_fails_clearly(tmp_path: Path) -> None
 
 
 def test_teleop_with_a_third_party_hand(tmp_path: Path) -> None:
-    """--hand: the Adroit hand of gymnasium-robotics (mapped by YAML only) retargets live, one action per skeleton,
-    and reaches the ball. Whether it then lifts it depends on how much of each frame's budget the machine leaves
-    (on a loaded core it does not, at this commit or before it: the live-budget issue); test_adroit.py checks the
-    lift offline, where it does not depend on the machine."""
+    """--hand: the Adroit hand of gymnasium-robotics (mapped by YAML only) retargets and lifts live."""
     pytest.importorskip("gymnasium_robotics")
     adroit = HandModel("hands/adroit_right.yaml", SceneConfig())
     proc = teleop(
@@ -356,4 +353,4 @@ def test_teleop_with_a_third_party_hand(tmp_path: Path) -> None:
     # one action per skeleton: as many as the launcher's monitor saw skeletons (its subscriptions start together)
     assert live["action_names"] == adroit.n_act == 30 and live["skeletons"] > 30, live
     assert 0.7 * live["skeletons"] <= live["actions"] <= live["skeletons"] + 5, live
-    assert live["interest_frames"] > 30, live  # the hand came to the ball: half a second of frames near it
+    assert live["max_lift"] > 0.03, live  # the clean synthetic grasp lifts the ball with the Adroit hand

@@ -11,17 +11,12 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
-import mujoco
 import numpy as np
 
 from hand_retarget_ros.method.particles import Evaluator
 from hand_retarget_ros.model import skeleton as sk
 from hand_retarget_ros.model.energies import EnergyWeights, fitness
 from hand_retarget_ros.model.hand_model import HandModel
-
-#: half-width of the swarm's box on the global DoFs (m for a slide, rad for a hinge), where the hand's YAML
-#: gives no pso_box: the MPL hand's, which measured best there (docs/retargeting.md)
-BASE_BOX = (0.04, 0.1)
 
 
 @dataclass
@@ -31,8 +26,8 @@ class PSOConfig:
     inertia: float = 0.1
     phi_p: float = 0.3
     phi_g: float = 0.7
-    box_fraction: float = 0.2  # half-width of the search box, fraction of each finger actuator's range
-    # (global DoFs: BASE_BOX; the hand YAML's pso_box overrides either per actuator)
+    box_fraction: float = 0.2  # half-width of the search box, fraction of each actuator's range
+    # (the hand YAML's pso_box overrides it per actuator: global DoFs have workspace, not joint, ranges)
     seed_previous: bool = True  # also seed the swarm with the previous frame's best (temporal coherence)
     tol: float = 1e-4  # minimum improvement of the global best ...
     patience: int = 5  # ... over this many consecutive iterations, else stop (1 = stop at the first stall)
@@ -210,9 +205,6 @@ class HybridPSO:
         self.cfg = config or PSOConfig()
         self.rng = np.random.default_rng(self.cfg.seed)
         self.half = self.cfg.box_fraction * (hand.upper - hand.lower)
-        # global DoFs have workspace ranges, whose fraction says nothing about one frame's search: a fixed box
-        slide = hand.model.jnt_type[hand.act_joint_ids] == mujoco.mjtJoint.mjJNT_SLIDE
-        self.half[hand.is_base] = np.where(slide, BASE_BOX[0], BASE_BOX[1])[hand.is_base]
         for name, v in hand.mapping.pso_box.items():
             self.half[hand.actuator_names.index(name)] = v
         self.previous: np.ndarray | None = None
