@@ -21,10 +21,8 @@ import yaml
 from hand_retarget_ros.config import DEFAULT_HAND, DEFAULT_SCENE
 from hand_retarget_ros.method.budget import BudgetConfig
 from hand_retarget_ros.method.particles import MODES
-from hand_retarget_ros.method.pso import PSOConfig
 from hand_retarget_ros.method.retarget import METHODS, RetargetConfig
 from hand_retarget_ros.model import skeleton as sk
-from hand_retarget_ros.model.energies import EnergyWeights
 from hand_retarget_ros.validation import MAX_TIMESTEP, RATE_RANGE_HZ
 
 #: bounds of the energy weights
@@ -66,8 +64,8 @@ class Param:
         return bool(self.field)
 
 
-_R, _P, _W, _B = RetargetConfig(), PSOConfig(), EnergyWeights(), BudgetConfig()
-_R_PSO = _R.pso
+_R, _B = RetargetConfig(), BudgetConfig()  # the defaults, as the core's dataclasses hold them
+_R_PSO, _W = _R.pso, _R.weights
 TABLE: tuple[Param, ...] = (
     Param("hand_yaml", DEFAULT_HAND, "hand-mapping YAML (path or relative to config/)", read_only=True),
     Param("scene_yaml", DEFAULT_SCENE, "scene YAML: object, table, timestep, camera->world transform", read_only=True),
@@ -150,7 +148,7 @@ TABLE: tuple[Param, ...] = (
     ),
     Param(
         "seed",
-        _P.seed,
+        _R_PSO.seed,
         "PSO random seed (results are deterministic per seed)",
         (0, 2**31 - 1),
         field="pso.seed",
