@@ -42,7 +42,6 @@ from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import PoseArray, PoseStamped
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 
@@ -62,6 +61,7 @@ from hand_retarget_ros import topics
 from hand_retarget_ros.config import DEFAULT_CAMERA_FRAME, DEFAULT_HAND, DEFAULT_INTRINSICS, DEFAULT_SCENE, find_config
 from hand_retarget_ros.model.intrinsics import Intrinsics
 from hand_retarget_ros.ros import convert as rc
+from hand_retarget_ros.ros.nodes import make_executor
 from hand_retarget_ros.validation import MAX_IMAGE_SIDE, RATE_RANGE_HZ
 
 SOURCES = ("synthetic", "file", "realsense")
@@ -297,7 +297,7 @@ class CameraNode(Node):
 
     def run(self) -> int:
         """Publish until the source ends (or forever with ``loop`` / a live device); exit code."""
-        ex = SingleThreadedExecutor(context=self.context)
+        ex = make_executor(self.context)
         ex.add_node(self)
         period = 1.0 / self.rate_hz
 

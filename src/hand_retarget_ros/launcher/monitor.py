@@ -13,7 +13,6 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray, PoseStamped
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
@@ -25,11 +24,11 @@ from hand_retarget_ros import topics
 from hand_retarget_ros.episodes.metrics import MetricsConfig, episode_metrics, scored_frames
 from hand_retarget_ros.launcher.graph import ACTIONS_TOPIC, GT_TOPIC, SKELETON_TOPIC
 from hand_retarget_ros.ros.convert import float_array, pose_array_to_points, stamp_to_ns
-from hand_retarget_ros.ros.nodes import LATCHED_QOS
+from hand_retarget_ros.ros.nodes import LATCHED_QOS, make_executor
 
 #: ground-truth frames kept for matching with the HPE's (a few seconds at 30 Hz)
 GT_WINDOW = 256
-#: sim frames kept for scoring a policy episode by their publish time (over a minute at 60 Hz)
+#: sim frames kept for scoring a policy episode by their receipt time (over a minute at 60 Hz)
 FRAME_WINDOW = 4096
 
 
@@ -79,7 +78,7 @@ class Monitor:
         # args=[]: not sys.argv, whose `--param node:name:=value` rcl would read as (deprecated) remap rules
         rclpy.init(args=[], context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
         self.node = Node("teleop_monitor", namespace=namespace or None, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = make_executor(self.context)
         self.executor.add_node(self.node)
         self.lock = threading.Lock()
         self.stats = LiveStats()
@@ -95,11 +94,11 @@ class Monitor:
         self.hpe_ms = float("nan")
         self._need_rest = True
         self._thread: threading.Thread | None = None
-        # by sim_node's publish time (the DDS source timestamp): what belongs to which episode, whatever order the
-        # executor serves the topics in
+        # by receipt time (wall clock): what belongs to which episode; the events executor serves the topics in
+        # the order their messages arrived (it passes no MessageInfo: no DDS source timestamps)
         self.frames: deque[tuple[int, float, np.ndarray]] = deque(maxlen=FRAME_WINDOW)  # (ns, object z, contact)
         self.sim_times: deque[tuple[int, float]] = deque(maxlen=FRAME_WINDOW)  # (ns, /sim/state's simulated time)
-        self.episode_ns: dict[int, int] = {}  # /sim/episode value -> its publish time
+        self.episode_ns: dict[int, int] = {}  # /sim/episode value -> its receipt time
         self._pub_initial: Any = None
         self._subscribe()
 
@@ -231,23 +230,26 @@ class Monitor:
                 self.stats.rest_z = z
                 self._need_rest = False
 
-    def _on_contact(self, msg: Any, info: Any) -> None:
+    def _on_contact(self, msg: Any) -> None:
+        ns = time.time_ns()
         d = np.asarray(msg.data, dtype=np.float64)
         with self.lock:
             if self._z is not None and d.size == 6:
                 self.stats.object_z.append(self._z)
                 self.stats.contact.append(d)
                 self.stats.contact_t.append(time.monotonic())
-                self.frames.append((source_ns(info), self._z, d))
+                self.frames.append((ns, self._z, d))
 
-    def _on_state(self, msg: Any, info: Any) -> None:
+    def _on_state(self, msg: Any) -> None:
+        ns = time.time_ns()
         if len(msg.data):
             with self.lock:
-                self.sim_times.append((source_ns(info), float(msg.data[0])))
+                self.sim_times.append((ns, float(msg.data[0])))
 
-    def _on_episode(self, msg: Any, info: Any) -> None:
+    def _on_episode(self, msg: Any) -> None:
+        ns = time.time_ns()
         with self.lock:
-            self.episode_ns.setdefault(int(msg.data), source_ns(info))
+            self.episode_ns.setdefault(int(msg.data), ns)
             if self.stats.episode is not None and msg.data != self.stats.episode:
                 self.stats.object_z.clear()  # live metrics are per episode, like the recorder's bags
                 self.stats.contact.clear()
@@ -263,14 +265,14 @@ class Monitor:
         self._pub_initial.publish(float_array(np.asarray(state, float)))
 
     def sim_time_since(self, after_ns: int) -> tuple[int, float] | None:
-        """(publish ns, simulated time) of the newest /sim/state published after ``after_ns``, or None."""
+        """(receipt ns, simulated time) of the newest /sim/state received after ``after_ns``, or None."""
         with self.lock:
             if self.sim_times and self.sim_times[-1][0] > after_ns:
                 return self.sim_times[-1]
         return None
 
     def frames_between(self, after_ns: int, until_ns: int) -> tuple[np.ndarray, np.ndarray]:
-        """(object z (T,), contact distances (T, 6)) of the sim frames published in (after_ns, until_ns]."""
+        """(object z (T,), contact distances (T, 6)) of the sim frames received in (after_ns, until_ns]."""
         with self.lock:
             sel = [(z, c) for ns, z, c in self.frames if after_ns < ns <= until_ns]
         return np.array([z for z, _ in sel]), np.array([c for _, c in sel]).reshape(-1, 6)
@@ -314,7 +316,8 @@ class Monitor:
     def start_thread(self) -> None:
         def spin() -> None:
             try:
-                self.executor.spin()
+                while self.context.ok():
+                    self.executor.spin_once(timeout_sec=0.1)
             except Exception:  # noqa: BLE001 - shutdown
                 pass
 
@@ -436,8 +439,3 @@ class Monitor:
                 out.update({k: m[k] for k in ("lifting_ratio", "success", "max_lift", "interest_frames")})
                 out["unscored_tail_frames"] = len(s.contact) - n
         return out
-
-
-def source_ns(info: Any) -> int:
-    """The publisher's timestamp of a received message (rclpy's MessageInfo), 0 if unknown."""
-    return int(info.get("source_timestamp") or 0) if isinstance(info, dict) else 0

@@ -5,6 +5,7 @@ Each node is a thin shell: messages -> numpy (``hand_retarget_ros.ros.convert``)
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable
 from typing import Any
@@ -12,7 +13,8 @@ from typing import Any
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -77,6 +79,35 @@ class LogLimiter:
             self.logger.error(text)
 
 
+#: which executor the nodes spin in: ``events`` (rclpy.experimental.EventsExecutor: callbacks dispatched from C++, about
+#: a third of the CPU per message) or ``single`` (rclpy's SingleThreadedExecutor, which rebuilds its wait set in
+#: Python for every callback). A node whose callbacks take a MessageInfo needs ``single``: the events executor
+#: passes none.
+EXECUTOR_ENV = "HAND_RETARGET_EXECUTOR"
+EXECUTORS = ("events", "single")
+
+
+def make_executor(context: Any = None, kind: str | None = None) -> Any:
+    """An executor on ``context`` (None: the default): ``kind``, else ``$HAND_RETARGET_EXECUTOR``, else ``events``."""
+    kind = kind or os.environ.get(EXECUTOR_ENV) or "events"
+    if kind == "events":
+        return EventsExecutor(context=context)
+    if kind == "single":
+        return SingleThreadedExecutor(context=context)
+    raise ConfigError(f"{EXECUTOR_ENV}={kind!r}: expected one of {', '.join(EXECUTORS)}")
+
+
+def spin_node(node: Node, kind: str | None = None) -> None:
+    """Spin ``node`` in :func:`make_executor`'s executor until its context shuts down."""
+    executor = make_executor(node.context, kind)
+    executor.add_node(node)
+    try:
+        while node.context.ok():
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        executor.shutdown(timeout_sec=0.5)
+
+
 def run_node(
     factory: Callable[[], Node],
     name: str,
@@ -89,7 +120,7 @@ def run_node(
     A ``ConfigError`` (a bad parameter, or a config file's mistake naming file and key), a parameter of
     the wrong type, a missing or invalid file while building is logged as one line and gives exit code
     ``CONFIG_ERROR_EXIT`` (2, no traceback); ``fatal`` maps further exception types to exit codes.
-    ``spin`` replaces ``rclpy.spin`` and may return the exit code.
+    ``spin`` replaces :func:`spin_node` and may return the exit code.
     """
     codes: dict[type[BaseException], int] = {
         **(fatal or {}),
@@ -108,7 +139,7 @@ def run_node(
             rclpy.logging.get_logger(name).error(f"cannot start: {e}")
             return code
         try:
-            rc = (spin or rclpy.spin)(node)
+            rc = (spin or spin_node)(node)
         except Exception as e:
             if rclpy.ok():
                 raise

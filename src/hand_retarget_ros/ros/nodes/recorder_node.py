@@ -48,7 +48,7 @@ from hand_retarget_ros.bags.crash_safe_writer import EpisodeWriter, RecordingErr
 from hand_retarget_ros.bags.typestore import TYPESTORE
 from hand_retarget_ros.episodes.recorder import EpisodeRecorder
 from hand_retarget_ros.episodes.splits import SplitLimiter
-from hand_retarget_ros.ros.nodes import LATCHED_QOS, LogLimiter, run_node
+from hand_retarget_ros.ros.nodes import LATCHED_QOS, LogLimiter, run_node, spin_node
 from hand_retarget_ros.ros.nodes.peer_parameters import ParameterFetcher, describe_run
 from hand_retarget_ros.ros.nodes.recorder_params import (
     DEFAULT_TOPICS,
@@ -344,7 +344,8 @@ class RecorderNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(RecorderNode, NODE_NAME, args, fatal={RecordingError: 1})
+    # the single-threaded executor: the bag's receive times come from each message's MessageInfo
+    return run_node(RecorderNode, NODE_NAME, args, spin=lambda n: spin_node(n, "single"), fatal={RecordingError: 1})
 
 
 if __name__ == "__main__":

@@ -226,13 +226,14 @@ class RetargetNode(Node):
         node_now, wall_now = self.get_clock().now().nanoseconds, time.time_ns()
         return node_now if abs(stamp - node_now) < abs(stamp - wall_now) else wall_now
 
-    def _on_skeleton(self, msg: PoseArray, info: Any) -> None:
+    def _on_skeleton(self, msg: PoseArray) -> None:
         now = time.monotonic()
         t0 = time.perf_counter()
-        # how long the message waited here before this callback (behind the previous frame, or for the CPU)
-        received = int(info.get("received_timestamp") or 0) if isinstance(info, dict) else 0
-        waited = (time.time_ns() - received) * 1e-9 if received else float("nan")
         stamp = rc.stamp_to_ns(msg.header.stamp)
+        # how late this callback starts after the frame's stamp: transport, and the wait behind the previous
+        # frame or for the CPU (Lateness discounts a constant clock offset); no MessageInfo: the events
+        # executor does not pass one
+        waited = (self._stamp_clock_ns(stamp) - stamp) * 1e-9
         prev, self.prev_stamp = self.prev_stamp, stamp
         # dropped, not restamped: the stamp is the frame's identity (latency, bags); see docs/robustness.md
         err = stamp_error(stamp, prev, self._stamp_clock_ns(stamp))

@@ -17,7 +17,6 @@ from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import PoseArray, PoseStamped
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -25,7 +24,7 @@ from hand_retarget_ros import topics
 from hand_retarget_ros.bags.read import read_skeleton_bag
 from hand_retarget_ros.bags.typestore import BagError
 from hand_retarget_ros.ros import convert as rc
-from hand_retarget_ros.ros.nodes import LATCHED_QOS, ConfigError, LogLimiter, declare, run_node
+from hand_retarget_ros.ros.nodes import LATCHED_QOS, ConfigError, LogLimiter, declare, make_executor, run_node
 
 
 class SkeletonPlayer(Node):
@@ -105,7 +104,7 @@ class SkeletonPlayer(Node):
 
     def play(self) -> int:
         """Play (and loop); returns the exit code. Callbacks of the node run while it waits."""
-        ex = SingleThreadedExecutor(context=self.context)
+        ex = make_executor(self.context)
         ex.add_node(self)
 
         # paced on the wall clock also on use_sim_time (the recording's timing is real time); restamped
