@@ -416,7 +416,7 @@ def test_retarget_node_runtime_parameters(world) -> None:
         ({"budget_ms": -1.0}, "budget_ms out of range"),
         ({"budget_ms": math.inf}, "budget_ms out of range"),
         ({"budget_ms": math.nan}, "budget_ms out of range"),
-        ({"budget_fraction": 0.0}, "budget_fraction out of range"),
+        ({"budget_fraction": -0.1}, "budget_fraction out of range"),
         ({"budget_fraction": math.nan}, "budget_fraction out of range"),
         ({"diagnostics_rate_hz": 1e6}, "diagnostics_rate_hz out of range"),
         ({"swarm": 10**6}, "swarm out of range"),

@@ -12,7 +12,7 @@ import pytest
 
 from hand_pose_estimator.operator.synth_bag import synthesize
 from hand_pose_estimator.operator.synthetic_operator import OperatorConfig
-from hand_retarget_ros.method.budget import BudgetConfig, CostModel, Deadline, Lateness
+from hand_retarget_ros.method.budget import BudgetConfig, CostModel, Deadline, Lateness, auto_fraction
 from hand_retarget_ros.method.pso import PSOConfig, pso_minimize
 from hand_retarget_ros.method.retarget import RetargetConfig, Retargeter
 from hand_retarget_ros.model.scene import SceneConfig
@@ -41,10 +41,13 @@ def test_pso_with_time_to_spare_is_the_unbudgeted_pso() -> None:
 
 
 def test_budget_config_and_cost_model() -> None:
-    assert BudgetConfig().seconds(1 / 60) == pytest.approx(0.6 / 60)
+    assert BudgetConfig(fraction=0.6).seconds(1 / 60) == pytest.approx(0.6 / 60)
     assert BudgetConfig(budget_ms=7).seconds(1 / 60) == pytest.approx(0.007)
-    assert BudgetConfig().seconds(None) == pytest.approx(0.6 / 30)  # before the rate is known
-    for bad in (dict(budget_ms=-1), dict(budget_ms=float("inf")), dict(fraction=0), dict(fraction=1.5)):
+    assert BudgetConfig(fraction=0.6).seconds(None) == pytest.approx(0.6 / 30)  # before the rate is known
+    # fraction 0: by the CPUs the process may use (one CPU: the other nodes share it and need their part)
+    assert auto_fraction(1) < auto_fraction(2) == auto_fraction(16) <= 1
+    assert BudgetConfig().seconds(1 / 60) == pytest.approx(auto_fraction() / 60)
+    for bad in (dict(budget_ms=-1), dict(budget_ms=float("inf")), dict(fraction=-0.1), dict(fraction=1.5)):
         with pytest.raises(ValueError):
             BudgetConfig(**bad)
     c = CostModel()

@@ -264,7 +264,7 @@ def test_bad_parameters_at_startup(graph, tmp_path) -> None:
         (RETARGET, {"method": "bogus"}, 2, "method must be one of ik|pso|hybrid"),
         (RETARGET, {"swarm": 0}, 2, "swarm out of range. Min: 1"),
         (RETARGET, {"budget_ms": -5.0}, 2, "budget_ms out of range"),
-        (RETARGET, {"budget_fraction": 0.0}, 2, "budget_fraction out of range"),
+        (RETARGET, {"budget_fraction": -0.5}, 2, "budget_fraction out of range"),
         (SIM, {"publish_rate_hz": -1.0}, 2, "publish_rate_hz out of range Min: 0.1"),
         (PLAYER, {"bag": str(tmp_path / "missing.mcap")}, 2, "missing.mcap"),
     ]

@@ -9,6 +9,7 @@ answer is the floor: it is always there, whatever was cut.
 
 from __future__ import annotations
 
+import os
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -77,32 +78,50 @@ class CostModel:
         return max(0.0, seconds) / self.value
 
 
+#: the automatic budget's share of the skeleton interval (``fraction`` 0): with the graph on one CPU the other
+#: nodes need about 40 % of it; with more than one CPU they run beside retarget_node, which can take more.
+#: Measured live (`hpe` noise, 10 operators, 60 Hz skeletons): on two CPUs 0.85 lifted 13/20 against 7/20 for
+#: 0.6; on one CPU 0.6 lifted 5/10 against 3/10 for 0.85.
+AUTO_FRACTION_ONE_CPU = 0.6
+AUTO_FRACTION_MORE_CPUS = 0.85
+
+
+def auto_fraction(cpus: int | None = None) -> float:
+    """The automatic budget share for a process that may run on ``cpus`` CPUs (None: its affinity's count)."""
+    n = len(os.sched_getaffinity(0)) if cpus is None else cpus
+    return AUTO_FRACTION_ONE_CPU if n <= 1 else AUTO_FRACTION_MORE_CPUS
+
+
 @dataclass
 class BudgetConfig:
     """How a live node sizes each frame's budget.
 
     ``budget_ms`` > 0 fixes it; 0 derives it from the skeleton stream: ``fraction`` of the median interval of
     the last ``window`` skeletons (the rest of the period is left to the node's other callbacks and the rest of
-    the graph).
+    the graph). ``fraction`` 0 (the default) picks it by the CPUs the process may use (:func:`auto_fraction`).
     """
 
     budget_ms: float = 0.0
-    fraction: float = 0.6
+    fraction: float = 0.0
     window: int = 30
     default_period_s: float = 1.0 / 30.0  # before two skeletons have been seen
 
     def __post_init__(self):
         if not (self.budget_ms >= 0 and self.budget_ms < float("inf")):
             raise ValueError(f"budget_ms must be >= 0 (0 = from the skeleton rate), got {self.budget_ms}")
-        if not 0 < self.fraction <= 1:
-            raise ValueError(f"budget_fraction must be in (0, 1], got {self.fraction}")
+        if not 0 <= self.fraction <= 1:
+            raise ValueError(f"budget_fraction must be in [0, 1] (0 = by the CPUs), got {self.fraction}")
+
+    def share(self) -> float:
+        """The share of the interval the automatic budget takes (``fraction``, or :func:`auto_fraction`)."""
+        return self.fraction if self.fraction > 0 else auto_fraction()
 
     def seconds(self, period_s: float | None, scale: float = 1.0) -> float:
         """The budget for a frame of a stream whose median interval is ``period_s`` (None: not known yet), times
         ``scale`` (:class:`Lateness`'s backing off; a fixed ``budget_ms`` is not scaled)."""
         if self.budget_ms > 0:
             return self.budget_ms * 1e-3
-        return scale * self.fraction * (period_s if period_s and period_s > 0 else self.default_period_s)
+        return scale * self.share() * (period_s if period_s and period_s > 0 else self.default_period_s)
 
 
 @dataclass

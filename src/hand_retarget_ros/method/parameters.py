@@ -253,8 +253,9 @@ TABLE: tuple[Param, ...] = (
     Param(
         "budget_fraction",
         _B.fraction,
-        "automatic budget: this share of the skeleton interval (the rest is left to the other callbacks and nodes)",
-        (0.01, 1.0),
+        "automatic budget: this share of the skeleton interval (the rest is left to the other callbacks and nodes); "
+        "0 = by the CPUs the node may use: 0.6 on one, 0.85 on more",
+        (0.0, 1.0),
     ),
     Param(
         "lookahead",

@@ -150,7 +150,11 @@ class RetargetNode(Node):
         self.get_logger().info(
             f"{self.hand.mapping.name}: method {p['method']}, eval {p['eval_mode']}, "
             f"swarm {p['swarm']}x{p['iterations']}, budget "
-            + (f"{p['budget_ms']:g} ms" if p["budget_ms"] > 0 else f"{p['budget_fraction']:g} x the skeleton interval")
+            + (
+                f"{p['budget_ms']:g} ms"
+                if p["budget_ms"] > 0
+                else f"{budget_config(p).share():g} x the skeleton interval"
+            )
             + (", sync (no budget)" if p["sync"] else "")
         )
 
