@@ -14,6 +14,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray
 from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import Float64MultiArray, Int32
 from std_srvs.srv import Trigger
@@ -22,12 +23,13 @@ from hand_pose_estimator.noise import HPENoise
 from hand_pose_estimator.operator.synth_bag import synthesize
 from hand_pose_estimator.operator.synthetic_operator import OperatorConfig
 from hand_retarget_ros.bags.write import BagWriter
+from hand_retarget_ros.config import ConfigError
 from hand_retarget_ros.method.retarget import RetargetConfig
 from hand_retarget_ros.model.hand_model import HandModel
 from hand_retarget_ros.model.scene import SceneConfig
 from hand_retarget_ros.model.skeleton import CameraExtrinsics
 from hand_retarget_ros.ros import convert as rc
-from hand_retarget_ros.ros.nodes import LATCHED_QOS
+from hand_retarget_ros.ros.nodes import EXECUTOR_ENV, LATCHED_QOS, make_executor
 from hand_retarget_ros.ros.nodes.sim_node import SimNode
 from ros_helpers import (
     GraphProbe,
@@ -434,5 +436,36 @@ def test_sim_node_resets_on_instability() -> None:
             assert node.episode == 1
         finally:
             node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_executor_choice(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The nodes' executor: the events executor by default, the single-threaded one by the environment or by
+    name (the recorder's), and a clear error for an unknown one; a node spun in it serves its subscriptions."""
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=random_domain_id())
+    try:
+        monkeypatch.delenv(EXECUTOR_ENV, raising=False)
+        events = make_executor(ctx)
+        assert not isinstance(events, SingleThreadedExecutor)
+        assert isinstance(make_executor(ctx, "single"), SingleThreadedExecutor)
+        monkeypatch.setenv(EXECUTOR_ENV, "single")
+        assert isinstance(make_executor(ctx), SingleThreadedExecutor)
+        monkeypatch.setenv(EXECUTOR_ENV, "multi")
+        with pytest.raises(ConfigError, match="expected one of events, single"):
+            make_executor(ctx)
+        node = rclpy.create_node("executor_probe", context=ctx)
+        got: list[int] = []
+        node.create_subscription(Int32, "executor_probe", lambda m: got.append(m.data), 10)
+        pub = node.create_publisher(Int32, "executor_probe", 10)
+        events.add_node(node)
+        end = time.monotonic() + 20.0
+        while len(got) < 5 and time.monotonic() < end:
+            pub.publish(Int32(data=len(got)))
+            events.spin_once(timeout_sec=0.05)
+        assert len(got) >= 5
+        events.shutdown(timeout_sec=1.0)
+        node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
