@@ -88,6 +88,7 @@ HEAVY_OPTIONAL = frozenset(
         "matplotlib",  # heavy, bench/plots only
         "pyrealsense2",  # optional: requirements-realsense.txt
         "dex_retargeting",  # optional: requirements-bench.txt
+        "ray",  # heavy: seconds to import, and only the batch paths (--workers N, --ray) use it
         # GL contexts: chosen after MUJOCO_GL is set, and a missing backend must not break `import mujoco`
         "mujoco.egl",
         "mujoco.osmesa",

@@ -67,6 +67,7 @@ NO_ROSDEP_KEY = {
     "gymnasium-robotics": "no key",
     "ruff": "no key (a lint tool, not a runtime dependency)",
     "yourdfpy": "no key (python.yaml has python3-urdfpy-pip, another library)",
+    "ray": "no key",
 }
 
 

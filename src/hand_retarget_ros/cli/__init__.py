@@ -1,5 +1,5 @@
-"""`hand-retarget`: command-line entry point (synth, replay, info, export-urdf, bag info / recover / video / plot,
-demos, play, teleop, train-hpe, train-policy, policy eval).
+"""`hand-retarget`: command-line entry point (synth, replay, replay-batch, info, export-urdf, bag info / recover /
+video / plot, demos, play, teleop, train-hpe, train-policy, policy eval).
 
 Every error is one line on stderr, ``hand-retarget CMD: error: ...``, and exit code 2; a Python warning is one line,
 ``hand-retarget CMD: warning: ...`` (no source line). Each subcommand's handler is ``cmd_<subcommand>``.
@@ -7,6 +7,7 @@ Every error is one line on stderr, ``hand-retarget CMD: error: ...``, and exit c
 - ``__init__``: ``main``, ``build_parser``, and the small subcommands (info, export-urdf, play).
 - ``arguments``: arguments more than one subcommand takes (``--hand``/``--scene``, ``--object``, sizes).
 - ``synth``, ``replay``: a synthetic demonstration bag; a bag through the optimiser offline.
+- ``replay_batch``: many bags x parameter settings through replay, in-process or on Ray.
 - ``bag``: bag info / recover / video / plot.
 - ``demos``, ``teleop``: demonstration collection and the dataset; the live graph with its status line.
 """
@@ -32,6 +33,7 @@ from hand_retarget_ros.cli.arguments import add_hand_scene_arguments
 from hand_retarget_ros.cli.bag import add_bag_arguments
 from hand_retarget_ros.cli.demos import add_demos_arguments
 from hand_retarget_ros.cli.replay import add_replay_arguments
+from hand_retarget_ros.cli.replay_batch import add_replay_batch_arguments
 from hand_retarget_ros.cli.synth import add_synth_arguments
 from hand_retarget_ros.cli.teleop import add_teleop_arguments, cmd_teleop
 from hand_retarget_ros.config import DEFAULT_HAND, ConfigError, find_config, load_scene
@@ -94,6 +96,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_synth_arguments(sub)
     add_replay_arguments(sub)
+    add_replay_batch_arguments(sub)
 
     i = sub.add_parser("info", help="print the hand model's actuators, keypoint sites, E_task points, scene objects")
     i.add_argument("--json", action="store_true", help="print as JSON")

@@ -17,20 +17,7 @@ def add_replay_arguments(sub: argparse._SubParsersAction) -> None:
     r = sub.add_parser("replay", help="retarget a bag's skeleton stream through the simulator; write a bag + metrics")
     r.add_argument("in_bag", help="input bag with a geometry_msgs/PoseArray skeleton topic (21 joints, MANO order)")
     r.add_argument("out_bag", nargs="?", default=None, help="output bag (omit to only print metrics)")
-    add_replay_flags(r)
-    r.add_argument(
-        "--budget-ms",
-        type=_positive_float,
-        default=None,
-        help="give each frame's IK + refinement this many ms, as the live node's time budget does (the swarm stops "
-        "early and the physics check is shortened or dropped to fit; the metrics count what was cut); default: the "
-        "full work on every frame",
-    )
-    r.add_argument("--topic", default=topics.bag(topics.SKELETON), help="skeleton topic in IN_BAG")
-    r.add_argument(
-        "--object-topic", default=topics.bag(topics.OBJECT_POSE), help="object pose topic (optional in IN_BAG)"
-    )
-    r.add_argument("--object", choices=OBJECT_SHAPES, default=None, help="object shape (default: the scene YAML's)")
+    add_method_arguments(r)
     r.add_argument("--json", action="store_true", help="print the metrics as one JSON object on the last line")
     r.add_argument(
         "--video",
@@ -46,6 +33,44 @@ def add_replay_arguments(sub: argparse._SubParsersAction) -> None:
     r.set_defaults(func=cmd_replay)
 
 
+def add_method_arguments(r: argparse.ArgumentParser) -> None:
+    """The method flags (the parameter table's), ``--budget-ms``, the topics and ``--object``: what replay and
+    replay-batch share."""
+    add_replay_flags(r)
+    r.add_argument(
+        "--budget-ms",
+        type=_positive_float,
+        default=None,
+        help="give each frame's IK + refinement this many ms, as the live node's time budget does (the swarm stops "
+        "early and the physics check is shortened or dropped to fit; the metrics count what was cut); default: the "
+        "full work on every frame",
+    )
+    r.add_argument("--topic", default=topics.bag(topics.SKELETON), help="skeleton topic in IN_BAG")
+    r.add_argument(
+        "--object-topic", default=topics.bag(topics.OBJECT_POSE), help="object pose topic (optional in IN_BAG)"
+    )
+    r.add_argument("--object", choices=OBJECT_SHAPES, default=None, help="object shape (default: the scene YAML's)")
+
+
+def replay_options(a: argparse.Namespace, progress: bool = True, video: str | None = None) -> ReplayOptions:
+    """The ``ReplayOptions`` of :func:`add_method_arguments`' flags and ``--hand`` / ``--scene``."""
+    setup = load_scene(a.scene)
+    scene, camera = setup.scene, setup.camera
+    if a.object is not None:
+        scene = scene_for_object(scene, a.object)
+    return ReplayOptions(
+        hand=a.hand,
+        scene=scene,
+        camera=camera,
+        retarget=replay_config(a),
+        skeleton_topic=a.topic,
+        object_topic=a.object_topic,
+        progress=progress,
+        video=video,
+        budget_ms=a.budget_ms,
+    )
+
+
 def _positive_float(text: str) -> float:
     try:
         v = float(text)
@@ -57,22 +82,7 @@ def _positive_float(text: str) -> float:
 
 
 def cmd_replay(a: argparse.Namespace) -> int:
-    setup = load_scene(a.scene)
-    scene, camera = setup.scene, setup.camera
-    if a.object is not None:
-        scene = scene_for_object(scene, a.object)
-    rc = replay_config(a)
-    opts = ReplayOptions(
-        hand=a.hand,
-        scene=scene,
-        camera=camera,
-        retarget=rc,
-        skeleton_topic=a.topic,
-        object_topic=a.object_topic,
-        progress=not a.no_progress,
-        video=a.video,
-        budget_ms=a.budget_ms,
-    )
+    opts = replay_options(a, progress=not a.no_progress, video=a.video)
     res = replay_bag(a.in_bag, a.out_bag, opts, overwrite=a.overwrite)
     m = res.metrics
     print(

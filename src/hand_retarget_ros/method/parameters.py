@@ -409,6 +409,35 @@ def _flag_type(prm: Param) -> Callable[[str], Any]:
     return parse
 
 
+def parse_value(prm: Param, text: str) -> Any:
+    """``text`` as a value of ``prm`` (its type, range, choices; ``true``/``false`` for a bool), as its flag parses
+    it; raises ``ValueError`` naming the parameter."""
+    if isinstance(prm.default, bool):
+        low = text.strip().lower()
+        if low not in ("true", "false", "1", "0", "yes", "no", "on", "off"):
+            raise ValueError(f"{prm.name} must be true or false, got {text!r}")
+        return low in ("true", "1", "yes", "on")
+    if prm.choices:
+        if text not in prm.choices:
+            raise ValueError(f"{prm.name} must be one of {'|'.join(prm.choices)}, got {text!r}")
+        return text
+    try:
+        return _flag_type(prm)(text)
+    except argparse.ArgumentTypeError as e:
+        raise ValueError(f"{prm.name}: {e}") from None
+
+
+def optimiser_param(key: str) -> Param:
+    """The table's optimiser parameter ``key`` names: its name (``w_task``), its ``RetargetConfig`` field
+    (``weights.w_task``) or its replay flag without the dashes (``w-task``); raises ``ValueError`` listing the
+    valid names."""
+    for prm in TABLE:
+        if prm.field and key in (prm.name, prm.field, prm.flag.removeprefix("--")):
+            return prm
+    valid = ", ".join(prm.name for prm in TABLE if prm.field)
+    raise ValueError(f"unknown parameter {key!r}; valid: {valid} (or their RetargetConfig fields, e.g. pso.swarm)")
+
+
 def add_replay_flags(parser: argparse.ArgumentParser) -> None:
     """One flag per table parameter the optimiser reads (``--iters`` for ``iterations``, ``--eval`` for
     ``eval_mode``, ``--gating/--no-gating`` for a bool), with the node's description, default and range."""
@@ -426,9 +455,15 @@ def add_replay_flags(parser: argparse.ArgumentParser) -> None:
             parser.add_argument(prm.flag, dest=dest, type=_flag_type(prm), default=default, help=help_)
 
 
-def replay_config(a: argparse.Namespace) -> RetargetConfig:
-    """The ``RetargetConfig`` of :func:`add_replay_flags`' flags; replay's ω_pose defaults to 1 - ω_task."""
-    p = {prm.name: getattr(a, prm.name) for prm in TABLE if prm.flag}
-    if p["w_pose"] is None:
-        p["w_pose"] = 1.0 - p["w_task"]
+def replay_parameters(a: argparse.Namespace) -> dict[str, Any]:
+    """The parameter set (name -> value) of :func:`add_replay_flags`' flags; ``w_pose`` None = not given."""
+    return {prm.name: getattr(a, prm.name) for prm in TABLE if prm.flag}
+
+
+def replay_config(a: argparse.Namespace | dict[str, Any]) -> RetargetConfig:
+    """The ``RetargetConfig`` of :func:`add_replay_flags`' flags (or of a parameter set of
+    :func:`replay_parameters`); replay's ω_pose defaults to 1 - ω_task."""
+    p = dict(a) if isinstance(a, dict) else replay_parameters(a)
+    if p.get("w_pose") is None:
+        p["w_pose"] = 1.0 - p.get("w_task", _W.w_task)
     return retarget_config(p)
