@@ -98,7 +98,7 @@ HEAVY_OPTIONAL = frozenset(
         "mujoco.viewer",
     }
 )
-MAX_FUNCTION_IMPORTS = 20
+MAX_FUNCTION_IMPORTS = 21  # 21st: ray, imported only where a batch runs on it (hand_retarget_ros.batch.runner)
 
 
 @dataclass(frozen=True)

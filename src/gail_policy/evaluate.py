@@ -12,7 +12,7 @@ import numpy as np
 
 from gail_policy import ENV_ID
 from gail_policy.checkpoint import LoadedPolicy
-from gail_policy.episodes import rollout
+from gail_policy.episodes import Rollout, rollout
 from gail_policy.gail import make_env
 from hand_retarget_ros.viz.episode_video import EpisodeVideo
 
@@ -59,6 +59,25 @@ def evaluate(
 
     The environment is built with the checkpoint's ``env_kwargs``; where the checkpoint holds held-out reset
     states (validation demonstrations), episodes start from those (with ``eps`` / ``sigma`` as reset options)."""
+    rolls = eval_episodes(policy, env_id, range(episodes), sigma, eps, seed, max_episode_steps, video, fps)
+    return summarize(rolls, sigma, eps, seed)
+
+
+def eval_episodes(
+    policy: LoadedPolicy,
+    env_id: str,
+    ks: range,
+    sigma: float = 0.0,
+    eps: float = 0.0,
+    seed: int = 0,
+    max_episode_steps: int | None = None,
+    video: str | Path | None = None,
+    fps: float = 30.0,
+    total: int | None = None,
+) -> list[Rollout]:
+    """Episodes ``ks`` of an evaluation (episode k is seeded ``seed + EVAL_SEED_OFFSET + k``), in one environment:
+    any slice of them gives the rollouts the whole evaluation gives for those k (a reset with a seed is the whole
+    episode's randomness), so slices can run apart (``policy eval --workers``). ``total``: the label's count."""
     kwargs = dict(policy.meta.env_kwargs)
     if policy.heldout_initial_states is not None:
         kwargs["initial_states"] = policy.heldout_initial_states
@@ -66,24 +85,27 @@ def evaluate(
         kwargs["render_mode"] = "rgb_array"  # other envs: gymnasium's renderer; the grasp env: EpisodeVideo
     env = make_env(env_id, {"eps": eps, "sigma": sigma}, None, max_episode_steps, **kwargs)
     recorder = Recorder(Path(video), env, fps) if video else None
-    successes, returns, lifts, lengths = [], [], [], []
+    n = len(ks) if total is None else total
     try:
-        for k in range(episodes):
-            r = rollout(env, policy.act, seed + EVAL_SEED_OFFSET + k, None, recorder, f"episode {k + 1}/{episodes}")
-            if r.success is not None:
-                successes.append(r.success)
-            if r.lift is not None:
-                lifts.append(r.lift)
-            returns.append(r.ret)
-            lengths.append(r.length)
+        return [
+            rollout(env, policy.act, seed + EVAL_SEED_OFFSET + k, None, recorder, f"episode {k + 1}/{n}") for k in ks
+        ]
     finally:
         env.close()
         if recorder is not None:
             recorder.close()
+
+
+def summarize(rolls: list[Rollout], sigma: float, eps: float, seed: int) -> EvalResult:
+    """The :class:`EvalResult` of an evaluation's rollouts, in episode order."""
+    successes = [r.success for r in rolls if r.success is not None]
+    lifts = [r.lift for r in rolls if r.lift is not None]
+    returns = [r.ret for r in rolls]
+    lengths = [r.length for r in rolls]
     nan = float("nan")
     return EvalResult(
         success_rate=float(np.mean(successes)) if successes else nan,
-        episodes=episodes,
+        episodes=len(rolls),
         sigma=sigma,
         eps=eps,
         mean_return=float(np.mean(returns)) if returns else nan,

@@ -36,10 +36,12 @@ from gail_policy.corrective import corrective_transitions
 from gail_policy.curves import plot_png, write_csv
 from gail_policy.demo_data import load_transitions
 from gail_policy.env import GraspEnv
-from gail_policy.evaluate import evaluate
+from gail_policy.episodes import Rollout
+from gail_policy.evaluate import EvalResult, eval_episodes, evaluate, summarize
 from gail_policy.gail import GailHistory, GailRun, make_env
 from gail_policy.networks import ObsNorm, PolicyNet
 from gail_policy.train_config import BCConfig, CorrectiveConfig, GailConfig
+from hand_retarget_ros.batch.runner import RunConfig, map_tasks
 
 
 def env_meta(env_id: str, max_episode_steps: int | None, env_kwargs: dict) -> tuple[int, int, str, str]:
@@ -263,13 +265,69 @@ def train_policy(a: argparse.Namespace) -> int:
     return 0
 
 
+@dataclasses.dataclass(frozen=True)
+class EvalTask:
+    """A slice of a `policy eval` (episodes ``first .. first + count - 1``) for one worker: it loads the checkpoint
+    itself (a path on shared storage or on the same machine)."""
+
+    checkpoint: str
+    which: str
+    env_id: str
+    max_episode_steps: int | None
+    first: int
+    count: int
+    total: int
+    sigma: float
+    eps: float
+    seed: int
+    threads: int
+
+
+def run_eval_task(t: EvalTask) -> list[Rollout]:
+    """The rollouts of one :class:`EvalTask` (what the serial evaluation gives for those episodes)."""
+    torch.set_num_threads(t.threads)
+    kwargs = dict(read_checkpoint(t.checkpoint).get("env_kwargs", {}))
+    obs_dim, act_dim, _, _ = env_meta(t.env_id, t.max_episode_steps, kwargs)
+    pol = load_policy(t.checkpoint, obs_dim, act_dim, which=t.which)
+    ks = range(t.first, t.first + t.count)
+    return eval_episodes(pol, t.env_id, ks, t.sigma, t.eps, t.seed, t.max_episode_steps, total=t.total)
+
+
+def eval_task_failed(t: EvalTask, message: str) -> str:
+    return f"episodes {t.first + 1}..{t.first + t.count}: {message}"
+
+
+def eval_parallel(a: argparse.Namespace, env_id: str, which: str, cfg: RunConfig) -> EvalResult:
+    """`policy eval --workers N` / `--ray ADDRESS`: the episodes in contiguous slices (up to 4 per CPU asked for),
+    one task each; the rollouts put back in episode order give the serial evaluation's result."""
+    if a.video:
+        raise ValueError("--video renders the episodes in one process: leave out --workers / --ray")
+    slices = np.array_split(np.arange(a.episodes), min(a.episodes, 4 * a.workers))
+    tasks = [
+        EvalTask(str(Path(a.checkpoint).absolute()), which, env_id, a.max_episode_steps, int(s[0]), len(s),
+                 a.episodes, a.sigma, a.eps, a.seed, a.threads)
+        for s in slices if len(s)
+    ]  # fmt: skip
+    done = dict(map_tasks(run_eval_task, tasks, cfg, eval_task_failed, desc="policy eval"))
+    bad = [v for v in done.values() if isinstance(v, str)]
+    if bad:
+        raise ValueError(f"policy eval failed in Ray: {bad[0]}")
+    rolls = [r for i in range(len(tasks)) for r in done[i]]
+    return summarize(rolls, a.sigma, a.eps, a.seed)
+
+
 def eval_policy(a: argparse.Namespace) -> int:
     torch.set_num_threads(a.threads)
     env_id = a.env or str(read_checkpoint(a.checkpoint).get("env_id") or ENV_ID)
     kwargs = dict(read_checkpoint(a.checkpoint).get("env_kwargs", {}))
     obs_dim, act_dim, _, _ = env_meta(env_id, a.max_episode_steps, kwargs)
-    pol = load_policy(a.checkpoint, obs_dim, act_dim, which="bc_policy" if a.bc else "policy")
-    r = evaluate(pol, env_id, a.episodes, a.sigma, a.eps, a.seed, a.max_episode_steps, a.video)
+    which = "bc_policy" if a.bc else "policy"
+    pol = load_policy(a.checkpoint, obs_dim, act_dim, which=which)
+    cfg = RunConfig(workers=a.workers, address=a.ray, max_retries=a.max_retries, progress=False)
+    if cfg.uses_ray:
+        r = eval_parallel(a, env_id, which, cfg)
+    else:
+        r = evaluate(pol, env_id, a.episodes, a.sigma, a.eps, a.seed, a.max_episode_steps, a.video)
     print(
         f"policy eval: {pol.meta.stage} policy {a.checkpoint} on {env_id}: success {r.success_rate:.3f} over "
         f"{r.episodes} episodes (σ={r.sigma:g}, ε={r.eps:g}), mean lift {r.mean_lift:.4f} m, "

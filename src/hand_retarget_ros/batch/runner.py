@@ -111,6 +111,11 @@ def _map_ray(fn, tasks, cfg: RunConfig, on_error, info: dict[str, Any], bar: tqd
             ray.shutdown()
 
 
+def noop(x: T) -> T:
+    """The empty task: what bench/bench_batch.py runs to measure what Ray adds per task."""
+    return x
+
+
 @dataclass
 class BatchResult:
     """A replay batch: its results in task order, the settings, its wall time and the CPUs it ran on."""

@@ -421,10 +421,15 @@ def parse_value(prm: Param, text: str) -> Any:
         if text not in prm.choices:
             raise ValueError(f"{prm.name} must be one of {'|'.join(prm.choices)}, got {text!r}")
         return text
+    base = int if isinstance(prm.default, int) else float
     try:
-        return _flag_type(prm)(text)
-    except argparse.ArgumentTypeError as e:
-        raise ValueError(f"{prm.name}: {e}") from None
+        v = base(text)
+    except ValueError:
+        raise ValueError(f"{prm.name} must be {'an integer' if base is int else 'a number'}, got {text!r}") from None
+    err = value_error(prm, v)
+    if err:
+        raise ValueError(err)
+    return v
 
 
 def optimiser_param(key: str) -> Param:
