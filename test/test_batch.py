@@ -167,6 +167,20 @@ def test_policy_eval_on_the_cluster_equals_in_process(cluster: LoopbackCluster) 
     assert on_ray == serial and serial["episodes"] == 3
 
 
+def test_demos_collect_on_the_cluster_equals_serial(tmp_path: Path, cluster: LoopbackCluster) -> None:
+    """`demos collect --ray`: the same episodes kept, with the same actions, as in this process."""
+    out = {}
+    for name, extra in (("serial", []), ("ray", ["--ray", cluster.address])):
+        out[name] = tmp_path / name
+        args = ["demos", "collect", "--episodes", "2", "--out", str(out[name]), "--keep-failed", "--seed", "3"]
+        assert main([*args, *extra]) == 0
+    names = sorted(p.name for p in out["serial"].iterdir())
+    assert names == sorted(p.name for p in out["ray"].iterdir()) and len(names) == 2
+    for n in names:
+        a, b = (read_topic_arrays(out[k] / n, "/hand_model/actions") for k in ("serial", "ray"))
+        assert len(a) > 50 and [(t, list(m.position)) for t, m in a] == [(t, list(m.position)) for t, m in b], n
+
+
 def test_import_does_not_import_ray() -> None:
     code = (
         "import sys, hand_retarget_ros, hand_retarget_ros.cli, hand_retarget_ros.batch.runner;"

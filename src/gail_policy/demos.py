@@ -41,6 +41,7 @@ from hand_retarget_ros import topics
 from hand_retarget_ros.bags.read import SkeletonBag, SkeletonFrame, read_topic_arrays
 from hand_retarget_ros.bags.typestore import STRING_TYPE, BagError, msg_class
 from hand_retarget_ros.bags.write import BagWriter
+from hand_retarget_ros.batch.runner import RunConfig, map_tasks
 from hand_retarget_ros.config import DEFAULT_HAND, DEFAULT_SCENE, load_scene
 from hand_retarget_ros.episodes.metadata import (
     EPISODE_METADATA_TOPIC,
@@ -88,66 +89,89 @@ class CollectResult:
         return self.successes / self.attempted if self.attempted else 0.0
 
 
-def collect_demos(cfg: CollectConfig) -> CollectResult:
+def collect_demos(cfg: CollectConfig, run: RunConfig | None = None) -> CollectResult:
+    """Try ``cfg.episodes`` operators and keep the successful bags. ``run``: where the episodes run (default: in this
+    process; ``RunConfig(workers=N)`` or ``address=...``: one Ray task each, the same episodes and bags, since each
+    is set by its operator seed)."""
     if cfg.episodes < 1 or not cfg.noise:
         raise ValueError(f"demos collect: need episodes >= 1 and at least one noise spec, got {cfg.episodes}")
-    noises = [make_noise(spec) for spec in cfg.noise]  # bad specs fail before any work
-    setup = load_scene(cfg.scene)
+    for spec in cfg.noise:  # bad specs fail before any work
+        make_noise(spec)
+    load_scene(cfg.scene)
+    cfg = replace(cfg, out=cfg.out.absolute())
     cfg.out.mkdir(parents=True, exist_ok=True)
-    kept, successes, t0 = [], 0, time.perf_counter()
-    bar = tqdm(range(cfg.episodes), desc="demos", unit="episode", disable=not cfg.progress)
-    for i in bar:
-        seed, spec = cfg.seed + i, cfg.noise[i % len(cfg.noise)]
-        op = OperatorConfig(**{**cfg.operator.__dict__, "seed": seed, "rate_hz": cfg.rate_hz})
-        res = synthesize(cfg.hand, setup.scene, op, noises[i % len(noises)], setup.camera)
-        stamps = T0_NS + res.demo.stamps_ns
-        frames = [
-            SkeletonFrame(int(s), None if res.dropped[k] else res.noisy_cam[k], setup.camera_frame_id)
-            for k, s in enumerate(stamps)
-        ]
-        bag = SkeletonBag(frames, (res.demo.object_pos, res.demo.object_quat), cfg.rate_hz)
-        path = cfg.out / f"demo_seed{seed:05d}"
-        opts = ReplayOptions(
-            hand=cfg.hand,
-            scene=setup.scene,
-            camera=setup.camera,
-            retarget=cfg.retarget,
-            progress=False,
-            record_state=True,
-        )
-        meta = {
-            "episode": i,
-            "bag": path.name,
-            "started_ns": int(stamps[0]),
-            "object": setup.scene.object.shape,
-            "method": cfg.retarget.method,
-            "eval": cfg.retarget.eval_mode,
-            "parameters": {"demos collect": {"seed": seed, "noise": spec, "rate_hz": cfg.rate_hz, "hand": cfg.hand}},
-            "info": {"source": "hand-retarget demos collect", "operator_seed": seed, "noise": spec},
-        }
-        with BagWriter(path, overwrite=True) as w:
-            w.write(EPISODE_METADATA_TOPIC, STRING_TYPE, int(stamps[0]), string_msg("start", meta))
-            write_skeleton_stream(
-                w,
-                stamps,
-                res.noisy_cam,
-                res.dropped,
-                setup.camera.to_camera(res.demo.skeleton_world),
-                setup.camera_frame_id,
-            )
-            out = replay_frames(bag, opts, w)
-            m = out.metrics
-            stop = {**meta, "success": m["success"], "metrics": m, "counts": dict(w.counts), "stop_reason": "end"}
-            w.write(EPISODE_METADATA_TOPIC, STRING_TYPE, int(stamps[-1]) + 1, string_msg("stop", stop))
-            for key, value in custom_data_from_metadata({"phase": "stop", **stop}).items():
-                w.set_custom_data(key, value)
-        successes += bool(m["success"])
-        if m["success"] or cfg.keep_failed:
-            kept.append(path)
-        else:
-            shutil.rmtree(path, ignore_errors=True)
-        bar.set_postfix(success=f"{successes}/{i + 1}")
+    run = RunConfig(progress=cfg.progress) if run is None else run
+    if run.uses_ray:  # a YAML given by a path relative to here: the workers' working folder is not ours
+        paths = {"hand": cfg.hand, "scene": cfg.scene}
+        cfg = replace(cfg, **{k: str(Path(v).absolute()) for k, v in paths.items() if Path(v).is_file()})
+    t0 = time.perf_counter()
+    done: dict[int, bool | str] = {}
+    for i, ok in map_tasks(collect_episode, [(cfg, i) for i in range(cfg.episodes)], run, episode_failed, "demos"):
+        done[i] = ok
+    bad = [v for v in done.values() if isinstance(v, str)]
+    if bad:
+        raise ValueError(f"demos collect: {bad[0]}")
+    successes = sum(bool(done[i]) for i in range(cfg.episodes))
+    kept = [cfg.out / f"demo_seed{cfg.seed + i:05d}" for i in range(cfg.episodes) if done[i] or cfg.keep_failed]
     return CollectResult(kept, cfg.episodes, successes, time.perf_counter() - t0)
+
+
+def episode_failed(task: tuple[CollectConfig, int], message: str) -> str:
+    return f"episode {task[1]} (operator seed {task[0].seed + task[1]}): {message}"
+
+
+def collect_episode(task: tuple[CollectConfig, int]) -> bool:
+    """Episode ``i`` of ``cfg`` (operator seed ``cfg.seed + i``, noise ``cfg.noise[i % n]``) into its bag; the bag
+    is removed again when the episode failed and ``keep_failed`` is off. Returns its success."""
+    cfg, i = task
+    setup = load_scene(cfg.scene)
+    seed, spec = cfg.seed + i, cfg.noise[i % len(cfg.noise)]
+    op = OperatorConfig(**{**cfg.operator.__dict__, "seed": seed, "rate_hz": cfg.rate_hz})
+    res = synthesize(cfg.hand, setup.scene, op, make_noise(spec), setup.camera)
+    stamps = T0_NS + res.demo.stamps_ns
+    frames = [
+        SkeletonFrame(int(s), None if res.dropped[k] else res.noisy_cam[k], setup.camera_frame_id)
+        for k, s in enumerate(stamps)
+    ]
+    bag = SkeletonBag(frames, (res.demo.object_pos, res.demo.object_quat), cfg.rate_hz)
+    path = cfg.out / f"demo_seed{seed:05d}"
+    opts = ReplayOptions(
+        hand=cfg.hand,
+        scene=setup.scene,
+        camera=setup.camera,
+        retarget=cfg.retarget,
+        progress=False,
+        record_state=True,
+    )
+    meta = {
+        "episode": i,
+        "bag": path.name,
+        "started_ns": int(stamps[0]),
+        "object": setup.scene.object.shape,
+        "method": cfg.retarget.method,
+        "eval": cfg.retarget.eval_mode,
+        "parameters": {"demos collect": {"seed": seed, "noise": spec, "rate_hz": cfg.rate_hz, "hand": cfg.hand}},
+        "info": {"source": "hand-retarget demos collect", "operator_seed": seed, "noise": spec},
+    }
+    with BagWriter(path, overwrite=True) as w:
+        w.write(EPISODE_METADATA_TOPIC, STRING_TYPE, int(stamps[0]), string_msg("start", meta))
+        write_skeleton_stream(
+            w,
+            stamps,
+            res.noisy_cam,
+            res.dropped,
+            setup.camera.to_camera(res.demo.skeleton_world),
+            setup.camera_frame_id,
+        )
+        out = replay_frames(bag, opts, w)
+        m = out.metrics
+        stop = {**meta, "success": m["success"], "metrics": m, "counts": dict(w.counts), "stop_reason": "end"}
+        w.write(EPISODE_METADATA_TOPIC, STRING_TYPE, int(stamps[-1]) + 1, string_msg("stop", stop))
+        for key, value in custom_data_from_metadata({"phase": "stop", **stop}).items():
+            w.set_custom_data(key, value)
+    if not (m["success"] or cfg.keep_failed):
+        shutil.rmtree(path, ignore_errors=True)
+    return bool(m["success"])
 
 
 def string_msg(phase: str, meta: dict):

@@ -83,9 +83,9 @@ def map_tasks(
 
 
 def _map_ray(fn, tasks, cfg: RunConfig, on_error, info: dict[str, Any], bar: tqdm) -> Iterator[tuple[int, Any]]:
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     import ray  # heavy optional: ray (seconds to import; only the batch paths that ask for it use it)
 
-    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     own = not ray.is_initialized()
     if own:
         kw: dict[str, Any] = {"log_to_driver": False, "logging_level": logging.WARNING, "include_dashboard": False}
@@ -145,12 +145,17 @@ def failed_result(task: ReplayTask, message: str) -> TaskResult:
     return TaskResult(task.index, task.bag, task.bag_name, task.setting, error=message)
 
 
+#: s between two rewrites of summary.json while a batch runs (each task's own metrics.json is written at once)
+SUMMARY_EVERY_S = 2.0
+
+
 def run_replays(
     tasks: list[ReplayTask], settings: list[Setting], cfg: RunConfig, out: Path | None = None
 ) -> BatchResult:
-    """Run replay tasks; with ``out``, ``out/summary.json`` is rewritten after each completed task (what is done so
-    far is on disk whatever happens to the rest) and once at the end."""
-    t0 = time.perf_counter()
+    """Run replay tasks; with ``out``, ``out/summary.json`` holds the tasks done so far (rewritten after a completed
+    task, at most every :data:`SUMMARY_EVERY_S`: what is done is on disk whatever happens to the rest) and all of
+    them at the end (``"complete": true``)."""
+    t0 = last = time.perf_counter()
     done: dict[int, TaskResult] = {}
     info: dict[str, Any] = {}
 
@@ -159,8 +164,10 @@ def run_replays(
 
     for i, r in map_tasks(run_replay_task, tasks, cfg, failed_result, desc="replay-batch", info=info):
         done[i] = r
-        if out is not None:
-            write_json(out / SUMMARY_FILE, {"complete": False, **result(time.perf_counter() - t0).doc(full=True)})
+        now = time.perf_counter()
+        if out is not None and (now - last >= SUMMARY_EVERY_S or len(done) == 1):
+            write_json(out / SUMMARY_FILE, {"complete": False, **result(now - t0).doc(full=True)})
+            last = now
     res = result(time.perf_counter() - t0)
     if out is not None:
         write_json(out / SUMMARY_FILE, {"complete": True, **res.doc(full=True)})
