@@ -14,7 +14,6 @@ import argparse
 import json
 import os
 import re
-import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -27,7 +26,9 @@ from tqdm import tqdm  # noqa: E402
 import bench_common  # noqa: E402
 from bench_common import HAND, table_header  # noqa: E402
 from hand_pose_estimator.noise_registry import NOISE_NAMES, noise_arg  # noqa: E402
-from hand_retarget_ros.episodes.replay import ReplayOptions, replay_bag  # noqa: E402
+from hand_retarget_ros.batch.runner import RunConfig, failed_result, map_tasks  # noqa: E402
+from hand_retarget_ros.batch.tasks import ReplayTask, TaskResult, run_replay_task  # noqa: E402
+from hand_retarget_ros.episodes.replay import ReplayOptions  # noqa: E402
 from hand_retarget_ros.method.pso import PSOConfig  # noqa: E402
 from hand_retarget_ros.method.retarget import RetargetConfig  # noqa: E402
 from hand_retarget_ros.model.energies import EnergyWeights  # noqa: E402
@@ -42,7 +43,8 @@ def make_bag(seed: int, out: Path, noise: str = "hpe") -> Path:
     return bench_common.make_bag(bag_path(out, noise, seed), seed, noise=noise)
 
 
-def run_one(job: tuple) -> tuple:
+def replay_task(i: int, job: tuple) -> ReplayTask:
+    """A job as a batch-runner task (hand_retarget_ros.batch): its bag under its RetargetConfig."""
     key, bag, method, swarm, iters, w_task, eval_mode, horizon, extra = job
     pso_seed = key[-1] if isinstance(key, tuple) else 0  # keys end with the PSO seed
     w = EnergyWeights(w_task=w_task, w_pose=1.0 - w_task)
@@ -54,10 +56,18 @@ def run_one(job: tuple) -> tuple:
         grip_offset=extra.get("grip_offset"),
         pso=PSOConfig(swarm=swarm, iterations=iters, seed=pso_seed),
     )
-    t0 = time.perf_counter()
-    m = replay_bag(bag, None, ReplayOptions(hand=HAND, retarget=rc, progress=False)).metrics
-    m["wall_s"] = time.perf_counter() - t0
-    return key, m
+    bag = Path(bag).absolute()
+    return ReplayTask(i, str(bag), bag.stem, str(key), ReplayOptions(hand=HAND, retarget=rc, progress=False))
+
+
+def metrics_of(r: TaskResult, key) -> dict:
+    if r.error:
+        raise SystemExit(f"{key}: {r.error}")
+    return {**r.metrics, "wall_s": r.wall_s}
+
+
+def run_one(job: tuple) -> tuple:
+    return job[0], metrics_of(run_replay_task(replay_task(0, job)), job[0])
 
 
 def summarize(ms: list[dict]) -> dict:
@@ -123,7 +133,14 @@ def main() -> None:
         help=f"skeleton noise model of the operators, NAME or NAME:key=value,... ({', '.join(NOISE_NAMES)}; "
         "docs/noise_models.md; default hpe)",
     )
-    ap.add_argument("--jobs", type=int, default=2, help="worker processes")
+    ap.add_argument(
+        "--jobs",
+        type=int,
+        default=2,
+        help="worker processes for the IK scan; replays at once for the Hybrid runs (1 = in-process, N > 1 = a "
+        "local Ray instance of N CPUs)",
+    )
+    ap.add_argument("--ray", default=None, metavar="ADDRESS", help="run the Hybrid runs on this Ray cluster")
     ap.add_argument("--out", default="bench/out/experiment", help="output folder for bags, JSON and plots")
     a = ap.parse_args()
     out = Path(a.out)
@@ -164,9 +181,12 @@ def main() -> None:
             ]
         if a.physics_row > 0 and a.eval == "kinematic":
             jobs += [(("phys", s, 0), bags[s], "hybrid", 25, 50, 0.8, "physics", a.physics_row, {}) for s in seeds]
-        res = {}
-        for key, m in tqdm(pool.map(run_one, jobs), total=len(jobs), desc="hybrid PSO runs", unit="run"):
-            res[key] = m
+    # the batch runner: in-process (--jobs 1), a local Ray instance (--jobs N) or a cluster (--ray)
+    res = {}
+    tasks = [replay_task(i, job) for i, job in enumerate(jobs)]
+    run = RunConfig(workers=a.jobs, address=a.ray)
+    for i, r in map_tasks(run_replay_task, tasks, run, failed_result, desc="hybrid PSO runs"):
+        res[jobs[i][0]] = metrics_of(r, jobs[i][0])
 
     rows = [("IK", summarize([ik[s] for s in seeds]))]
     for sw, it in configs:

@@ -41,8 +41,10 @@ from tqdm import tqdm  # noqa: E402
 import bench_common  # noqa: E402
 from bench_common import HAND, mean_sem, table_header  # noqa: E402
 from hand_pose_estimator.noise_registry import NOISE_NAMES, noise_arg  # noqa: E402
+from hand_retarget_ros.batch.runner import RunConfig, failed_result, map_tasks  # noqa: E402
+from hand_retarget_ros.batch.tasks import ReplayTask, run_replay_task  # noqa: E402
 from hand_retarget_ros.config import find_config, load_scene  # noqa: E402
-from hand_retarget_ros.episodes.replay import ReplayOptions, replay_bag  # noqa: E402
+from hand_retarget_ros.episodes.replay import ReplayOptions  # noqa: E402
 from hand_retarget_ros.method.pso import PSOConfig  # noqa: E402
 from hand_retarget_ros.method.retarget import RetargetConfig  # noqa: E402
 
@@ -79,16 +81,6 @@ def hand_name(hand: str) -> str:
     return Path(hand).stem
 
 
-def run_one(job: tuple) -> tuple:
-    key, bag, hand, cfg = job
-    setup = load_scene()
-    t0 = time.perf_counter()
-    opts = ReplayOptions(hand=hand, scene=setup.scene, camera=setup.camera, retarget=cfg, progress=False)
-    m = replay_bag(bag, None, opts).metrics
-    m["wall_s"] = time.perf_counter() - t0
-    return key, m
-
-
 def ratio(x: float, base: float) -> str:
     return "-" if base == 0 else f"{x / base:.2f}"
 
@@ -122,7 +114,14 @@ def main() -> None:
         f"(default: {HAND}, the default hand)",
     )
     ap.add_argument("--rate", type=float, default=60.0, help="skeleton rate in Hz (default 60, the live skeleton's)")
-    ap.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    ap.add_argument(
+        "--jobs",
+        type=int,
+        default=2,
+        help="replays at once (hand_retarget_ros.batch: 1 = in-process, N > 1 = a local Ray instance of N CPUs) "
+        "and bag-making processes (default 2)",
+    )
+    ap.add_argument("--ray", default=None, metavar="ADDRESS", help="run the replays on this Ray cluster instead")
     ap.add_argument("--out", type=Path, default=Path("bench/out/grasp_noise"), help="bags and results.json go here")
     a = ap.parse_args()
     kinds = [str(n) for n in a.noises] + ([DEPTH] if a.depth_hpe else [])
@@ -150,17 +149,26 @@ def main() -> None:
                 tqdm(pool.map(make_bag, bag_jobs), total=len(bag_jobs), desc="bags"),
             )
         )
-        jobs = []
-        for h, hand in hands.items():
-            for k in kinds:
-                for s in seeds:
-                    for name, cfg in cfgs.items():
-                        for p in range(1 if cfg.method == "ik" else a.pso_seeds):
-                            c = replace(cfg, pso=replace(cfg.pso, seed=p))
-                            jobs.append(((h, k, name, s, p), bags[k, s], hand, c))
-        res: dict[tuple, dict] = {}
-        for key, m in tqdm(pool.map(run_one, jobs), total=len(jobs), desc="replays"):
-            res[key] = m
+    setup = load_scene()
+    keys, tasks = [], []
+    for h, hand in hands.items():
+        for k in kinds:
+            for s in seeds:
+                for name, cfg in cfgs.items():
+                    for p in range(1 if cfg.method == "ik" else a.pso_seeds):
+                        c = replace(cfg, pso=replace(cfg.pso, seed=p))
+                        opts = ReplayOptions(
+                            hand=hand, scene=setup.scene, camera=setup.camera, retarget=c, progress=False
+                        )
+                        bag = bags[k, s].absolute()
+                        keys.append((h, k, name, s, p))
+                        tasks.append(ReplayTask(len(tasks), str(bag), bag.stem, f"{h} | {name} | pso {p}", opts))
+    res: dict[tuple, dict] = {}
+    run = RunConfig(workers=a.jobs, address=a.ray)  # the batch runner: in-process, local Ray, or a cluster
+    for i, r in map_tasks(run_replay_task, tasks, run, failed_result, desc="replays"):
+        if r.error:
+            raise SystemExit(f"{keys[i]}: {r.error}")
+        res[keys[i]] = {**r.metrics, "wall_s": r.wall_s}
     wall = time.perf_counter() - t0
     names = list(cfgs)
     print(

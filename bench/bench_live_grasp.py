@@ -33,17 +33,30 @@ from hand_retarget_ros.config import load_scene  # noqa: E402
 from hand_retarget_ros.launcher import TeleopOptions, run_live  # noqa: E402
 
 RATE_HZ = 60.0  # the skeleton source's rate
-from hand_retarget_ros.episodes.replay import ReplayOptions, replay_bag  # noqa: E402
+from hand_retarget_ros.batch.runner import RunConfig, failed_result, map_tasks  # noqa: E402
+from hand_retarget_ros.batch.tasks import ReplayTask, run_replay_task  # noqa: E402
+from hand_retarget_ros.episodes.replay import ReplayOptions  # noqa: E402
 from hand_retarget_ros.method.retarget import RetargetConfig  # noqa: E402
 
 
-def offline(bag: Path, method: str, pso_seed: int) -> dict:
-    """``hand-retarget replay BAG --method METHOD --seed K`` with every other setting at its default."""
+def offline_task(i: int, bag: Path, method: str, pso_seed: int) -> ReplayTask:
+    """``hand-retarget replay BAG --method METHOD --seed K`` with every other setting at its default, as a task of
+    the batch runner (hand_retarget_ros.batch)."""
     setup = load_scene()
     cfg = RetargetConfig(method=method)
     cfg = replace(cfg, pso=replace(cfg.pso, seed=pso_seed))
-    m = replay_bag(bag, None, ReplayOptions(scene=setup.scene, camera=setup.camera, retarget=cfg, progress=False))
-    return {k: m.metrics[k] for k in ("lifting_ratio", "success", "max_lift")}
+    opts = ReplayOptions(scene=setup.scene, camera=setup.camera, retarget=cfg, progress=False)
+    return ReplayTask(i, str(bag.absolute()), bag.stem, f"{method} seed {pso_seed}", opts)
+
+
+def offline_all(tasks: list[ReplayTask], run: RunConfig) -> list[dict]:
+    """The offline column of every row, through the batch runner (in-process, local Ray or a cluster)."""
+    out: dict[int, dict] = {}
+    for i, r in map_tasks(run_replay_task, tasks, run, failed_result, desc="offline replays"):
+        if r.error:
+            raise SystemExit(f"{r.bag}: {r.error}")
+        out[i] = {k: r.metrics[k] for k in ("lifting_ratio", "success", "max_lift")}
+    return [out[i] for i in range(len(tasks))]
 
 
 def main() -> int:
@@ -60,6 +73,14 @@ def main() -> int:
         help="live settings: 0 = the whole machine, N = the graph pinned to the first N CPUs (default: 0 1)",
     )
     ap.add_argument("--out", type=Path, default=Path("bench/out/live_grasp"), help="bags and results.json")
+    ap.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="offline replays at once (1 = in-process, default; N > 1 = a local Ray instance of N CPUs); the live "
+        "runs are one at a time",
+    )
+    ap.add_argument("--ray", default=None, metavar="ADDRESS", help="run the offline replays on this Ray cluster")
     ap.add_argument(
         "--retarget-param",
         action="append",
@@ -83,10 +104,14 @@ def main() -> int:
         for s in range(a.seeds)
         for r in range(1 if m == "ik" else a.runs)
     ]
-    for noise, method, seed, run in tqdm(jobs, desc="bags"):
-        bag = a.out / "bags" / f"{re.sub(r'[^A-Za-z0-9.-]+', '_', noise)}_seed{seed}.mcap"
+    bags = [a.out / "bags" / f"{re.sub(r'[^A-Za-z0-9.-]+', '_', noise)}_seed{seed}.mcap" for noise, _, seed, _ in jobs]
+    for bag, (noise, _, seed, _) in zip(bags, jobs, strict=True):
         bench_common.make_bag(bag, seed, RATE_HZ, noise=noise)
-        row = dict(noise=noise, method=method, seed=seed, run=run, offline=offline(bag, method, run), live={})
+    # the offline column first, all at once (the live runs below want the machine to themselves)
+    tasks = [offline_task(i, bag, method, run) for i, (bag, (_, method, _, run)) in enumerate(zip(bags, jobs))]
+    offline = offline_all(tasks, RunConfig(workers=a.jobs, address=a.ray))
+    for (noise, method, seed, run), bag, off in tqdm(list(zip(jobs, bags, offline, strict=True)), desc="live"):
+        row = dict(noise=noise, method=method, seed=seed, run=run, offline=off, live={})
         for cpus in a.cpus:
             params = {"retarget_node": {"seed": run, **extra}}
             row["live"][cpus] = run_live(
