@@ -298,11 +298,13 @@ def eval_task_failed(t: EvalTask, message: str) -> str:
 
 
 def eval_parallel(a: argparse.Namespace, env_id: str, which: str, cfg: RunConfig) -> EvalResult:
-    """`policy eval --workers N` / `--ray ADDRESS`: the episodes in contiguous slices (up to 4 per CPU asked for),
-    one task each; the rollouts put back in episode order give the serial evaluation's result."""
+    """`policy eval --workers N` / `--ray ADDRESS`: the episodes in contiguous slices (up to 4 per CPU asked for; on
+    a cluster one episode each), one task each; the rollouts put back in episode order give the serial evaluation's
+    result."""
     if a.video:
         raise ValueError("--video renders the episodes in one process: leave out --workers / --ray")
-    slices = np.array_split(np.arange(a.episodes), min(a.episodes, 4 * a.workers))
+    parts = a.episodes if cfg.address is not None else min(a.episodes, 4 * a.workers)  # a cluster: one each
+    slices = np.array_split(np.arange(a.episodes), parts)
     tasks = [
         EvalTask(str(Path(a.checkpoint).absolute()), which, env_id, a.max_episode_steps, int(s[0]), len(s),
                  a.episodes, a.sigma, a.eps, a.seed, a.threads)
