@@ -91,7 +91,8 @@ def _map_ray(fn, tasks, cfg: RunConfig, on_error, info: dict[str, Any], bar: tqd
         kw: dict[str, Any] = {"log_to_driver": False, "logging_level": logging.WARNING, "include_dashboard": False}
         if cfg.address is None:
             kw["num_cpus"] = cfg.workers
-        ray.init(address=cfg.address, **kw)
+        # "local": always a new instance of our own (None would join any Ray already running on this machine)
+        ray.init(address=cfg.address or "local", **kw)
     try:
         info["workers"] = int(ray.cluster_resources().get("CPU", cfg.workers))
         remote = ray.remote(fn).options(num_cpus=cfg.cpus_per_task, max_retries=cfg.max_retries)
