@@ -60,7 +60,9 @@ def main() -> None:
     a = ap.parse_args()
 
     bags = [bench_common.make_bag(a.out / "bags" / f"op{s}.mcap", s) for s in range(a.bags)]
-    cfg = replay_config({"method": a.method, "eval_mode": a.eval, "swarm": a.swarm, "iterations": a.iters})
+    # one rollout thread: a task is one core's work (the default, one per CPU, would make in-process use both cores)
+    p = {"method": a.method, "eval_mode": a.eval, "swarm": a.swarm, "iterations": a.iters, "threads": 1}
+    cfg = replay_config(p)
     setup = load_scene()
     settings = [Setting("", cfg)]
     opts = ReplayOptions(scene=setup.scene, camera=setup.camera, retarget=cfg, progress=False)
@@ -92,7 +94,8 @@ def main() -> None:
     start = max(0.0, timings["2-CPU loopback cluster"] - math.ceil(n / 2) * t_task)
 
     print(
-        f"{n} tasks: {a.bags} bags x replay --method {a.method} --eval {a.eval} --swarm {a.swarm} --iters {a.iters}; "
+        f"{n} tasks: {a.bags} bags x replay --method {a.method} --eval {a.eval} --swarm {a.swarm} --iters {a.iters} "
+        f"--threads 1; "
         f"results equal to in-process in every mode: {'yes' if equal else 'NO'}"
     )
     print(bench_common.table_header(["mode", "wall s", "tasks/s", "ratio to in-process"]))
