@@ -4,6 +4,11 @@ The head listens on 127.0.0.1 only, has no dashboard, and keeps its temp dir in 
 (Ray's unix sockets live there, and their paths are limited to about 107 characters). ``stop()`` sends SIGTERM to
 the blocking ``ray start`` (which stops what it started), then kills what is left of its process group: no other
 Ray instance on the machine is touched (``ray stop`` would stop them all).
+
+Ray's token authentication is off for this head (``RAY_AUTH_MODE=disabled``): the shared ``~/.ray/auth_token``
+that other Ray instances on the machine write must not decide whether a test's driver can connect. Ray 2.60
+reports the head at the machine's own address even with ``--node-ip-address 127.0.0.1``: it is for a test or
+benchmark machine, not one others can reach.
 """
 
 from __future__ import annotations
@@ -38,7 +43,7 @@ class LoopbackCluster:
         self.temp = tempfile.mkdtemp(dir="/tmp", prefix="ray")
         self.port = free_port()
         self.address = f"127.0.0.1:{self.port}"
-        env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0")
+        env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0", RAY_AUTH_MODE="disabled")
         env["PYTHONPATH"] = os.pathsep.join(p for p in (*pythonpath, env.get("PYTHONPATH", "")) if p)
         ray = Path(sys.executable).with_name("ray")
         cmd = [str(ray), "start", "--head", "--block", "--node-ip-address", "127.0.0.1", "--port", str(self.port)]
