@@ -4,6 +4,7 @@ PYTHON ?= python3
 VENV := .venv
 PIP := $(VENV)/bin/pip
 STAMP := $(VENV)/.stamp
+TF2_STAMP := $(VENV)/.tf2_msgs.stamp
 SHARE := $(VENV)/share/hand_retarget_ros
 
 # ROS environment for the demo and the tests: ament_index resolves packages from the venv
@@ -14,7 +15,7 @@ RUN_ENV := AMENT_PREFIX_PATH=$(CURDIR)/$(VENV) ROS_AUTOMATIC_DISCOVERY_RANGE=LOC
 
 all: test
 
-venv: $(STAMP)
+venv: $(STAMP) $(TF2_STAMP)
 
 $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
@@ -26,7 +27,7 @@ $(VENV)/bin/python:
 # share/ files are linked into the venv by hand, as `colcon build --symlink-install` would do:
 # get_package_share_directory('hand_retarget_ros') then sees the live config/ of this checkout.
 # The stamp makes this a no-op until a requirement, the lock, setup.py, setup.cfg or package.xml changes.
-REQUIREMENTS := requirements.txt requirements-ros.txt requirements-test.txt
+REQUIREMENTS := requirements.txt requirements-ros.txt requirements-interfaces.txt requirements-test.txt
 LOCK := requirements.lock
 
 $(STAMP): $(REQUIREMENTS) $(LOCK) setup.py setup.cfg package.xml | $(VENV)/bin/python
@@ -41,6 +42,13 @@ $(STAMP): $(REQUIREMENTS) $(LOCK) setup.py setup.cfg package.xml | $(VENV)/bin/p
 	ln -sfn $(CURDIR)/urdf $(SHARE)/urdf
 	if [ -d launch ]; then ln -sfn $(CURDIR)/launch $(SHARE)/launch; fi
 	touch $@
+
+# tf2_msgs (TFMessage) generated into the venv from interfaces/tf2_msgs (no wheel of it exists): live /tf and
+# /tf_static without a ROS install. ~1 min once; cached by its own stamp (a hash of the sources). Where it cannot be
+# built (no cmake or compiler) the venv is still usable: the nodes log one line and keep /sim/transforms only.
+$(TF2_STAMP): $(STAMP) scripts/build_tf2_msgs.sh interfaces/tf2_msgs/CMakeLists.txt interfaces/tf2_msgs/package.xml \
+		interfaces/tf2_msgs/msg/TFMessage.msg
+	scripts/build_tf2_msgs.sh $(VENV) || echo "make venv: tf2_msgs not built (see above): no live /tf in this venv"
 
 # Rewrites requirements.lock from what .venv has installed now: the closure of the requirement files, read from
 # the installed metadata. The benchmark extras are installed first (as `make bench-deps` does, from pip's usual

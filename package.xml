@@ -43,7 +43,8 @@
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-catkin-pkg</test_depend>
-  <!-- No rosdep key for: yourdfpy, gymnasium-robotics, ruff (requirements-test.txt) -->
+  <test_depend>python3-websockets</test_depend>
+  <!-- No rosdep key for: yourdfpy, gymnasium-robotics, ruff (requirements-test.txt), foxglove-sdk (requirements.txt) -->
 
   <export>
     <build_type>ament_python</build_type>
