@@ -59,6 +59,7 @@ setup(
             'sim_node = hand_retarget_ros.ros.nodes.sim_node:main',
             'retarget_node = hand_retarget_ros.ros.nodes.retarget_node:main',
             'skeleton_player = hand_retarget_ros.ros.nodes.skeleton_player:main',
+            'foxglove_node = hand_retarget_ros.ros.nodes.foxglove_node:main',
             'camera_node = hand_pose_estimator.nodes.camera_node:main',
             'hpe_node = hand_pose_estimator.nodes.hpe_node:main',
             'policy_node = gail_policy.nodes.policy_node:main',

@@ -5,6 +5,7 @@
     ros2 launch hand_retarget_ros teleop.launch.py bag:=/path/to/skeleton.mcap       # skeleton player
     ros2 launch hand_retarget_ros teleop.launch.py policy:=true                      # the grasp policy acts
     ros2 launch hand_retarget_ros teleop.launch.py namespace:=left                   # /left/hand_pose/skeleton ...
+    ros2 launch hand_retarget_ros teleop.launch.py foxglove:=8765                    # + the Foxglove live view
     ros2 launch hand_retarget_ros teleop.launch.py camera_source:=none \\
         depth_topic:=/camera/camera/depth/image_rect_raw                             # realsense2_camera -> our HPE
 
@@ -15,7 +16,8 @@ default; it reads ``depth_topic`` and its ``depth_info_topic``, so a camera driv
 ``hpe:=false`` for an HPE of your own publishing hand_pose/skeleton). With ``bag`` set, skeleton_player plays it
 instead. With ``policy:=true``, policy_node (the trained grasp policy, docs/imitation.md) drives the sim instead of
 retarget_node and any front end; publish a demonstration's state on sim/initial_state to start an episode.
-recorder_node with ``record:=true``. When a finite source ends (camera_node's synthetic operator or file, the
+recorder_node with ``record:=true``; foxglove_node with ``foxglove:=[HOST:]PORT`` (a Foxglove WebSocket server
+there: open https://app.foxglove.dev/?ds=foxglove-websocket&ds.url=ws://HOST:PORT, docs/usage.md). When a finite source ends (camera_node's synthetic operator or file, the
 skeleton player's bag) the launch shuts down.
 
 Every topic and service name is relative, so ``namespace:=left`` moves the whole graph (``/tf``, ``/tf_static``,
@@ -39,7 +41,16 @@ from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
 
 PACKAGE = "hand_retarget_ros"
-NODES = ("sim_node", "retarget_node", "policy_node", "recorder_node", "camera_node", "hpe_node", "skeleton_player")
+NODES = (
+    "sim_node",
+    "retarget_node",
+    "policy_node",
+    "recorder_node",
+    "camera_node",
+    "hpe_node",
+    "skeleton_player",
+    "foxglove_node",
+)
 
 
 def params(config, filename):
@@ -61,6 +72,7 @@ def generate_launch_description():
     namespace = LaunchConfiguration("namespace")
     depth_topic = LaunchConfiguration("depth_topic")
     fastdds = LaunchConfiguration("fastdds_profile")
+    foxglove = LaunchConfiguration("foxglove")
     sim_time = {"use_sim_time": LaunchConfiguration("use_sim_time")}
     teleop = PythonExpression(["'", policy, "'.lower() != 'true'"])
     front_end = ["'", bag, "' == '' and '", policy, "'.lower() != 'true'"]
@@ -151,6 +163,11 @@ def generate_launch_description():
                 "checkpoint",
                 default_value="",
                 description="policy:=true: policy checkpoint ('' = the shipped models/grasp_policy.pt)",
+            ),
+            DeclareLaunchArgument(
+                "foxglove",
+                default_value="",
+                description="[HOST:]PORT: run foxglove_node, a Foxglove WebSocket server there (e.g. 8765; '' = none)",
             ),
             DeclareLaunchArgument("method", default_value="hybrid", description="ik | pso | hybrid"),
             DeclareLaunchArgument("eval_mode", default_value="kinematic", description="kinematic | physics"),
@@ -243,6 +260,15 @@ def generate_launch_description():
                 condition=hpe,
             ),
             skeleton_player,
+            Node(
+                package=PACKAGE,
+                executable="foxglove_node",
+                name=LaunchConfiguration("foxglove_node_name"),
+                namespace=namespace,
+                output="screen",
+                parameters=[params(config, "foxglove_node.yaml"), sim_time, {"address": foxglove}],
+                condition=IfCondition(PythonExpression(["'", foxglove, "' != ''"])),
+            ),
             # a finite source (the synthetic operator, a file, a bag) ends the run
             RegisterEventHandler(
                 OnProcessExit(

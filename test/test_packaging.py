@@ -35,12 +35,19 @@ CONTRACT_EXECUTABLES = {
     "camera_node",
     "hpe_node",
     "policy_node",
+    "foxglove_node",
 }
 COLCON_VENV = REPO / ".venv-colcon"
 COLCON_REQUIREMENTS = ["colcon-common-extensions", "setuptools<80"]
 LOCK = REPO / "requirements.lock"
 #: the requirement files the lock pins (requirements-realsense.txt is hardware-only and stays unpinned)
-LOCKED_REQUIREMENTS = ("requirements.txt", "requirements-ros.txt", "requirements-test.txt", "requirements-bench.txt")
+LOCKED_REQUIREMENTS = (
+    "requirements.txt",
+    "requirements-ros.txt",
+    "requirements-interfaces.txt",
+    "requirements-test.txt",
+    "requirements-bench.txt",
+)
 #: PyPI name -> its key in ros/rosdistro rosdep/python.yaml (exec_depend for requirements.txt, test_depend for
 #: requirements-test.txt)
 ROSDEP_KEYS = {
@@ -53,6 +60,7 @@ ROSDEP_KEYS = {
     "stable-baselines3": "python3-stable-baselines3-pip",
     "pytest": "python3-pytest",
     "catkin-pkg": "python3-catkin-pkg",
+    "websockets": "python3-websockets",
 }
 #: requirements without a rosdep key (README "Using from ROS 2": pip installs them into the venv)
 NO_ROSDEP_KEY = {
@@ -67,6 +75,7 @@ NO_ROSDEP_KEY = {
     "gymnasium-robotics": "no key",
     "ruff": "no key (a lint tool, not a runtime dependency)",
     "yourdfpy": "no key (python.yaml has python3-urdfpy-pip, another library)",
+    "foxglove-sdk": "no key (python.yaml has none for the Foxglove SDK)",
 }
 
 
@@ -182,6 +191,8 @@ def test_launcher_graph_table_matches_launch_file() -> None:
         assert [n.name for n in nodes if n.stream] == [stream], source
         assert nodes[-1].stream and "recorder_node" in [n.name for n in nodes]
         assert "recorder_node" not in [n.name for n in GRAPH.for_run(source, record=False)]
+        assert "foxglove_node" not in [n.name for n in nodes]
+        assert "foxglove_node" in [n.name for n in GRAPH.for_run(source, record=False, foxglove=True)]
     # what the recorder records without the camera's ground truth: config/recorder_node.yaml's default topics
     defaults = yaml.safe_load((REPO / "config" / "recorder_node.yaml").read_text())["recorder_node"]["ros__parameters"]
     for source in ("skeleton", "file", "realsense"):

@@ -194,6 +194,15 @@ def add_teleop_arguments(p: argparse.ArgumentParser) -> None:
         "the depth image -- with --record-depth -- and the HPE skeleton) and BAG.png (object height and lifting, "
         "HPE error, latency, rates over time), and print their paths",
     )
+    p.add_argument(
+        "--foxglove",
+        default=None,
+        metavar="[HOST:]PORT",
+        help="also run foxglove_node: a Foxglove WebSocket server at HOST:PORT (HOST default 127.0.0.1, this machine "
+        "only; 0.0.0.0: every interface) serving the 3D scene, the frames, the depth image with the skeleton, the "
+        "object height and the rates; the URL to open in the Foxglove app is printed at the start "
+        "(config/foxglove_layout.json is a layout for it; docs/usage.md)",
+    )
     p.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID or random)")
     p.add_argument(
         "--namespace",
@@ -280,6 +289,7 @@ def cmd_teleop(a: argparse.Namespace) -> int:
         episode_s=a.episode_s,
         loop=a.loop,
         cpus=a.cpus,
+        foxglove=a.foxglove,
     )
     try:
         pin(a.cpus)  # the whole command, as `taskset` would: the replay and pictures after the run too
@@ -297,6 +307,8 @@ def cmd_teleop(a: argparse.Namespace) -> int:
         f"{', recording into ' + str(tele.output_dir) if opts.record else ''}",
         flush=True,
     )
+    if tele.foxglove_url:
+        print(f"foxglove: open {tele.foxglove_url} (layout: {tele.cfg / 'foxglove_layout.json'})", flush=True)
     try:
         summary = tele.run()
         for s, h in previous.items():

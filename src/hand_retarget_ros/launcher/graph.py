@@ -49,6 +49,7 @@ class NodeSpec:
     sources: frozenset[str] = frozenset(SOURCES)  # the --source values it runs with
     stream: bool = False  # feeds the graph: its exit code 0 is the normal end of a finite stream
     with_record: bool = False  # runs only with --record
+    with_foxglove: bool = False  # runs only with --foxglove
     inputs: tuple[str, ...] = ()  # topics it must be subscribed to before the stream starts
     recorded: tuple[str, ...] = ()  # the topics it publishes that a recording keeps
 
@@ -61,8 +62,8 @@ class NodeSpec:
         """Its parameters file, under the package's config/."""
         return f"{self.name}.yaml"
 
-    def runs(self, source: str, record: bool) -> bool:
-        return source in self.sources and (record or not self.with_record)
+    def runs(self, source: str, record: bool, foxglove: bool = False) -> bool:
+        return source in self.sources and (record or not self.with_record) and (foxglove or not self.with_foxglove)
 
 
 @dataclass(frozen=True)
@@ -87,9 +88,9 @@ class Graph:
     def names(self) -> tuple[str, ...]:
         return tuple(n.name for n in self.nodes)
 
-    def for_run(self, source: str, record: bool) -> tuple[NodeSpec, ...]:
-        """The nodes a run with ``source`` (and ``--record``) starts, in start order."""
-        return tuple(sorted((n for n in self.nodes if n.runs(source, record)), key=lambda n: n.start))
+    def for_run(self, source: str, record: bool, foxglove: bool = False) -> tuple[NodeSpec, ...]:
+        """The nodes a run with ``source`` (and ``--record``, ``--foxglove``) starts, in start order."""
+        return tuple(sorted((n for n in self.nodes if n.runs(source, record, foxglove)), key=lambda n: n.start))
 
     def stop_order(self) -> tuple[str, ...]:
         return tuple(n.name for n in sorted(self.nodes, key=lambda n: n.stop))
@@ -174,6 +175,10 @@ def _no_params(r: RunInputs) -> dict[str, Any]:
     return {}
 
 
+def _foxglove_params(r: RunInputs) -> dict[str, Any]:
+    return {"address": r.opts.foxglove} if r.opts.foxglove else {}
+
+
 def _policy_params(r: RunInputs) -> dict[str, Any]:
     """The model, the checkpoint; it waits for the launcher's ~/start (after the first episode's start state)."""
     p = {**_model_params(r), "autostart": False}
@@ -189,7 +194,7 @@ GRAPH = Graph(
             "hand_retarget_ros.ros.nodes.sim_node",
             _model_params,
             start=0,
-            stop=6,
+            stop=7,
             inputs=(ACTIONS_TOPIC,),
             recorded=(
                 topic_names.JOINT_STATES,
@@ -222,7 +227,7 @@ GRAPH = Graph(
             "skeleton_player",
             "hand_retarget_ros.ros.nodes.skeleton_player",
             _player_params,
-            start=4,
+            start=5,
             stop=0,
             sources=frozenset({"skeleton"}),
             stream=True,
@@ -232,7 +237,7 @@ GRAPH = Graph(
             "camera_node",
             "hand_pose_estimator.nodes.camera_node",
             _camera_params,
-            start=4,
+            start=5,
             stop=1,
             sources=CAMERA_SOURCES,
             stream=True,
@@ -254,12 +259,22 @@ GRAPH = Graph(
             "policy_node",
             "gail_policy.nodes.policy_node",
             _policy_params,
-            start=5,
+            start=6,
             stop=2,
             sources=frozenset({"policy"}),
             stream=True,
             inputs=(STATE_TOPIC,),
             recorded=(ACTIONS_TOPIC,),
+        ),
+        # the live view in the Foxglove app (--foxglove [HOST:]PORT): it only listens; up before the stream, so
+        # that it shows the first frame, and stopped just before the sim
+        NodeSpec(
+            "foxglove_node",
+            "hand_retarget_ros.ros.nodes.foxglove_node",
+            _foxglove_params,
+            start=4,
+            stop=6,
+            with_foxglove=True,
         ),
     )
 )

@@ -51,6 +51,7 @@ class TeleopOptions:
     episode_s: float | None = None
     cpus: int = 0  # pin the whole graph (this process and every node) to the first N CPUs it may use, as
     # ``taskset -c 0..N-1`` does: what a loaded or slower computer looks like; 0 = no pinning
+    foxglove: str | None = None  # [HOST:]PORT: foxglove_node serves the live graph to the Foxglove app there
     loop: bool = False  # the stream starts again at its end (camera_node / skeleton_player ``loop``): a new
     # episode per pass, the synthetic camera with the next seed; the run ends at --duration or Ctrl-C
 

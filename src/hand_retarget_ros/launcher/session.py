@@ -58,6 +58,7 @@ from hand_retarget_ros.launcher.processes import (
 )
 from hand_retarget_ros.launcher.scene_files import write_object_scene
 from hand_retarget_ros.model.hand_model import HandMapping
+from hand_retarget_ros.viz.foxglove_scene import app_url, parse_address
 
 #: a normalised namespace (``normalize_namespace``): ``/token[/token...]``
 NAMESPACE_RE = re.compile(r"(/[A-Za-z_][A-Za-z0-9_]*)+")
@@ -98,8 +99,19 @@ class Teleop:
                 raise TeleopError(f"--hand: {e}") from None
             if Path(opts.hand).is_file():  # the nodes run in the log directory
                 self.opts = opts = replace(opts, hand=str(Path(opts.hand).resolve()))
+        #: --foxglove: the Foxglove app URL that shows this run (foxglove_node serves it)
+        self.foxglove_url: str | None = None
+        if opts.foxglove:
+            try:
+                host, port = parse_address(opts.foxglove)
+            except ValueError as e:
+                raise TeleopError(f"--foxglove: {e}") from None
+            if port == 0:
+                raise TeleopError("--foxglove: give a port (1..65535), e.g. --foxglove 8765")
+            self.foxglove_url = app_url(host, port)
+            self.opts = opts = replace(opts, foxglove=f"{host}:{port}")
         #: the nodes of this run, in start order; the one that feeds the graph
-        self.nodes = GRAPH.for_run(self.source, opts.record)
+        self.nodes = GRAPH.for_run(self.source, opts.record, bool(opts.foxglove))
         self.stream = next(n.name for n in self.nodes if n.stream)
         self.cfg = config_dir()
         self.domain_id = opts.domain_id if opts.domain_id is not None else pick_domain_id()
