@@ -21,6 +21,7 @@ from hand_retarget_ros.model.scene import SceneConfig
 from hand_retarget_ros.model.sim import Simulator
 from hand_retarget_ros.model.skeleton import CameraExtrinsics
 from hand_retarget_ros.viz.bag_video import BagVideoOptions, default_out, write_bag_video
+from hand_retarget_ros.viz.episode_video import put_text
 from hand_retarget_ros.viz.plots import PANELS, plot_bag, sliding_rate
 
 CAM = CameraExtrinsics()
@@ -109,16 +110,17 @@ def read_video(path: Path) -> list[np.ndarray]:
 def test_bag_video_frames_size_and_panels(episode: Path, tmp_path: Path) -> None:
     out = tmp_path / "ep.mp4"
     r = write_bag_video(episode, out, BagVideoOptions(progress=False))
-    assert (r.frames, r.frame_size, r.states_from, r.depth_images) == (10, (640, 240), "/sim/state", 10)
+    assert (r.frames, r.frame_size, r.states_from, r.depth_images) == (10, (1280, 480), "/sim/state", 10)
     assert r.fps == pytest.approx(30.0, rel=0.01)
     frames = read_video(out)
-    assert len(frames) == 10 and frames[0].shape == (240, 640, 3)
-    scene, camera = frames[-1][:, :320].astype(float), frames[-1][:, 320:].astype(float)
+    assert len(frames) == 10 and frames[0].shape == (480, 1280, 3)
+    scene, camera = frames[-1][:, :640].astype(float), frames[-1][:, 640:].astype(float)
     assert scene.std() > 10, "the scene panel shows a rendered scene"
+    assert (scene.max(axis=2) < 8).mean() < 0.01, "no black void around the scene (the backdrop)"
     # the camera panel: the colour-mapped depth (the near blob red, the far rows dark blue) with the skeleton drawn
-    blob, far = camera[100:140, 130:190].mean(axis=(0, 1)), camera[225:235, 10:100].mean(axis=(0, 1))
+    blob, far = camera[200:280, 260:380].mean(axis=(0, 1)), camera[450:470, 20:200].mean(axis=(0, 1))
     assert blob[2] > blob[0] + 60 and far[0] > far[2] and blob[2] > far[2] + 50, (blob, far)
-    assert camera[:4].max() < 30, "invalid depth (0) is black"
+    assert camera[:3].max() < 30, "invalid depth (0) is black (the label's box starts below)"
     assert (camera.min(axis=2) > 200).sum() > 20, "the estimate's white bones are drawn"
 
 
@@ -169,6 +171,19 @@ def test_replay_video_is_side_by_side(tmp_path: Path) -> None:
     out = tmp_path / "replay.mp4"
     replay_bag(bag, None, ReplayOptions(retarget=RetargetConfig(method="ik"), progress=False, video=str(out)))
     frames = read_video(out)
-    assert len(frames) == n // 2 and frames[0].shape == (240, 640, 3)
-    camera = frames[0][:, 320:].astype(float)
+    assert len(frames) == n // 2 and frames[0].shape == (480, 1280, 3)
+    camera = frames[0][:, 640:].astype(float)
     assert (camera.min(axis=2) > 200).sum() > 20, "the input skeleton is drawn in the camera panel"
+
+
+def test_labels_are_drawn_clean_on_each_frame() -> None:
+    """A label is white text in a darkened box: no outline glyph wider than the text shows past it (the old
+    outline, drawn thicker, advanced further and left "mmn"-like ghosts), and the frame outside the box is as it was."""
+    img = np.full((480, 640, 3), 120, np.uint8)
+    put_text(img, "t 12.34 s  object +3.1 cm  err 10.0 mm")
+    changed = np.argwhere((img != 120).any(axis=2))
+    (y0, x0), (y1, x1) = changed.min(axis=0), changed.max(axis=0)
+    box = img[y0 : y1 + 1, x0 : x1 + 1]
+    assert box.min() >= 120 * 2 // 7 - 1, "nothing darker than the box's own background: no black glyphs"
+    assert (box.min(axis=2) > 200).sum() > 100, "the white text is there"
+    assert y1 < 60 and x1 < 600, (y1, x1)

@@ -213,4 +213,5 @@ def test_foxglove_node_serves_the_live_scene(tmp_path: Path) -> None:
     assert counts.get("/object/height", 0) > 0 and counts.get("/rates", 0) >= 2, counts
     assert set(json.loads(samples["/object/height"][0])) == {"z_m", "lift_cm"}
     rates = json.loads(samples["/rates"][-1])
-    assert set(rates) == {f"{n}_hz" for n in ("camera", "skeleton", "actions", "sim", "markers", "transforms")}
+    assert {f"{n}_hz" for n in ("camera", "skeleton", "actions", "sim", "markers", "transforms")} <= set(rates)
+    assert rates["markers_hz"] > 0 and rates["camera_hz"] > 0 and "sim_rtf" in rates, rates

@@ -41,6 +41,7 @@ from hand_retarget_ros.model.scene import SceneConfig
 from hand_retarget_ros.model.sim import Simulator
 from hand_retarget_ros.model.skeleton import CameraExtrinsics
 from hand_retarget_ros.ros import convert as rc
+from hand_retarget_ros.ros.nodes.foxglove_node import FoxgloveNode
 from hand_retarget_ros.ros.nodes.recorder_node import RecorderNode
 from hand_retarget_ros.ros.nodes.retarget_node import RetargetNode
 from hand_retarget_ros.ros.nodes.sim_node import SimNode
@@ -570,6 +571,7 @@ NODE_CLASSES = {
     "camera_node": (CameraNode, {"source": "none-such"}),
     "hpe_node": (HPENode, {}),
     "policy_node": (PolicyNode, {}),
+    "foxglove_node": (FoxgloveNode, {"address": "127.0.0.1:0"}),
 }
 
 

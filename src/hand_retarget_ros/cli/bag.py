@@ -31,6 +31,7 @@ from hand_retarget_ros.cli.arguments import OBJECT_SHAPES, add_hand_scene_argume
 from hand_retarget_ros.config import DEFAULT_SCENE, load_scene
 from hand_retarget_ros.episodes.metadata import read_episode_metadata
 from hand_retarget_ros.viz.bag_video import BagVideoOptions, bag_object, write_bag_video
+from hand_retarget_ros.viz.episode_video import PANEL_SIZE
 from hand_retarget_ros.viz.plots import plot_bag
 
 __all__ = ["add_bag_arguments", "bag_info", "cmd_bag_info", "cmd_bag_plot", "cmd_bag_recover", "cmd_bag_video"]
@@ -200,7 +201,7 @@ def add_bag_arguments(sub: argparse._SubParsersAction) -> None:
     )
     bv.add_argument("bag", help="a recorded episode bag (directory or .mcap)")
     bv.add_argument("out", metavar="OUT.mp4", help="the video to write (parent folders are created)")
-    bv.add_argument("--size", type=parse_size, default=(320, 240), help="one panel, WxH (default 320x240)")
+    bv.add_argument("--size", type=parse_size, default=PANEL_SIZE, help="one panel, WxH (default 640x480)")
     bv.add_argument(
         "--max-fps", type=float, default=30.0, help="every n-th recorded state so the video is at most this fast"
     )

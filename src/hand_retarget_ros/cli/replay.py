@@ -38,7 +38,7 @@ def add_replay_arguments(sub: argparse._SubParsersAction) -> None:
         metavar="MP4",
         help="also write this mp4 (at most 30 fps): the simulated episode rendered offscreen (MUJOCO_GL=egl) beside "
         "the camera's view of the input skeleton (and of IN_BAG's /hand_pose/skeleton_gt, where it has one), "
-        "320x240 each",
+        "640x480 each, the view following the hand",
     )
     r.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     r.add_argument("--overwrite", action="store_true", help="replace OUT_BAG if it exists")

@@ -7,6 +7,7 @@
 - ``markers``: the scene's collision geoms as display primitives.
 - ``frames``: the scene's coordinate frames as a TF tree.
 - ``urdf_export``: a compiled hand as URDF.
+- ``foxglove_scene``: the graph's messages as Foxglove messages (foxglove_node's live view).
 """
 
-__all__ = ["bag_video", "episode_video", "frames", "markers", "plots", "sim_render", "urdf_export"]
+__all__ = ["bag_video", "episode_video", "foxglove_scene", "frames", "markers", "plots", "sim_render", "urdf_export"]

@@ -49,10 +49,12 @@ from hand_retarget_ros.viz.episode_video import camera_panel
 
 __all__ = [
     "DEFAULT_PORT",
+    "DIAGNOSTIC_FIELDS",
     "RateMeter",
     "SceneConverter",
     "app_url",
     "depth_view_jpeg",
+    "diagnostic_values",
     "frame_transforms",
     "parse_address",
     "timestamp",
@@ -275,6 +277,31 @@ def depth_view_jpeg(
     if not ok:
         raise ValueError("JPEG encoding failed")
     return buf.tobytes()
+
+
+#: (status name, key) of /diagnostics -> the field of /rates that carries it
+DIAGNOSTIC_FIELDS = {
+    ("retarget_node", "loop_rate_hz"): "retarget_loop_hz",
+    ("hpe_node", "total_ms"): "hpe_ms",
+    ("sim_node", "rtf"): "sim_rtf",
+}
+
+
+def diagnostic_values(array: Any) -> dict[str, float]:
+    """The :data:`DIAGNOSTIC_FIELDS` found in a ``diagnostic_msgs/DiagnosticArray`` (finite numbers only)."""
+    out = {}
+    for st in array.status:
+        for kv in st.values:
+            field_name = DIAGNOSTIC_FIELDS.get((str(st.name), str(kv.key)))
+            if field_name is None:
+                continue
+            try:
+                v = float(kv.value)
+            except ValueError:
+                continue
+            if np.isfinite(v):
+                out[field_name] = v
+    return out
 
 
 class RateMeter:

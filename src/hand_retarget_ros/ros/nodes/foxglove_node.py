@@ -15,7 +15,8 @@ it) and load ``config/foxglove_layout.json``. What it serves (the Foxglove topic
   ``hand_pose/skeleton`` drawn on it, at most ``image_rate_hz``;
 * ``/object/height`` (JSON: ``z_m``, ``lift_cm`` above ``object/initial_pose`` or the first pose) <- ``object/pose``;
 * ``/rates`` (JSON, every ``rates_period_s``): the arrival rates in Hz of ``camera`` (depth images), ``skeleton``,
-  ``actions``, ``sim`` (joint states), ``markers`` and ``transforms``, over the last ``rate_window_s``.
+  ``actions``, ``sim`` (joint states), ``markers`` and ``transforms``, over the last ``rate_window_s``, with the
+  newest ``retarget_loop_hz``, ``hpe_ms`` and ``sim_rtf`` of ``/diagnostics``.
 
 A malformed message is logged (rate-limited) and skipped; the node keeps serving.
 """
@@ -29,6 +30,7 @@ from typing import Any
 
 import foxglove
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 from foxglove.channels import CompressedImageChannel, FrameTransformsChannel, SceneUpdateChannel
 from foxglove.messages import CompressedImage
 from geometry_msgs.msg import PoseArray, PoseStamped, TransformStamped
@@ -45,10 +47,12 @@ from hand_retarget_ros.ros import convert as rc
 from hand_retarget_ros.ros.nodes import LATCHED_QOS, ConfigError, LogLimiter, declare, run_node
 from hand_retarget_ros.ros.nodes.sim_scene import STATIC_TRANSFORMS_QOS
 from hand_retarget_ros.viz.foxglove_scene import (
+    DIAGNOSTIC_FIELDS,
     RateMeter,
     SceneConverter,
     app_url,
     depth_view_jpeg,
+    diagnostic_values,
     frame_transforms,
     parse_address,
     timestamp,
@@ -71,7 +75,8 @@ HEIGHT_SCHEMA = {
     "type": "object",
     "properties": {"z_m": {"type": "number"}, "lift_cm": {"type": "number"}},
 }
-RATES_SCHEMA = {"type": "object", "properties": {f"{n}_hz": {"type": "number"} for n in RATE_NAMES}}
+RATE_FIELDS = (*(f"{n}_hz" for n in RATE_NAMES), *DIAGNOSTIC_FIELDS.values())
+RATES_SCHEMA = {"type": "object", "properties": {f: {"type": "number"} for f in RATE_FIELDS}}
 
 
 class FoxgloveNode(Node):
@@ -128,6 +133,10 @@ class FoxgloveNode(Node):
         self.create_subscription(PoseArray, topics.SKELETON, self._on_skeleton, 10)
         self.create_subscription(JointState, topics.ACTIONS, lambda _m: self.rates.tick("actions"), 10)
         self.create_subscription(JointState, topics.JOINT_STATES, lambda _m: self.rates.tick("sim"), 10)
+        self.diag: dict[str, float] = {}
+        self.create_subscription(
+            DiagnosticArray, topics.DIAGNOSTICS, lambda m: self.diag.update(diagnostic_values(m)), 20
+        )
         self.depth: Image | None = None
         self.pinhole: Intrinsics | None = None
         self.skeleton: np.ndarray | None = None
@@ -230,7 +239,7 @@ class FoxgloveNode(Node):
     # -- rates --------------------------------------------------------------------------------------
     def _publish_rates(self) -> None:
         r = self.rates.rates()
-        sample = {f"{n}_hz": float(r.get(n, 0.0)) for n in RATE_NAMES}
+        sample = {f"{n}_hz": float(r.get(n, 0.0)) for n in RATE_NAMES} | self.diag
         self._log(RATES_TOPIC, lambda: self.rates_channel.log(sample, log_time=time.time_ns()))
         self.get_logger().debug("served " + json.dumps(dict(sorted(self.sent.items()))))
 
