@@ -20,8 +20,9 @@ from hand_retarget_ros.model.skeleton import FINGER_JOINTS, N_JOINTS, PARENT
 
 #: one panel of the side-by-side view, (width, height) in pixels
 PANEL_SIZE = (640, 480)
-#: the followed view: the hand's extent is about this fraction of the view's height
-HAND_FRACTION = 1.0 / 3.0
+#: the followed view: the hand's longest extent (its geoms' centres, forearm to fingertips) spans this fraction of
+#: the view's height; seen from the view's oblique angle the hand then covers about a third of the frame
+HAND_FRACTION = 0.45
 #: per frame, how far the followed view moves towards its new target (an exponential smoothing)
 FOLLOW_GAIN = 0.15
 #: BGR colours of the skeletons drawn into the camera panel
@@ -125,7 +126,8 @@ class EpisodeVideo:
     glides rather than jitters; ``lookat`` and ``distance`` are its start (without ``follow``: the fixed view).
     The area around the scene is a grey gradient instead of black. With ``camera_panel`` (:class:`Intrinsics`),
     each frame is the scene and the depth camera's view side by side (``2 * width`` wide); the scene is then
-    rendered without multisampling (a software GL renders it several times faster). Labels go into a box of
+    rendered lit by the model's lights and the headlight but without shadows and multisampling (a software GL
+    renders 640x480 in ~10 ms instead of ~110 ms). Labels go into a box of
     their own on the frame just rendered (:func:`put_text`)."""
 
     def __init__(
@@ -199,7 +201,8 @@ class EpisodeVideo:
         else:
             self.cam.lookat[:], self.cam.distance = self.lookat, self.distance
         self.renderer.update_scene(data, self.cam)
-        if self.pinhole is not None:
+        if self.pinhole is not None:  # the shadow map is ~90 % of a software render's time
+            self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
             self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
         rgb = self.renderer.render()
         img = np.ascontiguousarray(rgb[:, :, ::-1])
