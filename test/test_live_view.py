@@ -6,7 +6,6 @@ Hz: the served counts are compared with the counts of the source topics over the
 from __future__ import annotations
 
 import asyncio
-import importlib.util
 import json
 import struct
 import sys
@@ -23,12 +22,18 @@ from visualization_msgs.msg import MarkerArray
 
 from hand_retarget_ros.ros import convert as rc
 from hand_retarget_ros.ros.nodes import LATCHED_QOS
+from hand_retarget_ros.ros.nodes.sim_scene import TF_QOS
 from hand_retarget_ros.viz.foxglove_scene import RateMeter, SceneConverter, app_url, parse_address
 from ros_helpers import GraphProbe, NodeProcess, ros_env, write_params
 
+try:  # a ROS install's, or the venv's (scripts/build_tf2_msgs.sh)
+    from tf2_msgs.msg import TFMessage
+except ImportError:
+    TFMessage = None
+
 #: the venv's own stamp of scripts/build_tf2_msgs.sh: where it exists, tf2_msgs must import
 TF2_BUILT = (Path(sys.prefix) / ".tf2_msgs.stamp").is_file()
-HAS_TF2 = importlib.util.find_spec("tf2_msgs") is not None
+HAS_TF2 = TFMessage is not None
 CAMERA_FRAME = "camera_depth_optical_frame"
 WINDOW_S = 4.0
 
@@ -36,17 +41,11 @@ WINDOW_S = 4.0
 def test_tf2_msgs_is_built_into_the_venv() -> None:
     if not TF2_BUILT:
         pytest.skip("this environment has no tf2_msgs build of scripts/build_tf2_msgs.sh (a ROS install has its own)")
-    from tf2_msgs.msg import TFMessage  # noqa: F401 - the import is the check
-
-    assert HAS_TF2
+    assert HAS_TF2, "scripts/build_tf2_msgs.sh stamped this venv, but tf2_msgs does not import"
 
 
 @pytest.mark.skipif(not HAS_TF2, reason="no tf2_msgs: sim_node publishes /sim/transforms only (guarded path)")
 def test_sim_node_publishes_live_tf(tmp_path: Path) -> None:
-    from tf2_msgs.msg import TFMessage
-
-    from hand_retarget_ros.ros.nodes.sim_scene import TF_QOS
-
     env = ros_env()
     params = write_params(tmp_path / "sim.yaml", "sim_node")
     with (
@@ -185,12 +184,13 @@ def test_foxglove_node_serves_the_live_scene(tmp_path: Path) -> None:
             pub_sk.publish(rc.points_to_pose_array(skeleton, now, CAMERA_FRAME))
             pub_mk.publish(rc.skeleton_markers(skeleton, now, CAMERA_FRAME, "hpe"))
 
-        probe.timer(1 / 15, feed)
+        feeder = probe.timer(1 / 15, feed)
         started: list[float] = []
         schemas, counts, samples = asyncio.run(_client(port, WINDOW_S, started))
         t0, t1 = started[0], started[0] + WINDOW_S
         src_markers = len(markers.since(t0)) - len(markers.since(t1))
         src_tf = len(transforms.since(t0)) - len(transforms.since(t1))
+        feeder.cancel()
         assert sim.alive and fox.alive, fox.tail()
     print(f"\nchannels: {json.dumps(schemas, sort_keys=True)}")
     print(
@@ -199,7 +199,10 @@ def test_foxglove_node_serves_the_live_scene(tmp_path: Path) -> None:
     )
     assert schemas["/scene/sim"] == "foxglove.SceneUpdate" and schemas["/tf"] == "foxglove.FrameTransforms"
     assert schemas["/camera/depth/skeleton"] == "foxglove.CompressedImage"
-    assert {"/scene/hand_pose", "/scene/target", "/object/height", "/rates"} <= set(schemas)
+    assert {"/scene/hand_pose", "/scene/target"} <= set(schemas)
+    assert (
+        schemas["/object/height"] == "hand_retarget_ros.ObjectHeight" and schemas["/rates"] == "hand_retarget_ros.Rates"
+    )
     # every source message is served (a few may fall at the window's edges)
     assert src_markers > 10 and counts.get("/scene/sim", 0) >= 0.5 * src_markers, (counts, src_markers)
     assert src_tf > 10 and counts.get("/tf", 0) >= 0.5 * src_tf, (counts, src_tf)

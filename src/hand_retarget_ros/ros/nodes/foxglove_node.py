@@ -72,11 +72,16 @@ HEIGHT_TOPIC = "/object/height"
 RATES_TOPIC = "/rates"
 RATE_NAMES = ("camera", "skeleton", "actions", "sim", "markers", "transforms")
 HEIGHT_SCHEMA = {
+    "title": "hand_retarget_ros.ObjectHeight",
     "type": "object",
     "properties": {"z_m": {"type": "number"}, "lift_cm": {"type": "number"}},
 }
 RATE_FIELDS = (*(f"{n}_hz" for n in RATE_NAMES), *DIAGNOSTIC_FIELDS.values())
-RATES_SCHEMA = {"type": "object", "properties": {f: {"type": "number"} for f in RATE_FIELDS}}
+RATES_SCHEMA = {
+    "title": "hand_retarget_ros.Rates",
+    "type": "object",
+    "properties": {f: {"type": "number"} for f in RATE_FIELDS},
+}
 
 
 class FoxgloveNode(Node):
