@@ -35,7 +35,6 @@ from foxglove.channels import CompressedImageChannel, FrameTransformsChannel, Sc
 from foxglove.messages import CompressedImage
 from geometry_msgs.msg import PoseArray, PoseStamped, TransformStamped
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from visualization_msgs.msg import MarkerArray
@@ -85,10 +84,9 @@ RATES_SCHEMA = {
 
 
 class FoxgloveNode(Node):
-    def __init__(self, overrides: dict | None = None, **node_kwargs: Any) -> None:
-        super().__init__(
-            NODE, parameter_overrides=[Parameter(k, value=v) for k, v in (overrides or {}).items()], **node_kwargs
-        )
+    def __init__(self, **node_kwargs: Any) -> None:
+        """``node_kwargs`` go to ``rclpy.node.Node`` (context, parameter_overrides, ...)."""
+        super().__init__(NODE, **node_kwargs)
         address = declare(
             self,
             "address",
