@@ -20,6 +20,8 @@ from geometry_msgs.msg import PoseArray, TransformStamped
 from sensor_msgs.msg import CameraInfo, Image
 from visualization_msgs.msg import MarkerArray
 
+from hand_retarget_ros.bags.typestore import TYPESTORE
+from hand_retarget_ros.launcher import Teleop, TeleopError, TeleopOptions
 from hand_retarget_ros.ros import convert as rc
 from hand_retarget_ros.ros.nodes import LATCHED_QOS
 from hand_retarget_ros.ros.nodes.sim_scene import TF_QOS
@@ -42,6 +44,9 @@ def test_tf2_msgs_is_built_into_the_venv() -> None:
     if not TF2_BUILT:
         pytest.skip("this environment has no tf2_msgs build of scripts/build_tf2_msgs.sh (a ROS install has its own)")
     assert HAS_TF2, "scripts/build_tf2_msgs.sh stamped this venv, but tf2_msgs does not import"
+    # the generated type hash is Jazzy's (rosbags' Jazzy typestore computes it from the same definition)
+    generated = json.loads((Path(sys.prefix) / "share" / "tf2_msgs" / "msg" / "TFMessage.json").read_text())
+    assert generated["type_hashes"][0]["hash_string"] == TYPESTORE.hash_rihs01("tf2_msgs/msg/TFMessage")
 
 
 @pytest.mark.skipif(not HAS_TF2, reason="no tf2_msgs: sim_node publishes /sim/transforms only (guarded path)")
@@ -218,3 +223,22 @@ def test_foxglove_node_serves_the_live_scene(tmp_path: Path) -> None:
     rates = json.loads(samples["/rates"][-1])
     assert {f"{n}_hz" for n in ("camera", "skeleton", "actions", "sim", "markers", "transforms")} <= set(rates)
     assert rates["markers_hz"] > 0 and rates["camera_hz"] > 0 and "sim_rtf" in rates, rates
+
+
+def test_teleop_foxglove_option() -> None:
+    """`hand-retarget teleop --foxglove [HOST:]PORT` adds foxglove_node (its address a parameter) and the app URL."""
+    tele = Teleop(TeleopOptions(foxglove="8765", domain_id=1))
+    try:
+        assert "foxglove_node" in [n.name for n in tele.nodes] and tele.nodes[-1].stream
+        assert tele.node_params("foxglove_node") == {"address": "127.0.0.1:8765"}
+        assert tele.foxglove_url == "https://app.foxglove.dev/?ds=foxglove-websocket&ds.url=ws://127.0.0.1:8765"
+    finally:
+        tele.close()
+    plain = Teleop(TeleopOptions(domain_id=1))
+    try:
+        assert "foxglove_node" not in [n.name for n in plain.nodes] and plain.foxglove_url is None
+    finally:
+        plain.close()
+    for bad in ("x:99999", "0", "host:"):
+        with pytest.raises(TeleopError, match="--foxglove"):
+            Teleop(TeleopOptions(foxglove=bad, domain_id=1))
