@@ -174,7 +174,7 @@ def test_lateness_backs_the_budget_off_and_restores_it() -> None:
     for _ in range(20):
         lat.update(5.0 + 0.5 * period, period)  # every frame half an interval late
     assert lat.scale == lat.floor
-    assert BudgetConfig().seconds(period, lat.scale) == pytest.approx(lat.floor * 0.6 * period)
+    assert BudgetConfig().seconds(period, lat.scale) == pytest.approx(lat.floor * auto_fraction() * period)
     assert BudgetConfig(budget_ms=7).seconds(period, lat.scale) == pytest.approx(0.007)  # a fixed budget is kept
     for _ in range(100):
         lat.update(5.0, period)  # on time again
