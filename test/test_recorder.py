@@ -376,6 +376,17 @@ def subscribed(rec: NodeProcess, *pubs) -> None:
 FLUSH_S = 0.25  # the recorder's flush_interval_s in the SIGKILL test (the shipped config's)
 
 
+def recorder_value(diag, key: str) -> str | None:
+    """The newest value of ``key`` in the recorder's /diagnostics collected so far (None: not reported yet)."""
+    for msg in reversed(list(diag.msgs)):
+        for st in msg.status:
+            if st.name == "recorder_node":
+                for kv in st.values:
+                    if kv.key == key:
+                        return kv.value
+    return None
+
+
 def max_lag_s(diag) -> float:
     """The largest queueing lag (DDS receipt -> the recorder's callback) the recorder's /diagnostics reported so far:
     how far behind it ran on this machine, in this run (s)."""
@@ -464,8 +475,11 @@ def test_services_episode_split_metadata_and_ctrl_c(tmp_path: Path, graph) -> No
         time.sleep(0.2)
         return seq
 
+    diag = probe.collect("/diagnostics", DiagnosticArray, 50)
     try:
-        subscribed(rec, pose, contact)
+        subscribed(rec, pose, contact, episode)
+        # the latched episode reaches the recorder some time after the match (seen > 0.3 s with a busy core)
+        wait_until(lambda: recorder_value(diag, "episode") == "5" or not rec.alive, 20, "the recorder's episode")
         assert not bags.exists() or not list(bags.iterdir())  # autostart false: nothing yet
         r = trigger(probe, "/recorder/start")
         assert r.success and r.message.endswith("_ep005"), r.message
