@@ -125,7 +125,8 @@ TABLE: tuple[Param, ...] = (
     Param(
         "gating",
         _R_PSO.gating,
-        "the full swarm only when > 2 fingertips are near the object (else 2 particles x 3 iterations)",
+        "the full swarm only when > 1 fingertip of the IK answer or of the simulated hand is near the object (else 2 "
+        "particles x 3 iterations)",
         field="pso.gating",
         flag="--gating",
     ),

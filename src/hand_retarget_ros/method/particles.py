@@ -201,6 +201,8 @@ class PhysicsEvaluator(KinematicEvaluator):
         self.state = np.asarray(state, float).copy()
         mujoco.mj_setState(self.model, self.data, self.state, FULL_STATE)
         self._q0 = self.data.qpos.copy()
+        a = self.hand.object_qposadr  # the frame's object, for ``state_distances`` (the rollouts move their own)
+        self.obj_pos, self.obj_rot, self.held = self._q0[a : a + 3].copy(), quat_to_mat(self._q0[a + 3 : a + 7]), False
         if self._cap:
             self._init[:] = self.state
 

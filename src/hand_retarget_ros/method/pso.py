@@ -32,9 +32,14 @@ class PSOConfig:
     tol: float = 1e-4  # minimum improvement of the global best ...
     patience: int = 5  # ... over this many consecutive iterations, else stop (1 = stop at the first stall)
     gating: bool = True  # full swarm only when > gate_tips fingertips are within d_max
-    gate_tips: int = 2
+    # 1, not 2: under HPE noise the IK's fingertips hover about d_max mid-grasp, and a gate that waits for a third
+    # shrank the swarm on frames where the grip was being made (docs/retargeting.md "The gate")
+    gate_tips: int = 1
     gated_swarm: int = 2
     gated_iterations: int = 3
+    # the gate also counts the tips of the hand as it is (the sim state), not only of the IK answer: a noisy IK
+    # that opens the fingers mid-grasp must not shrink the swarm while the hand is at the object
+    gate_state: bool = True
     seed: int | None = 0
 
     def __post_init__(self):
@@ -237,7 +242,10 @@ class HybridPSO:
         center = h.clip(center)
         at_center = f.evaluate(center[None])
         sd = at_center.aux[0]
-        near_tips = int((sd[1:][h.task_mask[1:] > 0] < f.weights.d_max).sum())
+        tips = h.task_mask[1:] > 0
+        near_tips = int((sd[1:][tips] < f.weights.d_max).sum())
+        if cfg.gate_state and hasattr(self.evaluator, "state_distances"):
+            near_tips = max(near_tips, int((self.evaluator.state_distances()[1:][tips] < f.weights.d_max).sum()))
         gated = cfg.gating and near_tips <= cfg.gate_tips and not hold
         if hold and self.previous is not None:
             center = np.where(h.is_base, center, self.previous)
