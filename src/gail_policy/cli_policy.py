@@ -10,6 +10,7 @@ import argparse
 
 from gail_policy import ENV_ID
 from gail_policy.train_config import BCConfig, CorrectiveConfig, GailConfig
+from hand_retarget_ros.batch.flags import add_where_flags
 
 DEFAULT_CHECKPOINT = "models/grasp_policy.pt"
 BC_DEFAULTS = BCConfig()
@@ -116,32 +117,13 @@ def add_eval_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--video", default=None, metavar="OUT.mp4", help="render the episodes to this mp4 (MUJOCO_GL=egl)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object on the last line")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
-    where = p.add_mutually_exclusive_group()
-    where.add_argument(
-        "--workers",
-        type=positive_int,
-        default=1,
-        help="episodes at once on this machine: 1 (default) in this process; N > 1 on a local Ray instance of N "
-        "CPUs (the same episodes and result as serial)",
-    )
-    where.add_argument(
-        "--ray",
-        default=None,
-        metavar="ADDRESS",
-        help="run the episodes on an existing Ray cluster (IP:PORT, auto, ray://HOST:10001; docs/scale_out.md); "
+    add_where_flags(
+        p,
+        workers_help="episodes at once on this machine: 1 (default) in this process; N > 1 on a local Ray instance "
+        "of N CPUs (the same episodes and result as serial)",
+        ray_help="run the episodes on an existing Ray cluster (IP:PORT, auto, ray://HOST:10001; docs/scale_out.md); "
         "the checkpoint must be readable at the same path on every node",
     )
-    p.add_argument("--max-retries", type=int, default=3, help="Ray retries of a task whose worker died (default 3)")
-
-
-def positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {text}")
-    return v
 
 
 def cmd_train_policy(a: argparse.Namespace) -> int:

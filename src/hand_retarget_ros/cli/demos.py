@@ -6,12 +6,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from gail_policy.cli_policy import positive_int
 from gail_policy.demo_data import DATASET_ID
 from gail_policy.demos import CollectConfig, build_dataset, collect_demos
 from gail_policy.env import GLOBAL_ACTIONS, GraspEnvConfig
 from gail_policy.observation import ObservationConfig
 from hand_pose_estimator.noise_registry import NOISE_NAMES, noise_arg
+from hand_retarget_ros.batch.flags import add_where_flags
 from hand_retarget_ros.batch.runner import RunConfig
 from hand_retarget_ros.config import DEFAULT_HAND, DEFAULT_SCENE
 
@@ -37,22 +37,13 @@ def add_demos_arguments(p: argparse.ArgumentParser) -> None:
     c.add_argument("--keep-failed", action="store_true", help="keep the unsuccessful episodes' bags too")
     c.add_argument("--hand", default=DEFAULT_HAND, help=f"hand-mapping YAML (default {DEFAULT_HAND})")
     c.add_argument("--scene", default=DEFAULT_SCENE, help=f"scene YAML (default config/{DEFAULT_SCENE})")
-    where = c.add_mutually_exclusive_group()
-    where.add_argument(
-        "--workers",
-        type=positive_int,
-        default=1,
-        help="episodes at once on this machine: 1 (default) in this process; N > 1 on a local Ray instance of N "
-        "CPUs (the same episodes and bags as serial: each is set by its operator seed)",
-    )
-    where.add_argument(
-        "--ray",
-        default=None,
-        metavar="ADDRESS",
-        help="run the episodes on an existing Ray cluster (IP:PORT, auto, ray://HOST:10001; docs/scale_out.md); "
+    add_where_flags(
+        c,
+        workers_help="episodes at once on this machine: 1 (default) in this process; N > 1 on a local Ray instance "
+        "of N CPUs (the same episodes and bags as serial: each is set by its operator seed)",
+        ray_help="run the episodes on an existing Ray cluster (IP:PORT, auto, ray://HOST:10001; docs/scale_out.md); "
         "--out must be on storage every node shares",
     )
-    c.add_argument("--max-retries", type=int, default=3, help="Ray retries of a task whose worker died (default 3)")
     c.set_defaults(func=cmd_demos_collect)
     b = sub.add_parser("build", help="episode bags -> Minari dataset of (observation, action) at the control rate")
     b.add_argument("bags", nargs="+", help="bag directories, or directories of bags")

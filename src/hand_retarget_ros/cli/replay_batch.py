@@ -6,6 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
+from hand_retarget_ros.batch.flags import add_where_flags, non_negative_int
 from hand_retarget_ros.batch.grid import GridAxis, Setting, grid_settings, parse_axis
 from hand_retarget_ros.batch.runner import SUMMARY_FILE, RunConfig, run_replays, summary_lines
 from hand_retarget_ros.batch.tasks import find_bags, plan_replays
@@ -46,27 +47,16 @@ def add_replay_batch_arguments(sub: argparse._SubParsersAction) -> None:
         "(pso.swarm, weights.w_task) or its flag's name (iters, eval); the other flags set the rest. "
         "w_pose follows each w_task (1 - w_task) unless given",
     )
-    where = r.add_mutually_exclusive_group()
-    where.add_argument(
-        "--workers",
-        type=_positive_int,
-        default=1,
-        help="tasks at once on this machine: 1 (default) runs them in this process without Ray; N > 1 starts a "
-        "local Ray instance with N CPUs (no cluster needed) and stops it at the end",
-    )
-    where.add_argument(
-        "--ray",
-        default=None,
-        metavar="ADDRESS",
-        help="run on an existing Ray cluster: the head's IP:PORT (`ray start --head` prints it), 'auto' (the "
+    add_where_flags(
+        r,
+        workers_help="tasks at once on this machine: 1 (default) runs them in this process without Ray; N > 1 "
+        "starts a local Ray instance with N CPUs (no cluster needed) and stops it at the end",
+        ray_help="run on an existing Ray cluster: the head's IP:PORT (`ray start --head` prints it), 'auto' (the "
         "cluster of this node, as under `ray job submit`) or ray://HOST:10001; bags must be readable at the same "
         "path on every node (shared storage)",
-    )
-    r.add_argument(
-        "--max-retries",
-        type=_non_negative_int,
-        default=3,
-        help="Ray retries of a task whose worker process died (default 3); a bag that fails to replay is not retried",
+        retries_help="Ray retries of a task whose worker process died (default 3); a bag that fails to replay is not "
+        "retried",
+        retries_type=non_negative_int,
     )
     r.add_argument(
         "--cpus-per-task",
@@ -92,23 +82,6 @@ def grid_axis_arg(text: str) -> GridAxis:
         return parse_axis(text)
     except ValueError as e:
         raise argparse.ArgumentTypeError(str(e)) from None
-
-
-def _positive_int(text: str) -> int:
-    v = _non_negative_int(text)
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {text}")
-    return v
-
-
-def _non_negative_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
-    return v
 
 
 def batch_settings(a: argparse.Namespace) -> list[Setting]:
