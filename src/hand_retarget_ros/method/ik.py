@@ -29,6 +29,13 @@ class IKConfig:
     restart_error: float = 0.002  # m
     bone_weight: float = 2.0  # weight of the bone-direction residuals relative to E_p's unit joint weight
     angle_weight: float = 1.0  # weight of the flexion-angle residuals (E_a-like, eq. 9); docs/retargeting.md
+    # thumb-tip -> fingertip vectors of x' (eq. 7) as residuals (DexPilot-style), each weighted
+    # pinch_weight * (1 - d / pinch_distance)^2 for the human's thumb-finger distance d < pinch_distance
+    pinch_weight: float = 0.0
+    pinch_distance: float = 0.1  # m
+    # joints at a limit that the step pushes outwards are held there and the step re-solved for the others
+    # (an active set), instead of clamping the full step: see IKSolver._bounded_step
+    active_set: bool = True
     seed: int = 0
 
     def __post_init__(self):
@@ -36,12 +43,14 @@ class IKConfig:
             v = getattr(self, name)
             if not v >= 0:
                 raise ValueError(f"{name} must be >= 0, got {v}")
-        for name in ("damping", "tolerance", "restart_error", "bone_weight", "angle_weight"):
+        for name in ("damping", "tolerance", "restart_error", "bone_weight", "angle_weight", "pinch_weight"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be finite and >= 0, got {v}")
         if not (np.isfinite(self.jump_threshold) and self.jump_threshold > 0):
             raise ValueError(f"jump_threshold must be > 0, got {self.jump_threshold}")
+        if not (np.isfinite(self.pinch_distance) and self.pinch_distance > 0):
+            raise ValueError(f"pinch_distance must be > 0, got {self.pinch_distance}")
 
 
 @dataclass
@@ -87,6 +96,11 @@ class IKSolver:
         inc[np.arange(sk.N_JOINTS - 1), sk.PARENT[sk.BONE_CHILD]] = -1.0
         self._bone_inc_w = self.cfg.bone_weight * hand.bone_mask[:, None] * inc  # (20, 21), weighted
         self._metric = np.diag(self.w**2) + inc.T @ self._bone_inc_w
+        # the thumb-tip -> fingertip vectors (p_f - p_thumb) of the fingers the hand has: (n_pairs, 21) incidence
+        fingers = sk.TIPS[1:][hand.kp_mask[sk.TIPS[1:]]] if hand.kp_mask[sk.TIPS[0]] else sk.TIPS[:0]
+        self._pinch_inc = np.zeros((len(fingers), sk.N_JOINTS))
+        self._pinch_inc[np.arange(len(fingers)), fingers] = 1.0
+        self._pinch_inc[:, sk.TIPS[0]] = -1.0
         self._angle_len = float(hand.bone_lengths[hand.bone_mask].mean())  # turns angle residuals into metres
         self._angle_w2 = self.cfg.angle_weight * hand.angle_mask
         # d f / d keypoints as a (15, xyz · 21) matrix, filled through one flat index per iteration: angle k's
@@ -164,9 +178,40 @@ class IKSolver:
         self.prev, self.prev_wrist = q.copy(), xp[0].copy()
         return IKResult(q, s, xp, p, err, it)
 
+    def _bounded_step(self, H: np.ndarray, g: np.ndarray, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """The Gauss-Newton step ``dq = H^-1 g`` with the joints that sit at a limit and that it pushes further out
+        held fixed, re-solved on the others (up to three rounds: a re-solved step may push another joint out).
+        Clamping the full step instead keeps the other joints' share of it, which was computed as if the held
+        joints had moved: the iteration then stalls short of the constrained minimum. On the Shadow's thumb, with
+        THJ3, THJ2, THJ1 and THJ0 at their limits at the grasp, it left THJ4 at -0.64 rad where the objective's
+        minimum along THJ4 is at -0.3, with the thumb tip 23 mm from the input's instead of 15 mm."""
+        hand = self.hand
+        at_lo, at_hi = q <= hand.lower, q >= hand.upper
+        fixed = np.zeros(q.shape, bool)
+        for _ in range(3):
+            out = ~fixed & ((at_lo & (dq < 0)) | (at_hi & (dq > 0)))
+            if not out.any():
+                break
+            fixed |= out
+            free = ~fixed
+            dq = np.zeros_like(dq)
+            dq[free] = lapack.dposv(H[np.ix_(free, free)], g[free])[1]
+        return dq
+
+    def pinch_weights(self, xp: np.ndarray) -> np.ndarray:
+        """Weights of the thumb-tip -> fingertip residuals for the rescaled input ``xp`` (eq. 7), one per finger
+        the hand has: ``pinch_weight * (1 - d / pinch_distance)^2`` for the input's thumb-finger tip distance d,
+        0 beyond ``pinch_distance``. As in DexPilot, a thumb the hand cannot place where the human's is (its
+        base sits elsewhere, its links differ) is still placed against the fingertips the human's opposes, the
+        more so the closer they are."""
+        v = self._pinch_inc @ xp
+        d = np.sqrt((v * v).sum(-1))
+        return self.cfg.pinch_weight * np.clip(1.0 - d / self.cfg.pinch_distance, 0.0, None) ** 2
+
     def _descend(self, q: np.ndarray, xp: np.ndarray, n_it: int) -> tuple[np.ndarray, np.ndarray, float, int]:
         """Kabsch base alignment, then ``n_it`` damped Gauss-Newton steps on E_p (eq. 5) + the bone-direction
-        and flexion-angle terms (``IKConfig.bone_weight``, ``angle_weight``)."""
+        and flexion-angle terms (``IKConfig.bone_weight``, ``angle_weight``) and the thumb-to-fingertip vectors
+        (``pinch_weight``, :meth:`pinch_weights`)."""
         hand, cfg = self.hand, self.cfg
         if self.has_base:
             q = self._init_base(q, xp)
@@ -179,6 +224,13 @@ class IKSolver:
         use_angles = cfg.angle_weight > 0
         if use_angles:
             f_in = _chords(xp)[0]
+        metric, pinch = self._metric, self._pinch_inc
+        wp = self.pinch_weights(xp)
+        use_pinch = wp.any()
+        if use_pinch:  # a quadratic term too: sum_f w_f |(p_f - p_thumb) - (x'_f - x'_thumb)|^2
+            pinch_w = wp[:, None] * pinch
+            metric = metric + pinch.T @ pinch_w
+            tv = pinch @ xp  # the human's thumb-to-fingertip vectors
         diag = np.diag_indices(hand.n_act)
         it = 0
         for it in range(1, n_it + 1):  # noqa: B007 - it is the iteration count used after the loop
@@ -186,7 +238,9 @@ class IKSolver:
             J = self._jacobian(p)
             # gradient of the quadratic terms in the keypoints, rows ordered (xyz, keypoint) like J
             r = w2[:, None] * (xp - p) + self._bone_inc_w.T @ (tb - (p[child] - p[parent]))
-            CJ = np.matmul(self._metric, J.reshape(3, sk.N_JOINTS, -1)).reshape(3 * sk.N_JOINTS, -1)
+            if use_pinch:
+                r += pinch_w.T @ (tv - pinch @ p)
+            CJ = np.matmul(metric, J.reshape(3, sk.N_JOINTS, -1)).reshape(3 * sk.N_JOINTS, -1)
             H = J.T @ CJ
             g = J.T @ r.T.reshape(-1) - self.reg * (q - q_ref)
             if use_angles:
@@ -199,6 +253,8 @@ class IKSolver:
                 g += Jat @ (self._angle_len * (f_in - f))
             H[diag] += cfg.damping + self.reg
             dq = lapack.dposv(H, g)[1]  # H is SPD (damped normal equations)
+            if cfg.active_set:
+                dq = self._bounded_step(H, g, q, dq)
             q = hand.clip(q + dq)
             if np.abs(dq).max() < cfg.tolerance:
                 break

@@ -200,6 +200,31 @@ TABLE: tuple[Param, ...] = (
         flag="--verify-margin",
     ),
     Param(
+        "ik_pinch_weight",
+        _R.ik.pinch_weight,
+        "IK: weight of the thumb-tip -> fingertip vectors of the rescaled input (DexPilot-style, not in the paper), "
+        "each times (1 - d / ik_pinch_distance)^2 for the input's thumb-finger distance d; 0 = off",
+        WEIGHT_RANGE,
+        field="ik.pinch_weight",
+        flag="--ik-pinch-weight",
+    ),
+    Param(
+        "ik_pinch_distance",
+        _R.ik.pinch_distance,
+        "IK: thumb-finger tip distance of the input (m) beyond which a thumb-tip -> fingertip vector has no weight",
+        (1e-3, 1.0),
+        field="ik.pinch_distance",
+        flag="--ik-pinch-distance",
+    ),
+    Param(
+        "ik_active_set",
+        _R.ik.active_set,
+        "IK: joints at a limit that a step pushes further out are held and the step re-solved for the others; "
+        "false = clamp the full step (the IK before issue 25)",
+        field="ik.active_set",
+        flag="--ik-active-set",
+    ),
+    Param(
         "hold",
         _R.hold,
         "grasp latch: while the object is held, no gating and the fingers' PSO box centred on the grip (not in the "
