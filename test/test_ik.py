@@ -143,3 +143,34 @@ def test_round_trip_straight_adducted_flexed_thumb(hand, fk):
     for k in range(21):  # smooth approach from neutral
         r = ik.solve(fk(hand.neutral_actions + (q - hand.neutral_actions) * k / 20)[0])
         assert max_err(r.keypoints, r.x_prime) < TOL, f"warm tracking, frame {k}"
+
+
+def test_bounded_step_holds_the_joints_a_step_pushes_past_their_limits(hand):
+    """IKSolver._bounded_step: a joint at its upper limit that the full step pushes further up, and one at its lower
+    limit pushed further down, are held (step 0); the others get the exact step of the reduced normal equations;
+    a joint at a limit that the step moves back inside keeps its share."""
+    ik = IKSolver(hand)
+    n = hand.n_act
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(n, n))
+    H = a @ a.T + n * np.eye(n)
+    q = 0.5 * (hand.lower + hand.upper)
+    q[7], q[12], q[20] = hand.upper[7], hand.lower[12], hand.upper[20]
+    g = rng.normal(size=n)
+    full = np.linalg.solve(H, g)
+    g += H[:, 7] * (1.0 - full[7]) + H[:, 12] * (-1.0 - full[12]) + H[:, 20] * (-1.0 - full[20])
+    full = np.linalg.solve(H, g)  # pushes 7 up (out), 12 down (out), 20 down (in)
+    assert full[7] > 0 and full[12] < 0 and full[20] < 0
+    dq = ik._bounded_step(H, g, q, full)
+    assert dq[7] == 0.0 and dq[12] == 0.0
+    free = np.ones(n, bool)
+    free[[7, 12]] = False
+    for _ in range(3):  # the reduced step may push another joint out: then it is held too
+        ref = np.zeros(n)
+        ref[free] = np.linalg.solve(H[np.ix_(free, free)], g[free])
+        out = free & (((q <= hand.lower) & (ref < 0)) | ((q >= hand.upper) & (ref > 0)))
+        if not out.any():
+            break
+        free &= ~out
+    np.testing.assert_allclose(dq, ref, atol=1e-10)
+    assert dq[20] < 0  # moved back inside: not held

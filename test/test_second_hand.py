@@ -10,8 +10,10 @@ import pytest
 mujoco = pytest.importorskip("mujoco")
 pytest.importorskip("gymnasium_robotics")
 
+from hand_pose_estimator.operator.free_motion import free_motion_sequences  # noqa: E402
 from hand_pose_estimator.operator.hand_roles import palm_normal  # noqa: E402
-from hand_retarget_ros.method.ik import IKSolver  # noqa: E402
+from hand_retarget_ros.episodes.fidelity import fidelity  # noqa: E402
+from hand_retarget_ros.method.ik import IKConfig, IKSolver  # noqa: E402
 from hand_retarget_ros.model import skeleton as sk  # noqa: E402
 from hand_retarget_ros.model.hand_model import BASE_JOINTS, HandMapping, HandModel, resolve_pkg_path  # noqa: E402
 from hand_retarget_ros.model.scene import SceneConfig  # noqa: E402
@@ -176,6 +178,47 @@ def test_mpl_skeleton_onto_shadow(mpl, shadow):
         assert err.mean() < 0.015, (name, err)
         means.append(err.mean())
     assert np.mean(means) < 0.01
+
+
+def _opposition(hand: HandModel, cfg: IKConfig) -> tuple[np.ndarray, np.ndarray, float]:
+    """A human hand's thumb opposition to each fingertip (free_motion, subject 0) retargeted by IK onto ``hand``:
+    the per-frame thumb-tip error (m), the thumb-tip -> index-tip vector error (m), and the thumb's flexion
+    correlation with the input."""
+    seq = free_motion_sequences(30.0, 0, names=("opposition",))[0]
+    ik = IKSolver(hand, cfg)
+    rs = [ik.solve(x) for x in seq.keypoints]
+    xp, p = np.array([r.x_prime for r in rs]), np.array([r.keypoints for r in rs])
+    t, i = sk.TIPS[0], sk.TIPS[1]
+    tip = np.linalg.norm(p[:, t] - xp[:, t], axis=-1)
+    vec = np.linalg.norm((p[:, i] - p[:, t]) - (xp[:, i] - xp[:, t]), axis=-1)
+    return tip, vec, float(fidelity(xp, p, hand.kp_mask).finger_corr[0])
+
+
+def test_shadow_thumb_at_its_limits_follows_opposition(shadow):
+    """At full opposition the Shadow's THJ3, THJ2, THJ1 and THJ0 sit at their limits. Clamping the full
+    Gauss-Newton step there left THJ4 (the rotation the other joints' share of the step was computed with) short
+    of the constrained minimum: thumb tip up to 12.6 mm off and a thumb flexion correlation of 0.83. The active
+    set (IKConfig.active_set) holds those joints and re-solves the step for the others: 6.0 mm and 0.94."""
+    tip_c, _, r_c = _opposition(shadow, IKConfig(active_set=False))
+    tip_a, _, r_a = _opposition(shadow, IKConfig())
+    assert tip_a.max() < 0.008, tip_a.max()
+    assert tip_a.max() < 0.7 * tip_c.max(), (tip_a.max(), tip_c.max())
+    assert tip_a.mean() < tip_c.mean()
+    assert r_a >= 0.9 and r_a > r_c, (r_a, r_c)
+
+
+def test_pinch_vectors_bring_the_thumb_to_the_fingertip(shadow):
+    """The thumb-tip -> fingertip residuals (IKConfig.pinch_weight) weight each vector by how close the input's
+    thumb and finger are, and then match the thumb-index vector better than the keypoints alone."""
+    ik = IKSolver(shadow, IKConfig(pinch_weight=10.0, pinch_distance=0.1))
+    x = np.zeros((sk.N_JOINTS, 3))
+    x[sk.TIPS[1:], 0] = [0.02, 0.05, 0.1, 0.2]  # index 2 cm from the thumb tip, middle 5, ring 10, little 20
+    w = ik.pinch_weights(x)
+    np.testing.assert_allclose(w, [10.0 * 0.8**2, 10.0 * 0.5**2, 0.0, 0.0])
+    assert not IKSolver(shadow).pinch_weights(x).any()  # off by default
+    _, vec_0, _ = _opposition(shadow, IKConfig())
+    _, vec_p, _ = _opposition(shadow, IKConfig(pinch_weight=30.0))
+    assert vec_p.mean() < 0.8 * vec_0.mean(), (vec_p.mean(), vec_0.mean())
 
 
 # --- URDF + compiler options + a four-fingered hand ------------------------------------------------
