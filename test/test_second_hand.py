@@ -200,7 +200,7 @@ def test_shadow_thumb_at_its_limits_follows_opposition(shadow):
     of the constrained minimum: thumb tip up to 12.6 mm off and a thumb flexion correlation of 0.83. The active
     set (IKConfig.active_set) holds those joints and re-solves the step for the others: 6.0 mm and 0.94."""
     tip_c, _, r_c = _opposition(shadow, IKConfig(active_set=False))
-    tip_a, _, r_a = _opposition(shadow, IKConfig())
+    tip_a, _, r_a = _opposition(shadow, IKConfig(active_set=True))
     assert tip_a.max() < 0.008, tip_a.max()
     assert tip_a.max() < 0.7 * tip_c.max(), (tip_a.max(), tip_c.max())
     assert tip_a.mean() < tip_c.mean()
@@ -216,8 +216,8 @@ def test_pinch_vectors_bring_the_thumb_to_the_fingertip(shadow):
     w = ik.pinch_weights(x)
     np.testing.assert_allclose(w, [10.0 * 0.8**2, 10.0 * 0.5**2, 0.0, 0.0])
     assert not IKSolver(shadow).pinch_weights(x).any()  # off by default
-    _, vec_0, _ = _opposition(shadow, IKConfig())
-    _, vec_p, _ = _opposition(shadow, IKConfig(pinch_weight=30.0))
+    _, vec_0, _ = _opposition(shadow, IKConfig(active_set=True))
+    _, vec_p, _ = _opposition(shadow, IKConfig(active_set=True, pinch_weight=30.0))
     assert vec_p.mean() < 0.8 * vec_0.mean(), (vec_p.mean(), vec_0.mean())
 
 

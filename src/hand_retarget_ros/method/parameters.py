@@ -220,7 +220,7 @@ TABLE: tuple[Param, ...] = (
         "ik_active_set",
         _R.ik.active_set,
         "IK: joints at a limit that a step pushes further out are held and the step re-solved for the others; "
-        "false = clamp the full step (the IK before issue 25)",
+        "false = clamp the full step (not in the paper)",
         field="ik.active_set",
         flag="--ik-active-set",
     ),
