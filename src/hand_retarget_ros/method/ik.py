@@ -184,8 +184,9 @@ class IKSolver:
         held fixed, re-solved on the others (up to three rounds: a re-solved step may push another joint out).
         Clamping the full step instead keeps the other joints' share of it, which was computed as if the held
         joints had moved: the iteration then stalls short of the constrained minimum. On the Shadow's thumb, with
-        THJ3, THJ2, THJ1 and THJ0 at their limits at the grasp, it left THJ4 at -0.64 rad where the objective's
-        minimum along THJ4 is at -0.3, with the thumb tip 23 mm from the input's instead of 15 mm."""
+        THJ3, THJ2, THJ1 and THJ0 at their limits at the grasp, it left THJ4 at -0.83 rad where the objective's
+        minimum along THJ4 is at -0.3, with the thumb tip 35 mm from the input's instead of 11 mm (docs/hands.md).
+        A projected Gauss-Newton step on E_p (eq. 5) and the IK's other terms, within the joint box."""
         hand = self.hand
         at_lo, at_hi = q <= hand.lower, q >= hand.upper
         fixed = np.zeros(q.shape, bool)
