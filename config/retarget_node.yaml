@@ -11,7 +11,7 @@ retarget_node:
     w_pose: 0.2
     horizon: 0.1                      # s per particle, physics mode
     threads: 0                        # rollout threads (physics mode, the check); 0 = one per CPU, at most 4
-    gating: true                      # full swarm only when > 1 fingertip (IK or sim) is near the object
+    gating: true                      # full swarm only when > 2 fingertips are near the object
     grip_offset: -1.0                 # m; < 0 = RetargetConfig's default (the authors' 0.004)
     w_smooth: 0.0
     seed: 0

@@ -240,14 +240,16 @@ def test_hybrid_gating(hand, settled, grasp_frame):
     full = hybrid(hand, gating=False).refine(ik.x_prime, ik.actions, far)
     assert full.gated is False
     assert full.evaluations == 1 + 4 + 4 * 3
-    # the gate opens for more than gate_tips (1) tips of the IK pose within d_max, not for exactly 1
-    one = state_with_object_at(far, hand, object_with_near_tips(hand, tp, 1))
+    # the gate opens for more than gate_tips (default 2) tips of the IK pose within d_max, not for exactly 2
     two = state_with_object_at(far, hand, object_with_near_tips(hand, tp, 2))
-    assert hybrid(hand, gate_state=False).refine(ik.x_prime, ik.actions, one).gated is True
-    r2 = hybrid(hand, gate_state=False).refine(ik.x_prime, ik.actions, two)
-    assert r2.gated is False and r2.evaluations == 17
-    # gate_tips is a setting: with 2, two near tips keep the gate closed
-    assert hybrid(hand, gate_state=False, gate_tips=2).refine(ik.x_prime, ik.actions, two).gated is True
+    three = state_with_object_at(far, hand, object_with_near_tips(hand, tp, 3))
+    assert hybrid(hand).refine(ik.x_prime, ik.actions, two).gated is True
+    r3 = hybrid(hand).refine(ik.x_prime, ik.actions, three)
+    assert r3.gated is False and r3.evaluations == 17
+    # gate_tips is a setting: with 1, two near tips open it, one does not
+    one = state_with_object_at(far, hand, object_with_near_tips(hand, tp, 1))
+    assert hybrid(hand, gate_tips=1).refine(ik.x_prime, ik.actions, one).gated is True
+    assert hybrid(hand, gate_tips=1).refine(ik.x_prime, ik.actions, two).gated is False
 
 
 def test_hybrid_gate_counts_the_simulated_hand(hand, settled, grasp_frame, fk):
@@ -260,8 +262,8 @@ def test_hybrid_gate_counts_the_simulated_hand(hand, settled, grasp_frame, fk):
     away = ik.actions.copy()
     away[hand.base_idx["base_z"]] += 0.15  # the IK pose lifted 15 cm clear of the object
     away = hand.clip(away)
-    assert hybrid(hand, gate_state=False).refine(ik.x_prime, away, at_hand).gated is True
-    assert hybrid(hand).refine(ik.x_prime, away, at_hand).gated is False
+    assert hybrid(hand).refine(ik.x_prime, away, at_hand).gated is True
+    assert hybrid(hand, gate_state=True).refine(ik.x_prime, away, at_hand).gated is False
 
 
 def test_hybrid_deterministic(hand, settled, grasp_frame):

@@ -125,7 +125,7 @@ TABLE: tuple[Param, ...] = (
     Param(
         "gating",
         _R_PSO.gating,
-        "the full swarm only when > 1 fingertip (of the IK pose or the simulated hand) is near the object, else 2 x 3",
+        "the full swarm only when > 2 fingertips are near the object (else 2 particles x 3 iterations)",
         field="pso.gating",
         flag="--gating",
     ),

@@ -32,14 +32,14 @@ class PSOConfig:
     tol: float = 1e-4  # minimum improvement of the global best ...
     patience: int = 5  # ... over this many consecutive iterations, else stop (1 = stop at the first stall)
     gating: bool = True  # full swarm only when > gate_tips fingertips are within d_max
-    # 1, not 2: under HPE noise the IK's fingertips hover about d_max mid-grasp, and a gate that waits for a third
-    # shrank the swarm on frames where the grip was being made (docs/retargeting.md "The gate")
-    gate_tips: int = 1
+    # 2 (the gate as before): 1 with gate_state lifted more offline but is not the default yet (docs/retargeting.md
+    # "The gate")
+    gate_tips: int = 2
     gated_swarm: int = 2
     gated_iterations: int = 3
     # the gate also counts the tips of the hand as it is (the sim state), not only of the IK answer: a noisy IK
-    # that opens the fingers mid-grasp must not shrink the swarm while the hand is at the object
-    gate_state: bool = True
+    # that opens the fingers mid-grasp then does not shrink the swarm while the hand is at the object (off by default)
+    gate_state: bool = False
     seed: int | None = 0
 
     def __post_init__(self):
