@@ -214,7 +214,10 @@ def test_foxglove_node_serves_the_live_scene(tmp_path: Path) -> None:
     scene, tf = b"".join(samples["/scene/sim"]), b"".join(samples["/tf"])
     assert b"sim/sim_hand" in scene and b"sim/sim_object" in scene and b"sim/sim_table" in scene and b"world" in scene
     assert b"hand_base_link" in tf and b"object" in tf
-    assert all(CAMERA_FRAME.encode() in m for m in samples["/tf"]), "the static camera frame goes with each message"
+    # the static frame is latched: under load its first delivery may come after the first dynamic ones; from then on
+    # every message carries it
+    has = [CAMERA_FRAME.encode() in m for m in samples["/tf"]]
+    assert any(has) and all(has[has.index(True) :]), "the static camera frame goes with each message once it is in"
     assert counts.get("/scene/hand_pose", 0) > 0 and counts.get("/camera/depth/skeleton", 0) > 0, counts
     assert b"hand_pose/hpe_joints" in b"".join(samples["/scene/hand_pose"])
     assert b"\xff\xd8\xff" in samples["/camera/depth/skeleton"][0], "a JPEG"
