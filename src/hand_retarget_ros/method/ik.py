@@ -200,13 +200,13 @@ class IKSolver:
             dq[free] = lapack.dposv(H[np.ix_(free, free)], g[free])[1]
         return dq
 
-    def pinch_weights(self, xp: np.ndarray) -> np.ndarray:
+    def pinch_weights(self, xp: np.ndarray, v: np.ndarray | None = None) -> np.ndarray:
         """Weights of the thumb-tip -> fingertip residuals for the rescaled input ``xp`` (eq. 7), one per finger
         the hand has: ``pinch_weight * (1 - d / pinch_distance)^2`` for the input's thumb-finger tip distance d,
         0 beyond ``pinch_distance``. As in DexPilot, a thumb the hand cannot place where the human's is (its
         base sits elsewhere, its links differ) is still placed against the fingertips the human's opposes, the
-        more so the closer they are."""
-        v = self._pinch_inc @ xp
+        more so the closer they are. ``v``: the input's thumb-to-fingertip vectors, when already computed."""
+        v = self._pinch_inc @ xp if v is None else v
         d = np.sqrt((v * v).sum(-1))
         return self.cfg.pinch_weight * np.clip(1.0 - d / self.cfg.pinch_distance, 0.0, None) ** 2
 
@@ -227,12 +227,12 @@ class IKSolver:
         if use_angles:
             f_in = _chords(xp)[0]
         metric, pinch = self._metric, self._pinch_inc
-        wp = self.pinch_weights(xp)
+        tv = pinch @ xp  # the human's thumb-to-fingertip vectors
+        wp = self.pinch_weights(xp, tv)
         use_pinch = wp.any()
         if use_pinch:  # a quadratic term too: sum_f w_f |(p_f - p_thumb) - (x'_f - x'_thumb)|^2
             pinch_w = wp[:, None] * pinch
             metric = metric + pinch.T @ pinch_w
-            tv = pinch @ xp  # the human's thumb-to-fingertip vectors
         diag = np.diag_indices(hand.n_act)
         it = 0
         for it in range(1, n_it + 1):  # noqa: B007 - it is the iteration count used after the loop

@@ -62,11 +62,8 @@ class KinematicEvaluator:
     def set_state(self, state: np.ndarray) -> None:
         mujoco.mj_setState(self.model, self.data, np.asarray(state, float), FULL_STATE)
         h = self.hand
-        a = h.object_qposadr
         self._q0 = self.data.qpos.copy()
-        self.obj_pos = self._q0[a : a + 3].copy()
-        self.obj_rot = quat_to_mat(self._q0[a + 3 : a + 7])
-        self.held = False
+        self._frame_object()
         if self.carry_held and h.object_body >= 0:
             m, d = self.model, self.data
             mujoco.mj_kinematics(m, d)
@@ -74,6 +71,12 @@ class KinematicEvaluator:
             self.held = is_held(self.groups.in_contact(d))
             pb = self.groups.palm_body
             self._rel = relative_pose(d.xpos[pb], d.xmat[pb].reshape(3, 3), self.obj_pos, self.obj_rot)
+
+    def _frame_object(self) -> None:
+        """The object's pose in the frame's qpos (``_q0``), not carried (``held`` False)."""
+        a = self.hand.object_qposadr
+        self.obj_pos, self.obj_rot = self._q0[a : a + 3].copy(), quat_to_mat(self._q0[a + 3 : a + 7])
+        self.held = False
 
     def _points(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Keypoints (N, 21, 3) and task points (N, 6, 3) for N full qpos vectors (fresh arrays)."""
@@ -201,8 +204,7 @@ class PhysicsEvaluator(KinematicEvaluator):
         self.state = np.asarray(state, float).copy()
         mujoco.mj_setState(self.model, self.data, self.state, FULL_STATE)
         self._q0 = self.data.qpos.copy()
-        a = self.hand.object_qposadr  # the frame's object, for ``state_distances`` (the rollouts move their own)
-        self.obj_pos, self.obj_rot, self.held = self._q0[a : a + 3].copy(), quat_to_mat(self._q0[a + 3 : a + 7]), False
+        self._frame_object()  # for ``state_distances``; the rollouts move their own object
         if self._cap:
             self._init[:] = self.state
 
