@@ -12,7 +12,14 @@ import pytest
 
 from hand_pose_estimator.operator.synth_bag import synthesize
 from hand_pose_estimator.operator.synthetic_operator import OperatorConfig
-from hand_retarget_ros.method.budget import BudgetConfig, CostModel, Deadline, Lateness, auto_fraction
+from hand_retarget_ros.method.budget import (
+    WALL_CAP_FRACTION,
+    BudgetConfig,
+    CostModel,
+    Deadline,
+    Lateness,
+    auto_fraction,
+)
 from hand_retarget_ros.method.pso import PSOConfig, pso_minimize
 from hand_retarget_ros.method.retarget import RetargetConfig, Retargeter
 from hand_retarget_ros.model.scene import SceneConfig
@@ -141,6 +148,34 @@ def test_the_check_is_cut_to_what_fits(hand, grasp, share, cut, checked, steps) 
     assert len(got) == checked and k == steps
     if checked == 2:  # optimum and grip, in their original order
         assert np.array_equal(got, c[[1, 3]]) and got_names == ["optimum", "grip"]
+
+
+def test_a_cpu_budget_counts_the_threads_cpu_not_the_wall_clock() -> None:
+    """The automatic budget is of the thread's CPU time under a wall-clock cap: time the scheduler gives other
+    processes (here: a sleep) does not use it up, and a fixed ``budget_ms`` stays a wall-clock budget."""
+    wall_only, cpu = Deadline.after(0.05), Deadline.after(1e4, cpu_seconds=0.05)
+    time.sleep(0.1)
+    assert wall_only.left() < 0 and cpu.left() > 0.04 and cpu.cpu_left() > 0.04
+    assert cpu.seconds() == pytest.approx(0.05) and cpu.used() < 0.2 and wall_only.cpu_left() == float("inf")
+    assert Deadline.after(1e4, cpu_seconds=0.0).left() <= 0  # the CPU budget spent, wall time to spare
+    auto = BudgetConfig(fraction=0.6).deadline(1 / 60)
+    assert auto.seconds() == pytest.approx(0.6 / 60)
+    assert auto.at - auto.start == pytest.approx(WALL_CAP_FRACTION / 60)  # the wall-clock cap
+    fixed = BudgetConfig(budget_ms=7).deadline(1 / 60)
+    assert fixed.cpu_at is None and fixed.seconds() == pytest.approx(0.007)
+
+
+def test_the_check_fits_the_cpu_budget(hand, grasp) -> None:
+    """With a CPU budget, what the check affords is the less of the wall-clock and the CPU-time cost models."""
+    x = grasp[0][0]
+    rt = primed(hand, grasp[0])
+    per = 1e-3
+    rt.check_cost.value, rt.check_cpu_cost.value = 1e-9, per  # the wall clock has time for all, the CPU does not
+    ik = rt.prepare(x).center
+    c = np.stack([ik, ik + 1e-3, rt.last, np.where(hand.is_base, ik, rt.last)])
+    dl = Deadline.after(1e4, cpu_seconds=0.75 * 4 * 38 * per + 0.5 * per)
+    got, _, k = rt._fit_check(c, ["ik", "optimum", "previous", "grip"], dl)
+    assert dl.cut == ["horizon"] and len(got) == 4 and 19 <= k < 38
 
 
 def test_a_cut_check_ranks_and_returns_a_candidate(hand, grasp) -> None:

@@ -18,10 +18,12 @@ from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import Float64MultiArray, Int32
 from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
 
 from hand_pose_estimator.noise import HPENoise
 from hand_pose_estimator.operator.synth_bag import synthesize
 from hand_pose_estimator.operator.synthetic_operator import OperatorConfig
+from hand_retarget_ros import topics
 from hand_retarget_ros.bags.write import BagWriter
 from hand_retarget_ros.config import ConfigError
 from hand_retarget_ros.method.retarget import RetargetConfig
@@ -434,6 +436,41 @@ def test_sim_node_resets_on_instability() -> None:
             time.sleep(0.02)
             node._tick()
             assert node.episode == 1
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_sim_node_display_topics_are_lazy() -> None:
+    """In-process: /sim/markers and /hand_model/keypoints are built only while somebody subscribes (they cost more
+    than the physics step); a subscriber then receives them, and /sim/state goes out either way."""
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=random_domain_id())
+    try:
+        node = SimNode(context=ctx)
+        try:
+            got: dict[str, list] = {"kp": [], "markers": [], "state": []}
+            sub_state = node.create_subscription(Float64MultiArray, topics.SIM_STATE, got["state"].append, 10)
+            ex = SingleThreadedExecutor(context=ctx)
+            ex.add_node(node)
+            node.scene_outputs.publish_markers()
+            node._publish()
+            for _ in range(20):
+                ex.spin_once(timeout_sec=0.05)
+            assert node.scene_outputs.marker_msg is None and not got["kp"]
+            assert got["state"], "/sim/state is published without a display subscriber"
+            node.create_subscription(PoseArray, topics.KEYPOINTS, got["kp"].append, 10)
+            node.create_subscription(MarkerArray, topics.SIM_MARKERS, got["markers"].append, 10)
+            deadline = time.monotonic() + 10
+            while (not got["kp"] or not got["markers"]) and time.monotonic() < deadline:
+                node.scene_outputs.publish_markers()
+                node._publish()
+                ex.spin_once(timeout_sec=0.05)
+            assert got["markers"] and len(got["markers"][-1].markers) > 10
+            assert got["kp"] and len(got["kp"][-1].poses) == 21
+            node.destroy_subscription(sub_state)
+            ex.shutdown(timeout_sec=0.5)
         finally:
             node.destroy_node()
     finally:

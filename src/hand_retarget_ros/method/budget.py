@@ -22,25 +22,59 @@ CUTS = ("iterations", "horizon", "candidates", "check")
 
 @dataclass
 class Deadline:
-    """When a frame's refinement must be done (``time.perf_counter`` seconds), and what it cut to get there."""
+    """When a frame's refinement must be done, and what it cut to get there.
+
+    ``at`` is a wall-clock cap (``time.perf_counter`` s). ``cpu_at``, where set, is a budget of the calling thread's
+    CPU time (``time.thread_time`` s): the frame may then spend that much CPU however the scheduler spreads it
+    over the wall-clock time up to ``at``. On a CPU shared with the rest of the graph, a wall-clock budget alone
+    is eaten by whatever the scheduler runs in the middle of the frame (measured with the graph on one CPU: the IK
+    took 4.1 ms of wall time against 1.6 ms alone), and the frame then cut the check while the CPU went idle after it.
+    """
 
     at: float
     start: float = field(default_factory=time.perf_counter)
     cut: list[str] = field(default_factory=list)
+    cpu_at: float | None = None
+    cpu_start: float | None = None
 
     @classmethod
-    def after(cls, seconds: float, start: float | None = None) -> Deadline:
+    def after(
+        cls,
+        seconds: float,
+        start: float | None = None,
+        cpu_seconds: float | None = None,
+        cpu_start: float | None = None,
+    ) -> Deadline:
+        """``seconds`` of wall time from ``start``; with ``cpu_seconds``, also that much thread CPU time from
+        ``cpu_start`` (both default to now)."""
         t0 = time.perf_counter() if start is None else start
-        return cls(t0 + seconds, t0)
+        d = cls(t0 + seconds, t0)
+        if cpu_seconds is not None:
+            c0 = time.thread_time() if cpu_start is None else cpu_start
+            d.cpu_at, d.cpu_start = c0 + cpu_seconds, c0
+        return d
 
     def left(self) -> float:
-        """Seconds left (negative: overrun)."""
+        """Seconds left (negative: overrun): the less of the wall-clock time and the CPU time left."""
+        wall = self.at - time.perf_counter()
+        return wall if self.cpu_at is None else min(wall, self.cpu_at - time.thread_time())
+
+    def wall_left(self) -> float:
         return self.at - time.perf_counter()
 
+    def cpu_left(self) -> float:
+        """Thread CPU seconds left (inf without a CPU budget)."""
+        return float("inf") if self.cpu_at is None else self.cpu_at - time.thread_time()
+
+    def seconds(self) -> float:
+        """The budget (s): the CPU budget where there is one, else the wall-clock one."""
+        return (self.cpu_at - self.cpu_start) if self.cpu_at is not None else (self.at - self.start)
+
     def used(self) -> float:
-        """Share of the budget spent so far (1 = all of it)."""
-        total = self.at - self.start
-        return (time.perf_counter() - self.start) / total if total > 0 else float("inf")
+        """Share of the budget spent so far (1 = all of it): of the CPU budget where there is one."""
+        total = self.seconds()
+        spent = time.thread_time() - self.cpu_start if self.cpu_at is not None else time.perf_counter() - self.start
+        return spent / total if total > 0 else float("inf")
 
     def note(self, what: str) -> None:
         if what not in self.cut:
@@ -84,6 +118,9 @@ class CostModel:
 #: 0.6; on one CPU 0.6 lifted 5/10 against 3/10 for 0.85.
 AUTO_FRACTION_ONE_CPU = 0.6
 AUTO_FRACTION_MORE_CPUS = 0.85
+#: the automatic budget is of the thread's CPU time; the frame's wall-clock time is capped at this share of the
+#: interval (times the same back-off), so that the node still answers each skeleton before the next one arrives
+WALL_CAP_FRACTION = 0.95
 
 
 def auto_fraction(cpus: int | None = None) -> float:
@@ -121,7 +158,22 @@ class BudgetConfig:
         ``scale`` (:class:`Lateness`'s backing off; a fixed ``budget_ms`` is not scaled)."""
         if self.budget_ms > 0:
             return self.budget_ms * 1e-3
-        return scale * self.share() * (period_s if period_s and period_s > 0 else self.default_period_s)
+        return scale * self.share() * self._period(period_s)
+
+    def _period(self, period_s: float | None) -> float:
+        return period_s if period_s and period_s > 0 else self.default_period_s
+
+    def deadline(
+        self, period_s: float | None, scale: float = 1.0, start: float | None = None, cpu_start: float | None = None
+    ) -> Deadline:
+        """A frame's :class:`Deadline` from ``start`` / ``cpu_start``: a fixed ``budget_ms`` of wall-clock time;
+        the automatic budget (:meth:`seconds`) of the thread's CPU time, its wall-clock time capped at
+        ``WALL_CAP_FRACTION`` of the interval (both times ``scale``)."""
+        if self.budget_ms > 0:
+            return Deadline.after(self.budget_ms * 1e-3, start)
+        cpu = self.seconds(period_s, scale)
+        wall = max(cpu, scale * WALL_CAP_FRACTION * self._period(period_s))
+        return Deadline.after(wall, start, cpu, cpu_start)
 
 
 @dataclass

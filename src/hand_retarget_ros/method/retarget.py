@@ -153,7 +153,10 @@ class Retargeter:
         if self.pso is not None and self.cfg.verify_horizon > 0:
             self.verifier = PhysicsEvaluator(hand, self.cfg.verify_horizon, threads, self.cfg.verify_timestep)
             self._reach = KinematicEvaluator(hand)  # where the hand and the candidates are: does the check matter
-        self.check_cost = CostModel()  # s per candidate-step of the physics check, measured
+        # s per candidate-step of the physics check, measured on the wall clock and in this thread's CPU time (the
+        # CPU budget's unit; with rollout threads the calling thread only waits, and the wall clock governs)
+        self.check_cost = CostModel()
+        self.check_cpu_cost = CostModel()
         self._predictor: PhysicsEvaluator | None = None  # built on the first ``predict``
         self.last: np.ndarray | None = None
         self.latch = GraspLatch(self.cfg.release_distance, self.cfg.release_frames)
@@ -218,12 +221,14 @@ class Retargeter:
             check = self.verifier is not None and not task_only
             pso_deadline, near = None, False
             if deadline is not None:
-                reserve = 0.0
+                wall, cpu = deadline.wall_left(), deadline.cpu_left()
                 if check and self.check_cost.value is not None:
                     near = self._near(state, self._candidates(target)[0])
                     if near:
-                        reserve = CHECK_RESERVE * self.check_cost.value * self.verifier.nstep * 4
-                pso_deadline = deadline.at - reserve
+                        units = CHECK_RESERVE * self.verifier.nstep * 4
+                        wall -= units * self.check_cost.value
+                        cpu -= units * (self.check_cpu_cost.value or 0.0)
+                pso_deadline = time.perf_counter() + min(wall, cpu)
             r = self.pso.refine(target.x_prime, center, state, weights, half, hold, pso_deadline)
             if r.cut and deadline is not None:
                 deadline.note("iterations")
@@ -253,7 +258,9 @@ class Retargeter:
             cands += [previous, np.where(h.is_base, ik, self.last)]
             names += ["previous", "grip"]
         c = np.stack(cands)
-        keep = np.sort(np.unique(c, axis=0, return_index=True)[1])
+        # the first of each group of equal rows, in order (np.unique(axis=0) sorts rows: 8x the time for 4 rows)
+        same = (c[:, None, :] == c[None, :, :]).all(-1)
+        keep = np.flatnonzero(~np.tril(same, -1).any(1))
         return c[keep], [names[i] for i in keep]
 
     def _near(self, state: np.ndarray, c: np.ndarray) -> bool:
@@ -268,7 +275,9 @@ class Retargeter:
         else a shorter horizon (down to ``MIN_HORIZON_FRACTION``); else, at that horizon, the candidates in the
         order optimum, arm-following grip, IK, previous; None when fewer than two fit (no check)."""
         k = self.verifier.nstep
-        units = self.check_cost.affordable(deadline.left())
+        units = min(
+            self.check_cost.affordable(deadline.wall_left()), self.check_cpu_cost.affordable(deadline.cpu_left())
+        )
         if units >= len(c) * k:
             return c, names, k
         deadline.note("horizon")
@@ -319,10 +328,11 @@ class Retargeter:
             if fit is None:
                 return
             c, names, k = fit
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         score, signed = self.verify_scores(target, state, c, weights, k)
         steps = self.verifier.nstep if k is None else k
         self.check_cost.update(time.perf_counter() - t0, len(c) * steps)
+        self.check_cpu_cost.update(time.thread_time() - c0, len(c) * steps)
         i = int(np.argmin(score))
         res.actions, res.signed = c[i].copy(), signed[i]
         res.evaluations += len(c)
@@ -354,7 +364,7 @@ class Retargeter:
         if cfg.ik == self.cfg.ik:
             new.ik = self.ik
         new.last = self.last
-        new.check_cost = self.check_cost
+        new.check_cost, new.check_cpu_cost = self.check_cost, self.check_cpu_cost
         if new.pso is not None and self.pso is not None:
             new.pso.previous = self.pso.previous
         self.close()

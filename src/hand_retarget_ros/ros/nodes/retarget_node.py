@@ -29,7 +29,7 @@ from visualization_msgs.msg import MarkerArray
 
 from hand_retarget_ros import topics
 from hand_retarget_ros.config import SceneSetup, load_scene
-from hand_retarget_ros.method.budget import BudgetConfig, Deadline, Lateness
+from hand_retarget_ros.method.budget import BudgetConfig, Lateness
 from hand_retarget_ros.method.parameters import (
     FROM_SCENE,
     NAMES,
@@ -232,7 +232,7 @@ class RetargetNode(Node):
 
     def _on_skeleton(self, msg: PoseArray) -> None:
         now = time.monotonic()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         stamp = rc.stamp_to_ns(msg.header.stamp)
         # how late this callback starts after the frame's stamp: transport, and the wait behind the previous
         # frame or for the CPU (Lateness discounts a constant clock offset); no MessageInfo: the events
@@ -261,7 +261,7 @@ class RetargetNode(Node):
             self.last_stamp = stamp
             self.last_msg_t = now
             if self.p["method"] != "ik" and self._task_only_ready():
-                self._refine(stamp, t0, waited, task_only=True)
+                self._refine(stamp, t0, c0, waited, task_only=True)
             return
         err = sk.validate(pts)
         if err is not None:  # a malformed message does not keep the stream alive
@@ -282,7 +282,7 @@ class RetargetNode(Node):
         self.target = target
         self.hand_visible = True
         self.last_stamp = stamp
-        self._refine(stamp, t0, waited)
+        self._refine(stamp, t0, c0, waited)
 
     def _period_s(self) -> float | None:
         """Median interval of the recent skeleton stamps (s): the stream's rate, whatever this node's speed."""
@@ -298,7 +298,8 @@ class RetargetNode(Node):
         self.pub_target = self.create_publisher(MarkerArray, topics.TARGET_MARKERS, 10) if on else None
 
     def _publish_target_markers(self, x: np.ndarray, stamp: int) -> None:
-        if self.pub_target is not None:
+        # lazy: 1 ms a frame to build, most of it before the IK, with nobody to see it
+        if self.pub_target is not None and self.pub_target.get_subscription_count():
             self.pub_target.publish(rc.skeleton_markers(x, stamp, "world", "target", rgba=(0.1, 0.8, 0.3, 1.0)))
 
     # --- refinement ------------------------------------------------------------------------------
@@ -311,17 +312,18 @@ class RetargetNode(Node):
             and self.target is not None
         )
 
-    def _refine(self, stamp: int, t0: float, waited: float = float("nan"), task_only: bool = False) -> None:
+    def _refine(self, stamp: int, t0: float, c0: float, waited: float = float("nan"), task_only: bool = False) -> None:
         """Refine the latest target against the latest state (without a state: its centre) within this frame's
-        budget, counted from ``t0`` (the callback's start, IK included), and publish; ``waited``: how long the
-        skeleton waited in this node before its callback (s), what backs the automatic budget off."""
+        budget, counted from ``t0`` / ``c0`` (the callback's start on the wall and thread CPU clocks, IK included),
+        and publish; ``waited``: how long the skeleton waited in this node before its callback (s), what backs the
+        automatic budget off."""
         self._state_age()  # the stale warning, once, even without a diagnostics subscriber
         deadline = None
         if not self.p["sync"] and self.rt.cfg.method != "ik":
             period = self._period_s()
             self.stats["lateness_ms"] = waited * 1e3
             scale = self.lateness.update(waited, period)
-            deadline = Deadline.after(budget_config(self.p).seconds(period, scale), t0)
+            deadline = budget_config(self.p).deadline(period, scale, t0, c0)
         state = self.state
         if state is not None:
             self.stats["state_age_ms"] = (time.monotonic() - self.state_t) * 1e3
@@ -346,7 +348,7 @@ class RetargetNode(Node):
             )
         if deadline is not None:
             used = deadline.used()
-            self.stats.update(budget_ms=(deadline.at - deadline.start) * 1e3, budget_used=used, cut=deadline.cuts())
+            self.stats.update(budget_ms=deadline.seconds() * 1e3, budget_used=used, cut=deadline.cuts())
             self.frame_log.append((time.monotonic(), used, deadline.cuts()))
         self._publish_actions(r.actions, stamp)
 

@@ -318,7 +318,8 @@ class SimNode(Node):
         sim, h = self.sim, self.hand
         q, qd = sim.joint_state()
         self.pub_joints.publish(rc.joint_state(h.actuator_names, q, stamp, qd))
-        self.pub_kp.publish(rc.points_to_pose_array(sim.keypoints(), stamp, self.frame_id))
+        if self.pub_kp.get_subscription_count():  # lazy: a PoseArray costs more to build than the physics step
+            self.pub_kp.publish(rc.points_to_pose_array(sim.keypoints(), stamp, self.frame_id))
         self.pub_obj.publish(rc.pose_stamped(*sim.object_pose(), stamp, self.frame_id))
         self.pub_contact.publish(rc.float_array(sim.contact_distances(), CONTACT_LABEL))
         self.pub_state.publish(rc.float_array(sim.full_state(), sim.full_state_label))

@@ -71,15 +71,21 @@ class SceneOutputs:
             node.create_timer(1.0 / tf_hz, self.publish_transforms)
 
     def publish_markers(self) -> None:
+        if not self.pub_markers.get_subscription_count():  # lazy, as the keypoints: 2 ms a message to build
+            return
         prims = self.scene_markers.primitives(self.sim.data)
         stamp = self.now_ns()
         self.marker_msg = rc.marker_array(prims, stamp, self.frame_id, reuse=self.marker_msg)
         self.pub_markers.publish(self.marker_msg)
 
     def publish_transforms(self) -> None:
+        tf = self.pub_tf is not None and self.pub_tf.get_subscription_count() > 0
+        each = self.pub_transforms.get_subscription_count() > 0
+        if not (tf or each):
+            return
         stamp = self.now_ns()
         msgs = [rc.transform_stamped(t) for t in scene_transforms(self.hand, self.sim.data, stamp, self.base_body)]
-        for m in msgs:
+        for m in msgs if each else ():
             self.pub_transforms.publish(m)
-        if self.pub_tf is not None:
+        if tf:
             self.pub_tf.publish(TFMessage(transforms=msgs))
