@@ -31,7 +31,7 @@ retarget_node:
     state_timeout_s: 0.5              # /sim/state older than this is stale: warned once, diagnostics say so
     diagnostics_rate_hz: 1.0
     sync: false                       # true: the full work on every skeleton, no budget (as replay)
-    budget_ms: 0.0                    # per-skeleton budget for IK + refinement; 0 = budget_fraction x the interval
+    budget_ms: 0.0                    # per-skeleton wall-clock budget for IK + refinement; 0 = automatic: budget_fraction x the interval of thread CPU time, wall time capped at 0.95 x
     budget_fraction: 0.0              # automatic budget: this share of the measured skeleton interval; 0 = by CPUs (0.6 on one, 0.85 on more)
     lookahead: false                  # roll /sim/state forward by its age + compute time before refining
     publish_target_markers: true      # /retarget/target_markers: the skeleton as retargeted, in world
