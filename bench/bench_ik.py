@@ -162,6 +162,13 @@ def self_fk_row(label: str, hand: HandModel, n: int, seed: int) -> dict:
 
 
 # --- (b) Allegro, LEAP ----------------------------------------------------------------------------
+def actions_qpos(hand: HandModel, actions: np.ndarray) -> np.ndarray:
+    """(N, nq) qpos of a fixed-base hand at (N, n_act) actions (MuJoCo joint order)."""
+    q = np.zeros((len(actions), hand.model.nq))
+    hand.set_actions_qpos(q, actions)
+    return q
+
+
 def points_fn(hand: HandModel, tip_bodies: list[str]):
     """qpos (MuJoCo joint order) [+ a 4x4 base pose] -> ((4, 3) tip-link positions, (21, 3) keypoints)."""
     m = hand.model
@@ -255,14 +262,9 @@ def bench_peer(args, peer: PeerHand, rows: list, notes: list) -> None:
     assert hand.model.nq == len(mj_names) == hand.n_act, "a fixed-base hand of hinge joints"
     points = points_fn(hand, peer.tips)
 
-    def qpos_of(actions: np.ndarray) -> np.ndarray:
-        q = np.zeros(hand.model.nq)
-        hand.set_actions_qpos(q, actions)
-        return q
-
     n = args.frames
-    a_gt = smooth_actions(hand, n, np.random.default_rng(args.seed + 1))
-    gt = [points(qpos_of(a)) for a in a_gt]
+    q_gt = actions_qpos(hand, smooth_actions(hand, n, np.random.default_rng(args.seed + 1)))
+    gt = [points(q) for q in q_gt]
     tip_gt, k_gt = np.array([p for p, _ in gt]), np.array([k for _, k in gt])  # robot size, root link frame
     theta_gt = sk.joint_angles(k_gt)
     mask = hand.angle_mask > 0
@@ -288,7 +290,7 @@ def bench_peer(args, peer: PeerHand, rows: list, notes: list) -> None:
         )
 
     acts, ms = run_ours(hand, x_h)
-    add_row("ours IK (17 keypoints, fixed base)", [qpos_of(a) for a in acts], ms, extra={"ref": True})
+    add_row("ours IK (17 keypoints, fixed base)", actions_qpos(hand, acts), ms, extra={"ref": True})
 
     if args.no_peer:
         notes.append(f"(b) {peer.label}: dex-retargeting rows skipped (--no-peer)")
@@ -307,8 +309,8 @@ def bench_peer(args, peer: PeerHand, rows: list, notes: list) -> None:
 
     # vector: origin-link -> tip vectors at human size (dex scales them by 1.6); the origin link need not be our
     # wrist keypoint (LEAP: the root link's origin, 19 mm from it), so they are taken from the links themselves
-    origin = points_fn(hand, [peer.origin] * 4)
-    o_gt = np.array([origin(qpos_of(a))[0][0] for a in a_gt])
+    origin = points_fn(hand, [peer.origin])
+    o_gt = np.array([origin(q)[0][0] for q in q_gt])
     vec = ((tip_gt - o_gt[:, None]) / PEER_SCALE).astype(np.float32)
     # position: its 8 target links (tips of T,I,M,R, then the PIP-side links = human 2, 6, 10, 14) at robot size
     pos = (wrist + PEER_SCALE * (x_h - wrist))[:, POS_TARGETS].astype(np.float32)
@@ -356,15 +358,10 @@ def bench_human(args, peer: PeerHand, rows: list, notes: list) -> None:
     hand = peer_model(peer, urdf)
     mj_names = [hand.model.joint(j).name for j in range(hand.model.njnt)]
     x = human_stream(hand, args.seed)
-    d = mujoco.MjData(hand.model)
-
-    def keypoints(qpos: np.ndarray) -> np.ndarray:
-        d.qpos[:] = qpos
-        mujoco.mj_kinematics(hand.model, d)
-        return hand.keypoints(d)
+    points = points_fn(hand, peer.tips)
 
     def add_row(label: str, qs: np.ndarray, ms: np.ndarray, ref: bool = False) -> None:
-        rep = fidelity(x, np.array([keypoints(q) for q in qs]), hand.kp_mask)
+        rep = fidelity(x, np.array([points(q)[1] for q in qs]), hand.kp_mask)
         rows.append(
             {
                 "method": f"{label}, {peer.label}",
@@ -378,10 +375,7 @@ def bench_human(args, peer: PeerHand, rows: list, notes: list) -> None:
         )
 
     acts, ms = run_ours(hand, x)
-    qpos = np.zeros((len(acts), hand.model.nq))
-    for q, a in zip(qpos, acts):
-        hand.set_actions_qpos(q, a)
-    add_row("ours IK (fixed base)", qpos, ms, ref=True)
+    add_row("ours IK (fixed base)", actions_qpos(hand, acts), ms, ref=True)
     if args.no_peer:
         return
     vec = (x[:, KP_TIPS] - x[:, :1]).astype(np.float32)

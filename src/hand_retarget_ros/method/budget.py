@@ -56,8 +56,7 @@ class Deadline:
 
     def left(self) -> float:
         """Seconds left (negative: overrun): the less of the wall-clock time and the CPU time left."""
-        wall = self.at - time.perf_counter()
-        return wall if self.cpu_at is None else min(wall, self.cpu_at - time.thread_time())
+        return min(self.wall_left(), self.cpu_left())
 
     def wall_left(self) -> float:
         return self.at - time.perf_counter()

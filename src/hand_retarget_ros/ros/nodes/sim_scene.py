@@ -85,7 +85,8 @@ class SceneOutputs:
             return
         stamp = self.now_ns()
         msgs = [rc.transform_stamped(t) for t in scene_transforms(self.hand, self.sim.data, stamp, self.base_body)]
-        for m in msgs if each else ():
-            self.pub_transforms.publish(m)
+        if each:
+            for m in msgs:
+                self.pub_transforms.publish(m)
         if tf:
             self.pub_tf.publish(TFMessage(transforms=msgs))
