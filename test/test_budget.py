@@ -178,6 +178,42 @@ def test_the_check_fits_the_cpu_budget(hand, grasp) -> None:
     assert dl.cut == ["horizon"] and len(got) == 4 and 19 <= k < 38
 
 
+def test_the_check_has_a_window_of_its_own_past_the_budget(hand, grasp) -> None:
+    """The automatic deadline lets the physics check run until ``check_latency_ms`` after the frame arrived
+    (at most two intervals, never before the budget's own end): with the budget spent on both clocks, the
+    full check still fits there; a frame that arrived late gets less of it."""
+    period = 1 / 60
+    on_time = BudgetConfig(fraction=0.6).deadline(period, start=100.0)
+    assert on_time.check_at == pytest.approx(100.0 + 0.028)
+    slow = BudgetConfig(fraction=0.6).deadline(1 / 10, start=100.0)
+    assert slow.check_at == slow.at  # at 10 Hz the budget's own cap (95 ms) is later than the window
+    assert BudgetConfig(fraction=0.6, check_latency_ms=50).deadline(period, start=100.0).check_at == pytest.approx(
+        100.0 + 2 * period
+    )
+    late = BudgetConfig(fraction=0.6).deadline(period, start=100.0, waited_s=0.01)
+    assert late.check_at == pytest.approx(100.0 + 0.018)
+    very_late = BudgetConfig(fraction=0.6).deadline(period, start=100.0, waited_s=1.0)
+    assert very_late.check_at == very_late.at  # never less than the budget's own wall-clock cap
+    assert BudgetConfig(fraction=0.6, check_latency_ms=0).deadline(period).check_at is None
+    assert BudgetConfig(budget_ms=7).deadline(period).check_at is None  # a fixed budget holds the check too
+    with pytest.raises(ValueError, match="check_latency_ms"):
+        BudgetConfig(check_latency_ms=-1)
+
+    x = grasp[0][0]
+    rt = primed(hand, grasp[0])
+    per = 1e-4
+    rt.check_cost.value = rt.check_cpu_cost.value = per
+    ik = rt.prepare(x).center
+    c = np.stack([ik, ik + 1e-3, rt.last, np.where(hand.is_base, ik, rt.last)])
+    names = ["ik", "optimum", "previous", "grip"]
+    spent = Deadline.after(0.0, cpu_seconds=0.0)
+    assert rt._fit_check(c, names, spent) is None and spent.cut == ["horizon", "check"]
+    window = Deadline.after(0.0, cpu_seconds=0.0)
+    window.check_at = time.perf_counter() + 10.0
+    got, _, k = rt._fit_check(c, names, window)
+    assert window.cut == [] and len(got) == 4 and k == rt.verifier.nstep
+
+
 def test_a_cut_check_ranks_and_returns_a_candidate(hand, grasp) -> None:
     x, state = grasp[1][:2]
     rt = primed(hand, grasp[1])
@@ -208,7 +244,7 @@ def test_lateness_backs_the_budget_off_and_restores_it() -> None:
     assert lat.update(5.0, period) == 1.0  # the first frame sets the clock offset: 5 s is no lateness
     for _ in range(20):
         lat.update(5.0 + 0.5 * period, period)  # every frame half an interval late
-    assert lat.scale == lat.floor
+    assert lat.scale == lat.floor and lat.excess == pytest.approx(0.5 * period)
     assert BudgetConfig().seconds(period, lat.scale) == pytest.approx(lat.floor * auto_fraction() * period)
     assert BudgetConfig(budget_ms=7).seconds(period, lat.scale) == pytest.approx(0.007)  # a fixed budget is kept
     for _ in range(100):

@@ -36,6 +36,9 @@ class Deadline:
     cut: list[str] = field(default_factory=list)
     cpu_at: float | None = None
     cpu_start: float | None = None
+    #: wall-clock time (``time.perf_counter`` s) the physics check may run until, past ``at`` and the CPU budget;
+    #: None: the check stays within the budget like the rest (``BudgetConfig.check_latency_ms``)
+    check_at: float | None = None
 
     @classmethod
     def after(
@@ -60,6 +63,10 @@ class Deadline:
 
     def wall_left(self) -> float:
         return self.at - time.perf_counter()
+
+    def check_left(self) -> float:
+        """Wall-clock seconds the physics check may still take: to ``check_at`` where set, else ``left()``."""
+        return self.left() if self.check_at is None else max(self.left(), self.check_at - time.perf_counter())
 
     def cpu_left(self) -> float:
         """Thread CPU seconds left (inf without a CPU budget)."""
@@ -139,6 +146,10 @@ class BudgetConfig:
 
     budget_ms: float = 0.0
     fraction: float = 0.0
+    # ms after the frame arrived (its wait beyond the least of the recent frames' counted) the physics check may
+    # still run, past the automatic budget, at most 2 intervals; 0 = none. The check is what makes grasps succeed
+    # live: cut to fit the budget it lifted 4/20 on one CPU and 11/20 on two, in full (``sync``) 15/20 on both
+    check_latency_ms: float = 28.0
     window: int = 30
     default_period_s: float = 1.0 / 30.0  # before two skeletons have been seen
 
@@ -147,6 +158,8 @@ class BudgetConfig:
             raise ValueError(f"budget_ms must be >= 0 (0 = from the skeleton rate), got {self.budget_ms}")
         if not 0 <= self.fraction <= 1:
             raise ValueError(f"budget_fraction must be in [0, 1] (0 = by the CPUs), got {self.fraction}")
+        if not (self.check_latency_ms >= 0 and self.check_latency_ms < float("inf")):
+            raise ValueError(f"check_latency_ms must be >= 0 (0 = none), got {self.check_latency_ms}")
 
     def share(self) -> float:
         """The share of the interval the automatic budget takes (``fraction``, or :func:`auto_fraction`)."""
@@ -163,16 +176,26 @@ class BudgetConfig:
         return period_s if period_s and period_s > 0 else self.default_period_s
 
     def deadline(
-        self, period_s: float | None, scale: float = 1.0, start: float | None = None, cpu_start: float | None = None
+        self,
+        period_s: float | None,
+        scale: float = 1.0,
+        start: float | None = None,
+        cpu_start: float | None = None,
+        waited_s: float = 0.0,
     ) -> Deadline:
         """A frame's :class:`Deadline` from ``start`` / ``cpu_start``: a fixed ``budget_ms`` of wall-clock time;
         the automatic budget (:meth:`seconds`) of the thread's CPU time, its wall-clock time capped at
-        ``WALL_CAP_FRACTION`` of the interval (both times ``scale``)."""
+        ``WALL_CAP_FRACTION`` of the interval (both times ``scale``), and the check's window ``check_latency_ms``
+        from the frame's arrival, ``waited_s`` before ``start`` (:attr:`Lateness.excess`)."""
         if self.budget_ms > 0:
             return Deadline.after(self.budget_ms * 1e-3, start)
         cpu = self.seconds(period_s, scale)
         wall = max(cpu, scale * WALL_CAP_FRACTION * self._period(period_s))
-        return Deadline.after(wall, start, cpu, cpu_start)
+        d = Deadline.after(wall, start, cpu, cpu_start)
+        if self.check_latency_ms > 0:
+            window = min(self.check_latency_ms * 1e-3, 2.0 * self._period(period_s))
+            d.check_at = max(d.at, d.start - max(0.0, waited_s) + window)
+        return d
 
 
 @dataclass
@@ -196,6 +219,7 @@ class Lateness:
     floor: float = 0.5
     window: int = 120
     scale: float = 1.0
+    excess: float = 0.0  # the last frame's lateness above the least of the recent frames' (s)
     recent: deque = field(default_factory=deque)
 
     def update(self, lateness_s: float, period_s: float | None) -> float:
@@ -204,6 +228,7 @@ class Lateness:
             while len(self.recent) > self.window:
                 self.recent.popleft()
             lateness_s -= min(self.recent)
+            self.excess = lateness_s
             if lateness_s > self.late * period_s:
                 self.scale = max(self.floor, self.scale * self.decrease)
             elif lateness_s < self.early * period_s:

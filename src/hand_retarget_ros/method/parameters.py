@@ -256,12 +256,7 @@ TABLE: tuple[Param, ...] = (
         choices=EMPTY_BEHAVIORS,
     ),
     Param("skeleton_timeout_s", 0.5, "stop publishing when no skeleton arrived for this long (s)", (0.01, 60.0)),
-    Param(
-        "state_timeout_s",
-        0.5,
-        "a /sim/state older than this is stale: warned once, diagnostics say so (s)",
-        (0.01, 60.0),
-    ),
+    Param("state_timeout_s", 0.5, "a /sim/state older than this is stale: warned, and so diagnosed (s)", (0.01, 60.0)),
     Param("diagnostics_rate_hz", 1.0, "/diagnostics rate (Hz)", RATE_RANGE_HZ),
     Param(
         "sync",
@@ -281,6 +276,13 @@ TABLE: tuple[Param, ...] = (
         "automatic budget: this share of the skeleton interval (the rest is left to the other callbacks and nodes); "
         "0 = by the CPUs the node may use: 0.6 on one, 0.85 on more",
         (0.0, 1.0),
+    ),
+    Param(
+        "check_latency_ms",
+        _B.check_latency_ms,
+        "the physics check may run until this long after the skeleton arrived, past the automatic budget (at most 2 "
+        "skeleton intervals; 0 = within the budget): a late full check grasps, a cut one does not",
+        (0.0, 1000.0),
     ),
     Param(
         "lookahead",
@@ -329,7 +331,8 @@ def retarget_config(p: dict[str, Any]) -> RetargetConfig:
 
 
 def budget_config(p: dict[str, Any]) -> BudgetConfig:
-    return BudgetConfig(budget_ms=p.get("budget_ms", _B.budget_ms), fraction=p.get("budget_fraction", _B.fraction))
+    fields = {"budget_ms": "budget_ms", "budget_fraction": "fraction", "check_latency_ms": "check_latency_ms"}
+    return BudgetConfig(**{f: p[name] for name, f in fields.items() if name in p})
 
 
 def _field_value(cfg: Any, path: str) -> Any:
@@ -420,17 +423,11 @@ def check_yaml(path: str | Path, node: str = "retarget_node") -> dict[str, Any]:
 
 
 def _flag_type(prm: Param) -> Callable[[str], Any]:
-    base = int if isinstance(prm.default, int) else float
-
     def parse(text: str) -> Any:
         try:
-            v = base(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"not a{'n integer' if base is int else ' number'}: {text!r}") from None
-        err = value_error(prm, v)
-        if err:
-            raise argparse.ArgumentTypeError(err.removeprefix(f"{prm.name} "))
-        return v
+            return parse_value(prm, text)
+        except ValueError as e:
+            raise argparse.ArgumentTypeError(str(e).removeprefix(f"{prm.name} ")) from None
 
     return parse
 

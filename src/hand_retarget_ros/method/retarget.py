@@ -275,9 +275,12 @@ class Retargeter:
         else a shorter horizon (down to ``MIN_HORIZON_FRACTION``); else, at that horizon, the candidates in the
         order optimum, arm-following grip, IK, previous; None when fewer than two fit (no check)."""
         k = self.verifier.nstep
-        units = min(
-            self.check_cost.affordable(deadline.wall_left()), self.check_cpu_cost.affordable(deadline.cpu_left())
-        )
+        if deadline.check_at is None:
+            units = min(
+                self.check_cost.affordable(deadline.wall_left()), self.check_cpu_cost.affordable(deadline.cpu_left())
+            )
+        else:  # the check's own window, on the wall clock (BudgetConfig.check_latency_ms)
+            units = self.check_cost.affordable(deadline.check_left())
         if units >= len(c) * k:
             return c, names, k
         deadline.note("horizon")

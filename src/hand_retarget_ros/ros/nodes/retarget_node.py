@@ -323,7 +323,7 @@ class RetargetNode(Node):
             period = self._period_s()
             self.stats["lateness_ms"] = waited * 1e3
             scale = self.lateness.update(waited, period)
-            deadline = budget_config(self.p).deadline(period, scale, t0, c0)
+            deadline = budget_config(self.p).deadline(period, scale, t0, c0, self.lateness.excess)
         state = self.state
         if state is not None:
             self.stats["state_age_ms"] = (time.monotonic() - self.state_t) * 1e3
