@@ -261,9 +261,9 @@ def test_retarget_optimiser_parameters(g) -> None:
 
 
 def test_retarget_schedule_parameters(g) -> None:
-    """budget_fraction, budget_ms, sync, method ik, diagnostics_rate_hz, empty_behavior, skeleton_timeout_s,
-    state_timeout_s. retarget_node answers every skeleton once, in its callback, whatever the method, the budget
-    or sync; the budget decides how much refinement fits, not how many actions come."""
+    """budget_fraction, check_latency_ms, budget_ms, sync, method ik, diagnostics_rate_hz, empty_behavior,
+    skeleton_timeout_s, state_timeout_s. retarget_node answers every skeleton once, in its callback, whatever the
+    method, the budget or sync; the budget decides how much refinement fits, not how many actions come."""
     w = g
     keep = w.pr.get_parameters("retarget_node", ["swarm", "iterations", "gating", "hold", "verify_horizon"])
     streams = Streams(w, skeleton_hz=5.0)
@@ -276,6 +276,11 @@ def test_retarget_schedule_parameters(g) -> None:
         since = set_ok(w.pr, "retarget_node", budget_fraction=0.3)
         half = float(diag(w.rt_diag, "retarget_node", since, lambda v: float(v["budget_ms"]) < 0.8 * auto)["budget_ms"])
         assert 1.5 <= auto / half <= 2.5, (auto, half)
+        # check_latency_ms: the check's own window past the budget (0 = none: the check fits the budget)
+        since = set_ok(w.pr, "retarget_node", check_latency_ms=0.0)
+        diag(w.rt_diag, "retarget_node", since, lambda v: float(v["check_window_ms"]) == 0.0)
+        since = set_ok(w.pr, "retarget_node", check_latency_ms=28.0)
+        diag(w.rt_diag, "retarget_node", since, lambda v: float(v["check_window_ms"]) >= 28.0)
         # budget_ms fixes it: a generous one cuts nothing, a tiny one cuts the refinement -- and every skeleton is
         # still answered; sync does the full work even under the tiny one. Evaluations = swarm x (iterations + 1) + 1
         set_ok(w.pr, "retarget_node", budget_fraction=0.6, swarm=5, iterations=3, gating=False, hold=False)

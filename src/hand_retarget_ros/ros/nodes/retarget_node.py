@@ -122,6 +122,7 @@ class RetargetNode(Node):
             "cut": "none",
             "checked": 0,
             "check_steps": 0,
+            "check_window_ms": float("nan"),
             "lookahead_ms": 0.0,
             "state_age_ms": float("nan"),
             "lateness_ms": float("nan"),
@@ -348,7 +349,9 @@ class RetargetNode(Node):
             )
         if deadline is not None:
             used = deadline.used()
+            window = 0.0 if deadline.check_at is None else (deadline.check_at - deadline.start) * 1e3
             self.stats.update(budget_ms=deadline.seconds() * 1e3, budget_used=used, cut=deadline.cuts())
+            self.stats["check_window_ms"] = window
             self.frame_log.append((time.monotonic(), used, deadline.cuts()))
         self._publish_actions(r.actions, stamp)
 
@@ -416,6 +419,7 @@ class RetargetNode(Node):
                 ("cut_frames", " ".join(f"{k}:{v}" for k, v in sorted(cuts.items())) + f" of {len(used)}"),
                 ("check_candidates", str(s["checked"])),
                 ("check_steps", str(s["check_steps"])),
+                ("check_window_ms", f"{s['check_window_ms']:.3f}"),  # the check's wall-clock window, 0 = none
                 ("skeleton_interval_ms", "nan" if period is None else f"{period * 1e3:.3f}"),
                 ("lookahead_ms", f"{s['lookahead_ms']:.3f}"),
                 ("lateness_ms", f"{s['lateness_ms']:.3f}"),  # the last skeleton's wait in this node before its callback
