@@ -10,10 +10,11 @@ import pytest
 mujoco = pytest.importorskip("mujoco")
 pytest.importorskip("gymnasium_robotics")
 
-from hand_retarget_ros.config import load_scene  # noqa: E402
+from hand_retarget_ros.config import ConfigError, load_scene  # noqa: E402
 from hand_retarget_ros.method.particles import KinematicEvaluator  # noqa: E402
 from hand_retarget_ros.method.retarget import RetargetConfig, Retargeter  # noqa: E402
-from hand_retarget_ros.model.hand_model import HandModel  # noqa: E402
+from hand_retarget_ros.model.hand_model import HandMapping, HandModel  # noqa: E402
+from hand_retarget_ros.model.reach import REACH_TOLERANCE, palm_reach  # noqa: E402
 from hand_retarget_ros.model.sim import Simulator  # noqa: E402
 
 SCENE = load_scene().scene
@@ -59,3 +60,21 @@ def test_a_previous_answer_keeps_to_the_box_around_this_frames_ik(hands) -> None
     assert previous[up] == pytest.approx(ik[up] - half[up])
     np.testing.assert_array_equal(previous[~hand.is_base], stuck[~hand.is_base])  # the fingers stay the grip's
     rt.close()
+
+
+def test_a_base_that_cannot_reach_the_object_is_refused_at_load(hands) -> None:
+    """Each shipped hand's base brings its palm point to the ball; a mapping whose base ranges keep the hand 25 cm
+    up is refused when it is loaded into the scene, with the reason, and loads without a scene (nothing to reach).
+    A joint range narrower than its actuator's ctrlrange (``joint_ranges``) bounds the actions too."""
+    for name, hand in hands.items():
+        dist, actions = palm_reach(hand)
+        assert dist <= REACH_TOLERANCE, (name, dist)
+        assert np.all((actions >= hand.lower) & (actions <= hand.upper)), name
+    mp = HandMapping.from_yaml("config/hands/mpl_right.yaml")
+    high = HandMapping(**{**mp.__dict__, "joint_ranges": {"base_z": [0.25, 0.3]}})
+    with pytest.raises(ConfigError, match="cannot bring the palm point within 4 cm of the object") as e:
+        HandModel(high, SCENE)
+    assert "base_z [0.25, 0.3]" in str(e.value) and e.value.key == "joint_ranges"
+    free = HandModel(high)
+    k = free.actuator_names.index("base_z")
+    assert (free.lower[k], free.upper[k]) == (0.25, 0.3)

@@ -16,6 +16,7 @@ from hand_retarget_ros.config import PACKAGE_DIR, ConfigError, build, read_yaml
 from hand_retarget_ros.model import skeleton as sk
 from hand_retarget_ros.model.energies import default_joint_weights
 from hand_retarget_ros.model.pads import pad_depths
+from hand_retarget_ros.model.reach import check_reach
 from hand_retarget_ros.model.scene import SceneConfig, add_scene
 
 POINT_SITE_RADIUS = 0.004  # m, the keypoint / palm / tip sites the loader adds
@@ -62,17 +63,15 @@ class HandMapping:
     # the file's own joints that move the whole hand (e.g. Adroit's ARTx..ARRz); add_base implies BASE_JOINTS
     base_joints: list[str] | None = None
     joint_ranges: dict[str, list[float]] = field(default_factory=dict)  # joint -> [lower, upper] replacing the file's
-    # {kp, kv[, base_kp: [slide, hinge], base_kv: [slide, hinge], base_hz]}: position actuators for unactuated
-    # joints. The base's gains default to critical damping at base_hz (default 2 Hz) for the mass each base
-    # joint moves, capped so that the timestep resolves it (see base_gains)
+    # {kp, kv[, base_kp: [slide, hinge], base_kv: [slide, hinge], base_hz]}: position actuators for unactuated joints;
+    # base gains default to critical damping at base_hz (2 Hz) for the mass each base joint moves (base_gains)
     add_actuators: dict | None = None
     replace_actuators: bool = False  # with add_actuators: delete the file's actuators, one per joint instead
     neutral: dict[str, float] = field(default_factory=dict)
     ik_regularize: dict[str, float] = field(default_factory=dict)  # joint -> pull towards neutral
     pso_box: dict[str, float] = field(default_factory=dict)  # actuator -> absolute PSO box half-width
     joint_weights: list[float] | None = None
-    # the synthetic operator's grasp pre-shape (actuator -> target), start and prior of its grasp search;
-    # default: derived from the kinematic tree (hand_pose_estimator.operator.grasp_plan.GraspPlanner)
+    # the synthetic operator's grasp pre-shape (actuator -> target: its grasp search's start, prior; def. GraspPlanner)
     grasp_preshape: dict[str, float] = field(default_factory=dict)
 
     @classmethod
@@ -192,6 +191,8 @@ class HandModel:
         self.set_actions_qpos(qpos, self.neutral_actions)
         tips = np.where(self.task_mask[1:] > 0, self.task_site_ids_filled[1:], -1)
         self.task_pad_depth = np.concatenate([[0.0], pad_depths(self.model, qpos, tips)])
+        if self.scene is not None and self.object_body >= 0:  # a base that cannot bring the palm there is refused
+            check_reach(self)
 
     # --- construction -------------------------------------------------------------------------
     def _build_spec(self) -> mujoco.MjSpec:
@@ -349,8 +350,8 @@ class HandModel:
         lim = m.actuator_ctrllimited[self.act_ids].astype(bool)
         jlo, jhi = m.jnt_range[jnt, 0], m.jnt_range[jnt, 1]
         jl = m.jnt_limited[jnt].astype(bool)
-        lo = np.where(lim, lo, np.where(jl, jlo, -np.pi))
-        hi = np.where(lim, hi, np.where(jl, jhi, np.pi))
+        lo = np.where(jl, np.maximum(np.where(lim, lo, jlo), jlo), np.where(lim, lo, -np.pi))  # ctrlrange within the
+        hi = np.where(jl, np.minimum(np.where(lim, hi, jhi), jhi), np.where(lim, hi, np.pi))  # joint's (joint_ranges)
         self.lower, self.upper = lo, hi
         base = set(BASE_JOINTS) | set(self.base_joint_names)
         for n in self.base_joint_names:
