@@ -350,8 +350,8 @@ class HandModel:
         lim = m.actuator_ctrllimited[self.act_ids].astype(bool)
         jlo, jhi = m.jnt_range[jnt, 0], m.jnt_range[jnt, 1]
         jl = m.jnt_limited[jnt].astype(bool)
-        lo = np.where(jl, np.maximum(np.where(lim, lo, jlo), jlo), np.where(lim, lo, -np.pi))  # ctrlrange within the
-        hi = np.where(jl, np.minimum(np.where(lim, hi, jhi), jhi), np.where(lim, hi, np.pi))  # joint's (joint_ranges)
+        lo = np.where(lim, np.where(jl, np.maximum(lo, jlo), lo), np.where(jl, jlo, -np.pi))  # a ctrlrange, within
+        hi = np.where(lim, np.where(jl, np.minimum(hi, jhi), hi), np.where(jl, jhi, np.pi))  # the joint's range
         self.lower, self.upper = lo, hi
         base = set(BASE_JOINTS) | set(self.base_joint_names)
         for n in self.base_joint_names:

@@ -28,9 +28,9 @@ def palm_reach(hand: Any) -> tuple[float, np.ndarray]:  # a HandModel (which imp
     d = mujoco.MjData(m)
     a0 = hand.neutral_actions.copy()
     b = np.flatnonzero(hand.is_base)
-    adr = hand.object_qposadr
-    pos, rot = m.qpos0[adr : adr + 3].copy(), np.empty(9)
-    mujoco.mju_quat2Mat(rot, m.qpos0[adr + 3 : adr + 7])
+    pos, quat = hand.object_pose(d)  # a fresh MjData holds qpos0: the object where the scene puts it
+    rot = np.empty(9)
+    mujoco.mju_quat2Mat(rot, quat)
     rot = rot.reshape(3, 3)
     palm = hand.task_site_ids_filled[0]
 

@@ -350,8 +350,9 @@ class RetargetNode(Node):
         if deadline is not None:
             used = deadline.used()
             window = 0.0 if deadline.check_at is None else (deadline.check_at - deadline.start) * 1e3
-            self.stats.update(budget_ms=deadline.seconds() * 1e3, budget_used=used, cut=deadline.cuts())
-            self.stats["check_window_ms"] = window
+            self.stats.update(
+                budget_ms=deadline.seconds() * 1e3, budget_used=used, cut=deadline.cuts(), check_window_ms=window
+            )
             self.frame_log.append((time.monotonic(), used, deadline.cuts()))
         self._publish_actions(r.actions, stamp)
 
