@@ -675,7 +675,9 @@ def test_sim_node_reset_storm_holds_a_safe_state_and_resumes(tmp_path: Path) -> 
         hand = HandModel(HAND, SceneConfig())
         qa = 1 + hand.object_qposadr
         c.states.wait_for(1, timeout=60)
-        ep0 = c.episode.wait_for(1, timeout=10).data
+        c.episode.wait_for(1, timeout=10)
+        before = values(diag_of(c.diag, "sim_node", time.monotonic()))  # the episode and resets the fault starts at
+        ep0, resets0 = int(before["episode"]), int(before["resets"])
         mark, t0 = len(sim.output()), time.monotonic()
         fault.touch()
         held = diag_of(c.diag, "sim_node", t0, lambda s: s.level == DiagnosticStatus.ERROR, timeout=30)
@@ -684,8 +686,17 @@ def test_sim_node_reset_storm_holds_a_safe_state_and_resumes(tmp_path: Path) -> 
         t_held = time.monotonic()
         time.sleep(max(1.0, t0 + 10.0 - time.monotonic()))
         out = sim.output()[mark:]
-        ep_held = c.episode.last().data
-        assert 1 <= ep_held - ep0 <= 6, (ep0, ep_held)
+        ep_held, at_hold = c.episode.last().data, values(held)
+        # one episode per unstable reset, the storm's own reset included; none while held. How many resets come
+        # before the trip depends on the tick rate the machine gives the node (5 within 2 s trips it): only bounded
+        assert ep_held == int(at_hold["episode"]) == ep0 + int(at_hold["resets"]) - resets0, (
+            ep0,
+            resets0,
+            ep_held,
+            at_hold,
+        )
+        assert 5 <= ep_held - ep0 <= 30, (ep0, ep_held)
+        assert all(m.data == ep_held for m in c.episode.since(t_held)), "held: no resets"
         assert out.count("reset storm:") == 1 and len(out.splitlines()) <= 12, out
         still = [np.asarray(m.data) for m in c.states.since(t_held + 0.5)]
         assert len(still) >= 5 and all(np.isfinite(s).all() for s in still)
