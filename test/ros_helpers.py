@@ -43,9 +43,20 @@ CONFIG = REPO / "config"
 FASTDDS_PROFILE = CONFIG / "fastdds_profile.xml"
 
 
+_DRAWN_DOMAINS: set[int] = set()
+
+
 def random_domain_id() -> int:
-    """A ROS_DOMAIN_ID in 1..100 (ports stay valid on Linux), drawn so that concurrent test runs rarely meet."""
-    return random.Random(os.getpid() ^ time.time_ns()).randint(1, 100)
+    """A ROS_DOMAIN_ID in 1..100 (ports stay valid on Linux), drawn so that concurrent test runs rarely meet, and
+    without replacement within this process: a module's shared graph and a test's own graph beside it never share a
+    domain (two sim_nodes on one domain mix their /sim/episode and /diagnostics)."""
+    free = [d for d in range(1, 101) if d not in _DRAWN_DOMAINS]
+    if not free:
+        _DRAWN_DOMAINS.clear()
+        free = list(range(1, 101))
+    d = random.Random(os.getpid() ^ time.time_ns()).choice(free)
+    _DRAWN_DOMAINS.add(d)
+    return d
 
 
 def ros_env(domain_id: int | None = None, **extra: str) -> dict[str, str]:
@@ -55,10 +66,13 @@ def ros_env(domain_id: int | None = None, **extra: str) -> dict[str, str]:
     ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, ``FASTRTPS_DEFAULT_PROFILES_FILE`` = config/fastdds_profile.xml,
     ``MUJOCO_GL=egl``, unbuffered Python, uncoloured and unbuffered ROS logging, ``PYTHONPATH`` with src/.
     """
+    if domain_id is None:
+        domain_id = random_domain_id()
+    _DRAWN_DOMAINS.add(domain_id)  # a later draw avoids it too
     env = dict(os.environ)
     env.update(
         AMENT_PREFIX_PATH=sys.prefix,
-        ROS_DOMAIN_ID=str(random_domain_id() if domain_id is None else domain_id),
+        ROS_DOMAIN_ID=str(domain_id),
         ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
         FASTRTPS_DEFAULT_PROFILES_FILE=str(FASTDDS_PROFILE),
         MUJOCO_GL="egl",

@@ -108,10 +108,7 @@ def _camera_info(intr, stamp: int, **change) -> CameraInfo:
 @pytest.fixture(scope="module")
 def world(tmp_path_factory, hand_frame):
     tmp: Path = tmp_path_factory.mktemp("bad_input")
-    env_h, env_r, env_s = ros_env(), ros_env(), ros_env()
-    for a, b in ((env_r, env_h), (env_s, env_h), (env_s, env_r)):
-        if a["ROS_DOMAIN_ID"] == b["ROS_DOMAIN_ID"]:
-            a["ROS_DOMAIN_ID"] = str(int(b["ROS_DOMAIN_ID"]) % 100 + 1 + (a is env_s))
+    env_h, env_r, env_s = ros_env(), ros_env(), ros_env()  # three domains (drawn without replacement)
     hpe = NodeProcess(HPE, env_h, tmp / "hpe.log", write_params(tmp / "hpe.yaml", "hpe_node")).start()
     rt = NodeProcess(RETARGET, env_r, tmp / "rt.log", write_params(tmp / "rt.yaml", "retarget_node")).start()
     sim = NodeProcess(SIM, env_s, tmp / "sim.log", write_params(tmp / "sim.yaml", "sim_node")).start()
