@@ -20,13 +20,15 @@ from hand_retarget_ros.config import DEFAULT_HAND, load_scene
 HAND = DEFAULT_HAND
 
 
-def synth_operator(seed: int, rate_hz: float = 60.0, *, depth_hpe: bool = False, noise: str = "hpe") -> SynthResult:
+def synth_operator(
+    seed: int, rate_hz: float = 60.0, *, depth_hpe: bool = False, noise: str = "hpe", plan_on: str = "robot"
+) -> SynthResult:
     """A seeded synthetic operator in the default scene: the ground truth with the ``noise`` model (a
     ``--noise`` spec, docs/noise_models.md; default ``hpe``), or with ``depth_hpe`` every frame rendered by the
-    synthetic depth camera and estimated by the shipped network."""
+    synthetic depth camera and estimated by the shipped network. ``plan_on``: ``OperatorConfig.plan_on``."""
     setup = load_scene()
     scene, camera = setup.scene, setup.camera
-    op = OperatorConfig(seed=seed, rate_hz=rate_hz)
+    op = OperatorConfig(seed=seed, rate_hz=rate_hz, plan_on=plan_on)
     if depth_hpe:
         return synthesize_depth_hpe(HAND, scene, op, camera)
     return synthesize(HAND, scene, op, make_noise(noise), camera)
@@ -39,6 +41,7 @@ def make_bag(
     *,
     depth_hpe: bool = False,
     noise: str = "hpe",
+    plan_on: str = "robot",
     overwrite: bool = False,
     on_write: Callable[[SynthResult], None] | None = None,
 ) -> Path:
@@ -48,7 +51,7 @@ def make_bag(
         return path
     path.parent.mkdir(parents=True, exist_ok=True)
     setup = load_scene()
-    res = synth_operator(seed, rate_hz, depth_hpe=depth_hpe, noise=noise)
+    res = synth_operator(seed, rate_hz, depth_hpe=depth_hpe, noise=noise, plan_on=plan_on)
     write_synth_bag(path, res, setup.camera, setup.camera_frame_id, overwrite=overwrite)
     if on_write is not None:
         on_write(res)

@@ -41,6 +41,7 @@ from tqdm import tqdm  # noqa: E402
 import bench_common  # noqa: E402
 from bench_common import HAND, mean_sem, table_header  # noqa: E402
 from hand_pose_estimator.noise_registry import NOISE_NAMES, noise_arg  # noqa: E402
+from hand_pose_estimator.operator.synthetic_operator import PLAN_ON  # noqa: E402
 from hand_retarget_ros.batch.runner import RunConfig, failed_result, map_tasks  # noqa: E402
 from hand_retarget_ros.batch.tasks import ReplayTask, run_replay_task  # noqa: E402
 from hand_retarget_ros.config import find_config, load_scene  # noqa: E402
@@ -64,16 +65,17 @@ def configs() -> dict[str, RetargetConfig]:
     }
 
 
-def bag_path(out: Path, kind: str, seed: int) -> Path:
-    return out / "bags" / f"{re.sub(r'[^A-Za-z0-9.-]+', '_', kind)}_seed{seed}.mcap"
+def bag_path(out: Path, kind: str, seed: int, plan_on: str = "robot") -> Path:
+    prefix = "" if plan_on == "robot" else f"{plan_on}_"  # the robot-planned bags keep their cached names
+    return out / "bags" / f"{prefix}{re.sub(r'[^A-Za-z0-9.-]+', '_', kind)}_seed{seed}.mcap"
 
 
 def make_bag(job: tuple) -> Path:
-    out, kind, seed, rate = job
-    path = bag_path(out, kind, seed)
+    out, kind, seed, rate, plan_on = job
+    path = bag_path(out, kind, seed, plan_on)
     if kind == DEPTH:
-        return bench_common.make_bag(path, seed, rate, depth_hpe=True)
-    return bench_common.make_bag(path, seed, rate, noise=kind)
+        return bench_common.make_bag(path, seed, rate, depth_hpe=True, plan_on=plan_on)
+    return bench_common.make_bag(path, seed, rate, noise=kind, plan_on=plan_on)
 
 
 def hand_name(hand: str) -> str:
@@ -113,6 +115,14 @@ def main() -> None:
         "of rows labelled by the file's stem; the operator's bags are the same for every hand "
         f"(default: {HAND}, the default hand)",
     )
+    ap.add_argument(
+        "--operator",
+        choices=PLAN_ON,
+        default="robot",
+        help="where the synthetic operator plans its grasp (hand-retarget synth --operator): robot = on the "
+        "default hand, played on human bone lengths (its fingertips reach 9-18 mm into the object) | human = on "
+        "its own hand, fingertips on the surface (default robot)",
+    )
     ap.add_argument("--rate", type=float, default=60.0, help="skeleton rate in Hz (default 60, the live skeleton's)")
     ap.add_argument(
         "--jobs",
@@ -142,10 +152,10 @@ def main() -> None:
         cfgs = {n: c for n, c in cfgs.items() if n in a.methods or n == "IK"}  # IK: the ratios' reference
     t0 = time.perf_counter()
     with ProcessPoolExecutor(a.jobs) as pool:
-        bag_jobs = [(a.out, k, s, a.rate) for k in kinds for s in seeds]
+        bag_jobs = [(a.out, k, s, a.rate, a.operator) for k in kinds for s in seeds]
         bags = dict(
             zip(
-                [(k, s) for _, k, s, _ in bag_jobs],
+                [(k, s) for _, k, s, _, _ in bag_jobs],
                 tqdm(pool.map(make_bag, bag_jobs), total=len(bag_jobs), desc="bags"),
             )
         )
@@ -173,7 +183,7 @@ def main() -> None:
     names = list(cfgs)
     print(
         f"\n## Grasps under skeleton noise: seeds 0..{a.seeds - 1}, {a.pso_seeds} PSO seeds, {a.rate:g} Hz, "
-        f"offline, hands {', '.join(hands)} ({wall:.0f} s)\n"
+        f"offline, hands {', '.join(hands)}, operator planned on the {a.operator} ({wall:.0f} s)\n"
     )
     print(table_header(["hand", "input"] + [f"{n}: lifting ratio" for n in names] + [f"{n}: success" for n in names]))
     summary: dict = {}
@@ -231,6 +241,7 @@ def main() -> None:
         "seeds": a.seeds,
         "pso_seeds": a.pso_seeds,
         "rate_hz": a.rate,
+        "operator": a.operator,
     }
     (a.out / "results.json").write_text(json.dumps(out, indent=1, default=lambda x: np.asarray(x).tolist()))
     print(f"\nresults: {a.out / 'results.json'}")

@@ -1,8 +1,10 @@
-"""What lets a hand other than the default grasp from the same demonstrations, each derived from the hand's model:
-contact measured from the fingertip pads' surface, and a physics check whose previous answer cannot hold the hand
-away from the operator's arm."""
+"""What lets a hand other than the default grasp from the same demonstrations, each derived from the hand's model
+or the scene: contact measured from the fingertip pads' surface, a physics check whose previous answer cannot hold
+the hand away from the operator's arm, a base that can reach the object, and the scene's contact model."""
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -10,7 +12,13 @@ import pytest
 mujoco = pytest.importorskip("mujoco")
 pytest.importorskip("gymnasium_robotics")
 
+from hand_pose_estimator.operator.synth_bag import synthesize, write_synth_bag  # noqa: E402
+from hand_pose_estimator.operator.synthetic_operator import OperatorConfig, SyntheticOperator  # noqa: E402
+from hand_retarget_ros import topics  # noqa: E402
+from hand_retarget_ros.bags.read import read_skeleton_bag  # noqa: E402
+from hand_retarget_ros.cli import build_parser  # noqa: E402
 from hand_retarget_ros.config import ConfigError, load_scene  # noqa: E402
+from hand_retarget_ros.episodes.replay import ReplayOptions, replay_frames  # noqa: E402
 from hand_retarget_ros.method.particles import KinematicEvaluator  # noqa: E402
 from hand_retarget_ros.method.retarget import RetargetConfig, Retargeter  # noqa: E402
 from hand_retarget_ros.model.hand_model import HandMapping, HandModel  # noqa: E402
@@ -78,3 +86,70 @@ def test_a_base_that_cannot_reach_the_object_is_refused_at_load(hands) -> None:
     free = HandModel(high)
     k = free.actuator_names.index("base_z")
     assert (free.lower[k], free.upper[k]) == (0.25, 0.3)
+
+
+def test_the_scene_sets_the_contact_model_of_every_hand(hands) -> None:
+    """The scene's elliptic friction cones, impratio and integrator apply to every hand, whatever its file asks
+    (the Shadow's and Adroit's files ask for pyramidal cones, impratio 1, Euler); a hand YAML's ``option`` wins."""
+    for name, hand in hands.items():
+        o = hand.model.opt
+        assert o.cone == mujoco.mjtCone.mjCONE_ELLIPTIC and o.impratio == SCENE.impratio == 5.0, name
+        assert o.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST, name
+    mp = HandMapping.from_yaml("config/hands/shadow_right.yaml")
+    assert HandModel(mp).model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL  # no scene: the file's own
+    own = HandModel(HandMapping(**{**mp.__dict__, "option": {"cone": "pyramidal", "impratio": 2.0}}), SCENE)
+    assert own.model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL and own.model.opt.impratio == 2.0
+    with pytest.raises(ValueError, match="cone must be one of pyramidal, elliptic"):
+        type(SCENE)(cone="conical")
+    with pytest.raises(ValueError, match="impratio must be >= 1"):
+        type(SCENE)(impratio=0.5)
+
+
+def test_a_shadow_hand_holds_the_human_operators_ball_with_the_scenes_contact_model(tmp_path) -> None:
+    """The clean grasp of the operator that plans on its own hand (fingertips on the ball, not in it), replayed onto
+    the Shadow hand with the shipped defaults: lifted with the scene's contact model; with the pyramidal cones and
+    impratio 1 of the hand's file the same replay lets the ball slip (before issue 25's fix: 0 of 8 such grasps)."""
+    setup = load_scene()
+    op = OperatorConfig(seed=0, plan_on="human")
+    bag = tmp_path / "human_seed0.mcap"
+    write_synth_bag(
+        bag, synthesize("hands/shadow_right.yaml", SCENE, op, None, setup.camera), setup.camera, setup.camera_frame_id
+    )
+    frames = read_skeleton_bag(bag, topics.bag(topics.SKELETON), topics.bag(topics.OBJECT_POSE))
+    lifted = {}
+    for label, scene in (
+        ("scene", SCENE),
+        ("file", replace(SCENE, cone="pyramidal", impratio=1.0, integrator="euler")),
+    ):
+        opts = ReplayOptions(hand="hands/shadow_right.yaml", scene=scene, camera=setup.camera, progress=False)
+        lifted[label] = replay_frames(frames, opts).metrics
+    assert lifted["scene"]["success"] and lifted["scene"]["lifting_ratio"] > 0.5, lifted
+    assert not lifted["file"]["success"] and lifted["file"]["lifting_ratio"] < lifted["scene"]["lifting_ratio"], lifted
+
+
+def test_the_operator_that_plans_on_its_own_hand_is_the_same_for_every_hand(hands) -> None:
+    """``plan_on="human"``: the same skeleton whatever robot hand the operator is built with, fingertips resting on
+    the ball (within 3 mm of its surface while it is held), where the robot-planned operator's reach into it and
+    change with the hand; both draw the same object placement from the seed."""
+    tip = [4, 8, 12, 16, 20]
+    demos = {}
+    for name, hand in hands.items():
+        op = SyntheticOperator(hand)
+        demos[name] = (op.generate(OperatorConfig(seed=2, plan_on="human")), op.generate(OperatorConfig(seed=2)))
+    human, robot = demos["mpl"]
+    np.testing.assert_array_equal(human.object_pos, robot.object_pos)
+    for name, (h, r) in demos.items():
+        np.testing.assert_array_equal(h.skeleton_world, human.skeleton_world, err_msg=name)
+        assert h.actuator_names == hands["mpl"].actuator_names and r.actuator_names == hands[name].actuator_names
+    assert not np.allclose(demos["shadow"][1].skeleton_world, robot.skeleton_world)
+    held = human.object_pos + [0.0, 0.0, OperatorConfig().lift_height]  # the hold phase: the last frame
+    r_ball = SCENE.object.size[0]
+    gap = np.linalg.norm(human.skeleton_world[-1, tip] - held, axis=1) - r_ball
+    assert np.all(np.abs(gap) < 0.003), gap
+    assert np.all(np.linalg.norm(human.skeleton_world[-1] - held, axis=1) - r_ball > -0.003)  # no keypoint inside
+    robot_gap = np.linalg.norm(robot.skeleton_world[-1, tip] - held, axis=1) - r_ball
+    assert robot_gap.min() < -0.005, robot_gap
+    with pytest.raises(ValueError, match="plan_on must be one of"):
+        SyntheticOperator(hands["mpl"]).generate(OperatorConfig(plan_on="robots"))
+    assert build_parser().parse_args(["synth", "x.mcap", "--operator", "human"]).operator == "human"
+    assert build_parser().parse_args(["synth", "x.mcap"]).operator == "robot"

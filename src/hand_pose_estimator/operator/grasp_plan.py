@@ -118,10 +118,18 @@ class GraspPlanner:
                 out[k] += amount * np.sign(c)
         return h.clip(out)
 
-    def plan(self, obj_pos: np.ndarray, obj_quat: np.ndarray, yaw: float, press: float | None = None) -> np.ndarray:
-        """The grasp for the object at ``obj_pos``: each tip ``press`` m inside the object, measured from the
-        finger pad's surface (``HandModel.task_pad_depth``) for hands without a hand-tuned pre-shape (default 0:
-        the pad touches, the squeeze grips), from the tip site itself for the MPL hand (default 4 mm)."""
+    def touching_plan(self, obj_pos: np.ndarray, obj_quat: np.ndarray, yaw: float, clearance: float = 0.002):
+        """The grasp as a person's hand holds the object: :meth:`plan` with each fingertip keypoint ``clearance`` m
+        outside the surface (the pad touches, the tip's end stays out: a real hand cannot reach into the object)."""
+        return self.plan(obj_pos, obj_quat, yaw, press=(self.pad_depth if self.generic else 0.0) - clearance)
+
+    def plan(
+        self, obj_pos: np.ndarray, obj_quat: np.ndarray, yaw: float, press: float | np.ndarray | None = None
+    ) -> np.ndarray:
+        """The grasp for the object at ``obj_pos``: each tip ``press`` m (one value, or one per finger) inside the
+        object, measured from the finger pad's surface (``HandModel.task_pad_depth``) for hands without a
+        hand-tuned pre-shape (default 0: the pad touches, the squeeze grips), from the tip site itself for the MPL
+        hand (default 4 mm)."""
         h, d, r = self.hand, self.data, self.roles
         if press is None:
             press = 0.0 if self.generic else 0.004
@@ -158,8 +166,6 @@ class GraspPlanner:
             if self.generic and h.task_mask[[1, 2, 3]].all():
                 fm = normals[2] + normals[3]
                 opposition = (normals[1] + fm / (np.linalg.norm(fm) + 1e-12)) * 0.3
-            # fingertips at or below the object's equator: they lift it, not push it down and out
-            below = np.maximum(normals[1:, 2] + 0.2, 0.0) * tmask * 1.0
             # fingertips at or below the object's equator: they lift it, not push it down and out
             below = np.maximum(normals[1:, 2] + 0.2, 0.0) * tmask * self.generic
             synergy = [(c - c.mean()) * 0.3 for c in (self.curl(a, g) for g in self.synergy) if self.generic]

@@ -41,7 +41,7 @@ class OperatorCamera:
     by the operator seed, and the object carried by the hand (:func:`carried_object_poses`). Shared by
     camera_node's synthetic source and ``hand-retarget synth --noise depth-hpe``, so both see the same frames.
 
-    ``load(seed)`` generates and shows the demonstration of ``OperatorConfig(seed, rate_hz)``; ``frame(k)``
+    ``load(seed)`` generates and shows the demonstration of ``OperatorConfig(seed, rate_hz, plan_on)``; ``frame(k)``
     renders its frame ``k``: (depth uint16 mm, ground-truth joints (21, 3) in the optical frame).
     """
 
@@ -56,16 +56,20 @@ class OperatorCamera:
         *,
         hand_yaml: str = DEFAULT_HAND,
         max_range_m: float = 1.5,
+        plan_on: str = "robot",
     ):
         self.hand, self.intrinsics, self.camera, self.scene = hand, intrinsics, camera, scene
         self.operator = SyntheticOperator(hand)
-        self.noise, self.rate_hz, self.hand_yaml, self.max_range_m = noise, float(rate_hz), hand_yaml, max_range_m
+        self.noise, self.rate_hz, self.max_range_m = noise, float(rate_hz), max_range_m
+        self.plan_on = plan_on
+        # the operator's own hand (plan_on="human") is drawn on the default hand's topology, whatever robot
+        self.hand_yaml = DEFAULT_HAND if plan_on == "human" else hand_yaml
         self.renderer: DepthRenderer | None = None
         self.seed: int | None = None
 
     def load(self, seed: int) -> Demonstration:
-        self.demo = self.operator.generate(OperatorConfig(seed=int(seed), rate_hz=self.rate_hz))
-        self.poses = carried_object_poses(self.demo, self.hand.actuator_names)
+        self.demo = self.operator.generate(OperatorConfig(seed=int(seed), rate_hz=self.rate_hz, plan_on=self.plan_on))
+        self.poses = carried_object_poses(self.demo, self.demo.actuator_names or self.hand.actuator_names)
         self.thickness = random_thickness(np.random.default_rng([int(seed), 1]))
         if self.renderer is None:
             self.renderer = DepthRenderer(

@@ -86,6 +86,7 @@ def synthesize_depth_hpe(
         DepthNoise() if depth_noise == "default" else depth_noise,
         op.rate_hz,
         hand_yaml=hand_yaml,
+        plan_on=op.plan_on,
     )
     try:
         demo = cam.load(op.seed)

@@ -13,7 +13,7 @@ from hand_pose_estimator.operator.free_motion import (
     write_motion_bag,
 )
 from hand_pose_estimator.operator.synth_bag import scene_for_object, synthesize, synthesize_depth_hpe, write_synth_bag
-from hand_pose_estimator.operator.synthetic_operator import OperatorConfig
+from hand_pose_estimator.operator.synthetic_operator import PLAN_ON, OperatorConfig
 from hand_retarget_ros.cli.arguments import OBJECT_SHAPES, add_hand_scene_arguments
 from hand_retarget_ros.config import load_scene
 
@@ -45,6 +45,15 @@ def add_synth_arguments(sub: argparse._SubParsersAction) -> None:
         "--sequences",
         default="",
         help=f"--motion free: comma-separated subset of {','.join(SEQUENCE_NAMES)} (default: all, in that order)",
+    )
+    s.add_argument(
+        "--operator",
+        choices=PLAN_ON,
+        default="robot",
+        help="where the grasp is planned: robot (default) = on the --hand model, played on human bone lengths "
+        "(eq. 7's rescale gives that hand its planned grasp back; the human's longer fingers reach 9-18 mm into the "
+        "object) | human = on the operator's own hand, fingertips on the object's surface as a person's rest, the "
+        "same demonstration whatever --hand (docs/hands.md)",
     )
     s.add_argument("--overwrite", action="store_true", help="replace OUT_BAG if it exists")
     add_hand_scene_arguments(s)
@@ -89,7 +98,7 @@ def cmd_synth(a: argparse.Namespace) -> int:
         return synth_free_motion(a)
     setup = load_scene(a.scene)
     scene, camera, frame_id = scene_for_object(setup.scene, a.object), setup.camera, setup.camera_frame_id
-    op = OperatorConfig(seed=a.seed, rate_hz=a.rate)
+    op = OperatorConfig(seed=a.seed, rate_hz=a.rate, plan_on=a.operator)
     if a.noise == "depth-hpe":
         res = synthesize_depth_hpe(a.hand, scene, op, camera, progress=True)
         err = joint_errors(res.noisy_cam[~res.dropped], camera.to_camera(res.demo.skeleton_world)[~res.dropped])

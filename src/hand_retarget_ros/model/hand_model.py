@@ -200,9 +200,6 @@ class HandModel:
         if not Path(mp.mjcf).is_file():
             raise FileNotFoundError(f"hand mapping {mp.name}: model file {mp.mjcf} not found")
         spec = mujoco.MjSpec.from_file(str(mp.mjcf))  # .xml (MJCF) or .urdf
-        for group in ("compiler", "option"):
-            for k, v in (getattr(mp, group) or {}).items():
-                spec_setting(getattr(spec, group), group, k, v, f"hand mapping {mp.name}")
         root_name = mp.root_body or spec.worldbody.first_body().name
         self.base_joint_names = (list(BASE_JOINTS) if mp.add_base else []) + list(mp.base_joints or [])
         self.auto_gain_actuators: list[str] = []
@@ -257,6 +254,9 @@ class HandModel:
                 b.gravcomp = 1.0
         if self.scene is not None:
             add_scene(spec, self.scene)
+        for group in ("compiler", "option"):  # after the scene: the hand's own options win over its physics
+            for k, v in (getattr(mp, group) or {}).items():
+                spec_setting(getattr(spec, group), group, k, v, f"hand mapping {mp.name}")
         return spec
 
     @staticmethod

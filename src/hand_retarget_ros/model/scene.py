@@ -49,6 +49,11 @@ class SceneConfig:
     table_half_size: list[float] = field(default_factory=lambda: [0.45, 0.45, 0.02])
     table_friction: list[float] = field(default_factory=lambda: [0.8, 0.02, 0.001])
     timestep: float = 0.002
+    # the contact model of grasping, for every hand whatever its own file sets (a hand YAML's ``option`` still
+    # wins): pyramidal cones with impratio 1 let a held object slip (docs/hands.md, "Contact physics")
+    cone: str = "elliptic"  # pyramidal | elliptic
+    impratio: float = 5.0  # friction-to-normal impedance ratio (elliptic cones)
+    integrator: str = "implicitfast"  # euler | rk4 | implicit | implicitfast
 
     def __post_init__(self):
         if not np.isfinite(self.table_height):
@@ -60,6 +65,12 @@ class SceneConfig:
         err = timestep_error(self.timestep)
         if err is not None:
             raise ValueError(err)
+        for key, enum, prefix in (("cone", mujoco.mjtCone, "mjCONE_"), ("integrator", mujoco.mjtIntegrator, "mjINT_")):
+            names = [n[len(prefix) :].lower() for n in enum.__members__]
+            if str(getattr(self, key)).lower() not in names:
+                raise ValueError(f"{key} must be one of {', '.join(names)}, got {getattr(self, key)!r}")
+        if not (np.isfinite(self.impratio) and self.impratio >= 1.0):
+            raise ValueError(f"impratio must be >= 1, got {self.impratio}")
         if self.object.pos is not None:  # where the sim would place it: not 1 km away, not inside the table
             err = object_pose_error(self.object.pos, self.object.quat, self.table_height, self.object.rest_height)
             if err is not None:
@@ -77,6 +88,9 @@ class SceneConfig:
 def add_scene(spec: mujoco.MjSpec, cfg: SceneConfig) -> None:
     """Add the table (static) and the free object to ``spec``."""
     spec.option.timestep = cfg.timestep
+    spec.option.cone = int(getattr(mujoco.mjtCone, "mjCONE_" + cfg.cone.upper()))
+    spec.option.impratio = float(cfg.impratio)
+    spec.option.integrator = int(getattr(mujoco.mjtIntegrator, "mjINT_" + cfg.integrator.upper()))
     wb = spec.worldbody
     hs = cfg.table_half_size
     wb.add_geom(
