@@ -29,7 +29,8 @@ from tqdm import tqdm  # noqa: E402
 import bench_common  # noqa: E402
 from bench_common import mean_sem, table_header  # noqa: E402
 from hand_pose_estimator.noise_registry import noise_arg  # noqa: E402
-from hand_retarget_ros.config import load_scene  # noqa: E402
+from hand_pose_estimator.operator.synthetic_operator import PLAN_ON  # noqa: E402
+from hand_retarget_ros.config import DEFAULT_HAND, find_config, load_scene  # noqa: E402
 from hand_retarget_ros.launcher import TeleopOptions, run_live  # noqa: E402
 
 RATE_HZ = 60.0  # the skeleton source's rate
@@ -39,13 +40,13 @@ from hand_retarget_ros.episodes.replay import ReplayOptions  # noqa: E402
 from hand_retarget_ros.method.retarget import RetargetConfig  # noqa: E402
 
 
-def offline_task(i: int, bag: Path, method: str, pso_seed: int) -> ReplayTask:
-    """``hand-retarget replay BAG --method METHOD --seed K`` with every other setting at its default, as a task of
-    the batch runner (hand_retarget_ros.batch)."""
+def offline_task(i: int, bag: Path, method: str, pso_seed: int, hand: str = DEFAULT_HAND) -> ReplayTask:
+    """``hand-retarget replay BAG --method METHOD --seed K --hand HAND`` with every other setting at its default, as
+    a task of the batch runner (hand_retarget_ros.batch)."""
     setup = load_scene()
     cfg = RetargetConfig(method=method)
     cfg = replace(cfg, pso=replace(cfg.pso, seed=pso_seed))
-    opts = ReplayOptions(scene=setup.scene, camera=setup.camera, retarget=cfg, progress=False)
+    opts = ReplayOptions(hand=hand, scene=setup.scene, camera=setup.camera, retarget=cfg, progress=False)
     return ReplayTask(i, str(bag.absolute()), bag.stem, f"{method} seed {pso_seed}", opts)
 
 
@@ -72,6 +73,20 @@ def main() -> int:
         default=[0, 1],
         help="live settings: 0 = the whole machine, N = the graph pinned to the first N CPUs (default: 0 1)",
     )
+    ap.add_argument(
+        "--hand",
+        default=DEFAULT_HAND,
+        metavar="YAML",
+        help="robot hand, offline and live (teleop --hand): a hand-mapping YAML, relative to config/ or a path "
+        f"(default {DEFAULT_HAND})",
+    )
+    ap.add_argument(
+        "--operator",
+        choices=PLAN_ON,
+        default="robot",
+        help="where the synthetic operator plans its grasp (hand-retarget synth --operator): robot = on the default "
+        "hand | human = on its own hand, fingertips on the surface (default robot)",
+    )
     ap.add_argument("--out", type=Path, default=Path("bench/out/live_grasp"), help="bags and results.json")
     ap.add_argument(
         "--jobs",
@@ -90,6 +105,10 @@ def main() -> int:
         "e.g. sync=true); the offline column keeps replay's defaults",
     )
     a = ap.parse_args()
+    try:
+        find_config(a.hand)
+    except FileNotFoundError as e:
+        ap.error(f"--hand: {e}")
     extra = {}
     for item in a.retarget_param:
         name, sep, value = item.partition("=")
@@ -104,24 +123,30 @@ def main() -> int:
         for s in range(a.seeds)
         for r in range(1 if m == "ik" else a.runs)
     ]
-    bags = [a.out / "bags" / f"{re.sub(r'[^A-Za-z0-9.-]+', '_', noise)}_seed{seed}.mcap" for noise, _, seed, _ in jobs]
+    prefix = "" if a.operator == "robot" else f"{a.operator}_"
+    bags = [
+        a.out / "bags" / f"{prefix}{re.sub(r'[^A-Za-z0-9.-]+', '_', noise)}_seed{seed}.mcap"
+        for noise, _, seed, _ in jobs
+    ]
     for bag, (noise, _, seed, _) in zip(bags, jobs, strict=True):
-        bench_common.make_bag(bag, seed, RATE_HZ, noise=noise)
+        bench_common.make_bag(bag, seed, RATE_HZ, noise=noise, plan_on=a.operator)
     # the offline column first, all at once (the live runs below want the machine to themselves)
-    tasks = [offline_task(i, bag, method, run) for i, (bag, (_, method, _, run)) in enumerate(zip(bags, jobs))]
+    tasks = [offline_task(i, bag, method, run, a.hand) for i, (bag, (_, method, _, run)) in enumerate(zip(bags, jobs))]
     offline = offline_all(tasks, RunConfig(workers=a.jobs, address=a.ray))
     for (noise, method, seed, run), bag, off in tqdm(list(zip(jobs, bags, offline, strict=True)), desc="live"):
-        row = dict(noise=noise, method=method, seed=seed, run=run, offline=off, live={})
+        row = dict(
+            noise=noise, method=method, seed=seed, run=run, hand=a.hand, operator=a.operator, offline=off, live={}
+        )
         for cpus in a.cpus:
             params = {"retarget_node": {"seed": run, **extra}}
             row["live"][cpus] = run_live(
-                TeleopOptions(bag=str(bag), method=method, status="off", params=params, cpus=cpus)
+                TeleopOptions(bag=str(bag), method=method, hand=a.hand, status="off", params=params, cpus=cpus)
             )
         rows.append(row)
     where = ", ".join("whole machine" if c == 0 else f"{c} CPU{'s' if c > 1 else ''}" for c in a.cpus)
     print(
         f"\n## Live grasps under noise: seeds 0..{a.seeds - 1}, Hybrid x {a.runs} runs, skeletons at {RATE_HZ:g} Hz; "
-        f"live on: {where}\n"
+        f"live on: {where}; hand {Path(a.hand).stem}, operator planned on the {a.operator}\n"
     )
     cols = ["noise", "method", "offline lifting ratio", "offline success"]
     for c in a.cpus:
