@@ -22,7 +22,7 @@ retarget_node:
     verify_margin: 0.08               # m; the check runs only while the hand or a candidate is this near the object
     ik_pinch_weight: 0.0              # IK: thumb-tip -> fingertip vectors (DexPilot-style); 0 = off
     ik_pinch_distance: 0.1            # m; input thumb-finger distance beyond which such a vector has no weight
-    ik_active_set: false              # IK: true = joints at a limit are held, the step re-solved (false: clamp it)
+    ik_active_set: true               # IK: true = joints at a limit are held, the step re-solved (false: clamp it)
     hold: false                       # grasp latch (measured no better; docs/retargeting.md)
     release_distance: 0.06            # m, grasp latch: every IK fingertip this far ...
     release_frames: 10                # ... for this many frames lets the grip go

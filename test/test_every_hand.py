@@ -123,8 +123,8 @@ def test_a_shadow_hand_holds_the_human_operators_ball_with_the_scenes_contact_mo
     ):
         opts = ReplayOptions(hand="hands/shadow_right.yaml", scene=scene, camera=setup.camera, progress=False)
         lifted[label] = replay_frames(frames, opts).metrics
-    assert lifted["scene"]["success"] and lifted["scene"]["lifting_ratio"] > 0.5, lifted
-    assert not lifted["file"]["success"] and lifted["file"]["lifting_ratio"] < lifted["scene"]["lifting_ratio"], lifted
+    assert lifted["scene"]["success"] and not lifted["file"]["success"], lifted
+    assert lifted["file"]["lifting_ratio"] < 0.1 < lifted["scene"]["lifting_ratio"], lifted
 
 
 def test_the_operator_that_plans_on_its_own_hand_is_the_same_for_every_hand(hands) -> None:

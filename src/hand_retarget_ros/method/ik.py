@@ -34,9 +34,9 @@ class IKConfig:
     pinch_weight: float = 0.0
     pinch_distance: float = 0.1  # m
     # joints at a limit that the step pushes outwards are held there and the step re-solved for the others
-    # (an active set), instead of clamping the full step: see IKSolver._bounded_step. Off: it brings the IK's thumb
-    # to the operator's on the Shadow and Adroit, but the Hybrid then grasps less on the Shadow (docs/hands.md)
-    active_set: bool = False
+    # (an active set), instead of clamping the full step: see IKSolver._bounded_step. It brings the IK's thumb to
+    # the operator's on the Shadow and Adroit, and with the scene's contact model they grasp more (docs/hands.md)
+    active_set: bool = True
     seed: int = 0
 
     def __post_init__(self):
