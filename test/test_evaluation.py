@@ -17,7 +17,7 @@ from hand_retarget_ros.method.particles import (
     make_evaluator,
     servo_step_limit,
 )
-from hand_retarget_ros.model.hand_model import HandModel
+from hand_retarget_ros.model.hand_model import HandMapping, HandModel
 from hand_retarget_ros.model.object_distance import signed_distance
 from hand_retarget_ros.model.sim import FULL_STATE, quat_to_mat
 
@@ -155,10 +155,13 @@ def test_make_evaluator(hand):
 
 
 def test_coarse_check_step_stays_stable_on_an_euler_hand() -> None:
-    """The Shadow hand's file integrates with Euler, whose explicit servo damping makes an 8 ms step diverge
-    (its base hinges: 2 M / kv = 2.9 ms). The check's coarse copy switches to implicitfast and caps the step
-    by the servos' stiffness limit: the same commands then stay finite and bounded."""
-    shadow = HandModel("hands/shadow_right.yaml", load_scene().scene)
+    """The Shadow hand as its file integrates it, with Euler (the scene sets implicitfast; a hand YAML's option asks
+    for Euler again), whose explicit servo damping makes an 8 ms step diverge (its base hinges: 2 M / kv = 2.9 ms).
+    The check's coarse copy switches to implicitfast and caps the step by the servos' stiffness limit: the same
+    commands then stay finite and bounded."""
+    mp = HandMapping.from_yaml("config/hands/shadow_right.yaml")
+    shadow = HandModel(HandMapping(**{**mp.__dict__, "option": {"integrator": "euler"}}), load_scene().scene)
+    assert shadow.model.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
     coarse = coarse_model(shadow.model, 0.008)
     assert coarse.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     assert shadow.model.opt.timestep < coarse.opt.timestep <= STEP_SAFETY * servo_step_limit(shadow.model) < 0.008
