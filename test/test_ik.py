@@ -174,3 +174,12 @@ def test_bounded_step_holds_the_joints_a_step_pushes_past_their_limits(hand):
         free &= ~out
     np.testing.assert_allclose(dq, ref, atol=1e-10)
     assert dq[20] < 0  # moved back inside: not held
+
+
+def test_bounded_step_with_every_joint_held_is_no_step(hand):
+    """A hand resting on its limits (every joint at one, the step pushing each further out: a fixed-base Allegro's
+    fingers at rest) gets a zero step, not a failed solve of an empty system."""
+    ik = IKSolver(hand)
+    q = hand.lower.copy()
+    dq = ik._bounded_step(np.eye(hand.n_act), -np.ones(hand.n_act), q, -np.ones(hand.n_act))
+    np.testing.assert_array_equal(dq, np.zeros(hand.n_act))

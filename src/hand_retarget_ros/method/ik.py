@@ -197,6 +197,8 @@ class IKSolver:
             fixed |= out
             free = ~fixed
             dq = np.zeros_like(dq)
+            if not free.any():  # every joint at a limit the step pushes against (a hand at rest on its limits)
+                break
             dq[free] = lapack.dposv(H[np.ix_(free, free)], g[free])[1]
         return dq
 
