@@ -17,7 +17,7 @@ from hand_retarget_ros.model import skeleton as sk
 from hand_retarget_ros.model.energies import default_joint_weights
 from hand_retarget_ros.model.pads import pad_depths
 from hand_retarget_ros.model.reach import check_reach
-from hand_retarget_ros.model.scene import SceneConfig, add_scene
+from hand_retarget_ros.model.scene import ENUM_SETTINGS, SceneConfig, add_scene, enum_names, enum_value
 
 POINT_SITE_RADIUS = 0.004  # m, the keypoint / palm / tip sites the loader adds
 BASE_JOINTS = ("base_x", "base_y", "base_z", "base_rz", "base_ry", "base_rx")  # slides, then hinges z-y-x
@@ -104,15 +104,6 @@ class HandMapping:
         return mapping
 
 
-# option attributes MuJoCo stores as enums: a YAML may name the value (integrator: implicitfast)
-ENUM_SETTINGS = {
-    "integrator": (mujoco.mjtIntegrator, "mjINT_"),
-    "cone": (mujoco.mjtCone, "mjCONE_"),
-    "jacobian": (mujoco.mjtJacobian, "mjJAC_"),
-    "solver": (mujoco.mjtSolver, "mjSOL_"),
-}
-
-
 def spec_setting(target, group: str, key: str, value, path: Path | None = None) -> None:
     """Set ``target.key = value`` on an MjSpec's ``compiler`` or ``option`` (``group``): an unknown name or a
     value MuJoCo refuses -> ConfigError naming ``group.key`` (and listing the valid names)."""
@@ -120,11 +111,9 @@ def spec_setting(target, group: str, key: str, value, path: Path | None = None) 
     if key not in valid:
         raise ConfigError(f"unknown {group} option; valid names: {', '.join(valid)}", path, f"{group}.{key}")
     if key in ENUM_SETTINGS and isinstance(value, str):
-        enum, prefix = ENUM_SETTINGS[key]
-        names = [n[len(prefix) :].lower() for n in enum.__members__]
-        if value.lower() not in names:
-            raise ConfigError(f"expected one of {', '.join(names)}, got {value!r}", path, f"{group}.{key}")
-        value = int(getattr(enum, prefix + value.upper()))
+        if value.lower() not in enum_names(key):
+            raise ConfigError(f"expected one of {', '.join(enum_names(key))}, got {value!r}", path, f"{group}.{key}")
+        value = enum_value(key, value)
     try:
         setattr(target, key, value)
     except (TypeError, ValueError) as e:

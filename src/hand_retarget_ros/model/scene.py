@@ -10,6 +10,26 @@ import numpy as np
 from hand_retarget_ros.model.object_distance import SHAPES
 from hand_retarget_ros.validation import object_pose_error, timestep_error
 
+#: option attributes MuJoCo stores as enums: a YAML may name the value (integrator: implicitfast)
+ENUM_SETTINGS = {
+    "integrator": (mujoco.mjtIntegrator, "mjINT_"),
+    "cone": (mujoco.mjtCone, "mjCONE_"),
+    "jacobian": (mujoco.mjtJacobian, "mjJAC_"),
+    "solver": (mujoco.mjtSolver, "mjSOL_"),
+}
+
+
+def enum_names(key: str) -> list[str]:
+    """The value names of the enum option ``key`` (ENUM_SETTINGS), lower case: ``euler``, ``implicitfast``, ..."""
+    enum, prefix = ENUM_SETTINGS[key]
+    return [n[len(prefix) :].lower() for n in enum.__members__]
+
+
+def enum_value(key: str, name: str) -> int:
+    """The integer MuJoCo stores for the value ``name`` (one of :func:`enum_names`) of the enum option ``key``."""
+    enum, prefix = ENUM_SETTINGS[key]
+    return int(getattr(enum, prefix + name.upper()))
+
 
 @dataclass
 class ObjectConfig:
@@ -65,10 +85,9 @@ class SceneConfig:
         err = timestep_error(self.timestep)
         if err is not None:
             raise ValueError(err)
-        for key, enum, prefix in (("cone", mujoco.mjtCone, "mjCONE_"), ("integrator", mujoco.mjtIntegrator, "mjINT_")):
-            names = [n[len(prefix) :].lower() for n in enum.__members__]
-            if str(getattr(self, key)).lower() not in names:
-                raise ValueError(f"{key} must be one of {', '.join(names)}, got {getattr(self, key)!r}")
+        for key in ("cone", "integrator"):
+            if str(getattr(self, key)).lower() not in enum_names(key):
+                raise ValueError(f"{key} must be one of {', '.join(enum_names(key))}, got {getattr(self, key)!r}")
         if not (np.isfinite(self.impratio) and self.impratio >= 1.0):
             raise ValueError(f"impratio must be >= 1, got {self.impratio}")
         if self.object.pos is not None:  # where the sim would place it: not 1 km away, not inside the table
@@ -88,9 +107,9 @@ class SceneConfig:
 def add_scene(spec: mujoco.MjSpec, cfg: SceneConfig) -> None:
     """Add the table (static) and the free object to ``spec``."""
     spec.option.timestep = cfg.timestep
-    spec.option.cone = int(getattr(mujoco.mjtCone, "mjCONE_" + cfg.cone.upper()))
+    spec.option.cone = enum_value("cone", cfg.cone)
     spec.option.impratio = float(cfg.impratio)
-    spec.option.integrator = int(getattr(mujoco.mjtIntegrator, "mjINT_" + cfg.integrator.upper()))
+    spec.option.integrator = enum_value("integrator", cfg.integrator)
     wb = spec.worldbody
     hs = cfg.table_half_size
     wb.add_geom(
