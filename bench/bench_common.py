@@ -6,6 +6,7 @@ itself comes from the install (``pip install -e .`` / the Makefile's venv).
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 
@@ -32,6 +33,13 @@ def synth_operator(
     if depth_hpe:
         return synthesize_depth_hpe(HAND, scene, op, camera)
     return synthesize(HAND, scene, op, make_noise(noise), camera)
+
+
+def bag_path(out: Path, kind: str, seed: int, plan_on: str = "robot") -> Path:
+    """Where the benches cache operator ``seed``'s bag of input ``kind`` (a noise spec) under ``out``; the
+    robot-planned bags keep their earlier names, the others get their ``plan_on`` as a prefix."""
+    prefix = "" if plan_on == "robot" else f"{plan_on}_"
+    return out / "bags" / f"{prefix}{re.sub(r'[^A-Za-z0-9.-]+', '_', kind)}_seed{seed}.mcap"
 
 
 def make_bag(

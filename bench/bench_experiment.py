@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -34,13 +33,8 @@ from hand_retarget_ros.method.retarget import RetargetConfig  # noqa: E402
 from hand_retarget_ros.model.energies import EnergyWeights  # noqa: E402
 
 
-def bag_path(out: Path, noise: str, seed: int) -> Path:
-    """The cached operator bag of ``seed`` with the ``noise`` spec (``hpe`` -> bags/hpe_seed{seed}.mcap)."""
-    return out / "bags" / f"{re.sub(r'[^A-Za-z0-9.-]+', '_', noise)}_seed{seed}.mcap"
-
-
 def make_bag(seed: int, out: Path, noise: str = "hpe") -> Path:
-    return bench_common.make_bag(bag_path(out, noise, seed), seed, noise=noise)
+    return bench_common.make_bag(bench_common.bag_path(out, noise, seed), seed, noise=noise)
 
 
 def replay_task(i: int, job: tuple) -> ReplayTask:
@@ -165,7 +159,7 @@ def main() -> None:
             if len(seeds) >= a.trajectories:
                 break
         bar.close()
-        bags = {s: bag_path(out, a.noise, s) for s in seeds}
+        bags = {s: bench_common.bag_path(out, a.noise, s) for s in seeds}
         # 2. hybrid runs, each trajectory with --pso-seeds PSO seeds
         jobs = []
         runs = [(s, r) for s in seeds for r in range(a.pso_seeds)]

@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, replace
@@ -65,14 +64,9 @@ def configs() -> dict[str, RetargetConfig]:
     }
 
 
-def bag_path(out: Path, kind: str, seed: int, plan_on: str = "robot") -> Path:
-    prefix = "" if plan_on == "robot" else f"{plan_on}_"  # the robot-planned bags keep their cached names
-    return out / "bags" / f"{prefix}{re.sub(r'[^A-Za-z0-9.-]+', '_', kind)}_seed{seed}.mcap"
-
-
 def make_bag(job: tuple) -> Path:
     out, kind, seed, rate, plan_on = job
-    path = bag_path(out, kind, seed, plan_on)
+    path = bench_common.bag_path(out, kind, seed, plan_on)
     if kind == DEPTH:
         return bench_common.make_bag(path, seed, rate, depth_hpe=True, plan_on=plan_on)
     return bench_common.make_bag(path, seed, rate, noise=kind, plan_on=plan_on)

@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 from dataclasses import replace
 from pathlib import Path
 
@@ -123,11 +122,7 @@ def main() -> int:
         for s in range(a.seeds)
         for r in range(1 if m == "ik" else a.runs)
     ]
-    prefix = "" if a.operator == "robot" else f"{a.operator}_"
-    bags = [
-        a.out / "bags" / f"{prefix}{re.sub(r'[^A-Za-z0-9.-]+', '_', noise)}_seed{seed}.mcap"
-        for noise, _, seed, _ in jobs
-    ]
+    bags = [bench_common.bag_path(a.out, noise, seed, a.operator) for noise, _, seed, _ in jobs]
     for bag, (noise, _, seed, _) in zip(bags, jobs, strict=True):
         bench_common.make_bag(bag, seed, RATE_HZ, noise=noise, plan_on=a.operator)
     # the offline column first, all at once (the live runs below want the machine to themselves)
