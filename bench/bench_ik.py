@@ -6,7 +6,7 @@
     The same for the Shadow hand (config/hands/shadow_right.yaml) and the Adroit hand
     (config/hands/adroit_right.yaml, its own global joints as the base) as other embodiments.
 (b) Side by side with dex-retargeting 0.5 on the right Allegro and the right LEAP hand (URDFs from
-    ../shared/peers, mappings bench/allegro_right.yaml and bench/leap_right.yaml, the LEAP's on a fixed base here):
+    ../shared/peers, mappings bench/allegro_right.yaml and bench/leap_right.yaml, both on a fixed base here):
     per hand one keypoint stream, from the hand's own FK at smoothly varying joint angles, in dex-retargeting's
     operator frame (= the URDF's root link frame: x palm normal, y pinky->thumb, z wrist->fingers) and
     shrunk to human size about the wrist by 1/1.6 (dex-retargeting's scaling factor for both hands), goes to
@@ -89,6 +89,7 @@ PEERS = [
         "allegro",
         ["link_15.0_tip", "link_3.0_tip", "link_7.0_tip", "link_11.0_tip"],
         "wrist",
+        fixed_base=True,
     ),
     PeerHand(
         "LEAP",

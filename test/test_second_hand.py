@@ -295,3 +295,30 @@ def test_urdf_four_fingered_hand(tmp_path):
     # finger's, which repeats the wrist, gave a zero normal and a NaN grasp plan
     normal = palm_normal(hand, x)
     assert np.linalg.norm(normal) == pytest.approx(1.0) and normal @ (x[13] - x[0]) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_urdf_compiler_options_hold_under_an_added_base(tmp_path):
+    """The YAML's compiler options reach the whole compile, the added base's re-attach included: a link whose
+    inertia breaks A + B >= C (the Allegro URDF's) loads with balanceinertia, and is refused without it."""
+    urdf = _four_finger_urdf().replace(
+        '<link name="index_l0"><inertial><mass value="0.02"/><inertia ixx="1e-6" iyy="1e-6" izz="1e-6"',
+        '<link name="index_l0"><inertial><mass value="0.02"/><inertia ixx="1e-6" iyy="1e-6" izz="5e-6"',
+    )
+    assert 'izz="5e-6"' in urdf
+    (tmp_path / "toy4.urdf").write_text(urdf)
+    kps = ["{body: base_link}"]
+    for f in ("thumb", "index", "middle", "ring"):
+        kps += [f"{{body: {f}_l{i}}}" for i in range(3)] + [f"{{body: {f}_tip}}"]
+    text = (
+        "name: toy4\nmjcf: toy4.urdf\nadd_base: true\nbase_pos: [0, -0.1, 0.2]\n"
+        f"keypoints: [{', '.join(kps + ['null'] * 4)}]\n"
+        "palm_point: {body: base_link, pos: [0.01, 0, 0.05]}\n"
+        "tip_points: [{body: thumb_tip}, {body: index_tip}, {body: middle_tip}, {body: ring_tip}, null]\n"
+        "add_actuators: {kp: 2.0}\n"
+    )
+    (tmp_path / "plain.yaml").write_text(text)
+    with pytest.raises(ValueError, match="balanceinertia"):
+        HandModel(tmp_path / "plain.yaml")
+    (tmp_path / "balanced.yaml").write_text(text + "compiler: {balanceinertia: true}\n")
+    hand = HandModel(tmp_path / "balanced.yaml")
+    assert hand.is_base.sum() == 6 and hand.n_act == 22

@@ -189,6 +189,8 @@ class HandModel:
         if not Path(mp.mjcf).is_file():
             raise FileNotFoundError(f"hand mapping {mp.name}: model file {mp.mjcf} not found")
         spec = mujoco.MjSpec.from_file(str(mp.mjcf))  # .xml (MJCF) or .urdf
+        for k, v in (mp.compiler or {}).items():  # first: add_base's copy of the spec compiles with them
+            spec_setting(spec.compiler, "compiler", k, v, f"hand mapping {mp.name}")
         root_name = mp.root_body or spec.worldbody.first_body().name
         self.base_joint_names = (list(BASE_JOINTS) if mp.add_base else []) + list(mp.base_joints or [])
         self.auto_gain_actuators: list[str] = []
@@ -243,9 +245,8 @@ class HandModel:
                 b.gravcomp = 1.0
         if self.scene is not None:
             add_scene(spec, self.scene)
-        for group in ("compiler", "option"):  # after the scene: the hand's own options win over its physics
-            for k, v in (getattr(mp, group) or {}).items():
-                spec_setting(getattr(spec, group), group, k, v, f"hand mapping {mp.name}")
+        for k, v in (mp.option or {}).items():  # after the scene: the hand's own options win over its physics
+            spec_setting(spec.option, "option", k, v, f"hand mapping {mp.name}")
         return spec
 
     @staticmethod
