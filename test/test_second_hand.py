@@ -4,6 +4,8 @@ compiler options + missing pinky keypoints).  Self-contained: nothing here reads
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -12,6 +14,7 @@ pytest.importorskip("gymnasium_robotics")
 
 from hand_pose_estimator.operator.free_motion import free_motion_sequences  # noqa: E402
 from hand_pose_estimator.operator.hand_roles import palm_normal  # noqa: E402
+from hand_retarget_ros.config import ConfigError, find_config  # noqa: E402
 from hand_retarget_ros.episodes.fidelity import fidelity  # noqa: E402
 from hand_retarget_ros.method.ik import IKConfig, IKSolver  # noqa: E402
 from hand_retarget_ros.model import skeleton as sk  # noqa: E402
@@ -322,3 +325,21 @@ def test_urdf_compiler_options_hold_under_an_added_base(tmp_path):
     (tmp_path / "balanced.yaml").write_text(text + "compiler: {balanceinertia: true}\n")
     hand = HandModel(tmp_path / "balanced.yaml")
     assert hand.is_base.sum() == 6 and hand.n_act == 22
+
+
+def test_ik_angle_weights_trade_the_thumbs_position_for_its_flexion(shadow, tmp_path):
+    """``ik_angle_weights`` scales a finger's flexion-angle terms in the IK: on the Shadow's opposition the thumb's
+    flexion then follows the human's more closely, and its tip less (the trade docs/hands.md measures). A finger
+    the skeleton does not have, or a negative factor, is refused at load."""
+    weighted = HandModel(dataclasses.replace(shadow.mapping, ik_angle_weights={"thumb": 30.0}))
+    tip_0, _, r_0 = _opposition(shadow, IKConfig())
+    tip_w, _, r_w = _opposition(weighted, IKConfig())
+    assert r_w > r_0 + 0.02 and r_w > 0.97, (r_w, r_0)
+    assert tip_w.mean() > tip_0.mean(), (tip_w.mean(), tip_0.mean())
+    text = find_config(SHADOW).read_text()  # its mjcf is a pkg:// path: the copy loads from anywhere
+    (tmp_path / "ok.yaml").write_text(text + "ik_angle_weights: {thumb: 30.0}\n")
+    assert HandMapping.from_yaml(tmp_path / "ok.yaml").ik_angle_weights == {"thumb": 30.0}
+    for bad in ("{toe: 2.0}", "{thumb: -1.0}", "{thumb: .inf}"):
+        (tmp_path / "bad.yaml").write_text(text + f"ik_angle_weights: {bad}\n")
+        with pytest.raises(ConfigError, match="ik_angle_weights"):
+            HandMapping.from_yaml(tmp_path / "bad.yaml")

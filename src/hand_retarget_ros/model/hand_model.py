@@ -69,6 +69,7 @@ class HandMapping:
     replace_actuators: bool = False  # with add_actuators: delete the file's actuators, one per joint instead
     neutral: dict[str, float] = field(default_factory=dict)
     ik_regularize: dict[str, float] = field(default_factory=dict)  # joint -> pull towards neutral
+    ik_angle_weights: dict[str, float] = field(default_factory=dict)  # finger -> factor on its IK flexion-angle terms
     pso_box: dict[str, float] = field(default_factory=dict)  # actuator -> absolute PSO box half-width
     joint_weights: list[float] | None = None
     # the synthetic operator's grasp pre-shape (actuator -> target: its grasp search's start, prior; def. GraspPlanner)
@@ -97,6 +98,10 @@ class HandMapping:
             )
         if len(mapping.tip_points) != 5:
             raise ConfigError(f"must list 5 entries (thumb..pinky), got {len(mapping.tip_points)}", path, "tip_points")
+        for f, v in mapping.ik_angle_weights.items():
+            if f not in sk.FINGERS or not (isinstance(v, (int, float)) and 0 <= v < float("inf")):
+                raise ConfigError(f"expected a finger of {sk.FINGERS} -> a factor >= 0, got {f}: {v!r}", path,
+                                  "ik_angle_weights")  # fmt: skip
         probe = mujoco.MjSpec()
         for group in ("compiler", "option"):
             for k, v in (getattr(mapping, group) or {}).items():
