@@ -14,8 +14,8 @@
 # kinematics, not a keypoint: thumb CMC/MCP 21/26 deg (its proximal segment only swings in the plane across the
 # fingers, so the MCP (14) must bend to point the thumb distally), ring/index MCP 17/8.5 deg (the MCPs sit 45 mm
 # either side of the wrist->middle line, 27 deg, against about 10 deg on a human).
-# `hand-retarget synth --hand` this file fails (NaN in GraspPlanner.object_frame: it uses the pinky MCP keypoint);
-# replay bags synthesised for the default hand.
+# `hand-retarget synth --hand` this file plans the operator's grasp on the LEAP (its palm normal from the ring MCP);
+# `--operator human` gives the same demonstration for every hand.
 name: leap_right
 # bench/ -> ../../shared = /work/shared (this file is at /work/main/bench/)
 mjcf: ../../shared/peers/dex-urdf/robots/hands/leap_hand/leap_hand_right.urdf  # relative to this file
