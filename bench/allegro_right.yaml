@@ -40,9 +40,6 @@ keypoints:
   - null
 palm_point: {body: palm, pos: [0.02, 0.0, 0.03]}
 tip_points: [{body: link_15.0_tip}, {body: link_3.0_tip}, {body: link_7.0_tip}, {body: link_11.0_tip}, null]
-actuators: [base_x, base_y, base_z, base_rz, base_ry, base_rx,
-            "joint_0.0", "joint_1.0", "joint_2.0", "joint_3.0", "joint_4.0", "joint_5.0", "joint_6.0", "joint_7.0",
-            "joint_8.0", "joint_9.0", "joint_10.0", "joint_11.0", "joint_12.0", "joint_13.0", "joint_14.0", "joint_15.0"]
 neutral: {"joint_1.0": 0.2, "joint_2.0": 0.2, "joint_3.0": 0.2, "joint_5.0": 0.2, "joint_6.0": 0.2,
           "joint_7.0": 0.2, "joint_9.0": 0.2, "joint_10.0": 0.2, "joint_11.0": 0.2,
           "joint_12.0": 0.8, "joint_13.0": 0.3, "joint_14.0": 0.2, "joint_15.0": 0.2}

@@ -257,11 +257,17 @@ def _four_finger_urdf() -> str:
     return '<robot name="toy4">' + "".join(parts) + "</robot>"
 
 
-def test_urdf_four_fingered_hand(tmp_path):
-    (tmp_path / "toy4.urdf").write_text(_four_finger_urdf())
+def _four_finger_keypoints() -> list[str]:
+    """The 17 keypoint entries (YAML flow) of the toy URDF hand: base_link, then per finger 3 links and the tip."""
     kps = ["{body: base_link}"]
     for f in ("thumb", "index", "middle", "ring"):
         kps += [f"{{body: {f}_l{i}}}" for i in range(3)] + [f"{{body: {f}_tip}}"]
+    return kps
+
+
+def test_urdf_four_fingered_hand(tmp_path):
+    (tmp_path / "toy4.urdf").write_text(_four_finger_urdf())
+    kps = _four_finger_keypoints()
     kps += ["null"] * 4  # no pinky
     (tmp_path / "toy4.yaml").write_text(
         "name: toy4\nmjcf: toy4.urdf\n"  # relative to the YAML
@@ -309,9 +315,7 @@ def test_urdf_compiler_options_hold_under_an_added_base(tmp_path):
     )
     assert 'izz="5e-6"' in urdf
     (tmp_path / "toy4.urdf").write_text(urdf)
-    kps = ["{body: base_link}"]
-    for f in ("thumb", "index", "middle", "ring"):
-        kps += [f"{{body: {f}_l{i}}}" for i in range(3)] + [f"{{body: {f}_tip}}"]
+    kps = _four_finger_keypoints()
     text = (
         "name: toy4\nmjcf: toy4.urdf\nadd_base: true\nbase_pos: [0, -0.1, 0.2]\n"
         f"keypoints: [{', '.join(kps + ['null'] * 4)}]\n"

@@ -14,9 +14,6 @@ import numpy as np
 
 from hand_retarget_ros.model import skeleton as sk
 
-#: (15,) the finger (0 thumb .. 4 little) of each flexion angle, MANO order
-ANGLE_FINGER = np.repeat(np.arange(5), 3)
-
 
 def flexion_angles(kp: np.ndarray) -> np.ndarray:
     """The 15 flexion angles (radians) of (T, 21, 3) or (21, 3) keypoints, MANO order: thumb at keypoints 1, 2, 3,
@@ -92,7 +89,7 @@ def fidelity(input_kp: np.ndarray, model_kp: np.ndarray, mask: np.ndarray | None
     corr[~am] = np.nan
     finger = np.full(5, np.nan)
     for f in range(5):
-        c = corr[ANGLE_FINGER == f]
+        c = corr[sk.ANGLE_FINGER == f]
         if np.isfinite(c).any():
             finger[f] = np.nanmean(c)
     return FidelityReport(

@@ -105,7 +105,7 @@ class IKSolver:
         self._angle_len = float(hand.bone_lengths[hand.bone_mask].mean())  # turns angle residuals into metres
         self._angle_w2 = self.cfg.angle_weight * hand.angle_mask
         for f, v in hand.mapping.ik_angle_weights.items():  # a robot thumb unlike the human's (docs/hands.md)
-            self._angle_w2[3 * sk.FINGERS.index(f) : 3 * sk.FINGERS.index(f) + 3] *= v
+            self._angle_w2[sk.ANGLE_FINGER == sk.FINGERS.index(f)] *= v
         # d f / d keypoints as a (15, xyz · 21) matrix, filled through one flat index per iteration: angle k's
         # coefficients on its keypoints t0, t1, t2 (ANGLE_TRIPLETS), each for x, y, z
         tri = sk.ANGLE_TRIPLETS

@@ -100,8 +100,7 @@ class HandMapping:
             raise ConfigError(f"must list 5 entries (thumb..pinky), got {len(mapping.tip_points)}", path, "tip_points")
         for f, v in mapping.ik_angle_weights.items():
             if f not in sk.FINGERS or not (isinstance(v, (int, float)) and 0 <= v < float("inf")):
-                raise ConfigError(f"expected a finger of {sk.FINGERS} -> a factor >= 0, got {f}: {v!r}", path,
-                                  "ik_angle_weights")  # fmt: skip
+                raise ConfigError(f"expected {sk.FINGERS} -> a factor >= 0, got {f}: {v!r}", path, "ik_angle_weights")
         probe = mujoco.MjSpec()
         for group in ("compiler", "option"):
             for k, v in (getattr(mapping, group) or {}).items():

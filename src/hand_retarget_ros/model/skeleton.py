@@ -51,6 +51,8 @@ BONE_CHILD = np.arange(1, N_JOINTS)  # bone i goes PARENT[i] -> i, 20 bones (N_j
 # The 15 relative angles of E_a (eq. 9): at each finger's three inner joints, the angle between the
 # incoming and outgoing bone.  (a, b, c) = (joint before, joint, joint after).
 ANGLE_TRIPLETS = np.array([[PARENT[j], j, j + 1] for f in FINGER_JOINTS for j in f[:3]])
+#: (15,) the finger (0 thumb .. 4 little) of each flexion angle of ANGLE_TRIPLETS
+ANGLE_FINGER = np.repeat(np.arange(len(FINGERS)), 3)
 
 # BigHand2.2M order: wrist, MCP of T,I,M,R,P, then (PIP, DIP, TIP) for T,I,M,R,P.
 # The thumb's BigHand "MCP" is the joint MANO calls CMC.
