@@ -167,8 +167,10 @@ class NodeProcess:
         try:
             return self.proc.wait(timeout)
         except subprocess.TimeoutExpired:
+            self.kill(signal.SIGUSR1)  # run_node's faulthandler writes every thread's Python stack to the log
+            time.sleep(1.0)
             self.kill()
-            raise AssertionError(f"{self.module} still running after {timeout} s:\n{self.tail()}") from None
+            raise AssertionError(f"{self.module} still running after {timeout} s:\n{self.tail(80)}") from None
 
     def kill(self, sig: int = signal.SIGKILL) -> None:
         if self.alive:

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import rclpy
 import yaml
+from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 
 from hand_retarget_ros.cli import build_parser
@@ -324,3 +325,21 @@ def test_run_node_exits_cleanly_from_an_exception_raised_during_shutdown() -> No
     with pytest.raises(RuntimeError, match="a fault while running"):
         run_node(lambda: Node("fault_probe"), "fault_probe", [], spin=failing)
     assert not rclpy.ok()  # run_node shut its context down either way
+
+
+def test_run_node_destroys_a_node_whose_init_failed() -> None:
+    """A node that raises a ConfigError after rclpy's Node.__init__ is destroyed by run_node (exit code 2),
+    not left to the garbage collector after the context has shut down."""
+    built: list[Node] = []
+
+    class HalfBuilt(Node):
+        def __init__(self) -> None:
+            super().__init__("half_built_probe")
+            built.append(self)
+            raise ConfigError("half_built_probe: a bad parameter")
+
+    assert run_node(HalfBuilt, "half_built_probe", []) == 2
+    assert len(built) == 1
+    with pytest.raises(InvalidHandle):
+        built[0].get_name()
+    assert not rclpy.ok()

@@ -5,7 +5,10 @@ Each node is a thin shell: messages -> numpy (``hand_retarget_ros.ros.convert``)
 
 from __future__ import annotations
 
+import contextlib
+import faulthandler
 import os
+import signal
 import time
 from collections.abc import Callable
 from typing import Any
@@ -108,6 +111,21 @@ def spin_node(node: Node, kind: str | None = None) -> None:
         executor.shutdown(timeout_sec=0.5)
 
 
+def _half_built_node(exc: BaseException) -> Node | None:
+    """The node whose ``__init__`` raised ``exc`` (found in its traceback), to destroy while its context is up.
+
+    Left to the garbage collector, its DDS participant goes down during interpreter exit instead, after the
+    context; a node process that had printed ``cannot start`` once failed to exit there.
+    """
+    tb = exc.__traceback__
+    while tb is not None:
+        obj = tb.tb_frame.f_locals.get("self")
+        if isinstance(obj, Node):
+            return obj
+        tb = tb.tb_next
+    return None
+
+
 def run_node(
     factory: Callable[[], Node],
     name: str,
@@ -129,6 +147,7 @@ def run_node(
         FileNotFoundError: CONFIG_ERROR_EXIT,
         ValueError: CONFIG_ERROR_EXIT,
     }
+    faulthandler.register(signal.SIGUSR1, all_threads=True)  # the Python stacks of a hung node, on demand
     rclpy.init(args=args)
     node = None
     try:
@@ -137,6 +156,10 @@ def run_node(
         except tuple(codes) as e:
             code = next(c for t, c in codes.items() if isinstance(e, t))
             rclpy.logging.get_logger(name).error(f"cannot start: {e}")
+            half = _half_built_node(e)
+            if half is not None:
+                with contextlib.suppress(Exception):  # a node whose own Node.__init__ failed has nothing to destroy
+                    half.destroy_node()
             return code
         try:
             rc = (spin or spin_node)(node)
