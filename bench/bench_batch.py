@@ -37,7 +37,7 @@ from hand_retarget_ros.batch.runner import RunConfig, map_tasks, noop, run_repla
 from hand_retarget_ros.batch.tasks import plan_replays  # noqa: E402
 from hand_retarget_ros.config import load_scene  # noqa: E402
 from hand_retarget_ros.episodes.replay import ReplayOptions  # noqa: E402
-from hand_retarget_ros.method.parameters import replay_config  # noqa: E402
+from hand_retarget_ros.method.replay_flags import replay_config  # noqa: E402
 
 SWEEP_TASKS = 500 * 3
 NODES = (1, 8, 64)

@@ -10,7 +10,8 @@
 # The finger bodies' origins sit on their joint axes but 14 mm off the finger's midline (along the axis); the
 # keypoints are moved along the axes onto the midline (the abduction axis's plane), so that a straight finger
 # reads 0 deg at every flexion joint.
-# bench_fidelity (1 subject, 10 Hz, clean): 8.3 deg mean flexion error (MPL 2.1). What remains is the hand's
+# bench_fidelity (1 subject, 10 Hz, clean): 8.3 deg mean flexion error (MPL 2.1); 6.6 deg with the thumb's angle
+# weight at the end of this file (2 subjects, 30 Hz). What remains is the hand's
 # kinematics, not a keypoint: thumb CMC/MCP 21/26 deg (its proximal segment only swings in the plane across the
 # fingers, so the MCP (14) must bend to point the thumb distally), ring/index MCP 17/8.5 deg (the MCPs sit 45 mm
 # either side of the wrist->middle line, 27 deg, against about 10 deg on a human).
@@ -76,3 +77,7 @@ neutral: {"1": 0.2, "2": 0.2, "3": 0.2, "5": 0.2, "6": 0.2, "7": 0.2, "9": 0.2, 
           "12": 0.6, "13": 0.4, "14": 0.2, "15": 0.2}
 # base hinges at the wrist like the MPL's: the MPL's box (a 0.1 rad turn moves the tips by 2 cm)
 pso_box: {base_x: 0.04, base_y: 0.04, base_z: 0.04, base_rz: 0.1, base_ry: 0.1, base_rx: 0.1}
+# the thumb's chain is unlike the human's: with its keypoints alone its flexion does not follow (correlation -0.02 on
+# opposition, 0.73 on free motion); x30 on its angle terms gives 0.84 / 0.96. Near the object the factor fades out
+# (IKConfig.angle_weights_near/far), so the grasp keeps its tip positions: 10/16 clean, 4/16 hpe against 9/16, 4/16
+ik_angle_weights: {thumb: 30.0}

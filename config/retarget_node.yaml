@@ -23,6 +23,8 @@ retarget_node:
     ik_pinch_weight: 0.0              # IK: thumb-tip -> fingertip vectors (DexPilot-style); 0 = off
     ik_pinch_distance: 0.1            # m; input thumb-finger distance beyond which such a vector has no weight
     ik_active_set: true               # IK: true = joints at a limit are held, the step re-solved (false: clamp it)
+    ik_angle_weights_near: 0.1        # m; the hand YAML's ik_angle_weights off within this of the object ...
+    ik_angle_weights_far: 0.2         # m; ... and in full beyond this
     hold: false                       # grasp latch (measured no better; docs/retargeting.md)
     release_distance: 0.06            # m, grasp latch: every IK fingertip this far ...
     release_frames: 10                # ... for this many frames lets the grip go

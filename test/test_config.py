@@ -27,6 +27,7 @@ from hand_retarget_ros.config import (
     load_scene,
 )
 from hand_retarget_ros.method import parameters as params
+from hand_retarget_ros.method import replay_flags
 from hand_retarget_ros.method.ik import IKConfig
 from hand_retarget_ros.method.parameters import check_parameters, check_yaml
 from hand_retarget_ros.method.pso import PSOConfig
@@ -236,14 +237,14 @@ def test_cli_replay_flags_come_from_the_table() -> None:
     a = parser.parse_args(["replay", "in.mcap"])
     expected = RetargetConfig()
     expected.weights.w_pose = 1.0 - expected.weights.w_task  # replay's ω_pose: 1 - ω_task
-    assert repr(params.replay_config(a)) == repr(expected)
+    assert repr(replay_flags.replay_config(a)) == repr(expected)
     assert (a.hand, a.scene) == (DEFAULT_HAND, DEFAULT_SCENE)
     a = parser.parse_args(["replay", "in.mcap", "--iters", "5", "--no-gating", "--w-task", "0.5", "--eval", "physics"])
-    cfg = params.replay_config(a)
+    cfg = replay_flags.replay_config(a)
     assert (cfg.pso.iterations, cfg.pso.gating, cfg.weights.w_task, cfg.weights.w_pose) == (5, False, 0.5, 0.5)
     assert cfg.eval_mode == "physics" and cfg.pso.swarm == RetargetConfig().pso.swarm
     a = parser.parse_args(["replay", "in.mcap", "--verify-timestep", "0", "--release-frames", "3"])
-    assert params.replay_config(a).verify_timestep is None and params.replay_config(a).release_frames == 3
+    assert replay_flags.replay_config(a).verify_timestep is None and replay_flags.replay_config(a).release_frames == 3
     flagged = {prm.name for prm in params.TABLE if prm.flag}
     assert flagged == {prm.name for prm in params.TABLE if prm.field}  # every optimiser parameter has its flag
 

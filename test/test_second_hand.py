@@ -17,6 +17,7 @@ from hand_pose_estimator.operator.hand_roles import palm_normal  # noqa: E402
 from hand_retarget_ros.config import ConfigError, find_config  # noqa: E402
 from hand_retarget_ros.episodes.fidelity import fidelity  # noqa: E402
 from hand_retarget_ros.method.ik import IKConfig, IKSolver  # noqa: E402
+from hand_retarget_ros.method.retarget import RetargetConfig, Retargeter  # noqa: E402
 from hand_retarget_ros.model import skeleton as sk  # noqa: E402
 from hand_retarget_ros.model.hand_model import BASE_JOINTS, HandMapping, HandModel, resolve_pkg_path  # noqa: E402
 from hand_retarget_ros.model.scene import SceneConfig  # noqa: E402
@@ -195,6 +196,42 @@ def _opposition(hand: HandModel, cfg: IKConfig) -> tuple[np.ndarray, np.ndarray,
     tip = np.linalg.norm(p[:, t] - xp[:, t], axis=-1)
     vec = np.linalg.norm((p[:, i] - p[:, t]) - (xp[:, i] - xp[:, t]), axis=-1)
     return tip, vec, float(fidelity(xp, p, hand.kp_mask).finger_corr[0])
+
+
+def test_ik_angle_weights_fade_out_near_the_object():
+    """The hand YAML's ``ik_angle_weights`` apply in full while the input's nearest fingertip is at least
+    ``angle_weights_far`` from the object and not at all within ``angle_weights_near``: at the grasp the IK is
+    the unweighted hand's, away from it the weighted one's."""
+    scene = SceneConfig()
+    plain = HandModel(SHADOW, scene)
+    weighted = HandModel(dataclasses.replace(plain.mapping, ik_angle_weights={"thumb": 30.0}), scene)
+    cfg = IKConfig()
+    ik = IKSolver(weighted, cfg)
+    far, near = ik.angle_weights(np.inf), ik.angle_weights(0.0)
+    thumb = sk.ANGLE_FINGER == sk.FINGERS.index("thumb")
+    np.testing.assert_allclose(far[thumb], 30.0 * near[thumb])
+    np.testing.assert_array_equal(far[~thumb], near[~thumb])
+    mid = 0.5 * (cfg.angle_weights_near + cfg.angle_weights_far)
+    np.testing.assert_allclose(ik.angle_weights(mid), 0.5 * (far + near))
+
+    sim = Simulator(weighted)
+    state = sim.get_state()
+    ball, _ = weighted.object_pose(sim.data)
+    radius = weighted.model.geom_rbound[weighted.object_geom]
+    x = free_motion_sequences(30.0, 0, names=("opposition",))[0].keypoints[20]
+    tips = x[sk.TIPS]
+    nearest = np.linalg.norm(tips - tips.mean(0), axis=-1).argmin()  # place this tip 2 cm from the surface
+    direction = (tips.mean(0) - x[0]) / np.linalg.norm(tips.mean(0) - x[0])
+    x = x + (ball - direction * (radius + 0.02)) - tips[nearest]
+    rt_w, rt_p = (Retargeter(h, RetargetConfig(method="ik")) for h in (weighted, plain))
+    gap = rt_w.object_gap(x, state)
+    assert gap <= 0.02 + 1e-9 and gap < cfg.angle_weights_near, gap
+    assert rt_w.object_gap(x, None) == np.inf
+    np.testing.assert_allclose(rt_w.prepare(x, state).center, rt_p.prepare(x, state).center, atol=1e-12)
+    rt_w.reset(), rt_p.reset()
+    assert np.abs(rt_w.prepare(x).center - rt_p.prepare(x).center).max() > 1e-3  # no state: the weights apply
+    with pytest.raises(ValueError, match="angle_weights_near"):
+        IKConfig(angle_weights_near=0.2, angle_weights_far=0.1)
 
 
 def test_shadow_thumb_at_its_limits_follows_opposition(shadow):

@@ -6,7 +6,7 @@ import itertools
 from dataclasses import dataclass, field
 from typing import Any
 
-from hand_retarget_ros.method.parameters import optimiser_param, parse_value, replay_config
+from hand_retarget_ros.method.replay_flags import optimiser_param, parse_value, replay_config
 from hand_retarget_ros.method.retarget import RetargetConfig
 
 
@@ -56,7 +56,7 @@ def _text(v: Any) -> str:
 
 def grid_settings(base: dict[str, Any], axes: list[GridAxis]) -> list[Setting]:
     """Every combination of ``axes`` (the first varies slowest) on top of the parameter set ``base`` (the replay
-    flags' values, :func:`~hand_retarget_ros.method.parameters.replay_parameters`). ω_pose follows each setting's
+    flags' values, :func:`~hand_retarget_ros.method.replay_flags.replay_parameters`). ω_pose follows each setting's
     ω_task (1 - ω_task) unless it is given or swept, as ``replay`` does. Raises ``ValueError`` for an axis swept
     twice or a combination the core configs reject."""
     names = [ax.name for ax in axes]

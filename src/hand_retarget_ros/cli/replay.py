@@ -10,7 +10,7 @@ from hand_retarget_ros import topics
 from hand_retarget_ros.cli.arguments import OBJECT_SHAPES, add_hand_scene_arguments
 from hand_retarget_ros.config import load_scene
 from hand_retarget_ros.episodes.replay import ReplayOptions, replay_bag
-from hand_retarget_ros.method.parameters import add_replay_flags, replay_config
+from hand_retarget_ros.method.replay_flags import add_replay_flags, replay_config
 
 
 def add_replay_arguments(sub: argparse._SubParsersAction) -> None:

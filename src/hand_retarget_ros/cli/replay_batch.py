@@ -12,7 +12,7 @@ from hand_retarget_ros.batch.runner import SUMMARY_FILE, RunConfig, run_replays,
 from hand_retarget_ros.batch.tasks import find_bags, plan_replays
 from hand_retarget_ros.cli.arguments import add_hand_scene_arguments
 from hand_retarget_ros.cli.replay import add_method_arguments, replay_options
-from hand_retarget_ros.method.parameters import replay_config, replay_parameters
+from hand_retarget_ros.method.replay_flags import replay_config, replay_parameters
 
 
 def add_replay_batch_arguments(sub: argparse._SubParsersAction) -> None:

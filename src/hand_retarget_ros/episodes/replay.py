@@ -121,7 +121,7 @@ def replay_frames(
                 x = None
         if x is not None:
             t_frame = time.perf_counter()
-            target = rt.prepare(x)
+            target = rt.prepare(x, sim.get_state() if started else None)
             if not started:  # place the hand at the first pose instead of flinging it there
                 sim.reset(obj_pos, obj_quat, actions=target.center)
                 started = True

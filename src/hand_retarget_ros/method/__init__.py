@@ -8,6 +8,7 @@
 - ``parameters``: the one table of the retarget parameters (name, default, description, range, read-only), from
   which retarget_node's declarations, ``retarget_config``, the diagnostics listing, ``replay``'s flags and the
   YAML check are generated.
+- ``replay_flags``: ``replay``'s flags from that table, and the parameter sets and configs they give.
 """
 
-__all__ = ["budget", "ik", "parameters", "particles", "pso", "retarget"]
+__all__ = ["budget", "ik", "parameters", "particles", "pso", "replay_flags", "retarget"]

@@ -37,6 +37,11 @@ class IKConfig:
     # (an active set), instead of clamping the full step: see IKSolver._bounded_step. It brings the IK's thumb to
     # the operator's on the Shadow and Adroit, and with the scene's contact model they grasp more (docs/hands.md)
     active_set: bool = True
+    # the hand YAML's ik_angle_weights apply in full while the input's nearest fingertip is at least
+    # angle_weights_far (m) from the object's surface, and not at all within angle_weights_near: away from the
+    # object the robot's fingers bend as the human's do, at the grasp they go where the human's tips are
+    angle_weights_near: float = 0.10
+    angle_weights_far: float = 0.20
     seed: int = 0
 
     def __post_init__(self):
@@ -52,6 +57,11 @@ class IKConfig:
             raise ValueError(f"jump_threshold must be > 0, got {self.jump_threshold}")
         if not (np.isfinite(self.pinch_distance) and self.pinch_distance > 0):
             raise ValueError(f"pinch_distance must be > 0, got {self.pinch_distance}")
+        if not (0 <= self.angle_weights_near < self.angle_weights_far < np.inf):
+            raise ValueError(
+                "need 0 <= angle_weights_near < angle_weights_far (finite), got "
+                f"{self.angle_weights_near} and {self.angle_weights_far}"
+            )
 
 
 @dataclass
@@ -103,7 +113,8 @@ class IKSolver:
         self._pinch_inc[np.arange(len(fingers)), fingers] = 1.0
         self._pinch_inc[:, sk.TIPS[0]] = -1.0
         self._angle_len = float(hand.bone_lengths[hand.bone_mask].mean())  # turns angle residuals into metres
-        self._angle_w2 = self.cfg.angle_weight * hand.angle_mask
+        self._angle_w2_near = self.cfg.angle_weight * hand.angle_mask
+        self._angle_w2 = self._angle_w2_near.copy()  # away from the object
         for f, v in hand.mapping.ik_angle_weights.items():  # a robot thumb unlike the human's (docs/hands.md)
             self._angle_w2[sk.ANGLE_FINGER == sk.FINGERS.index(f)] *= v
         # d f / d keypoints as a (15, xyz · 21) matrix, filled through one flat index per iteration: angle k's
@@ -157,9 +168,19 @@ class IKSolver:
         q[b[:3]] += (tc - r @ lc) - anchor
         return hand.clip(q)
 
-    def solve(self, x: np.ndarray, warm: np.ndarray | None = None) -> IKResult:
-        """Retarget one skeleton ``x`` (21, 3), world frame, metres."""
+    def angle_weights(self, object_gap: float = np.inf) -> np.ndarray:
+        """(15,) weights of the flexion-angle terms when the input's nearest fingertip is ``object_gap`` (m) from
+        the object's surface: the hand YAML's ``ik_angle_weights`` blended out between ``angle_weights_far``
+        and ``angle_weights_near``."""
+        near, far = self.cfg.angle_weights_near, self.cfg.angle_weights_far
+        t = float(np.clip((object_gap - near) / (far - near), 0.0, 1.0))
+        return self._angle_w2_near + t * (self._angle_w2 - self._angle_w2_near)
+
+    def solve(self, x: np.ndarray, warm: np.ndarray | None = None, object_gap: float = np.inf) -> IKResult:
+        """Retarget one skeleton ``x`` (21, 3), world frame, metres; ``object_gap``: see :meth:`angle_weights`
+        (inf: no object known)."""
         hand, cfg = self.hand, self.cfg
+        aw2 = self.angle_weights(object_gap)
         s = sk.scale_factor(x, hand.bone_lengths, hand.bone_mask)
         xp = sk.rescale(x, s)
         q = warm if warm is not None else self.prev
@@ -167,7 +188,7 @@ class IKSolver:
         if q is None:
             q = hand.neutral_actions.copy()
         q = np.array(q, dtype=float)
-        q, p, err, it = self._descend(q, xp, cfg.cold_iterations if cold else cfg.iterations)
+        q, p, err, it = self._descend(q, xp, cfg.cold_iterations if cold else cfg.iterations, aw2)
         if cold:  # a cold start may land in the wrong one of two thumb/finger solutions: restart
             for i in range(cfg.restarts):
                 if err <= cfg.restart_error:
@@ -175,7 +196,7 @@ class IKSolver:
                 frac = (0.02, 0.5, 0.98)[i] if i < 3 else self.rng.random(hand.n_act)  # low, mid, high, random
                 q0 = hand.lower + frac * (hand.upper - hand.lower)
                 q0[self.keep] = q[self.keep]
-                cand = self._descend(q0, xp, cfg.cold_iterations)
+                cand = self._descend(q0, xp, cfg.cold_iterations, aw2)
                 if cand[2] < err:
                     q, p, err, it = cand
         self.prev, self.prev_wrist = q.copy(), xp[0].copy()
@@ -214,7 +235,9 @@ class IKSolver:
         d = np.sqrt((v * v).sum(-1))
         return self.cfg.pinch_weight * np.clip(1.0 - d / self.cfg.pinch_distance, 0.0, None) ** 2
 
-    def _descend(self, q: np.ndarray, xp: np.ndarray, n_it: int) -> tuple[np.ndarray, np.ndarray, float, int]:
+    def _descend(
+        self, q: np.ndarray, xp: np.ndarray, n_it: int, angle_w2: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, float, int]:
         """Kabsch base alignment, then ``n_it`` damped Gauss-Newton steps on E_p (eq. 5) + the bone-direction
         and flexion-angle terms (``IKConfig.bone_weight``, ``angle_weight``) and the thumb-to-fingertip vectors
         (``pinch_weight``, :meth:`pinch_weights`)."""
@@ -254,7 +277,7 @@ class IKSolver:
                 A = self._angle_coef  # d f / d keypoints
                 A[self._angle_idx] = (_BONES_TO_KEYPOINTS @ G).reshape(-1)
                 Ja = self._angle_len * (A.reshape(sk.N_ANGLES, -1) @ J)
-                Jat = Ja.T * self._angle_w2
+                Jat = Ja.T * angle_w2
                 H += Jat @ Ja
                 g += Jat @ (self._angle_len * (f_in - f))
             H[diag] += cfg.damping + self.reg

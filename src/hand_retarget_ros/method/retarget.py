@@ -180,14 +180,26 @@ class Retargeter:
         if self.pso is not None:
             self.pso.previous = None
 
-    def prepare(self, x_world: np.ndarray) -> Target:
-        """IK of one valid skeleton (21, 3), world frame; method pso: eq. 7's rescale around the previous
-        solution (IK only for the first frame).  Raises ValueError on a degenerate skeleton."""
+    def object_gap(self, x_world: np.ndarray, state: np.ndarray | None) -> float:
+        """The skeleton's nearest fingertip to the object's bounding sphere in the sim ``state`` (m; inf without
+        a state or an object): what the IK's ``angle_weights`` blend on."""
+        h = self.hand
+        if state is None or h.object_body < 0:
+            return np.inf
+        a = 1 + h.object_qposadr  # mjSTATE_FULLPHYSICS starts with the time
+        tips = x_world[sk.TIPS[h.kp_mask[sk.TIPS]]]
+        return float(np.sqrt(((tips - state[a : a + 3]) ** 2).sum(-1)).min() - h.model.geom_rbound[h.object_geom])
+
+    def prepare(self, x_world: np.ndarray, state: np.ndarray | None = None) -> Target:
+        """IK of one valid skeleton (21, 3), world frame, ``state`` the sim's (for :meth:`object_gap`); method pso:
+        eq. 7's rescale around the previous solution (IK only for the first frame).  Raises ValueError on a
+        degenerate skeleton."""
+        gap = self.object_gap(x_world, state)
         if self.cfg.method == "pso":
             s = sk.scale_factor(x_world, self.hand.bone_lengths, self.hand.bone_mask)
-            center = self.last if self.last is not None else self.ik.solve(x_world).actions
+            center = self.last if self.last is not None else self.ik.solve(x_world, object_gap=gap).actions
             return Target(sk.rescale(x_world, s), center, s, float("nan"), None)
-        ik = self.ik.solve(x_world)
+        ik = self.ik.solve(x_world, object_gap=gap)
         return Target(ik.x_prime, ik.actions, ik.scale, ik.error, ik.actions)
 
     def refine(
@@ -358,7 +370,7 @@ class Retargeter:
 
     def step(self, x_world: np.ndarray, state: np.ndarray | None) -> StepResult:
         """Retarget one valid skeleton (21, 3), world frame; ``state`` is the sim's full state now."""
-        return self.refine(self.prepare(x_world), state)
+        return self.refine(self.prepare(x_world, state), state)
 
     def rebuild(self, cfg: RetargetConfig) -> Retargeter:
         """A retargeter for a new configuration that keeps this one's warm start (IK solver state, PSO

@@ -275,7 +275,7 @@ class RetargetNode(Node):
         self._publish_target_markers(x, stamp)
         t_ik = time.perf_counter()
         try:
-            target = self.rt.prepare(x)
+            target = self.rt.prepare(x, self.state)
         except ValueError as e:  # degenerate skeleton the validation let through
             self._skip(stamp, str(e))
             return
