@@ -330,8 +330,10 @@ def test_run_node_exits_cleanly_from_an_exception_raised_during_shutdown() -> No
 
 def test_run_node_destroys_a_node_whose_init_failed() -> None:
     """A node that raises a ConfigError after rclpy's Node.__init__ is destroyed by run_node (exit code 2),
-    not left to the garbage collector after the context has shut down."""
+    not left to the garbage collector after the context has shut down; by rclpy's destroy, not its own, which
+    expects a whole node (the recorder's closes its bag)."""
     built: list[Node] = []
+    own_destroy: list[str] = []
 
     class HalfBuilt(Node):
         def __init__(self) -> None:
@@ -339,8 +341,12 @@ def test_run_node_destroys_a_node_whose_init_failed() -> None:
             built.append(self)
             raise ConfigError("half_built_probe: a bad parameter")
 
+        def destroy_node(self) -> None:
+            own_destroy.append(self.get_name())
+            super().destroy_node()
+
     assert run_node(HalfBuilt, "half_built_probe", []) == 2
-    assert len(built) == 1
+    assert len(built) == 1 and not own_destroy
     with pytest.raises(InvalidHandle):
         built[0].get_name()
     assert not rclpy.ok()

@@ -158,8 +158,9 @@ def run_node(
             rclpy.logging.get_logger(name).error(f"cannot start: {e}")
             half = _half_built_node(e)
             if half is not None:
-                with contextlib.suppress(Exception):  # a node whose own Node.__init__ failed has nothing to destroy
-                    half.destroy_node()
+                # rclpy's own destroy only: a subclass's (closing a bag, stopping a worker) expects a whole node
+                with contextlib.suppress(Exception):  # a node whose Node.__init__ itself failed has nothing to destroy
+                    Node.destroy_node(half)
             return code
         try:
             rc = (spin or spin_node)(node)
