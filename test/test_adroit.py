@@ -14,6 +14,7 @@ from hand_pose_estimator.operator.synthetic_operator import OperatorConfig, Synt
 from hand_retarget_ros.config import ConfigError  # noqa: E402
 from hand_retarget_ros.episodes.metrics import episode_metrics  # noqa: E402
 from hand_retarget_ros.method.ik import IKSolver  # noqa: E402
+from hand_retarget_ros.method.particles import PhysicsEvaluator  # noqa: E402
 from hand_retarget_ros.model import skeleton as sk  # noqa: E402
 from hand_retarget_ros.model.hand_model import POINT_SITE_RADIUS, HandMapping, HandModel  # noqa: E402
 from hand_retarget_ros.model.scene import SceneConfig  # noqa: E402
@@ -120,3 +121,32 @@ def test_planned_grasp_thumb_opposes_the_fingers(adroit):
     fm = n[1] + n[2]
     assert n[0] @ fm / np.linalg.norm(fm) < -0.5
     assert (n[:, 2] < 0.1).all()
+
+
+def test_the_check_rollouts_skip_noslip_and_land_where_the_sim_does():
+    """The physics check's rollouts skip the Adroit file's 20 noslip iterations (a third of its step). From a
+    held, lifting grasp the candidates' task points end within 2 mm of where rollouts with noslip put them
+    relative to the object, over the check's horizon (measured: 0.23 mm)."""
+    hand = HandModel(ADROIT, scene=SceneConfig())
+    ev = PhysicsEvaluator(hand, 0.15, 1, 0.008)
+    ref = PhysicsEvaluator(hand, 0.15, 1, 0.008)
+    ref.model.opt.noslip_iterations = hand.model.opt.noslip_iterations
+    assert hand.model.opt.noslip_iterations == 20 and ev.model.opt.noslip_iterations == 0
+    demo = SyntheticOperator(hand).generate(OperatorConfig(seed=0))
+    sim = Simulator(hand)
+    sim.reset(object_pos=demo.object_pos, object_quat=demo.object_quat, actions=demo.intent[0])
+    for a in demo.intent:
+        sim.apply(a)
+        sim.step(1.0 / 60.0)
+        if sim.object_pose()[0][2] > sim.object_rest_z + 0.05:
+            break
+    assert sim.object_pose()[0][2] > sim.object_rest_z + 0.05  # held and lifting
+    rng = np.random.default_rng(0)
+    span = hand.upper - hand.lower
+    actions = np.clip(a + rng.normal(0.0, 0.05, (6, hand.n_act)) * span, hand.lower, hand.upper)
+    state = sim.get_state()
+    ev.set_state(state)
+    ref.set_state(state)
+    sd, sd_ref = ev.evaluate(actions)[1], ref.evaluate(actions)[1]
+    assert np.abs(sd - sd_ref).max() < 2e-3, np.abs(sd - sd_ref).max()
+    assert (sd.min(1) < 0.01).all()  # each candidate still touches the ball

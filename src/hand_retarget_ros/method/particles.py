@@ -189,6 +189,10 @@ class PhysicsEvaluator(KinematicEvaluator):
         # the same constraint solution in sparse form: the check's rollouts at 0.71x the cost on the MPL hand
         # (nv 35, where MuJoCo's "auto" picks dense below nv 60), the same candidate picked in 466 of 466
         self.model.opt.jacobian = mujoco.mjtJacobian.mjJAC_SPARSE
+        # no noslip pass: the Adroit's file asks for 20 iterations, a third of its step. Without them its offline
+        # replays ran 1.5x faster with the same successes (7/8 under hpe), and under a 14 ms budget lifted 5/8
+        # against 1/8 (docs/hands.md); no other hand here uses it
+        self.model.opt.noslip_iterations = 0
         self.data = mujoco.MjData(self.model)
         self._qpos, self._site_xpos = self.data.qpos, self.data.site_xpos
         self.nstep = max(1, int(round(horizon / self.model.opt.timestep)))
