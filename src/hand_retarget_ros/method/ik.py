@@ -38,7 +38,7 @@ class IKConfig:
     # the operator's on the Shadow and Adroit, and with the scene's contact model they grasp more (docs/hands.md)
     active_set: bool = True
     # the hand YAML's ik_angle_weights apply in full while the input's nearest fingertip is at least
-    # angle_weights_far (m) from the object's surface, and not at all within angle_weights_near: away from the
+    # angle_weights_far (m) from the object's bounding sphere, not at all within angle_weights_near: away from the
     # object the robot's fingers bend as the human's do, at the grasp they go where the human's tips are
     angle_weights_near: float = 0.10
     angle_weights_far: float = 0.20
@@ -170,7 +170,7 @@ class IKSolver:
 
     def angle_weights(self, object_gap: float = np.inf) -> np.ndarray:
         """(15,) weights of the flexion-angle terms when the input's nearest fingertip is ``object_gap`` (m) from
-        the object's surface: the hand YAML's ``ik_angle_weights`` blended out between ``angle_weights_far``
+        the object's bounding sphere: the hand YAML's ``ik_angle_weights`` blended out between ``angle_weights_far``
         and ``angle_weights_near``."""
         near, far = self.cfg.angle_weights_near, self.cfg.angle_weights_far
         t = float(np.clip((object_gap - near) / (far - near), 0.0, 1.0))
