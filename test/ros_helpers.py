@@ -304,6 +304,11 @@ class GraphProbe:
             self.executor.spin()
         except (ExternalShutdownException, KeyboardInterrupt):
             pass
+        except Exception:
+            if self.context.ok():
+                raise
+            # close() shut the context down while the executor was building its next wait set (a loaded
+            # machine: the executor's shutdown timed out); rclpy raises RCLError "context is not valid" from it
 
     def collect(self, topic: str, msg_type: type, qos: Any = 10) -> Collector:
         c = Collector()
