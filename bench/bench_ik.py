@@ -57,7 +57,7 @@ from hand_pose_estimator.operator.free_motion import concatenate, free_motion_se
 from hand_retarget_ros.episodes.fidelity import fidelity  # noqa: E402
 from hand_retarget_ros.method.ik import IKSolver  # noqa: E402
 from hand_retarget_ros.model import skeleton as sk  # noqa: E402
-from hand_retarget_ros.model.hand_model import HandMapping, HandModel  # noqa: E402
+from hand_retarget_ros.model.hand_model import BASE_JOINTS, HandMapping, HandModel  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 FPS = 60.0
@@ -237,7 +237,7 @@ def check_same_fk(retargeting, points, tips: list[str], q_dex: np.ndarray, mj_id
 def peer_model(peer: PeerHand, urdf: Path) -> HandModel:
     mapping = dataclasses.replace(HandMapping.from_yaml(REPO / "bench" / peer.yaml), mjcf=urdf.resolve())
     if peer.fixed_base:
-        base = set(mapping.actuators[:6]) if mapping.add_base else set()
+        base = set(BASE_JOINTS) if mapping.add_base else set()  # add_base's actuators are named for its joints
         mapping = dataclasses.replace(
             mapping,
             add_base=False,
