@@ -121,12 +121,14 @@ def replay_frames(
                 x = None
         if x is not None:
             t_frame = time.perf_counter()
-            target = rt.prepare(x, sim.get_state() if started else None)
+            state = sim.get_state() if started else None
+            target = rt.prepare(x, state)
             if not started:  # place the hand at the first pose instead of flinging it there
                 sim.reset(obj_pos, obj_quat, actions=target.center)
                 started = True
+                state = sim.get_state()
             deadline = None if opts.budget_ms is None else Deadline.after(opts.budget_ms * 1e-3, t_frame)
-            res = rt.refine(target, sim.get_state(), deadline=deadline)
+            res = rt.refine(target, state, deadline=deadline)
             if deadline is not None:
                 for what in deadline.cut:
                     cuts[what] = cuts.get(what, 0) + 1
