@@ -25,6 +25,7 @@ from tqdm import tqdm
 
 from gail_policy.env import GraspEnv
 from gail_policy.train_config import CorrectiveConfig
+from hand_retarget_ros.model.sim import STATE_QPOS
 
 SHIFTED_SLIDES = ("base_x", "base_y")  # world-aligned base slides (HandModel's add_base) follow the object
 
@@ -54,7 +55,7 @@ def corrective_replay(
     """One noisy replay: (observations, corrective labels, success of the executed episode)."""
     obs, _ = env.reset(seed=seed, options={"initial_state": initial_state, "sigma": cfg.sigma})
     h = env.hand
-    q0 = 1 + h.object_qposadr  # mjSTATE_FULLPHYSICS starts with the time
+    q0 = STATE_QPOS + h.object_qposadr
     offset = env.initial_state[q0 : q0 + 2] - np.asarray(initial_state, float)[q0 : q0 + 2]
     ref = np.array(reference, float)
     for k, name in enumerate(SHIFTED_SLIDES):

@@ -22,7 +22,7 @@ from gail_policy.observation import ObservationConfig, Observer
 from hand_retarget_ros.config import DEFAULT_HAND, DEFAULT_SCENE, load_scene
 from hand_retarget_ros.episodes.metrics import MetricsConfig, episode_metrics
 from hand_retarget_ros.model.hand_model import HandModel
-from hand_retarget_ros.model.sim import Simulator
+from hand_retarget_ros.model.sim import STATE_QPOS, Simulator
 
 GLOBAL_ACTIONS = ("relative", "absolute")
 # what a snapshot keeps of the simulation: everything mj_step reads, the constraint solver's warm start included
@@ -156,7 +156,7 @@ class GraspEnv(gym.Env):
         h, s = self.hand, state.copy()
         half = sigma * np.sqrt(3.0)
         noise = self.np_random.uniform(-half, half, h.n_act)
-        q0 = 1  # mjSTATE_FULLPHYSICS starts with the time
+        q0 = STATE_QPOS
         s[q0 + h.act_qposadr] = np.clip(s[q0 + h.act_qposadr] + noise, h.lower, h.upper)
         s[self.sim.nstate :] = h.clip(s[self.sim.nstate :] + noise)
         s[q0 + h.object_qposadr : q0 + h.object_qposadr + 2] += self.np_random.uniform(-half, half, 2)

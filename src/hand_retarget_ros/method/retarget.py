@@ -19,7 +19,7 @@ from hand_retarget_ros.model import skeleton as sk
 from hand_retarget_ros.model.energies import EnergyWeights, disturbance_energy
 from hand_retarget_ros.model.hand_model import HandModel
 from hand_retarget_ros.model.held_object import ContactGroups, GraspLatch
-from hand_retarget_ros.model.sim import FULL_STATE
+from hand_retarget_ros.model.sim import FULL_STATE, STATE_QPOS
 
 METHODS = ("ik", "pso", "hybrid")
 #: the longest delay ``Retargeter.predict`` rolls a state forward over (s)
@@ -186,7 +186,7 @@ class Retargeter:
         h = self.hand
         if state is None or h.object_body < 0:
             return np.inf
-        a = 1 + h.object_qposadr  # mjSTATE_FULLPHYSICS starts with the time
+        a = STATE_QPOS + h.object_qposadr
         tips = x_world[sk.TIPS[h.kp_mask[sk.TIPS]]]
         return float(np.sqrt(((tips - state[a : a + 3]) ** 2).sum(-1)).min() - h.model.geom_rbound[h.object_geom])
 

@@ -20,6 +20,8 @@ from hand_retarget_ros.validation import (
 )
 
 FULL_STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
+#: index of qpos[0] in a FULL_STATE vector (it starts with the time)
+STATE_QPOS = 1
 
 
 def quat_to_mat(q: np.ndarray) -> np.ndarray:
