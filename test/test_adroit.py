@@ -123,15 +123,21 @@ def test_planned_grasp_thumb_opposes_the_fingers(adroit):
     assert (n[:, 2] < 0.1).all()
 
 
-def test_the_check_rollouts_skip_noslip_and_land_where_the_sim_does():
-    """The physics check's rollouts skip the Adroit file's 20 noslip iterations (a third of its step). From a
-    held, lifting grasp the candidates' task points end within 2 mm of where rollouts with noslip put them
-    relative to the object, over the check's horizon (measured: 0.23 mm)."""
+def test_the_check_rollouts_skip_noslip_and_negligible_friction_and_land_where_the_sim_does():
+    """The physics check's rollouts skip the Adroit file's 20 noslip iterations (a third of its step) and its
+    fingers' friction loss (0.001 N m against kp = 2 N m / rad: one constraint row per DOF in every step), and
+    solve to a looser tolerance. From a held, lifting grasp the candidates' task points end within 2 mm of where
+    rollouts with the file's own settings put them relative to the object, over the check's horizon (measured:
+    0.23 mm)."""
     hand = HandModel(ADROIT, scene=SceneConfig())
     ev = PhysicsEvaluator(hand, 0.15, 1, 0.008)
     ref = PhysicsEvaluator(hand, 0.15, 1, 0.008)
     ref.model.opt.noslip_iterations = hand.model.opt.noslip_iterations
+    ref.model.dof_frictionloss[:] = hand.model.dof_frictionloss
+    ref.model.opt.tolerance = hand.model.opt.tolerance
     assert hand.model.opt.noslip_iterations == 20 and ev.model.opt.noslip_iterations == 0
+    assert (hand.model.dof_frictionloss > 0).sum() == 30 and not ev.model.dof_frictionloss.any()
+    assert ev.model.opt.tolerance > hand.model.opt.tolerance
     demo = SyntheticOperator(hand).generate(OperatorConfig(seed=0))
     sim = Simulator(hand)
     sim.reset(object_pos=demo.object_pos, object_quat=demo.object_quat, actions=demo.intent[0])

@@ -10,11 +10,14 @@ import pytest
 
 from hand_retarget_ros.config import load_scene
 from hand_retarget_ros.method.particles import (
+    CHECK_TOLERANCE,
+    FRICTION_OFFSET_RAD,
     STEP_SAFETY,
     KinematicEvaluator,
     PhysicsEvaluator,
     coarse_model,
     make_evaluator,
+    negligible_friction_dofs,
     servo_step_limit,
 )
 from hand_retarget_ros.model.hand_model import HandMapping, HandModel
@@ -185,3 +188,23 @@ def test_coarse_check_step_stays_stable_on_an_euler_hand() -> None:
     # a hand that already integrates implicitly at a step its servos allow keeps the requested step
     mpl = HandModel("hands/mpl_right.yaml", load_scene().scene)
     assert coarse_model(mpl.model, 0.008).opt.timestep == 0.008
+
+
+def test_the_check_drops_only_negligible_friction_and_never_tightens_the_tolerance() -> None:
+    """The check's coarse copy leaves out friction loss that moves a servo's setpoint by less than
+    FRICTION_OFFSET_RAD (the Shadow's 24 finger DOFs: 0.001 N m against kp = 2 N m / rad) and keeps a friction
+    that would move it more; its solver tolerance is CHECK_TOLERANCE, or the model's own where that is looser."""
+    shadow = HandModel("hands/shadow_right.yaml", load_scene().scene)
+    m = copy.deepcopy(shadow.model)
+    has = np.flatnonzero(m.dof_frictionloss > 0)
+    assert has.size == 24 and set(negligible_friction_dofs(m)) == set(has)
+    strong = int(has[0])
+    act = int(np.flatnonzero(m.jnt_dofadr[m.actuator_trnid[:, 0]] == strong)[0])
+    m.dof_frictionloss[strong] = 2.0 * FRICTION_OFFSET_RAD * m.actuator_gainprm[act, 0] * m.actuator_gear[act, 0] ** 2
+    coarse = coarse_model(m, 0.008)
+    assert coarse.dof_frictionloss[strong] == m.dof_frictionloss[strong]
+    assert not np.delete(coarse.dof_frictionloss, strong).any()
+    assert m.opt.tolerance < CHECK_TOLERANCE and coarse.opt.tolerance == CHECK_TOLERANCE
+    m.opt.tolerance = 1e-4
+    assert coarse_model(m, 0.008).opt.tolerance == 1e-4
+    assert m.dof_frictionloss[has[1]] > 0  # the hand's own model is left as it was

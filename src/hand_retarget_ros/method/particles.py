@@ -157,16 +157,41 @@ def servo_step_limit(model: mujoco.MjModel) -> float:
     return float(2.0 / np.sqrt(kp[ok] / inertia[ok]).max())
 
 
+#: joint friction loss whose pull on its position servo's setpoint (frictionloss / kp) stays below this (rad) is
+#: left out of the check's rollouts: each such DOF is a constraint row in every step
+FRICTION_OFFSET_RAD = 0.01
+#: the check's constraint solver stops at this relative improvement (MuJoCo's default 1e-8 asks for more Newton
+#: iterations than a 0.15 s ranking of candidates can tell apart)
+CHECK_TOLERANCE = 1e-6
+
+
+def negligible_friction_dofs(model: mujoco.MjModel) -> np.ndarray:
+    """DOF ids with friction loss that moves their joint position servo's setpoint by less than
+    ``FRICTION_OFFSET_RAD``: 0.001 N m against kp = 2 N m / rad (0.5 mrad) on every finger of the Shadow and the
+    Adroit hands. A DOF with no such servo keeps its friction loss."""
+    joint = model.actuator_trntype == mujoco.mjtTrn.mjTRN_JOINT
+    kp = model.actuator_gainprm[joint, 0] * model.actuator_gear[joint, 0] ** 2
+    dof = model.jnt_dofadr[model.actuator_trnid[joint, 0]]
+    fl = model.dof_frictionloss[dof]
+    return np.unique(dof[(fl > 0) & (kp > 0) & (fl < FRICTION_OFFSET_RAD * kp)])
+
+
 def coarse_model(model: mujoco.MjModel, timestep: float) -> mujoco.MjModel:
     """A copy of ``model`` that steps ``timestep`` s (at most ``STEP_SAFETY`` of :func:`servo_step_limit`, at
     least the model's own step) with the implicitfast integrator: a hand whose servo damping the model's Euler
     integrates explicitly (e.g. the Shadow's base hinges: 2 M / kv = 2.9 ms) then stays stable at a step 4x the
-    scene's, as the MPL hand, whose file asks for implicitfast, already does."""
+    scene's, as the MPL hand, whose file asks for implicitfast, already does.
+
+    The copy also leaves out negligible joint friction loss (:func:`negligible_friction_dofs`) and solves its
+    constraints to ``CHECK_TOLERANCE``: the Shadow's and the Adroit's checks then cost about 0.8x, their rollouts'
+    task points ending 0.2-0.4 mm (p99) from the model's own (docs/hands.md)."""
     out = copy.deepcopy(model)
     limit = STEP_SAFETY * servo_step_limit(model)
     out.opt.timestep = max(float(model.opt.timestep), min(float(timestep), limit))
     if out.opt.timestep > model.opt.timestep and out.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER:
         out.opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    out.dof_frictionloss[negligible_friction_dofs(model)] = 0.0
+    out.opt.tolerance = max(float(model.opt.tolerance), CHECK_TOLERANCE)
     return out
 
 
