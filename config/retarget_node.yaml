@@ -25,6 +25,7 @@ retarget_node:
     ik_active_set: true               # IK: true = joints at a limit are held, the step re-solved (false: clamp it)
     ik_angle_weights_near: 0.1        # m; the hand YAML's ik_angle_weights off within this of the object ...
     ik_angle_weights_far: 0.2         # m; ... and in full beyond this
+    ik_tip_contact_distance: 0.04     # m; fingertip targets no farther from the object than the human's tips, near it; 0 = off
     hold: false                       # grasp latch (measured no better; docs/retargeting.md)
     release_distance: 0.06            # m, grasp latch: every IK fingertip this far ...
     release_frames: 10                # ... for this many frames lets the grip go

@@ -20,6 +20,7 @@ from hand_retarget_ros.method.ik import IKConfig, IKSolver  # noqa: E402
 from hand_retarget_ros.method.retarget import RetargetConfig, Retargeter  # noqa: E402
 from hand_retarget_ros.model import skeleton as sk  # noqa: E402
 from hand_retarget_ros.model.hand_model import BASE_JOINTS, HandMapping, HandModel, resolve_pkg_path  # noqa: E402
+from hand_retarget_ros.model.object_distance import ObjectSurface  # noqa: E402
 from hand_retarget_ros.model.scene import SceneConfig  # noqa: E402
 from hand_retarget_ros.model.sim import Simulator  # noqa: E402
 
@@ -232,6 +233,57 @@ def test_ik_angle_weights_fade_out_near_the_object():
     assert np.abs(rt_w.prepare(x).center - rt_p.prepare(x).center).max() > 1e-3  # no state: the weights apply
     with pytest.raises(ValueError, match="angle_weights_near"):
         IKConfig(angle_weights_near=0.2, angle_weights_far=0.1)
+
+
+def test_ik_tip_targets_come_no_farther_from_the_object_than_the_human_tips(shadow):
+    """Eq. 7 scales about the wrist, so on a hand larger than the operator's the tips of a grasp are asked off the
+    object. Near it the IK's target for such a tip moves along the surface normal to the human tip's distance: in
+    full within ``tip_contact_distance`` of the surface, half at 1.5 times it, not at all beyond twice it; a tip that
+    the rescale puts closer than the human's keeps its target, and so does everything without a known object."""
+    r = 0.035
+    surface = ObjectSurface("sphere", np.array([r]), np.array([0.3, -0.1, 0.2]), np.eye(3))
+    ik = IKSolver(shadow, IKConfig(tip_contact_distance=0.04))
+    rng = np.random.default_rng(0)
+    x = surface.pos + rng.normal(0.0, 0.1, (21, 3))
+    xp = surface.pos + rng.normal(0.0, 0.1, (21, 3))
+    human = np.array([0.01, 0.06, 0.10, 0.02, -0.005])  # thumb, index, middle, ring, pinky tips
+    scaled = np.array([0.015, 0.09, 0.12, 0.05, 0.01])
+    scaled[0] = 0.005  # the thumb: asked closer than the human's
+    for i, (h, s) in enumerate(zip(human, scaled)):
+        u, v = rng.normal(size=3), rng.normal(size=3)
+        x[sk.TIPS[i]] = surface.pos + (r + h) * u / np.linalg.norm(u)
+        xp[sk.TIPS[i]] = surface.pos + (r + s) * v / np.linalg.norm(v)
+    out = ik.contact_targets(x, xp, surface)
+    expect = scaled.copy()
+    expect[1] = scaled[1] - 0.5 * (scaled[1] - human[1])  # 1.5 x 0.04 from the surface: half way
+    expect[3:] = human[3:]  # within 0.04: all the way to the human's distance
+    np.testing.assert_allclose(surface.distance(out[sk.TIPS]), expect, atol=1e-8)
+    rest = np.setdiff1d(np.arange(21), sk.TIPS)
+    np.testing.assert_array_equal(out[rest], xp[rest])
+    np.testing.assert_array_equal(out[sk.TIPS[[0, 2]]], xp[sk.TIPS[[0, 2]]])  # closer already; too far away
+    moved = out[sk.TIPS] - xp[sk.TIPS]
+    normals = surface.normal(xp[sk.TIPS])
+    np.testing.assert_allclose(np.cross(moved, normals), 0.0, atol=1e-9)  # along the surface normal
+    assert ik.contact_targets(x, xp, None) is xp
+    assert IKSolver(shadow, IKConfig(tip_contact_distance=0.0)).contact_targets(x, xp, surface) is xp
+    with pytest.raises(ValueError, match="tip_contact_distance"):
+        IKConfig(tip_contact_distance=-0.01)
+
+    # in the retargeter: the object where the sim state has it, and the IK's x' (the swarm's E_p target) is the
+    # rescaled input with these targets
+    hand = HandModel(SHADOW, SceneConfig())
+    sim = Simulator(hand)
+    state = sim.get_state()
+    rt = Retargeter(hand, RetargetConfig(method="ik"))
+    at = rt.object_surface(state)
+    np.testing.assert_allclose(at.pos, hand.object_pose(sim.data)[0])
+    assert rt.object_surface(None) is None
+    grasp = free_motion_sequences(30.0, 0, names=("opposition",))[0].keypoints[20]
+    grasp = grasp + at.pos - grasp[sk.TIPS].mean(0)  # the tips around the ball
+    target = rt.prepare(grasp, state)
+    s = sk.scale_factor(grasp, hand.bone_lengths, hand.bone_mask)
+    assert np.abs(target.x_prime - sk.rescale(grasp, s)).max() > 1e-3  # some tip was moved
+    np.testing.assert_allclose(target.x_prime, rt.ik.contact_targets(grasp, sk.rescale(grasp, s), at))
 
 
 def test_shadow_thumb_at_its_limits_follows_opposition(shadow):

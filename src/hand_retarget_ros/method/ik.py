@@ -15,6 +15,7 @@ from scipy.linalg import lapack
 
 from hand_retarget_ros.model import skeleton as sk
 from hand_retarget_ros.model.hand_model import BASE_JOINTS, HandModel
+from hand_retarget_ros.model.object_distance import ObjectSurface
 from hand_retarget_ros.model.site_jacobian import SiteJacobian
 
 
@@ -42,6 +43,10 @@ class IKConfig:
     # object the robot's fingers bend as the human's do, at the grasp they go where the human's tips are
     angle_weights_near: float = 0.10
     angle_weights_far: float = 0.20
+    # near the object, a fingertip target that eq. 7's rescale puts farther from the object's surface than the
+    # human's own tip is moved along the surface normal to the human's distance: in full while the human's tip is
+    # within tip_contact_distance (m) of the surface, fading out at twice that; 0 = off (not in the paper)
+    tip_contact_distance: float = 0.04
     seed: int = 0
 
     def __post_init__(self):
@@ -55,6 +60,8 @@ class IKConfig:
                 raise ValueError(f"{name} must be finite and >= 0, got {v}")
         if not (np.isfinite(self.jump_threshold) and self.jump_threshold > 0):
             raise ValueError(f"jump_threshold must be > 0, got {self.jump_threshold}")
+        if not (np.isfinite(self.tip_contact_distance) and self.tip_contact_distance >= 0):
+            raise ValueError(f"tip_contact_distance must be finite and >= 0, got {self.tip_contact_distance}")
         if not (np.isfinite(self.pinch_distance) and self.pinch_distance > 0):
             raise ValueError(f"pinch_distance must be > 0, got {self.pinch_distance}")
         if not (0 <= self.angle_weights_near < self.angle_weights_far < np.inf):
@@ -176,13 +183,35 @@ class IKSolver:
         t = float(np.clip((object_gap - near) / (far - near), 0.0, 1.0))
         return self._angle_w2_near + t * (self._angle_w2 - self._angle_w2_near)
 
-    def solve(self, x: np.ndarray, warm: np.ndarray | None = None, object_gap: float = np.inf) -> IKResult:
+    def contact_targets(self, x: np.ndarray, xp: np.ndarray, surface: ObjectSurface | None) -> np.ndarray:
+        """``xp``, eq. 7's rescale of the input ``x``, with each fingertip no farther from the object's ``surface``
+        than the input's own tip (``IKConfig.tip_contact_distance``). Eq. 7 scales about the wrist, so a hand larger
+        than the operator's gets the tips of a grasp off the object; a smaller one gets them inside, and keeps them."""
+        dc = self.cfg.tip_contact_distance
+        if surface is None or dc <= 0:
+            return xp
+        tips = sk.TIPS
+        human, scaled = surface.distance(x[tips]), surface.distance(xp[tips])
+        shift = np.clip(scaled - human, 0.0, None) * np.clip(2.0 - human / dc, 0.0, 1.0)
+        if not shift.any():
+            return xp
+        out = xp.copy()
+        out[tips] -= shift[:, None] * surface.normal(xp[tips])
+        return out
+
+    def solve(
+        self,
+        x: np.ndarray,
+        warm: np.ndarray | None = None,
+        object_gap: float = np.inf,
+        surface: ObjectSurface | None = None,
+    ) -> IKResult:
         """Retarget one skeleton ``x`` (21, 3), world frame, metres; ``object_gap``: see :meth:`angle_weights`
-        (inf: no object known)."""
+        (inf: no object known); ``surface``: the object now, for :meth:`contact_targets` (None: no object known)."""
         hand, cfg = self.hand, self.cfg
         aw2 = self.angle_weights(object_gap)
         s = sk.scale_factor(x, hand.bone_lengths, hand.bone_mask)
-        xp = sk.rescale(x, s)
+        xp = self.contact_targets(x, sk.rescale(x, s), surface)
         q = warm if warm is not None else self.prev
         cold = q is None or self.prev_wrist is None or np.linalg.norm(xp[0] - self.prev_wrist) > cfg.jump_threshold
         if q is None:

@@ -242,6 +242,16 @@ TABLE: tuple[Param, ...] = (
         flag="--ik-angle-weights-far",
     ),
     Param(
+        "ik_tip_contact_distance",
+        _R.ik.tip_contact_distance,
+        "IK: a fingertip target that eq. 7's rescale puts farther from the object than the human's tip is moved to "
+        "the human's distance, in full while that tip is within this of the surface (m), fading out at twice it; "
+        "0 = off (not in the paper)",
+        (0.0, 1.0),
+        field="ik.tip_contact_distance",
+        flag="--ik-tip-contact-distance",
+    ),
+    Param(
         "hold",
         _R.hold,
         "grasp latch: while the object is held, no gating and the fingers' PSO box centred on the grip (not in the "

@@ -19,7 +19,8 @@ from hand_retarget_ros.model import skeleton as sk
 from hand_retarget_ros.model.energies import EnergyWeights, disturbance_energy
 from hand_retarget_ros.model.hand_model import HandModel
 from hand_retarget_ros.model.held_object import ContactGroups, GraspLatch
-from hand_retarget_ros.model.sim import FULL_STATE, STATE_QPOS
+from hand_retarget_ros.model.object_distance import ObjectSurface
+from hand_retarget_ros.model.sim import FULL_STATE, STATE_QPOS, quat_to_mat
 
 METHODS = ("ik", "pso", "hybrid")
 #: the longest delay ``Retargeter.predict`` rolls a state forward over (s)
@@ -190,16 +191,27 @@ class Retargeter:
         tips = x_world[sk.TIPS[h.kp_mask[sk.TIPS]]]
         return float(np.sqrt(((tips - state[a : a + 3]) ** 2).sum(-1)).min() - h.model.geom_rbound[h.object_geom])
 
+    def object_surface(self, state: np.ndarray | None) -> ObjectSurface | None:
+        """The object where the sim ``state`` has it (None without a state or an object): what the IK's
+        ``contact_targets`` measure against."""
+        h = self.hand
+        if state is None or h.object_body < 0:
+            return None
+        a = STATE_QPOS + h.object_qposadr
+        return ObjectSurface(h.object_shape, h.object_size, state[a : a + 3].copy(), quat_to_mat(state[a + 3 : a + 7]))
+
     def prepare(self, x_world: np.ndarray, state: np.ndarray | None = None) -> Target:
-        """IK of one valid skeleton (21, 3), world frame, ``state`` the sim's (for :meth:`object_gap`); method pso:
-        eq. 7's rescale around the previous solution (IK only for the first frame).  Raises ValueError on a
-        degenerate skeleton."""
-        gap = self.object_gap(x_world, state)
+        """IK of one valid skeleton (21, 3), world frame, ``state`` the sim's (for :meth:`object_gap` and
+        :meth:`object_surface`); method pso: eq. 7's rescale around the previous solution (IK only for the first
+        frame).  Raises ValueError on a degenerate skeleton."""
+        gap, surface = self.object_gap(x_world, state), self.object_surface(state)
         if self.cfg.method == "pso":
             s = sk.scale_factor(x_world, self.hand.bone_lengths, self.hand.bone_mask)
-            center = self.last if self.last is not None else self.ik.solve(x_world, object_gap=gap).actions
+            center = self.last
+            if center is None:
+                center = self.ik.solve(x_world, object_gap=gap, surface=surface).actions
             return Target(sk.rescale(x_world, s), center, s, float("nan"), None)
-        ik = self.ik.solve(x_world, object_gap=gap)
+        ik = self.ik.solve(x_world, object_gap=gap, surface=surface)
         return Target(ik.x_prime, ik.actions, ik.scale, ik.error, ik.actions)
 
     def refine(

@@ -6,6 +6,8 @@ points, where MuJoCo would need one Python call per point pair.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 SHAPES = ("sphere", "cylinder", "box", "capsule")
@@ -41,3 +43,24 @@ def signed_distance(points: np.ndarray, shape: str, size: np.ndarray, pos: np.nd
         q = np.abs(local) - np.asarray(size[:3])
         return np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0)
     raise ValueError(f"unknown object shape {shape!r}; expected one of {SHAPES}")
+
+
+@dataclass(frozen=True)
+class ObjectSurface:
+    """The task object at one pose (``size`` as in :func:`signed_distance`, ``rot`` its rotation matrix)."""
+
+    shape: str
+    size: np.ndarray
+    pos: np.ndarray
+    rot: np.ndarray
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        """Signed distances (...,) of ``points`` (..., 3), negative inside."""
+        return signed_distance(points, self.shape, self.size, self.pos, self.rot)
+
+    def normal(self, points: np.ndarray, eps: float = 1e-4) -> np.ndarray:
+        """Unit outward normals (..., 3) at ``points``: the central-difference gradient of the signed distance,
+        one formula for every shape where each closed form would be a case of its own."""
+        p = np.asarray(points, dtype=float)
+        g = np.stack([self.distance(p + eps * e) - self.distance(p - eps * e) for e in np.eye(3)], axis=-1)
+        return g / np.maximum(np.linalg.norm(g, axis=-1, keepdims=True), 1e-12)
