@@ -183,7 +183,7 @@ def coarse_model(model: mujoco.MjModel, timestep: float) -> mujoco.MjModel:
     scene's, as the MPL hand, whose file asks for implicitfast, already does.
 
     The copy also leaves out negligible joint friction loss (:func:`negligible_friction_dofs`) and solves its
-    constraints to ``CHECK_TOLERANCE``: the Shadow's and the Adroit's checks then cost about 0.8x, their rollouts'
+    constraints to ``CHECK_TOLERANCE``: the Shadow's and the Adroit's checks then cost 0.81-0.89x, their rollouts'
     task points ending 0.2-0.4 mm (p99) from the model's own (docs/hands.md)."""
     out = copy.deepcopy(model)
     limit = STEP_SAFETY * servo_step_limit(model)
