@@ -117,17 +117,16 @@ def main() -> None:
         before.model.dof_frictionloss[:] = hand.model.dof_frictionloss
         before.model.opt.tolerance = hand.model.opt.tolerance
         _, tp_ref, obj_ref = rollouts(fine, batches, hand)
-        med = {"before": [], "shipped": []}
+        med: dict[str, list[float]] = {"before": [], "shipped": []}
+        err = {}
         for _ in tqdm(range(args.repeats), desc=path, unit="pass"):
             for name, ev in (("before", before), ("shipped", shipped)):
                 times, tp, obj = rollouts(ev, batches, hand)
                 med[name].append(float(np.median(times)))
-                err = (np.linalg.norm(tp - tp_ref, axis=-1), np.linalg.norm(obj - obj_ref, axis=-1))
-                if name == "before":
-                    err_before = err
-                else:
-                    err_shipped = err
+                if name not in err:  # the rollouts are deterministic: every pass ends where the first did
+                    err[name] = (np.linalg.norm(tp - tp_ref, axis=-1), np.linalg.norm(obj - obj_ref, axis=-1))
         tb, ts = min(med["before"]), min(med["shipped"])
+        err_before, err_shipped = err["before"], err["shipped"]
         cell = lambda e: f"{np.percentile(e[0], 50) * 1e3:.2f} / {np.percentile(e[0], 99) * 1e3:.2f}"  # noqa: E731
         ocell = lambda e: f"{np.percentile(e[1], 50) * 1e3:.2f} / {np.percentile(e[1], 90) * 1e3:.1f}"  # noqa: E731
         rows.append(

@@ -139,6 +139,13 @@ class KinematicEvaluator:
 STEP_SAFETY = 0.5
 
 
+def joint_servos(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    """Stiffness (N m / rad, gear included) and DOF id of each actuator that drives a joint directly."""
+    joint = model.actuator_trntype == mujoco.mjtTrn.mjTRN_JOINT
+    kp = model.actuator_gainprm[joint, 0] * model.actuator_gear[joint, 0] ** 2
+    return kp, model.jnt_dofadr[model.actuator_trnid[joint, 0]]
+
+
 def servo_step_limit(model: mujoco.MjModel) -> float:
     """The step (s) above which the stiffest position servo of ``model`` goes unstable: 2 / omega of its joint,
     omega = sqrt(kp / M_ii) with M_ii the joint's diagonal inertia (armature included) at qpos0. The servos'
@@ -147,9 +154,7 @@ def servo_step_limit(model: mujoco.MjModel) -> float:
     mujoco.mj_forward(model, data)
     m_full = np.zeros((model.nv, model.nv))
     mujoco.mj_fullM(model, data, m_full)
-    joint = model.actuator_trntype == mujoco.mjtTrn.mjTRN_JOINT
-    kp = model.actuator_gainprm[joint, 0] * model.actuator_gear[joint, 0] ** 2
-    dof = model.jnt_dofadr[model.actuator_trnid[joint, 0]]
+    kp, dof = joint_servos(model)
     inertia = np.diag(m_full)[dof]
     ok = (kp > 0) & (inertia > 0)
     if not ok.any():
@@ -169,9 +174,7 @@ def negligible_friction_dofs(model: mujoco.MjModel) -> np.ndarray:
     """DOF ids with friction loss that moves their joint position servo's setpoint by less than
     ``FRICTION_OFFSET_RAD``: 0.001 N m against kp = 2 N m / rad (0.5 mrad) on every finger of the Shadow and the
     Adroit hands. A DOF with no such servo keeps its friction loss."""
-    joint = model.actuator_trntype == mujoco.mjtTrn.mjTRN_JOINT
-    kp = model.actuator_gainprm[joint, 0] * model.actuator_gear[joint, 0] ** 2
-    dof = model.jnt_dofadr[model.actuator_trnid[joint, 0]]
+    kp, dof = joint_servos(model)
     fl = model.dof_frictionloss[dof]
     return np.unique(dof[(fl > 0) & (kp > 0) & (fl < FRICTION_OFFSET_RAD * kp)])
 

@@ -184,12 +184,14 @@ class Retargeter:
     def object_gap(self, x_world: np.ndarray, state: np.ndarray | None) -> float:
         """The skeleton's nearest fingertip to the object's bounding sphere in the sim ``state`` (m; inf without
         a state or an object): what the IK's ``angle_weights`` blend on."""
-        h = self.hand
-        if state is None or h.object_body < 0:
+        return self._gap(x_world, self.object_surface(state))
+
+    def _gap(self, x_world: np.ndarray, surface: ObjectSurface | None) -> float:
+        if surface is None:
             return np.inf
-        a = STATE_QPOS + h.object_qposadr
+        h = self.hand
         tips = x_world[sk.TIPS[h.kp_mask[sk.TIPS]]]
-        return float(np.sqrt(((tips - state[a : a + 3]) ** 2).sum(-1)).min() - h.model.geom_rbound[h.object_geom])
+        return float(np.sqrt(((tips - surface.pos) ** 2).sum(-1)).min() - h.model.geom_rbound[h.object_geom])
 
     def object_surface(self, state: np.ndarray | None) -> ObjectSurface | None:
         """The object where the sim ``state`` has it (None without a state or an object): what the IK's
@@ -204,7 +206,8 @@ class Retargeter:
         """IK of one valid skeleton (21, 3), world frame, ``state`` the sim's (for :meth:`object_gap` and
         :meth:`object_surface`); method pso: eq. 7's rescale around the previous solution (IK only for the first
         frame).  Raises ValueError on a degenerate skeleton."""
-        gap, surface = self.object_gap(x_world, state), self.object_surface(state)
+        surface = self.object_surface(state)
+        gap = self._gap(x_world, surface)
         if self.cfg.method == "pso":
             s = sk.scale_factor(x_world, self.hand.bone_lengths, self.hand.bone_mask)
             center = self.last
