@@ -109,14 +109,11 @@ def main() -> int:
     except FileNotFoundError as e:
         ap.error(f"--hand: {e}")
     extra = {}
-    shipped = yaml.safe_load(find_config("retarget_node.yaml").read_text())["retarget_node"]["ros__parameters"]
     for item in a.retarget_param:
         name, sep, value = item.partition("=")
         if not sep or not name:
             ap.error(f"--retarget-param wants NAME=VALUE, got {item!r}")
-        extra[name] = yaml.safe_load(value)
-        if isinstance(shipped.get(name), float) and type(extra[name]) is int:  # ROS 2 sets no double from an int
-            extra[name] = float(extra[name])
+        extra[name] = yaml.safe_load(value)  # teleop's launcher gives an int a float where the YAML holds one
     rows = []
     jobs = [
         (str(n), m, s, r)

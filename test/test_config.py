@@ -26,6 +26,8 @@ from hand_retarget_ros.config import (
     find_config,
     load_scene,
 )
+from hand_retarget_ros.launcher import GRAPH
+from hand_retarget_ros.launcher.processes import node_command
 from hand_retarget_ros.method import parameters as params
 from hand_retarget_ros.method import replay_flags
 from hand_retarget_ros.method.ik import IKConfig
@@ -215,6 +217,22 @@ def test_params_yamls_repeat_the_core_defaults_exactly() -> None:
         assert (p["hand_yaml"], p["scene_yaml"]) == (DEFAULT_HAND, DEFAULT_SCENE), name
     cam = yaml.safe_load((CONFIG / "camera_node.yaml").read_text())["camera_node"]["ros__parameters"]
     assert cam["frame_id"] == DEFAULT_CAMERA_FRAME == SCENE["camera"]["frame_id"]
+
+
+def test_launcher_gives_an_int_override_the_params_files_float_type(tmp_path: Path) -> None:
+    """ROS 2 refuses to set a double parameter from an integer, so ``teleop --param retarget_node:check_latency_ms:=50``
+    (or a bench's ``--retarget-param``) reaches the node as 50.0; an int parameter, a string and a name the file does
+    not hold stay as given, and an unreadable file changes nothing (the node reports it)."""
+    given = {"check_latency_ms": 50, "swarm": 10, "method": "ik", "not_in_the_file": 3}
+    cmd = node_command(GRAPH["retarget_node"], CONFIG, given)
+    assert [cmd[i + 1] for i, a in enumerate(cmd) if a == "-p"] == [
+        "check_latency_ms:=50.0",
+        "swarm:=10",
+        'method:="ik"',
+        "not_in_the_file:=3",
+    ]
+    cmd = node_command(GRAPH["retarget_node"], tmp_path, given)  # no params file there
+    assert "check_latency_ms:=50" in cmd
 
 
 def test_check_yaml_names_the_file_and_the_problem(tmp_path: Path) -> None:

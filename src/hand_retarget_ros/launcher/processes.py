@@ -133,9 +133,22 @@ def node_command(
         params_file = namespaced_params_file(params_file, node.name, ns, params_dir or Path.cwd())
         cmd += ["-r", f"__ns:={ns}"]
     cmd += ["--params-file", str(params_file)]
-    for k, v in (params or {}).items():
+    for k, v in as_file_types(cfg / node.params_file, node.name, params or {}).items():
         cmd += param_arg(k, v)
     return cmd
+
+
+def as_file_types(params_file: Path, node: str, params: dict[str, Any]) -> dict[str, Any]:
+    """``params`` with an integer given for a parameter that ``params_file`` holds as a float passed as that float:
+    ROS 2 refuses to set a double parameter from an integer (``--param retarget_node:check_latency_ms:=50``)."""
+    ints = {k for k, v in params.items() if type(v) is int}
+    if not ints:
+        return params
+    try:
+        shipped = (yaml.safe_load(params_file.read_text()) or {})[node]["ros__parameters"]
+    except (OSError, yaml.YAMLError, KeyError, TypeError):
+        return params  # the node reports a file it cannot read itself
+    return {k: float(v) if k in ints and isinstance(shipped.get(k), float) else v for k, v in params.items()}
 
 
 @dataclass
