@@ -67,6 +67,8 @@ BENCH_ARGS = {
     ],
     # the first 3 operators through the depth camera + HPE and with the noise model, replayed offline
     "closed_loop": ["--seeds", "3", "--pso-seeds", "1", "--jobs", "2"],
+    # the synthetic depth camera's render and sensor noise model, one core
+    "camera": ["--frames", "100"],
 }
 #: benches whose numbers are deterministic (fixed seeds): run once per tree, whatever --repeats says
 DETERMINISTIC = {"experiment", "closed_loop"}
@@ -112,11 +114,21 @@ def metrics_closed_loop(d: dict) -> dict[str, float]:
     return out
 
 
+def metrics_camera(d: dict) -> dict[str, float]:
+    return {
+        "clean render: ms/frame": d["render_ms"]["median"],
+        "DepthNoise.apply: ms/frame": d["noise_ms"]["median"],
+        "noise: dropped share": d["dropped_share"],
+        "noise: kept error std mm": d["kept_error_std_mm"],
+    }
+
+
 READERS = {
     "ik": metrics_ik,
     "pso": metrics_pso,
     "experiment": metrics_experiment,
     "closed_loop": metrics_closed_loop,
+    "camera": metrics_camera,
 }
 
 
@@ -129,7 +141,10 @@ def tree_args(bench: str) -> list[str]:
 
 def run_one(tree: Path, bench: str, extra: list[str], out: Path) -> dict[str, float]:
     env = dict(os.environ, PYTHONPATH=str(tree / "src"), MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
-    cmd = [sys.executable, str(tree / "bench" / f"bench_{bench}.py"), *BENCH_ARGS[bench], *extra, "--out", str(out)]
+    script = tree / "bench" / f"bench_{bench}.py"
+    if not script.exists():  # a bench newer than the base: this checkout's script, run on the base's src/
+        script = REPO / "bench" / f"bench_{bench}.py"
+    cmd = [sys.executable, str(script), *BENCH_ARGS[bench], *extra, "--out", str(out)]
     p = subprocess.run(cmd, env=env, cwd=tree, capture_output=True, text=True)
     if p.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)} failed ({p.returncode}):\n{p.stdout[-2000:]}\n{p.stderr[-4000:]}")
