@@ -26,6 +26,10 @@ retarget_node:
     ik_angle_weights_near: 0.1        # m; the hand YAML's ik_angle_weights off within this of the object ...
     ik_angle_weights_far: 0.2         # m; ... and in full beyond this
     ik_tip_contact_distance: 0.04     # m; fingertip targets no farther from the object than the human's tips, near it; 0 = off
+    ik_scale_window: 30               # frames; eq. 7's scale factor is their median (1 = each frame's own)
+    ik_object_scale: true             # a hand larger than the operator's is rescaled about the object near it
+    ik_object_scale_near: 0.05        # m; about the object's centre within this of it ...
+    ik_object_scale_far: 0.15         # m; ... about the wrist beyond this
     hold: false                       # grasp latch (measured no better; docs/retargeting.md)
     release_distance: 0.06            # m, grasp latch: every IK fingertip this far ...
     release_frames: 10                # ... for this many frames lets the grip go

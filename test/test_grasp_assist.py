@@ -191,8 +191,9 @@ def test_a_right_grasp_stays_right(tmp_path):
 
 
 def test_a_noisy_grasp_that_ik_drops_is_lifted(tmp_path):
-    """HPE noise, an operator on which IK does not lift: the shipped Hybrid does."""
-    path = _bag(tmp_path, 5, "hpe", rate=60.0)
+    """HPE noise, an operator on which IK does not lift: the shipped Hybrid does. (Operator 0: since the IK's scale
+    factor is a median over frames, its IK lifts operator 5, the bag this test used before, 0.53.)"""
+    path = _bag(tmp_path, 0, "hpe", rate=60.0)
     ik = _lift(path, RetargetConfig(method="ik"))
     hybrid = _lift(path, RetargetConfig())
     assert hybrid > ik + 0.3, (hybrid, ik)

@@ -283,7 +283,57 @@ def test_ik_tip_targets_come_no_farther_from_the_object_than_the_human_tips(shad
     target = rt.prepare(grasp, state)
     s = sk.scale_factor(grasp, hand.bone_lengths, hand.bone_mask)
     assert np.abs(target.x_prime - sk.rescale(grasp, s)).max() > 1e-3  # some tip was moved
-    np.testing.assert_allclose(target.x_prime, rt.ik.contact_targets(grasp, sk.rescale(grasp, s), at))
+    xp = rt.ik.rescale(grasp, s, rt.object_gap(grasp, state), at)
+    np.testing.assert_allclose(target.x_prime, rt.ik.contact_targets(grasp, xp, at))
+
+
+def test_ik_scale_factor_is_the_median_of_the_recent_frames(shadow):
+    """Eq. 7's s is a property of the operator's hand, but an HPE's bone lengths change from frame to frame: the IK
+    takes the median of the last ``scale_window`` frames' ratios (the first frame's own after a reset), so that one
+    frame's wrong bones do not move every target."""
+    x0 = _fk(shadow, mujoco.MjData(shadow.model), shadow.neutral_actions)
+    wrist = x0[:1]
+    f = np.array([1.0, 1.3, 0.8, 1.1, 2.0, 0.9, 1.0])  # how much larger than the hand each frame's skeleton is
+    frames = [wrist + fk * (x0 - wrist) for fk in f]
+    own = np.array([sk.scale_factor(x, shadow.bone_lengths, shadow.bone_mask) for x in frames])
+    np.testing.assert_allclose(own, 1.0 / f, rtol=1e-9)
+    ik = IKSolver(shadow, IKConfig(scale_window=3))
+    got = [ik.solve(x).scale for x in frames]
+    want = [np.median(own[max(0, i - 2) : i + 1]) for i in range(len(f))]
+    np.testing.assert_allclose(got, want, rtol=1e-12)
+    assert got[4] == pytest.approx(1 / 1.1)  # the 2x outlier frame moves nothing
+    ik.reset()
+    assert ik.solve(frames[4]).scale == pytest.approx(0.5)  # after a reset: the frame's own
+    one = IKSolver(shadow, IKConfig(scale_window=1))
+    np.testing.assert_allclose([one.solve(x).scale for x in frames], own, rtol=1e-12)  # the paper's per frame
+    with pytest.raises(ValueError, match="scale_window"):
+        IKConfig(scale_window=0)
+
+
+def test_ik_rescales_a_larger_hand_about_the_object_near_it(shadow):
+    """Eq. 7 about the wrist puts a larger hand's palm where the human's is, as close to the object, with no room for
+    its longer fingers. Near the object the IK rescales a hand larger than the operator's (s > 1) about the object's
+    centre, so the palm keeps s times the human's distance from it, in the same direction: in full within
+    ``object_scale_near`` of the object, half way between the wrist and the centre half way to ``object_scale_far``,
+    about the wrist beyond it. A smaller hand (s < 1) always keeps the wrist, and so does no known object."""
+    surface = ObjectSurface("sphere", np.array([0.035]), np.array([0.3, -0.1, 0.2]), np.eye(3))
+    ik = IKSolver(shadow, IKConfig(object_scale_near=0.05, object_scale_far=0.15))
+    x = surface.pos + np.random.default_rng(4).normal(0.0, 0.08, (21, 3))
+    s = 1.25
+    near = ik.rescale(x, s, 0.03, surface)
+    np.testing.assert_allclose(near - surface.pos, s * (x - surface.pos), atol=1e-12)
+    palm = sk.PALM_JOINTS
+    d_human, d_robot = (np.linalg.norm(p[palm] - surface.pos, axis=1) for p in (x, near))
+    np.testing.assert_allclose(d_robot, s * d_human)  # s times as far, in the human's directions
+    centre = 0.5 * (x[0] + surface.pos)  # gap 0.10: half way
+    np.testing.assert_allclose(ik.rescale(x, s, 0.10, surface), centre + s * (x - centre), atol=1e-12)
+    np.testing.assert_array_equal(ik.rescale(x, s, 0.15, surface), sk.rescale(x, s))
+    np.testing.assert_array_equal(ik.rescale(x, s, 0.03, None), sk.rescale(x, s))
+    np.testing.assert_array_equal(ik.rescale(x, 0.9, 0.03, surface), sk.rescale(x, 0.9))
+    off = IKSolver(shadow, IKConfig(object_scale=False))
+    np.testing.assert_array_equal(off.rescale(x, s, 0.03, surface), sk.rescale(x, s))
+    with pytest.raises(ValueError, match="object_scale_near"):
+        IKConfig(object_scale_near=0.2, object_scale_far=0.1)
 
 
 def test_shadow_thumb_at_its_limits_follows_opposition(shadow):

@@ -7,6 +7,7 @@ limits.  Jacobians: :class:`~hand_retarget_ros.model.site_jacobian.SiteJacobian`
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 import mujoco
@@ -47,9 +48,22 @@ class IKConfig:
     # human's own tip is moved along the surface normal to the human's distance: in full while the human's tip is
     # within tip_contact_distance (m) of the surface, fading out at twice that; 0 = off (not in the paper)
     tip_contact_distance: float = 0.04
+    # eq. 7's rescale of a hand larger than the operator's (s > 1) is about the object's centre instead of the wrist
+    # while the input's nearest fingertip is within object_scale_near (m) of the object's bounding sphere, blended
+    # back to the wrist by object_scale_far: the hand keeps its palm s times as far from the object as the human's,
+    # with room for its longer fingers (not in the paper; docs/hands.md)
+    # eq. 7's s is the median of the last scale_window frames' ratios, not the frame's own: the operator's bones keep
+    # their lengths, but an HPE's do not (under the hpe noise model the per-frame s spans 0.77-1.13 on one grasp of
+    # the default hand); 1 = the frame's own, as in the paper
+    scale_window: int = 30
+    object_scale: bool = True
+    object_scale_near: float = 0.05
+    object_scale_far: float = 0.15
     seed: int = 0
 
     def __post_init__(self):
+        if not (isinstance(self.scale_window, (int, np.integer)) and self.scale_window >= 1):
+            raise ValueError(f"scale_window must be an integer >= 1, got {self.scale_window}")
         for name in ("iterations", "cold_iterations", "restarts"):
             v = getattr(self, name)
             if not v >= 0:
@@ -64,6 +78,11 @@ class IKConfig:
             raise ValueError(f"tip_contact_distance must be finite and >= 0, got {self.tip_contact_distance}")
         if not (np.isfinite(self.pinch_distance) and self.pinch_distance > 0):
             raise ValueError(f"pinch_distance must be > 0, got {self.pinch_distance}")
+        if not (0 <= self.object_scale_near < self.object_scale_far < np.inf):
+            raise ValueError(
+                "need 0 <= object_scale_near < object_scale_far (finite), got "
+                f"{self.object_scale_near} and {self.object_scale_far}"
+            )
         if not (0 <= self.angle_weights_near < self.angle_weights_far < np.inf):
             raise ValueError(
                 "need 0 <= angle_weights_near < angle_weights_far (finite), got "
@@ -104,6 +123,7 @@ class IKSolver:
         self._palm: tuple[np.ndarray, np.ndarray] | None = None
         self.prev: np.ndarray | None = None
         self.prev_wrist: np.ndarray | None = None
+        self._scales: deque[float] = deque(maxlen=self.cfg.scale_window)
         self.rng = np.random.default_rng(self.cfg.seed)
         self.keep = hand.is_base | (reg > 0)  # restarts re-seed the fingers only
         # E_p (eq. 5) and the bone-direction term are quadratic in the keypoints with a constant metric:
@@ -133,6 +153,7 @@ class IKSolver:
 
     def reset(self) -> None:
         self._palm = None
+        self._scales.clear()
         self.prev = None
         self.prev_wrist = None
 
@@ -175,6 +196,15 @@ class IKSolver:
         q[b[:3]] += (tc - r @ lc) - anchor
         return hand.clip(q)
 
+    def scale(self, x: np.ndarray) -> float:
+        """Eq. 7's scale factor for the skeleton ``x``: the median of the model-to-input bone length ratio
+        (:func:`~hand_retarget_ros.model.skeleton.scale_factor`) over this and the previous frames, up to
+        ``IKConfig.scale_window`` of them (since :meth:`reset`)."""
+        self._scales.append(sk.scale_factor(x, self.hand.bone_lengths, self.hand.bone_mask))
+        if len(self._scales) == 1:
+            return self._scales[0]
+        return float(np.median(self._scales))
+
     def angle_weights(self, object_gap: float = np.inf) -> np.ndarray:
         """(15,) weights of the flexion-angle terms when the input's nearest fingertip is ``object_gap`` (m) from
         the object's bounding sphere: the hand YAML's ``ik_angle_weights`` blended out between ``angle_weights_far``
@@ -182,6 +212,26 @@ class IKSolver:
         near, far = self.cfg.angle_weights_near, self.cfg.angle_weights_far
         t = float(np.clip((object_gap - near) / (far - near), 0.0, 1.0))
         return self._angle_w2_near + t * (self._angle_w2 - self._angle_w2_near)
+
+    def rescale(self, x: np.ndarray, s: float, object_gap: float, surface: ObjectSurface | None) -> np.ndarray:
+        """Eq. 7's x' = c + s·(x - c) of the input ``x`` (21, 3) for the scale factor ``s``. The centre c is the wrist
+        (:func:`~hand_retarget_ros.model.skeleton.rescale`), except for a hand larger than the operator's (s > 1)
+        near the ``surface``: with the input's nearest fingertip ``object_gap`` (m) from the object's bounding sphere,
+        c moves from the wrist at ``IKConfig.object_scale_far`` to the object's centre at ``object_scale_near``.
+
+        About the wrist, a larger hand's palm lands where the human's palm is, as close to the object, and its longer
+        fingers cannot wrap it (on the Allegro, 1.24 times the operator's size, the index and middle tips stayed
+        25-80 mm off a 35 mm ball). About the object the palm keeps s times the human's distance from it, in the
+        human's direction. A smaller hand keeps the wrist: about the object its palm would be drawn into it."""
+        cfg = self.cfg
+        if not cfg.object_scale or surface is None or s <= 1.0:
+            return sk.rescale(x, s)
+        near, far = cfg.object_scale_near, cfg.object_scale_far
+        t = float(np.clip((far - object_gap) / (far - near), 0.0, 1.0))
+        if t == 0.0:
+            return sk.rescale(x, s)
+        c = (1.0 - t) * x[0] + t * surface.pos
+        return c + s * (x - c)
 
     def contact_targets(self, x: np.ndarray, xp: np.ndarray, surface: ObjectSurface | None) -> np.ndarray:
         """``xp``, eq. 7's rescale of the input ``x``, with each fingertip no farther from the object's ``surface``
@@ -210,8 +260,8 @@ class IKSolver:
         (inf: no object known); ``surface``: the object now, for :meth:`contact_targets` (None: no object known)."""
         hand, cfg = self.hand, self.cfg
         aw2 = self.angle_weights(object_gap)
-        s = sk.scale_factor(x, hand.bone_lengths, hand.bone_mask)
-        xp = self.contact_targets(x, sk.rescale(x, s), surface)
+        s = self.scale(x)
+        xp = self.contact_targets(x, self.rescale(x, s, object_gap, surface), surface)
         q = warm if warm is not None else self.prev
         cold = q is None or self.prev_wrist is None or np.linalg.norm(xp[0] - self.prev_wrist) > cfg.jump_threshold
         if q is None:

@@ -252,6 +252,41 @@ TABLE: tuple[Param, ...] = (
         flag="--ik-tip-contact-distance",
     ),
     Param(
+        "ik_scale_window",
+        _R.ik.scale_window,
+        "IK: eq. 7's scale factor is the median over this many frames (the operator's bones keep their lengths, an "
+        "HPE's estimates of them do not); 1 = each frame's own, as in the paper",
+        (1, 100000),
+        field="ik.scale_window",
+        flag="--ik-scale-window",
+    ),
+    Param(
+        "ik_object_scale",
+        _R.ik.object_scale,
+        "IK: a hand larger than the operator's (eq. 7's s > 1) is rescaled about the object's centre near the object "
+        "instead of about the wrist, so that its palm keeps s times the human's distance from the object; false = "
+        "always about the wrist (not in the paper)",
+        field="ik.object_scale",
+        flag="--ik-object-scale",
+    ),
+    Param(
+        "ik_object_scale_near",
+        _R.ik.object_scale_near,
+        "IK: the rescale is about the object's centre in full while the input's nearest fingertip is within this of "
+        "the object's bounding sphere (m) ...",
+        (0.0, 10.0),
+        field="ik.object_scale_near",
+        flag="--ik-object-scale-near",
+    ),
+    Param(
+        "ik_object_scale_far",
+        _R.ik.object_scale_far,
+        "IK: ... and about the wrist beyond this (m), blended linearly between",
+        (1e-3, 10.0),
+        field="ik.object_scale_far",
+        flag="--ik-object-scale-far",
+    ),
+    Param(
         "hold",
         _R.hold,
         "grasp latch: while the object is held, no gating and the fingers' PSO box centred on the grip (not in the "
