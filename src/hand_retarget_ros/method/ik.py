@@ -48,14 +48,14 @@ class IKConfig:
     # human's own tip is moved along the surface normal to the human's distance: in full while the human's tip is
     # within tip_contact_distance (m) of the surface, fading out at twice that; 0 = off (not in the paper)
     tip_contact_distance: float = 0.04
-    # eq. 7's rescale of a hand larger than the operator's (s > 1) is about the object's centre instead of the wrist
-    # while the input's nearest fingertip is within object_scale_near (m) of the object's bounding sphere, blended
-    # back to the wrist by object_scale_far: the hand keeps its palm s times as far from the object as the human's,
-    # with room for its longer fingers (not in the paper; docs/hands.md)
     # eq. 7's s is the median of the last scale_window frames' ratios, not the frame's own: the operator's bones keep
     # their lengths, but an HPE's do not (under the hpe noise model the per-frame s spans 0.77-1.13 on one grasp of
     # the default hand); 1 = the frame's own, as in the paper
     scale_window: int = 30
+    # eq. 7's rescale of a hand larger than the operator's (s > 1) is about the object's centre instead of the wrist
+    # while the input's nearest fingertip is within object_scale_near (m) of the object's bounding sphere, blended
+    # back to the wrist by object_scale_far: the hand keeps its palm s times as far from the object as the human's,
+    # with room for its longer fingers (not in the paper; docs/hands.md)
     object_scale: bool = True
     object_scale_near: float = 0.05
     object_scale_far: float = 0.15
@@ -201,16 +201,13 @@ class IKSolver:
         (:func:`~hand_retarget_ros.model.skeleton.scale_factor`) over this and the previous frames, up to
         ``IKConfig.scale_window`` of them (since :meth:`reset`)."""
         self._scales.append(sk.scale_factor(x, self.hand.bone_lengths, self.hand.bone_mask))
-        if len(self._scales) == 1:
-            return self._scales[0]
         return float(np.median(self._scales))
 
     def angle_weights(self, object_gap: float = np.inf) -> np.ndarray:
         """(15,) weights of the flexion-angle terms when the input's nearest fingertip is ``object_gap`` (m) from
         the object's bounding sphere: the hand YAML's ``ik_angle_weights`` blended out between ``angle_weights_far``
         and ``angle_weights_near``."""
-        near, far = self.cfg.angle_weights_near, self.cfg.angle_weights_far
-        t = float(np.clip((object_gap - near) / (far - near), 0.0, 1.0))
+        t = _far_share(object_gap, self.cfg.angle_weights_near, self.cfg.angle_weights_far)
         return self._angle_w2_near + t * (self._angle_w2 - self._angle_w2_near)
 
     def rescale(self, x: np.ndarray, s: float, object_gap: float, surface: ObjectSurface | None) -> np.ndarray:
@@ -226,8 +223,7 @@ class IKSolver:
         cfg = self.cfg
         if not cfg.object_scale or surface is None or s <= 1.0:
             return sk.rescale(x, s)
-        near, far = cfg.object_scale_near, cfg.object_scale_far
-        t = float(np.clip((far - object_gap) / (far - near), 0.0, 1.0))
+        t = 1.0 - _far_share(object_gap, cfg.object_scale_near, cfg.object_scale_far)
         if t == 0.0:
             return sk.rescale(x, s)
         c = (1.0 - t) * x[0] + t * surface.pos
@@ -371,6 +367,12 @@ class IKSolver:
             self._palm = self._palm_local(q)
         err = float(np.sqrt(((xp - p) ** 2).sum(-1) @ hand.joint_weights / hand.joint_weights.sum()))
         return q, p, err, it
+
+
+def _far_share(gap: float, near: float, far: float) -> float:
+    """How far ``gap`` is along the blend from ``near`` (0) to ``far`` (1), clipped: the IK's terms that fade in or
+    out with the input's distance from the object."""
+    return float(np.clip((gap - near) / (far - near), 0.0, 1.0))
 
 
 #: the angle's keypoints t0, t1, t2 from its bones a = t1 - t0 and b = t2 - t1: d/dt = M @ (d/da, d/db)
