@@ -470,6 +470,51 @@ def test_urdf_compiler_options_hold_under_an_added_base(tmp_path):
     assert hand.is_base.sum() == 6 and hand.n_act == 22
 
 
+def _hand_contacts(hand: HandModel, q: np.ndarray) -> tuple[int, int]:
+    """(contacts between two geoms of the hand, contacts of the hand with the scene) at actions ``q``."""
+    m = hand.model
+    d = mujoco.MjData(m)
+    hand.set_actions_qpos(d.qpos, q)
+    mujoco.mj_forward(m, d)
+    in_hand = [m.body_rootid[m.geom_bodyid[g]] != 0 and g != hand.object_geom for g in range(m.ngeom)]
+    both = [in_hand[c.geom1] and in_hand[c.geom2] for c in d.contact[: d.ncon]]
+    return sum(both), d.ncon - sum(both)
+
+
+def test_a_urdf_hands_geoms_collide_with_the_scene_not_each_other(tmp_path):
+    """A URDF cannot say which of its collision geoms may touch (MuJoCo makes them all collide): by default the
+    hand's geoms collide with the table and the object and not with each other, as our MPL MJCF's do;
+    ``self_collision: true`` keeps MuJoCo's. Found on a pose where two fingers of the toy hand overlap."""
+    (tmp_path / "toy4.urdf").write_text(_four_finger_urdf())
+    text = (
+        "name: toy4\nmjcf: toy4.urdf\ncompiler: {balanceinertia: true, fusestatic: false}\n"
+        f"keypoints: [{', '.join(_four_finger_keypoints() + ['null'] * 4)}]\n"
+        "palm_point: {body: base_link, pos: [0.01, 0, 0.05]}\n"
+        "tip_points: [{body: thumb_tip}, {body: index_tip}, {body: middle_tip}, {body: ring_tip}, null]\n"
+        "add_actuators: {kp: 2.0}\n"
+    )
+    (tmp_path / "default.yaml").write_text(text)
+    (tmp_path / "self.yaml").write_text(text + "self_collision: true\n")
+    plain, own = HandModel(tmp_path / "default.yaml", SceneConfig()), HandModel(tmp_path / "self.yaml", SceneConfig())
+    assert not plain.self_collision and own.self_collision
+    rng = np.random.default_rng(0)
+    poses = [plain.lower + rng.random(plain.n_act) * (plain.upper - plain.lower) for _ in range(200)]
+    touching = [q for q in poses if _hand_contacts(own, q)[0] > 0]
+    assert touching, "no pose of the toy hand with two fingers touching"
+    assert all(_hand_contacts(plain, q)[0] == 0 for q in touching)
+    # the scene still collides with the hand: every hand geom's masks meet the table's and the object's
+    m = plain.model
+    table = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table")
+    for g in range(m.ngeom):
+        if m.body_rootid[m.geom_bodyid[g]] != 0 and g != plain.object_geom:
+            for other in (table, plain.object_geom):
+                ct, ca = m.geom_contype, m.geom_conaffinity
+                assert (ct[g] & ca[other]) or (ct[other] & ca[g]), (m.geom(g).name, m.geom(other).name)
+    # an MJCF hand keeps the file's masks: our MPL's are already scene-only, the Shadow's explicit finger pairs stay
+    shadow = HandModel(SHADOW, SceneConfig())
+    assert shadow.self_collision and shadow.model.npair > 0
+
+
 def test_ik_angle_weights_trade_the_thumbs_position_for_its_flexion(shadow, tmp_path):
     """``ik_angle_weights`` scales a finger's flexion-angle terms in the IK: on the Shadow's opposition the thumb's
     flexion then follows the human's more closely, and its tip less (the trade docs/hands.md measures). A finger

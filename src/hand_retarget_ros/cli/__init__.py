@@ -57,6 +57,8 @@ def cmd_info(a: argparse.Namespace) -> int:
     for k, v in info["keypoints"].items():
         print(f"  {k:<11s} {v}")
     print(f"E_task points (palm, thumb..pinky): {', '.join(str(t) for t in info['task_points'])}")
+    own = "collide with each other as the file says" if info["self_collision"] else "collide with the scene only"
+    print(f"the hand's geoms {own} (self_collision)")
     print("scene objects:")
     for o in info["objects"]:
         print(f"  {o['name']}/{o['geom']}: {o['type']} size {o['size']}")

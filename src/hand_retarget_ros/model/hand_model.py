@@ -56,6 +56,10 @@ class HandMapping:
     reset_root_pose: bool = False  # with add_base: zero the root body's own pose (base_pos/quat place it)
     strip_world: bool = False  # drop the file's other world content (floor, lights, target markers)
     gravcomp: bool = False  # gravity-compensate the hand's bodies (a floating hand held by its base)
+    # whether the hand's geoms collide with each other: None = as the file says for an MJCF, and no for a URDF (which
+    # cannot say; MuJoCo makes every URDF collision geom collide with every other); False = none of them do (the
+    # hand collides with the object and the table only), True = as the file says
+    self_collision: bool | None = None
     # MjSpec compiler / option overrides, any attribute MuJoCo has: e.g. {autolimits: false, fusestatic: false},
     # {timestep: 0.002, integrator: implicitfast}; enum values by name (integrator, cone, jacobian, solver)
     compiler: dict | None = None
@@ -243,6 +247,8 @@ class HandModel:
                     if j.range[1] > j.range[0]:
                         a.ctrlrange = j.range
                         a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        if not self.self_collision:
+            self._no_self_collision(spec)
         if mp.gravcomp:
             root = spec.body("hr_base") if mp.add_base else spec.body(root_name)
             for b in [root] + list(root.find_all(mujoco.mjtObj.mjOBJ_BODY)):
@@ -252,6 +258,22 @@ class HandModel:
         for k, v in (mp.option or {}).items():  # after the scene: the hand's own options win over its physics
             spec_setting(spec.option, "option", k, v, f"hand mapping {mp.name}")
         return spec
+
+    @property
+    def self_collision(self) -> bool:
+        """Whether the hand's own geoms collide with each other (``HandMapping.self_collision`` resolved)."""
+        sc = self.mapping.self_collision
+        return sc if sc is not None else Path(self.mapping.mjcf).suffix.lower() != ".urdf"
+
+    @staticmethod
+    def _no_self_collision(spec: mujoco.MjSpec) -> None:
+        """Every colliding geom of the hand (the spec before the scene is added) on contype 2, conaffinity 1: it
+        collides with the scene's table and object (contype 1) and not with the hand's other geoms, the masks of our
+        MPL MJCF.  Explicit contact pairs are kept.  On the LEAP's 74 collision boxes it takes a step from 84 to
+        61 us (the boxes of neighbouring fingers touch at rest)."""
+        for g in spec.geoms:
+            if g.contype or g.conaffinity:
+                g.contype, g.conaffinity = 2, 1
 
     @staticmethod
     def _strip_world(spec: mujoco.MjSpec, root_name: str) -> None:
@@ -481,6 +503,7 @@ class HandModel:
             ],
             "keypoints": {sk.JOINT_NAMES[i]: n for i, n in enumerate(self.kp_site_names)},
             "task_points": [self.palm_site_name] + list(self.tip_site_names),
+            "self_collision": self.self_collision,
             "objects": [
                 {
                     "name": m.body(m.geom_bodyid[g]).name,
