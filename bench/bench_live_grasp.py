@@ -36,14 +36,17 @@ RATE_HZ = 60.0  # the skeleton source's rate
 from hand_retarget_ros.batch.runner import RunConfig, failed_result, map_tasks  # noqa: E402
 from hand_retarget_ros.batch.tasks import ReplayTask, run_replay_task  # noqa: E402
 from hand_retarget_ros.episodes.replay import ReplayOptions  # noqa: E402
-from hand_retarget_ros.method.retarget import RetargetConfig  # noqa: E402
+from hand_retarget_ros.method.parameters import check_parameters, retarget_config  # noqa: E402
 
 
-def offline_task(i: int, bag: Path, method: str, pso_seed: int, hand: str = DEFAULT_HAND) -> ReplayTask:
-    """``hand-retarget replay BAG --method METHOD --seed K --hand HAND`` with every other setting at its default, as
-    a task of the batch runner (hand_retarget_ros.batch)."""
+def offline_task(
+    i: int, bag: Path, method: str, pso_seed: int, hand: str = DEFAULT_HAND, params: dict | None = None
+) -> ReplayTask:
+    """``hand-retarget replay BAG --method METHOD --seed K --hand HAND`` with every other setting at its default,
+    but for the retarget_node ``params`` that are optimiser settings (the same overrides as the live runs; the live
+    budget's are not), as a task of the batch runner (hand_retarget_ros.batch)."""
     setup = load_scene()
-    cfg = RetargetConfig(method=method)
+    cfg = replace(retarget_config(params or {}), method=method)
     cfg = replace(cfg, pso=replace(cfg.pso, seed=pso_seed))
     opts = ReplayOptions(hand=hand, scene=setup.scene, camera=setup.camera, retarget=cfg, progress=False)
     return ReplayTask(i, str(bag.absolute()), bag.stem, f"{method} seed {pso_seed}", opts)
@@ -101,7 +104,8 @@ def main() -> int:
         default=[],
         metavar="NAME=VALUE",
         help="a retarget_node parameter over the shipped YAML for the live runs (repeatable; VALUE parsed as YAML, "
-        "e.g. sync=true); the offline column keeps replay's defaults",
+        "e.g. w_smooth=0.1); the offline column applies the optimiser's among them over replay's defaults (the "
+        "live budget's, e.g. budget_ms, stay live only)",
     )
     a = ap.parse_args()
     try:
@@ -114,6 +118,9 @@ def main() -> int:
         if not sep or not name:
             ap.error(f"--retarget-param wants NAME=VALUE, got {item!r}")
         extra[name] = yaml.safe_load(value)  # teleop's launcher gives an int a float where the YAML holds one
+    err = check_parameters(extra)
+    if err:
+        ap.error(f"--retarget-param: {err}")
     rows = []
     jobs = [
         (str(n), m, s, r)
@@ -126,7 +133,9 @@ def main() -> int:
     for bag, (noise, _, seed, _) in zip(bags, jobs, strict=True):
         bench_common.make_bag(bag, seed, RATE_HZ, noise=noise, plan_on=a.operator)
     # the offline column first, all at once (the live runs below want the machine to themselves)
-    tasks = [offline_task(i, bag, method, run, a.hand) for i, (bag, (_, method, _, run)) in enumerate(zip(bags, jobs))]
+    tasks = [
+        offline_task(i, bag, method, run, a.hand, extra) for i, (bag, (_, method, _, run)) in enumerate(zip(bags, jobs))
+    ]
     offline = offline_all(tasks, RunConfig(workers=a.jobs, address=a.ray))
     for (noise, method, seed, run), bag, off in tqdm(list(zip(jobs, bags, offline, strict=True)), desc="live"):
         row = dict(

@@ -308,6 +308,14 @@ def test_ik_scale_factor_is_the_median_of_the_recent_frames(shadow):
     np.testing.assert_allclose([one.solve(x).scale for x in frames], own, rtol=1e-12)  # the paper's per frame
     with pytest.raises(ValueError, match="scale_window"):
         IKConfig(scale_window=0)
+    # method pso (IK on the first frame only) rescales with the same window
+    rt = Retargeter(shadow, RetargetConfig(method="pso", ik=IKConfig(scale_window=3)))
+    scales = []
+    for x in frames:
+        target = rt.prepare(x)
+        rt.last = target.center
+        scales.append(target.scale)
+    np.testing.assert_allclose(scales, want, rtol=1e-12)
 
 
 def test_ik_rescales_a_larger_hand_about_the_object_near_it(shadow):

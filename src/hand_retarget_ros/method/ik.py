@@ -245,6 +245,14 @@ class IKSolver:
         out[tips] -= shift[:, None] * surface.normal(xp[tips])
         return out
 
+    def targets(
+        self, x: np.ndarray, object_gap: float = np.inf, surface: ObjectSurface | None = None
+    ) -> tuple[float, np.ndarray]:
+        """Eq. 7 for the skeleton ``x`` (21, 3): its scale factor (:meth:`scale`, which counts this frame) and the
+        rescaled keypoints x' (:meth:`rescale`, then :meth:`contact_targets`), which the IK and E_pose aim at."""
+        s = self.scale(x)
+        return s, self.contact_targets(x, self.rescale(x, s, object_gap, surface), surface)
+
     def solve(
         self,
         x: np.ndarray,
@@ -256,8 +264,7 @@ class IKSolver:
         (inf: no object known); ``surface``: the object now, for :meth:`contact_targets` (None: no object known)."""
         hand, cfg = self.hand, self.cfg
         aw2 = self.angle_weights(object_gap)
-        s = self.scale(x)
-        xp = self.contact_targets(x, self.rescale(x, s, object_gap, surface), surface)
+        s, xp = self.targets(x, object_gap, surface)
         q = warm if warm is not None else self.prev
         cold = q is None or self.prev_wrist is None or np.linalg.norm(xp[0] - self.prev_wrist) > cfg.jump_threshold
         if q is None:

@@ -204,16 +204,16 @@ class Retargeter:
 
     def prepare(self, x_world: np.ndarray, state: np.ndarray | None = None) -> Target:
         """IK of one valid skeleton (21, 3), world frame, ``state`` the sim's (for :meth:`object_gap` and
-        :meth:`object_surface`); method pso: eq. 7's rescale around the previous solution (IK only for the first
-        frame).  Raises ValueError on a degenerate skeleton."""
+        :meth:`object_surface`); method pso: eq. 7's targets as the IK computes them (``IKSolver.targets``) around
+        the previous solution (IK only for the first frame).  Raises ValueError on a degenerate skeleton."""
         surface = self.object_surface(state)
         gap = self._gap(x_world, surface)
         if self.cfg.method == "pso":
-            s = sk.scale_factor(x_world, self.hand.bone_lengths, self.hand.bone_mask)
-            center = self.last
-            if center is None:
-                center = self.ik.solve(x_world, object_gap=gap, surface=surface).actions
-            return Target(sk.rescale(x_world, s), center, s, float("nan"), None)
+            if self.last is None:
+                ik = self.ik.solve(x_world, object_gap=gap, surface=surface)
+                return Target(ik.x_prime, ik.actions, ik.scale, float("nan"), None)
+            s, xp = self.ik.targets(x_world, gap, surface)  # eq. 7 as the IK's (its scale window, its centre)
+            return Target(xp, self.last, s, float("nan"), None)
         ik = self.ik.solve(x_world, object_gap=gap, surface=surface)
         return Target(ik.x_prime, ik.actions, ik.scale, ik.error, ik.actions)
 
