@@ -57,8 +57,8 @@ class HandMapping:
     strip_world: bool = False  # drop the file's other world content (floor, lights, target markers)
     gravcomp: bool = False  # gravity-compensate the hand's bodies (a floating hand held by its base)
     # whether the hand's geoms collide with each other: None = as the file says for an MJCF, and no for a URDF (which
-    # cannot say; MuJoCo makes every URDF collision geom collide with every other); False = none of them do (the
-    # hand collides with the object and the table only), True = as the file says
+    # cannot say; MuJoCo makes every URDF collision geom collide with every other); False = they collide with the
+    # object and the table only (a file's explicit contact pairs stay); True = as the file says
     self_collision: bool | None = None
     # MjSpec compiler / option overrides, any attribute MuJoCo has: e.g. {autolimits: false, fusestatic: false},
     # {timestep: 0.002, integrator: implicitfast}; enum values by name (integrator, cone, jacobian, solver)
@@ -269,8 +269,8 @@ class HandModel:
     def _no_self_collision(spec: mujoco.MjSpec) -> None:
         """Every colliding geom of the hand (the spec before the scene is added) on contype 2, conaffinity 1: it
         collides with the scene's table and object (contype 1) and not with the hand's other geoms, the masks of our
-        MPL MJCF.  Explicit contact pairs are kept.  On the LEAP's 74 collision boxes it takes a step from 84 to
-        61 us (the boxes of neighbouring fingers touch at rest)."""
+        MPL MJCF.  Explicit contact pairs are kept.  On the LEAP's 74 collision boxes it takes a step near the grasp
+        from 84 to 61 us (3 of its 5 contacts there were finger against finger)."""
         for g in spec.geoms:
             if g.contype or g.conaffinity:
                 g.contype, g.conaffinity = 2, 1
