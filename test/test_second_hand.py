@@ -19,7 +19,8 @@ from hand_retarget_ros.episodes.fidelity import fidelity  # noqa: E402
 from hand_retarget_ros.method.ik import IKConfig, IKSolver  # noqa: E402
 from hand_retarget_ros.method.retarget import RetargetConfig, Retargeter  # noqa: E402
 from hand_retarget_ros.model import skeleton as sk  # noqa: E402
-from hand_retarget_ros.model.hand_model import BASE_JOINTS, HandMapping, HandModel, resolve_pkg_path  # noqa: E402
+from hand_retarget_ros.model.hand_mapping import resolve_pkg_path  # noqa: E402
+from hand_retarget_ros.model.hand_model import BASE_JOINTS, HandMapping, HandModel  # noqa: E402
 from hand_retarget_ros.model.object_distance import ObjectSurface  # noqa: E402
 from hand_retarget_ros.model.scene import SceneConfig  # noqa: E402
 from hand_retarget_ros.model.sim import Simulator  # noqa: E402
