@@ -41,6 +41,6 @@ retarget_node:
     budget_ms: 0.0                    # per-skeleton wall-clock budget for IK + refinement; 0 = automatic: budget_fraction x the interval of thread CPU time, wall time capped at 0.95 x
     budget_fraction: 0.0              # automatic budget: this share of the measured skeleton interval; 0 = by CPUs (0.6 on one, 0.85 on more)
     check_latency_ms: 28.0            # the physics check may run until this long after the skeleton arrived, past the automatic budget (at most 2 intervals; 0 = within it)
-    lookahead: false                  # roll /sim/state forward by its age + compute time before refining
+    lookahead: true                   # roll /sim/state forward to when the answer lands, through the actions sent
     publish_target_markers: true      # /retarget/target_markers: the skeleton as retargeted, in world
     # camera_frame_id / camera_position / camera_quat_wxyz: default from scene_yaml

@@ -20,6 +20,7 @@ from hand_retarget_ros.method.budget import (
     Lateness,
     auto_fraction,
 )
+from hand_retarget_ros.method.in_flight import InFlight, StateClock
 from hand_retarget_ros.method.pso import PSOConfig, pso_minimize
 from hand_retarget_ros.method.retarget import RetargetConfig, Retargeter
 from hand_retarget_ros.model.scene import SceneConfig
@@ -227,16 +228,39 @@ def test_a_cut_check_ranks_and_returns_a_candidate(hand, grasp) -> None:
     assert np.array_equal(rt.pso.previous, r.actions)  # the checked winner is the next frame's warm start
 
 
-def test_predict_rolls_the_state_forward(hand, grasp) -> None:
+def test_predict_rolls_the_state_forward_through_the_commands_in_flight(hand, grasp) -> None:
     _, state, last, _ = grasp[2]
     rt = primed(hand, grasp[2])
-    assert np.array_equal(rt.predict(state, last, 0.0), state)  # less than a step: the state itself
-    ahead = rt.predict(state, last, 0.02)
+    assert np.array_equal(rt.predict(state, []), state)
+    assert np.array_equal(rt.predict(state, [(0.0, last)]), state)  # less than a step: the state itself
+    ahead = rt.predict(state, [(0.02, last)])
     step = rt._predictor.model.opt.timestep
     assert ahead[0] == pytest.approx(state[0] + 5 * step)  # FULLPHYSICS starts with the time
     assert not np.allclose(ahead[1:], state[1:])
-    capped = rt.predict(state, last, 10.0)
+    # the same command in two segments is the same roll (up to the solver's warm start); another second command
+    # is not, and short segments add up to whole steps instead of each being rounded away
+    assert np.allclose(rt.predict(state, [(0.01, last), (0.01, last)]), ahead, atol=1e-4)
+    assert not np.allclose(rt.predict(state, [(0.01, last), (0.01, hand.neutral_actions)])[1:], ahead[1:])
+    assert rt.predict(state, [(0.4 * step, last)] * 5)[0] == pytest.approx(state[0] + 2 * step)
+    capped = rt.predict(state, [(10.0, last)])
     assert capped[0] == pytest.approx(state[0] + 0.2, abs=step)  # at most MAX_LOOKAHEAD_S
+
+
+def test_in_flight_schedule_is_the_state_ctrl_then_each_answer_from_its_publication() -> None:
+    f = InFlight(keep_s=0.5)
+    a, b, c = np.zeros(2), np.ones(2), np.full(2, 2.0)
+    f.add(10.000, a)
+    f.add(10.010, b)
+    f.add(10.020, c)
+    ctrl = np.full(2, -1.0)
+    sched = f.schedule(10.005, ctrl, 10.030)  # a was sent before the state: its ctrl already
+    assert [round(d, 6) for d, _ in sched] == [0.005, 0.010, 0.010]
+    assert [x.tolist() for _, x in sched] == [ctrl.tolist(), b.tolist(), c.tolist()]
+    sched = f.schedule(10.005, ctrl, 10.015)  # lands before c is sent: c is not in it
+    assert [round(d, 6) for d, _ in sched] == [0.005, 0.005] and sched[-1][1].tolist() == b.tolist()
+    assert f.schedule(10.030, ctrl, 10.030) == []
+    f.add(11.0, a)  # older than keep_s is forgotten
+    assert len(f.sent) == 1
 
 
 def test_lateness_backs_the_budget_off_and_restores_it() -> None:
@@ -252,3 +276,13 @@ def test_lateness_backs_the_budget_off_and_restores_it() -> None:
     assert lat.scale == 1.0
     lat.update(float("nan"), period)
     assert lat.scale == 1.0
+
+
+def test_state_clock_dates_a_state_by_its_least_delayed_delivery() -> None:
+    c = StateClock(window_s=1.0)
+    assert c.update(1.000, 101.002) == pytest.approx(101.002)  # the first: its receipt
+    assert c.update(1.010, 101.011) == pytest.approx(101.011)  # a faster delivery sets the offset (100.001)
+    # a state that waited 15 ms for a busy callback is dated when it was taken, not when it was read
+    assert c.update(1.020, 101.036) == pytest.approx(101.021)
+    assert c.update(2.500, 102.520) == pytest.approx(102.520)  # the fast one left the window: this one's offset
+    assert c.update(0.010, 103.000) == pytest.approx(103.000)  # simulated time went back (a reset): starts over

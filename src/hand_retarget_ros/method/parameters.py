@@ -348,9 +348,10 @@ TABLE: tuple[Param, ...] = (
     ),
     Param(
         "lookahead",
-        False,
-        "delay compensation: roll the mirrored /sim/state forward by its age plus the expected compute time, "
-        "holding the last actions, before refining against it (not in the paper)",
+        True,
+        "delay compensation: before refining, roll the mirrored /sim/state forward from when the sim took it to "
+        "when this answer will land (now + the refinement's running mean time), through the actions already sent "
+        "(not in the paper)",
     ),
     Param(
         "publish_target_markers",

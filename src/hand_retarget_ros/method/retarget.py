@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 import mujoco
@@ -369,19 +370,24 @@ class Retargeter:
         res.checked, res.check_steps = len(c), steps
         self.pso.previous = res.actions.copy()
 
-    def predict(self, state: np.ndarray, actions: np.ndarray | None, seconds: float) -> np.ndarray:
-        """The sim's full ``state`` rolled ``seconds`` forward (at most ``MAX_LOOKAHEAD_S``) holding ``actions``
-        (the command the sim is following; None: its current ctrl): what a live answer computed now will meet,
-        its state being that much older than the moment the answer lands (delay compensation, not in the paper)."""
+    def predict(self, state: np.ndarray, schedule: Sequence[tuple[float, np.ndarray]]) -> np.ndarray:
+        """The sim's full ``state`` rolled forward through ``schedule``, ``(seconds, actions)`` segments in order
+        (in_flight.InFlight.schedule: the commands the sim follows until a live answer lands), at most
+        ``MAX_LOOKAHEAD_S`` in all: what an answer computed now will meet (delay compensation, not in the paper)."""
         if self._predictor is None:
             self._predictor = PhysicsEvaluator(self.hand, MAX_LOOKAHEAD_S, 1, self.cfg.verify_timestep)
         p = self._predictor
-        k = int(round(min(seconds, MAX_LOOKAHEAD_S) / p.model.opt.timestep))
-        if k < 1:
-            return state
-        p.set_state(state)
-        a = p.data.ctrl[self.hand.act_ids] if actions is None else actions
-        return p.raw_rollout(self.hand.clip(np.asarray(a, float))[None], k)[0]
+        dt, most = p.model.opt.timestep, int(round(MAX_LOOKAHEAD_S / p.model.opt.timestep))
+        end = done = 0
+        for seconds, actions in schedule:  # each segment ends on the step nearest its end: no rounding drift
+            end += seconds
+            k = min(most, int(round(end / dt))) - done
+            if k < 1:
+                continue
+            p.set_state(state)
+            state = p.raw_rollout(self.hand.clip(np.asarray(actions, float))[None], k)[0]
+            done += k
+        return state
 
     def step(self, x_world: np.ndarray, state: np.ndarray | None) -> StepResult:
         """Retarget one valid skeleton (21, 3), world frame; ``state`` is the sim's full state now."""

@@ -30,6 +30,7 @@ from visualization_msgs.msg import MarkerArray
 from hand_retarget_ros import topics
 from hand_retarget_ros.config import SceneSetup, load_scene
 from hand_retarget_ros.method.budget import BudgetConfig, Lateness
+from hand_retarget_ros.method.in_flight import InFlight, StateClock
 from hand_retarget_ros.method.parameters import (
     FROM_SCENE,
     NAMES,
@@ -106,6 +107,10 @@ class RetargetNode(Node):
         self.last_actions: np.ndarray | None = None
         self.state: np.ndarray | None = None
         self.state_t: float | None = None  # monotonic receipt time of the last usable /sim/state
+        self.state_clock = StateClock()
+        self.state_taken = 0.0  # when the sim took it (monotonic, from its simulated time)
+        self.state_ctrl: np.ndarray | None = None  # the command the sim followed then
+        self.in_flight = InFlight()  # the answers published since: what the sim follows until the next lands
         self.state_was_stale = False
         self.prev_stamp: int | None = None  # stamp of the previous skeleton received (usable or not)
         self.dropped = 0
@@ -131,7 +136,7 @@ class RetargetNode(Node):
         self.stamps: deque[int] = deque(maxlen=BUDGET.window)  # skeleton stamps (usable or empty): the stream's rate
         self.frame_log: deque[tuple[float, float, str]] = deque()  # (monotonic, budget share used, cuts)
         self.lateness = Lateness()  # backs the automatic budget off while frames start late (a loaded CPU)
-        self.compute_s = 0.0  # running mean of a frame's compute time (s): the lookahead's share of the delay
+        self.compute_s = 0.0  # running mean of the refinement's time (s): the lookahead's share of the delay
         self.pub_times: deque[float] = deque()
         self.latencies: deque[tuple[float, float]] = deque()  # (monotonic, ms)
         self.last_published_stamp: int | None = None
@@ -201,8 +206,9 @@ class RetargetNode(Node):
         if not np.isfinite(s).all():
             self.errors("state_nan", "ignoring /sim/state with non-finite values")
             return
-        self.state = s[: self.nstate]
+        self.state, self.state_ctrl = s[: self.nstate], s[self.nstate :]
         self.state_t = time.monotonic()
+        self.state_taken = self.state_clock.update(float(s[0]), self.state_t)  # s[0]: FULLPHYSICS's time
 
     def _skip(self, stamp: int, err: str) -> None:
         self.dropped += 1
@@ -327,16 +333,16 @@ class RetargetNode(Node):
             deadline = budget_config(self.p).deadline(period, scale, t0, c0, self.lateness.excess)
         state = self.state
         if state is not None:
-            self.stats["state_age_ms"] = (time.monotonic() - self.state_t) * 1e3
+            self.stats["state_age_ms"] = (time.monotonic() - self.state_taken) * 1e3
             self.state_ages.append(self.stats["state_age_ms"])
-        if self.p["lookahead"] and state is not None and self.rt.pso is not None:
-            ahead = time.monotonic() - self.state_t + self.compute_s
-            state = self.rt.predict(state, self.last_actions, ahead)
-            self.stats["lookahead_ms"] = ahead * 1e3
+        if self.p["lookahead"] and not self.p["sync"] and state is not None and self.rt.pso is not None:
+            land = time.monotonic() + self.compute_s
+            state = self.rt.predict(state, self.in_flight.schedule(self.state_taken, self.state_ctrl, land))
+            self.stats["lookahead_ms"] = (land - self.state_taken) * 1e3
         t_ref = time.perf_counter()
         r = self.rt.refine(self.target, state, task_only, deadline)
         done = time.perf_counter()
-        self.compute_s = 0.8 * self.compute_s + 0.2 * (done - t0) if self.compute_s else done - t0
+        self.compute_s = 0.8 * self.compute_s + 0.2 * (done - t_ref) if self.compute_s else done - t_ref
         if r.evaluations:
             self.stats.update(
                 pso_ms=(done - t_ref) * 1e3,
@@ -363,6 +369,7 @@ class RetargetNode(Node):
             return
         self.last_actions = actions.copy()
         now = time.monotonic()
+        self.in_flight.add(now, actions)
         self.pub_times.append(now)
         self.pub.publish(rc.joint_state(self.hand.actuator_names, actions, stamp))
         if stamp != self.last_published_stamp:  # latency of a skeleton's first result, not of repeats
