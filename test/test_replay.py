@@ -7,6 +7,7 @@ import json
 import os
 import subprocess
 import sys
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -21,10 +22,11 @@ from hand_pose_estimator.operator.synthetic_operator import OperatorConfig
 from hand_retarget_ros.bags.read import read_topic_arrays
 from hand_retarget_ros.bags.typestore import TYPESTORE
 from hand_retarget_ros.bags.write import BagWriter
-from hand_retarget_ros.episodes.replay import ReplayOptions, replay_bag
+from hand_retarget_ros.episodes.replay import ReplayOptions, advance_with_delay, replay_bag
 from hand_retarget_ros.method.pso import PSOConfig
 from hand_retarget_ros.method.retarget import RetargetConfig
 from hand_retarget_ros.model.scene import SceneConfig
+from hand_retarget_ros.model.sim import Simulator
 from hand_retarget_ros.model.skeleton import CameraExtrinsics
 
 HAND = "hands/mpl_right.yaml"
@@ -216,3 +218,37 @@ def test_info_lists_model(tmp_path: Path) -> None:
     assert len(info["actuators"]) == 29 and info["actuators"][6]["name"] == "wrist_PRO"
     assert len(info["keypoints"]) == 21 and len(info["task_points"]) == 6
     assert {o["geom"] for o in info["objects"]} == {"table", "object_geom"}
+
+
+def test_a_delayed_answer_is_applied_when_it_lands(hand) -> None:
+    sim = Simulator(hand)
+    sim.reset()
+    a0 = hand.neutral_actions.copy()
+    a1 = hand.clip(a0 + 0.1)
+    pending, steps = deque([(0.005, a1)]), [0]
+    assert advance_with_delay(sim, pending, 0.0, 0.004, steps)  # before it lands, the previous command holds
+    assert np.allclose(sim.data.ctrl[hand.act_ids], a0) and steps == [2] and pending
+    period = 1 / 60
+    assert advance_with_delay(sim, pending, 0.004, period, steps)
+    assert np.allclose(sim.data.ctrl[hand.act_ids], a1) and not pending
+    # whole steps to the frame's end, counted from the start: 8.33 steps a 60 Hz frame is 8 here, 17 after two
+    assert steps == [8] and sim.data.time == pytest.approx(8 * sim.dt)
+    assert advance_with_delay(sim, pending, period, 2 * period, steps) and steps == [17]
+
+
+def test_replay_with_a_delay_and_its_lookahead(tmp_path: Path, demo_clean: SynthResult) -> None:
+    bag = tmp_path / "in.mcap"
+    write_synth_bag(bag, sliced(demo_clean, 130, 150), CAM, FRAME)
+
+    def run(delay: float, lookahead: bool = True) -> np.ndarray:
+        cfg = RetargetConfig(method="hybrid", pso=PSOConfig(swarm=6, iterations=4, seed=1, gating=False))
+        return replay_bag(bag, None, ReplayOptions(retarget=cfg, progress=False, delay_ms=delay, lookahead=lookahead))
+
+    plain = run(0.0)
+    np.testing.assert_array_equal(run(0.0, lookahead=False).actions, plain.actions)  # no delay: nothing to look ahead
+    late, compensated = run(25.0, lookahead=False), run(25.0)
+    assert late.metrics["delay_ms"] == 25.0 and np.isfinite(late.actions).all()
+    assert not np.array_equal(late.actions, plain.actions)  # the answers were refined against other states
+    assert not np.array_equal(compensated.actions, late.actions)  # ... and the lookahead rolled them forward
+    p = run_cli("replay", "nothing.mcap", "--delay-ms", "-1")
+    assert p.returncode == 2 and "--delay-ms" in p.stderr and "Traceback" not in p.stderr

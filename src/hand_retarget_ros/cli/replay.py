@@ -45,6 +45,21 @@ def add_method_arguments(r: argparse.ArgumentParser) -> None:
         "early and the physics check is shortened or dropped to fit; the metrics count what was cut); default: the "
         "full work on every frame",
     )
+    r.add_argument(
+        "--delay-ms",
+        type=_non_negative_float,
+        default=0.0,
+        help="land each frame's answer this many ms after the state it was refined against, as the live loop's "
+        "delay does (the state's age plus the compute time; the simulator follows the previous answer meanwhile); "
+        "default 0: each answer applies to the state it was computed from",
+    )
+    r.add_argument(
+        "--lookahead",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="with --delay-ms: refine against the state rolled forward through the answers still in flight to "
+        "when this answer lands, as retarget_node's `lookahead` parameter (its default) does",
+    )
     r.add_argument("--topic", default=topics.bag(topics.SKELETON), help="skeleton topic in IN_BAG")
     r.add_argument(
         "--object-topic", default=topics.bag(topics.OBJECT_POSE), help="object pose topic (optional in IN_BAG)"
@@ -68,6 +83,8 @@ def replay_options(a: argparse.Namespace, progress: bool = True, video: str | No
         progress=progress,
         video=video,
         budget_ms=a.budget_ms,
+        delay_ms=a.delay_ms,
+        lookahead=a.lookahead,
     )
 
 
@@ -96,3 +113,13 @@ def cmd_replay(a: argparse.Namespace) -> int:
     if a.json:
         print(json.dumps(m))
     return 0
+
+
+def _non_negative_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (v >= 0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be >= 0 and finite, got {text}")
+    return v

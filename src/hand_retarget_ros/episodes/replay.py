@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -18,6 +19,7 @@ from hand_retarget_ros.bags.write import BagWriter
 from hand_retarget_ros.config import DEFAULT_HAND, DEFAULT_INTRINSICS
 from hand_retarget_ros.episodes.metrics import MetricsConfig, episode_metrics
 from hand_retarget_ros.method.budget import Deadline
+from hand_retarget_ros.method.in_flight import InFlight
 from hand_retarget_ros.method.retarget import RetargetConfig, Retargeter
 from hand_retarget_ros.model import skeleton as sk
 from hand_retarget_ros.model.hand_model import HandModel
@@ -50,6 +52,11 @@ class ReplayOptions:
     # ms per frame for IK + refinement, as the live node's budget (budget.py; None = the full work): what the live
     # loop's cuts alone cost, without its delays
     budget_ms: float | None = None
+    # ms from the state a frame is refined against to the moment its answer reaches the simulator, as live (0 =
+    # none: each answer applies to the state it was computed from); ``lookahead`` compensates it as the live
+    # node does (in_flight.py), rolling the state through the answers still in flight
+    delay_ms: float = 0.0
+    lookahead: bool = True
 
 
 @dataclass
@@ -63,6 +70,25 @@ class ReplayResult:
 
 #: the ground-truth skeleton topic that ``replay --video`` draws where the input bag has it
 GT_TOPIC = topics.bag(topics.SKELETON_GT)
+
+
+def advance_with_delay(sim: Simulator, pending: deque, start: float, end: float, steps: list[int]) -> bool:
+    """Step ``sim`` from simulated time ``start`` to ``end``, applying each ``pending`` answer when it lands; whole
+    steps counted from the first in ``steps[0]``, so that short segments add up instead of each rounding to a
+    step.  False if a step was unstable (the scene was reset)."""
+    ok = True
+    while pending and pending[0][0] < end:
+        land, a = pending.popleft()
+        n = int(round(max(land, start) / sim.dt)) - steps[0]
+        if n > 0:
+            ok = sim.step(n * sim.dt) and ok
+            steps[0] += n
+        sim.apply(a)
+    n = int(round(end / sim.dt)) - steps[0]
+    if n > 0:
+        ok = sim.step(n * sim.dt) and ok
+        steps[0] += n
+    return ok
 
 
 def replay_frames(
@@ -102,6 +128,10 @@ def replay_frames(
             lookat,
             0.8,
         )
+    delay = opts.delay_ms * 1e-3
+    pending: deque[tuple[float, np.ndarray]] = deque()  # (simulated time it lands, answer), with a delay
+    in_flight = InFlight(keep_s=delay + 10 * period)
+    t_sim, steps = 0.0, [0]  # simulated time since the start; whole steps taken (a list: advance_with_delay updates it)
     t0 = time.perf_counter()
     for k, fr in enumerate(tqdm(bag.frames, desc="replay", unit="frame", disable=not opts.progress)):
         dt = (stamps[k + 1] - stamps[k]) * 1e-9 if k + 1 < n else period
@@ -127,12 +157,18 @@ def replay_frames(
                 sim.reset(obj_pos, obj_quat, actions=target.center)
                 started = True
                 state = sim.get_state()
+            elif delay > 0 and opts.lookahead and rt.pso is not None:
+                ctrl = sim.data.ctrl[hand.act_ids].copy()
+                state = rt.predict(state, in_flight.schedule(t_sim, ctrl, t_sim + delay))
             deadline = None if opts.budget_ms is None else Deadline.after(opts.budget_ms * 1e-3, t_frame)
             res = rt.refine(target, state, deadline=deadline)
             if deadline is not None:
                 for what in deadline.cut:
                     cuts[what] = cuts.get(what, 0) + 1
             actions = res.actions
+            if delay > 0:
+                pending.append((t_sim + delay, actions))
+                in_flight.add(t_sim + delay, actions)
             iters += res.iterations
             evals += res.evaluations
             gated += res.gated
@@ -142,9 +178,14 @@ def replay_frames(
                 writer.write_float_array(
                     topics.bag(topics.SIM_INITIAL_STATE), fr.stamp_ns, initial_state, label=sim.full_state_label
                 )
-        sim.apply(actions)
-        if not sim.step(dt):
+        if delay == 0:
+            sim.apply(actions)
+            ok = sim.step(dt)
+        else:
+            ok = advance_with_delay(sim, pending, t_sim, t_sim + dt, steps)
+        if not ok:
             log.error("frame %d: simulation became unstable; scene reset", k)
+        t_sim += dt
         acts[k] = actions
         obj_pos_now, obj_quat_now = sim.object_pose()
         obj_z[k] = obj_pos_now[2]
@@ -202,6 +243,7 @@ def replay_frames(
             "evaluations": evals,
             "gated_frames": int(gated),
             "sim_resets": sim.resets,
+            "delay_ms": opts.delay_ms,
         }
     )
     return ReplayResult(m, obj_z, contact, acts, initial_state)
