@@ -55,11 +55,12 @@ class StateClock:
 
     sim_node steps in real time, so receipt time minus simulated time is a constant plus the delivery delay,
     which includes any wait for a busy callback; the least of it over the last ``window_s`` is the constant.
-    Simulated time running backwards (a reset) starts over.  (rclpy's EventsExecutor, which the nodes use, does
-    not hand callbacks DDS's source timestamp.)
+    A sim slower than real time makes that least value up to ``window_s`` x (1 - its real-time factor) too old,
+    hence a short window.  Simulated time running backwards (a reset) starts over.  (rclpy's EventsExecutor,
+    which the nodes use, does not hand callbacks DDS's source timestamp.)
     """
 
-    def __init__(self, window_s: float = 1.0) -> None:
+    def __init__(self, window_s: float = 0.5) -> None:
         self.window_s = window_s
         self.offsets: deque[tuple[float, float]] = deque()  # (receipt, receipt - sim time), increasing offsets
         self.last_sim_t = -np.inf
