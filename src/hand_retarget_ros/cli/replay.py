@@ -88,14 +88,23 @@ def replay_options(a: argparse.Namespace, progress: bool = True, video: str | No
     )
 
 
-def _positive_float(text: str) -> float:
+def _finite_float(text: str, low: float, strict: bool) -> float:
+    """``text`` as a finite float above ``low`` (``strict``) or at least ``low``, else an argparse error."""
     try:
         v = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (v > 0 and v < float("inf")):
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    if not (v < float("inf") and (v > low if strict else v >= low)):
+        raise argparse.ArgumentTypeError(f"must be {'>' if strict else '>='} {low:g} and finite, got {text}")
     return v
+
+
+def _positive_float(text: str) -> float:
+    return _finite_float(text, 0.0, strict=True)
+
+
+def _non_negative_float(text: str) -> float:
+    return _finite_float(text, 0.0, strict=False)
 
 
 def cmd_replay(a: argparse.Namespace) -> int:
@@ -113,13 +122,3 @@ def cmd_replay(a: argparse.Namespace) -> int:
     if a.json:
         print(json.dumps(m))
     return 0
-
-
-def _non_negative_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (v >= 0 and v < float("inf")):
-        raise argparse.ArgumentTypeError(f"must be >= 0 and finite, got {text}")
-    return v
