@@ -29,9 +29,6 @@ class InFlight:
         while self.sent and t - self.sent[0][0] > self.keep_s:
             self.sent.popleft()
 
-    def clear(self) -> None:
-        self.sent.clear()
-
     def schedule(self, t_state: float, ctrl: np.ndarray, t_land: float) -> list[tuple[float, np.ndarray]]:
         """The commands the simulator follows from ``t_state`` (the state's time; ``ctrl`` its command then) to
         ``t_land`` (when the answer being computed will arrive), as ``(seconds, actions)`` segments in order;
