@@ -234,6 +234,10 @@ def test_a_delayed_answer_is_applied_when_it_lands(hand) -> None:
     # whole steps to the frame's end, counted from the start: 8.33 steps a 60 Hz frame is 8 here, 17 after two
     assert steps == [8] and sim.data.time == pytest.approx(8 * sim.dt)
     assert advance_with_delay(sim, pending, period, 2 * period, steps) and steps == [17]
+    # one landing at the frame's end is applied by then: the next state's ctrl holds it (InFlight.schedule's rule)
+    pending.append((3 * period, a0))
+    assert advance_with_delay(sim, pending, 2 * period, 3 * period, steps)
+    assert np.allclose(sim.data.ctrl[hand.act_ids], a0) and not pending and steps == [25]
 
 
 def test_replay_with_a_delay_and_its_lookahead(tmp_path: Path, demo_clean: SynthResult) -> None:

@@ -73,11 +73,12 @@ GT_TOPIC = topics.bag(topics.SKELETON_GT)
 
 
 def advance_with_delay(sim: Simulator, pending: deque, start: float, end: float, steps: list[int]) -> bool:
-    """Step ``sim`` from simulated time ``start`` to ``end``, applying each ``pending`` answer when it lands; whole
-    steps counted from the first in ``steps[0]``, so that short segments add up instead of each rounding to a
-    step.  False if a step was unstable (the scene was reset)."""
+    """Step ``sim`` from simulated time ``start`` to ``end``, applying each ``pending`` answer when it lands (one
+    landing at ``end`` too: the next frame's state then holds it in its ctrl, as ``InFlight.schedule`` expects);
+    whole steps counted from the first in ``steps[0]``, so that short segments add up instead of each rounding to
+    a step.  False if a step was unstable (the scene was reset)."""
     ok = True
-    while pending and pending[0][0] < end:
+    while pending and pending[0][0] <= end:
         land, a = pending.popleft()
         n = int(round(max(land, start) / sim.dt)) - steps[0]
         if n > 0:
