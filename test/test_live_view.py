@@ -119,9 +119,11 @@ def test_scene_converter_deletes_what_an_array_lacks() -> None:
         conv.update(bad)  # the node logs it and goes on
 
 
-async def _client(port: int, seconds: float, started: list[float]) -> tuple[dict, dict, dict]:
-    """Subscribe to every advertised channel as the Foxglove app does; count the messages for ``seconds``."""
+async def _client(port: int, seconds: float, started: list[float]) -> tuple[dict, dict, dict, list[bool]]:
+    """Subscribe to every advertised channel as the Foxglove app does; count the messages for ``seconds``: the
+    schemas, counts and first 20 payloads by topic, and for every /tf message whether it has the camera frame."""
     channels: dict[int, dict] = {}
+    tf_has_camera: list[bool] = []
     counts: dict[str, int] = {}
     samples: dict[str, list[bytes]] = {}
     async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"]) as ws:
@@ -150,10 +152,12 @@ async def _client(port: int, seconds: float, started: list[float]) -> tuple[dict
             (sub,) = struct.unpack_from("<I", m, 1)
             topic = channels[sub]["topic"]
             counts[topic] = counts.get(topic, 0) + 1
+            if topic == "/tf":
+                tf_has_camera.append(CAMERA_FRAME.encode() in m[13:])
             kept = samples.setdefault(topic, [])
             if len(kept) < 20:
                 kept.append(m[13:])
-    return {c["topic"]: c["schemaName"] for c in channels.values()}, counts, samples
+    return {c["topic"]: c["schemaName"] for c in channels.values()}, counts, samples, tf_has_camera
 
 
 def test_foxglove_node_serves_the_live_scene(tmp_path: Path) -> None:
@@ -191,7 +195,7 @@ def test_foxglove_node_serves_the_live_scene(tmp_path: Path) -> None:
 
         feeder = probe.timer(1 / 15, feed)
         started: list[float] = []
-        schemas, counts, samples = asyncio.run(_client(port, WINDOW_S, started))
+        schemas, counts, samples, has = asyncio.run(_client(port, WINDOW_S, started))
         t0, t1 = started[0], started[0] + WINDOW_S
         src_markers = len(markers.since(t0)) - len(markers.since(t1))
         src_tf = len(transforms.since(t0)) - len(transforms.since(t1))
@@ -214,9 +218,8 @@ def test_foxglove_node_serves_the_live_scene(tmp_path: Path) -> None:
     scene, tf = b"".join(samples["/scene/sim"]), b"".join(samples["/tf"])
     assert b"sim/sim_hand" in scene and b"sim/sim_object" in scene and b"sim/sim_table" in scene and b"world" in scene
     assert b"hand_base_link" in tf and b"object" in tf
-    # the static frame is latched: under load its first delivery may come after the first dynamic ones; from then on
-    # every message carries it
-    has = [CAMERA_FRAME.encode() in m for m in samples["/tf"]]
+    # the static frame is latched: under load its first delivery may come after the first dynamic ones (after the
+    # first 20 once, in a busy-core run); from then on every message carries it
     assert any(has) and all(has[has.index(True) :]), "the static camera frame goes with each message once it is in"
     assert counts.get("/scene/hand_pose", 0) > 0 and counts.get("/camera/depth/skeleton", 0) > 0, counts
     assert b"hand_pose/hpe_joints" in b"".join(samples["/scene/hand_pose"])
