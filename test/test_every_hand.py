@@ -4,6 +4,7 @@ the hand away from the operator's arm, a base that can reach the object, and the
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 
 import numpy as np
@@ -16,13 +17,14 @@ from hand_pose_estimator.operator.synth_bag import synthesize, write_synth_bag  
 from hand_pose_estimator.operator.synthetic_operator import OperatorConfig, SyntheticOperator  # noqa: E402
 from hand_retarget_ros import topics  # noqa: E402
 from hand_retarget_ros.bags.read import read_skeleton_bag  # noqa: E402
-from hand_retarget_ros.cli import build_parser  # noqa: E402
+from hand_retarget_ros.cli import build_parser, main  # noqa: E402
 from hand_retarget_ros.config import ConfigError, load_scene  # noqa: E402
 from hand_retarget_ros.episodes.replay import ReplayOptions, replay_frames  # noqa: E402
 from hand_retarget_ros.method.particles import KinematicEvaluator  # noqa: E402
 from hand_retarget_ros.method.retarget import RetargetConfig, Retargeter  # noqa: E402
 from hand_retarget_ros.model.hand_model import HandMapping, HandModel  # noqa: E402
 from hand_retarget_ros.model.reach import REACH_TOLERANCE, palm_reach  # noqa: E402
+from hand_retarget_ros.model.servos import Servo  # noqa: E402
 from hand_retarget_ros.model.sim import Simulator  # noqa: E402
 
 SCENE = load_scene().scene
@@ -153,3 +155,28 @@ def test_the_operator_that_plans_on_its_own_hand_is_the_same_for_every_hand(hand
         SyntheticOperator(hands["mpl"]).generate(OperatorConfig(plan_on="robots"))
     assert build_parser().parse_args(["synth", "x.mcap", "--operator", "human"]).operator == "human"
     assert build_parser().parse_args(["synth", "x.mcap"]).operator == "robot"
+
+
+def test_info_gives_each_servos_frequency_and_damping_and_flags_the_bad_ones(hands, capsys) -> None:
+    """``hand-retarget info`` reports each actuator as the second-order system it is at the neutral pose: the
+    Adroit's automatic base servos are critically damped at the 2 Hz they are built for; the Shadow's given base
+    gains ring and are flagged; a servo the step barely resolves is flagged too."""
+    for name, cmd in (("adroit", ["--json"]), ("shadow", ["--json"]), ("shadow", [])):
+        assert main(["info", "--hand", f"hands/{name}_right.yaml", *cmd]) == 0
+        out = capsys.readouterr().out
+        if cmd:
+            servos = {s["name"]: s for s in json.loads(out)["servos"]}
+            assert list(servos) == hands[name].actuator_names
+            if name == "adroit":
+                art = servos["ARTx"]
+                assert art["hz"] == pytest.approx(2.0) and art["damping_ratio"] == pytest.approx(1.0)
+                assert not any(s["notes"] for s in servos.values())
+            else:
+                assert servos["base_x"]["damping_ratio"] < 0.3 and "underdamped" in servos["base_x"]["notes"][0]
+                assert not servos["robot0:FFJ2"]["notes"]
+        else:
+            line = next(t for t in out.splitlines() if " base_x " in t)
+            assert "1.4 Hz, 0.14; underdamped: a step overshoots 64 %" in line, line
+    stiff = Servo("j", kp=2.0, kv=0.0, inertia=2e-6, timestep=0.002)  # the LEAP's 3 g links, without armature
+    assert stiff.step_ratio == pytest.approx(2.0) and any("stiff for the 2 ms step" in n for n in stiff.notes())
+    assert Servo("j", kp=2.0, kv=0.0, inertia=0.0, timestep=0.002).notes() == []  # no inertia: nothing to say

@@ -38,6 +38,7 @@ from hand_retarget_ros.cli.synth import add_synth_arguments
 from hand_retarget_ros.cli.teleop import add_teleop_arguments, cmd_teleop
 from hand_retarget_ros.config import DEFAULT_HAND, ConfigError, find_config, load_scene
 from hand_retarget_ros.model.hand_model import HandMapping, HandModel
+from hand_retarget_ros.model.servos import hand_servos
 from hand_retarget_ros.ros.nodes.skeleton_player import main as play_main
 from hand_retarget_ros.viz.urdf_export import hand_urdf, write_hand_urdf
 
@@ -45,14 +46,21 @@ from hand_retarget_ros.viz.urdf_export import hand_urdf, write_hand_urdf
 def cmd_info(a: argparse.Namespace) -> int:
     setup = load_scene(a.scene)
     camera, frame_id = setup.camera, setup.camera_frame_id
-    info = HandModel(a.hand, setup.scene).describe()
+    hand = HandModel(a.hand, setup.scene)
+    info = hand.describe()
+    qpos = hand.model.qpos0.copy()
+    hand.set_actions_qpos(qpos, hand.neutral_actions)
+    info["servos"] = [s.as_dict() for s in hand_servos(hand.model, hand.act_ids, qpos)]
     if a.json:
         print(json.dumps(info, indent=1))
         return 0
     print(f"hand {info['name']}  ({info['mjcf']})")
-    print(f"{len(info['actuators'])} actuators (action order):")
-    for i, act in enumerate(info["actuators"]):
-        print(f"  {i:2d} {act['name']:<12s} [{act['lower']:+.3f}, {act['upper']:+.3f}]")
+    print(f"{len(info['actuators'])} actuators (action order), range, servo frequency and damping ratio at neutral:")
+    width = max(12, *(len(act["name"]) for act in info["actuators"]))
+    for i, (act, servo) in enumerate(zip(info["actuators"], info["servos"])):
+        dyn = f"{servo['hz']:5.1f} Hz, {servo['damping_ratio']:.2f}" if servo["kp"] > 0 else "not a position servo"
+        notes = "".join(f"; {n}" for n in servo["notes"])
+        print(f"  {i:2d} {act['name']:<{width}s} [{act['lower']:+.3f}, {act['upper']:+.3f}]  {dyn}{notes}")
     print("keypoint sites (MANO order):")
     for k, v in info["keypoints"].items():
         print(f"  {k:<11s} {v}")

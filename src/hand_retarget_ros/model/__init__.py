@@ -11,6 +11,8 @@
 - ``held_object``: whether the hand holds the object, and where a held object goes.
 - ``sim``: the MuJoCo simulator wrapper: step, full state (``Simulator.full_state``), contacts.
 - ``storm``: the reset-storm guard of the simulator node.
+- ``reach``: whether a hand's base can bring its palm to the object (refused at load if not).
+- ``servos``: each actuator as a second-order system (frequency, damping), what ``hand-retarget info`` flags.
 """
 
 __all__ = [
@@ -20,7 +22,9 @@ __all__ = [
     "intrinsics",
     "object_distance",
     "pads",
+    "reach",
     "scene",
+    "servos",
     "sim",
     "site_jacobian",
     "skeleton",
