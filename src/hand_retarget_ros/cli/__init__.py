@@ -48,9 +48,7 @@ def cmd_info(a: argparse.Namespace) -> int:
     camera, frame_id = setup.camera, setup.camera_frame_id
     hand = HandModel(a.hand, setup.scene)
     info = hand.describe()
-    qpos = hand.model.qpos0.copy()
-    hand.set_actions_qpos(qpos, hand.neutral_actions)
-    info["servos"] = [s.as_dict() for s in hand_servos(hand.model, hand.act_ids, qpos)]
+    info["servos"] = [s.as_dict() for s in hand_servos(hand)]
     if a.json:
         print(json.dumps(info, indent=1))
         return 0

@@ -306,8 +306,8 @@ class HandModel:
             self.object_shape = self.scene.object.shape
             self.object_size = np.array(self.scene.object.size)
 
-    def base_masses(self) -> dict[str, float]:
-        """Base actuator -> the mass (slide, kg) or inertia (hinge, kg m^2) its joint moves at the neutral pose:
+    def actuator_inertias(self) -> np.ndarray:
+        """(n_act,) the mass (slide, kg) or inertia (hinge, kg m^2) each actuator's joint moves at the neutral pose:
         the joint's diagonal entry of the joint-space inertia matrix (armature included)."""
         m = self.model
         d = mujoco.MjData(m)
@@ -315,10 +315,12 @@ class HandModel:
         mujoco.mj_forward(m, d)
         full = np.zeros((m.nv, m.nv))
         mujoco.mj_fullM(m, d, full)
-        return {
-            self.actuator_names[k]: float(full[self.act_dofadr[k], self.act_dofadr[k]])
-            for k in np.flatnonzero(self.is_base)
-        }
+        return full[self.act_dofadr, self.act_dofadr]
+
+    def base_masses(self) -> dict[str, float]:
+        """Base actuator -> :meth:`actuator_inertias`' entry for it."""
+        inertia = self.actuator_inertias()
+        return {self.actuator_names[k]: float(inertia[k]) for k in np.flatnonzero(self.is_base)}
 
     def _base_gains(self) -> None:
         """Gains of the base's position actuators: automatic ones (add_actuators without base_kp) become

@@ -11,8 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import mujoco
-import numpy as np
+from hand_retarget_ros.model.hand_model import HandModel
 
 #: a damping ratio below this: a step response overshoots by more than 37 % (exp(-pi z / sqrt(1 - z^2)))
 UNDERDAMPED = 0.3
@@ -79,28 +78,17 @@ class Servo:
         }
 
 
-def hand_servos(model: mujoco.MjModel, actuator_ids: np.ndarray, qpos: np.ndarray) -> list[Servo]:
-    """The servo of each of ``actuator_ids`` (joint-driven position actuators; others get kp 0) with the
-    joint-space inertia's diagonal at ``qpos`` (``HandModel.set_actions_qpos`` of its neutral actions)."""
-    data = mujoco.MjData(model)
-    data.qpos[:] = qpos
-    mujoco.mj_forward(model, data)
-    full = np.zeros((model.nv, model.nv))
-    mujoco.mj_fullM(model, data, full)
+def hand_servos(hand: HandModel) -> list[Servo]:
+    """The servo of each of ``hand``'s actuators, in action order (every one drives a joint: ``HandModel`` refuses
+    others); an actuator that is not MuJoCo's position kind (force = kp (q* - q) - kv q') gets kp = kv = 0."""
+    m = hand.model
+    inertia = hand.actuator_inertias()
     out = []
-    for a in actuator_ids:
-        on_joint = model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
-        gain, bias = model.actuator_gainprm[a, 0], model.actuator_biasprm[a]
-        position = on_joint and gain > 0 and bias[1] == -gain  # MuJoCo's position actuator: force = kp (q* - q) - kv q'
-        g2 = float(model.actuator_gear[a, 0]) ** 2
-        dof = model.jnt_dofadr[model.actuator_trnid[a, 0]] if on_joint else -1
-        out.append(
-            Servo(
-                mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"actuator {a}",
-                float(gain) * g2 if position else 0.0,
-                float(-bias[2]) * g2 + (float(model.dof_damping[dof]) if dof >= 0 else 0.0) if position else 0.0,
-                float(full[dof, dof]) if dof >= 0 else 0.0,
-                float(model.opt.timestep),
-            )
-        )
+    for k, a in enumerate(hand.act_ids):
+        gain, bias = m.actuator_gainprm[a, 0], m.actuator_biasprm[a]
+        position = gain > 0 and bias[1] == -gain
+        g2 = float(m.actuator_gear[a, 0]) ** 2
+        kp = float(gain) * g2 if position else 0.0
+        kv = float(-bias[2]) * g2 + float(m.dof_damping[hand.act_dofadr[k]]) if position else 0.0
+        out.append(Servo(hand.actuator_names[k], kp, kv, float(inertia[k]), float(m.opt.timestep)))
     return out
