@@ -146,12 +146,18 @@ def diag(collector, name: str, since: float, predicate=lambda v: True, timeout: 
     def vals(st) -> dict[str, str]:
         return {**{kv.key: kv.value for kv in st.values}, "_message": st.message}
 
-    msg = collector.wait_for(
-        1,
-        timeout=timeout,
-        since=since,
-        predicate=lambda a: any(s.name == name and predicate(vals(s)) for s in a.status),
-    )
+    try:
+        msg = collector.wait_for(
+            1,
+            timeout=timeout,
+            since=since,
+            predicate=lambda a: any(s.name == name and predicate(vals(s)) for s in a.status),
+        )
+    except AssertionError as e:  # say what the node did report instead
+        seen = [
+            vals(s) for m, t in zip(collector.msgs, collector.times) if t >= since for s in m.status if s.name == name
+        ]
+        raise AssertionError(f"{e}; the last {name} status since then: {seen[-1] if seen else None}") from None
     return next(vals(s) for s in msg.status if s.name == name)
 
 
