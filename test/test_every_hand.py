@@ -110,7 +110,8 @@ def test_the_scene_sets_the_contact_model_of_every_hand(hands) -> None:
 def test_a_shadow_hand_holds_the_human_operators_ball_with_the_scenes_contact_model(tmp_path) -> None:
     """The clean grasp of the operator that plans on its own hand (fingertips on the ball, not in it), replayed onto
     the Shadow hand with the shipped defaults: lifted with the scene's contact model; with the pyramidal cones and
-    impratio 1 of the hand's file the same replay lets the ball slip (before issue 25's fix: 0 of 8 such grasps)."""
+    impratio 1 of the hand's file the same replay lets the ball slip (before issue 25's fix: 0 of 8 such grasps; with
+    the file's tendon couplings honoured, lifting ratio 0.17 against the scene's 0.72)."""
     setup = load_scene()
     op = OperatorConfig(seed=0, plan_on="human")
     bag = tmp_path / "human_seed0.mcap"
@@ -126,7 +127,7 @@ def test_a_shadow_hand_holds_the_human_operators_ball_with_the_scenes_contact_mo
         opts = ReplayOptions(hand="hands/shadow_right.yaml", scene=scene, camera=setup.camera, progress=False)
         lifted[label] = replay_frames(frames, opts).metrics
     assert lifted["scene"]["success"] and not lifted["file"]["success"], lifted
-    assert lifted["file"]["lifting_ratio"] < 0.1 < lifted["scene"]["lifting_ratio"], lifted
+    assert lifted["scene"]["lifting_ratio"] > 2 * lifted["file"]["lifting_ratio"], lifted
 
 
 def test_the_operator_that_plans_on_its_own_hand_is_the_same_for_every_hand(hands) -> None:

@@ -4,8 +4,8 @@
 # Palm frame of the MJCF: z = wrist -> fingers, -y = palmar normal, +x = towards the thumb/index.
 # Joint centres are body origins; fingertips are the model's S_*tip sites.
 # The distal joints FFJ0/MFJ0/RFJ0/LFJ0 are unactuated in the file (a fixed tendon with a ±1 mm
-# limit couples each to its J1, J0 ≈ 1.14·J1); here every hinge gets its own position actuator, so
-# IK treats J0 as free.  (In simulation the tendon limit still enforces the coupling.)
+# limit couples each to its J1, J0 ≈ 1.14·J1); here every hinge gets its own position actuator, and
+# the loader reads the tendon and keeps the actions on it (docs/hands.md "Joint couplings").
 name: shadow_right
 mjcf: pkg://gymnasium_robotics/envs/assets/hand/reach.xml
 root_body: "robot0:hand mount"

@@ -38,7 +38,7 @@ from hand_retarget_ros.cli.synth import add_synth_arguments
 from hand_retarget_ros.cli.teleop import add_teleop_arguments, cmd_teleop
 from hand_retarget_ros.config import DEFAULT_HAND, ConfigError, find_config, load_scene
 from hand_retarget_ros.model.hand_model import HandMapping, HandModel
-from hand_retarget_ros.model.servos import hand_servos
+from hand_retarget_ros.model.servos import TRACKING_LIMIT, hand_servos, kinematic_tracking
 from hand_retarget_ros.ros.nodes.skeleton_player import main as play_main
 from hand_retarget_ros.viz.urdf_export import hand_urdf, write_hand_urdf
 
@@ -49,6 +49,7 @@ def cmd_info(a: argparse.Namespace) -> int:
     hand = HandModel(a.hand, setup.scene)
     info = hand.describe()
     info["servos"] = [s.as_dict() for s in hand_servos(hand)]
+    info["tracking"] = kinematic_tracking(hand).as_dict()
     if a.json:
         print(json.dumps(info, indent=1))
         return 0
@@ -59,6 +60,26 @@ def cmd_info(a: argparse.Namespace) -> int:
         dyn = f"{servo['hz']:5.1f} Hz, {servo['damping_ratio']:.2f}" if servo["kp"] > 0 else "not a position servo"
         notes = "".join(f"; {n}" for n in servo["notes"])
         print(f"  {i:2d} {act['name']:<{width}s} [{act['lower']:+.3f}, {act['upper']:+.3f}]  {dyn}{notes}")
+    for c in info["couplings"]:
+        terms = " + ".join(f"{v:g}·{n}" for n, v in c["terms"].items())
+        print(
+            f"  coupling {c['name']} ({c['source']}): {c['lower']:g} <= {terms} <= {c['upper']:g} (actions kept on it)"
+        )
+    for mm in info["mimic"]:
+        print(f"  {mm['joint']} follows {mm['follows']}: {mm['offset']:g} + {mm['multiplier']:g}·{mm['follows']}")
+    tr = info["tracking"]
+    mm = ["-" if v is None else f"{1000 * v:.1f}" for v in tr["p50_m"]]
+    mm95 = ["-" if v is None else f"{1000 * v:.1f}" for v in tr["p95_m"]]
+    print(
+        f"kinematic vs physical rest ({tr['samples']} random actions held {tr['seconds']:g} s in free space), palm "
+        f"and thumb..little tips, mm: p50 {'/'.join(mm)}, p95 {'/'.join(mm95)}"
+    )
+    if tr["flagged"]:
+        worst = ", ".join(f"{j['name']} {j['mean_error']:.3f}" for j in tr["worst_joints"])
+        print(
+            f"  the median exceeds {1000 * TRACKING_LIMIT:g} mm: the optimiser aims where the hand does not go "
+            f"(joints farthest from their targets: {worst}); look for a coupling or servos too weak for the fingers"
+        )
     print("keypoint sites (MANO order):")
     for k, v in info["keypoints"].items():
         print(f"  {k:<11s} {v}")

@@ -92,6 +92,7 @@ def pso_minimize(
     swarm: int | None = None,
     iterations: int | None = None,
     deadline: float | None = None,
+    project: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> PSOResult:
     """Minimise a batched fitness ``f`` ((N, D) -> (N,), or -> Evaluation) over the box [lower, upper].
 
@@ -99,12 +100,16 @@ def pso_minimize(
     When ``f`` returns an Evaluation, the result's ``best_aux`` is the aux row of the returned best.
     ``deadline`` (``time.perf_counter`` seconds; None = none): anytime -- no iteration starts that the mean
     swarm evaluation so far says would end after it; the best so far is returned (the initial swarm is always scored).
+    ``project`` (None = none): maps each clamped particle onto the feasible set (a hand's joint couplings,
+    ``HandModel.clip``), so that every particle scored is one the hand can take.
     """
     n = swarm or cfg.swarm
     iters = cfg.iterations if iterations is None else iterations
     span = upper - lower
     tick = time.perf_counter() if deadline is not None else 0.0
     p = lower + rng.random((n, lower.size)) * span
+    if project is not None:
+        p = project(p)
     if init is not None:
         k = min(len(init), n)
         p[:k] = init[:k]
@@ -126,6 +131,8 @@ def pso_minimize(
         rp, rg = rng.random(p.shape), rng.random(p.shape)
         v = cfg.inertia * v + cfg.phi_p * rp * (pbest - p) + cfg.phi_g * rg * (gbest - p)  # eq. 1
         p = np.clip(p + v, lower, upper)  # eq. 2 (p + v), clamped to the box
+        if project is not None:
+            p = project(p)
         fp, aux = _split(f(p))
         better = fp < pbest_f
         pbest[better], pbest_f[better] = p[better], fp[better]
@@ -253,10 +260,9 @@ class HybridPSO:
         lo, hi = np.maximum(center - half, h.lower), np.minimum(center + half, h.upper)
         init = center[None]
         if cfg.seed_previous and self.previous is not None:
-            init = np.stack([center, np.clip(self.previous, lo, hi)])
-        res = pso_minimize(
-            f.evaluate, lo, hi, cfg, self.rng, init=init, swarm=swarm, iterations=iters, deadline=deadline
-        )
+            init = np.stack([center, h.clip(np.clip(self.previous, lo, hi))])
+        project = h.clip if len(h.couplings) else None
+        res = pso_minimize(f.evaluate, lo, hi, cfg, self.rng, init, swarm, iters, deadline, project)
         self.previous = res.best.copy()
         return HybridResult(
             res.best,

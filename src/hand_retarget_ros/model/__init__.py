@@ -12,10 +12,14 @@
 - ``sim``: the MuJoCo simulator wrapper: step, full state (``Simulator.full_state``), contacts.
 - ``storm``: the reset-storm guard of the simulator node.
 - ``reach``: whether a hand's base can bring its palm to the object (refused at load if not).
-- ``servos``: each actuator as a second-order system (frequency, damping), what ``hand-retarget info`` flags.
+- ``servos``: each actuator as a second-order system (frequency, damping), and how far the servos hold the hand
+  from the kinematic reading of its actions: what ``hand-retarget info`` flags.
+- ``couplings``: the file's linear joint couplings (limited fixed tendons, equalities, URDF mimic joints) and the
+  projection of actions onto them (``HandModel.clip``).
 """
 
 __all__ = [
+    "couplings",
     "energies",
     "hand_model",
     "held_object",

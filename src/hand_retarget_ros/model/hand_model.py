@@ -12,6 +12,7 @@ import numpy as np
 
 from hand_retarget_ros.config import ConfigError
 from hand_retarget_ros.model import skeleton as sk
+from hand_retarget_ros.model.couplings import Couplings, find_couplings, find_mimic_joints
 from hand_retarget_ros.model.energies import default_joint_weights
 from hand_retarget_ros.model.hand_mapping import HandMapping, spec_setting
 from hand_retarget_ros.model.pads import pad_depths
@@ -127,6 +128,12 @@ class HandModel:
             base_kp = [float(v) for v in mp.add_actuators.get("base_kp", [1.0, 1.0])]
             base_kv = [float(v) for v in mp.add_actuators.get("base_kv", [0.0, 0.0])]
             actuated = {a.target for a in spec.actuators}
+            # a joint another drives through a linear joint equality (a URDF <mimic>) follows it: no servo of its own
+            actuated |= {
+                e.name1
+                for e in spec.equalities
+                if e.type == mujoco.mjtEq.mjEQ_JOINT and e.active and e.name2 and not any(e.data[2:5])
+            }
             for j in spec.joints:
                 if j.type in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE) and j.name not in actuated:
                     if j.name in self.base_joint_names:
@@ -263,6 +270,11 @@ class HandModel:
         lo = np.where(lim, np.where(jl, np.maximum(lo, jlo), lo), np.where(jl, jlo, -np.pi))  # a ctrlrange, within
         hi = np.where(lim, np.where(jl, np.minimum(hi, jhi), hi), np.where(jl, jhi, np.pi))  # the joint's range
         self.lower, self.upper = lo, hi
+        # the file's tendon and equality couplings among the actuated joints: actions are kept on them (``clip``)
+        gear = m.actuator_gear[self.act_ids, 0]
+        stiffness = np.abs(m.actuator_gainprm[self.act_ids, 0]) * gear * gear
+        self.couplings = Couplings(find_couplings(m, jnt, lo, hi), lo, hi, stiffness)
+        self.mimic = find_mimic_joints(m, jnt)
         base = set(BASE_JOINTS) | set(self.base_joint_names)
         for n in self.base_joint_names:
             if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) < 0:
@@ -370,10 +382,18 @@ class HandModel:
 
     # --- accessors ----------------------------------------------------------------------------
     def set_actions_qpos(self, qpos: np.ndarray, actions: np.ndarray) -> None:
-        """Write actions (joint targets) into qpos (..., nq) in place: the kinematic reading of an action."""
+        """Write actions (joint targets) into qpos (..., nq) in place: the kinematic reading of an action. A joint
+        that follows an actuated one by a joint equality (``mimic``) is written too."""
         qpos[..., self.act_qposadr] = actions
+        mm = self.mimic
+        if mm is not None:
+            qpos[..., mm.qposadr] = mm.offset + mm.multiplier * np.asarray(actions)[..., mm.source]
 
     def clip(self, actions: np.ndarray) -> np.ndarray:
+        """``actions`` (..., n_act) within the joint ranges and on the file's couplings (``couplings``): where the
+        simulator's servos can put the joints, so that a kinematic reading of them is the physical one."""
+        if len(self.couplings):
+            return self.couplings.project(actions)
         return np.clip(actions, self.lower, self.upper)
 
     def keypoints(self, data: mujoco.MjData) -> np.ndarray:
@@ -399,6 +419,18 @@ class HandModel:
             ],
             "keypoints": {sk.JOINT_NAMES[i]: n for i, n in enumerate(self.kp_site_names)},
             "task_points": [self.palm_site_name] + list(self.tip_site_names),
+            "couplings": [r.as_dict(self.actuator_names) for r in self.couplings.rows],
+            "mimic": []
+            if self.mimic is None
+            else [
+                {
+                    "joint": m.joint(j).name,
+                    "follows": self.actuator_names[k],
+                    "offset": float(o),
+                    "multiplier": float(c),
+                }
+                for j, k, o, c in zip(self.mimic.joint_ids, self.mimic.source, self.mimic.offset, self.mimic.multiplier)
+            ],
             "self_collision": self.self_collision,
             "objects": [
                 {
