@@ -12,7 +12,7 @@ retarget_node:
     horizon: 0.1                      # s per particle, physics mode
     threads: 0                        # rollout threads (physics mode, the check); 0 = one per CPU, at most 4
     gating: true                      # full swarm only when > 2 fingertips are near the object
-    grip_offset: -1.0                 # m; < 0 = RetargetConfig's default (the authors' 0.004)
+    grip_offset: -1.0                 # m; < 0 = RetargetConfig's default (0.012 kinematic, the authors' 0.004 physics)
     w_smooth: 0.0
     seed: 0
     carry_held: true                  # a held object moves with the palm in the kinematic evaluation

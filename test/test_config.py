@@ -211,7 +211,9 @@ def test_params_yamls_repeat_the_core_defaults_exactly() -> None:
     node = check_yaml(CONFIG / "retarget_node.yaml")
     table = {prm.name: prm.default for prm in params.TABLE if prm.default is not params.FROM_SCENE}
     assert node == table
-    assert RetargetConfig(grip_offset=None).grip_offset == EnergyWeights().grip_offset
+    # unset: 12 mm in the kinematic evaluation (the shipped default), the authors' 4 mm (EnergyWeights') in physics mode
+    assert RetargetConfig(grip_offset=None).grip_offset == 0.012 == RetargetConfig().weights.grip_offset
+    assert RetargetConfig(grip_offset=None, eval_mode="physics").grip_offset == EnergyWeights().grip_offset == 0.004
     for name in ("retarget_node", "sim_node", "camera_node"):
         p = yaml.safe_load((CONFIG / f"{name}.yaml").read_text())[name]["ros__parameters"]
         assert (p["hand_yaml"], p["scene_yaml"]) == (DEFAULT_HAND, DEFAULT_SCENE), name

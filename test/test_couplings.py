@@ -215,8 +215,10 @@ def test_info_lists_the_couplings_and_how_far_the_physics_rests_from_the_kinemat
     assert [c["name"] for c in info["couplings"]] == [f"robot0:T_{f}J1c" for f in ("FF", "MF", "RF", "LF")]
     assert info["couplings"][0]["terms"] == {"robot0:FFJ1": -0.00805, "robot0:FFJ0": 0.00705}
     assert info["mimic"] == [] and info["tracking"]["flagged"] == [] and info["tracking"]["samples"] == 16
+    assert [round(k) for k in info["tip_stiffness"]] == [60, 39, 39, 40, 40]
     assert main(["info", "--hand", "hands/shadow_right.yaml"]) == 0
     out = capsys.readouterr().out
     assert "coupling robot0:T_FFJ1c (tendon): -0.001 <= -0.00805·robot0:FFJ1 + 0.00705·robot0:FFJ0 <= 0.001" in out
     assert "kinematic vs physical rest (16 random actions held 0.6 s in free space)" in out
     assert "the median exceeds" not in out
+    assert "fingertip stiffness in its softest direction, the base held (thumb..little, N/m): 60/39/39/40/40" in out

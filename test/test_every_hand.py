@@ -181,3 +181,50 @@ def test_info_gives_each_servos_frequency_and_damping_and_flags_the_bad_ones(han
     stiff = Servo("j", kp=2.0, kv=0.0, inertia=2e-6, timestep=0.002)  # the LEAP's 3 g links, without armature
     assert stiff.step_ratio == pytest.approx(2.0) and any("stiff for the 2 ms step" in n for n in stiff.notes())
     assert Servo("j", kp=2.0, kv=0.0, inertia=0.0, timestep=0.002).notes() == []  # no inertia: nothing to say
+
+
+def _pushed_tip(hand: HandModel, tip: int, force: np.ndarray, seconds: float = 1.5) -> np.ndarray:
+    """Where fingertip ``tip`` (1..5) rests, in its finger's base body frame, with the servos holding the neutral
+    pose, the object out of reach and ``force`` (N, world) applied at the tip point; the base welded in place."""
+    m = hand.model
+    d = mujoco.MjData(m)
+    hand.set_actions_qpos(d.qpos, hand.neutral_actions)
+    if hand.object_body >= 0:
+        d.qpos[hand.object_qposadr : hand.object_qposadr + 3] = [10.0, 10.0, 10.0]
+    d.ctrl[hand.act_ids] = hand.neutral_actions
+    sid = hand.task_site_ids[tip]
+    body = m.site_bodyid[sid]
+    base_q = d.qpos[hand.act_qposadr[hand.is_base]].copy()
+    for _ in range(int(seconds / m.opt.timestep)):
+        mujoco.mj_forward(m, d)
+        d.qfrc_applied[:] = 0.0
+        mujoco.mj_applyFT(m, d, force, np.zeros(3), d.site_xpos[sid], body, d.qfrc_applied)
+        mujoco.mj_step(m, d)
+        d.qpos[hand.act_qposadr[hand.is_base]] = base_q  # the base held, as tip_stiffness assumes
+        d.qvel[hand.act_dofadr[hand.is_base]] = 0.0
+    mujoco.mj_kinematics(m, d)
+    return d.site_xpos[sid].copy()
+
+
+def test_tip_stiffness_is_what_the_simulators_servos_give(hands) -> None:
+    """``HandModel.tip_stiffness`` (``hand-retarget info``): a force on a fingertip in its softest direction moves it
+    by force / the stiffness, as the simulator has it (within 25 %; friction loss and the finite push make the
+    simulated fingers 9-20 % stiffer). The Shadow's fingertips are about a third as stiff as the default hand's."""
+    for name, tip in (("mpl", 3), ("shadow", 2)):
+        hand = hands[name]
+        k = hand.tip_stiffness()[tip - 1]
+        m, d = hand.model, mujoco.MjData(hand.model)
+        hand.set_actions_qpos(d.qpos, hand.neutral_actions)
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        jac = np.zeros((3, m.nv))
+        mujoco.mj_jacSite(m, d, jac, None, hand.task_site_ids[tip])
+        gain = m.actuator_gainprm[hand.act_ids, 0]
+        fingers = ~hand.is_base
+        j = jac[:, hand.act_dofadr[fingers]]
+        n = np.linalg.eigh((j / gain[fingers]) @ j.T)[1][:, -1]  # the softest direction
+        f = 0.2  # N: the Shadow's joints' friction loss (0.001 N m) is then 5 % of the torque it makes
+        moved = (_pushed_tip(hand, tip, f * n) - _pushed_tip(hand, tip, -f * n)) @ n / 2
+        assert moved == pytest.approx(f / k, rel=0.25), (name, moved, f / k)
+    mpl, shadow = hands["mpl"].tip_stiffness(), hands["shadow"].tip_stiffness()
+    assert mpl.min() == pytest.approx(113, abs=2) and shadow.max() < 0.6 * mpl.min(), (mpl, shadow)

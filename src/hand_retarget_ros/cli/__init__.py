@@ -22,6 +22,8 @@ import warnings
 from pathlib import Path
 from typing import TextIO
 
+import numpy as np
+
 from gail_policy.cli_policy import add_eval_arguments as add_policy_eval_arguments
 from gail_policy.cli_policy import add_train_arguments as add_train_policy_arguments
 from gail_policy.cli_policy import cmd_policy_eval, cmd_train_policy
@@ -50,6 +52,7 @@ def cmd_info(a: argparse.Namespace) -> int:
     info = hand.describe()
     info["servos"] = [s.as_dict() for s in hand_servos(hand)]
     info["tracking"] = kinematic_tracking(hand).as_dict()
+    info["tip_stiffness"] = [None if not np.isfinite(k) else float(k) for k in hand.tip_stiffness()]
     if a.json:
         print(json.dumps(info, indent=1))
         return 0
@@ -74,6 +77,8 @@ def cmd_info(a: argparse.Namespace) -> int:
         f"kinematic vs physical rest ({tr['samples']} random actions held {tr['seconds']:g} s in free space), palm "
         f"and thumb..little tips, mm: p50 {'/'.join(mm)}, p95 {'/'.join(mm95)}"
     )
+    stiff = ["-" if k is None else f"{k:.0f}" for k in info["tip_stiffness"]]
+    print(f"fingertip stiffness in its softest direction, the base held (thumb..little, N/m): {'/'.join(stiff)}")
     if tr["flagged"]:
         worst = ", ".join(f"{j['name']} {j['mean_error']:.3f}" for j in tr["worst_joints"])
         print(

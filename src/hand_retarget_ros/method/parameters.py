@@ -131,7 +131,8 @@ TABLE: tuple[Param, ...] = (
     Param(
         "grip_offset",
         -1.0,
-        f"E_task's optimum penetration (m); < 0: the core's default (the authors' {_R.grip_offset:g})",
+        "E_task's optimum penetration (m); < 0: the core's default (12 mm in kinematic mode, the authors' 4 mm in "
+        "physics mode)",
         (-1.0, 0.05),
         field="grip_offset",
         to_config=_none_if_negative,

@@ -31,6 +31,8 @@ MAX_LOOKAHEAD_S = 0.2
 CHECK_RESERVE = 1.25
 #: a cut check shortens its horizon down to this share of ``verify_horizon`` before it drops candidates
 MIN_HORIZON_FRACTION = 0.5
+#: m, ``RetargetConfig.grip_offset``'s default in kinematic mode (the authors' 4 mm stays physics mode's)
+KINEMATIC_GRIP_OFFSET = 0.012
 #: the physics check's candidates, in the order a cut check keeps them
 CHECK_PRIORITY = ("optimum", "grip", "ik", "previous")
 
@@ -74,8 +76,10 @@ class RetargetConfig:
     # m: the check runs only while a task point (palm centre, fingertip) of the hand now or of a candidate is
     # this close to the object; farther, no candidate reaches it within the horizon and the swarm's answer stands
     verify_margin: float = 0.08
-    # E_task's penetration optimum; None = the authors' 4 mm in both modes.  (A deeper 12 mm kinematic
-    # target, meant to squeeze harder under position control, measured no better: bench_experiment.py.)
+    # E_task's penetration optimum (m); None = 12 mm in kinematic mode, the authors' 4 mm in physics mode. Under
+    # position control a target deeper in the object is a harder squeeze (fingertip stiffness times the depth);
+    # with the physics check, 12 mm lifted as often on the default hand and more on every other one, under hpe
+    # Shadow 19 against 15 of 24, Adroit 20 / 16, LEAP 15 / 14, clean Allegro 12 / 5 (docs/hands.md "Grip depth")
     grip_offset: float | None = None
 
     def __post_init__(self):
@@ -102,7 +106,7 @@ class RetargetConfig:
         if self.grip_offset is not None and not np.isfinite(self.grip_offset):
             raise ValueError(f"grip_offset must be finite, got {self.grip_offset}")
         if self.grip_offset is None:
-            self.grip_offset = 0.004
+            self.grip_offset = KINEMATIC_GRIP_OFFSET if self.eval_mode == "kinematic" else 0.004
         self.weights.grip_offset = self.grip_offset
 
 

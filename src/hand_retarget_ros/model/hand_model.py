@@ -329,6 +329,31 @@ class HandModel:
         mujoco.mj_fullM(m, d, full)
         return full[self.act_dofadr, self.act_dofadr]
 
+    def tip_stiffness(self) -> np.ndarray:
+        """(5,) N/m: each fingertip point's stiffness (thumb..little; nan where the hand has none) in its softest
+        direction, from its finger's servos alone (the base held), at the neutral pose: 1 / the largest eigenvalue of
+        J K^-1 J^T, for the point's Jacobian J on the finger joints and their servo stiffness K (kp gear^2). A
+        position servo grips with this times how far inside the object its target is."""
+        m = self.model
+        d = mujoco.MjData(m)
+        self.set_actions_qpos(d.qpos, self.neutral_actions)
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        gear = m.actuator_gear[self.act_ids, 0]
+        k = np.abs(m.actuator_gainprm[self.act_ids, 0]) * gear * gear
+        fingers = ~self.is_base & (k > 0)
+        out = np.full(5, np.nan)
+        jac = np.zeros((3, m.nv))
+        for t in range(5):
+            sid = self.task_site_ids[t + 1]
+            if sid < 0:
+                continue
+            mujoco.mj_jacSite(m, d, jac, None, sid)
+            j = jac[:, self.act_dofadr[fingers]]
+            compliance = float(np.linalg.eigvalsh((j / k[fingers]) @ j.T)[-1])
+            out[t] = 1.0 / compliance if compliance > 0 else np.inf
+        return out
+
     def base_masses(self) -> dict[str, float]:
         """Base actuator -> :meth:`actuator_inertias`' entry for it."""
         inertia = self.actuator_inertias()
