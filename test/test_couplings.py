@@ -13,10 +13,11 @@ mujoco = pytest.importorskip("mujoco")
 pytest.importorskip("gymnasium_robotics")
 from scipy.optimize import minimize  # noqa: E402
 
+from hand_retarget_ros.cli import main  # noqa: E402
 from hand_retarget_ros.config import find_config, load_scene  # noqa: E402
 from hand_retarget_ros.method.ik import IKSolver  # noqa: E402
 from hand_retarget_ros.method.retarget import RetargetConfig, Retargeter  # noqa: E402
-from hand_retarget_ros.model.couplings import Coupling, Couplings, find_couplings  # noqa: E402
+from hand_retarget_ros.model.couplings import CouplingRow, Couplings, find_couplings  # noqa: E402
 from hand_retarget_ros.model.hand_model import HandModel  # noqa: E402
 from hand_retarget_ros.model.servos import TRACKING_LIMIT, kinematic_tracking  # noqa: E402
 from hand_retarget_ros.model.sim import Simulator  # noqa: E402
@@ -58,9 +59,9 @@ def test_projection_is_where_servos_of_those_gains_come_to_rest() -> None:
     n = 5
     lower, upper = np.full(n, -1.0), np.full(n, 1.0)
     k = np.array([1.0, 4.0, 2.0, 0.5, 3.0])
-    band = Coupling("band", "tendon", np.array([0.7, -0.8, 0.0, 0.0, 0.0]), -0.05, 0.05)
-    total = Coupling("sum", "tendon", np.array([0.0, 1.0, 1.0, 0.0, 0.0]), 0.0, 0.6)
-    mimic = Coupling("mimic", "joint equality", np.array([0.0, 0.0, 0.0, 1.0, -0.5]), 0.1, 0.1)
+    band = CouplingRow("band", "tendon", np.array([0.7, -0.8, 0.0, 0.0, 0.0]), -0.05, 0.05)
+    total = CouplingRow("sum", "tendon", np.array([0.0, 1.0, 1.0, 0.0, 0.0]), 0.0, 0.6)
+    mimic = CouplingRow("mimic", "joint equality", np.array([0.0, 0.0, 0.0, 1.0, -0.5]), 0.1, 0.1)
     rng = np.random.default_rng(0)
     a = rng.uniform(-1.4, 1.4, (40, n))
     for rows in ([band, total, mimic], [band, mimic]):
@@ -208,8 +209,6 @@ def test_find_couplings_reads_joint_and_tendon_equalities_between_actuated_joint
 def test_info_lists_the_couplings_and_how_far_the_physics_rests_from_the_kinematic_reading(capsys) -> None:
     """``hand-retarget info``: the Shadow's four coupling rows and the rest check (no point flagged), in the JSON and
     the text."""
-    from hand_retarget_ros.cli import main
-
     assert main(["info", "--hand", "hands/shadow_right.yaml", "--json"]) == 0
     info = json.loads(capsys.readouterr().out)
     assert [c["name"] for c in info["couplings"]] == [f"robot0:T_{f}J1c" for f in ("FF", "MF", "RF", "LF")]

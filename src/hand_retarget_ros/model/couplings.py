@@ -24,7 +24,7 @@ TOL = 1e-5
 
 
 @dataclass(frozen=True)
-class Coupling:
+class CouplingRow:
     """One row ``lower <= coef · actions <= upper`` (``lower == upper``: an equality)."""
 
     name: str
@@ -56,13 +56,13 @@ def _fixed_tendon_joints(model: mujoco.MjModel, t: int) -> list[tuple[int, float
 
 def find_couplings(
     model: mujoco.MjModel, act_joint_ids: np.ndarray, lower: np.ndarray, upper: np.ndarray
-) -> list[Coupling]:
+) -> list[CouplingRow]:
     """The couplings of ``model`` among the actuated joints (``act_joint_ids``, one per action) that can bind
     inside the joint box [lower, upper]: a row the box already keeps within its bounds is left out, and so is a
     coupling that involves an unactuated joint (the simulator alone handles it)."""
     col = {int(j): k for k, j in enumerate(act_joint_ids)}
     n = len(act_joint_ids)
-    rows: list[Coupling] = []
+    rows: list[CouplingRow] = []
 
     def add(name, source, terms, lo, hi):
         if any(j not in col for j, _ in terms):
@@ -76,7 +76,7 @@ def find_couplings(
         reach_hi = float(np.where(c > 0, c * upper, c * lower).sum())
         if reach_lo >= lo - TOL * np.linalg.norm(c) and reach_hi <= hi + TOL * np.linalg.norm(c):
             return  # the box alone keeps it
-        rows.append(Coupling(name, source, c, float(lo), float(hi)))
+        rows.append(CouplingRow(name, source, c, float(lo), float(hi)))
 
     def name_of(kind, i, fallback):
         return mujoco.mj_id2name(model, kind, i) or f"{fallback}{i}"
@@ -207,7 +207,7 @@ class _Block:
 class Couplings:
     """The rows of ``find_couplings`` and the projection of actions onto them (batched over any leading axes)."""
 
-    def __init__(self, rows: list[Coupling], lower: np.ndarray, upper: np.ndarray, stiffness: np.ndarray):
+    def __init__(self, rows: list[CouplingRow], lower: np.ndarray, upper: np.ndarray, stiffness: np.ndarray):
         self.rows = rows
         self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
         n = len(self.lower)
