@@ -263,13 +263,14 @@ class Couplings:
     def project(self, actions: np.ndarray) -> np.ndarray:
         """``actions`` (..., n_act) moved onto every row and the joint box, exactly where servos of the given
         stiffness come to rest (a joint no row names is only clipped to its range)."""
-        a = np.clip(np.asarray(actions, float), self.lower, self.upper)
+        raw = np.asarray(actions, float)
+        a = np.clip(raw, self.lower, self.upper)
         if not self.rows:
             return a
         flat = a.reshape(-1, a.shape[-1])
         if not (self.violation(flat) > TOL).any():
             return a
-        out = flat.copy()
+        raw = raw.reshape(flat.shape)  # the blocks project the unclipped actions: their box is among their rows
         for b in self._blocks:
-            out[:, b.cols] = b.project(np.asarray(actions, float).reshape(-1, a.shape[-1])[:, b.cols])
-        return out.reshape(a.shape)
+            flat[:, b.cols] = b.project(raw[:, b.cols])
+        return flat.reshape(a.shape)

@@ -271,9 +271,7 @@ class HandModel:
         hi = np.where(lim, np.where(jl, np.minimum(hi, jhi), hi), np.where(jl, jhi, np.pi))  # the joint's range
         self.lower, self.upper = lo, hi
         # the file's tendon and equality couplings among the actuated joints: actions are kept on them (``clip``)
-        gear = m.actuator_gear[self.act_ids, 0]
-        stiffness = np.abs(m.actuator_gainprm[self.act_ids, 0]) * gear * gear
-        self.couplings = Couplings(find_couplings(m, jnt, lo, hi), lo, hi, stiffness)
+        self.couplings = Couplings(find_couplings(m, jnt, lo, hi), lo, hi, self.actuator_stiffness())
         self.mimic = find_mimic_joints(m, jnt)
         base = set(BASE_JOINTS) | set(self.base_joint_names)
         for n in self.base_joint_names:
@@ -329,6 +327,13 @@ class HandModel:
         mujoco.mj_fullM(m, d, full)
         return full[self.act_dofadr, self.act_dofadr]
 
+    def actuator_stiffness(self) -> np.ndarray:
+        """(n_act,) each actuator's servo stiffness on its joint, |kp| gear^2 (N/m or N m/rad), as the model has it
+        now (automatic base gains are set after ``_index``)."""
+        m = self.model
+        gear = m.actuator_gear[self.act_ids, 0]
+        return np.abs(m.actuator_gainprm[self.act_ids, 0]) * gear * gear
+
     def tip_stiffness(self) -> np.ndarray:
         """(5,) N/m: each fingertip point's stiffness (thumb..little; nan where the hand has none) in its softest
         direction, from its finger's servos alone (the base held), at the neutral pose: 1 / the largest eigenvalue of
@@ -339,8 +344,7 @@ class HandModel:
         self.set_actions_qpos(d.qpos, self.neutral_actions)
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
-        gear = m.actuator_gear[self.act_ids, 0]
-        k = np.abs(m.actuator_gainprm[self.act_ids, 0]) * gear * gear
+        k = self.actuator_stiffness()
         fingers = ~self.is_base & (k > 0)
         out = np.full(5, np.nan)
         jac = np.zeros((3, m.nv))
