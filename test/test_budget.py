@@ -93,7 +93,7 @@ def grasp(hand):
 
 def primed(hand, frame, cfg: RetargetConfig | None = None) -> Retargeter:
     """A retargeter with the warm start a replay had at ``frame``; its check at a 4 ms step (38 steps in 0.15 s)."""
-    rt = Retargeter(hand, cfg or RetargetConfig(verify_timestep=0.004))
+    rt = Retargeter(hand, cfg or RetargetConfig(verify_timestep=0.004, verify_horizon=0.15))
     rt.last, rt.pso.previous = frame[2].copy(), frame[3].copy()
     return rt
 
