@@ -16,7 +16,7 @@ retarget_node:
     w_smooth: 0.0
     seed: 0
     carry_held: true                  # a held object moves with the palm in the kinematic evaluation
-    verify_horizon: 0.25              # s; physics check of IK / previous / PSO optimum; 0 = the paper's Hybrid
+    verify_horizon: 0.15              # s; physics check of IK / previous / PSO optimum; 0 = the paper's Hybrid
     verify_timestep: 0.008            # s, the check's simulation step; 0 = the scene's (8 ms: half the cost of 4 ms)
     verify_disturb: 4.0               # the check's object-escape weight; 0 = rank by E alone
     verify_margin: 0.08               # m; the check runs only while the hand or a candidate is this near the object

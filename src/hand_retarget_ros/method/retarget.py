@@ -63,10 +63,10 @@ class RetargetConfig:
     # physics check of the kinematic optimiser's answer (not in the paper): the IK actions, this frame's
     # optimum, the previous answer and the previous grip on the IK's arm are each simulated for verify_horizon s
     # from the frame's state, and the one with the lowest E (+ the escape term below) after it is returned; 0 = off.
-    # 0.25 s, not the authors' 0.1 s: long enough for a larger hand's fingers to close on the object before the
-    # check ranks them; under hpe, against 0.15 s, LEAP 36 / 27 of 48, Adroit 22 / 20, Shadow 17 / 19 of 24; the
-    # default hand live 15 / 13 of 20 on one CPU, 18 / 19 on two (docs/retargeting.md "The check's horizon")
-    verify_horizon: float = 0.25
+    # 0.15 s, not the authors' 0.1 s: it lifted more often under noise for 1.5x the check's cost (the tallies:
+    # docs/retargeting.md "Grasps under noise"). 0.25 s lifted more of the larger hands' grasps offline but not
+    # more live on one CPU, where its check is cut ("The check's horizon")
+    verify_horizon: float = 0.15
     # s, the check's simulation step (None = the scene's): 8 ms lifted as 4 ms and 2 ms did at a fraction of the
     # cost, which is what lets the whole check fit a 60 Hz frame's budget; 12 ms lifted less (docs/retargeting.md
     # "per-frame budget")
