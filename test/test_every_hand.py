@@ -219,10 +219,10 @@ def test_tip_stiffness_is_what_the_simulators_servos_give(hands) -> None:
         mujoco.mj_comPos(m, d)
         jac = np.zeros((3, m.nv))
         mujoco.mj_jacSite(m, d, jac, None, hand.task_site_ids[tip])
-        gain = m.actuator_gainprm[hand.act_ids, 0]
+        stiffness = hand.actuator_stiffness()
         fingers = ~hand.is_base
         j = jac[:, hand.act_dofadr[fingers]]
-        n = np.linalg.eigh((j / gain[fingers]) @ j.T)[1][:, -1]  # the softest direction
+        n = np.linalg.eigh((j / stiffness[fingers]) @ j.T)[1][:, -1]  # the softest direction
         f = 0.2  # N: the Shadow's joints' friction loss (0.001 N m) is then 5 % of the torque it makes
         moved = (_pushed_tip(hand, tip, f * n) - _pushed_tip(hand, tip, -f * n)) @ n / 2
         assert moved == pytest.approx(f / k, rel=0.25), (name, moved, f / k)
